@@ -1,0 +1,46 @@
+"""gaitlib: optimal walking-speed transitions of a fully actuated planar biped (PHZD).
+
+The public names below are the stable API; see README.md for a tour.
+"""
+
+from .controller import controller_functions
+from .errors import GaitlibError, InvalidInputError, SolverFailedError
+from .impact import R, ImpactResult, impact_map
+from .model import Biped, symbolic_model
+from .optimization import GaitOptimizationError, GaitProblem, GaitSolution, solve_gait, solve_gait_strict
+from .orbits import Orbit, OrbitNotFoundError, Tolerances, evaluate_orbit
+from .outputs import bezier, bezier_derivative, phase
+from .parameters import BipedParams
+from .settings import GaitSettings, SolverOptions
+from .zero_dynamics import Surface, reset_map
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Biped",
+    "BipedParams",
+    "GaitlibError",
+    "GaitOptimizationError",
+    "GaitProblem",
+    "GaitSettings",
+    "GaitSolution",
+    "ImpactResult",
+    "InvalidInputError",
+    "Orbit",
+    "OrbitNotFoundError",
+    "R",
+    "SolverFailedError",
+    "SolverOptions",
+    "Surface",
+    "Tolerances",
+    "bezier",
+    "bezier_derivative",
+    "controller_functions",
+    "evaluate_orbit",
+    "impact_map",
+    "phase",
+    "reset_map",
+    "solve_gait",
+    "solve_gait_strict",
+    "symbolic_model",
+]

@@ -1,0 +1,132 @@
+"""Constraints of the default problem (DESIGN.md section 4) as margins that are >= 0 when satisfied.
+
+One definition serves the optimiser (called on CasADi symbols at its nodes) and the checker (called on
+numbers on a fine grid): the served gait is judged by the same formulas that shaped it.
+
+Path margins along a step, in order (:data:`PATH_MARGIN_NAMES`):
+(D4) normal force, (D3) friction cone both sides, (D5) ZMP both sides, swing toe and heel clearance
+above h(tau) = h_max sin(pi tau), and the knees (stance q2 >= 0, swing q4 <= 0).
+
+Impact margins (:data:`IMPACT_MARGIN_NAMES`): normal impulse, impulse friction cone and centre of
+pressure, trailing toe and heel lifting off faster than the clearance profile rises, landing toe and heel
+descending faster than it falls, and the landing sole's horizontal speed bound.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import casadi as ca
+
+from ._casadi import sx_function
+from .impact import impact_function
+from .model import NQ, POINT_NAMES, SymbolicModel
+from .zero_dynamics import ALPHA_SHAPE, pz_functions
+
+__all__ = ["PATH_MARGIN_NAMES", "IMPACT_MARGIN_NAMES", "ConstraintFunctions", "constraint_functions"]
+
+PATH_MARGIN_NAMES = (
+    "normal_force",  # (D4) [N]
+    "friction_pos",  # (D3) mu Fy - Fx [N]
+    "friction_neg",  # (D3) mu Fy + Fx [N]
+    "zmp_front",  # (D5) L/2 Fy - Mz [N m]
+    "zmp_back",  # (D5) L/2 Fy + Mz [N m]
+    "toe_clearance",  # swing toe height - h(tau) [m]
+    "heel_clearance",  # swing heel height - h(tau) [m]
+    "stance_knee",  # q2 >= 0 [rad]
+    "swing_knee",  # -q4 >= 0 [rad]
+)
+PATH_KIND = ("force",) * 3 + ("moment",) * 2 + ("height",) * 2 + ("angle",) * 2
+
+IMPACT_MARGIN_NAMES = (
+    "impulse_normal",  # Py >= 0 [N s]
+    "impulse_friction_pos",  # mu Py - Px [N s]
+    "impulse_friction_neg",  # mu Py + Px [N s]
+    "impulse_cop_front",  # L/2 Py - Pm [N m s]
+    "impulse_cop_back",  # L/2 Py + Pm [N m s]
+    "liftoff_toe",  # trailing toe vy - h'(0) dtau/dt [m/s]
+    "liftoff_heel",  # trailing heel vy - h'(0) dtau/dt [m/s]
+    "touchdown_toe",  # -(landing toe vy) - |h'(1)| dtau/dt [m/s]
+    "touchdown_heel",  # -(landing heel vy) - |h'(1)| dtau/dt [m/s]
+    "landing_speed_pos",  # v_max - vx [m/s]
+    "landing_speed_neg",  # v_max + vx [m/s]
+)
+IMPACT_KIND = ("impulse",) * 3 + ("angular_impulse",) * 2 + ("speed",) * 6
+
+
+@dataclass(frozen=True)
+class ConstraintFunctions:
+    """``path(z1, z2, dz2, alpha, z1p, z1m, h_max) -> margins (9)`` and
+    ``impact(q-, dq-, d_before, d_after, h_max, v_max) -> margins (11)``."""
+
+    path: ca.Function
+    impact: ca.Function
+
+
+@functools.lru_cache(maxsize=16)
+def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
+    """Build the margin Functions of one robot."""
+    p = model.params
+    fns = pz_functions(model)
+    z1, z2, dz2 = ca.SX.sym("z1"), ca.SX.sym("z2"), ca.SX.sym("dz2")
+    alpha = ca.SX.sym("alpha", *ALPHA_SHAPE)
+    z1p, z1m, h_max = ca.SX.sym("z1_plus"), ca.SX.sym("z1_minus"), ca.SX.sym("h_max")
+    u, lam, q, dq, ddq, tau = fns.torque(z1, z2, dz2, alpha, z1p, z1m)
+    Fx, Fy, Mz = lam[0], lam[1], lam[2]
+    half = 0.5 * p.foot_length
+    P = model.points(q)
+    idx = {n: i for i, n in enumerate(POINT_NAMES)}
+    h = h_max * ca.sin(ca.pi * tau)
+    path = ca.vertcat(
+        Fy,
+        p.mu * Fy - Fx,
+        p.mu * Fy + Fx,
+        half * Fy - Mz,
+        half * Fy + Mz,
+        P[1, idx["swing_toe"]] - h,
+        P[1, idx["swing_heel"]] - h,
+        q[1],
+        -q[3],
+    )
+    path_fn = sx_function(
+        "path_margins",
+        [z1, z2, dz2, alpha, z1p, z1m, h_max],
+        [path],
+        ["z1", "z2", "dz2", "alpha", "z1_plus", "z1_minus", "h_max"],
+        ["margins"],
+    )
+
+    qm, dqm = ca.SX.sym("q_minus", NQ), ca.SX.sym("dq_minus", NQ)
+    d_before, d_after, v_max = ca.SX.sym("d_before"), ca.SX.sym("d_after"), ca.SX.sym("v_max")
+    q_plus, dq_plus, v_plus, imp, trailing = impact_function(model)(qm, dqm)
+    z2_minus = model.Jz1(qm) @ dqm
+    z2_plus = model.Jz1(q_plus) @ dq_plus
+    V = model.point_velocities(qm, dqm)
+    vy_toe, vy_heel = V[1, idx["swing_toe"]], V[1, idx["swing_heel"]]
+    vx_land = V[0, idx["swing_sole"]]
+    # |h'(tau)| = pi h_max at both ends; dtau/dt = z2 / d
+    rise = ca.pi * h_max * z2_plus / d_after
+    fall = ca.pi * h_max * z2_minus / d_before
+    Px, Py, Pm = imp[0], imp[1], imp[2]
+    impact = ca.vertcat(
+        Py,
+        p.mu * Py - Px,
+        p.mu * Py + Px,
+        half * Py - Pm,
+        half * Py + Pm,
+        trailing[0] - rise,
+        trailing[1] - rise,
+        -vy_toe - fall,
+        -vy_heel - fall,
+        v_max - vx_land,
+        v_max + vx_land,
+    )
+    impact_fn = sx_function(
+        "impact_margins",
+        [qm, dqm, d_before, d_after, h_max, v_max],
+        [impact],
+        ["q_minus", "dq_minus", "d_before", "d_after", "h_max", "v_max"],
+        ["margins"],
+    )
+    return ConstraintFunctions(path=path_fn, impact=impact_fn)

@@ -1,0 +1,317 @@
+"""Hybrid model of the planar biped, section II of the seed paper.
+
+Kinematics of the named points, the floating-base dynamics (D1), the pinned single-support dynamics
+M(q) ddq + C(q, dq) dq + G(q) = u, the contact wrench lambda of (D1)-(D2) and the contact quantities
+(D3)-(D5), and the domain / guard quantities (7)-(8).
+
+Coordinates follow DESIGN.md section 2: absolute link angles th0..th5 (stance foot, stance shin, stance
+thigh, swing thigh, swing shin, swing foot), relative joint angles q_i = th_i - th_{i-1}; the floating
+base adds (x, y, th0) of the stance sole mid-point in front of q. Every formula is written once, in
+CasADi SX, and exposed as named ``casadi.Function`` objects (:class:`SymbolicModel`) and as numpy calls
+(:class:`Biped`).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ._casadi import sx_function
+from .errors import check_array
+from .parameters import BipedParams
+
+__all__ = ["Biped", "SymbolicModel", "symbolic_model", "POINT_NAMES", "NQ", "NQ_FLOAT"]
+
+NQ = 5  # pinned coordinates q1..q5
+NQ_FLOAT = 8  # floating-base coordinates (x, y, th0, q1..q5)
+
+POINT_NAMES = (
+    "stance_toe",
+    "stance_heel",
+    "stance_ankle",
+    "stance_knee",
+    "hip",
+    "swing_knee",
+    "swing_ankle",
+    "swing_sole",
+    "swing_toe",
+    "swing_heel",
+)
+
+
+def _up(th: ca.SX) -> ca.SX:
+    """Unit vector of a link pointing up the chain, angle th from the vertical, CCW positive."""
+    return ca.vertcat(-ca.sin(th), ca.cos(th))
+
+
+def _down(th: ca.SX) -> ca.SX:
+    """Unit vector of a link pointing down the chain (swing leg)."""
+    return ca.vertcat(ca.sin(th), -ca.cos(th))
+
+
+def _rot(th: ca.SX, a: float, b: float) -> ca.SX:
+    """Body-frame vector (a, b) of a foot at angle th, in world coordinates."""
+    return ca.vertcat(a * ca.cos(th) - b * ca.sin(th), a * ca.sin(th) + b * ca.cos(th))
+
+
+@dataclass(frozen=True)
+class _Chain:
+    """Symbolic kinematics of the chain in floating-base coordinates qf = (x, y, th0, q1..q5)."""
+
+    theta: list[ca.SX]  # absolute angles th0..th5
+    points: dict[str, ca.SX]  # named points, 2-vectors
+    coms: list[tuple[float, float, ca.SX, ca.SX]]  # (mass, inertia, CoM position, absolute angle)
+
+
+def _chain(p: BipedParams, qf: ca.SX) -> _Chain:
+    x, y, th0 = qf[0], qf[1], qf[2]
+    th = [th0]
+    for i in range(NQ):
+        th.append(th[-1] + qf[3 + i])
+    sole = ca.vertcat(x, y)
+    ankle_st = sole + _rot(th[0], 0.0, p.ankle_height)
+    knee_st = ankle_st + p.shin_length * _up(th[1])
+    hip = knee_st + p.thigh_length * _up(th[2])
+    knee_sw = hip + p.thigh_length * _down(th[3])
+    ankle_sw = knee_sw + p.shin_length * _down(th[4])
+    sole_sw = ankle_sw + _rot(th[5], 0.0, -p.ankle_height)
+    half = 0.5 * p.foot_length
+    points = {
+        "stance_sole": sole,
+        "stance_toe": sole + _rot(th[0], half, 0.0),
+        "stance_heel": sole + _rot(th[0], -half, 0.0),
+        "stance_ankle": ankle_st,
+        "stance_knee": knee_st,
+        "hip": hip,
+        "swing_knee": knee_sw,
+        "swing_ankle": ankle_sw,
+        "swing_sole": sole_sw,
+        "swing_toe": sole_sw + _rot(th[5], half, 0.0),
+        "swing_heel": sole_sw + _rot(th[5], -half, 0.0),
+    }
+    dc_shin = p.shin_com_from_knee
+    dc_thigh = p.thigh_com_from_hip
+    coms = [
+        (p.foot_mass, p.foot_inertia, sole + _rot(th[0], 0.0, p.foot_com_height), th[0]),
+        (p.shin_mass, p.shin_inertia, knee_st - dc_shin * _up(th[1]), th[1]),
+        (p.thigh_mass, p.thigh_inertia, hip - dc_thigh * _up(th[2]), th[2]),
+        (p.thigh_mass, p.thigh_inertia, hip + dc_thigh * _down(th[3]), th[3]),
+        (p.shin_mass, p.shin_inertia, knee_sw + dc_shin * _down(th[4]), th[4]),
+        (p.foot_mass, p.foot_inertia, sole_sw + _rot(th[5], 0.0, p.foot_com_height - p.ankle_height), th[5]),
+        (p.pelvis_mass, 0.0, hip, None),
+    ]
+    return _Chain(theta=th, points=points, coms=coms)
+
+
+@dataclass(frozen=True)
+class SymbolicModel:
+    """Named CasADi Functions of one robot; built once per parameter set by :func:`symbolic_model`.
+
+    Pinned functions take q, dq (5) with the stance sole fixed at the origin and flat; ``*_fb`` functions
+    take floating-base qf, dqf (8).
+    """
+
+    params: BipedParams
+    M_fb: ca.Function  # qf -> M (8x8), (D1)
+    h_fb: ca.Function  # qf, dqf -> C dqf + G (8)
+    M: ca.Function  # q -> M (5x5)
+    h: ca.Function  # q, dq -> C(q, dq) dq + G(q) (5)
+    G: ca.Function  # q -> G (5)
+    inverse_dynamics: ca.Function  # q, dq, ddq -> u = M ddq + h
+    forward_dynamics: ca.Function  # q, dq, u -> ddq = M^-1 (u - h)
+    contact_wrench: ca.Function  # q, dq, ddq -> lambda = (Fx, Fy, moment about sole mid-point)
+    points: ca.Function  # q -> 2 x len(POINT_NAMES) positions
+    point_velocities: ca.Function  # q, dq -> 2 x len(POINT_NAMES) velocities
+    z1: ca.Function  # q -> hip x relative to the stance sole mid-point, eq. (10)
+    Jz1: ca.Function  # q -> dz1/dq (1x5), so z2 = Jz1 dq, eq. (12)
+    energy: ca.Function  # q, dq -> (kinetic, potential)
+    momentum_fb: ca.Function  # qf, dqf -> total linear momentum (2)
+    swing_foot: ca.Function  # qf -> (x_sole, y_sole, th5) of the swing foot, the constraint of (4)
+    J_swing_foot: ca.Function  # qf -> its Jacobian (3x8)
+    com: ca.Function  # q -> whole-body CoM (2)
+
+    @property
+    def point_index(self) -> dict[str, int]:
+        return {name: i for i, name in enumerate(POINT_NAMES)}
+
+
+@functools.lru_cache(maxsize=16)
+def symbolic_model(params: BipedParams | None = None) -> SymbolicModel:
+    """Build (once per parameter set) the CasADi Functions of the model."""
+    p = params or BipedParams()
+    qf = ca.SX.sym("qf", NQ_FLOAT)
+    dqf = ca.SX.sym("dqf", NQ_FLOAT)
+    chain = _chain(p, qf)
+
+    # Lagrangian dynamics (D1), body by body: M = sum m Jv^T Jv + I Jw^T Jw and
+    # h = C dq + G = sum m Jv^T (dJv dq + g e_y) (the angles are linear in q, so dJw = 0).
+    M = ca.SX.zeros(NQ_FLOAT, NQ_FLOAT)
+    h = ca.SX.zeros(NQ_FLOAT)
+    V = ca.SX(0.0)
+    momentum = ca.SX.zeros(2)
+    com_sum = ca.SX.zeros(2)
+    for mass, inertia, pos, angle in chain.coms:
+        Jv = ca.jacobian(pos, qf)
+        vel = Jv @ dqf
+        acc_bias = ca.jtimes(vel, qf, dqf)
+        M += mass * (Jv.T @ Jv)
+        if angle is not None and inertia > 0.0:
+            Jw = ca.jacobian(angle, qf)
+            M += inertia * (Jw.T @ Jw)
+        h += mass * (Jv.T @ (acc_bias + ca.vertcat(0.0, p.g)))
+        V += mass * p.g * pos[1]
+        momentum += mass * vel
+        com_sum += mass * pos
+    Gv = ca.gradient(V, qf)
+
+    M_fb = sx_function("M_fb", [qf], [M], ["qf"], ["M"])
+    h_fb = sx_function("h_fb", [qf, dqf], [h], ["qf", "dqf"], ["h"])
+
+    # Pinned model: stance sole at the origin, flat, at rest.
+    q = ca.SX.sym("q", NQ)
+    dq = ca.SX.sym("dq", NQ)
+    ddq = ca.SX.sym("ddq", NQ)
+    u = ca.SX.sym("u", NQ)
+    zero3 = ca.SX.zeros(3)
+    qf_pin = ca.vertcat(zero3, q)
+    dqf_pin = ca.vertcat(zero3, dq)
+    M_full = M_fb(qf_pin)
+    h_full = h_fb(qf_pin, dqf_pin)
+    M_pin = M_full[3:, 3:]
+    h_pin = h_full[3:]
+    G_pin = ca.substitute(Gv, qf, qf_pin)[3:]
+    u_id = M_pin @ ddq + h_pin
+    # (D1)-(D2) with h(q) = (x, y, th0): the constraint rows of (D1) give lambda directly.
+    lam = M_full[:3, 3:] @ ddq + h_full[:3]
+
+    chain_pin = _chain(p, qf_pin)
+    pts = ca.horzcat(*[chain_pin.points[n] for n in POINT_NAMES])
+    vel = ca.horzcat(*[ca.jacobian(chain_pin.points[n], q) @ dq for n in POINT_NAMES])
+    z1 = chain_pin.points["hip"][0] - chain_pin.points["stance_sole"][0]
+    T_pin = 0.5 * ca.dot(dq, M_pin @ dq)
+    V_pin = ca.substitute(V, qf, qf_pin)
+    com = ca.substitute(com_sum, qf, qf_pin) / p.total_mass
+
+    sw = ca.vertcat(chain.points["swing_sole"], chain.theta[5])
+    return SymbolicModel(
+        params=p,
+        M_fb=M_fb,
+        h_fb=h_fb,
+        M=sx_function("M", [q], [M_pin], ["q"], ["M"]),
+        h=sx_function("h", [q, dq], [h_pin], ["q", "dq"], ["h"]),
+        G=sx_function("G", [q], [G_pin], ["q"], ["G"]),
+        inverse_dynamics=sx_function("inverse_dynamics", [q, dq, ddq], [u_id], ["q", "dq", "ddq"], ["u"]),
+        forward_dynamics=sx_function(
+            "forward_dynamics", [q, dq, u], [ca.solve(M_pin, u - h_pin)], ["q", "dq", "u"], ["ddq"]
+        ),
+        contact_wrench=sx_function("contact_wrench", [q, dq, ddq], [lam], ["q", "dq", "ddq"], ["lam"]),
+        points=sx_function("points", [q], [pts], ["q"], ["p"]),
+        point_velocities=sx_function("point_velocities", [q, dq], [vel], ["q", "dq"], ["v"]),
+        z1=sx_function("z1", [q], [z1], ["q"], ["z1"]),
+        Jz1=sx_function("Jz1", [q], [ca.jacobian(z1, q)], ["q"], ["Jz1"]),
+        energy=sx_function("energy", [q, dq], [T_pin, V_pin], ["q", "dq"], ["T", "V"]),
+        momentum_fb=sx_function("momentum_fb", [qf, dqf], [momentum], ["qf", "dqf"], ["p"]),
+        swing_foot=sx_function("swing_foot", [qf], [sw], ["qf"], ["p"]),
+        J_swing_foot=sx_function("J_swing_foot", [qf], [ca.jacobian(sw, qf)], ["qf"], ["J"]),
+        com=sx_function("com", [q], [com], ["q"], ["com"]),
+    )
+
+
+def _vec(name: str, value: object) -> np.ndarray:
+    return check_array(name, value, (NQ,))
+
+
+class Biped:
+    """Numpy interface to the pinned single-support model of one robot (DESIGN.md section 2).
+
+    Args:
+        params: robot parameters; ``None`` means the default robot.
+    """
+
+    def __init__(self, params: BipedParams | None = None) -> None:
+        self.params = params or BipedParams()
+        self.model = symbolic_model(self.params)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) of the pinned model (5x5), eq. (D1) restricted to the joints."""
+        return np.array(self.model.M(_vec("q", q)))
+
+    def bias(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """C(q, dq) dq + G(q) (5)."""
+        return np.array(self.model.h(_vec("q", q), _vec("dq", dq))).ravel()
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """G(q) (5)."""
+        return np.array(self.model.G(_vec("q", q))).ravel()
+
+    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """Joint torques u = M(q) ddq + C(q, dq) dq + G(q) with the stance foot flat (B = I)."""
+        return np.array(self.model.inverse_dynamics(_vec("q", q), _vec("dq", dq), _vec("ddq", ddq))).ravel()
+
+    def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Joint accelerations ddq = M^-1 (u - C dq - G), the drift and input of (9)."""
+        return np.array(self.model.forward_dynamics(_vec("q", q), _vec("dq", dq), _vec("u", u))).ravel()
+
+    def contact_wrench(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """Ground wrench lambda = (Fx [N], Fy [N], moment about the sole mid-point [N m]), (D1)-(D2)."""
+        return np.array(self.model.contact_wrench(_vec("q", q), _vec("dq", dq), _vec("ddq", ddq))).ravel()
+
+    def contact_margins(self, lam: np.ndarray) -> dict[str, np.ndarray]:
+        """Margins of (D3)-(D5), each >= 0 when satisfied (forces in N, moment in N m)."""
+        lam = np.asarray(lam, dtype=float)
+        Fx, Fy, Mz = lam[..., 0], lam[..., 1], lam[..., 2]
+        half = 0.5 * self.params.foot_length
+        return {
+            "normal_force": Fy,
+            "friction": self.params.mu * Fy - np.abs(Fx),
+            "zmp": half * Fy - np.abs(Mz),
+        }
+
+    def points(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Named points (joints, hip, toe and heel of both feet) in the stance-sole frame [m]."""
+        P = np.array(self.model.points(_vec("q", q)))
+        return {name: P[:, i] for i, name in enumerate(POINT_NAMES)}
+
+    def point_velocities(self, q: np.ndarray, dq: np.ndarray) -> dict[str, np.ndarray]:
+        """Velocities of the named points [m/s]."""
+        V = np.array(self.model.point_velocities(_vec("q", q), _vec("dq", dq)))
+        return {name: V[:, i] for i, name in enumerate(POINT_NAMES)}
+
+    def z1(self, q: np.ndarray) -> float:
+        """Hip x relative to the stance sole mid-point, eq. (10) [m]."""
+        return float(self.model.z1(_vec("q", q)))
+
+    def z2(self, q: np.ndarray, dq: np.ndarray) -> float:
+        """Hip forward velocity, eq. (12) [m/s]."""
+        return float(np.array(self.model.Jz1(_vec("q", q))) @ _vec("dq", dq))
+
+    def energy(self, q: np.ndarray, dq: np.ndarray) -> tuple[float, float]:
+        """(kinetic, potential) energy of the pinned model [J]."""
+        T, V = self.model.energy(_vec("q", q), _vec("dq", dq))
+        return float(T), float(V)
+
+    def swing_foot_heights(self, q: np.ndarray) -> tuple[float, float]:
+        """Heights of the swing toe and heel, the domain functions of (7) [m]."""
+        P = self.points(q)
+        return float(P["swing_toe"][1]), float(P["swing_heel"][1])
+
+    def in_domain(self, q: np.ndarray) -> bool:
+        """(7): both ends of the swing foot at or above the ground."""
+        toe, heel = self.swing_foot_heights(q)
+        return toe >= 0.0 and heel >= 0.0
+
+    def guard(self, q: np.ndarray, dq: np.ndarray) -> tuple[float, float]:
+        """(8): height of the swing sole mid-point and its vertical velocity; impact when (0, < 0)."""
+        P = self.points(q)
+        V = self.point_velocities(q, dq)
+        return float(P["swing_sole"][1]), float(V["swing_sole"][1])
+
+    def impact(self, q_minus: np.ndarray, dq_minus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Reset map (6): post-impact, relabelled (q+, dq+) from the pre-impact state, eqs. (3)-(5)."""
+        from .impact import impact_map
+
+        result = impact_map(self.model, _vec("q_minus", q_minus), _vec("dq_minus", dq_minus))
+        return result.q_plus, result.dq_plus

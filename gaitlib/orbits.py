@@ -1,0 +1,260 @@
+"""Periodic orbits O(v, alpha) on a surface PZ_alpha, their cost J1 (25) and their stability.
+
+With constant v the reduced dynamics (22) has a closed form, so a step is the time T at which z1 reaches
+z1-, and the step-to-step map of z2 is P(z2+) = delta * z2-(z2+), with delta the reset ratio of (24). The
+orbit is its fixed point; its multiplier is P'(z2+). J1 integrates the torques of (17), reconstructed on
+PZ by (23) and inverse dynamics, with Gauss-Legendre quadrature in time. No ODE is integrated.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .constraints import (
+    IMPACT_MARGIN_NAMES,
+    PATH_KIND,
+    PATH_MARGIN_NAMES,
+    constraint_functions,
+)
+from .errors import GaitlibError, InvalidInputError, check_finite_positive
+from .model import SymbolicModel, symbolic_model
+from .parameters import BipedParams
+from .zero_dynamics import (
+    ResetMap,
+    Surface,
+    pz_functions,
+    reduced_state,
+    reset_map,
+    step_time,
+)
+
+__all__ = ["Orbit", "OrbitNotFoundError", "Tolerances", "evaluate_orbit", "DEFAULT_EPSILON"]
+
+DEFAULT_EPSILON = 8.0  # [1/s] epsilon of (17), (22)
+N_QUADRATURE = 48  # Gauss-Legendre nodes for J1: the integrand is smooth, so this is exact to ~1e-12
+FINE_GRID = 401  # points on which constraints are re-checked
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """How much a margin may be negative on the fine grid and still count as satisfied."""
+
+    force: float = 1e-6  # [N], also [N m] for moments and [N s] for impulses
+    angle: float = 1e-6  # [rad]
+    height: float = 1e-4  # [m]
+    speed: float = 1e-6  # [m/s]
+    invariance: float = 1e-6  # impact invariance (N1) residual [rad], [rad/m]
+    periodicity: float = 1e-8  # |P(z2+) - z2+| [m/s]
+
+    def for_kind(self, kind: str) -> float:
+        return {"force": self.force, "moment": self.force, "impulse": self.force, "angular_impulse": self.force,
+                "angle": self.angle, "height": self.height, "speed": self.speed}[kind]
+
+
+class OrbitNotFoundError(GaitlibError, ValueError):
+    """No periodic orbit of (22)/(24) exists on the surface for the requested speed."""
+
+
+@functools.lru_cache(maxsize=4)
+def _gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    x, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (x + 1.0), 0.5 * w  # nodes and weights on [0, 1]
+
+
+@dataclass(frozen=True)
+class Orbit:
+    """The periodic orbit O(speed, alpha) on one surface, with J1 (25) and its stability.
+
+    Attributes:
+        surface: the surface PZ_alpha.
+        speed: v of (22) [m/s].
+        epsilon: gain of (17), (22) [1/s].
+        z2_plus, z2_minus: hip velocity just after / before impact on the orbit [m/s].
+        period: step duration T [s].
+        effort: integral of u^T u over one step [N^2 m^2 s].
+        J1: cost of transport (25) [-].
+        multiplier: d P / d z2+ of the step-to-step map on PZ; |multiplier| < 1 means stable.
+        reset: the reset (24) of the surface.
+        periodicity_residual: |P(z2+) - z2+| [m/s].
+    """
+
+    surface: Surface
+    speed: float
+    epsilon: float
+    z2_plus: float
+    z2_minus: float
+    period: float
+    effort: float
+    J1: float
+    multiplier: float
+    reset: ResetMap
+    periodicity_residual: float
+    params: BipedParams
+    tolerances: Tolerances = Tolerances()
+
+    @property
+    def step_length(self) -> float:
+        """d of (25) [m]."""
+        return self.surface.step_length
+
+    @property
+    def model(self) -> SymbolicModel:
+        return symbolic_model(self.params)
+
+    def trajectory(self, n: int = FINE_GRID) -> dict[str, np.ndarray]:
+        """The step sampled at ``n`` equally spaced times: t, z1, z2, dz2, tau, q, dq, ddq, u, lam."""
+        t = np.linspace(0.0, self.period, n)
+        z1, z2 = reduced_state(t, self.surface.z1_plus, self.z2_plus, self.speed, self.epsilon)
+        dz2 = -self.epsilon * (z2 - self.speed)
+        s = self.surface
+        u, lam, q, dq, ddq, tau = pz_functions(self.model).mapped("torque", n)(
+            z1, z2, dz2, s.alpha, s.z1_plus, s.z1_minus
+        )
+        return {
+            "t": t, "z1": z1, "z2": z2, "dz2": dz2, "tau": np.array(tau).ravel(),
+            "q": np.array(q).T, "dq": np.array(dq).T, "ddq": np.array(ddq).T,
+            "u": np.array(u).T, "lam": np.array(lam).T,
+        }
+
+    @functools.cached_property
+    def path_margins(self) -> dict[str, float]:
+        """Smallest value of each path margin over the fine grid (negative = violated)."""
+        return self._path_margins(FINE_GRID)
+
+    def _path_margins(self, n: int, h_max: float = 0.02) -> dict[str, float]:
+        t = np.linspace(0.0, self.period, n)
+        z1, z2 = reduced_state(t, self.surface.z1_plus, self.z2_plus, self.speed, self.epsilon)
+        dz2 = -self.epsilon * (z2 - self.speed)
+        s = self.surface
+        fn = constraint_functions(self.model).path.map(n)
+        m = np.array(fn(z1, z2, dz2, s.alpha, s.z1_plus, s.z1_minus, h_max))
+        return {name: float(m[i].min()) for i, name in enumerate(PATH_MARGIN_NAMES)}
+
+    @functools.cached_property
+    def impact_margins(self) -> dict[str, float]:
+        """Margins of the physical-impact constraints at the end of the step."""
+        r = self.reset
+        m = np.array(
+            constraint_functions(self.model).impact(
+                r.q_minus, r.psi_minus * self.z2_minus, self.step_length, self.step_length, 0.02, 0.1
+            )
+        ).ravel()
+        return {name: float(m[i]) for i, name in enumerate(IMPACT_MARGIN_NAMES)}
+
+    def violations(self, *, clearance: float = 0.02, max_landing_speed: float = 0.1,
+                   min_step_length: float = 0.0) -> dict[str, float]:
+        """Constraints violated beyond :attr:`tolerances`, with their margins (empty when feasible)."""
+        tol = self.tolerances
+        out: dict[str, float] = {}
+        path = self.path_margins if clearance == 0.02 else self._path_margins(FINE_GRID, clearance)
+        for name, kind in zip(PATH_MARGIN_NAMES, PATH_KIND):
+            if path[name] < -tol.for_kind(kind):
+                out[name] = path[name]
+        r = self.reset
+        imp = np.array(
+            constraint_functions(self.model).impact(
+                r.q_minus, r.psi_minus * self.z2_minus, self.step_length, self.step_length, clearance,
+                max_landing_speed,
+            )
+        ).ravel()
+        from .constraints import IMPACT_KIND
+
+        for i, (name, kind) in enumerate(zip(IMPACT_MARGIN_NAMES, IMPACT_KIND)):
+            if imp[i] < -tol.for_kind(kind):
+                out[name] = float(imp[i])
+        if r.invariance_residual > tol.invariance:
+            out["impact_invariance"] = -r.invariance_residual
+        if self.periodicity_residual > tol.periodicity:
+            out["periodicity"] = -self.periodicity_residual
+        if self.step_length < min_step_length - 1e-9:
+            out["step_length"] = self.step_length - min_step_length
+        if not abs(self.multiplier) < 1.0:
+            out["stability"] = 1.0 - abs(self.multiplier)
+        return out
+
+    @property
+    def feasible(self) -> bool:
+        """All constraints of DESIGN.md section 4 hold on the fine grid, (N1) holds and the orbit is stable."""
+        return not self.violations()
+
+    def summary(self) -> dict[str, Any]:
+        """Plain-data summary (for tables, JSON and the library)."""
+        return {
+            "speed": self.speed, "epsilon": self.epsilon, "J1": self.J1, "period": self.period,
+            "step_length": self.step_length, "z2_plus": self.z2_plus, "z2_minus": self.z2_minus,
+            "effort": self.effort, "multiplier": self.multiplier, "feasible": self.feasible,
+        }
+
+
+def step_effort(model: SymbolicModel, surface: Surface, z2_plus: float, v: float, epsilon: float,
+                period: float, n: int = N_QUADRATURE) -> float:
+    """Integral of u^T u over one step of (22) with constant v (Gauss-Legendre in time)."""
+    s, w = _gauss_legendre(n)
+    t = s * period
+    z1, z2 = reduced_state(t, surface.z1_plus, z2_plus, v, epsilon)
+    dz2 = -epsilon * (z2 - v)
+    u = np.array(pz_functions(model).mapped("torque", n)(z1, z2, dz2, surface.alpha, surface.z1_plus,
+                                                          surface.z1_minus)[0])
+    return float(period * np.dot(w, np.sum(u * u, axis=0)))
+
+
+def evaluate_orbit(surface: Any, speed: float, *, epsilon: float | None = None,
+                   params: BipedParams | None = None) -> Orbit:
+    """The periodic orbit O(speed, alpha) on ``surface`` (a :class:`Surface` or a gait solution).
+
+    Args:
+        surface: the surface; a ``GaitSolution`` brings its own parameters and epsilon.
+        speed: v of (22) [m/s], finite and > 0.
+        epsilon: gain of (22) [1/s]; default the surface's own or 8.
+        params: robot parameters; default the surface's own or the default robot.
+
+    Raises:
+        InvalidInputError: speed or epsilon not finite and positive.
+        OrbitNotFoundError: the step-to-step map has no fixed point (e.g. delta >= 1 with no bracket).
+    """
+    v = check_finite_positive("speed", speed)
+    if hasattr(surface, "surface") and not isinstance(surface, Surface):
+        params = params or surface.params
+        epsilon = epsilon if epsilon is not None else surface.epsilon
+        surface = surface.surface
+    if not isinstance(surface, Surface):
+        raise InvalidInputError(f"surface must be a Surface or a GaitSolution, got {type(surface).__name__}")
+    eps = check_finite_positive("epsilon", DEFAULT_EPSILON if epsilon is None else epsilon)
+    p = params or BipedParams()
+    model = symbolic_model(p)
+    reset = reset_map(model, surface)
+    delta = reset.delta
+    d = surface.step_length
+    if not delta > 0.0:
+        raise OrbitNotFoundError(f"reset ratio delta = {delta:.4g} <= 0: the surface cannot walk forward")
+
+    def z2_minus_of(z2p: float) -> tuple[float, float]:
+        T = step_time(d, z2p, v, eps)
+        return float(reduced_state(T, 0.0, z2p, v, eps)[1]), T
+
+    def residual(z2p: float) -> float:
+        return delta * z2_minus_of(z2p)[0] - z2p
+
+    lo, hi = 1e-6, 4.0 * max(v, 0.1)
+    if residual(lo) <= 0.0:
+        raise OrbitNotFoundError(f"no periodic orbit at speed {v} m/s on this surface (delta = {delta:.4g})")
+    while residual(hi) > 0.0:
+        hi *= 2.0
+        if hi > 1e3:
+            raise OrbitNotFoundError(f"no periodic orbit at speed {v} m/s on this surface (delta = {delta:.4g})")
+    z2p = float(brentq(residual, lo, hi, xtol=1e-15, rtol=1e-15))
+    z2m, T = z2_minus_of(z2p)
+    e = np.exp(-eps * T)
+    # P'(z2+) = delta dz2-/dz2+, with dT/dz2+ from the implicit step equation z1(T) = z1-
+    multiplier = delta * e * (1.0 + (z2p - v) * (1.0 - e) / z2m)
+    effort = step_effort(model, surface, z2p, v, eps, T)
+    return Orbit(
+        surface=surface, speed=v, epsilon=eps, z2_plus=z2p, z2_minus=z2m, period=T, effort=effort,
+        J1=effort / (p.total_mass * p.g * d), multiplier=float(multiplier), reset=reset,
+        periodicity_residual=abs(delta * z2m - z2p), params=p,
+    )

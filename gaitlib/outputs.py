@@ -1,0 +1,86 @@
+"""Virtual constraints: actual outputs (14), Bezier desired outputs (15) and the phase (16).
+
+Actual outputs follow DESIGN.md section 2: ya(q) = (th5, q2, q3, q4), the absolute swing-foot angle,
+the stance knee, the hip and the swing knee. Desired outputs are Bezier polynomials of degree
+M = 6 in the Bernstein form summed from k = 0 (the seed's sum from k = 1 drops the first term), so
+alpha is a 4 x 7 array of coefficients, one row per output.
+"""
+
+from __future__ import annotations
+
+from math import comb
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+__all__ = [
+    "BEZIER_DEGREE",
+    "N_OUTPUTS",
+    "bezier",
+    "bezier_derivative",
+    "bernstein",
+    "phase",
+    "actual_outputs",
+    "actual_outputs_matrix",
+]
+
+BEZIER_DEGREE = 6  # M of (15)
+N_OUTPUTS = 4  # relative-degree-two outputs y2
+
+
+def bernstein(tau: Any, degree: int = BEZIER_DEGREE) -> list[Any]:
+    """Bernstein basis b_k(tau) = C(M, k) tau^k (1 - tau)^(M - k), k = 0..M; works on numpy and SX."""
+    return [comb(degree, k) * tau**k * (1 - tau) ** (degree - k) for k in range(degree + 1)]
+
+
+def bezier(alpha: Any, tau: Any) -> Any:
+    """Desired outputs yd(tau, alpha) of (15).
+
+    Args:
+        alpha: coefficients, shape (n_outputs, M + 1) (numpy or CasADi).
+        tau: phase, a scalar (numpy, float or SX) or a 1-D numpy array.
+
+    Returns:
+        (n_outputs,) for a scalar tau, (n_outputs, len(tau)) for an array.
+    """
+    if isinstance(alpha, (ca.SX, ca.MX, ca.DM)):
+        b = bernstein(tau, alpha.shape[1] - 1)
+        return sum(alpha[:, k] * b[k] for k in range(len(b)))
+    alpha = np.asarray(alpha, dtype=float)
+    tau = np.asarray(tau, dtype=float)
+    b = np.array(bernstein(tau, alpha.shape[1] - 1))  # (M+1,) or (M+1, n)
+    return alpha @ b
+
+
+def bezier_derivative(alpha: Any, tau: Any, order: int = 1) -> Any:
+    """d^order yd / d tau^order, by differencing the coefficients (Bezier hodograph)."""
+    if order == 0:
+        return bezier(alpha, tau)
+    degree = alpha.shape[1] - 1
+    if degree == 0:
+        return 0 * bezier(alpha, tau)
+    diff = degree * (alpha[:, 1:] - alpha[:, :-1])
+    return bezier_derivative(diff, tau, order - 1)
+
+
+def phase(z1: Any, z1_plus: Any, z1_minus: Any) -> Any:
+    """Phase variable tau of (16): 0 at the start of the step, 1 at its end."""
+    return (z1 - z1_plus) / (z1_minus - z1_plus)
+
+
+def actual_outputs_matrix() -> np.ndarray:
+    """The constant 4 x 5 matrix H0 with ya(q) = H0 q, eq. (14) in the coordinates of DESIGN.md."""
+    H0 = np.zeros((N_OUTPUTS, 5))
+    H0[0, :] = 1.0  # th5 = q1 + ... + q5 (stance foot flat, th0 = 0)
+    H0[1, 1] = 1.0  # stance knee q2
+    H0[2, 2] = 1.0  # hip q3
+    H0[3, 3] = 1.0  # swing knee q4
+    return H0
+
+
+def actual_outputs(q: Any) -> Any:
+    """Actual outputs ya(q) of (14): (th5, q2, q3, q4)."""
+    if isinstance(q, (ca.SX, ca.MX, ca.DM)):
+        return ca.DM(actual_outputs_matrix()) @ q
+    return actual_outputs_matrix() @ np.asarray(q, dtype=float)
