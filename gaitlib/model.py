@@ -95,12 +95,12 @@ def _chain(p: BipedParams, qf: ca.SX) -> _Chain:
     dc_shin = p.shin_com_from_knee
     dc_thigh = p.thigh_com_from_hip
     coms = [
-        (p.foot_mass, p.foot_inertia, sole + _rot(th[0], 0.0, p.foot_com_height), th[0]),
-        (p.shin_mass, p.shin_inertia, knee_st - dc_shin * _up(th[1]), th[1]),
-        (p.thigh_mass, p.thigh_inertia, hip - dc_thigh * _up(th[2]), th[2]),
-        (p.thigh_mass, p.thigh_inertia, hip + dc_thigh * _down(th[3]), th[3]),
-        (p.shin_mass, p.shin_inertia, knee_sw + dc_shin * _down(th[4]), th[4]),
-        (p.foot_mass, p.foot_inertia, sole_sw + _rot(th[5], 0.0, p.foot_com_height - p.ankle_height), th[5]),
+        (p.foot_mass, p.inertia('foot'), sole + _rot(th[0], 0.0, p.foot_com_height), th[0]),
+        (p.shin_mass, p.inertia('shin'), knee_st - dc_shin * _up(th[1]), th[1]),
+        (p.thigh_mass, p.inertia('thigh'), hip - dc_thigh * _up(th[2]), th[2]),
+        (p.thigh_mass, p.inertia('thigh'), hip + dc_thigh * _down(th[3]), th[3]),
+        (p.shin_mass, p.inertia('shin'), knee_sw + dc_shin * _down(th[4]), th[4]),
+        (p.foot_mass, p.inertia('foot'), sole_sw + _rot(th[5], 0.0, p.foot_com_height), th[5]),
         (p.pelvis_mass, 0.0, hip, None),
     ]
     return _Chain(theta=th, points=points, coms=coms)
@@ -286,7 +286,7 @@ class Biped:
 
     def z2(self, q: np.ndarray, dq: np.ndarray) -> float:
         """Hip forward velocity, eq. (12) [m/s]."""
-        return float(np.array(self.model.Jz1(_vec("q", q))) @ _vec("dq", dq))
+        return float((np.array(self.model.Jz1(_vec("q", q))) @ _vec("dq", dq))[0])
 
     def energy(self, q: np.ndarray, dq: np.ndarray) -> tuple[float, float]:
         """(kinetic, potential) energy of the pinned model [J]."""

@@ -232,8 +232,9 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     cons = constraint_functions(model)
     pzf = pz_functions(model)
     eps = settings.epsilon
-    x = ca.SX.sym("x", N_X)
-    v = ca.SX.sym("v")
+    sym = ca.MX if options.graph == "mx" else ca.SX
+    x = sym.sym("x", N_X)
+    v = sym.sym("v")
     s = _symbolic_step(model, x, v, eps)
     alpha, z1p, z1m, T, z2p, d = s["alpha"], s["z1p"], s["z1m"], s["T"], s["z2p"], s["d"]
     mg = params.total_mass * params.g
@@ -279,11 +280,22 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
         if PATH_KIND[i] == "height":
             row = row[:, 1:-1]  # both ends are on the ground by construction
         add(row, 0.0, ca.inf)
-    effort = T * ca.dot(ca.DM(weights), ca.sum1(u_n * u_n).T)
-    J1 = effort / (mg * d)
+    # J1 = r^T r with r_k = sqrt(w_k T / (m g d)) u_k: a least-squares objective
+    r = ca.vec(u_n * ca.repmat(ca.sqrt(ca.DM(weights).T * T / (mg * d)), NQ, 1))
+    J1 = ca.dot(r, r)
 
     nlp = {"x": x, "p": v, "f": J1, "g": ca.vertcat(*g)}
-    opts = {
+    extra: dict[str, Any] = {}
+    if options.hessian == "gauss-newton":
+        lam_f = ca.MX.sym("lam_f") if isinstance(x, ca.MX) else ca.SX.sym("lam_f")
+        lam_g = (ca.MX if isinstance(x, ca.MX) else ca.SX).sym("lam_g", len(lbg))
+        # Gauss-Newton: 2 Jr^T Jr for the objective, constraint curvature left out. Cheap iterations (no
+        # second derivatives of the dynamics) but linear convergence; see benchmarks/bench_gait.py.
+        Jr = ca.jacobian(r, x)
+        H = 2.0 * lam_f * (Jr.T @ Jr)
+        extra["hess_lag"] = ca.Function("nlp_hess_l", [x, v, lam_f, lam_g], [ca.triu(H)],
+                                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    opts = {**extra,
         "ipopt": {
             "tol": options.tol, "constr_viol_tol": options.constr_viol_tol, "max_iter": options.max_iter,
             "max_cpu_time": options.max_cpu_time, "linear_solver": options.linear_solver,
@@ -292,7 +304,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
         "print_time": False,
     }
     solver = ca.nlpsol("gait_26", "ipopt", nlp, opts)
-    unpack = sx_function("unpack", [x, v], [alpha, z1p, z1m, T, z2p, s["z2m"], J1],
+    unpack = ca.Function("unpack", [x, v], [alpha, z1p, z1m, T, z2p, s["z2m"], J1],
                          ["x", "v"], ["alpha", "z1p", "z1m", "T", "z2p", "z2m", "J1"])
     lbx = np.full(N_X, -1.6)
     ubx = np.full(N_X, 1.6)
@@ -343,10 +355,11 @@ class GaitProblem:
             kw["x0"] = x0
         else:
             kw["x0"] = initial_guess(self.params, v)
+        solver = b.solver
         t0 = time.perf_counter()
-        sol = b.solver(**kw)
+        sol = solver(**kw)
         solve_time = time.perf_counter() - t0
-        stats = b.solver.stats()
+        stats = solver.stats()
         return self._judge(v, sol, stats, solve_time)
 
     def _judge(self, v: float, sol: dict[str, Any], stats: dict[str, Any], solve_time: float) -> GaitSolution:

@@ -171,7 +171,7 @@ class Orbit:
             out["impact_invariance"] = -r.invariance_residual
         if self.periodicity_residual > tol.periodicity:
             out["periodicity"] = -self.periodicity_residual
-        if self.step_length < min_step_length - 1e-9:
+        if self.step_length < min_step_length - self.tolerances.height * 1e-2:
             out["step_length"] = self.step_length - min_step_length
         if not abs(self.multiplier) < 1.0:
             out["stability"] = 1.0 - abs(self.multiplier)

@@ -52,10 +52,9 @@ class BipedParams:
             value = getattr(self, f.name)
             if value is None and f.name.endswith("_inertia"):
                 continue
-            try:
-                x = float(value)
-            except (TypeError, ValueError):
-                raise InvalidInputError(f"BipedParams.{f.name} must be a number, got {value!r}") from None
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise InvalidInputError(f"BipedParams.{f.name} must be a number, got {value!r}")
+            x = float(value)
             if not math.isfinite(x):
                 raise InvalidInputError(f"BipedParams.{f.name} must be finite, got {value!r}")
             if f.name != "pelvis_mass" and x <= 0.0:
@@ -75,14 +74,25 @@ class BipedParams:
                     f"BipedParams.{link}_com_{'from_knee' if link == 'shin' else 'from_hip'} must be in "
                     f"(0, {link}_length={length}], got {com}"
                 )
-        defaults = {
-            "foot_inertia": self.foot_mass * self.foot_length**2 / 12.0,
-            "shin_inertia": self.shin_mass * self.shin_length**2 / 12.0,
-            "thigh_inertia": self.thigh_mass * self.thigh_length**2 / 12.0,
-        }
-        for key, value in defaults.items():
-            if getattr(self, key) is None:
-                object.__setattr__(self, key, value)
+        for link in ("foot", "shin", "thigh"):
+            if not self.inertia(link) > 0.0:
+                raise InvalidInputError(
+                    f"BipedParams.{link}_inertia must be > 0; with {link}_mass={getattr(self, f'{link}_mass')!r} "
+                    f"the default m L^2 / 12 is {self.inertia(link)!r}"
+                )
+
+    def inertia(self, link: str) -> float:
+        """Rotational inertia of ``link`` ("foot", "shin" or "thigh") about its CoM [kg m^2].
+
+        An inertia left as ``None`` is the slender-rod value m L^2 / 12 (the foot uses L_foot); it is
+        derived, not stored, so that changing a mass or length changes it too.
+        """
+        given = getattr(self, f"{link}_inertia")
+        if given is not None:
+            return float(given)
+        mass = getattr(self, f"{link}_mass")
+        length = self.foot_length if link == "foot" else getattr(self, f"{link}_length")
+        return mass * length**2 / 12.0
 
     @property
     def total_mass(self) -> float:

@@ -65,7 +65,14 @@ class GaitSettings(_Data):
 
 @dataclasses.dataclass(frozen=True)
 class SolverOptions(_Data):
-    """IPOPT options (MUMPS or SPRAL only: ma97 crashes the process, DESIGN.md section 7)."""
+    """IPOPT options (MUMPS or SPRAL only: ma97 crashes the process, DESIGN.md section 7).
+
+    Attributes:
+        hessian: ``"exact"`` (second derivatives of the whole NLP, quadratic convergence) or
+            ``"gauss-newton"`` (2 Jr^T Jr of the least-squares objective J1 = r^T r: cheaper iterations,
+            more of them).
+        graph: ``"sx"`` (expanded scalar graph: slower to build, faster to evaluate) or ``"mx"``.
+    """
 
     tol: float = 1e-8
     constr_viol_tol: float = 1e-9
@@ -73,6 +80,8 @@ class SolverOptions(_Data):
     max_cpu_time: float = 60.0
     linear_solver: str = "mumps"
     print_level: int = 0
+    hessian: str = "exact"
+    graph: str = "sx"
 
     def __post_init__(self) -> None:
         _validate(self, ("tol", "constr_viol_tol", "max_iter", "max_cpu_time"), ints=("max_iter",))
@@ -80,5 +89,9 @@ class SolverOptions(_Data):
             raise InvalidInputError(
                 f"SolverOptions.linear_solver must be 'mumps' or 'spral', got {self.linear_solver!r}"
             )
+        if self.hessian not in ("exact", "gauss-newton"):
+            raise InvalidInputError(f"SolverOptions.hessian must be 'exact' or 'gauss-newton', got {self.hessian!r}")
+        if self.graph not in ("sx", "mx"):
+            raise InvalidInputError(f"SolverOptions.graph must be 'sx' or 'mx', got {self.graph!r}")
         if not (isinstance(self.print_level, int) and 0 <= self.print_level <= 12):
             raise InvalidInputError(f"SolverOptions.print_level must be an int in [0, 12], got {self.print_level!r}")
