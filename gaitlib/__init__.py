@@ -5,7 +5,7 @@ The public names below are the stable API; see README.md for a tour.
 
 from .controller import controller_functions
 from .errors import GaitlibError, InvalidInputError, SolverFailedError
-from .impact import R, ImpactResult, impact_map
+from .impact import ImpactResult, R, impact_map
 from .model import Biped, symbolic_model
 from .optimization import GaitOptimizationError, GaitProblem, GaitSolution, solve_gait, solve_gait_strict
 from .orbits import Orbit, OrbitNotFoundError, Tolerances, evaluate_orbit

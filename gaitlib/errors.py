@@ -59,7 +59,7 @@ def check_range(name: str, value: Any, low: float, high: float, unit: str = "") 
     return x
 
 
-def check_array(name: str, value: Any, shape: tuple[int, ...]) -> "Any":
+def check_array(name: str, value: Any, shape: tuple[int, ...]) -> Any:
     """Return ``value`` as a finite float64 array of ``shape`` or raise :class:`InvalidInputError`."""
     import numpy as np
 

@@ -26,12 +26,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ._casadi import sx_function
 from .constraints import (
     IMPACT_KIND,
-    IMPACT_MARGIN_NAMES,
     PATH_KIND,
-    PATH_MARGIN_NAMES,
     constraint_functions,
 )
 from .errors import InvalidInputError, SolverFailedError, check_finite_positive
@@ -373,10 +370,8 @@ class GaitProblem:
         violations: dict[str, float] = {}
         try:
             surface = Surface(alpha=np.array(alpha), z1_plus=float(z1p), z1_minus=float(z1m))
-            orbit = evaluate_orbit(surface, v, epsilon=self.settings.epsilon, params=self.params)
-            violations = orbit.violations(clearance=self.settings.clearance,
-                                          max_landing_speed=self.settings.max_landing_speed,
-                                          min_step_length=self.settings.min_step_length)
+            orbit = evaluate_orbit(surface, v, params=self.params, settings=self.settings)
+            violations = orbit.violations()
         except (OrbitNotFoundError, InvalidInputError) as exc:
             violations = {"orbit": -1.0}
             reason = reason or f"re-evaluation failed: {exc}"

@@ -16,6 +16,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .constraints import (
+    IMPACT_KIND,
     IMPACT_MARGIN_NAMES,
     PATH_KIND,
     PATH_MARGIN_NAMES,
@@ -24,6 +25,7 @@ from .constraints import (
 from .errors import GaitlibError, InvalidInputError, check_finite_positive
 from .model import SymbolicModel, symbolic_model
 from .parameters import BipedParams
+from .settings import GaitSettings
 from .zero_dynamics import (
     ResetMap,
     Surface,
@@ -33,9 +35,8 @@ from .zero_dynamics import (
     step_time,
 )
 
-__all__ = ["Orbit", "OrbitNotFoundError", "Tolerances", "evaluate_orbit", "DEFAULT_EPSILON"]
+__all__ = ["Orbit", "OrbitNotFoundError", "Tolerances", "evaluate_orbit"]
 
-DEFAULT_EPSILON = 8.0  # [1/s] epsilon of (17), (22)
 N_QUADRATURE = 48  # Gauss-Legendre nodes for J1: the integrand is smooth, so this is exact to ~1e-12
 FINE_GRID = 401  # points on which constraints are re-checked
 
@@ -95,6 +96,7 @@ class Orbit:
     reset: ResetMap
     periodicity_residual: float
     params: BipedParams
+    settings: GaitSettings = GaitSettings()
     tolerances: Tolerances = Tolerances()
 
     @property
@@ -123,56 +125,45 @@ class Orbit:
 
     @functools.cached_property
     def path_margins(self) -> dict[str, float]:
-        """Smallest value of each path margin over the fine grid (negative = violated)."""
-        return self._path_margins(FINE_GRID)
-
-    def _path_margins(self, n: int, h_max: float = 0.02) -> dict[str, float]:
-        t = np.linspace(0.0, self.period, n)
+        """Smallest value of each path margin over the fine grid of :data:`FINE_GRID` points."""
+        t = np.linspace(0.0, self.period, FINE_GRID)
         z1, z2 = reduced_state(t, self.surface.z1_plus, self.z2_plus, self.speed, self.epsilon)
         dz2 = -self.epsilon * (z2 - self.speed)
         s = self.surface
-        fn = constraint_functions(self.model).path.map(n)
-        m = np.array(fn(z1, z2, dz2, s.alpha, s.z1_plus, s.z1_minus, h_max))
+        fn = constraint_functions(self.model).path.map(FINE_GRID)
+        m = np.array(fn(z1, z2, dz2, s.alpha, s.z1_plus, s.z1_minus, self.settings.clearance))
         return {name: float(m[i].min()) for i, name in enumerate(PATH_MARGIN_NAMES)}
 
     @functools.cached_property
     def impact_margins(self) -> dict[str, float]:
-        """Margins of the physical-impact constraints at the end of the step."""
+        """Margins of the physical-impact constraints at the end of the step (same surface after it)."""
         r = self.reset
         m = np.array(
             constraint_functions(self.model).impact(
-                r.q_minus, r.psi_minus * self.z2_minus, self.step_length, self.step_length, 0.02, 0.1
+                r.q_minus, r.psi_minus * self.z2_minus, self.step_length, self.step_length,
+                self.settings.clearance, self.settings.max_landing_speed,
             )
         ).ravel()
         return {name: float(m[i]) for i, name in enumerate(IMPACT_MARGIN_NAMES)}
 
-    def violations(self, *, clearance: float = 0.02, max_landing_speed: float = 0.1,
-                   min_step_length: float = 0.0) -> dict[str, float]:
-        """Constraints violated beyond :attr:`tolerances`, with their margins (empty when feasible)."""
+    def violations(self) -> dict[str, float]:
+        """Constraints of :attr:`settings` violated beyond :attr:`tolerances` with their margins (empty when
+        feasible), plus (N1), periodicity and stability."""
         tol = self.tolerances
         out: dict[str, float] = {}
-        path = self.path_margins if clearance == 0.02 else self._path_margins(FINE_GRID, clearance)
-        for name, kind in zip(PATH_MARGIN_NAMES, PATH_KIND):
-            if path[name] < -tol.for_kind(kind):
-                out[name] = path[name]
+        for name, kind in zip(PATH_MARGIN_NAMES, PATH_KIND, strict=True):
+            if self.path_margins[name] < -tol.for_kind(kind):
+                out[name] = self.path_margins[name]
+        for name, kind in zip(IMPACT_MARGIN_NAMES, IMPACT_KIND, strict=True):
+            if self.impact_margins[name] < -tol.for_kind(kind):
+                out[name] = self.impact_margins[name]
         r = self.reset
-        imp = np.array(
-            constraint_functions(self.model).impact(
-                r.q_minus, r.psi_minus * self.z2_minus, self.step_length, self.step_length, clearance,
-                max_landing_speed,
-            )
-        ).ravel()
-        from .constraints import IMPACT_KIND
-
-        for i, (name, kind) in enumerate(zip(IMPACT_MARGIN_NAMES, IMPACT_KIND)):
-            if imp[i] < -tol.for_kind(kind):
-                out[name] = float(imp[i])
         if r.invariance_residual > tol.invariance:
             out["impact_invariance"] = -r.invariance_residual
         if self.periodicity_residual > tol.periodicity:
             out["periodicity"] = -self.periodicity_residual
-        if self.step_length < min_step_length - self.tolerances.height * 1e-2:
-            out["step_length"] = self.step_length - min_step_length
+        if self.step_length < self.settings.min_step_length - tol.height * 1e-2:
+            out["step_length"] = self.step_length - self.settings.min_step_length
         if not abs(self.multiplier) < 1.0:
             out["stability"] = 1.0 - abs(self.multiplier)
         return out
@@ -204,7 +195,7 @@ def step_effort(model: SymbolicModel, surface: Surface, z2_plus: float, v: float
 
 
 def evaluate_orbit(surface: Any, speed: float, *, epsilon: float | None = None,
-                   params: BipedParams | None = None) -> Orbit:
+                   params: BipedParams | None = None, settings: GaitSettings | None = None) -> Orbit:
     """The periodic orbit O(speed, alpha) on ``surface`` (a :class:`Surface` or a gait solution).
 
     Args:
@@ -212,6 +203,7 @@ def evaluate_orbit(surface: Any, speed: float, *, epsilon: float | None = None,
         speed: v of (22) [m/s], finite and > 0.
         epsilon: gain of (22) [1/s]; default the surface's own or 8.
         params: robot parameters; default the surface's own or the default robot.
+        settings: the constraints the orbit is judged by; default the surface's own or the defaults.
 
     Raises:
         InvalidInputError: speed or epsilon not finite and positive.
@@ -220,11 +212,13 @@ def evaluate_orbit(surface: Any, speed: float, *, epsilon: float | None = None,
     v = check_finite_positive("speed", speed)
     if hasattr(surface, "surface") and not isinstance(surface, Surface):
         params = params or surface.params
+        settings = settings or surface.settings
         epsilon = epsilon if epsilon is not None else surface.epsilon
         surface = surface.surface
     if not isinstance(surface, Surface):
         raise InvalidInputError(f"surface must be a Surface or a GaitSolution, got {type(surface).__name__}")
-    eps = check_finite_positive("epsilon", DEFAULT_EPSILON if epsilon is None else epsilon)
+    settings = settings or GaitSettings()
+    eps = check_finite_positive("epsilon", settings.epsilon if epsilon is None else epsilon)
     p = params or BipedParams()
     model = symbolic_model(p)
     reset = reset_map(model, surface)
@@ -256,5 +250,5 @@ def evaluate_orbit(surface: Any, speed: float, *, epsilon: float | None = None,
     return Orbit(
         surface=surface, speed=v, epsilon=eps, z2_plus=z2p, z2_minus=z2m, period=T, effort=effort,
         J1=effort / (p.total_mass * p.g * d), multiplier=float(multiplier), reset=reset,
-        periodicity_residual=abs(delta * z2m - z2p), params=p,
+        periodicity_residual=abs(delta * z2m - z2p), params=p, settings=settings,
     )

@@ -109,7 +109,7 @@ class BipedParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "BipedParams":
+    def from_dict(cls, data: dict[str, Any]) -> BipedParams:
         """Build from :meth:`to_dict` output; unknown keys are an error, not silently dropped."""
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
@@ -122,6 +122,6 @@ class BipedParams:
         Path(path).write_text(json.dumps(self.to_dict(), indent=2, sort_keys=True) + "\n")
 
     @classmethod
-    def from_file(cls, path: str | Path) -> "BipedParams":
+    def from_file(cls, path: str | Path) -> BipedParams:
         """Read parameters written by :meth:`to_file`."""
         return cls.from_dict(json.loads(Path(path).read_text()))

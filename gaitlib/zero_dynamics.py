@@ -11,16 +11,16 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
 from ._casadi import sx_function
-from .errors import InvalidInputError, check_array, check_finite_positive
+from .errors import InvalidInputError, check_array
 from .impact import impact_function
-from .model import NQ, SymbolicModel
+from .model import SymbolicModel
 from .outputs import (
     BEZIER_DEGREE,
     N_OUTPUTS,
@@ -80,7 +80,7 @@ class Surface:
         return {"alpha": self.alpha.tolist(), "z1_plus": self.z1_plus, "z1_minus": self.z1_minus}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Surface":
+    def from_dict(cls, data: dict[str, Any]) -> Surface:
         return cls(alpha=np.asarray(data["alpha"], dtype=float), z1_plus=data["z1_plus"], z1_minus=data["z1_minus"])
 
 
