@@ -10,6 +10,7 @@ the inverse dynamics of the pinned model, which on PZ equals the controller (17)
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,7 +19,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ._casadi import sx_function
-from .errors import InvalidInputError, check_array
+from .errors import InvalidInputError, check_array, check_finite_positive
 from .impact import impact_function
 from .model import SymbolicModel
 from .outputs import (
@@ -38,6 +39,8 @@ __all__ = [
     "step_time",
     "ResetMap",
     "reset_map",
+    "ReducedStep",
+    "reduced_step",
 ]
 
 ALPHA_SHAPE = (N_OUTPUTS, BEZIER_DEGREE + 1)
@@ -238,3 +241,63 @@ def reset_map(model: SymbolicModel, surface: Surface, next_surface: Surface | No
         velocity_residual=vel_res,
         z1_plus_target=nxt.z1_plus,
     )
+
+
+@dataclass(frozen=True)
+class ReducedStep:
+    """One step of (T1) on a surface with a time-varying v_d(t): duration, exit speed and effort."""
+
+    period: float  # [s] time at which z1 reaches z1-
+    z2_minus: float  # [m/s] hip velocity just before impact
+    effort: float  # integral of u^T u over the step
+    t: np.ndarray  # [s] samples of the step
+    z1: np.ndarray  # [m]
+    z2: np.ndarray  # [m/s]
+
+
+def reduced_step(
+    model: SymbolicModel,
+    surface: Surface,
+    z2_plus: float,
+    v_d: Callable[[float], float] | float,
+    epsilon: float,
+    *,
+    max_time: float = 10.0,
+    rtol: float = 1e-11,
+    atol: float = 1e-12,
+) -> ReducedStep:
+    """Integrate (T1), dz1 = z2, dz2 = -eps (z2 - v_d(t)), from (z1+, z2+) until z1 = z1- (the guard on PZ).
+
+    The integral of u^T u rides along as a third state, u from (23) and inverse dynamics. With a constant
+    v_d this reproduces the closed form of :func:`reduced_state`; it exists for profiles v_d(t) of (29)-(30).
+
+    Raises:
+        InvalidInputError: z2_plus or epsilon not finite and positive.
+        OrbitNotFoundError-like ``InvalidInputError``: z1- not reached within ``max_time``.
+    """
+    from scipy.integrate import solve_ivp
+
+    z2p = check_finite_positive("z2_plus", z2_plus)
+    eps = check_finite_positive("epsilon", epsilon)
+    vd = (lambda t, c=float(v_d): c) if not callable(v_d) else v_d
+    torque = pz_functions(model).torque
+    a, zp, zm = surface.alpha, surface.z1_plus, surface.z1_minus
+
+    def rhs(t: float, x: np.ndarray) -> list[float]:
+        dz2 = -eps * (x[1] - vd(t))
+        u = np.array(torque(x[0], x[1], dz2, a, zp, zm)[0]).ravel()
+        return [x[1], dz2, float(u @ u)]
+
+    def guard(t: float, x: np.ndarray) -> float:
+        return x[0] - zm
+
+    guard.terminal = True  # type: ignore[attr-defined]
+    guard.direction = 1.0  # type: ignore[attr-defined]
+    sol = solve_ivp(rhs, (0.0, max_time), [zp, z2p, 0.0], method="DOP853", events=guard, rtol=rtol, atol=atol)
+    if sol.status != 1 or len(sol.t_events[0]) == 0:
+        raise InvalidInputError(
+            f"the step does not reach z1- = {zm:.4g} m within max_time = {max_time} s (z2+ = {z2p}, epsilon = {eps})"
+        )
+    x_end = sol.y_events[0][0]
+    return ReducedStep(period=float(sol.t_events[0][0]), z2_minus=float(x_end[1]), effort=float(x_end[2]),
+                       t=sol.t, z1=sol.y[0], z2=sol.y[1])
