@@ -12,6 +12,7 @@ from .orbits import Orbit, OrbitNotFoundError, Tolerances, evaluate_orbit
 from .outputs import bezier, bezier_derivative, phase
 from .parameters import BipedParams
 from .settings import GaitSettings, SolverOptions
+from .simulation import Simulation, StepCommand, poincare_eigenvalues, simulate, simulate_passive
 from .zero_dynamics import Surface, reset_map
 
 __version__ = "0.1.0"
@@ -31,6 +32,8 @@ __all__ = [
     "R",
     "SolverFailedError",
     "SolverOptions",
+    "Simulation",
+    "StepCommand",
     "Surface",
     "Tolerances",
     "bezier",
@@ -39,7 +42,10 @@ __all__ = [
     "evaluate_orbit",
     "impact_map",
     "phase",
+    "poincare_eigenvalues",
     "reset_map",
+    "simulate",
+    "simulate_passive",
     "solve_gait",
     "solve_gait_strict",
     "symbolic_model",

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ._casadi import sx_function
-from .model import NQ, NQ_FLOAT, POINT_NAMES, SymbolicModel
+from ._casadi import spd_solve, sx_function
+from .model import NQ, POINT_NAMES, SymbolicModel
 
 __all__ = ["R", "ImpactResult", "impact_function", "impact_map"]
 
@@ -48,12 +48,12 @@ def impact_function(model: SymbolicModel) -> ca.Function:
     dqf = ca.vertcat(ca.SX.zeros(3), dq)
     M = model.M_fb(qf)
     J = model.J_swing_foot(qf)
-    # (4): [M -J^T; J 0] [v+; delta_lambda] = [M dq-; 0]
-    K = ca.blockcat([[M, -J.T], [J, ca.SX.zeros(3, 3)]])
-    rhs = ca.vertcat(M @ dqf, ca.SX.zeros(3))
-    sol = ca.solve(K, rhs)
-    v_plus = sol[:NQ_FLOAT]
-    impulse = sol[NQ_FLOAT:]
+    # (4): [M -J^T; J 0] [v+; delta_lambda] = [M dq-; 0], solved through its Schur complement
+    # v+ = dq- + M^-1 J^T delta_lambda, (J M^-1 J^T) delta_lambda = -J dq-. M is SPD, so this is far better
+    # conditioned than a symbolic solve of the indefinite 11 x 11 system, and Cholesky needs no pivoting.
+    MinvJT = spd_solve(M, J.T)
+    impulse = spd_solve(J @ MinvJT, -(J @ dqf))
+    v_plus = dqf + MinvJT @ impulse
     Rm = ca.DM(R)
     q_plus = Rm @ q
     dq_plus = Rm @ v_plus[3:]

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ._casadi import sx_function
+from ._casadi import spd_solve, sx_function
 from .errors import check_array
 from .parameters import BipedParams
 
@@ -205,7 +205,7 @@ def symbolic_model(params: BipedParams | None = None) -> SymbolicModel:
         G=sx_function("G", [q], [G_pin], ["q"], ["G"]),
         inverse_dynamics=sx_function("inverse_dynamics", [q, dq, ddq], [u_id], ["q", "dq", "ddq"], ["u"]),
         forward_dynamics=sx_function(
-            "forward_dynamics", [q, dq, u], [ca.solve(M_pin, u - h_pin)], ["q", "dq", "u"], ["ddq"]
+            "forward_dynamics", [q, dq, u], [spd_solve(M_pin, u - h_pin)], ["q", "dq", "u"], ["ddq"]
         ),
         contact_wrench=sx_function("contact_wrench", [q, dq, ddq], [lam], ["q", "dq", "ddq"], ["lam"]),
         points=sx_function("points", [q], [pts], ["q"], ["p"]),

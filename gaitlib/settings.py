@@ -14,13 +14,14 @@ __all__ = ["GaitSettings", "SolverOptions"]
 def _validate(obj: Any, positive: tuple[str, ...], ints: tuple[str, ...] = ()) -> None:
     for name in positive:
         value = getattr(obj, name)
-        try:
-            x = float(value)
-        except (TypeError, ValueError):
-            raise InvalidInputError(f"{type(obj).__name__}.{name} must be a number > 0, got {value!r}") from None
-        if not (math.isfinite(x) and x > 0.0):
+        kind = "an integer" if name in ints else "a number"
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InvalidInputError(f"{type(obj).__name__}.{name} must be {kind} > 0, got {value!r}")
+        if not (math.isfinite(value) and value > 0):
             raise InvalidInputError(f"{type(obj).__name__}.{name} must be finite and > 0, got {value!r}")
-        object.__setattr__(obj, name, int(x) if name in ints else x)
+        if name in ints and value != int(value):
+            raise InvalidInputError(f"{type(obj).__name__}.{name} must be an integer, got {value!r}")
+        object.__setattr__(obj, name, int(value) if name in ints else float(value))
 
 
 class _Data:

@@ -1,0 +1,766 @@
+"""Full-order simulation of the hybrid system (1): the closed loop (9) + (17) through impacts (8), (6).
+
+Each step integrates the pinned single-support dynamics (9) of the current stance foot under the
+controller (17) (:func:`gaitlib.controller.controller_functions`, ``closed_loop``) from any state
+x = (q, dq), with the desired speed v_d given per step (constant or a function of the time since the
+start of the step, as in (T1)). The ODE is augmented with the running integral of u^T u, so the effort of
+a step (the integrand of (25), (27), (31)) is exact to the integrator's tolerance. The step ends at the
+guard (8): the swing sole mid-point crossing the ground downward; the crossing is looked for only once
+the phase (16) is past ``GUARD_PHASE`` (the sole starts on the ground at lift-off, tau = 0). The reset
+(6) (:func:`gaitlib.impact.impact_map`) then gives the post-impact state in the new stance frame, and the
+next step starts with the next command.
+
+Nothing here re-derives the model: the right-hand side is ``closed_loop`` of the controller, and the
+guard height, the phase and the contact wrench of (D1)-(D2) come from the model's own Functions,
+combined into one CasADi Function per model and called through CasADi's buffer interface (a few
+microseconds per call, against ~50 us for a plain Python call of a Function).
+
+Conventions: ``t`` is absolute time, the state of step k is in the pinned coordinates of step k's stance
+foot (DESIGN.md section 2), and at an impact time the trajectory holds two samples, the pre-impact one
+(the last of step k) and the post-impact one (the first of step k + 1).
+
+The full-order Poincare map P: x+ -> next x+ (post-impact state to post-impact state, 10-dim) is
+linearised by central differences in :func:`poincare_jacobian`; see :func:`poincare_eigenvalues` for
+what its spectrum should be.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ._casadi import sx_function
+from .controller import controller_functions
+from .errors import InvalidInputError, check_array, check_finite_positive
+from .impact import ImpactResult, impact_function, impact_map
+from .model import NQ, POINT_NAMES, Biped, SymbolicModel, symbolic_model
+from .outputs import phase
+from .parameters import BipedParams
+from .settings import GaitSettings
+from .zero_dynamics import ALPHA_SHAPE, Surface
+
+__all__ = [
+    "StepCommand",
+    "Simulation",
+    "PassiveSimulation",
+    "simulate",
+    "simulate_passive",
+    "poincare_jacobian",
+    "poincare_eigenvalues",
+]
+
+log = logging.getLogger(__name__)
+
+#: The guard (8) is only armed once the phase (16) exceeds this (the trailing sole lifts off at tau = 0).
+GUARD_PHASE = 0.5
+#: Phase window in which the clearance is measured (both ends are on the ground by design).
+CLEARANCE_WINDOW = (0.05, 0.95)
+#: A located guard crossing with |sole height| above this is not a touch-down but the guard being armed
+#: with the sole already under the ground (an early contact) [m].
+GUARD_HEIGHT_TOL = 1e-7
+#: Default integrator; non-stiff closed loop (eigenvalues -epsilon), so explicit 8th order wins (measured).
+DEFAULT_METHOD = "DOP853"
+
+_N_ALPHA = ALPHA_SHAPE[0] * ALPHA_SHAPE[1]
+_N_P = _N_ALPHA + 4  # alpha (column-major), z1+, z1-, v_d, epsilon
+_NX = 2 * NQ
+_CHUNK = 256  # samples per call of the mapped post-processing Function
+_SOLE = POINT_NAMES.index("swing_sole")
+_TOE = POINT_NAMES.index("swing_toe")
+_HEEL = POINT_NAMES.index("swing_heel")
+
+SpeedCommand = float | Callable[[float], float]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# commands
+
+
+@dataclass(frozen=True)
+class StepCommand:
+    """What one step runs: the surface PZ_alpha of (20) and the desired speed v_d of (11) / (T1).
+
+    Attributes:
+        surface: Bezier coefficients and phase ends of the step, eqs. (15)-(16).
+        v_d: desired hip speed [m/s], a number or a function of the time since the start of the step [s].
+    """
+
+    surface: Surface
+    v_d: SpeedCommand
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.surface, Surface):
+            raise InvalidInputError(f"StepCommand.surface must be a Surface, got {type(self.surface).__name__}")
+        if not callable(self.v_d):
+            try:
+                v = float(self.v_d)
+            except (TypeError, ValueError):
+                raise InvalidInputError(
+                    f"StepCommand.v_d must be a finite number or a callable of time, got {self.v_d!r}"
+                ) from None
+            if not math.isfinite(v):
+                raise InvalidInputError(f"StepCommand.v_d must be finite, got {self.v_d!r}")
+            object.__setattr__(self, "v_d", v)
+
+    def speed(self, s: float) -> float:
+        """v_d at time ``s`` since the start of the step [m/s]."""
+        return float(self.v_d(s)) if callable(self.v_d) else float(self.v_d)  # type: ignore[arg-type]
+
+
+def _is_gait(obj: Any) -> bool:
+    """A GaitSolution or an Orbit: anything with its own surface, speed, params and epsilon."""
+    return not isinstance(obj, (Surface, StepCommand)) and all(
+        hasattr(obj, a) for a in ("surface", "speed", "params", "epsilon")
+    )
+
+
+def _commands(commands: Any, v_d: SpeedCommand | None, steps: int | None, epsilon: float | None,
+              params: BipedParams | None, clearance: float | None
+              ) -> tuple[list[StepCommand], float, BipedParams, float]:
+    """Normalise the ``commands`` argument of :func:`simulate` to one StepCommand per step."""
+    if steps is not None:
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+            raise InvalidInputError(f"steps must be an integer >= 1, got {steps!r}")
+        steps = int(steps)
+    if isinstance(commands, Surface):
+        if v_d is None:
+            raise InvalidInputError("v_d is required when commands is a Surface")
+        seq = [StepCommand(commands, v_d)] * (steps or 1)
+    elif isinstance(commands, StepCommand):
+        if v_d is not None:
+            raise InvalidInputError("v_d must not be given with a StepCommand (it carries its own)")
+        seq = [commands] * (steps or 1)
+    elif _is_gait(commands):
+        params = params or commands.params
+        epsilon = commands.epsilon if epsilon is None else epsilon
+        if clearance is None and hasattr(commands, "settings"):
+            clearance = commands.settings.clearance
+        seq = [StepCommand(commands.surface, commands.speed if v_d is None else v_d)] * (steps or 1)
+    elif isinstance(commands, Sequence) and not isinstance(commands, (str, bytes)):
+        if v_d is not None:
+            raise InvalidInputError("v_d must not be given with a sequence of StepCommand")
+        seq = list(commands)
+        if not seq:
+            raise InvalidInputError("commands must not be an empty sequence")
+        for i, c in enumerate(seq):
+            if not isinstance(c, StepCommand):
+                raise InvalidInputError(f"commands[{i}] must be a StepCommand, got {type(c).__name__}")
+        if steps is not None:
+            if steps > len(seq):
+                raise InvalidInputError(f"steps={steps} exceeds the {len(seq)} commands given")
+            seq = seq[:steps]
+    else:
+        raise InvalidInputError(
+            "commands must be a Surface, a GaitSolution/Orbit, a StepCommand or a sequence of StepCommand, "
+            f"got {type(commands).__name__}"
+        )
+    defaults = GaitSettings()
+    eps = check_finite_positive("epsilon", defaults.epsilon if epsilon is None else epsilon)
+    h_max = check_finite_positive("clearance", defaults.clearance if clearance is None else clearance)
+    return seq, eps, params or BipedParams(), h_max
+
+
+# ---------------------------------------------------------------------------------------------------------
+# CasADi Functions (built once per model)
+
+
+def _unpack_p(p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+    alpha = ca.reshape(p[:_N_ALPHA], *ALPHA_SHAPE)  # column-major, matches alpha.ravel(order="F")
+    return alpha, p[_N_ALPHA], p[_N_ALPHA + 1], p[_N_ALPHA + 2], p[_N_ALPHA + 3]
+
+
+@functools.lru_cache(maxsize=16)
+def _rhs_function(model: SymbolicModel) -> ca.Function:
+    """(x, p) -> (dx/dt of (9) under (17) augmented with u^T u (11), (sole height, tau, lambda) (5))."""
+    x, p = ca.SX.sym("x", _NX), ca.SX.sym("p", _N_P)
+    q, dq = x[:NQ], x[NQ:]
+    alpha, z1p, z1m, v_d, eps = _unpack_p(p)
+    ddq, u = controller_functions(model).closed_loop(q, dq, alpha, z1p, z1m, v_d, eps)
+    lam = model.contact_wrench(q, dq, ddq)
+    sole_y = model.points(q)[1, _SOLE]
+    tau = phase(model.z1(q), z1p, z1m)
+    return sx_function("closed_loop_rhs", [x, p], [ca.vertcat(dq, ddq, ca.dot(u, u)), ca.vertcat(sole_y, tau, lam)],
+                       ["x", "p"], ["dx", "aux"])
+
+
+@functools.lru_cache(maxsize=16)
+def _sample_function(model: SymbolicModel) -> ca.Function:
+    """(x, p) -> (u, lambda, y2, dy2, tau, z1, z2, heights of sole/toe/heel), mapped over _CHUNK samples."""
+    x, p = ca.SX.sym("x", _NX), ca.SX.sym("p", _N_P)
+    q, dq = x[:NQ], x[NQ:]
+    alpha, z1p, z1m, v_d, eps = _unpack_p(p)
+    cf = controller_functions(model)
+    ddq, u = cf.closed_loop(q, dq, alpha, z1p, z1m, v_d, eps)
+    lam = model.contact_wrench(q, dq, ddq)
+    y2, dy2, tau = cf.outputs(q, dq, alpha, z1p, z1m)
+    P = model.points(q)
+    heights = ca.vertcat(P[1, _SOLE], P[1, _TOE], P[1, _HEEL])
+    f = sx_function("simulation_samples", [x, p],
+                    [u, lam, y2, dy2, tau, model.z1(q), model.Jz1(q) @ dq, heights],
+                    ["x", "p"], ["u", "lam", "y2", "dy2", "tau", "z1", "z2", "heights"])
+    return f.map(_CHUNK)
+
+
+@functools.lru_cache(maxsize=16)
+def _passive_function(model: SymbolicModel) -> ca.Function:
+    """x -> dx/dt of the pinned model with u = 0 (``forward_dynamics``)."""
+    x = ca.SX.sym("x", _NX)
+    ddq = model.forward_dynamics(x[:NQ], x[NQ:], ca.DM.zeros(NQ))
+    return sx_function("passive_rhs", [x], [ca.vertcat(x[NQ:], ddq)], ["x"], ["dx"])
+
+
+class _Buffered:
+    """A CasADi Function evaluated in place through ``Function.buffer()`` (no per-call conversions).
+
+    Not thread-safe: every simulation makes its own.
+    """
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        self._buf, self._eval = fn.buffer()
+        for i, a in enumerate(self.args):
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]  # size comes from the view
+        for i, r in enumerate(self.res):
+            self._buf.set_res(i, memoryview(r))  # type: ignore[call-arg, arg-type]
+
+    def __call__(self) -> None:
+        self._eval()
+
+
+class _NonFinite(Exception):
+    """The closed loop produced a non-finite value (singular decoupling matrix, bad v_d(t), ...)."""
+
+
+class _StepODE:
+    """Right-hand side and events of one step, sharing one buffered evaluation of :func:`_rhs_function`."""
+
+    def __init__(self, model: SymbolicModel, biped: Biped, contact_limit: float) -> None:
+        self.f = _Buffered(_rhs_function(model))
+        self.x, self.p = self.f.args
+        self.dx, self.aux = self.f.res
+        self.biped = biped
+        self.contact_limit = contact_limit  # [N], > 0
+        self.command: StepCommand | None = None
+        self._last_s = math.nan
+        self.last_finite: tuple[float, np.ndarray] | None = None  # last point evaluated without NaN/inf
+        self.n_evals = 0
+        half = 0.5 * biped.params.foot_length
+        self._scale = {"normal_force": 1.0, "friction": 1.0, "zmp": 1.0 / half}  # to N
+
+        def guard(s: float, y: np.ndarray) -> float:
+            return self.guard(s, y)
+
+        def contact(s: float, y: np.ndarray) -> float:
+            return self.contact_violation(s, y)
+
+        for ev in (guard, contact):
+            ev.terminal, ev.direction = True, -1.0  # type: ignore[attr-defined]
+        self.events = [guard, contact]  # for solve_ivp: terminal, downward crossings
+
+    def set_command(self, command: StepCommand, epsilon: float) -> None:
+        s = command.surface
+        self.p[:_N_ALPHA] = s.alpha.ravel(order="F")
+        self.p[_N_ALPHA:] = (s.z1_plus, s.z1_minus, command.speed(0.0), epsilon)
+        self.command = command
+        self._last_s = math.nan
+        self.last_finite = None
+
+    def evaluate(self, s: float, y: np.ndarray) -> None:
+        """Evaluate the closed loop at time ``s`` into the step and state ``y`` (cached for one point)."""
+        if s == self._last_s and np.array_equal(self.x, y[:_NX]):
+            return  # events at the end of a step reuse the FSAL evaluation
+        self.x[:] = y[:_NX]
+        if callable(self.command.v_d):  # type: ignore[union-attr]
+            self.p[_N_ALPHA + 2] = self.command.speed(s)  # type: ignore[union-attr]
+        self.f()
+        self.n_evals += 1
+        if not math.isfinite(float(self.dx.sum()) + float(self.aux.sum())):  # NaN and inf propagate
+            self._last_s = math.nan
+            raise _NonFinite(f"non-finite closed loop at t = {s:.6g} s into the step "
+                             f"(v_d = {float(self.p[_N_ALPHA + 2])!r})")
+        self._last_s = s
+        self.last_finite = (s, np.asarray(y, dtype=float).copy())
+
+    def rhs(self, s: float, y: np.ndarray) -> np.ndarray:
+        self.evaluate(s, y)
+        return self.dx.copy()
+
+    def guard(self, s: float, y: np.ndarray) -> float:
+        """Sole height (8) once tau > GUARD_PHASE, else +1 (disarmed)."""
+        self.evaluate(s, y)
+        return float(self.aux[0]) if self.aux[1] > GUARD_PHASE else 1.0
+
+    def contact_violation(self, s: float, y: np.ndarray) -> float:
+        """Smallest (D3)-(D5) margin in N (the ZMP margin divided by L/2) plus the allowed violation."""
+        self.evaluate(s, y)
+        return self.worst_margin(self.aux[2:5]) + self.contact_limit
+
+    def worst_margin(self, lam: np.ndarray) -> float:
+        m = self.biped.contact_margins(lam)
+        return float(min(m[k] * self._scale[k] for k in m))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# results
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """A full-order run of the hybrid system (1) under (17).
+
+    Per-sample arrays (``n`` samples, absolute time; an impact time appears twice, pre- and post-impact):
+    ``t``, ``q``, ``dq``, ``u`` (joint torques (17)), ``lam`` (contact wrench (D1)-(D2): Fx, Fy, moment),
+    ``tau`` (16), ``z1`` (10), ``z2`` (12), ``y2`` (13), ``dy2``, ``v_d`` and ``step_index``.
+
+    Per-step arrays have one entry per step started (``n_steps``); quantities that need the step's impact
+    are NaN for a step that did not reach it:
+
+    - ``step_efforts``: integral of u^T u over the step [N^2 m^2 s] (partial for an unfinished step);
+    - ``step_lengths``: x of the swing sole at impact in that step's stance frame [m];
+    - ``step_durations`` [s]; ``impact_times`` (completed steps only, absolute) [s];
+    - ``z1_plus``, ``z2_plus``: hip position and velocity (10), (12) at the start of the step (the initial
+      state for step 0, the post-impact state of the previous impact after) [m], [m/s];
+    - ``z2_minus``: hip velocity just before the step's impact [m/s];
+    - ``contact_margins``: dict with "normal_force" [N], "friction" (mu Fy - |Fx|) [N] and "zmp"
+      (L/2 Fy - |M|) [N m], the minimum over the step's samples of the (D3)-(D5) margins;
+    - ``min_swing_clearance``: min over samples with tau in CLEARANCE_WINDOW of min(toe, heel height) -
+      h_max sin(pi tau), h_max = 0.02 m by default (DESIGN.md section 4) [m] (NaN if no sample fell in
+      the window);
+    - ``max_output_error``: max over the step's samples of |y2| (13) [rad].
+
+    ``impacts`` holds the :class:`~gaitlib.impact.ImpactResult` of every impact, ``q_final``/``dq_final``
+    the last state (post-impact if the last step completed). ``completed`` is false when a step failed to
+    reach the guard within ``max_step_time``, violated the contact constraints beyond the allowed limit,
+    touched down early or produced a non-finite state; ``reason`` says which.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    u: np.ndarray
+    lam: np.ndarray
+    tau: np.ndarray
+    z1: np.ndarray
+    z2: np.ndarray
+    y2: np.ndarray
+    dy2: np.ndarray
+    v_d: np.ndarray
+    step_index: np.ndarray
+    impact_times: np.ndarray
+    step_efforts: np.ndarray
+    step_lengths: np.ndarray
+    step_durations: np.ndarray
+    z1_plus: np.ndarray
+    z2_plus: np.ndarray
+    z2_minus: np.ndarray
+    contact_margins: dict[str, np.ndarray]
+    min_swing_clearance: np.ndarray
+    max_output_error: np.ndarray
+    impacts: tuple[ImpactResult, ...]
+    q_final: np.ndarray
+    dq_final: np.ndarray
+    completed: bool
+    reason: str
+    params: BipedParams
+    epsilon: float
+    n_rhs_evaluations: int = 0
+    wall_time: float = 0.0  # [s] integration and post-processing
+    commands: tuple[StepCommand, ...] = field(default=(), repr=False)
+
+    @property
+    def n_steps(self) -> int:
+        """Steps started."""
+        return len(self.step_efforts)
+
+    @property
+    def n_completed(self) -> int:
+        """Steps that reached their impact."""
+        return len(self.impact_times)
+
+    @property
+    def effort_total(self) -> float:
+        """Integral of u^T u over the completed steps [N^2 m^2 s]."""
+        return float(np.sum(self.step_efforts[: self.n_completed]))
+
+    @property
+    def distance(self) -> float:
+        """Sum of the step lengths of the completed steps [m] (d of (25), d_total of (27), (31))."""
+        return float(np.sum(self.step_lengths[: self.n_completed]))
+
+    def J(self, params: BipedParams | None = None) -> float:
+        """Cost of transport of the completed steps, effort_total / (m g distance), eqs. (25), (31); NaN if
+        no step was completed."""
+        p = params or self.params
+        if not self.distance > 0.0:
+            return math.nan
+        return self.effort_total / (p.total_mass * p.g * self.distance)
+
+    def step(self, k: int) -> np.ndarray:
+        """Boolean mask of the samples of step ``k``."""
+        return self.step_index == k
+
+
+@dataclass(frozen=True)
+class PassiveSimulation:
+    """Zero-torque motion of the pinned model (stance foot held): samples ``t``, ``q``, ``dq``."""
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+
+
+# ---------------------------------------------------------------------------------------------------------
+# integration
+
+
+@dataclass
+class _StepRun:
+    s: np.ndarray  # local times
+    Y: np.ndarray  # 11 x n
+    p: np.ndarray  # 32 x n (v_d per sample)
+    q_minus: np.ndarray | None
+    dq_minus: np.ndarray | None
+    effort: float
+    failure: str  # "" if the impact was reached
+
+
+def _run_step(ode: _StepODE, command: StepCommand, epsilon: float, q: np.ndarray, dq: np.ndarray, *,
+              method: str, rtol: float, atol: float, max_step_time: float,
+              record_dt: float | None, record: bool = True) -> _StepRun:
+    """Integrate one step from (q, dq) until the guard (8), a contact violation or ``max_step_time``."""
+    ode.set_command(command, epsilon)
+    y0 = np.concatenate([q, dq, [0.0]])
+    t_eval = np.arange(0.0, max_step_time, record_dt) if record and record_dt is not None else None
+    check_contact = math.isfinite(ode.contact_limit)
+    events = ode.events if check_contact else ode.events[:1]
+
+    def stopped(failure: str, s: np.ndarray, Y: np.ndarray) -> _StepRun:
+        return _StepRun(s=s, Y=Y, p=_sample_params(ode, command, s), q_minus=None, dq_minus=None,
+                        effort=float(Y[_NX, -1]), failure=failure)
+
+    try:
+        if check_contact and (c0 := ode.contact_violation(0.0, y0)) < 0.0:
+            return stopped(f"contact constraints violated at the start of the step (worst margin "
+                           f"{c0 - ode.contact_limit:.4g} N)", np.zeros(1), y0[:, None])
+        sol = solve_ivp(ode.rhs, (0.0, max_step_time), y0, method=method, rtol=rtol, atol=atol,
+                        events=events, t_eval=t_eval)
+    except _NonFinite as exc:
+        s_ok, y_ok = ode.last_finite if ode.last_finite is not None else (0.0, y0)
+        return stopped(str(exc), np.array([s_ok]), y_ok[:, None])
+    s, Y = sol.t, sol.y
+    if sol.status == -1:
+        return stopped(f"integration failed: {sol.message}", s, Y)
+    if sol.status == 0:
+        return stopped(f"no impact within max_step_time = {max_step_time:g} s", s, Y)
+    hit = 0 if len(sol.t_events[0]) else 1
+    s_e, y_e = float(sol.t_events[hit][0]), sol.y_events[hit][0]
+    if t_eval is not None:  # t_eval holds the samples up to the event, not the event itself
+        s, Y = np.append(s, s_e), np.column_stack([Y, y_e])
+    if hit == 1:
+        return stopped(f"contact constraints violated by more than {ode.contact_limit:.4g} N at "
+                       f"t = {s_e:.6g} s into the step", s, Y)
+    ode.evaluate(s_e, y_e)
+    if abs(ode.aux[0]) > GUARD_HEIGHT_TOL:  # the 'crossing' is the guard being armed with the sole below
+        return stopped(f"swing sole under the ground ({ode.aux[0]:.4g} m) when the guard was armed at "
+                       f"tau = {GUARD_PHASE}: early touch-down", s, Y)
+    return _StepRun(s=s, Y=Y, p=_sample_params(ode, command, s), q_minus=y_e[:NQ].copy(),
+                    dq_minus=y_e[NQ:_NX].copy(), effort=float(y_e[_NX]), failure="")
+
+
+def _sample_params(ode: _StepODE, command: StepCommand, s: np.ndarray) -> np.ndarray:
+    P = np.repeat(ode.p[:, None], len(s), axis=1)
+    if callable(command.v_d):
+        P[_N_ALPHA + 2] = [command.speed(float(si)) for si in s]
+    return P
+
+
+def _evaluate_samples(model: SymbolicModel, X: np.ndarray, P: np.ndarray) -> list[np.ndarray]:
+    """The mapped :func:`_sample_function` over all samples, in chunks; rows are samples."""
+    fn = _sample_function(model)
+    n = X.shape[1]
+    outs: list[list[np.ndarray]] = [[] for _ in range(fn.n_out())]
+    for i in range(0, n, _CHUNK):
+        x, p = X[:, i:i + _CHUNK], P[:, i:i + _CHUNK]
+        m = x.shape[1]
+        if m < _CHUNK:
+            x = np.pad(x, ((0, 0), (0, _CHUNK - m)), mode="edge")
+            p = np.pad(p, ((0, 0), (0, _CHUNK - m)), mode="edge")
+        for k, r in enumerate(fn(x, p)):
+            outs[k].append(np.array(r)[:, :m])
+    return [np.concatenate(o, axis=1).T for o in outs]
+
+
+def simulate(commands: Surface | StepCommand | Sequence[StepCommand] | Any, q0: Any, dq0: Any, *,
+             v_d: SpeedCommand | None = None, steps: int | None = None, epsilon: float | None = None,
+             params: BipedParams | None = None, rtol: float = 1e-10, atol: float = 1e-10,
+             max_step_time: float = 5.0, record_dt: float | None = None, method: str = DEFAULT_METHOD,
+             max_contact_violation: float | None = 0.1, clearance: float | None = None) -> Simulation:
+    """Simulate the hybrid system (1): (9) under the controller (17), guard (8) and reset (6), step by step.
+
+    Args:
+        commands: what each step runs. A :class:`~gaitlib.zero_dynamics.Surface` (with ``v_d``), a
+            ``GaitSolution`` or :class:`~gaitlib.orbits.Orbit` (its surface, speed, params and epsilon are the
+            defaults), a :class:`StepCommand`, or a sequence of StepCommand (step k runs ``commands[k]``).
+        q0: initial joint angles (5) in the pinned coordinates of the stance foot [rad].
+        dq0: initial joint velocities (5) [rad/s].
+        v_d: desired speed [m/s] for a Surface or a gait (constant, or a function of the time since the
+            start of each step [s]); a gait's own speed if omitted.
+        steps: number of steps; default ``len(commands)`` for a sequence, else 1.
+        epsilon: gain of (17) [1/s]; default the gait's own, else ``GaitSettings().epsilon`` (8).
+        params: robot; default the gait's own, else the default robot.
+        rtol, atol: tolerances of ``scipy.integrate.solve_ivp`` (also for the effort integral).
+        max_step_time: a step that has not reached the guard after this long stops the run [s].
+        record_dt: if given, samples every ``record_dt`` from the start of each step (plus its end);
+            otherwise the integrator's own steps are the samples [s].
+        method: ``solve_ivp`` method ("DOP853" measured fastest at these tolerances; "Radau" works too).
+        max_contact_violation: the run stops when a (D3)-(D5) margin of the stance foot, in force units
+            (the ZMP margin divided by L/2), drops below minus this fraction of the weight m g [-];
+            ``None`` never stops on contact (the margins are still reported).
+        clearance: h_max of the clearance profile h(tau) = h_max sin(pi tau) that ``min_swing_clearance``
+            is measured against [m]; default the gait's own settings, else ``GaitSettings().clearance``.
+
+    Returns:
+        The :class:`Simulation`; ``completed`` is False (with ``reason``) if a step could not finish.
+
+    Raises:
+        InvalidInputError: q0/dq0 not finite arrays of shape (5,), or another argument out of range.
+    """
+    q = check_array("q0", q0, (NQ,)).copy()
+    dq = check_array("dq0", dq0, (NQ,)).copy()
+    seq, eps, p, h_max = _commands(commands, v_d, steps, epsilon, params, clearance)
+    for name, val in (("rtol", rtol), ("atol", atol), ("max_step_time", max_step_time)):
+        check_finite_positive(name, val)
+    if record_dt is not None:
+        check_finite_positive("record_dt", record_dt)
+    if max_contact_violation is not None:
+        check_finite_positive("max_contact_violation", max_contact_violation)
+    wall0 = time.perf_counter()
+    model = symbolic_model(p)
+    biped = Biped(p)
+    limit = math.inf if max_contact_violation is None else max_contact_violation * p.total_mass * p.g
+    ode = _StepODE(model, biped, limit)
+
+    t0 = 0.0
+    runs: list[_StepRun] = []
+    starts: list[float] = []
+    impacts: list[ImpactResult] = []
+    reason = ""
+    for k, cmd in enumerate(seq):
+        run = _run_step(ode, cmd, eps, q, dq, method=method, rtol=rtol, atol=atol,
+                        max_step_time=max_step_time, record_dt=record_dt)
+        runs.append(run)
+        starts.append(t0)
+        if run.failure:
+            reason = f"step {k}: {run.failure}"
+            q, dq = run.Y[:NQ, -1].copy(), run.Y[NQ:_NX, -1].copy()
+            break
+        assert run.q_minus is not None and run.dq_minus is not None  # reached the guard
+        imp = impact_map(model, run.q_minus, run.dq_minus)
+        impacts.append(imp)
+        q, dq = imp.q_plus, imp.dq_plus
+        t0 += float(run.s[-1])
+        log.debug("step %d: impact after %.6f s, effort %.6g", k, run.s[-1], run.effort)
+
+    sim = _assemble(model, biped, runs, starts, impacts, q, dq, reason, p, eps, h_max, ode.n_evals, seq)
+    object.__setattr__(sim, "wall_time", time.perf_counter() - wall0)
+    if sim.completed:
+        log.info("simulated %d steps (%.3f s of motion) in %.3f s wall, %d RHS evaluations",
+                 sim.n_steps, sim.t[-1], sim.wall_time, sim.n_rhs_evaluations)
+    else:
+        log.warning("simulation stopped: %s", reason)
+    return sim
+
+
+def _assemble(model: SymbolicModel, biped: Biped, runs: list[_StepRun], starts: list[float],
+              impacts: list[ImpactResult], q_final: np.ndarray, dq_final: np.ndarray, reason: str,
+              params: BipedParams, eps: float, h_max: float, n_evals: int, seq: list[StepCommand]) -> Simulation:
+    X = np.concatenate([r.Y[:_NX] for r in runs], axis=1)
+    P = np.concatenate([r.p for r in runs], axis=1)
+    t = np.concatenate([t0 + r.s for t0, r in zip(starts, runs, strict=True)])
+    idx = np.concatenate([np.full(len(r.s), k) for k, r in enumerate(runs)])
+    u, lam, y2, dy2, tau, z1, z2, heights = _evaluate_samples(model, X, P)
+    tau, z1, z2 = tau.ravel(), z1.ravel(), z2.ravel()
+    n = len(runs)
+    nan = np.full(n, np.nan)
+    lengths, durations, z2m = nan.copy(), nan.copy(), nan.copy()
+    margins = {k: nan.copy() for k in ("normal_force", "friction", "zmp")}
+    clearance, out_err = nan.copy(), nan.copy()
+    z1p, z2p = nan.copy(), nan.copy()
+    for k, r in enumerate(runs):
+        sel = idx == k
+        z1p[k], z2p[k] = z1[sel][0], z2[sel][0]
+        m = biped.contact_margins(lam[sel])
+        for key in margins:
+            margins[key][k] = float(np.min(m[key]))
+        out_err[k] = float(np.max(np.abs(y2[sel])))
+        tk = tau[sel]
+        win = (tk > CLEARANCE_WINDOW[0]) & (tk < CLEARANCE_WINDOW[1])
+        if np.any(win):
+            hk = np.minimum(heights[sel, 1], heights[sel, 2])[win]
+            clearance[k] = float(np.min(hk - h_max * np.sin(np.pi * tk[win])))
+        if k < len(impacts):
+            assert r.q_minus is not None
+            durations[k] = float(r.s[-1])
+            lengths[k] = float(np.array(model.points(r.q_minus))[0, _SOLE])
+            z2m[k] = z2[sel][-1]
+    return Simulation(
+        t=t, q=X[:NQ].T.copy(), dq=X[NQ:].T.copy(), u=u, lam=lam, tau=tau, z1=z1, z2=z2, y2=y2, dy2=dy2,
+        v_d=P[_N_ALPHA + 2].copy(), step_index=idx,
+        impact_times=np.array([starts[k] + runs[k].s[-1] for k in range(len(impacts))]),
+        step_efforts=np.array([r.effort for r in runs]), step_lengths=lengths, step_durations=durations,
+        z1_plus=z1p, z2_plus=z2p, z2_minus=z2m, contact_margins=margins, min_swing_clearance=clearance,
+        max_output_error=out_err, impacts=tuple(impacts), q_final=np.asarray(q_final, dtype=float).copy(),
+        dq_final=np.asarray(dq_final, dtype=float).copy(), completed=not reason, reason=reason, params=params,
+        epsilon=eps, n_rhs_evaluations=n_evals, commands=tuple(seq),
+    )
+
+
+def simulate_passive(q0: Any, dq0: Any, duration: float, params: BipedParams | None = None, *,
+                     rtol: float = 1e-10, atol: float = 1e-10, method: str = DEFAULT_METHOD) -> PassiveSimulation:
+    """Zero-torque motion of the pinned model (stance foot held flat), ddq = M^-1 (0 - C dq - G), eq. (9).
+
+    No guard, no contact check: a conservative mechanical system, used to check the model's energy.
+
+    Args:
+        q0, dq0: initial joint angles [rad] and velocities [rad/s] (5 each).
+        duration: simulated time [s].
+        params: robot; default robot if None.
+        rtol, atol, method: passed to ``scipy.integrate.solve_ivp``.
+
+    Raises:
+        InvalidInputError: bad shapes, non-finite values or a non-positive duration.
+    """
+    q = check_array("q0", q0, (NQ,))
+    dq = check_array("dq0", dq0, (NQ,))
+    T = check_finite_positive("duration", duration)
+    f = _Buffered(_passive_function(symbolic_model(params or BipedParams())))
+    x_in, dx = f.args[0], f.res[0]
+
+    def rhs(_t: float, y: np.ndarray) -> np.ndarray:
+        x_in[:] = y
+        f()
+        return dx.copy()
+
+    sol = solve_ivp(rhs, (0.0, T), np.concatenate([q, dq]), method=method, rtol=rtol, atol=atol)
+    if sol.status != 0:
+        raise RuntimeError(f"passive integration failed: {sol.message}")
+    return PassiveSimulation(t=sol.t, q=sol.y[:NQ].T.copy(), dq=sol.y[NQ:].T.copy())
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Poincare map
+
+
+def _orbit_of(orbit_or_solution: Any) -> Any:
+    orbit = getattr(orbit_or_solution, "orbit", orbit_or_solution)
+    if orbit is None or not all(hasattr(orbit, a) for a in ("reset", "z2_minus", "surface", "speed")):
+        raise InvalidInputError(
+            f"expected an Orbit or a GaitSolution with an orbit, got {type(orbit_or_solution).__name__}"
+        )
+    return orbit
+
+
+@functools.lru_cache(maxsize=16)
+def _impact_jacobian(model: SymbolicModel) -> ca.Function:
+    """(q-, dq-) -> d(q+, dq+)/d(q-, dq-) (10 x 10): the derivative of the reset (6) of
+    :func:`gaitlib.impact.impact_function`, differentiated symbolically."""
+    q, dq = ca.SX.sym("q_minus", NQ), ca.SX.sym("dq_minus", NQ)
+    q_plus, dq_plus, *_ = impact_function(model)(q, dq)
+    jac = ca.jacobian(ca.vertcat(q_plus, dq_plus), ca.vertcat(q, dq))
+    return sx_function("impact_jacobian", [q, dq], [jac], ["q_minus", "dq_minus"], ["jacobian"])
+
+
+def poincare_jacobian(orbit_or_solution: Any, *, h: float = 1e-5, rtol: float = 1e-12, atol: float = 1e-12,
+                      method: str = DEFAULT_METHOD) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobian of the full-order Poincare map at the orbit's post-impact fixed point.
+
+    P maps a post-impact state x+ = (q+, dq+) (10) through one step of (9) + (17) to the guard (8) and
+    through the reset (6) to the next post-impact state: P = Delta o Phi. The fixed point is
+    q+ = ``orbit.reset.q_plus``, dq+ = ``orbit.reset.dq_plus_per_z2 * orbit.z2_minus``. The flow to the guard
+    Phi (including the change of the impact time) is differentiated by central differences of one simulated
+    step, column i = (Phi(x+ + h e_i) - Phi(x+ - h e_i)) / (2 h); the reset by its symbolic Jacobian
+    (chain rule). Differencing through :func:`gaitlib.impact.impact_map` itself is not usable: its
+    dq+ carries ~3e-9 rad/s (up to 1e-8) of rounding noise (the symbolic solve of (4)), which
+    2 h = 2e-6 turns into ~3e-3 of noise in the Jacobian, while the integrated flow is smooth to ~1e-12.
+
+    Args:
+        orbit_or_solution: an :class:`~gaitlib.orbits.Orbit` or a ``GaitSolution`` (its ``orbit``).
+        h: finite-difference step (the state's own units, rad and rad/s). Measured on the 0.3 m/s gait
+            with rtol = atol = 1e-12, the PZ multiplier is reproduced to 3.8e-6 (h = 1e-4), 1.0e-5 (1e-5),
+            3.0e-4 (1e-6) and 1.7e-3 (1e-7) relative: below 1e-5 the integrator's and the closed loop's
+            rounding noise (~1e-12 in the pre-impact state) divided by 2 h dominates.
+        rtol, atol: integrator tolerances (tighter than :func:`simulate`'s default: the differences divide
+            the integration error by 2 h).
+        method: ``solve_ivp`` method.
+
+    Returns:
+        (Jacobian of P (10 x 10), fixed-point residual P(x+) - x+ (10)).
+
+    Raises:
+        InvalidInputError: not an orbit, or a bad ``h``.
+        RuntimeError: a perturbed step failed to reach the guard.
+    """
+    orbit = _orbit_of(orbit_or_solution)
+    h = check_finite_positive("h", h)
+    model = symbolic_model(orbit.params)
+    ode = _StepODE(model, Biped(orbit.params), math.inf)  # a map of the ODE: no contact check
+    cmd = StepCommand(orbit.surface, orbit.speed)
+    max_time = 3.0 * orbit.period
+
+    def flow(x: np.ndarray) -> np.ndarray:
+        run = _run_step(ode, cmd, orbit.epsilon, x[:NQ], x[NQ:], method=method, rtol=rtol, atol=atol,
+                        max_step_time=max_time, record_dt=None, record=False)
+        if run.failure or run.q_minus is None or run.dq_minus is None:
+            raise RuntimeError(f"Poincare map: the step from a perturbed state failed: {run.failure}")
+        return np.concatenate([run.q_minus, run.dq_minus])
+
+    x_star = np.concatenate([orbit.reset.q_plus, orbit.reset.dq_plus_per_z2 * orbit.z2_minus])
+    d_flow = np.empty((_NX, _NX))
+    for i in range(_NX):
+        e = np.zeros(_NX)
+        e[i] = h
+        d_flow[:, i] = (flow(x_star + e) - flow(x_star - e)) / (2.0 * h)
+    x_minus = flow(x_star)
+    d_reset = np.array(_impact_jacobian(model)(x_minus[:NQ], x_minus[NQ:]))
+    imp = impact_map(model, x_minus[:NQ], x_minus[NQ:])
+    residual = np.concatenate([imp.q_plus, imp.dq_plus]) - x_star
+    log.debug("Poincare map: fixed-point residual %.3g", float(np.max(np.abs(residual))))
+    return d_reset @ d_flow, residual
+
+
+def poincare_eigenvalues(orbit_or_solution: Any, *, h: float = 1e-5, rtol: float = 1e-12, atol: float = 1e-12,
+                         method: str = DEFAULT_METHOD) -> np.ndarray:
+    """Eigenvalues of the full-order Poincare map at the orbit's fixed point, largest modulus first.
+
+    What to expect (10 eigenvalues; numbers measured on the 0.3 m/s gait of (26), eps T = 5.5):
+
+    - the PZ multiplier ``orbit.multiplier`` (2.4997e-3), the restriction of P to PZ (24): the
+      (N1)-invariant direction along the orbit's z2. Reproduced to ~1e-5 relative.
+    - two zeros up to rounding (~1e-14, ~4e-10): the image of P is 8-dim. One is the section (the guard
+      (8) is one condition on the pre-impact state); the other is the plastic flat-foot impact (4), which
+      stops the landing foot whatever its ankle rate, so d(q+, dq+)/d(dq5-) = 0 (a null vector of the
+      reset's Jacobian, singular value ~5e-12).
+    - seven transversal ones from the outputs y2: inside a step (O2) decays them exactly, but its
+      transition matrix e^{-eps T} [[1 + eps T, T], [-eps^2 T, 1 - eps T]] is far from normal (entries up
+      to eps^2 T e^{-eps T} = 0.17 per rad), and off PZ the impact does not keep y2 = dy2 = 0, so the
+      step-to-step factor is not e^{-eps T} (3.9e-3) but up to 25 times that: 9.73e-2, 2.74e-2,
+      |8.9e-3| (complex pair), |7.8e-4| (pair), 4.8e-6. The largest is the per-step decay of |y2| seen in
+      a perturbed :func:`simulate` run (0.097-0.098 per step).
+
+    All moduli below one is the stability of the full-order orbit under (17).
+
+    Args and the finite-difference scheme: see :func:`poincare_jacobian`.
+    """
+    jac, _ = poincare_jacobian(orbit_or_solution, h=h, rtol=rtol, atol=atol, method=method)
+    ev = np.linalg.eigvals(jac)
+    return ev[np.argsort(-np.abs(ev))]
