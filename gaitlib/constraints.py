@@ -8,8 +8,12 @@ Path margins along a step, in order (:data:`PATH_MARGIN_NAMES`):
 above h(tau) = h_max sin(pi tau), and the knees (stance q2 >= 0, swing q4 <= 0).
 
 Impact margins (:data:`IMPACT_MARGIN_NAMES`): normal impulse, impulse friction cone and centre of
-pressure, trailing toe and heel lifting off faster than the clearance profile rises, landing toe and heel
-descending faster than it falls, and the landing sole's horizontal speed bound.
+pressure, trailing toe and heel lifting off (and landing toe and heel descending), and the landing sole's
+horizontal speed bound. With ``slope_weight = 1`` lift-off and touch-down must also be at least as fast
+as the clearance profile h(tau) rises and falls at the ends of the step (the optimisers use this, so that
+the foot clears h near tau = 0 and 1 where no node can see it); with ``slope_weight = 0`` they are the
+plain physical conditions (vy > 0 after lift-off, vy < 0 at touch-down), which the fine-grid re-check uses
+together with the clearance on the fine grid itself.
 """
 
 from __future__ import annotations
@@ -58,7 +62,7 @@ IMPACT_KIND = ("impulse",) * 3 + ("angular_impulse",) * 2 + ("speed",) * 6
 @dataclass(frozen=True)
 class ConstraintFunctions:
     """``path(z1, z2, dz2, alpha, z1p, z1m, h_max) -> margins (9)`` and
-    ``impact(q-, dq-, d_before, d_after, h_max, v_max) -> margins (11)``."""
+    ``impact(q-, dq-, d_before, d_after, h_max, v_max, slope_weight) -> margins (11)``."""
 
     path: ca.Function
     impact: ca.Function
@@ -99,6 +103,7 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
 
     qm, dqm = ca.SX.sym("q_minus", NQ), ca.SX.sym("dq_minus", NQ)
     d_before, d_after, v_max = ca.SX.sym("d_before"), ca.SX.sym("d_after"), ca.SX.sym("v_max")
+    slope = ca.SX.sym("slope_weight")
     q_plus, dq_plus, v_plus, imp, trailing = impact_function(model)(qm, dqm)
     z2_minus = model.Jz1(qm) @ dqm
     z2_plus = model.Jz1(q_plus) @ dq_plus
@@ -106,8 +111,8 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
     vy_toe, vy_heel = V[1, idx["swing_toe"]], V[1, idx["swing_heel"]]
     vx_land = V[0, idx["swing_sole"]]
     # |h'(tau)| = pi h_max at both ends; dtau/dt = z2 / d
-    rise = ca.pi * h_max * z2_plus / d_after
-    fall = ca.pi * h_max * z2_minus / d_before
+    rise = slope * ca.pi * h_max * z2_plus / d_after
+    fall = slope * ca.pi * h_max * z2_minus / d_before
     Px, Py, Pm = imp[0], imp[1], imp[2]
     impact = ca.vertcat(
         Py,
@@ -124,9 +129,9 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
     )
     impact_fn = sx_function(
         "impact_margins",
-        [qm, dqm, d_before, d_after, h_max, v_max],
+        [qm, dqm, d_before, d_after, h_max, v_max, slope],
         [impact],
-        ["q_minus", "dq_minus", "d_before", "d_after", "h_max", "v_max"],
+        ["q_minus", "dq_minus", "d_before", "d_after", "h_max", "v_max", "slope_weight"],
         ["margins"],
     )
     return ConstraintFunctions(path=path_fn, impact=impact_fn)

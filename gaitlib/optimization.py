@@ -259,7 +259,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     # physical impact
     scale_imp = {"impulse": params.total_mass * 0.3, "angular_impulse": params.total_mass * 0.3 * 0.1,
                  "speed": 0.1}
-    imp = cons.impact(s["q_minus"], s["dq_minus"], d, d, settings.clearance, settings.max_landing_speed)
+    imp = cons.impact(s["q_minus"], s["dq_minus"], d, d, settings.clearance, settings.max_landing_speed, 1.0)
     add(imp / ca.DM([scale_imp[k] for k in IMPACT_KIND]), 0.0, ca.inf)
     # path constraints and J1 at the nodes
     t_nodes = T * ca.DM(nodes)

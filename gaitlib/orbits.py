@@ -141,7 +141,7 @@ class Orbit:
         m = np.array(
             constraint_functions(self.model).impact(
                 r.q_minus, r.psi_minus * self.z2_minus, self.step_length, self.step_length,
-                self.settings.clearance, self.settings.max_landing_speed,
+                self.settings.clearance, self.settings.max_landing_speed, 0.0,
             )
         ).ravel()
         return {name: float(m[i]) for i, name in enumerate(IMPACT_MARGIN_NAMES)}

@@ -1,0 +1,261 @@
+"""Transition plans as data, and their evaluation on the reduced model as they actually run (J2, (31)).
+
+A plan is an ordered list of steps. Each step names its surface (alpha or beta with z1+, z1-), its speed
+profile v_d (a :class:`~gaitlib.profiles.SpeedProfile`), epsilon, and the predictions: entry and exit hip
+velocity, duration, step length and the integral of u^T u. The first step is one step of the initial
+orbit, the last one step of the final orbit, and the N in between are the transition.
+
+:func:`run_plan` re-runs a list of (surface, profile) steps from the initial orbit's post-impact speed:
+each step enters with the speed the previous one left it with (the reset (24) between surfaces), runs
+(T1) in closed form until z1 reaches z1-, and its effort is integrated with Gauss-Legendre quadrature.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .constraints import IMPACT_KIND, IMPACT_MARGIN_NAMES, PATH_KIND, PATH_MARGIN_NAMES, constraint_functions
+from .errors import InvalidInputError
+from .model import SymbolicModel, symbolic_model
+from .orbits import Tolerances, _gauss_legendre
+from .parameters import BipedParams
+from .profiles import SpeedProfile, profile_state
+from .settings import GaitSettings
+from .zero_dynamics import Surface, pz_functions, reduced_state, reset_map, step_time
+
+__all__ = ["PlanStep", "TransitionPlan", "StepRun", "run_step", "run_plan", "METHODS"]
+
+METHODS = ("ramp", "same_surface", "connecting", "best")
+N_QUAD = 40  # Gauss-Legendre nodes per piece of a step
+N_CHECK = 401  # fine-grid points per step for the constraint re-check
+
+
+@dataclass(frozen=True)
+class StepRun:
+    """What (T1) does on one step from a given entry speed."""
+
+    duration: float  # [s]
+    z2_plus: float  # [m/s] entry
+    z2_minus: float  # [m/s] exit (before impact)
+    effort: float  # integral of u^T u
+
+
+def _state(t: np.ndarray, surface: Surface, z2p: float, profile: SpeedProfile, eps: float
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(z1, z2, v_d) at times t (any, including past the profile's duration, where v_d is held)."""
+    T = profile.duration
+    t = np.asarray(t, dtype=float)
+    z1, z2, vd = profile_state(np.minimum(t, T), T, profile.coefficients, surface.z1_plus, z2p, eps)
+    z1, z2, vd = np.asarray(z1, dtype=float), np.asarray(z2, dtype=float), np.asarray(vd, dtype=float)
+    late = t > T
+    if np.any(late):
+        z1T, z2T, _ = profile_state(T, T, profile.coefficients, surface.z1_plus, z2p, eps)
+        a, b = reduced_state(t[late] - T, float(z1T), float(z2T), profile.v_end, eps)
+        z1 = np.where(late, 0.0, z1)
+        z2 = np.where(late, 0.0, z2)
+        z1[late], z2[late] = a, b
+        vd = np.where(late, profile.v_end, vd)
+    return z1, z2, vd
+
+
+def run_step(model: SymbolicModel, surface: Surface, z2_plus: float, profile: SpeedProfile, epsilon: float
+             ) -> StepRun:
+    """Run (T1) on ``surface`` from (z1+, z2+) with ``profile`` until the guard z1 = z1- (closed form)."""
+    T = profile.duration
+    zm = surface.z1_minus
+    z1T, z2T, _ = profile_state(T, T, profile.coefficients, surface.z1_plus, z2_plus, epsilon)
+    if float(z1T) >= zm:
+        def gap(t: float) -> float:
+            return float(profile_state(t, T, profile.coefficients, surface.z1_plus, z2_plus, epsilon)[0]) - zm
+        t_end = float(brentq(gap, 0.0, T, xtol=1e-14, rtol=1e-14))
+    else:
+        if not float(z2T) > 0.0 or not profile.v_end > 0.0:
+            raise InvalidInputError(f"the step stalls: z2 = {float(z2T):.4g} m/s at the end of its profile")
+        t_end = T + step_time(zm - float(z1T), float(z2T), profile.v_end, epsilon)
+    pieces = [(0.0, min(t_end, T))] + ([(T, t_end)] if t_end > T else [])
+    effort = 0.0
+    s, w = _gauss_legendre(N_QUAD)
+    torque = pz_functions(model).mapped("torque", N_QUAD)
+    for a, b in pieces:
+        t = a + (b - a) * s
+        z1, z2, vd = _state(t, surface, z2_plus, profile, epsilon)
+        u = np.array(torque(z1, z2, -epsilon * (z2 - vd), surface.alpha, surface.z1_plus, surface.z1_minus)[0])
+        effort += (b - a) * float(w @ np.sum(u * u, axis=0))
+    z2m = float(_state(np.array([t_end]), surface, z2_plus, profile, epsilon)[1][0])
+    return StepRun(duration=t_end, z2_plus=z2_plus, z2_minus=z2m, effort=effort)
+
+
+def step_margins(model: SymbolicModel, surface: Surface, run: StepRun, profile: SpeedProfile, epsilon: float,
+                 settings: GaitSettings, next_surface: Surface | None) -> dict[str, float]:
+    """Smallest margin of every path and impact constraint of one executed step, on a fine grid."""
+    t = np.linspace(0.0, run.duration, N_CHECK)
+    z1, z2, vd = _state(t, surface, run.z2_plus, profile, epsilon)
+    cons = constraint_functions(model)
+    m = np.array(cons.path.map(N_CHECK)(z1, z2, -epsilon * (z2 - vd), surface.alpha, surface.z1_plus,
+                                        surface.z1_minus, settings.clearance))
+    out = {name: float(m[i].min()) for i, name in enumerate(PATH_MARGIN_NAMES)}
+    r = reset_map(model, surface, next_surface)
+    d_after = (next_surface or surface).step_length
+    imp = np.array(cons.impact(r.q_minus, r.psi_minus * run.z2_minus, surface.step_length, d_after,
+                               settings.clearance, settings.max_landing_speed, 0.0)).ravel()
+    out.update({name: float(imp[i]) for i, name in enumerate(IMPACT_MARGIN_NAMES)})
+    out["invariance"] = -r.invariance_residual
+    return out
+
+
+def violated(margins: dict[str, float], tol: Tolerances | None = None) -> dict[str, float]:
+    """The margins of :func:`step_margins` that are violated beyond the tolerances."""
+    tol = tol or Tolerances()
+    kinds = dict(zip(PATH_MARGIN_NAMES, PATH_KIND, strict=True)) | dict(
+        zip(IMPACT_MARGIN_NAMES, IMPACT_KIND, strict=True))
+    out = {}
+    for name, value in margins.items():
+        limit = tol.invariance if name == "invariance" else tol.for_kind(kinds[name])
+        if value < -limit:
+            out[name] = value
+    return out
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """One step of a plan: the controller's parameters and what the reduced model predicts for it.
+
+    Attributes:
+        role: "initial_orbit", "transition" or "final_orbit".
+        surface: the surface (alpha or beta) with z1+, z1-.
+        profile: v_d(t) on the step.
+        epsilon: gain of (17) [1/s].
+        z2_plus, z2_minus: predicted entry / exit hip velocity [m/s].
+        duration: predicted step duration [s].
+        effort: predicted integral of u^T u.
+    """
+
+    role: str
+    surface: Surface
+    profile: SpeedProfile
+    epsilon: float
+    z2_plus: float
+    z2_minus: float
+    duration: float
+    effort: float
+
+    @property
+    def step_length(self) -> float:
+        return self.surface.step_length
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"role": self.role, "surface": self.surface.to_dict(), "profile": self.profile.to_dict(),
+                "epsilon": self.epsilon, "z2_plus": self.z2_plus, "z2_minus": self.z2_minus,
+                "duration": self.duration, "step_length": self.step_length, "effort": self.effort}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PlanStep:
+        return cls(role=d["role"], surface=Surface.from_dict(d["surface"]),
+                   profile=SpeedProfile.from_dict(d["profile"]), epsilon=float(d["epsilon"]),
+                   z2_plus=float(d["z2_plus"]), z2_minus=float(d["z2_minus"]), duration=float(d["duration"]),
+                   effort=float(d["effort"]))
+
+
+@dataclass(frozen=True)
+class TransitionPlan:
+    """A transition from v1 to v2 in N steps, with one step of each orbit around it, and its J2 (31).
+
+    Attributes:
+        v1, v2: initial and final speeds [m/s].
+        method: "ramp", "same_surface" or "connecting".
+        steps: the N + 2 steps, as they run.
+        J2: (31) over all the steps [-].
+        final_orbit_residual: |z2+ after the last transition impact - z2+ of the final orbit| [m/s].
+        intermediate_speeds: the orbits the transition passes through (connecting chains).
+        status: solver status of every solve that produced the plan.
+        violations: constraints violated on the fine grid (empty for a good plan).
+        warnings: anything the user should know (e.g. a chain other than the default).
+    """
+
+    v1: float
+    v2: float
+    method: str
+    steps: tuple[PlanStep, ...]
+    J2: float
+    final_orbit_residual: float
+    intermediate_speeds: tuple[float, ...] = ()
+    status: dict[str, str] = field(default_factory=dict)
+    violations: dict[str, float] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    v_f: float | None = None
+    params: BipedParams = field(default_factory=BipedParams)
+
+    @property
+    def n_transition_steps(self) -> int:
+        return sum(1 for s in self.steps if s.role == "transition")
+
+    @property
+    def distance(self) -> float:
+        """d_total of (31) [m]."""
+        return float(sum(s.step_length for s in self.steps))
+
+    @property
+    def duration(self) -> float:
+        return float(sum(s.duration for s in self.steps))
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations and all(v in ("Solve_Succeeded", "ok") for v in self.status.values())
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"v1": self.v1, "v2": self.v2, "method": self.method, "J2": self.J2,
+                "final_orbit_residual": self.final_orbit_residual,
+                "intermediate_speeds": list(self.intermediate_speeds), "status": dict(self.status),
+                "violations": dict(self.violations), "warnings": list(self.warnings), "v_f": self.v_f,
+                "params": self.params.to_dict(), "steps": [s.to_dict() for s in self.steps],
+                "distance": self.distance, "duration": self.duration}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TransitionPlan:
+        return cls(v1=float(d["v1"]), v2=float(d["v2"]), method=d["method"],
+                   steps=tuple(PlanStep.from_dict(s) for s in d["steps"]), J2=float(d["J2"]),
+                   final_orbit_residual=float(d["final_orbit_residual"]),
+                   intermediate_speeds=tuple(float(v) for v in d.get("intermediate_speeds", ())),
+                   status=dict(d.get("status", {})), violations=dict(d.get("violations", {})),
+                   warnings=tuple(d.get("warnings", ())), v_f=d.get("v_f"),
+                   params=BipedParams.from_dict(d["params"]) if "params" in d else BipedParams())
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict())
+
+    @classmethod
+    def from_json(cls, text: str) -> TransitionPlan:
+        return cls.from_dict(json.loads(text))
+
+
+def run_plan(steps: list[tuple[str, Surface, SpeedProfile]], z2_plus: float, *, epsilon: float,
+             params: BipedParams | None = None, settings: GaitSettings | None = None,
+             check: bool = True) -> tuple[list[PlanStep], dict[str, float]]:
+    """Run (role, surface, profile) steps from ``z2_plus`` (T1)+(24) as they chain; return the steps with
+    their predictions and the constraints violated on the fine grid (if ``check``)."""
+    p = params or BipedParams()
+    settings = settings or GaitSettings()
+    model = symbolic_model(p)
+    out: list[PlanStep] = []
+    bad: dict[str, float] = {}
+    z2p = z2_plus
+    for k, (role, surface, profile) in enumerate(steps):
+        run = run_step(model, surface, z2p, profile, epsilon)
+        nxt = steps[k + 1][1] if k + 1 < len(steps) else None
+        if check:
+            for name, value in violated(step_margins(model, surface, run, profile, epsilon, settings, nxt)).items():
+                bad[f"step{k}.{name}"] = value
+        out.append(PlanStep(role=role, surface=surface, profile=profile, epsilon=epsilon, z2_plus=z2p,
+                            z2_minus=run.z2_minus, duration=run.duration, effort=run.effort))
+        z2p = reset_map(model, surface, nxt).delta * run.z2_minus
+    return out, bad
+
+
+def J2_of(steps: list[PlanStep], params: BipedParams) -> float:
+    """(31): total effort over m g d_total."""
+    return float(sum(s.effort for s in steps) / (params.total_mass * params.g * sum(s.step_length for s in steps)))
