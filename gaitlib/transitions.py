@@ -14,6 +14,7 @@ and chains of one-step connecting surfaces (30) u3; all evaluated by J2 (31) as 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import math
@@ -26,18 +27,18 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .constraints import IMPACT_KIND, PATH_KIND, constraint_functions
-from .errors import InvalidInputError, SolverFailedError, check_finite_positive
+from .errors import InvalidInputError, SolverFailedError
 from .model import NQ, symbolic_model
-from .optimization import GaitProblem, GaitSolution, clenshaw_curtis
+from .optimization import GaitSolution, clenshaw_curtis
 from .orbits import Orbit, evaluate_orbit
 from .parameters import BipedParams
-from .plans import J2_of, PlanStep, TransitionPlan, run_plan
+from .plans import J2_of, TransitionPlan, run_plan
 from .profiles import PROFILE_DEGREE, SpeedProfile, profile_state
 from .settings import GaitSettings, SolverOptions
 from .zero_dynamics import ALPHA_SHAPE, Surface, pz_functions, reset_map
 
 __all__ = ["ramp_plan", "SameSurfaceProblem", "ConnectingProblem", "ConnectingSolution", "chain_plan",
-           "plan_transition", "MAX_STEPS", "TransitionError"]
+           "plan_transition", "optimal_gait", "connection", "beta_boundary", "MAX_STEPS", "TransitionError"]
 
 log = logging.getLogger(__name__)
 
@@ -437,3 +438,88 @@ def chain_plan(gaits: list[GaitSolution], connections: list[ConnectingSolution])
     status.update({f"connecting_30@{c.v:.4f}->{c.v_next:.4f}": c.status for c in connections})
     return _finish("connecting", first.speed, last.speed, entries, o1.z2_plus, o2, first.params, first.settings,
                    status, intermediate_speeds=tuple(g.speed for g in gaits[1:-1]))
+
+
+# ------------------------------------------------------------------------------------------ entry point
+DEFAULT_SPEED_RANGE = (0.15, 0.30)  # [m/s] the speeds the default problem is validated for
+
+
+@functools.lru_cache(maxsize=64)
+def optimal_gait(speed: float, params: BipedParams, settings: GaitSettings) -> GaitSolution:
+    """alpha(speed) of (26), solved once per process and speed; raises TransitionError if not found."""
+    from .optimization import solve_gait
+
+    sol = solve_gait(speed, params=params, settings=settings)
+    if not sol.found:
+        raise TransitionError(f"no optimal gait at {speed} m/s: {sol.reason}", status=sol.status, result=sol)
+    return sol
+
+
+@functools.lru_cache(maxsize=256)
+def connection(v: float, v_next: float, params: BipedParams, settings: GaitSettings) -> ConnectingSolution:
+    """beta(v, v') of (30) between the optimal surfaces, solved once per process and pair."""
+    return ConnectingProblem(params, settings).solve(optimal_gait(v, params, settings),
+                                                     optimal_gait(v_next, params, settings))
+
+
+def _speed(name: str, value: Any, lo: float, hi: float) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be a number in [{lo}, {hi}] m/s, got {value!r}") from None
+    if not (lo - 1e-12 <= x <= hi + 1e-12):
+        raise InvalidInputError(f"{name} must be in [{lo}, {hi}] m/s (the speeds the surfaces support), got {value!r}")
+    return round(x, 10)
+
+
+def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float = 0.30,
+                    library: Any = None, params: BipedParams | None = None, settings: GaitSettings | None = None,
+                    speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE) -> TransitionPlan:
+    """Plan a transition from O(v1) to O(v2) in ``steps`` steps.
+
+    Args:
+        v1, v2: initial and final speeds [m/s], inside ``speed_range``.
+        steps: N, the number of transition steps, 1..MAX_STEPS.
+        method: "ramp" (u1), "same_surface" (u2, problem (29)), "connecting" (u3, chained (30) through
+            equally spaced intermediate speeds) or "best" (the least J2 of the three, preferring plans
+            whose constraints hold).
+        v_f: the speed whose optimal surface carries "ramp" and "same_surface" [m/s].
+        library: an orbit library to compose from without solving (not available yet: must be None).
+        params, settings: robot and problem (defaults of DESIGN.md).
+        speed_range: the range of speeds accepted [m/s].
+
+    Returns:
+        The plan; ``plan.ok`` says whether every solve converged and every constraint holds on the fine grid;
+        ``plan.violations`` names what does not.
+    """
+    lo, hi = speed_range
+    v1 = _speed("v1", v1, lo, hi)
+    v2 = _speed("v2", v2, lo, hi)
+    v_f = _speed("v_f", v_f, lo, hi)
+    n = _check_steps(steps)
+    if method not in ("ramp", "same_surface", "connecting", "best"):
+        raise InvalidInputError(f"method must be one of 'ramp', 'same_surface', 'connecting', 'best', got {method!r}")
+    if library is not None:
+        raise InvalidInputError("library must be None: composing plans from an orbit library is not available yet")
+    p = params or BipedParams()
+    st = settings or GaitSettings()
+    if method == "ramp":
+        return ramp_plan(optimal_gait(v_f, p, st), v1, v2, steps=n)
+    if method == "same_surface":
+        return SameSurfaceProblem(optimal_gait(v_f, p, st), steps=n).solve(v1, v2)
+    if method == "connecting":
+        speeds = [round(v1 + (v2 - v1) * k / n, 10) for k in range(n + 1)]
+        gaits = [optimal_gait(v, p, st) for v in speeds]
+        conns = [connection(a, b, p, st) for a, b in zip(speeds[:-1], speeds[1:], strict=True)]
+        return chain_plan(gaits, conns)
+    candidates = {m: plan_transition(v1, v2, steps=n, method=m, v_f=v_f, params=p, settings=st,
+                                     speed_range=speed_range) for m in ("ramp", "same_surface", "connecting")}
+    feasible = {m: c for m, c in candidates.items() if c.ok}
+    pool = feasible or candidates
+    chosen = min(pool, key=lambda m: pool[m].J2)
+    summary = ", ".join(f"{m}: J2={c.J2:.5g}{'' if c.ok else ' (constraints violated)'}" for m, c in candidates.items())
+    warning = f"best of {summary}: chose {chosen}"
+    if not feasible:
+        warning += "; no candidate satisfies every constraint"
+    best = candidates[chosen]
+    return dataclasses.replace(best, warnings=best.warnings + (warning,))
