@@ -48,6 +48,8 @@ def check_finite_positive(name: str, value: Any) -> float:
 
 def check_range(name: str, value: Any, low: float, high: float, unit: str = "") -> float:
     """Return ``value`` as a float if ``low <= value <= high``, else raise naming the range."""
+    if isinstance(value, bool):
+        raise InvalidInputError(f"{name} must be a number in [{low:g}, {high:g}]{unit}, got {value!r}")
     try:
         x = float(value)
     except (TypeError, ValueError):

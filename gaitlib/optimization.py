@@ -31,7 +31,7 @@ from .constraints import (
     PATH_KIND,
     constraint_functions,
 )
-from .errors import InvalidInputError, SolverFailedError, check_finite_positive
+from .errors import InvalidInputError, SolverFailedError, check_range
 from .impact import R, impact_function
 from .model import NQ, POINT_NAMES, SymbolicModel, symbolic_model
 from .orbits import Orbit, OrbitNotFoundError, evaluate_orbit
@@ -339,9 +339,7 @@ class GaitProblem:
 
     def solve(self, speed: float, *, warm_start: GaitSolution | None = None) -> GaitSolution:
         """Solve (26) at ``speed`` [m/s], optionally warm-started from a neighbouring solution."""
-        v = check_finite_positive("speed", speed)
-        if not SPEED_RANGE[0] <= v <= SPEED_RANGE[1]:
-            raise InvalidInputError(f"speed must be in [{SPEED_RANGE[0]}, {SPEED_RANGE[1]}] m/s, got {speed!r}")
+        v = check_range("speed", speed, SPEED_RANGE[0], SPEED_RANGE[1], " m/s")
         if warm_start is not None and not isinstance(warm_start, GaitSolution):
             raise InvalidInputError(f"warm_start must be a GaitSolution or None, got {type(warm_start).__name__}")
         b = self.built

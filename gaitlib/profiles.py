@@ -98,7 +98,7 @@ def _bz(c: Any, s: Any) -> Any:
     return out[0] if not isinstance(out, (ca.SX, ca.MX, ca.DM)) else out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SpeedProfile:
     """v_d(t) on one step: a Bezier polynomial in s = t / duration, held at its last value after that.
 
@@ -117,6 +117,14 @@ class SpeedProfile:
         c.setflags(write=False)
         object.__setattr__(self, "coefficients", c)
         object.__setattr__(self, "duration", check_finite_positive("duration", self.duration))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SpeedProfile):
+            return NotImplemented
+        return bool(np.array_equal(self.coefficients, other.coefficients)) and self.duration == other.duration
+
+    def __hash__(self) -> int:
+        return hash((self.coefficients.tobytes(), self.duration))
 
     @classmethod
     def constant(cls, v: float, duration: float, degree: int = PROFILE_DEGREE) -> SpeedProfile:

@@ -46,7 +46,7 @@ __all__ = [
 ALPHA_SHAPE = (N_OUTPUTS, BEZIER_DEGREE + 1)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Surface:
     """A partial zero dynamics surface PZ_alpha of (20): Bezier coefficients and the phase's ends (16).
 
@@ -73,6 +73,15 @@ class Surface:
             )
         object.__setattr__(self, "z1_plus", zp)
         object.__setattr__(self, "z1_minus", zm)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Surface):
+            return NotImplemented
+        return (bool(np.array_equal(self.alpha, other.alpha)) and self.z1_plus == other.z1_plus
+                and self.z1_minus == other.z1_minus)
+
+    def __hash__(self) -> int:
+        return hash((self.alpha.tobytes(), self.z1_plus, self.z1_minus))
 
     @property
     def step_length(self) -> float:

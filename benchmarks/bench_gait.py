@@ -1,0 +1,200 @@
+"""Benchmark of the gait optimisation (26) and of the orbit evaluation, exact Hessian vs Gauss-Newton.
+
+Measures, for each ``SolverOptions.hessian``:
+
+- the one-off build time of the CasADi/IPOPT solver, in a fresh subprocess (no caches warm);
+- per speed, a cold solve (from the built-in initial guess) and a solve warm-started from the cold
+  solution of the neighbour towards v_f = 0.30 m/s: wall time and IPOPT iterations, and their medians;
+- the wall time of a whole sweep (:func:`gaitlib.family.solve_sweep`, the chain the library uses);
+
+and, once, the median time of :func:`gaitlib.evaluate_orbit` (the reduced J1 of one orbit) over 200 calls.
+
+Run: ``.venv/bin/python benchmarks/bench_gait.py [--speeds 0.15:0.30:0.01] [--hessians exact,gauss-newton]
+[--plain]``. The table is plain text unless rich is installed and stdout is a terminal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gaitlib import GaitProblem, GaitSolution, SolverOptions, evaluate_orbit
+from gaitlib.__main__ import parse_speeds
+from gaitlib.family import FIG2_SPEEDS, V_F, solve_sweep
+
+TARGETS = {"build": 5.0, "cold": 1.0, "warm": 0.5, "evaluate_orbit": 1.0}  # [s], [s], [s], [ms]
+N_EVALUATE = 200  # calls of evaluate_orbit timed
+EVALUATE_SPEED = 0.20  # [m/s] the orbit O(0.20, alpha(0.30)) is timed
+
+_BUILD_SCRIPT = """
+import json, sys, time
+t0 = time.perf_counter()
+import gaitlib
+t1 = time.perf_counter()
+problem = gaitlib.GaitProblem(options=gaitlib.SolverOptions(hessian=sys.argv[1]))
+build = problem.build_time
+print(json.dumps({"import": t1 - t0, "build": build, "total": time.perf_counter() - t0}))
+"""
+
+
+def build_in_subprocess(hessian: str) -> dict[str, float]:
+    """Import and build times [s] in a fresh interpreter."""
+    out = subprocess.run([sys.executable, "-c", _BUILD_SCRIPT, hessian], capture_output=True, text=True,
+                         check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@dataclass
+class OptionResult:
+    hessian: str
+    build: dict[str, float]
+    cold: dict[float, GaitSolution] = field(default_factory=dict)
+    warm: dict[float, GaitSolution] = field(default_factory=dict)
+    sweep_time: float = float("nan")
+    sweep_found: int = 0
+
+    def median(self, which: str, attr: str) -> float:
+        sols = getattr(self, which).values()
+        return statistics.median(getattr(s, attr) for s in sols) if sols else float("nan")
+
+
+def bench_option(hessian: str, speeds: np.ndarray) -> OptionResult:
+    res = OptionResult(hessian=hessian, build=build_in_subprocess(hessian))
+    options = SolverOptions(hessian=hessian)
+    problem = GaitProblem(options=options)
+    _ = problem.built  # build here too, outside the timings
+    for v in speeds:
+        res.cold[float(v)] = problem.solve(float(v))
+    i0 = int(np.argmin(np.abs(speeds - V_F)))
+    for i, v in enumerate(speeds):
+        if i == i0:
+            continue
+        neighbour = res.cold[float(speeds[i - 1 if i > i0 else i + 1])]
+        res.warm[float(v)] = problem.solve(float(v), warm_start=neighbour)
+    t0 = time.perf_counter()
+    sweep = solve_sweep(speeds, options=options)
+    res.sweep_time = time.perf_counter() - t0
+    res.sweep_found = sum(s.found for s in sweep)
+    return res
+
+
+def bench_evaluate_orbit(surface: GaitSolution) -> float:
+    """Median wall time [ms] of evaluate_orbit(surface, EVALUATE_SPEED)."""
+    for _ in range(5):
+        evaluate_orbit(surface, EVALUATE_SPEED)
+    times = []
+    for _ in range(N_EVALUATE):
+        t0 = time.perf_counter()
+        evaluate_orbit(surface, EVALUATE_SPEED)
+        times.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(times)
+
+
+def _cell(sol: GaitSolution | None) -> str:
+    if sol is None:
+        return "-"
+    flag = "" if sol.found else "!"
+    return f"{sol.solve_time:5.2f} s {sol.iterations:3d}it{flag}"
+
+
+def _verdict(value: float, target: float) -> str:
+    return "ok" if value <= target else "MISSED"
+
+
+def tables(results: list[OptionResult], speeds: np.ndarray, eval_ms: float) -> tuple[list[str], list[list[str]],
+                                                                                      list[str], list[list[str]]]:
+    head = ["v [m/s]"]
+    for r in results:
+        head += [f"{r.hessian} cold", f"{r.hessian} warm", f"{r.hessian} J1 (cold)", "warm-cold"]
+    rows = []
+    for v in speeds:
+        v = float(v)
+        row = [f"{v:.2f}"]
+        for r in results:
+            c, w = r.cold[v], r.warm.get(v)
+            diff = f"{(w.J1 - c.J1) / c.J1:+.1e}" if w is not None else "-"
+            row += [_cell(c), _cell(w), f"{c.J1:.6f}", diff]
+        rows.append(row)
+    shead = ["metric"] + [r.hessian for r in results] + ["target"]
+    srows = [
+        ["build, fresh process [s]"] + [f"{r.build['build']:.2f} ({_verdict(r.build['build'], TARGETS['build'])})"
+                                        for r in results] + [f"<= {TARGETS['build']:g}"],
+        ["import gaitlib [s]"] + [f"{r.build['import']:.2f}" for r in results] + [""],
+        ["cold solve, median [s]"] + [f"{r.median('cold', 'solve_time'):.2f} "
+                                      f"({_verdict(r.median('cold', 'solve_time'), TARGETS['cold'])})"
+                                      for r in results] + [f"<= {TARGETS['cold']:g}"],
+        ["warm solve, median [s]"] + [f"{r.median('warm', 'solve_time'):.2f} "
+                                      f"({_verdict(r.median('warm', 'solve_time'), TARGETS['warm'])})"
+                                      for r in results] + [f"<= {TARGETS['warm']:g}"],
+        ["cold iterations, median"] + [f"{r.median('cold', 'iterations'):.0f}" for r in results] + [""],
+        ["warm iterations, median"] + [f"{r.median('warm', 'iterations'):.0f}" for r in results] + [""],
+        [f"sweep of {len(speeds)} speeds, wall [s]"] + [f"{r.sweep_time:.1f} ({r.sweep_found}/{len(speeds)} found)"
+                                                        for r in results] + [""],
+        ["cold found"] + [f"{sum(s.found for s in r.cold.values())}/{len(r.cold)}" for r in results] + [""],
+        ["warm found"] + [f"{sum(s.found for s in r.warm.values())}/{len(r.warm)}" for r in results] + [""],
+        [f"evaluate_orbit, median of {N_EVALUATE} [ms]",
+         f"{eval_ms:.3f} ({_verdict(eval_ms, TARGETS['evaluate_orbit'])})"]
+        + [""] * (len(results) - 1) + [f"<= {TARGETS['evaluate_orbit']:g}"],
+    ]
+    if len(results) > 1:
+        a, b = results[0], results[1]
+        rel = max(abs(b.cold[v].J1 - a.cold[v].J1) / a.cold[v].J1 for v in a.cold)
+        srows.append([f"max |J1 {b.hessian} - J1 {a.hessian}| / J1 (cold)", f"{rel:.1e}"] + [""] * len(results))
+    return head, rows, shead, srows
+
+
+def _plain(head: list[str], rows: list[list[str]]) -> str:
+    widths = [max(len(x) for x in col) for col in zip(head, *rows, strict=True)]
+    fmt = lambda r: "  ".join(x.rjust(w) if i else x.ljust(w) for i, (x, w) in enumerate(zip(r, widths, strict=True)))  # noqa: E731
+    return "\n".join([fmt(head), "  ".join("-" * w for w in widths), *map(fmt, rows)])
+
+
+def print_tables(head, rows, shead, srows, plain: bool) -> None:
+    if not plain and sys.stdout.isatty():
+        try:
+            from rich.console import Console
+            from rich.table import Table
+        except ImportError:
+            pass
+        else:
+            console = Console()
+            for h, rs, title in ((head, rows, "per speed"), (shead, srows, "summary")):
+                t = Table(title=title)
+                for c in h:
+                    t.add_column(c)
+                for r in rs:
+                    t.add_row(*r)
+                console.print(t)
+            return
+    print("per speed: time and IPOPT iterations ('!' = not found); warm-cold = relative J1 difference")
+    print(_plain(head, rows))
+    print()
+    print(_plain(shead, srows))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--speeds", type=parse_speeds, default=FIG2_SPEEDS, help="START:STOP:STEP or a list")
+    parser.add_argument("--hessians", default="exact,gauss-newton", help="comma list of SolverOptions.hessian")
+    parser.add_argument("--plain", action="store_true", help="plain-text table even if rich is installed")
+    args = parser.parse_args(argv)
+    speeds = np.sort(np.asarray(args.speeds, dtype=float))
+    t0 = time.perf_counter()
+    results = [bench_option(h, speeds) for h in args.hessians.split(",")]
+    ref = results[0].cold[float(speeds[int(np.argmin(np.abs(speeds - V_F)))])]
+    eval_ms = bench_evaluate_orbit(ref)
+    print(f"gait optimisation (26) benchmark: {len(speeds)} speeds {speeds[0]:g}..{speeds[-1]:g} m/s, "
+          f"{time.perf_counter() - t0:.0f} s in all")
+    print_tables(*tables(results, speeds, eval_ms), plain=args.plain)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
