@@ -26,8 +26,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ._nlp import BuiltNLP, Constraints, impact_scale, ipopt_options, path_scale
 from .constraints import (
-    IMPACT_KIND,
     PATH_KIND,
     constraint_functions,
 )
@@ -187,17 +187,6 @@ def initial_guess(params: BipedParams, speed: float, step_length: float = 0.25) 
     return x
 
 
-@dataclass(frozen=True)
-class _Built:
-    solver: ca.Function
-    unpack: ca.Function
-    lbg: np.ndarray
-    ubg: np.ndarray
-    lbx: np.ndarray
-    ubx: np.ndarray
-    build_time: float
-
-
 def _symbolic_step(model: SymbolicModel, x: ca.SX, v: ca.SX, eps: float) -> dict[str, ca.SX]:
     """The chain of derived quantities listed in the module docstring, from (x, v)."""
     q_minus = x[LAYOUT.q_minus]
@@ -223,7 +212,7 @@ def _symbolic_step(model: SymbolicModel, x: ca.SX, v: ca.SX, eps: float) -> dict
 
 
 @functools.lru_cache(maxsize=8)
-def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) -> _Built:
+def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) -> BuiltNLP:
     t0 = time.perf_counter()
     model = symbolic_model(params)
     cons = constraint_functions(model)
@@ -237,13 +226,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     mg = params.total_mass * params.g
 
     nodes, weights = clenshaw_curtis(settings.n_nodes)
-    g, lbg, ubg = [], [], []
-
-    def add(expr: ca.SX, lo: float, hi: float) -> None:
-        n = expr.numel()
-        g.append(ca.vec(expr))
-        lbg.extend([lo] * n)
-        ubg.extend([hi] * n)
+    cons_g = Constraints()
+    add = cons_g.add
 
     # landing flat on the ground (N3): swing sole height and angle zero at q-
     P_m = model.points(s["q_minus"])
@@ -257,10 +241,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     add(alpha[1, :], 0.0, ca.inf)
     add(alpha[3, :], -ca.inf, 0.0)
     # physical impact
-    scale_imp = {"impulse": params.total_mass * 0.3, "angular_impulse": params.total_mass * 0.3 * 0.1,
-                 "speed": 0.1}
     imp = cons.impact(s["q_minus"], s["dq_minus"], d, d, settings.clearance, settings.max_landing_speed, 1.0)
-    add(imp / ca.DM([scale_imp[k] for k in IMPACT_KIND]), 0.0, ca.inf)
+    add(imp / impact_scale(params), 0.0, ca.inf)
     # path constraints and J1 at the nodes
     t_nodes = T * ca.DM(nodes)
     z1_n, z2_n = reduced_state(t_nodes, z1p, z2p, v, eps)
@@ -270,7 +252,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     args = (z1_n.T, z2_n.T, dz2_n.T, ca.repmat(alpha, 1, n), z1p * ones, z1m * ones)
     u_n = pzf.torque.map(n)(*args)[0]
     path = cons.path.map(n)(*args, settings.clearance * ones)
-    scale_path = {"force": mg, "moment": mg * 0.5 * params.foot_length, "height": settings.clearance}
+    scale_path = path_scale(params, settings)
     keep = [i for i, k in enumerate(PATH_KIND) if k != "angle"]
     for i in keep:
         row = path[i, :] / scale_path[PATH_KIND[i]]
@@ -281,35 +263,27 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     r = ca.vec(u_n * ca.repmat(ca.sqrt(ca.DM(weights).T * T / (mg * d)), NQ, 1))
     J1 = ca.dot(r, r)
 
-    nlp = {"x": x, "p": v, "f": J1, "g": ca.vertcat(*g)}
+    nlp = {"x": x, "p": v, "f": J1, "g": cons_g.expr}
     extra: dict[str, Any] = {}
     if options.hessian == "gauss-newton":
         lam_f = ca.MX.sym("lam_f") if isinstance(x, ca.MX) else ca.SX.sym("lam_f")
-        lam_g = (ca.MX if isinstance(x, ca.MX) else ca.SX).sym("lam_g", len(lbg))
+        lam_g = (ca.MX if isinstance(x, ca.MX) else ca.SX).sym("lam_g", len(cons_g))
         # Gauss-Newton: 2 Jr^T Jr for the objective, constraint curvature left out. Cheap iterations (no
         # second derivatives of the dynamics) but linear convergence; see benchmarks/bench_gait.py.
         Jr = ca.jacobian(r, x)
         H = 2.0 * lam_f * (Jr.T @ Jr)
         extra["hess_lag"] = ca.Function("nlp_hess_l", [x, v, lam_f, lam_g], [ca.triu(H)],
                                         ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    opts = {**extra,
-        "ipopt": {
-            "tol": options.tol, "constr_viol_tol": options.constr_viol_tol, "max_iter": options.max_iter,
-            "max_cpu_time": options.max_cpu_time, "linear_solver": options.linear_solver,
-            "print_level": options.print_level, "sb": "yes", "mu_strategy": "adaptive",
-        },
-        "print_time": False,
-    }
-    solver = ca.nlpsol("gait_26", "ipopt", nlp, opts)
+    solver = ca.nlpsol("gait_26", "ipopt", nlp, {**extra, **ipopt_options(options, mu_strategy="adaptive")})
     unpack = ca.Function("unpack", [x, v], [alpha, z1p, z1m, T, z2p, s["z2m"], J1],
                          ["x", "v"], ["alpha", "z1p", "z1m", "T", "z2p", "z2m", "J1"])
     lbx = np.full(N_X, -1.6)
     ubx = np.full(N_X, 1.6)
     lbx[LAYOUT.T], ubx[LAYOUT.T] = 0.05, 10.0
     lbx[LAYOUT.z2_plus], ubx[LAYOUT.z2_plus] = 1e-3, 5.0
-    built = _Built(solver=solver, unpack=unpack, lbg=np.array(lbg), ubg=np.array(ubg), lbx=lbx, ubx=ubx,
-                   build_time=time.perf_counter() - t0)
-    log.info("built gait problem (26): %d variables, %d constraints in %.2f s", N_X, len(lbg), built.build_time)
+    built = BuiltNLP(solver=solver, unpack=unpack, lbg=np.array(cons_g.lbg), ubg=np.array(cons_g.ubg), lbx=lbx,
+                     ubx=ubx, build_time=time.perf_counter() - t0)
+    log.info("built gait problem (26): %d variables, %d constraints in %.2f s", N_X, len(cons_g), built.build_time)
     return built
 
 
@@ -329,7 +303,7 @@ class GaitProblem:
         self.options = options or SolverOptions()
 
     @property
-    def built(self) -> _Built:
+    def built(self) -> BuiltNLP:
         return _build(self.params, self.settings, self.options)
 
     @property
@@ -342,19 +316,14 @@ class GaitProblem:
         v = check_range("speed", speed, SPEED_RANGE[0], SPEED_RANGE[1], " m/s")
         if warm_start is not None and not isinstance(warm_start, GaitSolution):
             raise InvalidInputError(f"warm_start must be a GaitSolution or None, got {type(warm_start).__name__}")
-        b = self.built
-        kw: dict[str, Any] = {"p": v, "lbg": b.lbg, "ubg": b.ubg, "lbx": b.lbx, "ubx": b.ubx}
         if warm_start is not None:
             x0 = warm_start.x.copy()
             x0[LAYOUT.T] *= warm_start.speed / v  # same step length at the new speed
-            kw["x0"] = x0
         else:
-            kw["x0"] = initial_guess(self.params, v)
-        solver = b.solver
+            x0 = initial_guess(self.params, v)
         t0 = time.perf_counter()
-        sol = solver(**kw)
+        sol, stats = self.built(x0, v)
         solve_time = time.perf_counter() - t0
-        stats = solver.stats()
         return self._judge(v, sol, stats, solve_time)
 
     def _judge(self, v: float, sol: dict[str, Any], stats: dict[str, Any], solve_time: float) -> GaitSolution:

@@ -26,7 +26,8 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
-from .constraints import IMPACT_KIND, PATH_KIND, constraint_functions
+from ._nlp import BuiltNLP, Constraints, impact_scale, ipopt_options, path_scale
+from .constraints import PATH_KIND, constraint_functions
 from .errors import InvalidInputError, SolverFailedError
 from .model import NQ, symbolic_model
 from .optimization import GaitSolution, clenshaw_curtis
@@ -108,17 +109,6 @@ def ramp_plan(surface: GaitSolution, v1: float, v2: float, *, steps: int = 3) ->
 
 
 # ------------------------------------------------------------------------------------- u2: problem (29)
-@dataclass(frozen=True)
-class _Built29:
-    solver: ca.Function
-    unpack: ca.Function
-    lbg: np.ndarray
-    ubg: np.ndarray
-    lbx: np.ndarray
-    ubx: np.ndarray
-    build_time: float
-
-
 def _profile_matrix(free: Any, v_start: Any, v_end: Any, n: int) -> list[Any]:
     """Per-step coefficient rows from the free vector: [interior (K-1) per step, then N-1 junctions]."""
     rows = []
@@ -130,7 +120,7 @@ def _profile_matrix(free: Any, v_start: Any, v_end: Any, n: int) -> list[Any]:
 
 
 @functools.lru_cache(maxsize=8)
-def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int) -> _Built29:
+def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int) -> BuiltNLP:
     t0 = time.perf_counter()
     model = symbolic_model(params)
     cons = constraint_functions(model)
@@ -155,16 +145,11 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     nodes, weights = clenshaw_curtis(N_NODES_PROFILE)
     m = N_NODES_PROFILE
     ones = ca.DM.ones(1, m)
-    g, lbg, ubg = [], [], []
+    cons_g = Constraints()
+    add = cons_g.add
 
-    def add(expr: ca.SX, lo: float, hi: float) -> None:
-        g.append(ca.vec(expr))
-        lbg.extend([lo] * expr.numel())
-        ubg.extend([hi] * expr.numel())
-
-    scale_path = {"force": mg, "moment": mg * 0.5 * params.foot_length}
-    scale_imp = {"impulse": params.total_mass * 0.3, "angular_impulse": params.total_mass * 0.03, "speed": 0.1}
-    contact_rows = [i for i, k in enumerate(PATH_KIND) if k in scale_path]
+    scale_path = path_scale(params, settings)
+    contact_rows = [i for i, k in enumerate(PATH_KIND) if k in ("force", "moment")]
     effort = 0
     z2p = z2_entry
     for k in range(n):
@@ -180,19 +165,16 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
         z1e, z2e, _ = profile_state(Ts[k], Ts[k], rows[k], z1p, z2p, eps)
         add(z1e - z1m, 0.0, 0.0)  # the step ends at the guard
         imp = cons.impact(q_minus, psi_minus * z2e, d, d, settings.clearance, settings.max_landing_speed, 1.0)
-        add(imp / ca.DM([scale_imp[s] for s in IMPACT_KIND]), 0.0, ca.inf)
+        add(imp / impact_scale(params), 0.0, ca.inf)
         z2p = delta * z2e  # reset (24)
     add(z2p - z2_target, 0.0, 0.0)  # (T4): the last impact lands exactly on O(v2, alpha)
     J2 = (e_fixed + effort) / (mg * (n + 2) * d)
-    nlp = {"x": x, "p": p, "f": J2 + RHO * sigma, "g": ca.vertcat(*g)}
-    opts = {"ipopt": {"tol": options.tol, "constr_viol_tol": options.constr_viol_tol, "max_iter": options.max_iter,
-                      "max_cpu_time": options.max_cpu_time, "linear_solver": options.linear_solver,
-                      "print_level": options.print_level, "sb": "yes"}, "print_time": False}
-    solver = ca.nlpsol("same_surface_29", "ipopt", nlp, opts)
+    nlp = {"x": x, "p": p, "f": J2 + RHO * sigma, "g": cons_g.expr}
+    solver = ca.nlpsol("same_surface_29", "ipopt", nlp, ipopt_options(options))
     unpack = ca.Function("unpack29", [x, p], [ca.vertcat(*rows), ca.vertcat(*Ts), J2])
     lbx = np.r_[np.full(n_free, 0.01), np.full(n, 0.05), 0.0]
     ubx = np.r_[np.full(n_free, 2.0), np.full(n, 10.0), 1.0]
-    return _Built29(solver, unpack, np.array(lbg), np.array(ubg), lbx, ubx, time.perf_counter() - t0)
+    return BuiltNLP(solver, unpack, np.array(cons_g.lbg), np.array(cons_g.ubg), lbx, ubx, time.perf_counter() - t0)
 
 
 class SameSurfaceProblem:
@@ -204,7 +186,7 @@ class SameSurfaceProblem:
         self.options = options or SolverOptions()
 
     @property
-    def built(self) -> _Built29:
+    def built(self) -> BuiltNLP:
         return _build29(self.surface.params, self.surface.settings, self.options, self.steps)
 
     def solve(self, v1: float, v2: float) -> TransitionPlan:
@@ -223,9 +205,8 @@ class SameSurfaceProblem:
         x0 = np.r_[interior, vs[1:-1], T0, 0.0]
         b = self.built
         t0 = time.perf_counter()
-        res = b.solver(x0=x0, p=p, lbx=b.lbx, ubx=b.ubx, lbg=b.lbg, ubg=b.ubg)
+        res, stats = b(x0, p)
         solve_time = time.perf_counter() - t0
-        stats = b.solver.stats()
         status = str(stats.get("return_status", "unknown"))
         C, Ts, _ = b.unpack(res["x"], p)
         C, Ts = np.array(C), np.array(Ts).ravel()
@@ -256,19 +237,8 @@ def beta_boundary(alpha_a: Any, z1p_a: Any, z1m_a: Any, alpha_b: Any, z1p_b: Any
     return cat(b0, b1, mid, b5, b6) if isinstance(mid, (ca.SX, ca.MX)) else cat(b0, b1, *mid.T, b5, b6)
 
 
-@dataclass(frozen=True)
-class _Built30:
-    solver: ca.Function
-    unpack: ca.Function
-    lbg: np.ndarray
-    ubg: np.ndarray
-    lbx: np.ndarray
-    ubx: np.ndarray
-    build_time: float
-
-
 @functools.lru_cache(maxsize=8)
-def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions) -> _Built30:
+def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions) -> BuiltNLP:
     t0 = time.perf_counter()
     model = symbolic_model(params)
     cons = constraint_functions(model)
@@ -287,12 +257,8 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     z1p, z1m = z1p_a, z1m_b
     d = z1m - z1p
     coeffs = ca.horzcat(v, prof_mid.T, v_next)
-    g, lbg, ubg = [], [], []
-
-    def add(expr: ca.SX, lo: float, hi: float) -> None:
-        g.append(ca.vec(expr))
-        lbg.extend([lo] * expr.numel())
-        ubg.extend([hi] * expr.numel())
+    cons_g = Constraints()
+    add = cons_g.add
 
     m = N_NODES_CONNECTING
     nodes, weights = clenshaw_curtis(m)
@@ -306,8 +272,7 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     # knees at the nodes, not on the coefficients: beta_5 is alpha(v')'s end rescaled to beta's length,
     # which can push a coefficient of a straight knee (an active bound of alpha(v')) just past zero while
     # the knee itself stays bent; the fine-grid re-check judges the knee angle.
-    scale_path = {"force": mg, "moment": mg * 0.5 * params.foot_length, "height": settings.clearance,
-                  "angle": 1.0}
+    scale_path = path_scale(params, settings)
     for i, kind in enumerate(PATH_KIND):
         row = path[i, :] / scale_path[kind]
         add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf)
@@ -319,19 +284,14 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     # the end of beta is alpha(v')'s end (TR1), so its touch-down is judged with alpha(v')'s own step length
     d_b = z1m_b - z1p_b
     imp = cons.impact(q_m, psi_m * z2e, d_b, d_b, settings.clearance, settings.max_landing_speed, 1.0)
-    scale_imp = {"impulse": params.total_mass * 0.3, "angular_impulse": params.total_mass * 0.03, "speed": 0.1}
-    add(imp / ca.DM([scale_imp[s] for s in IMPACT_KIND]), 0.0, ca.inf)
+    add(imp / impact_scale(params), 0.0, ca.inf)
     J1 = effort / (mg * d)
-    nlp = {"x": x, "p": p, "f": J1, "g": ca.vertcat(*g)}
-    opts = {"ipopt": {"tol": options.tol, "constr_viol_tol": options.constr_viol_tol, "max_iter": options.max_iter,
-                      "max_cpu_time": options.max_cpu_time, "linear_solver": options.linear_solver,
-                      "print_level": options.print_level, "sb": "yes", "mu_strategy": "adaptive"},
-            "print_time": False}
-    solver = ca.nlpsol("connecting_30", "ipopt", nlp, opts)
+    nlp = {"x": x, "p": p, "f": J1, "g": cons_g.expr}
+    solver = ca.nlpsol("connecting_30", "ipopt", nlp, ipopt_options(options, mu_strategy="adaptive"))
     unpack = ca.Function("unpack30", [x, p], [beta, coeffs, T, z2e, J1])
     lbx = np.r_[np.full(12, -1.6), np.full(K - 1, 0.01), 0.05]
     ubx = np.r_[np.full(12, 1.6), np.full(K - 1, 2.0), 10.0]
-    return _Built30(solver, unpack, np.array(lbg), np.array(ubg), lbx, ubx, time.perf_counter() - t0)
+    return BuiltNLP(solver, unpack, np.array(cons_g.lbg), np.array(cons_g.ubg), lbx, ubx, time.perf_counter() - t0)
 
 
 @dataclass(frozen=True)
@@ -371,7 +331,7 @@ class ConnectingProblem:
         self.options = options or SolverOptions()
 
     @property
-    def built(self) -> _Built30:
+    def built(self) -> BuiltNLP:
         return _build30(self.params, self.settings, self.options)
 
     def solve(self, a: GaitSolution, b: GaitSolution) -> ConnectingSolution:
@@ -393,8 +353,7 @@ class ConnectingProblem:
         best: tuple[float, Any, dict[str, Any]] | None = None
         for mid0 in (0.5 * (Sa.alpha[:, 2:5] + Sb.alpha[:, 2:5]), Sb.alpha[:, 2:5], Sa.alpha[:, 2:5]):
             x0 = np.r_[mid0.ravel(order="F"), prof0, T0]
-            res = bl.solver(x0=x0, p=p, lbx=bl.lbx, ubx=bl.ubx, lbg=bl.lbg, ubg=bl.ubg)
-            stats = dict(bl.solver.stats())
+            res, stats = bl(x0, p)
             ok = bool(stats.get("success", False))
             key = float(res["f"]) if ok else math.inf
             if best is None or key < best[0]:

@@ -1,0 +1,80 @@
+"""Plumbing shared by the three optimisation problems (26), (29) and (30): constraint lists, scaling of the
+constraint margins, IPOPT options and the built-solver record."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .constraints import IMPACT_KIND
+from .parameters import BipedParams
+from .settings import GaitSettings, SolverOptions
+
+__all__ = ["Constraints", "BuiltNLP", "ipopt_options", "path_scale", "impact_scale"]
+
+
+@dataclass
+class Constraints:
+    """lbg <= g <= ubg, assembled one block at a time."""
+
+    g: list[Any] = field(default_factory=list)
+    lbg: list[float] = field(default_factory=list)
+    ubg: list[float] = field(default_factory=list)
+
+    def add(self, expr: Any, lo: float, hi: float) -> None:
+        self.g.append(ca.vec(expr))
+        self.lbg.extend([lo] * expr.numel())
+        self.ubg.extend([hi] * expr.numel())
+
+    def __len__(self) -> int:
+        return len(self.lbg)
+
+    @property
+    def expr(self) -> Any:
+        return ca.vertcat(*self.g)
+
+
+@dataclass(frozen=True)
+class BuiltNLP:
+    """A solver built once, its unpacking Function and the bounds it is called with."""
+
+    solver: ca.Function
+    unpack: ca.Function
+    lbg: np.ndarray
+    ubg: np.ndarray
+    lbx: np.ndarray
+    ubx: np.ndarray
+    build_time: float  # [s]
+
+    def __call__(self, x0: np.ndarray, p: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Solve from ``x0`` with parameters ``p``; returns (result, IPOPT statistics)."""
+        res = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        return res, dict(self.solver.stats())
+
+
+def ipopt_options(options: SolverOptions, **ipopt: Any) -> dict[str, Any]:
+    """nlpsol options for IPOPT from :class:`SolverOptions` (plus problem-specific IPOPT options)."""
+    return {
+        "ipopt": {
+            "tol": options.tol, "constr_viol_tol": options.constr_viol_tol, "max_iter": options.max_iter,
+            "max_cpu_time": options.max_cpu_time, "linear_solver": options.linear_solver,
+            "print_level": options.print_level, "sb": "yes", **ipopt,
+        },
+        "print_time": False,
+    }
+
+
+def path_scale(params: BipedParams, settings: GaitSettings) -> dict[str, float]:
+    """Scale of each kind of path margin, so that the NLP's constraint rows are O(1)."""
+    mg = params.total_mass * params.g
+    return {"force": mg, "moment": mg * 0.5 * params.foot_length, "height": settings.clearance, "angle": 1.0}
+
+
+def impact_scale(params: BipedParams) -> ca.DM:
+    """Scale of the impact margins (impulses of a robot at ~0.3 m/s, speeds of ~0.1 m/s), in order."""
+    p0 = params.total_mass * 0.3
+    scale = {"impulse": p0, "angular_impulse": p0 * 0.1, "speed": 0.1}
+    return ca.DM([scale[k] for k in IMPACT_KIND])
