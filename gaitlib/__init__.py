@@ -11,13 +11,32 @@ from .optimization import GaitOptimizationError, GaitProblem, GaitSolution, solv
 from .orbits import Orbit, OrbitNotFoundError, Tolerances, evaluate_orbit
 from .outputs import bezier, bezier_derivative, phase
 from .parameters import BipedParams
+from .plans import PlanStep, TransitionPlan
+from .profiles import SpeedProfile
 from .settings import GaitSettings, SolverOptions
 from .simulation import Simulation, StepCommand, poincare_eigenvalues, simulate, simulate_passive
+from .transitions import (
+    ConnectingProblem,
+    SameSurfaceProblem,
+    TransitionError,
+    chain_plan,
+    plan_transition,
+    ramp_plan,
+)
 from .zero_dynamics import Surface, reset_map
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ConnectingProblem",
+    "PlanStep",
+    "SameSurfaceProblem",
+    "SpeedProfile",
+    "TransitionError",
+    "TransitionPlan",
+    "chain_plan",
+    "plan_transition",
+    "ramp_plan",
     "Biped",
     "BipedParams",
     "GaitlibError",

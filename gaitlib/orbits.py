@@ -182,6 +182,12 @@ class Orbit:
         }
 
 
+@functools.lru_cache(maxsize=512)
+def _reset(model: SymbolicModel, surface: Surface) -> ResetMap:
+    """(24) depends on the surface only: computed once per surface for all the speeds walked on it."""
+    return reset_map(model, surface)
+
+
 def step_effort(model: SymbolicModel, surface: Surface, z2_plus: float, v: float, epsilon: float,
                 period: float, n: int = N_QUADRATURE) -> float:
     """Integral of u^T u over one step of (22) with constant v (Gauss-Legendre in time)."""
@@ -221,7 +227,7 @@ def evaluate_orbit(surface: Any, speed: float, *, epsilon: float | None = None,
     eps = check_finite_positive("epsilon", settings.epsilon if epsilon is None else epsilon)
     p = params or BipedParams()
     model = symbolic_model(p)
-    reset = reset_map(model, surface)
+    reset = _reset(model, surface)
     delta = reset.delta
     d = surface.step_length
     if not delta > 0.0:
