@@ -20,15 +20,17 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 
 from ._casadi import sx_function
 from .impact import impact_function
 from .model import NQ, POINT_NAMES, SymbolicModel
+from .parameters import BipedParams
 from .zero_dynamics import ALPHA_SHAPE, pz_functions
 
-__all__ = ["PATH_MARGIN_NAMES", "IMPACT_MARGIN_NAMES", "ConstraintFunctions", "constraint_functions"]
+__all__ = ["contact_margins", "PATH_MARGIN_NAMES", "IMPACT_MARGIN_NAMES", "ConstraintFunctions", "constraint_functions"]
 
 PATH_MARGIN_NAMES = (
     "normal_force",  # (D4) [N]
@@ -68,6 +70,13 @@ class ConstraintFunctions:
     impact: ca.Function
 
 
+def contact_margins(p: BipedParams, lam: Any) -> Any:
+    """(D4), (D3) both sides, (D5) both sides from lambda = (Fx, Fy, Mz) (rows of any number of columns)."""
+    Fx, Fy, Mz = lam[0, :], lam[1, :], lam[2, :]
+    half = 0.5 * p.foot_length
+    return ca.vertcat(Fy, p.mu * Fy - Fx, p.mu * Fy + Fx, half * Fy - Mz, half * Fy + Mz)
+
+
 @functools.lru_cache(maxsize=16)
 def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
     """Build the margin Functions of one robot."""
@@ -77,17 +86,11 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
     alpha = ca.SX.sym("alpha", *ALPHA_SHAPE)
     z1p, z1m, h_max = ca.SX.sym("z1_plus"), ca.SX.sym("z1_minus"), ca.SX.sym("h_max")
     u, lam, q, dq, ddq, tau = fns.torque(z1, z2, dz2, alpha, z1p, z1m)
-    Fx, Fy, Mz = lam[0], lam[1], lam[2]
-    half = 0.5 * p.foot_length
     P = model.points(q)
     idx = {n: i for i, n in enumerate(POINT_NAMES)}
     h = h_max * ca.sin(ca.pi * tau)
     path = ca.vertcat(
-        Fy,
-        p.mu * Fy - Fx,
-        p.mu * Fy + Fx,
-        half * Fy - Mz,
-        half * Fy + Mz,
+        contact_margins(p, lam),
         P[1, idx["swing_toe"]] - h,
         P[1, idx["swing_heel"]] - h,
         q[1],
@@ -114,6 +117,7 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
     rise = slope * ca.pi * h_max * z2_plus / d_after
     fall = slope * ca.pi * h_max * z2_minus / d_before
     Px, Py, Pm = imp[0], imp[1], imp[2]
+    half = 0.5 * p.foot_length
     impact = ca.vertcat(
         Py,
         p.mu * Py - Px,

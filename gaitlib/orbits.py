@@ -183,7 +183,7 @@ class Orbit:
 
 
 @functools.lru_cache(maxsize=512)
-def _reset(model: SymbolicModel, surface: Surface) -> ResetMap:
+def cached_reset(model: SymbolicModel, surface: Surface) -> ResetMap:
     """(24) depends on the surface only: computed once per surface for all the speeds walked on it."""
     return reset_map(model, surface)
 
@@ -227,7 +227,7 @@ def evaluate_orbit(surface: Any, speed: float, *, epsilon: float | None = None,
     eps = check_finite_positive("epsilon", settings.epsilon if epsilon is None else epsilon)
     p = params or BipedParams()
     model = symbolic_model(p)
-    reset = _reset(model, surface)
+    reset = cached_reset(model, surface)
     delta = reset.delta
     d = surface.step_length
     if not delta > 0.0:

@@ -22,7 +22,7 @@ from scipy.optimize import brentq
 from .constraints import IMPACT_KIND, IMPACT_MARGIN_NAMES, PATH_KIND, PATH_MARGIN_NAMES, constraint_functions
 from .errors import InvalidInputError
 from .model import SymbolicModel, symbolic_model
-from .orbits import Tolerances, _gauss_legendre
+from .orbits import Tolerances, _gauss_legendre, cached_reset
 from .parameters import BipedParams
 from .profiles import SpeedProfile, profile_state
 from .settings import GaitSettings
@@ -252,7 +252,7 @@ def run_plan(steps: list[tuple[str, Surface, SpeedProfile]], z2_plus: float, *, 
                 bad[f"step{k}.{name}"] = value
         out.append(PlanStep(role=role, surface=surface, profile=profile, epsilon=epsilon, z2_plus=z2p,
                             z2_minus=run.z2_minus, duration=run.duration, effort=run.effort))
-        z2p = reset_map(model, surface, nxt).delta * run.z2_minus
+        z2p = cached_reset(model, surface).delta * run.z2_minus  # (24): delta depends on this surface only
     return out, bad
 
 

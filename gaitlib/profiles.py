@@ -14,11 +14,14 @@ on numpy arrays and on CasADi symbols, so the optimisers (29), (30) and the plan
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from math import comb
 from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.polynomial import Polynomial
 
 from .errors import InvalidInputError, check_finite_positive
 from .outputs import bezier
@@ -67,6 +70,10 @@ def profile_state(t: Any, T: Any, coeffs: Any, z1_plus: Any, z2_plus: Any, epsil
         z1_plus, z2_plus: the state at t = 0.
         epsilon: gain of (T1) [1/s].
     """
+    if not isinstance(t, (ca.SX, ca.MX)) and not isinstance(T, (ca.SX, ca.MX)) and not isinstance(
+            coeffs, (ca.SX, ca.MX, ca.DM)):
+        return _profile_state_numeric(np.asarray(t, dtype=float), float(T), np.asarray(coeffs, dtype=float).ravel(),
+                                      z1_plus, z2_plus, float(epsilon))
     c = _row(coeffs)
     s = t / T
     k = -1.0 / (epsilon * T)
@@ -90,6 +97,33 @@ def profile_state(t: Any, T: Any, coeffs: Any, z1_plus: Any, z2_plus: Any, epsil
     z1 = z1_plus + T * P + (z2_plus - p0) * (1 - e) / epsilon
     v_d = _bz(c, s)
     return z1, z2, v_d
+
+
+@functools.lru_cache(maxsize=1024)
+def _power_form(coeffs: tuple[float, ...], T: float, epsilon: float) -> tuple[Polynomial, Polynomial, Polynomial]:
+    """(v_d, p, P) as polynomials in s: the same formulas as the symbolic path, in the power basis."""
+    K = len(coeffs) - 1
+    B = sum((c * comb(K, k) * Polynomial([0.0, 1.0]) ** k * Polynomial([1.0, -1.0]) ** (K - k)
+             for k, c in enumerate(coeffs)), Polynomial([0.0]))
+    k = -1.0 / (epsilon * T)
+    p = Polynomial([0.0])
+    D = B
+    for j in range(K + 1):
+        p = p + k**j * D
+        D = D.deriv()
+    P = p.integ()  # P(0) = 0
+    return B, p, P
+
+
+def _profile_state_numeric(t: np.ndarray, T: float, coeffs: np.ndarray, z1_plus: Any, z2_plus: Any,
+                           epsilon: float) -> tuple[Any, Any, Any]:
+    B, p, P = _power_form(tuple(coeffs.tolist()), T, epsilon)
+    s = t / T
+    e = np.exp(-epsilon * t)
+    p0 = p.coef[0]
+    z2 = p(s) + (z2_plus - p0) * e
+    z1 = z1_plus + T * P(s) + (z2_plus - p0) * (1 - e) / epsilon
+    return z1, z2, B(s)
 
 
 def _bz(c: Any, s: Any) -> Any:

@@ -27,7 +27,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ._nlp import BuiltNLP, Constraints, impact_scale, ipopt_options, path_scale
-from .constraints import PATH_KIND, constraint_functions
+from .constraints import PATH_KIND, constraint_functions, contact_margins
 from .errors import InvalidInputError, SolverFailedError
 from .model import NQ, symbolic_model
 from .optimization import GaitSolution, clenshaw_curtis
@@ -36,6 +36,7 @@ from .parameters import BipedParams
 from .plans import J2_of, TransitionPlan, run_plan
 from .profiles import PROFILE_DEGREE, SpeedProfile, profile_state
 from .settings import GaitSettings, SolverOptions
+from .surrogate import N_SERIES, SURROGATE_DEGREE, surface_series, torque_and_wrench
 from .zero_dynamics import ALPHA_SHAPE, Surface, pz_functions, reset_map
 
 __all__ = ["ramp_plan", "SameSurfaceProblem", "ConnectingProblem", "ConnectingSolution", "chain_plan",
@@ -44,7 +45,7 @@ __all__ = ["ramp_plan", "SameSurfaceProblem", "ConnectingProblem", "ConnectingSo
 log = logging.getLogger(__name__)
 
 MAX_STEPS = 10  # transition steps accepted by the planner
-N_NODES_PROFILE = 21  # nodes per step in (29): the surface is fixed, only the speed varies
+N_NODES_PROFILE = 15  # nodes per step in (29): the surface is fixed, only the speed varies
 K = PROFILE_DEGREE
 RHO = 100.0  # exact-penalty weight of the elastic slack in (29), per unit of scaled violation
 
@@ -124,7 +125,6 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     t0 = time.perf_counter()
     model = symbolic_model(params)
     cons = constraint_functions(model)
-    pzf = pz_functions(model)
     eps = settings.epsilon
     mg = params.total_mass * params.g
     n_free = n * (K - 1) + (n - 1)
@@ -133,35 +133,35 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     # (e.g. the initial orbit itself violates the ZMP), the plan is the least-violating one and says so.
     x = ca.SX.sym("x", n_free + n + 1)
     sigma = x[n_free + n]
-    # parameters: surface, its reset, the orbits at both ends and their fixed efforts
-    alpha = ca.SX.sym("alpha", *ALPHA_SHAPE)
+    # parameters: the surface's torque/wrench series (gaitlib.surrogate), its phase ends, its reset, the
+    # orbits at both ends and their fixed efforts
+    series = ca.SX.sym("series", N_SERIES, SURROGATE_DEGREE + 1)
     z1p, z1m, delta = ca.SX.sym("z1p"), ca.SX.sym("z1m"), ca.SX.sym("delta")
     q_minus, psi_minus = ca.SX.sym("q_minus", NQ), ca.SX.sym("psi_minus", NQ)
     v1, v2, z2_entry, z2_target, e_fixed = (ca.SX.sym(s) for s in ("v1", "v2", "z2_entry", "z2_target", "e_fixed"))
-    p = ca.vertcat(ca.vec(alpha), z1p, z1m, delta, q_minus, psi_minus, v1, v2, z2_entry, z2_target, e_fixed)
+    p = ca.vertcat(ca.vec(series), z1p, z1m, delta, q_minus, psi_minus, v1, v2, z2_entry, z2_target, e_fixed)
     rows = _profile_matrix(x, v1, v2, n)
     Ts = [x[n_free + k] for k in range(n)]
     d = z1m - z1p
     nodes, weights = clenshaw_curtis(N_NODES_PROFILE)
-    m = N_NODES_PROFILE
-    ones = ca.DM.ones(1, m)
     cons_g = Constraints()
     add = cons_g.add
 
     scale_path = path_scale(params, settings)
     contact_rows = [i for i, k in enumerate(PATH_KIND) if k in ("force", "moment")]
     effort = 0
+    residuals = []  # effort = |r|^2
     z2p = z2_entry
     for k in range(n):
         t = Ts[k] * ca.DM(nodes).T
         z1n, z2n, vdn = profile_state(t, Ts[k], rows[k], z1p, z2p, eps)
         dz2n = -eps * (z2n - vdn)
-        args = (z1n, z2n, dz2n, ca.repmat(alpha, 1, m), z1p * ones, z1m * ones)
-        u = pzf.torque.map(m)(*args)[0]
+        u, lam = torque_and_wrench(series, (z1n - z1p) / d, z2n, dz2n)
         effort += Ts[k] * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
-        path = cons.path.map(m)(*args, settings.clearance * ones)
+        residuals.append(ca.vec(u * ca.repmat(ca.sqrt(Ts[k] * ca.DM(weights).T), NQ, 1)))
+        contact = contact_margins(params, lam)
         for i in contact_rows:
-            add(path[i, :] / scale_path[PATH_KIND[i]] + sigma, 0.0, ca.inf)
+            add(contact[i, :] / scale_path[PATH_KIND[i]] + sigma, 0.0, ca.inf)
         z1e, z2e, _ = profile_state(Ts[k], Ts[k], rows[k], z1p, z2p, eps)
         add(z1e - z1m, 0.0, 0.0)  # the step ends at the guard
         imp = cons.impact(q_minus, psi_minus * z2e, d, d, settings.clearance, settings.max_landing_speed, 1.0)
@@ -170,7 +170,16 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     add(z2p - z2_target, 0.0, 0.0)  # (T4): the last impact lands exactly on O(v2, alpha)
     J2 = (e_fixed + effort) / (mg * (n + 2) * d)
     nlp = {"x": x, "p": p, "f": J2 + RHO * sigma, "g": cons_g.expr}
-    solver = ca.nlpsol("same_surface_29", "ipopt", nlp, ipopt_options(options))
+    extra = {}
+    if options.hessian == "gauss-newton":
+        # J2 = (e_fixed + |r|^2) / (m g (N + 2) d): Gauss-Newton 2 Jr^T Jr / (m g (N + 2) d)
+        r = ca.vertcat(*residuals)
+        Jr = ca.jacobian(r, x)
+        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", len(cons_g))
+        H = 2.0 * lam_f * (Jr.T @ Jr) / (mg * (n + 2) * d)
+        extra["hess_lag"] = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(H)],
+                                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    solver = ca.nlpsol("same_surface_29", "ipopt", nlp, {**extra, **ipopt_options(options)})
     unpack = ca.Function("unpack29", [x, p], [ca.vertcat(*rows), ca.vertcat(*Ts), J2])
     lbx = np.r_[np.full(n_free, 0.01), np.full(n, 0.05), 0.0]
     ubx = np.r_[np.full(n_free, 2.0), np.full(n, 10.0), 1.0]
@@ -196,7 +205,8 @@ class SameSurfaceProblem:
         o1, o2 = evaluate_orbit(sol, v1), evaluate_orbit(sol, v2)
         r = o1.reset
         S = sol.surface
-        p = np.r_[S.alpha.ravel(order="F"), S.z1_plus, S.z1_minus, r.delta, r.q_minus, r.psi_minus, v1, v2,
+        series = surface_series(symbolic_model(params), S)
+        p = np.r_[series.ravel(order="F"), S.z1_plus, S.z1_minus, r.delta, r.q_minus, r.psi_minus, v1, v2,
                   o1.z2_plus, o2.z2_plus, o1.effort + o2.effort]
         # initial guess: the ramp's shape, per-step durations interpolated between the orbits'
         vs = v1 + (v2 - v1) * np.arange(n + 1) / n
