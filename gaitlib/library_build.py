@@ -1,0 +1,66 @@
+"""The three kinds of library entry as pure functions of plain data, so that any executor (a loop, a Dask
+cluster) can run them: (26) per grid speed, (30) per ordered pair within the maximum jump, (29) per ordered
+pair on PZ_alpha(v_f). Each takes and returns JSON-able records (:mod:`gaitlib.library`); failures are
+records too, with their solver status, never exceptions that lose the entry."""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+from .library import (
+    LibrarySpec,
+    StoredGait,
+    connection_record,
+    gait_record,
+    same_surface_record,
+    speed_key,
+)
+from .optimization import GaitProblem
+from .zero_dynamics import Surface
+
+__all__ = ["solve_gait_entry", "solve_connection_entry", "solve_same_surface_entry", "stored_gait"]
+
+log = logging.getLogger(__name__)
+
+
+def stored_gait(record: dict[str, Any], spec: LibrarySpec) -> StoredGait:
+    """A gait record as the surface object the transition solvers take."""
+    import numpy as np
+
+    return StoredGait(
+        speed=record["speed"], found=record["found"], status=record["status"], reason=record["reason"],
+        surface=Surface(alpha=np.asarray(record["alpha"]), z1_plus=record["z1_plus"], z1_minus=record["z1_minus"]),
+        J1=record["J1"], period=record["period"], z2_plus=record["z2_plus"], multiplier=record["multiplier"],
+        iterations=record["iterations"], solve_time=record["solve_time"], margins=record["margins"],
+        params=spec.params, settings=spec.settings)
+
+
+def solve_gait_entry(spec: LibrarySpec, speed: float) -> dict[str, Any]:
+    """(26) at one grid speed (cold start; the solver is built once per process)."""
+    sol = GaitProblem(spec.params, spec.settings, spec.options).solve(speed)
+    if not sol.found:
+        log.warning("gait at %s m/s not found: %s", speed, sol.reason)
+    return gait_record(sol)
+
+
+def solve_connection_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[str, Any]) -> dict[str, Any]:
+    """(30) from O(v, alpha(v)) onto PZ_alpha(v') (the solver is built once per process)."""
+    from .transitions import ConnectingProblem
+
+    c = ConnectingProblem(spec.params, spec.settings, spec.options).solve(stored_gait(gait_a, spec),
+                                                                          stored_gait(gait_b, spec))
+    if not c.found:
+        log.warning("connection %s -> %s not found: %s %s", gait_a["speed"], gait_b["speed"], c.status, c.violations)
+    return connection_record(c)
+
+
+def solve_same_surface_entry(spec: LibrarySpec, gait_f: dict[str, Any], v1: float, v2: float) -> dict[str, Any]:
+    """(29) from O(v1, alpha(v_f)) to O(v2, alpha(v_f)) in spec.steps steps."""
+    from .transitions import SameSurfaceProblem
+
+    t0 = time.perf_counter()
+    plan = SameSurfaceProblem(stored_gait(gait_f, spec), steps=spec.steps, options=spec.options).solve(
+        speed_key(v1), speed_key(v2))
+    return same_surface_record(plan, time.perf_counter() - t0)
