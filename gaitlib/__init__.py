@@ -6,11 +6,13 @@ The public names below are the stable API; see README.md for a tour.
 from .controller import controller_functions
 from .errors import GaitlibError, InvalidInputError, SolverFailedError
 from .impact import ImpactResult, R, impact_map
+from .library import LibraryCorruptError, LibraryError, LibraryMismatchError, LibrarySpec, OrbitLibrary
 from .model import Biped, symbolic_model
 from .optimization import GaitOptimizationError, GaitProblem, GaitSolution, solve_gait, solve_gait_strict
 from .orbits import Orbit, OrbitNotFoundError, Tolerances, evaluate_orbit
 from .outputs import bezier, bezier_derivative, phase
 from .parameters import BipedParams
+from .planner import Planner, plan_transition
 from .plans import PlanStep, TransitionPlan
 from .profiles import SpeedProfile
 from .settings import GaitSettings, SolverOptions
@@ -20,7 +22,6 @@ from .transitions import (
     SameSurfaceProblem,
     TransitionError,
     chain_plan,
-    plan_transition,
     ramp_plan,
 )
 from .zero_dynamics import Surface, reset_map
@@ -28,6 +29,12 @@ from .zero_dynamics import Surface, reset_map
 __version__ = "0.1.0"
 
 __all__ = [
+    "LibraryCorruptError",
+    "LibraryError",
+    "LibraryMismatchError",
+    "LibrarySpec",
+    "OrbitLibrary",
+    "Planner",
     "ConnectingProblem",
     "PlanStep",
     "SameSurfaceProblem",

@@ -373,7 +373,7 @@ def same_surface_record(plan: Any, solve_time: float = float("nan")) -> dict[str
     steps = [s for s in plan.steps if s.role == "transition"]
     return {
         "v1": speed_key(plan.v1), "v2": speed_key(plan.v2), "ok": bool(plan.ok),
-        "status": ",".join(f"{k}={v}" for k, v in plan.status.items()), "J2": plan.J2,
+        "status": plan.status.get("same_surface_29", "unknown"), "J2": plan.J2,
         "final_orbit_residual": plan.final_orbit_residual, "solve_time": float(solve_time),
         "profile": [s.profile.coefficients.tolist() for s in steps], "duration": [s.profile.duration for s in steps],
     }

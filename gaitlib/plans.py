@@ -188,6 +188,7 @@ class TransitionPlan:
     violations: dict[str, float] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     v_f: float | None = None
+    chain: str = ""  # connecting plans: "equal" (equally spaced intermediates) or "best" (least J2 on a grid)
     params: BipedParams = field(default_factory=BipedParams)
 
     @property
@@ -212,6 +213,7 @@ class TransitionPlan:
                 "final_orbit_residual": self.final_orbit_residual,
                 "intermediate_speeds": list(self.intermediate_speeds), "status": dict(self.status),
                 "violations": dict(self.violations), "warnings": list(self.warnings), "v_f": self.v_f,
+                "chain": self.chain,
                 "params": self.params.to_dict(), "steps": [s.to_dict() for s in self.steps],
                 "distance": self.distance, "duration": self.duration}
 
@@ -222,7 +224,7 @@ class TransitionPlan:
                    final_orbit_residual=float(d["final_orbit_residual"]),
                    intermediate_speeds=tuple(float(v) for v in d.get("intermediate_speeds", ())),
                    status=dict(d.get("status", {})), violations=dict(d.get("violations", {})),
-                   warnings=tuple(d.get("warnings", ())), v_f=d.get("v_f"),
+                   warnings=tuple(d.get("warnings", ())), v_f=d.get("v_f"), chain=d.get("chain", ""),
                    params=BipedParams.from_dict(d["params"]) if "params" in d else BipedParams())
 
     def to_json(self) -> str:

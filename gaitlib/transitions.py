@@ -14,7 +14,6 @@ and chains of one-step connecting surfaces (30) u3; all evaluated by J2 (31) as 
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import logging
 import math
@@ -40,7 +39,7 @@ from .surrogate import N_SERIES, SURROGATE_DEGREE, surface_series, torque_and_wr
 from .zero_dynamics import ALPHA_SHAPE, Surface, pz_functions, reset_map
 
 __all__ = ["ramp_plan", "SameSurfaceProblem", "ConnectingProblem", "ConnectingSolution", "chain_plan",
-           "plan_transition", "optimal_gait", "connection", "beta_boundary", "MAX_STEPS", "TransitionError"]
+           "optimal_gait", "connection", "beta_boundary", "MAX_STEPS", "TransitionError"]
 
 log = logging.getLogger(__name__)
 
@@ -110,6 +109,18 @@ def ramp_plan(surface: GaitSolution, v1: float, v2: float, *, steps: int = 3) ->
 
 
 # ------------------------------------------------------------------------------------- u2: problem (29)
+def same_surface_plan(surface: Any, v1: float, v2: float, profiles: list[SpeedProfile], status: dict[str, str],
+                      orbits: tuple[Orbit, Orbit] | None = None) -> TransitionPlan:
+    """The plan O(v1, alpha) -> transition steps with ``profiles`` -> O(v2, alpha) on one surface, as it runs
+    (used for (29)'s solutions and for profiles read from a library)."""
+    o1, o2 = orbits or (evaluate_orbit(surface, v1), evaluate_orbit(surface, v2))
+    S = surface.surface
+    entries = [("initial_orbit", *_orbit_steps(o1))] + [("transition", S, p) for p in profiles] + [
+        ("final_orbit", S, SpeedProfile.constant(v2, o2.period))]
+    return _finish("same_surface", v1, v2, entries, o1.z2_plus, o2, surface.params, surface.settings, status,
+                   v_f=surface.speed)
+
+
 def _profile_matrix(free: Any, v_start: Any, v_end: Any, n: int) -> list[Any]:
     """Per-step coefficient rows from the free vector: [interior (K-1) per step, then N-1 junctions]."""
     rows = []
@@ -200,7 +211,7 @@ class SameSurfaceProblem:
 
     def solve(self, v1: float, v2: float) -> TransitionPlan:
         """u2 from O(v1, alpha) to O(v2, alpha); the plan's status says whether IPOPT converged."""
-        sol, params, settings = self.surface, self.surface.params, self.surface.settings
+        sol, params = self.surface, self.surface.params
         n = self.steps
         o1, o2 = evaluate_orbit(sol, v1), evaluate_orbit(sol, v2)
         r = o1.reset
@@ -220,11 +231,8 @@ class SameSurfaceProblem:
         status = str(stats.get("return_status", "unknown"))
         C, Ts, _ = b.unpack(res["x"], p)
         C, Ts = np.array(C), np.array(Ts).ravel()
-        entries = [("initial_orbit", *_orbit_steps(o1))] + [
-            ("transition", S, SpeedProfile(C[k], Ts[k])) for k in range(n)] + [
-            ("final_orbit", S, SpeedProfile.constant(v2, o2.period))]
-        plan = _finish("same_surface", v1, v2, entries, o1.z2_plus, o2, params, settings,
-                       {"same_surface_29": status}, v_f=sol.speed)
+        plan = same_surface_plan(sol, v1, v2, [SpeedProfile(C[k], Ts[k]) for k in range(n)],
+                                 {"same_surface_29": status}, orbits=(o1, o2))
         log.info("(29) %.3f -> %.3f: %s, %d iterations, %.3f s, J2 = %.5f", v1, v2, status,
                  stats.get("iter_count", -1), solve_time, plan.J2)
         return plan
@@ -431,64 +439,8 @@ def connection(v: float, v_next: float, params: BipedParams, settings: GaitSetti
                                                      optimal_gait(v_next, params, settings))
 
 
-def _speed(name: str, value: Any, lo: float, hi: float) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be a number in [{lo}, {hi}] m/s, got {value!r}") from None
-    if not (lo - 1e-12 <= x <= hi + 1e-12):
-        raise InvalidInputError(f"{name} must be in [{lo}, {hi}] m/s (the speeds the surfaces support), got {value!r}")
-    return round(x, 10)
+def plan_transition(*args: Any, **kwargs: Any) -> TransitionPlan:
+    """Moved to :func:`gaitlib.planner.plan_transition` (kept here while callers migrate)."""
+    from .planner import plan_transition as _plan
 
-
-def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float = 0.30,
-                    library: Any = None, params: BipedParams | None = None, settings: GaitSettings | None = None,
-                    speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE) -> TransitionPlan:
-    """Plan a transition from O(v1) to O(v2) in ``steps`` steps.
-
-    Args:
-        v1, v2: initial and final speeds [m/s], inside ``speed_range``.
-        steps: N, the number of transition steps, 1..MAX_STEPS.
-        method: "ramp" (u1), "same_surface" (u2, problem (29)), "connecting" (u3, chained (30) through
-            equally spaced intermediate speeds) or "best" (the least J2 of the three, preferring plans
-            whose constraints hold).
-        v_f: the speed whose optimal surface carries "ramp" and "same_surface" [m/s].
-        library: an orbit library to compose from without solving (not available yet: must be None).
-        params, settings: robot and problem (defaults of DESIGN.md).
-        speed_range: the range of speeds accepted [m/s].
-
-    Returns:
-        The plan; ``plan.ok`` says whether every solve converged and every constraint holds on the fine grid;
-        ``plan.violations`` names what does not.
-    """
-    lo, hi = speed_range
-    v1 = _speed("v1", v1, lo, hi)
-    v2 = _speed("v2", v2, lo, hi)
-    v_f = _speed("v_f", v_f, lo, hi)
-    n = _check_steps(steps)
-    if method not in ("ramp", "same_surface", "connecting", "best"):
-        raise InvalidInputError(f"method must be one of 'ramp', 'same_surface', 'connecting', 'best', got {method!r}")
-    if library is not None:
-        raise InvalidInputError("library must be None: composing plans from an orbit library is not available yet")
-    p = params or BipedParams()
-    st = settings or GaitSettings()
-    if method == "ramp":
-        return ramp_plan(optimal_gait(v_f, p, st), v1, v2, steps=n)
-    if method == "same_surface":
-        return SameSurfaceProblem(optimal_gait(v_f, p, st), steps=n).solve(v1, v2)
-    if method == "connecting":
-        speeds = [round(v1 + (v2 - v1) * k / n, 10) for k in range(n + 1)]
-        gaits = [optimal_gait(v, p, st) for v in speeds]
-        conns = [connection(a, b, p, st) for a, b in zip(speeds[:-1], speeds[1:], strict=True)]
-        return chain_plan(gaits, conns)
-    candidates = {m: plan_transition(v1, v2, steps=n, method=m, v_f=v_f, params=p, settings=st,
-                                     speed_range=speed_range) for m in ("ramp", "same_surface", "connecting")}
-    feasible = {m: c for m, c in candidates.items() if c.ok}
-    pool = feasible or candidates
-    chosen = min(pool, key=lambda m: pool[m].J2)
-    summary = ", ".join(f"{m}: J2={c.J2:.5g}{'' if c.ok else ' (constraints violated)'}" for m, c in candidates.items())
-    warning = f"best of {summary}: chose {chosen}"
-    if not feasible:
-        warning += "; no candidate satisfies every constraint"
-    best = candidates[chosen]
-    return dataclasses.replace(best, warnings=best.warnings + (warning,))
+    return _plan(*args, **kwargs)

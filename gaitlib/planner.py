@@ -1,0 +1,227 @@
+"""The planner: composes transition plans from an orbit library (no solving for grid speeds) or, without
+one, from solves made on demand and cached per process. :func:`plan_transition` is its one entry point.
+
+With a library:
+- "ramp" works for any speeds in the library's range (the orbits on PZ_alpha(v_f) are evaluated, not solved);
+- "same_surface" is read from the library for grid speeds with the library's N and v_f, and solved on demand
+  ((29), ~0.1 s) otherwise;
+- "connecting" needs grid speeds: off the grid it is refused with the nearest grid speeds named. Its
+  intermediate speeds are equally spaced when those lie on the grid and every hop is stored ("equal"),
+  otherwise the grid chain of least J2 is used ("best", with a warning); ``chain="best"`` asks for the
+  latter directly. A hop may also stay on an orbit for a step (a -> a: one step of O(a, alpha(a))).
+  Candidates are ranked by the stored per-step costs and the best few are re-run as they chain, so the
+  J2 returned is the chained one, not a sum of stored numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import logging
+from typing import Any
+
+from .errors import InvalidInputError
+from .parameters import BipedParams
+from .plans import TransitionPlan
+from .settings import GaitSettings
+from .transitions import (
+    DEFAULT_SPEED_RANGE,
+    SameSurfaceProblem,
+    _check_steps,
+    chain_plan,
+    connection,
+    optimal_gait,
+    ramp_plan,
+    same_surface_plan,
+)
+
+__all__ = ["Planner", "plan_transition", "METHODS", "CHAINS"]
+
+log = logging.getLogger(__name__)
+
+METHODS = ("ramp", "same_surface", "connecting", "best")
+CHAINS = ("equal", "best")
+N_EXACT = 3  # best-chain candidates re-run exactly
+
+
+def _speed(name: str, value: Any, lo: float, hi: float) -> float:
+    if isinstance(value, bool):
+        raise InvalidInputError(f"{name} must be a number in [{lo}, {hi}] m/s, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be a number in [{lo}, {hi}] m/s, got {value!r}") from None
+    if not (lo - 1e-9 <= x <= hi + 1e-9):  # False for NaN
+        raise InvalidInputError(f"{name} must be in [{lo}, {hi}] m/s (the speeds the surfaces support), got {value!r}")
+    return round(x, 6)
+
+
+class Planner:
+    """Composes plans from ``library`` (an :class:`~gaitlib.library.OrbitLibrary`) or from on-demand solves.
+
+    Args:
+        library: the orbit library, or None to solve on demand.
+        params, settings: robot and problem; with a library they must match it (default: the library's).
+        speed_range: accepted speeds without a library [m/s] (with one: the library's grid range).
+    """
+
+    def __init__(self, library: Any = None, *, params: BipedParams | None = None,
+                 settings: GaitSettings | None = None,
+                 speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE) -> None:
+        self.library = library
+        if library is not None:
+            from .library import LibraryMismatchError
+
+            for name, given, stored in (("params", params, library.params), ("settings", settings, library.settings)):
+                if given is not None and given != stored:
+                    raise LibraryMismatchError(f"{name} differ from the library's; omit them to use the library's")
+            self.params, self.settings = library.params, library.settings
+            self.speed_range = library.speed_range
+        else:
+            self.params, self.settings = params or BipedParams(), settings or GaitSettings()
+            self.speed_range = (float(speed_range[0]), float(speed_range[1]))
+
+    # sources
+    def gait(self, v: float) -> Any:
+        if self.library is not None:
+            return self.library.gait(v)
+        return optimal_gait(v, self.params, self.settings)
+
+    def connection(self, a: float, b: float) -> Any:
+        if self.library is not None:
+            return self.library.connection(a, b)
+        return connection(a, b, self.params, self.settings)
+
+    # planning
+    def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float | None = None,
+             chain: str = "equal") -> TransitionPlan:
+        """A transition plan; see :func:`plan_transition`."""
+        lo, hi = self.speed_range
+        v1 = _speed("v1", v1, lo, hi)
+        v2 = _speed("v2", v2, lo, hi)
+        default_vf = self.library.spec.v_f if self.library is not None else 0.30
+        v_f = _speed("v_f", default_vf if v_f is None else v_f, lo, hi)
+        n = _check_steps(steps)
+        if method not in METHODS:
+            raise InvalidInputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        if chain not in CHAINS:
+            raise InvalidInputError(f"chain must be one of {', '.join(CHAINS)}, got {chain!r}")
+        if self.library is not None and method in ("ramp", "same_surface") and not self.library.on_grid(v_f):
+            raise InvalidInputError(f"v_f must be a grid speed of the library {list(self.library.speeds)}, got {v_f}")
+        if method == "ramp":
+            return ramp_plan(self.gait(v_f), v1, v2, steps=n)
+        if method == "same_surface":
+            return self._same_surface(v1, v2, n, v_f)
+        if method == "connecting":
+            return self._connecting(v1, v2, n, chain)
+        candidates = {m: self.plan(v1, v2, steps=n, method=m, v_f=v_f, chain=chain)
+                      for m in ("ramp", "same_surface", "connecting")}
+        feasible = {m: c for m, c in candidates.items() if c.ok}
+        pool = feasible or candidates
+        chosen = min(pool, key=lambda m: pool[m].J2)
+        summary = ", ".join(f"{m}: J2={c.J2:.5g}{'' if c.ok else ' (constraints violated)'}"
+                            for m, c in candidates.items())
+        warning = f"best of {summary}: chose {chosen}"
+        if not feasible:
+            warning += "; no candidate satisfies every constraint"
+        best = candidates[chosen]
+        return dataclasses.replace(best, warnings=best.warnings + (warning,))
+
+    def _same_surface(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
+        lib = self.library
+        if lib is not None and n == lib.spec.steps and v_f == lib.spec.v_f and lib.on_grid(v1) and lib.on_grid(v2) \
+                and v1 != v2:
+            profiles, status = lib.same_surface_profiles(v1, v2)
+            return same_surface_plan(lib.gait(v_f), v1, v2, profiles, {"same_surface_29": status})
+        return SameSurfaceProblem(self.gait(v_f), steps=n).solve(v1, v2)
+
+    def _connecting(self, v1: float, v2: float, n: int, chain: str) -> TransitionPlan:
+        lib = self.library
+        equal = [round(v1 + (v2 - v1) * k / n, 6) for k in range(n + 1)]
+        if lib is None:
+            if chain == "best":
+                raise InvalidInputError("chain='best' picks intermediate speeds on an orbit library's grid: "
+                                        "pass library=...")
+            return self._chain(equal, "equal")
+        for name, v in (("v1", v1), ("v2", v2)):
+            if not lib.on_grid(v):
+                a, b = lib.nearest_grid_speeds(v)
+                raise InvalidInputError(f"connecting plans from a library need grid speeds; {name}={v} m/s is off the "
+                                        f"grid, nearest grid speeds: {a} and {b} m/s")
+        if chain == "equal" and all(lib.on_grid(v) for v in equal) and all(
+                lib.has_connection(a, b) for a, b in zip(equal[:-1], equal[1:], strict=True)):
+            return self._chain(equal, "equal")
+        plan = self._best_chain(v1, v2, n)
+        if chain == "equal":
+            plan = dataclasses.replace(plan, warnings=plan.warnings + (
+                f"equally spaced intermediate speeds {equal[1:-1]} are not all connected on the library's grid "
+                f"(max jump {lib.spec.max_jump} m/s); used the least-J2 grid chain {list(plan.intermediate_speeds)}",))
+        return plan
+
+    def _hop(self, a: float, b: float) -> Any:
+        """The step from the orbit at a towards b: beta(a, b), or for a == b one step of O(a, alpha(a))."""
+        if a != b:
+            return self.connection(a, b)
+        from .profiles import SpeedProfile
+        from .transitions import ConnectingSolution
+
+        g = self.gait(a)
+        o = g.orbit
+        return ConnectingSolution(v=a, v_next=a, surface=g.surface, profile=SpeedProfile.constant(a, o.period),
+                                  J1=o.J1, z2_plus=o.z2_plus, z2_minus=o.z2_minus, status="Solve_Succeeded",
+                                  iterations=0, solve_time=0.0, tr1_residual=o.reset.invariance_residual,
+                                  violations={})
+
+    def _chain(self, speeds: list[float], label: str) -> TransitionPlan:
+        gaits = [self.gait(v) for v in speeds]
+        conns = [self._hop(a, b) for a, b in zip(speeds[:-1], speeds[1:], strict=True)]
+        return dataclasses.replace(chain_plan(gaits, conns), chain=label)
+
+    def _best_chain(self, v1: float, v2: float, n: int) -> TransitionPlan:
+        """Rank grid chains of n hops by their stored per-step efforts, re-run the best few as they chain."""
+        lib = self.library
+        mg = self.params.total_mass * self.params.g
+        hop_cost: dict[tuple[float, float], float] = {}
+        for a in lib.speeds:
+            for b in lib.speeds:
+                if a == b or lib.has_connection(a, b):  # a == b: a step of the orbit itself
+                    c = self._hop(a, b)
+                    hop_cost[(a, b)] = c.J1 * mg * c.surface.step_length
+        # beam search over paths of exactly n hops ending at v2
+        paths: list[tuple[float, tuple[float, ...]]] = [(0.0, (v1,))]
+        for _ in range(n):
+            nxt = [(cost + hop_cost[(p[-1], b)], p + (b,)) for cost, p in paths for (a, b) in hop_cost if a == p[-1]]
+            paths = heapq.nsmallest(2000, nxt)
+        done = heapq.nsmallest(N_EXACT, [(c, p) for c, p in paths if p[-1] == v2])
+        if not done:
+            raise InvalidInputError(f"no chain of {n} stored connections joins {v1} and {v2} m/s on the library's grid "
+                                    f"(max jump {lib.spec.max_jump} m/s): use more steps")
+        plans = [self._chain(list(p), "best") for _, p in done]
+        return min(plans, key=lambda pl: pl.J2)
+
+
+def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float | None = None,
+                    library: Any = None, chain: str = "equal", params: BipedParams | None = None,
+                    settings: GaitSettings | None = None,
+                    speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE) -> TransitionPlan:
+    """Plan a transition from O(v1) to O(v2) in ``steps`` steps.
+
+    Args:
+        v1, v2: initial and final speeds [m/s], inside ``speed_range`` (or the library's grid range).
+        steps: N, the number of transition steps, 1..10.
+        method: "ramp" (u1), "same_surface" (u2, (29)), "connecting" (u3, chained (30)) or "best" (the least
+            J2 of the three, preferring plans whose constraints hold).
+        v_f: the speed whose optimal surface carries "ramp" and "same_surface" [m/s] (default 0.30, or the
+            library's v_f).
+        library: an :class:`~gaitlib.library.OrbitLibrary` to compose from; None solves on demand.
+        chain: for "connecting": "equal" (equally spaced intermediate speeds, as in the seed) or "best" (the
+            grid chain of least J2; needs a library). The plan's ``chain`` says which was used.
+        params, settings: robot and problem (default: DESIGN.md's, or the library's).
+        speed_range: speeds accepted without a library [m/s].
+
+    Returns:
+        The plan. ``plan.ok`` says whether every solve converged and every constraint holds on the fine grid;
+        ``plan.violations`` names what does not; ``plan.warnings`` what the user should know.
+    """
+    return Planner(library, params=params, settings=settings, speed_range=speed_range).plan(
+        v1, v2, steps=steps, method=method, v_f=v_f, chain=chain)
