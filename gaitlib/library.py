@@ -53,6 +53,8 @@ __all__ = [
     "write_version",
     "publish",
     "resolve_version",
+    "default_library_path",
+    "open_default_library",
     "gait_record",
     "connection_record",
     "same_surface_record",
@@ -329,6 +331,18 @@ def publish(root: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]], co
     os.replace(link_tmp, root / "current")
     log.info("published orbit library version %s at %s", version, root)
     return final
+
+
+def default_library_path() -> Path:
+    """Where the library shipped inside the package lives (grid 0.15..0.30 m/s in 0.01 steps, max jump
+    0.05 m/s, v_f = 0.30 m/s, N = 3); rebuild it with ``python -m precompute --out gaitlib/data/default_library``
+    (see README)."""
+    return Path(__file__).resolve().parent / "data" / "default_library"
+
+
+def open_default_library() -> OrbitLibrary:
+    """The shipped default library, verified (checksums, digest, schema, default parameters and settings)."""
+    return OrbitLibrary.open(default_library_path(), params=BipedParams(), settings=GaitSettings())
 
 
 def resolve_version(path: str | Path) -> Path:
