@@ -75,6 +75,11 @@ def _build_parser() -> argparse.ArgumentParser:
     p_fig2.add_argument("--v-f", type=float, default=V_F, help=f"the fixed surface's speed (default {V_F})")
     p_sweep = sub.add_parser("sweep", help="solve (26) at every speed, write sweep.json")
     common(p_sweep)
+    p_table = sub.add_parser("table1", help="the seed's Table I for this robot: table1.md, .json, .png")
+    p_table.add_argument("--out", type=Path, required=True, help="output directory (created if missing)")
+    p_table.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
+                         help="logging to stderr (default INFO)")
+    p_table.set_defaults(hessian="exact")
     return parser
 
 
@@ -176,6 +181,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         if args.command == "fig2":
             return _run_fig2(args, options)
+        if args.command == "table1":
+            from .table1 import main_table1
+
+            return main_table1(args.out)
         return _run_sweep(args, options)
     except InvalidInputError as exc:
         log.error("%s", exc)

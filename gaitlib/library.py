@@ -15,7 +15,7 @@ A version directory (also usable on its own, e.g. the library shipped inside the
     gaits/            speed, found, status, alpha (n, 4, 7), z1_plus, z1_minus, z2_plus, z2_minus, period,
                       step_length, J1, effort, multiplier, iterations, solve_time, margins (n, m)
     connections/      v, v_next, found, status, beta (k, 4, 7), z1_plus, z1_minus, profile (k, K+1),
-                      duration, J1, z2_plus, z2_minus, tr1_residual, iterations, solve_time
+                      duration, J1, z2_plus, z2_minus, tr1_residual, step_length, iterations, solve_time
     same_surface/     v1, v2, ok, status, profile (k, N, K+1), duration (k, N), J2, final_orbit_residual
 
 Every array carries a crc32c checksum (a flipped byte fails the read); the reader loads and so verifies
@@ -281,7 +281,7 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
 
     c = root.create_group("connections")
     scalars(c, connections, ["v", "v_next", "z1_plus", "z1_minus", "duration", "J1", "z2_plus", "z2_minus",
-                             "tr1_residual", "solve_time"])
+                             "tr1_residual", "solve_time", "step_length"])
     scalars(c, connections, ["iterations"], "i8")
     scalars(c, connections, ["found"], "bool")
     put(c, "status", np.array([r["status"] for r in connections], dtype=object))
@@ -379,6 +379,7 @@ def connection_record(c: Any) -> dict[str, Any]:
         "z1_plus": c.surface.z1_plus, "z1_minus": c.surface.z1_minus,
         "profile": c.profile.coefficients.tolist(), "duration": c.profile.duration, "J1": c.J1,
         "z2_plus": c.z2_plus, "z2_minus": c.z2_minus, "tr1_residual": c.tr1_residual,
+        "step_length": c.step_length,
     }
 
 
@@ -581,7 +582,7 @@ class OrbitLibrary:
             profile=SpeedProfile(c["profile"][i], float(c["duration"][i])), J1=float(c["J1"][i]),
             z2_plus=float(c["z2_plus"][i]), z2_minus=float(c["z2_minus"][i]), status=str(c["status"][i]),
             iterations=int(c["iterations"][i]), solve_time=float(c["solve_time"][i]),
-            tr1_residual=float(c["tr1_residual"][i]), violations={})
+            tr1_residual=float(c["tr1_residual"][i]), violations={}, step_length=float(c["step_length"][i]))
 
     def has_connection(self, v: float, v_next: float) -> bool:
         i = self._conn_index.get((speed_key(v), speed_key(v_next)))

@@ -60,7 +60,7 @@ class Planner:
     """Composes plans from ``library`` (an :class:`~gaitlib.library.OrbitLibrary`) or from on-demand solves.
 
     Args:
-        library: the orbit library, or None to solve on demand.
+        library: the orbit library (or a path to one, opened and verified), or None to solve on demand.
         params, settings: robot and problem; with a library they must match it (default: the library's).
         speed_range: accepted speeds without a library [m/s] (with one: the library's grid range).
     """
@@ -68,10 +68,18 @@ class Planner:
     def __init__(self, library: Any = None, *, params: BipedParams | None = None,
                  settings: GaitSettings | None = None,
                  speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE) -> None:
+        if library is not None:
+            from pathlib import Path
+
+            from .library import LibraryMismatchError, OrbitLibrary
+
+            if isinstance(library, (str, Path)):
+                library = OrbitLibrary.open(library)
+            elif not isinstance(library, OrbitLibrary):
+                raise InvalidInputError(f"library must be an OrbitLibrary, a path to one, or None; "
+                                        f"got {type(library).__name__}")
         self.library = library
         if library is not None:
-            from .library import LibraryMismatchError
-
             for name, given, stored in (("params", params, library.params), ("settings", settings, library.settings)):
                 if given is not None and given != stored:
                     raise LibraryMismatchError(f"{name} differ from the library's; omit them to use the library's")
@@ -170,7 +178,7 @@ class Planner:
         return ConnectingSolution(v=a, v_next=a, surface=g.surface, profile=SpeedProfile.constant(a, o.period),
                                   J1=o.J1, z2_plus=o.z2_plus, z2_minus=o.z2_minus, status="Solve_Succeeded",
                                   iterations=0, solve_time=0.0, tr1_residual=o.reset.invariance_residual,
-                                  violations={})
+                                  violations={}, step_length=o.reset.step_length)
 
     def _chain(self, speeds: list[float], label: str) -> TransitionPlan:
         gaits = [self.gait(v) for v in speeds]
@@ -186,7 +194,7 @@ class Planner:
             for b in lib.speeds:
                 if a == b or lib.has_connection(a, b):  # a == b: a step of the orbit itself
                     c = self._hop(a, b)
-                    hop_cost[(a, b)] = c.J1 * mg * c.surface.step_length
+                    hop_cost[(a, b)] = c.J1 * mg * c.step_length  # the step's effort
         # beam search over paths of exactly n hops ending at v2
         paths: list[tuple[float, tuple[float, ...]]] = [(0.0, (v1,))]
         for _ in range(n):

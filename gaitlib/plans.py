@@ -143,10 +143,7 @@ class PlanStep:
     z2_minus: float
     duration: float
     effort: float
-
-    @property
-    def step_length(self) -> float:
-        return self.surface.step_length
+    step_length: float  # [m] where the swing sole lands (d of (31)), from the impact geometry
 
     def to_dict(self) -> dict[str, Any]:
         return {"role": self.role, "surface": self.surface.to_dict(), "profile": self.profile.to_dict(),
@@ -158,7 +155,7 @@ class PlanStep:
         return cls(role=d["role"], surface=Surface.from_dict(d["surface"]),
                    profile=SpeedProfile.from_dict(d["profile"]), epsilon=float(d["epsilon"]),
                    z2_plus=float(d["z2_plus"]), z2_minus=float(d["z2_minus"]), duration=float(d["duration"]),
-                   effort=float(d["effort"]))
+                   effort=float(d["effort"]), step_length=float(d["step_length"]))
 
 
 @dataclass(frozen=True)
@@ -252,9 +249,11 @@ def run_plan(steps: list[tuple[str, Surface, SpeedProfile]], z2_plus: float, *, 
         if check:
             for name, value in violated(step_margins(model, surface, run, profile, epsilon, settings, nxt)).items():
                 bad[f"step{k}.{name}"] = value
+        reset = cached_reset(model, surface)  # (24): depends on this surface only
         out.append(PlanStep(role=role, surface=surface, profile=profile, epsilon=epsilon, z2_plus=z2p,
-                            z2_minus=run.z2_minus, duration=run.duration, effort=run.effort))
-        z2p = cached_reset(model, surface).delta * run.z2_minus  # (24): delta depends on this surface only
+                            z2_minus=run.z2_minus, duration=run.duration, effort=run.effort,
+                            step_length=reset.step_length))
+        z2p = reset.delta * run.z2_minus
     return out, bad
 
 

@@ -29,11 +29,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import InvalidInputError, SolverFailedError
+import numpy as np
+
+from .errors import InvalidInputError, SolverFailedError, check_range
 from .parameters import BipedParams
+from .planner import plan_transition
 from .plans import TransitionPlan
 from .settings import GaitSettings
-from .transitions import plan_transition
+from .transitions import DEFAULT_SPEED_RANGE, MAX_STEPS
 
 __all__ = [
     "TABLE1_ROWS",
@@ -266,7 +269,6 @@ class Table1Result:
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        import numpy as np
 
         path = Path(path)
         labels = [f"{r.v1:.2f}\n→{r.v2:.2f}" for r in self.rows]
@@ -373,14 +375,15 @@ def table1(*, v_f: float = 0.30, steps: int = 3, rows: Sequence[tuple[float, flo
 
 
 def _validate(v1: float, v2: float, steps: Any, v_f: float) -> None:
-    """The planner's own argument checks, without solving anything."""
-    from .transitions import DEFAULT_SPEED_RANGE, _check_steps, _speed
-
+    """The planner's argument checks (speeds in its default range, N an integer in [1, MAX_STEPS]), made for
+    every row before the first (slow) solve."""
     lo, hi = DEFAULT_SPEED_RANGE
-    _speed("v1", v1, lo, hi)
-    _speed("v2", v2, lo, hi)
-    _speed("v_f", v_f, lo, hi)
-    _check_steps(steps)
+    for name, v in (("v1", v1), ("v2", v2), ("v_f", v_f)):
+        if isinstance(v, bool):
+            raise InvalidInputError(f"{name} must be a number in [{lo}, {hi}] m/s, got {v!r}")
+        check_range(name, v, lo, hi, " m/s")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 1 <= int(steps) <= MAX_STEPS:
+        raise InvalidInputError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r}")
 
 
 def main_table1(out_dir: str | Path) -> int:

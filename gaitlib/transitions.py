@@ -273,7 +273,6 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     p = ca.vertcat(ca.vec(alpha_a), z1p_a, z1m_a, ca.vec(alpha_b), z1p_b, z1m_b, v, v_next, z2_entry)
     beta = beta_boundary(alpha_a, z1p_a, z1m_a, alpha_b, z1p_b, z1m_b, mid)
     z1p, z1m = z1p_a, z1m_b
-    d = z1m - z1p
     coeffs = ca.horzcat(v, prof_mid.T, v_next)
     cons_g = Constraints()
     add = cons_g.add
@@ -303,7 +302,7 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     d_b = z1m_b - z1p_b
     imp = cons.impact(q_m, psi_m * z2e, d_b, d_b, settings.clearance, settings.max_landing_speed, 1.0)
     add(imp / impact_scale(params), 0.0, ca.inf)
-    J1 = effort / (mg * d)
+    J1 = effort / (mg * d_b)  # the foot lands where alpha(v') lands it: d_b, not the hip's travel d
     nlp = {"x": x, "p": p, "f": J1, "g": cons_g.expr}
     solver = ca.nlpsol("connecting_30", "ipopt", nlp, ipopt_options(options, mu_strategy="adaptive"))
     unpack = ca.Function("unpack30", [x, p], [beta, coeffs, T, z2e, J1])
@@ -333,6 +332,7 @@ class ConnectingSolution:
     solve_time: float
     tr1_residual: float
     violations: dict[str, float]
+    step_length: float  # [m] where the foot lands at the end of the step (alpha(v')'s step length)
 
     @property
     def found(self) -> bool:
@@ -386,12 +386,15 @@ class ConnectingProblem:
         profile = SpeedProfile(np.array(coeffs).ravel(), float(T))
         run = run_step(model, surface, oa.z2_plus, profile, self.settings.epsilon)
         bad = violated(step_margins(model, surface, run, profile, self.settings.epsilon, self.settings, Sb))
-        tr1 = max(reset_map(model, Sa, surface).invariance_residual, reset_map(model, surface, Sb).invariance_residual)
+        into_b = reset_map(model, surface, Sb)
+        tr1 = max(reset_map(model, Sa, surface).invariance_residual, into_b.invariance_residual)
+        landing = into_b.step_length  # beta ends in alpha(v')'s pre-impact configuration (TR1)
         status = str(stats.get("return_status", "unknown"))
         log.info("(30) %.3f -> %.3f: %s, %d iterations, %.3f s, J1 = %.5f", a.speed, b.speed, status,
                  stats.get("iter_count", -1), solve_time, float(J1))
         return ConnectingSolution(v=a.speed, v_next=b.speed, surface=surface, profile=profile,
-                                  J1=run.effort / (self.params.total_mass * self.params.g * surface.step_length),
+                                  J1=run.effort / (self.params.total_mass * self.params.g * landing),
+                                  step_length=landing,
                                   z2_plus=oa.z2_plus, z2_minus=run.z2_minus, status=status,
                                   iterations=int(stats.get("iter_count", -1)), solve_time=solve_time,
                                   tr1_residual=tr1, violations=bad)
@@ -412,7 +415,9 @@ def chain_plan(gaits: list[GaitSolution], connections: list[ConnectingSolution])
     entries = [("initial_orbit", *_orbit_steps(o1))] + [("transition", c.surface, c.profile) for c in connections]
     entries.append(("final_orbit", last.surface, SpeedProfile.constant(last.speed, o2.period)))
     status = {f"gait_26@{g.speed:.4f}": g.status for g in gaits}
-    status.update({f"connecting_30@{c.v:.4f}->{c.v_next:.4f}": c.status for c in connections})
+    status.update({f"connecting_30@{c.v:.4f}->{c.v_next:.4f}": c.status if c.found else
+                   f"{c.status}, rejected by the fine-grid re-check: {c.violations or c.tr1_residual}"
+                   for c in connections})
     return _finish("connecting", first.speed, last.speed, entries, o1.z2_plus, o2, first.params, first.settings,
                    status, intermediate_speeds=tuple(g.speed for g in gaits[1:-1]))
 
@@ -438,9 +443,3 @@ def connection(v: float, v_next: float, params: BipedParams, settings: GaitSetti
     return ConnectingProblem(params, settings).solve(optimal_gait(v, params, settings),
                                                      optimal_gait(v_next, params, settings))
 
-
-def plan_transition(*args: Any, **kwargs: Any) -> TransitionPlan:
-    """Moved to :func:`gaitlib.planner.plan_transition` (kept here while callers migrate)."""
-    from .planner import plan_transition as _plan
-
-    return _plan(*args, **kwargs)

@@ -85,7 +85,9 @@ class Surface:
 
     @property
     def step_length(self) -> float:
-        """Step length d = z1- - z1+ [m]: the swing sole's x at impact in the stance frame."""
+        """The hip's travel over the step, z1- - z1+ [m] (the phase rate is z2 / this). On a periodic orbit it
+        is the step length d of (25); on a connecting surface the foot lands at
+        :attr:`ResetMap.step_length` instead."""
         return self.z1_minus - self.z1_plus
 
     def to_dict(self) -> dict[str, Any]:
@@ -192,6 +194,9 @@ class ResetMap:
         q_plus: post-impact relabelled configuration.
         dq_plus_per_z2: post-impact joint velocity per unit z2-.
         z1_plus_after: z1(q+), which must equal ``z1_plus_target``, the next surface's z1+.
+        step_length: where the swing sole lands, x in the stance frame [m]: z1- - z1(q+). For a step that
+            starts where the previous one ended on the same surface this equals z1- - z1+; on a connecting
+            surface the hip's travel z1- - z1+ differs from it.
         position_residual: ya(q+) - yd(0) (N1 at position level) [rad].
         velocity_residual: dy2/dt just after impact per unit z2- (N1 at velocity level) [rad/m].
     """
@@ -205,6 +210,7 @@ class ResetMap:
     position_residual: np.ndarray
     velocity_residual: np.ndarray
     z1_plus_target: float
+    step_length: float
 
     @property
     def invariance_residual(self) -> float:
@@ -249,6 +255,7 @@ def reset_map(model: SymbolicModel, surface: Surface, next_surface: Surface | No
         position_residual=pos_res,
         velocity_residual=vel_res,
         z1_plus_target=nxt.z1_plus,
+        step_length=surface.z1_minus - z1_after,
     )
 
 
