@@ -54,13 +54,9 @@ ROW_IDS = [f"{a:.2f}->{b:.2f}" for a, b in TABLE1_ROWS]
 CONTROLLERS = ("u1", "u2", "u3")
 SIMULATED_ROWS = ((0.30, 0.25), (0.15, 0.20))
 
-# J2(u3) >= J2(u2) measured on this robot for every row (table1(), default robot and settings).
-MEASURED_U3_U2 = {
-    (0.15, 0.20): (2.6809, 2.1040), (0.15, 0.22): (2.5315, 2.0183), (0.15, 0.24): (2.3939, 1.9471),
-    (0.15, 0.26): (2.2825, 1.8880), (0.15, 0.28): (2.1729, 1.8394), (0.15, 0.30): (2.0755, 1.7999),
-    (0.30, 0.25): (1.2862, 1.2166), (0.30, 0.23): (1.3924, 1.2815), (0.30, 0.21): (1.5102, 1.3597),
-    (0.30, 0.19): (1.6394, 1.4541), (0.30, 0.17): (1.7884, 1.5690), (0.30, 0.15): (1.9666, 1.7093),
-}
+# Rows where J2(u3) >= J2(u2) was measured on this robot (every row; see README "Table I on this robot" for the
+# numbers, which the failing assertion also prints). The reason is physics, stated below.
+MEASURED_U3_U2 = set(TABLE1_ROWS)
 U3_U2_REASON = (
     "on this robot J1 of the optimal orbits falls steeply with speed at the bound step length 0.20 m "
     "(3.15 at 0.15 m/s, 2.20 at 0.20, 1.60 at 0.25, 1.19 at 0.30) while O(v, alpha(0.30)) costs only 0-5% more "
@@ -73,8 +69,7 @@ U3_U2_REASON = (
 
 
 def _xfail_u3(row: tuple[float, float]) -> pytest.MarkDecorator:
-    u3, u2 = MEASURED_U3_U2[row]
-    return pytest.mark.xfail(strict=True, reason=f"measured J2(u3) = {u3:.4f} >= J2(u2) = {u2:.4f}: {U3_U2_REASON}")
+    return pytest.mark.xfail(strict=True, reason=f"J2(u3) >= J2(u2) measured for {row[0]} -> {row[1]}: {U3_U2_REASON}")
 
 
 # --------------------------------------------------------------------------------------------- fixtures
@@ -147,9 +142,9 @@ def test_ramp_reports_its_finite_distance_from_final_orbit(table, v1, v2):
 
 # -------------------------------------------------------------------------------------- (30) connections
 CONNECTION_NOT_FOUND = {
-    (0.15, 0.26): "gaitlib: the (30) link 0.2233 -> 0.26 m/s converges (Solve_Succeeded, TR1 1.1e-11) but its swing "
-    "toe dips 1.06e-4 m under h(tau) on the fine grid (tolerance 1e-4 m; (30) imposes the clearance at 41 nodes "
-    "only), so found=False; chain_plan uses it anyway and the u3 plan reports step3.toe_clearance (ok=False)",
+    (0.15, 0.26): "the (30) link 0.2233 -> 0.26 m/s converges (Solve_Succeeded, TR1 ~1e-11) but its swing toe "
+    "dips ~1.1e-4 m under h(tau) between the optimiser's 41 nodes (fine-grid tolerance 1e-4 m), so found=False; "
+    "the chain's status and violations report it and the u3 plan is not ok",
 }
 CONNECTION_CASES = [pytest.param(a, b, id=i, marks=pytest.mark.xfail(strict=True, reason=CONNECTION_NOT_FOUND[(a, b)])
                                  if (a, b) in CONNECTION_NOT_FOUND else ())
@@ -275,7 +270,7 @@ def test_optimal_profile_costs_less_than_ramp(table, v1, v2):
                                                      else ()) for (a, b), i in zip(TABLE1_ROWS, ROW_IDS, strict=True)])
 def test_connecting_chain_costs_less_than_optimal_profile(table, v1, v2):
     row = _row(table, v1, v2)
-    assert row.J2("u3") < row.J2("u2")
+    assert row.J2("u3") < row.J2("u2"), f"J2(u3) = {row.J2('u3'):.5f}, J2(u2) = {row.J2('u2'):.5f}"
 
 
 # ----------------------------------------------------------------------------------------- Table I data
