@@ -275,7 +275,7 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     put(g, "status", np.array([r["status"] for r in gaits], dtype=object))
     put(g, "reason", np.array([r["reason"] for r in gaits], dtype=object))
     put(g, "alpha", _stack(gaits, "alpha", alpha_shape))
-    margin_names = sorted(gaits[0]["margins"]) if gaits else []
+    margin_names = sorted({k for r in gaits for k in r["margins"]})  # a failed gait may have none
     put(g, "margins", np.array([[r["margins"].get(k, np.nan) for k in margin_names] for r in gaits], dtype=float))
     g.attrs["margin_names"] = margin_names
 
