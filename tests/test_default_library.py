@@ -1,0 +1,73 @@
+"""The library shipped inside the package must match the code that reads it.
+
+If one of these fails after a change to the model, the problem settings or the library schema, rebuild
+the shipped library with the command in README.md ("The orbit library").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gaitlib import BipedParams, GaitSettings
+from gaitlib.library import SCHEMA_VERSION, default_library_path, open_default_library
+from gaitlib.optimization import GaitProblem
+from gaitlib.transitions import ConnectingProblem, SameSurfaceProblem
+
+DEFAULT_GRID = tuple(round(0.15 + 0.01 * k, 6) for k in range(16))
+RESOLVE_REL = 1e-6  # re-solving an entry reproduces the stored cost to this relative tolerance
+
+
+@pytest.fixture(scope="module")
+def library():
+    return open_default_library()
+
+
+def test_shipped_library_exists_inside_the_package():
+    assert (default_library_path() / "zarr.json").is_file()
+
+
+def test_shipped_library_has_the_current_schema_and_default_robot(library):
+    assert library.attrs["schema_version"] == SCHEMA_VERSION
+    assert library.params == BipedParams() and library.settings == GaitSettings()
+
+
+def test_shipped_library_covers_the_default_grid(library):
+    spec = library.spec
+    assert spec.speeds == DEFAULT_GRID
+    assert (spec.max_jump, spec.v_f, spec.steps) == (0.05, 0.30, 3)
+    counts = library.attrs["counts"]
+    assert counts == {"gaits": 16, "connections": len(spec.connection_pairs()),
+                      "same_surface": len(spec.same_surface_pairs())}
+
+
+def test_every_shipped_gait_was_found(library):
+    assert all(library.gait(v).found for v in library.speeds)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("speed", [0.15, 0.22, 0.30])
+def test_resolving_a_gait_reproduces_the_shipped_one(library, speed):
+    stored = library.gait(speed)
+    sol = GaitProblem().solve(speed)
+    assert sol.found
+    assert sol.J1 == pytest.approx(stored.J1, rel=RESOLVE_REL)
+    np.testing.assert_allclose(sol.alpha, stored.alpha, atol=1e-4)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("v", "v_next"), [(0.25, 0.30), (0.30, 0.26)])
+def test_resolving_a_connection_reproduces_the_shipped_one(library, v, v_next):
+    stored = library.connection(v, v_next)
+    c = ConnectingProblem().solve(library.gait(v), library.gait(v_next))
+    assert c.found
+    assert c.J1 == pytest.approx(stored.J1, rel=RESOLVE_REL)
+
+
+@pytest.mark.slow
+def test_resolving_a_same_surface_profile_reproduces_the_shipped_one(library):
+    profiles, status = library.same_surface_profiles(0.30, 0.25)
+    plan = SameSurfaceProblem(library.gait(0.30)).solve(0.30, 0.25)
+    assert status == "Solve_Succeeded" and plan.ok
+    for step, stored in zip([s for s in plan.steps if s.role == "transition"], profiles, strict=True):
+        np.testing.assert_allclose(step.profile.coefficients, stored.coefficients, atol=1e-6)
