@@ -3,6 +3,7 @@ constraint margins, IPOPT options and the built-solver record."""
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,11 +49,14 @@ class BuiltNLP:
     lbx: np.ndarray
     ubx: np.ndarray
     build_time: float  # [s]
+    # one IPOPT instance is not safe to call from two threads at once (NaNs, then a crash): serialise calls
+    lock: threading.Lock = field(default_factory=threading.Lock, compare=False, repr=False)
 
     def __call__(self, x0: np.ndarray, p: Any) -> tuple[dict[str, Any], dict[str, Any]]:
-        """Solve from ``x0`` with parameters ``p``; returns (result, IPOPT statistics)."""
-        res = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
-        return res, dict(self.solver.stats())
+        """Solve from ``x0`` with parameters ``p``; returns (result, IPOPT statistics). Thread-safe."""
+        with self.lock:
+            res = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+            return res, dict(self.solver.stats())
 
 
 def ipopt_options(options: SolverOptions, **ipopt: Any) -> dict[str, Any]:

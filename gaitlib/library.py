@@ -10,8 +10,9 @@ Layout of ``PATH`` (a library directory)::
 A version directory (also usable on its own, e.g. the library shipped inside the package) holds::
 
     zarr.json   attrs: format, schema_version, created, code_version, spec (speed grid, max jump, v_f,
-                steps, robot parameters, problem settings, solver options), counts, and ``digest``, the
-                SHA-256 of the canonical JSON of all other attrs
+                steps, robot parameters, problem settings, solver options), counts, ``manifest`` (the
+                SHA-256 of every other file of the version), and ``digest``, the SHA-256 of the
+                canonical JSON of all other attrs
     gaits/            speed, found, status, alpha (n, 4, 7), z1_plus, z1_minus, z2_plus, z2_minus, period,
                       step_length, J1, effort, multiplier, iterations, solve_time, margins (n, m)
     connections/      v, v_next, found, status, beta (k, 4, 7), z1_plus, z1_minus, profile (k, K+1),
@@ -65,7 +66,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 FORMAT = "gaitlib-orbit-library"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: per-file manifest, connections/step_length
 SPEED_DECIMALS = 6  # speeds are keys: rounded to a micrometre per second
 
 
@@ -298,6 +299,7 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     attrs = {
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,
+        "manifest": _manifest(directory),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "code_version": code_version(),
         "spec": spec.to_dict(),
@@ -306,6 +308,17 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     attrs["digest"] = _digest(attrs)
     root.attrs.update(attrs)
     return directory
+
+
+def _manifest(directory: Path) -> dict[str, str]:
+    """SHA-256 of every file of a version but the root metadata: a missing chunk (which zarr would read
+    as fill values) or a deleted array is found, not only a flipped byte."""
+    out = {}
+    for path in sorted(directory.rglob("*")):
+        rel = path.relative_to(directory).as_posix()
+        if path.is_file() and rel != "zarr.json":
+            out[rel] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
 
 
 def publish(root: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]], connections: list[dict[str, Any]],
@@ -489,6 +502,14 @@ class OrbitLibrary:
         if attrs.get("schema_version") != SCHEMA_VERSION:
             raise LibraryMismatchError(f"{version_dir} has schema version {attrs.get('schema_version')!r}; this "
                                        f"code reads version {SCHEMA_VERSION}: rebuild it with the precompute job")
+        manifest = attrs.get("manifest", {})
+        found = _manifest(version_dir)
+        missing = sorted(set(manifest) - set(found))
+        changed = sorted(k for k in manifest if k in found and found[k] != manifest[k])
+        extra = sorted(set(found) - set(manifest))
+        if missing or changed or extra:
+            raise LibraryCorruptError(f"{version_dir} does not match its manifest: missing {missing[:5]}, "
+                                      f"changed {changed[:5]}, unexpected {extra[:5]}")
         spec = LibrarySpec.from_dict(attrs["spec"])
         for name, expected, stored in (("robot parameters", params, spec.params),
                                        ("problem settings", settings, spec.settings)):

@@ -122,8 +122,15 @@ class Planner:
             return self._same_surface(v1, v2, n, v_f)
         if method == "connecting":
             return self._connecting(v1, v2, n, chain)
-        candidates = {m: self.plan(v1, v2, steps=n, method=m, v_f=v_f, chain=chain)
-                      for m in ("ramp", "same_surface", "connecting")}
+        candidates: dict[str, TransitionPlan] = {}
+        refused: list[str] = []
+        for m in ("connecting", "ramp", "same_surface"):  # connecting first: it may be refused off the grid
+            try:
+                candidates[m] = self.plan(v1, v2, steps=n, method=m, v_f=v_f, chain=chain)
+            except InvalidInputError as exc:
+                if m != "connecting":
+                    raise
+                refused.append(f"connecting not possible: {exc}")
         feasible = {m: c for m, c in candidates.items() if c.ok}
         pool = feasible or candidates
         chosen = min(pool, key=lambda m: pool[m].J2)
@@ -133,7 +140,7 @@ class Planner:
         if not feasible:
             warning += "; no candidate satisfies every constraint"
         best = candidates[chosen]
-        return dataclasses.replace(best, warnings=best.warnings + (warning,))
+        return dataclasses.replace(best, warnings=best.warnings + tuple(refused) + (warning,))
 
     def _same_surface(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
         lib = self.library

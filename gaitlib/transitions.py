@@ -131,7 +131,7 @@ def _profile_matrix(free: Any, v_start: Any, v_end: Any, n: int) -> list[Any]:
     return rows
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=16)
 def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int) -> BuiltNLP:
     t0 = time.perf_counter()
     model = symbolic_model(params)

@@ -1,0 +1,224 @@
+"""A Python client of the planning service (``python -m service``), over httpx.
+
+    >>> from gaitlib.client import GaitClient
+    >>> with GaitClient("http://127.0.0.1:8000") as client:          # doctest: +SKIP
+    ...     plan = client.plan(0.28, 0.30, method="same_surface")
+    ...     print(plan.J2, plan.ok, [s.role for s in plan.steps])
+
+Plans come back as :class:`gaitlib.plans.TransitionPlan`, exactly as the in-process planner makes them (the
+server sends ``TransitionPlan.to_dict()``'s keys; floats survive JSON exactly). A 503 (busy) or 504 (the
+solve is still running) is retried after the server's Retry-After, a bounded number of times; every other
+error is raised as a :class:`GaitServiceError` carrying the status code and the server's message.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import GaitlibError
+from .plans import TransitionPlan
+
+__all__ = [
+    "GaitClient",
+    "GaitInfo",
+    "GaitServiceError",
+    "GaitServiceInputError",
+    "GaitServiceNotFoundError",
+    "GaitServiceUnavailableError",
+]
+
+MAX_RETRY_WAIT = 10.0  # [s] the longest a single Retry-After is honoured
+RETRIED = (503, 504)
+
+
+class GaitServiceError(GaitlibError):
+    """The service answered with an error (or could not be reached: ``status_code`` 0).
+
+    Attributes:
+        status_code: the HTTP status (0 if there was no answer).
+        message: the server's ``detail`` (or the transport error).
+        errors: the server's per-field errors, if any.
+    """
+
+    def __init__(self, message: str, *, status_code: int, errors: list[dict[str, Any]] | None = None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.status_code = status_code
+        self.errors = errors or []
+
+    def __str__(self) -> str:
+        return f"{self.message} (HTTP {self.status_code})" if self.status_code else self.message
+
+
+class GaitServiceInputError(GaitServiceError, ValueError):
+    """400 / 413 / 422: the request was refused; the message names the field, the allowed range and the value."""
+
+
+class GaitServiceNotFoundError(GaitServiceError, KeyError):
+    """404: not in the library (a gait off the grid; the message names the nearest grid speeds)."""
+
+    __str__ = GaitServiceError.__str__  # not KeyError's repr
+
+
+class GaitServiceUnavailableError(GaitServiceError, RuntimeError):
+    """503 / 504 after the retries, or no answer at all."""
+
+
+@dataclass(frozen=True)
+class GaitInfo:
+    """A stored optimal gait alpha(v) of (26), as GET /v1/gaits/{speed} returns it."""
+
+    speed: float  # [m/s]
+    alpha: np.ndarray  # (4, 7) Bezier coefficients of the desired outputs (15)
+    z1_plus: float  # [m]
+    z1_minus: float  # [m]
+    z2_plus: float  # [m/s]
+    period: float  # [s]
+    step_length: float  # [m]
+    J1: float
+    multiplier: float
+    status: str
+    iterations: int
+    margins: dict[str, float]
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> GaitInfo:
+        return cls(speed=float(d["speed"]), alpha=np.asarray(d["alpha"], dtype=float), z1_plus=float(d["z1_plus"]),
+                   z1_minus=float(d["z1_minus"]), z2_plus=_num(d["z2_plus"]), period=_num(d["period"]),
+                   step_length=float(d["step_length"]), J1=_num(d["J1"]), multiplier=_num(d["multiplier"]),
+                   status=str(d["status"]), iterations=int(d["iterations"]),
+                   margins={k: _num(v) for k, v in d["margins"].items()})
+
+
+def _num(x: Any) -> float:
+    """The server sends non-finite numbers as null."""
+    return math.nan if x is None else float(x)
+
+
+_PLAN_NUMBERS = ("J2", "final_orbit_residual", "distance", "duration")
+_STEP_NUMBERS = ("z2_plus", "z2_minus", "duration", "effort")
+
+
+def _nulls_to_nan(d: dict[str, Any]) -> dict[str, Any]:
+    """The plan's computed numbers the server sent as null (not finite) back to NaN."""
+    for k in _PLAN_NUMBERS:
+        if k in d:
+            d[k] = _num(d[k])
+    d["J2_parts"] = [_num(x) for x in d.get("J2_parts", [])]
+    d["violations"] = {k: _num(v) for k, v in d.get("violations", {}).items()}
+    for step in d.get("steps", []):
+        for k in _STEP_NUMBERS:
+            step[k] = _num(step.get(k))
+        step["profile"]["duration"] = _num(step["profile"].get("duration"))
+    return d
+
+
+class GaitClient:
+    """Client of the planning service.
+
+    Args:
+        base_url: where the service listens.
+        timeout: seconds per HTTP request.
+        retries: how many times a 503/504 is retried (after the server's Retry-After, at most
+            ``MAX_RETRY_WAIT`` s each) before :class:`GaitServiceUnavailableError` is raised.
+    """
+
+    def __init__(self, base_url: str = "http://127.0.0.1:8000", *, timeout: float = 10.0, retries: int = 3) -> None:
+        import httpx
+
+        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+            raise ValueError(f"retries must be an integer >= 0, got {retries!r}")
+        self.base_url = base_url.rstrip("/")
+        self.retries = retries
+        self._http = httpx.Client(base_url=self.base_url, timeout=timeout)
+
+    # lifecycle
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> GaitClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # endpoints
+    def health(self) -> dict[str, Any]:
+        """GET /v1/health: {"status": "ok", "version": ...}."""
+        return self._request("GET", "/v1/health")  # type: ignore[no-any-return]
+
+    def ready(self) -> dict[str, Any]:
+        """GET /v1/ready: readiness, the library version and the plan cache's state."""
+        return self._request("GET", "/v1/ready")  # type: ignore[no-any-return]
+
+    def library(self) -> dict[str, Any]:
+        """GET /v1/library: parameters, settings, grid, max jump, v_f, N, and what each method supports."""
+        return self._request("GET", "/v1/library")  # type: ignore[no-any-return]
+
+    def gait(self, speed: float) -> GaitInfo:
+        """GET /v1/gaits/{speed}: the stored optimal gait at a grid speed [m/s]."""
+        return GaitInfo.from_dict(self._request("GET", f"/v1/gaits/{float(speed)!r}"))
+
+    def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface",
+             chain: str = "equal") -> TransitionPlan:
+        """POST /v1/plans: the transition plan from O(v1) to O(v2) [m/s] in ``steps`` steps."""
+        return TransitionPlan.from_dict(self.plan_json(v1, v2, steps=steps, method=method, chain=chain))
+
+    def plan_json(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface",
+                  chain: str = "equal") -> dict[str, Any]:
+        """POST /v1/plans as the server's JSON (with its extras: ok, J2_parts, source, ...); nulls become NaN."""
+        body = {"v1": v1, "v2": v2, "steps": steps, "method": method, "chain": chain}
+        return _nulls_to_nan(self._request("POST", "/v1/plans", json=body))
+
+    def compare(self, v1: float, v2: float, steps: int = 3) -> dict[str, Any]:
+        """POST /v1/compare: every method side by side with the seed's improvement percentages."""
+        return self._request("POST", "/v1/compare", json={"v1": v1, "v2": v2, "steps": steps})  # type: ignore
+
+    # transport
+    def _request(self, method: str, path: str, **kwargs: Any) -> Any:
+        import httpx
+
+        for attempt in range(self.retries + 1):
+            try:
+                r = self._http.request(method, path, **kwargs)
+            except httpx.HTTPError as exc:
+                raise GaitServiceUnavailableError(f"no answer from {self.base_url}{path}: {exc}", status_code=0
+                                                  ) from exc
+            if r.status_code in RETRIED and attempt < self.retries:
+                time.sleep(_retry_after(r.headers.get("Retry-After")))
+                continue
+            if r.is_success:
+                return r.json()
+            raise _error(r)
+        raise AssertionError("unreachable")  # the last attempt returns or raises
+
+
+def _retry_after(header: str | None) -> float:
+    try:
+        wait = float(header) if header is not None else 1.0
+    except ValueError:
+        wait = 1.0
+    return min(max(wait, 0.0), MAX_RETRY_WAIT) if math.isfinite(wait) else 1.0
+
+
+def _error(r: Any) -> GaitServiceError:
+    try:
+        body = r.json()
+        message, errors = str(body.get("detail", r.text)), list(body.get("errors", []))
+    except (ValueError, AttributeError):
+        message, errors = r.text or r.reason_phrase, []
+    code = r.status_code
+    if code in (400, 413, 422):
+        cls: type[GaitServiceError] = GaitServiceInputError
+    elif code == 404:
+        cls = GaitServiceNotFoundError
+    elif code in RETRIED:
+        cls = GaitServiceUnavailableError
+    else:
+        cls = GaitServiceError
+    return cls(message, status_code=code, errors=errors)

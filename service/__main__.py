@@ -1,0 +1,99 @@
+"""``python -m service`` (or ``gaitlib-service``): serve an orbit library over HTTP.
+
+Settings come from the flags below, else from GAITLIB_* environment variables, else the defaults of
+:class:`service.config.ServiceSettings`. The library is opened and verified before the server starts; a
+missing, corrupted or mismatched library stops the start with a message on stderr and exit status 1
+(exit status 2: invalid flags or settings).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+EXIT_OK, EXIT_LIBRARY, EXIT_USAGE = 0, 1, 2
+PROG = "gaitlib-service"
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description="Serve gaitlib transition plans from an orbit library "
+                                                       "(API under /v1, docs at /docs).")
+    a = p.add_argument
+    a("--library", dest="library_path", metavar="PATH",
+      help="orbit library directory (env GAITLIB_LIBRARY_PATH; default: the library shipped in gaitlib)")
+    a("--params-file", metavar="JSON", help="robot parameters the library must match (default: DESIGN.md's robot)")
+    a("--settings-file", metavar="JSON", help="problem settings the library must match (default: DESIGN.md's)")
+    a("--host", help="address to listen on (default 127.0.0.1)")
+    a("--port", type=int, help="port (default 8000)")
+    a("--workers", type=int, help="uvicorn worker processes (default 1)")
+    a("--max-concurrent-solves", type=int, help="on-demand solves at once per worker; beyond it 503 (default 2)")
+    a("--solve-timeout", type=float, metavar="SECONDS", help="time limit of a plan; beyond it 504 (default 5)")
+    a("--max-body-bytes", type=int, help="largest request body; beyond it 413 (default 16384)")
+    a("--max-steps", type=int, help="most transition steps a request may ask for (default 10)")
+    a("--cache-size", type=int, help="plans kept in each worker's LRU cache (default 4096)")
+    a("--no-warm-cache", dest="warm_cache", action="store_const", const=False,
+      help="do not compose every grid plan in the background at start-up")
+    a("--warm-budget", type=float, metavar="SECONDS", help="stop the warm-up after this long (default 300)")
+    a("--log-level", choices=["critical", "error", "warning", "info", "debug"], help="default info")
+    return p
+
+
+def _hint(exc: Exception) -> str:
+    from gaitlib.library import LibraryCorruptError, LibraryMismatchError
+
+    if isinstance(exc, LibraryCorruptError):
+        return "the library is damaged: rebuild it with `python -m precompute` (see README) or point " \
+               "GAITLIB_LIBRARY_PATH at a good copy"
+    if isinstance(exc, LibraryMismatchError):
+        return "the library was made for other robot parameters or problem settings than the service expects: " \
+               "rebuild it for these parameters, or pass the library's own with --params-file/--settings-file"
+    return "build one with `python -m precompute --out DIR` (see README) and pass --library DIR or set " \
+           "GAITLIB_LIBRARY_PATH"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse flags, verify the library, run uvicorn; return the exit status."""
+    args = _parser().parse_args(argv)
+    overrides: dict[str, Any] = {k: v for k, v in vars(args).items() if v is not None}
+
+    from pydantic import ValidationError
+
+    from gaitlib.errors import GaitlibError
+
+    from .config import ServiceSettings
+
+    try:
+        settings = ServiceSettings(**overrides)
+    except ValidationError as exc:
+        lines = [f"  {'.'.join(str(p) for p in e['loc'])}: {e['msg']} (got {e.get('input')!r})" for e in exc.errors()]
+        print(f"{PROG}: invalid settings:\n" + "\n".join(lines), file=sys.stderr)
+        return EXIT_USAGE
+    logging.basicConfig(level=settings.log_level.upper(), format="%(levelname)s:     %(name)s: %(message)s")
+
+    from .app import create_app, load_library
+
+    try:
+        library = load_library(settings)
+    except (GaitlibError, OSError, ValueError) as exc:
+        print(f"{PROG}: cannot start: the orbit library at {settings.library_path} cannot be served: {exc}\n"
+              f"{PROG}: {_hint(exc)}", file=sys.stderr)
+        return EXIT_LIBRARY
+
+    import uvicorn
+
+    if settings.workers == 1:
+        uvicorn.run(create_app(settings, library=library), host=settings.host, port=settings.port,
+                    log_level=settings.log_level)
+    else:  # each worker process builds its own app from the environment
+        os.environ.update(settings.to_env())
+        uvicorn.run("service.app:create_app", factory=True, host=settings.host, port=settings.port,
+                    workers=settings.workers, log_level=settings.log_level)
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

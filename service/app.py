@@ -1,0 +1,103 @@
+"""The FastAPI application: :func:`create_app` loads and verifies the library, then serves it under /v1.
+
+Run it with ``python -m service`` (see ``service.__main__``), or with several worker processes through
+uvicorn's factory mode: ``uvicorn --factory service.app:create_app --workers 4`` (settings from GAITLIB_*).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+
+from gaitlib import __version__
+from gaitlib.library import LibraryMismatchError, OrbitLibrary
+
+from .config import ServiceSettings
+from .engine import PlanEngine
+from .errors import BodySizeLimit, install_error_handlers
+from .routes import gaits, health, plans
+from .routes import library as library_routes
+
+__all__ = ["create_app", "load_library"]
+
+log = logging.getLogger("service")
+
+DESCRIPTION = """\
+Speed-transition plans for the planar biped of gaitlib (Partial Hybrid Zero Dynamics), composed from a
+precomputed orbit library. Grid speeds are answered from the library; ramp and same-surface plans off the grid
+are solved on demand (bounded: 503/504 with Retry-After); connecting plans need grid speeds (422 otherwise).
+Errors are JSON `{"detail": ..., "errors": [{"field", "message", "input"}]}`. Read-only.
+"""
+
+TAGS = [
+    {"name": "health", "description": "Liveness and readiness"},
+    {"name": "library", "description": "The loaded orbit library"},
+    {"name": "gaits", "description": "Stored optimal gaits (26)"},
+    {"name": "plans", "description": "Transition plans: ramp (u1), same_surface (u2), connecting (u3), best"},
+]
+
+
+def load_library(settings: ServiceSettings) -> OrbitLibrary:
+    """Open and verify the configured library (checksums, digest, schema, robot parameters, problem settings).
+
+    Raises:
+        gaitlib.library.LibraryError (or a subclass): missing, corrupted or made for other parameters.
+    """
+    return OrbitLibrary.open(settings.library_path, params=settings.robot_params(), settings=settings.gait_settings())
+
+
+def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary | None = None) -> FastAPI:
+    """The service for ``settings`` (default: from the environment), serving ``library`` (default: the one at
+    ``settings.library_path``, opened and verified here, so a bad library fails the start)."""
+    settings = settings or ServiceSettings()
+    params, gait_settings = settings.robot_params(), settings.gait_settings()
+    if library is None:
+        library = load_library(settings)
+    elif library.params != params or library.settings != gait_settings:
+        raise LibraryMismatchError(f"{library.path} was made for other robot parameters or problem settings "
+                                   "than the service is configured for")
+    engine = PlanEngine(library, settings, params, gait_settings)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        log.info("serving orbit library %s (%d speeds %s..%s m/s)", library.path, len(library.speeds),
+                 *library.speed_range)
+        engine.start()
+        try:
+            yield
+        finally:
+            await engine.close()
+
+    app = FastAPI(title="gaitlib planning service", version=__version__, description=DESCRIPTION,
+                  openapi_tags=TAGS, lifespan=lifespan)
+    app.state.settings = settings
+    app.state.library = library
+    app.state.engine = engine
+    for router in (health.router, library_routes.router, gaits.router, plans.router):
+        app.include_router(router, prefix="/v1")
+    install_error_handlers(app)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
+    return app
+
+
+def _openapi(app: FastAPI) -> dict[str, Any]:
+    """The generated schema, with the limits that depend on the loaded library and the settings filled in."""
+    if app.openapi_schema is None:
+        schema = get_openapi(title=app.title, version=app.version, description=app.description,
+                             routes=app.routes, tags=app.openapi_tags)
+        lo, hi = app.state.library.speed_range
+        for name in ("PlanRequest", "CompareRequest"):
+            props = schema.get("components", {}).get("schemas", {}).get(name, {}).get("properties", {})
+            for v in ("v1", "v2"):
+                if v in props:
+                    props[v].update(minimum=lo, maximum=hi)
+            if "steps" in props:
+                props["steps"]["maximum"] = app.state.settings.max_steps
+        app.openapi_schema = schema
+    return app.openapi_schema

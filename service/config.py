@@ -1,0 +1,83 @@
+"""Service settings, read from the environment (prefix ``GAITLIB_``) or given on the command line.
+
+Every field below is also an environment variable: ``library_path`` is ``GAITLIB_LIBRARY_PATH``,
+``max_concurrent_solves`` is ``GAITLIB_MAX_CONCURRENT_SOLVES`` and so on.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from gaitlib.library import default_library_path
+from gaitlib.parameters import BipedParams
+from gaitlib.settings import GaitSettings
+from gaitlib.transitions import MAX_STEPS
+
+__all__ = ["ServiceSettings"]
+
+
+class ServiceSettings(BaseSettings):
+    """How the service runs and what it serves.
+
+    Attributes:
+        library_path: the orbit library (a library directory or one version directory); default: the
+            library shipped inside the package.
+        params_file: JSON robot parameters (``BipedParams.to_file``) the library must have been made for;
+            default: the default robot of DESIGN.md.
+        settings_file: JSON problem settings (``GaitSettings.to_dict``) the library must have been made for;
+            default: the default problem.
+        host, port: where to listen.
+        workers: uvicorn worker processes (each loads the library and keeps its own plan cache).
+        max_concurrent_solves: on-demand solves running at once per worker process; beyond it 503.
+        solve_timeout: seconds a request waits for a plan before 504 [s].
+        max_body_bytes: largest request body accepted; beyond it 413.
+        max_steps: largest number of transition steps a request may ask for.
+        cache_size: plans kept in the per-process LRU cache.
+        warm_cache: compose every grid pair and method in the background at start-up (same-surface plans
+            first, then ramp, connecting, best).
+        warm_budget: seconds the warm-up may run; what it has not reached by then is cached when first
+            asked for [s].
+        retry_after: the Retry-After of a 503/504 [s].
+        log_level: uvicorn's log level.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="GAITLIB_", extra="ignore", frozen=True)
+
+    library_path: Path = Field(default_factory=default_library_path)
+    params_file: Path | None = None
+    settings_file: Path | None = None
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    workers: int = Field(default=1, ge=1, le=64)
+    max_concurrent_solves: int = Field(default=2, ge=1, le=64)
+    solve_timeout: float = Field(default=5.0, gt=0, le=3600)
+    max_body_bytes: int = Field(default=16 * 1024, ge=64, le=16 * 1024 * 1024)
+    max_steps: int = Field(default=MAX_STEPS, ge=1, le=MAX_STEPS)
+    cache_size: int = Field(default=4096, ge=0, le=1_000_000)
+    warm_cache: bool = True
+    warm_budget: float = Field(default=300.0, ge=0, le=86400)
+    retry_after: int = Field(default=1, ge=1, le=600)
+    log_level: str = "info"
+
+    def robot_params(self) -> BipedParams:
+        """The robot parameters the library must match."""
+        return BipedParams.from_file(self.params_file) if self.params_file else BipedParams()
+
+    def gait_settings(self) -> GaitSettings:
+        """The problem settings the library must match."""
+        if self.settings_file is None:
+            return GaitSettings()
+        settings: GaitSettings = GaitSettings.from_dict(json.loads(Path(self.settings_file).read_text()))
+        return settings
+
+    def to_env(self) -> dict[str, str]:
+        """These settings as ``GAITLIB_*`` environment variables (for worker processes started by uvicorn)."""
+        out = {}
+        for name, value in self.model_dump().items():
+            if value is not None:
+                out[f"GAITLIB_{name.upper()}"] = str(value).lower() if isinstance(value, bool) else str(value)
+        return out

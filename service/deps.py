@@ -1,0 +1,38 @@
+"""Dependencies of the routes, as ``Annotated`` aliases (the objects live on ``app.state``).
+
+They are ``async def``: FastAPI runs plain ``def`` dependencies in its thread pool, a hop that cost a cached
+plan about a third of its time.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Request
+
+from gaitlib.library import OrbitLibrary
+
+from .config import ServiceSettings
+from .engine import PlanEngine
+
+__all__ = ["LibraryDep", "SettingsDep", "EngineDep", "get_library", "get_settings", "get_engine"]
+
+
+async def get_library(request: Request) -> OrbitLibrary:
+    """The orbit library loaded (and verified) at start-up."""
+    return request.app.state.library  # type: ignore[no-any-return]
+
+
+async def get_settings(request: Request) -> ServiceSettings:
+    """The service's settings."""
+    return request.app.state.settings  # type: ignore[no-any-return]
+
+
+async def get_engine(request: Request) -> PlanEngine:
+    """The plan engine (cache and worker pools) of this process."""
+    return request.app.state.engine  # type: ignore[no-any-return]
+
+
+LibraryDep = Annotated[OrbitLibrary, Depends(get_library)]
+SettingsDep = Annotated[ServiceSettings, Depends(get_settings)]
+EngineDep = Annotated[PlanEngine, Depends(get_engine)]

@@ -1,0 +1,427 @@
+"""Plans for the service: a bounded LRU cache in front of two pools of worker processes.
+
+- Plans the library answers (grid speeds) are composed by ``gaitlib.planner.Planner`` in a one-process
+  *composer* pool, and cached: plans are deterministic given the library, so a repeated request is a
+  dictionary look-up. At start-up every grid pair and method is composed in the background (warm-up).
+  At most ``COMPOSER_QUEUE`` compositions wait for it; beyond that a request is answered 503.
+- Plans solved on demand (speeds off the grid; same-surface plans with another N) run in a *solver* pool of
+  ``max_concurrent_solves`` processes. A request that finds every slot taken is answered 503 with
+  Retry-After at once, never queued; a request whose plan takes longer than ``solve_timeout`` is answered
+  504, while the solve finishes in the background and its plan is cached for the retry.
+
+Why processes and not threads: gaitlib builds one CasADi/IPOPT solver per problem size and shares it
+(``gaitlib.transitions._build29`` is an lru_cache), and two same-surface solves running at once in two threads
+of one process crash it (NaNs, then a segmentation fault; measured with casadi 3.8.2). Each worker process
+holds its own solver. The service process itself composes nothing, so its event loop never waits on the GIL
+of a running composition.
+
+Which requests are on demand mirrors ``Planner.plan`` (see :func:`solved_on_demand`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import logging
+import multiprocessing
+import os
+import threading
+import time
+from collections import OrderedDict
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from pydantic import ValidationError
+
+from gaitlib.errors import InvalidInputError, check_range
+from gaitlib.library import EntryNotFoundError, OrbitLibrary, speed_key
+from gaitlib.parameters import BipedParams
+from gaitlib.settings import GaitSettings
+
+from .config import ServiceSettings
+from .schemas import PlanPublic, plain
+
+__all__ = [
+    "PlanEngine",
+    "CachedPlan",
+    "ServiceBusyError",
+    "SolveTimeoutError",
+    "WorkerUnavailableError",
+    "PlanFailedError",
+    "solved_on_demand",
+    "WARM_METHODS",
+]
+
+log = logging.getLogger("service.engine")
+
+PlanKey = tuple[float, float, int, str, str]  # v1, v2, steps, method, chain
+WARM_METHODS = ("same_surface", "ramp", "connecting", "best")
+COMPOSER_QUEUE = 32  # compositions waiting for the composer process at most; beyond it 503
+WARM_STEP_TIMEOUT = 600.0  # [s] the warm-up waits this long for one plan (it is not a request)
+SHUTDOWN_GRACE = 2.0  # [s] worker processes get this long to finish before they are terminated
+
+
+class ServiceBusyError(Exception):
+    """Every on-demand slot is taken: answer 503 with Retry-After."""
+
+    def __init__(self, message: str, retry_after: int) -> None:
+        super().__init__(message)
+        self.retry_after = retry_after
+
+
+class SolveTimeoutError(Exception):
+    """The plan did not come within the time limit: answer 504 (the solve goes on; its plan will be cached)."""
+
+    def __init__(self, message: str, retry_after: int) -> None:
+        super().__init__(message)
+        self.retry_after = retry_after
+
+
+class WorkerUnavailableError(Exception):
+    """A worker process died or the pool is shut down: answer 503."""
+
+    def __init__(self, message: str, retry_after: int) -> None:
+        super().__init__(message)
+        self.retry_after = retry_after
+
+
+class PlanFailedError(Exception):
+    """gaitlib raised something that is not the user's fault: answer 500, logged with its context."""
+
+
+# --------------------------------------------------------------------------------- worker-process side
+# One Planner per worker process, set by the pool's initializer (each process owns its CasADi solvers).
+_planner: Any = None
+
+
+def _init_worker(version_dir: str, params: dict[str, Any], settings: dict[str, Any], prebuild: bool) -> None:
+    """Open (and so verify) the library in this worker process; optionally build the (29) solver of the
+    library's N by solving one off-grid plan, so that the first request does not pay for it (~1 s)."""
+    global _planner
+    from gaitlib.planner import Planner
+
+    lib = OrbitLibrary.open(version_dir, params=BipedParams.from_dict(params),
+                            settings=GaitSettings.from_dict(settings))
+    _planner = Planner(lib)
+    if prebuild:
+        a, b = lib.speeds[0], lib.speeds[1]
+        try:
+            _planner.plan(round(0.5 * (a + b), 6), lib.spec.v_f, steps=lib.spec.steps, method="same_surface")
+        except Exception:  # only a warm-up: a real request will report the same failure properly
+            log.exception("pre-building the same-surface solver failed")
+
+
+def _ping() -> int:
+    return os.getpid()
+
+
+def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any]:
+    """``Planner.plan`` as plain data: ("ok", record) or (kind, message); exceptions never cross the pipe
+    (some gaitlib errors take keyword-only arguments and cannot be unpickled)."""
+    from gaitlib.errors import InvalidInputError
+
+    try:
+        plan = _planner.plan(v1, v2, steps=steps, method=method, chain=chain)
+    except EntryNotFoundError as exc:
+        return "not_found", str(exc.args[0]) if exc.args else str(exc)
+    except (InvalidInputError, ValueError) as exc:
+        return "invalid", str(exc)
+    except Exception as exc:
+        log.exception("planning %s -> %s m/s, steps=%s, method=%s, chain=%s failed", v1, v2, steps, method, chain)
+        return "error", f"{type(exc).__name__}: {exc}"
+    record = plan.to_dict()
+    mgd = plan.params.total_mass * plan.params.g * plan.distance
+    record.update(ok=plan.ok, n_transition_steps=plan.n_transition_steps,
+                  J2_parts=[s.effort / mgd for s in plan.steps])  # (31) split by step; they sum to J2
+    return "ok", record
+
+
+# ------------------------------------------------------------------------------------ service side
+def solved_on_demand(library: OrbitLibrary, v1: float, v2: float, steps: int, method: str) -> bool:
+    """Whether ``Planner.plan`` solves (or, for ramp, is asked to evaluate) off the library for this request.
+
+    ramp: off the grid. same_surface and best (which contains a same-surface plan): unless both speeds are on
+    the grid, differ, and N is the library's. connecting: never (off the grid the planner refuses).
+    """
+    grid = library.on_grid(v1) and library.on_grid(v2)
+    if method == "ramp":
+        return not grid
+    if method == "connecting":
+        return False
+    return not (grid and steps == library.spec.steps and v1 != v2)
+
+
+@dataclass(frozen=True)
+class CachedPlan:
+    """A plan as the service sends it (JSON bytes) and as /v1/compare reads it."""
+
+    body: bytes
+    plan: PlanPublic
+
+
+@dataclass
+class WarmUp:
+    state: Literal["disabled", "pending", "running", "done", "failed"] = "pending"
+    done: int = 0
+    total: int = 0
+    seconds: float | None = None
+    task: asyncio.Task[None] | None = field(default=None, repr=False)
+
+
+class PlanEngine:
+    """Answers plan requests for one loaded library (one instance per service process)."""
+
+    def __init__(self, library: OrbitLibrary, settings: ServiceSettings, params: BipedParams,
+                 gait_settings: GaitSettings) -> None:
+        self.library = library
+        self.settings = settings
+        self._init = (str(library.path), params.to_dict(), gait_settings.to_dict())
+        self._cache: OrderedDict[PlanKey, CachedPlan] = OrderedDict()
+        self._inflight: dict[PlanKey, asyncio.Task[CachedPlan]] = {}
+        self._lock = threading.Lock()
+        self._free_slots = settings.max_concurrent_solves
+        self._queued = 0  # compositions submitted to the composer and not finished
+        self._pools: dict[str, ProcessPoolExecutor] = {}
+        self._started: dict[str, list[Future[int]]] = {}
+        self._closed = False
+        self.warm = WarmUp(state="pending" if settings.warm_cache and settings.cache_size else "disabled")
+
+    # ------------------------------------------------------------------------------------ validation
+    def check_request(self, v1: float, v2: float, steps: int) -> tuple[float, float]:
+        """Speeds inside the library's range, steps within the service's limit; the speeds as keys."""
+        lo, hi = self.library.speed_range
+        unit = " m/s (the library's speed range)"
+        v1 = speed_key(check_range("v1", v1, lo, hi, unit))
+        v2 = speed_key(check_range("v2", v2, lo, hi, unit))
+        n = self.settings.max_steps
+        if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= n:
+            raise InvalidInputError(f"steps must be an integer in [1, {n}] (the service's max_steps), got {steps!r}")
+        return v1, v2
+
+    @staticmethod
+    def key(v1: float, v2: float, steps: int, method: str, chain: str) -> PlanKey:
+        # chain only matters to plans that chain connecting surfaces
+        return speed_key(v1), speed_key(v2), steps, method, chain if method in ("connecting", "best") else "equal"
+
+    # -------------------------------------------------------------------------------------- planning
+    async def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface",
+                   chain: str = "equal") -> CachedPlan:
+        """The plan for one request, from the cache, the composer or the solver pool.
+
+        Raises:
+            InvalidInputError, EntryNotFoundError: the request cannot be planned (422 / 404).
+            ServiceBusyError: every on-demand slot is taken (503). SolveTimeoutError: too slow (504).
+            WorkerUnavailableError: a worker process died (503). PlanFailedError: a gaitlib fault (500).
+        """
+        v1, v2 = self.check_request(v1, v2, steps)
+        key = self.key(v1, v2, steps, method, chain)
+        hit = self._cache_get(key)
+        if hit is not None:
+            return hit
+        grid = self.library.on_grid(v1) and self.library.on_grid(v2)
+        if method == "best" and not grid:
+            # best weighs the connecting plan too, which the planner refuses off the grid: let it say so
+            # before spending an on-demand slot on the other two
+            try:
+                await self._get(self.key(v1, v2, steps, "connecting", chain), on_demand=False)
+            except InvalidInputError as exc:
+                raise InvalidInputError(f"method 'best' weighs the connecting plan, which is refused here: {exc}"
+                                        ) from None
+        return await self._get(key, solved_on_demand(self.library, v1, v2, steps, method))
+
+    def _cache_get(self, key: PlanKey) -> CachedPlan | None:
+        with self._lock:
+            hit = self._cache.get(key)
+            if hit is not None:
+                self._cache.move_to_end(key)
+            return hit
+
+    def _cache_put(self, key: PlanKey, value: CachedPlan) -> None:
+        if self.settings.cache_size <= 0:
+            return
+        with self._lock:
+            self._cache[key] = value
+            self._cache.move_to_end(key)
+            while len(self._cache) > self.settings.cache_size:
+                self._cache.popitem(last=False)
+
+    @property
+    def cache_entries(self) -> int:
+        return len(self._cache)
+
+    async def _get(self, key: PlanKey, on_demand: bool, timeout: float | None = None) -> CachedPlan:
+        hit = self._cache_get(key)
+        if hit is not None:
+            return hit
+        loop = asyncio.get_running_loop()
+        task = self._inflight.get(key)
+        if task is None or task.done() or task.get_loop() is not loop:
+            self._take_slot(on_demand)
+            task = loop.create_task(self._compute(key, on_demand))
+            task.add_done_callback(functools.partial(self._finished, key, on_demand))
+            self._inflight[key] = task
+        timeout = self.settings.solve_timeout if timeout is None else timeout
+        try:
+            return await asyncio.wait_for(asyncio.shield(task), timeout)
+        except TimeoutError:
+            v1, v2, steps, method, chain = key
+            raise SolveTimeoutError(
+                f"the {'on-demand solve' if on_demand else 'composition'} of the {method} plan {v1} -> {v2} m/s "
+                f"in {steps} steps did not finish within {timeout:g} s; it goes on in the background and its plan "
+                f"will be cached: repeat the same request in a few seconds", self.settings.retry_after) from None
+
+    def _take_slot(self, on_demand: bool) -> None:
+        """Reserve a solver process (on demand) or a place in the composer's queue, or raise 503."""
+        with self._lock:
+            if on_demand and self._free_slots <= 0:
+                n = self.settings.max_concurrent_solves
+                raise ServiceBusyError(f"all {n} on-demand solve slot{'s' if n != 1 else ''} are busy; retry after "
+                                       f"{self.settings.retry_after} s, or ask for grid speeds "
+                                       f"{list(self.library.speeds)}, answered from the library",
+                                       self.settings.retry_after)
+            if not on_demand and self._queued >= COMPOSER_QUEUE:
+                raise ServiceBusyError(f"{COMPOSER_QUEUE} plans are already waiting to be composed; retry after "
+                                       f"{self.settings.retry_after} s", self.settings.retry_after)
+            if on_demand:
+                self._free_slots -= 1
+            else:
+                self._queued += 1
+
+    def _give_slot(self, on_demand: bool) -> None:
+        with self._lock:
+            if on_demand:
+                self._free_slots += 1
+            else:
+                self._queued -= 1
+
+    def _finished(self, key: PlanKey, on_demand: bool, task: asyncio.Task[CachedPlan]) -> None:
+        """Done-callback of a computation: free its slot (the worker process is done with it), forget it,
+        and mark its exception as seen (its requesters may all have timed out)."""
+        self._give_slot(on_demand)
+        if self._inflight.get(key) is task:
+            del self._inflight[key]
+        if not task.cancelled():
+            task.exception()
+
+    async def _compute(self, key: PlanKey, on_demand: bool) -> CachedPlan:
+        kind = "solver" if on_demand else "composer"
+        pool = self._pool(kind)
+        try:
+            outcome = await asyncio.wrap_future(pool.submit(_plan_in_worker, *key))
+        except (BrokenProcessPool, RuntimeError) as exc:  # RuntimeError: submit after shutdown
+            self._drop_pool(kind, pool)
+            log.error("the %s worker process failed on %s: %r", kind, key, exc)
+            raise WorkerUnavailableError(f"the {kind} worker process stopped while planning this request "
+                                         f"(logged); retry", self.settings.retry_after) from None
+        status, payload = outcome
+        if status == "invalid":
+            raise InvalidInputError(payload)
+        if status == "not_found":
+            raise EntryNotFoundError(payload)
+        if status != "ok":
+            raise PlanFailedError(f"planning {key} failed inside gaitlib: {payload}")
+        record = plain(payload)
+        try:
+            model = PlanPublic.model_validate({**record, "requested_method": key[3],
+                                               "source": "on_demand" if on_demand else "library"})
+        except ValidationError as exc:  # gaitlib's plan does not fit the schema: a bug, not the user's input
+            raise PlanFailedError(f"the plan for {key} does not fit PlanPublic: {exc}") from None
+        entry = CachedPlan(body=model.model_dump_json().encode(), plan=model)
+        self._cache_put(key, entry)
+        return entry
+
+    # ----------------------------------------------------------------------------------------- pools
+    def _pool(self, kind: str) -> ProcessPoolExecutor:
+        with self._lock:
+            if self._closed:
+                raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after)
+            pool = self._pools.get(kind)
+            if pool is None:
+                n = self.settings.max_concurrent_solves if kind == "solver" else 1
+                prebuild = kind == "solver" and self.settings.warm_cache
+                pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
+                                           initializer=_init_worker, initargs=(*self._init, prebuild))
+                self._pools[kind] = pool
+            return pool
+
+    def _drop_pool(self, kind: str, pool: ProcessPoolExecutor) -> None:
+        with self._lock:
+            if self._pools.get(kind) is pool:
+                del self._pools[kind]
+        pool.shutdown(wait=False, cancel_futures=True)
+
+    def start(self) -> None:
+        """Start the worker processes and the warm-up (call from inside the running event loop); after
+        :meth:`close`, starts them anew."""
+        with self._lock:
+            self._closed = False
+        for kind in ("composer", "solver"):
+            pool = self._pool(kind)
+            n = self.settings.max_concurrent_solves if kind == "solver" else 1
+            self._started[kind] = [pool.submit(_ping) for _ in range(n)]  # spawns the processes now
+            for f in self._started[kind]:
+                f.add_done_callback(lambda f: f.exception())
+        if self.warm.state == "pending":
+            self.warm.task = asyncio.get_running_loop().create_task(self._warm_up())
+
+    async def close(self) -> None:
+        """Stop the warm-up and the worker processes (running solves are abandoned)."""
+        if self.warm.task is not None and not self.warm.task.done():
+            self.warm.task.cancel()
+        with self._lock:
+            self._closed = True
+            pools, self._pools = list(self._pools.values()), {}
+        processes = []
+        for pool in pools:
+            processes += list((getattr(pool, "_processes", None) or {}).values())  # no public handle on them
+            pool.shutdown(wait=False, cancel_futures=True)
+        deadline = time.monotonic() + SHUTDOWN_GRACE
+        for p in processes:  # idle workers exit at once; a running solve is abandoned after the grace period
+            await asyncio.to_thread(p.join, max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.terminate()
+
+    def warm_keys(self) -> list[PlanKey]:
+        lib = self.library
+        pairs = [(a, b) for a in lib.speeds for b in lib.speeds if a != b]
+        keys = [self.key(a, b, lib.spec.steps, m, "equal") for m in WARM_METHODS for a, b in pairs]
+        return keys[: self.settings.cache_size]
+
+    async def _warm_up(self) -> None:
+        keys = self.warm_keys()
+        self.warm.total = len(keys)
+        try:  # the composer process starts (imports, opens the library) before the clock runs
+            await asyncio.wait_for(asyncio.gather(*map(asyncio.wrap_future, self._started.get("composer", []))),
+                                   WARM_STEP_TIMEOUT)
+        except Exception as exc:
+            log.error("warm-up: the composer process did not start: %r", exc)
+        self.warm.state = "running"
+        t0 = time.perf_counter()
+        failures = 0
+        budget = self.settings.warm_budget
+        try:
+            for key in keys:
+                if time.perf_counter() - t0 > budget:
+                    log.warning("warm-up stopped at its budget of %g s after %d of %d plans; the rest are cached "
+                                "when first asked for", budget, self.warm.done, len(keys))
+                    break
+                try:
+                    await self._get(key, on_demand=False, timeout=WARM_STEP_TIMEOUT)
+                except (InvalidInputError, EntryNotFoundError) as exc:
+                    log.info("warm-up: %s is not plannable: %s", key, exc)
+                except (SolveTimeoutError, PlanFailedError, ServiceBusyError) as exc:
+                    failures += 1
+                    log.warning("warm-up: %s failed: %s", key, exc)
+                except WorkerUnavailableError as exc:
+                    log.error("warm-up stopped after %d plans: %s", self.warm.done, exc)
+                    self.warm.state = "failed"
+                    return
+                self.warm.done += 1
+        except asyncio.CancelledError:
+            self.warm.state = "failed"
+            raise
+        self.warm.seconds = time.perf_counter() - t0
+        self.warm.state = "done" if failures == 0 else "failed"
+        log.info("warm-up composed %d plans in %.1f s (%d failed)", len(keys), self.warm.seconds, failures)

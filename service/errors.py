@@ -1,0 +1,232 @@
+"""The error model: every failure is a JSON :class:`~service.schemas.ErrorPublic` with a message naming the
+field, the allowed values and the value given.
+
+| cause | status |
+| --- | --- |
+| malformed JSON body | 400 |
+| unknown path | 404; a speed off the library's grid: 404 naming the nearest grid speeds |
+| wrong method on a path | 405 |
+| body larger than ``max_body_bytes`` | 413 |
+| a field of the wrong type, non-finite, out of range, unknown method/chain, too many steps, a plan gaitlib
+  refuses (``InvalidInputError``, e.g. connecting off the grid) | 422 |
+| every on-demand slot busy, or a worker process died | 503 with Retry-After |
+| the plan took longer than ``solve_timeout`` | 504 with Retry-After (the solve goes on; retry) |
+| a fault inside gaitlib or the service (a bug: logged with its context) | 500 |
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import ValidationError
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from gaitlib.errors import InvalidInputError
+from gaitlib.library import EntryNotFoundError
+
+from .engine import PlanFailedError, ServiceBusyError, SolveTimeoutError, WorkerUnavailableError
+from .schemas import ErrorPublic, FieldErrorPublic
+
+__all__ = ["install_error_handlers", "BodySizeLimit", "error_responses", "allowed_values"]
+
+log = logging.getLogger("service.errors")
+
+MAX_INPUT_REPR = 80
+KNOWN_FIELDS = ("v1", "v2", "steps", "method", "chain", "speed", "v_f")
+
+
+def _error(status: int, detail: str, errors: list[FieldErrorPublic] | None = None,
+           headers: dict[str, str] | None = None) -> JSONResponse:
+    body = ErrorPublic(detail=detail, errors=errors or []).model_dump(mode="json")
+    return JSONResponse(body, status_code=status, headers=headers)
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= MAX_INPUT_REPR else text[: MAX_INPUT_REPR - 3] + "..."
+
+
+def allowed_values(app: FastAPI) -> dict[str, str]:
+    """What each request field accepts, for messages (depends on the loaded library and the settings)."""
+    from gaitlib.planner import CHAINS, METHODS
+
+    lo, hi = app.state.library.speed_range
+    speed = f"a finite number in [{lo:g}, {hi:g}] m/s (the library's speed range)"
+    return {"v1": speed, "v2": speed, "steps": f"an integer in [1, {app.state.settings.max_steps}]",
+            "method": "one of " + ", ".join(METHODS), "chain": "one of " + ", ".join(CHAINS),
+            "speed": "a finite number [m/s]", "body": "a JSON object"}
+
+
+def _field_of(message: str) -> str:
+    first = message.split(" ", 1)[0].strip(":=,")
+    return first if first in KNOWN_FIELDS else "body"
+
+
+async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    errors = exc.errors()
+    for e in errors:
+        if e.get("type") == "json_invalid":
+            ctx = e.get("ctx") or {}
+            where = e.get("loc", ("body",))[1:] or ("?",)
+            return _error(400, f"malformed JSON body: {ctx.get('error', e.get('msg'))} at position {where[0]}; "
+                               "send a JSON object such as "
+                               '{"v1": 0.28, "v2": 0.30, "steps": 3, "method": "same_surface"}',
+                          [FieldErrorPublic(field="body", message="malformed JSON")])
+    allowed = allowed_values(request.app)
+    out = []
+    for e in errors:
+        loc = [str(p) for p in e.get("loc", ())]
+        parts = loc[1:] if loc and loc[0] in ("body", "path", "query", "header") else loc
+        field = ".".join(parts) or "body"
+        message = str(e.get("msg", "invalid"))
+        if field in allowed:
+            message += f"; allowed: {allowed[field]}"
+        if e.get("type") == "extra_forbidden":
+            fields = ("v1", "v2", "steps") if request.url.path.endswith("/compare") else (
+                "v1", "v2", "steps", "method", "chain")
+            message += "; allowed fields: " + ", ".join(fields)
+        out.append(FieldErrorPublic(field=field, message=message,
+                                    input=None if e.get("type") == "missing" else _short(e.get("input"))))
+    detail = "; ".join(f"{f.field}: {f.message}" + ("" if f.input is None else f", got {f.input}") for f in out)
+    return _error(422, detail, out)
+
+
+async def _invalid_input(request: Request, exc: Exception) -> JSONResponse:
+    message = str(exc)
+    return _error(422, message, [FieldErrorPublic(field=_field_of(message), message=message)])
+
+
+async def _not_found(request: Request, exc: Exception) -> JSONResponse:
+    message = str(exc.args[0]) if exc.args else str(exc)
+    return _error(404, message)
+
+
+async def _unavailable(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, (ServiceBusyError, WorkerUnavailableError, SolveTimeoutError))
+    status = 504 if isinstance(exc, SolveTimeoutError) else 503
+    return _error(status, str(exc), headers={"Retry-After": str(exc.retry_after)})
+
+
+async def _plan_failed(request: Request, exc: Exception) -> JSONResponse:
+    log.error("%s %s: %s", request.method, request.url.path, exc)
+    return _error(500, f"internal error while planning (logged): {exc}")
+
+
+async def _http_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StarletteHTTPException)
+    detail = exc.detail if isinstance(exc.detail, str) else json.dumps(exc.detail)
+    if exc.status_code == 404 and detail == "Not Found":
+        detail = f"no such path {request.url.path}; the API lives under /v1 (see /docs)"
+    return _error(exc.status_code, detail, headers=getattr(exc, "headers", None))
+
+
+async def _bad_response(request: Request, exc: Exception) -> JSONResponse:
+    log.error("%s %s: a response did not fit its schema: %s", request.method, request.url.path, exc)
+    return _error(500, "internal error: a response did not fit its schema (logged)")
+
+
+async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
+    log.exception("%s %s failed", request.method, request.url.path, exc_info=exc)
+    return _error(500, "internal error (logged)")
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    """Map every failure to an :class:`ErrorPublic` response."""
+    app.add_exception_handler(RequestValidationError, _validation_error)
+    app.add_exception_handler(EntryNotFoundError, _not_found)  # before ValueError: it is a KeyError
+    app.add_exception_handler(InvalidInputError, _invalid_input)
+    app.add_exception_handler(ValueError, _invalid_input)
+    app.add_exception_handler(ValidationError, _bad_response)  # a ValueError, but never the user's input
+    app.add_exception_handler(ServiceBusyError, _unavailable)
+    app.add_exception_handler(WorkerUnavailableError, _unavailable)
+    app.add_exception_handler(SolveTimeoutError, _unavailable)
+    app.add_exception_handler(PlanFailedError, _plan_failed)
+    app.add_exception_handler(StarletteHTTPException, _http_error)
+    app.add_exception_handler(Exception, _unexpected)
+
+
+_RETRY_AFTER = {"Retry-After": {"description": "seconds to wait before retrying", "schema": {"type": "integer"}}}
+
+
+def error_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI declarations of the error responses a route can give."""
+    text = {
+        400: "Malformed JSON body",
+        404: "Not in the library (a speed off the grid: the nearest grid speeds are named)",
+        413: "Request body too large",
+        422: "Invalid input: the message names the field, the allowed values and the value given",
+        500: "Internal error (a bug; logged)",
+        503: "Every on-demand solve slot is busy, or a worker process stopped: retry after Retry-After seconds",
+        504: "The plan did not come within the time limit; it is still being solved: retry after Retry-After",
+    }
+    out: dict[int | str, dict[str, Any]] = {}
+    for code in codes:
+        entry: dict[str, Any] = {"model": ErrorPublic, "description": text[code]}
+        if code in (503, 504):
+            entry["headers"] = _RETRY_AFTER
+        out[code] = entry
+    return out
+
+
+class BodySizeLimit:
+    """Pure ASGI middleware: a request body over ``max_bytes`` is answered 413 before the app reads it."""
+
+    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+        self.app = app
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        length = None
+        for name, value in scope.get("headers", ()):
+            if name == b"content-length":
+                try:
+                    length = int(value)
+                except ValueError:
+                    await self._reply(send, 400, f"Content-Length must be an integer, got {_short(value.decode())}")
+                    return
+        if length is not None and length > self.max_bytes:
+            await self._reply(send, 413, f"request body too large: {length} bytes; at most {self.max_bytes} "
+                                         "bytes accepted")
+            return
+        chunks, total, more = [], 0, True
+        while more:
+            message = await receive()
+            if message["type"] != "http.request":  # disconnect
+                return
+            chunk = message.get("body", b"")
+            total += len(chunk)
+            if total > self.max_bytes:
+                await self._reply(send, 413, f"request body too large: more than {self.max_bytes} bytes; at most "
+                                             f"{self.max_bytes} bytes accepted")
+                return
+            chunks.append(chunk)
+            more = message.get("more_body", False)
+        body, sent = b"".join(chunks), False
+
+        async def replay() -> Message:
+            nonlocal sent
+            if not sent:
+                sent = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
+
+        await self.app(scope, replay, send)
+
+    @staticmethod
+    async def _reply(send: Send, status: int, detail: str) -> None:
+        body = ErrorPublic(detail=detail, errors=[FieldErrorPublic(field="body", message=detail)]
+                           ).model_dump_json().encode()
+        await send({"type": "http.response.start", "status": status,
+                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
+                                (b"connection", b"close")]})
+        await send({"type": "http.response.body", "body": body})

@@ -1,0 +1,65 @@
+"""POST /v1/plans (one transition plan) and POST /v1/compare (every method side by side)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from fastapi.responses import Response
+
+from gaitlib.errors import InvalidInputError
+from gaitlib.library import EntryNotFoundError
+from gaitlib.table1 import improvement
+
+from ..deps import EngineDep
+from ..errors import error_responses
+from ..schemas import ComparePublic, CompareRequest, Method, MethodComparisonPublic, PlanPublic, PlanRequest, plain
+
+router = APIRouter(tags=["plans"])
+
+PLAN_ERRORS = error_responses(400, 404, 413, 422, 503, 504)
+COMPARED: tuple[Method, ...] = ("ramp", "same_surface", "connecting", "best")
+
+
+@router.post("/plans", response_model=PlanPublic, responses=PLAN_ERRORS, summary="Plan a speed transition")
+async def create_plan(body: PlanRequest, engine: EngineDep) -> Response:
+    """Per-step controller parameters (surface alpha 4 x 7 with z1+ and z1-, epsilon, the v_d profile) and
+    predictions (duration, step length, effort, z2+ and z2-), the predicted J2 (31) with its per-step parts,
+    the method and chain used, and whether every constraint holds.
+
+    Grid speeds are answered from the library (cached); ramp and same_surface off the grid are solved on
+    demand (bounded in time and concurrency: 503/504 with Retry-After); connecting off the grid is refused (422).
+    """
+    entry = await engine.plan(body.v1, body.v2, steps=body.steps, method=body.method, chain=body.chain)
+    return Response(content=entry.body, media_type="application/json")
+
+
+@router.post("/compare", response_model=ComparePublic, responses=PLAN_ERRORS, summary="Compare every method")
+async def compare(body: CompareRequest, engine: EngineDep) -> ComparePublic:
+    """ramp (u1), same_surface (u2), connecting (u3) and best for one transition, with the seed's improvement
+    percentages 100 (J2(u1) - J2(u2)) / J2(u1) and 100 (J2(u2) - J2(u3)) / J2(u2). A method that cannot plan
+    it (connecting off the grid) is listed as unavailable with the reason."""
+    engine.check_request(body.v1, body.v2, body.steps)
+    rows: list[MethodComparisonPublic] = []
+    J2: dict[str, float | None] = {}
+    for method in COMPARED:  # one after the other: an on-demand slot is enough for all of them
+        try:
+            p = (await engine.plan(body.v1, body.v2, steps=body.steps, method=method)).plan
+        except (InvalidInputError, EntryNotFoundError) as exc:
+            reason = str(exc.args[0]) if isinstance(exc, EntryNotFoundError) and exc.args else str(exc)
+            rows.append(MethodComparisonPublic(method=method, available=False, reason=reason))
+            J2[method] = None
+            continue
+        J2[method] = p.J2
+        rows.append(MethodComparisonPublic(
+            method=method, available=True, chosen_method=p.method, chain=p.chain, J2=p.J2, ok=p.ok,
+            violations=p.violations, warnings=p.warnings, status=p.status,
+            final_orbit_residual=p.final_orbit_residual, intermediate_speeds=p.intermediate_speeds,
+            distance=p.distance, duration=p.duration, source=p.source))
+
+    def pct(before: float | None, after: float | None) -> float | None:
+        if before is None or after is None or before == 0:
+            return None
+        return plain(improvement(before, after))  # type: ignore[no-any-return]
+
+    return ComparePublic(v1=body.v1, v2=body.v2, steps=body.steps, methods=rows,
+                         improvement_u2_percent=pct(J2["ramp"], J2["same_surface"]),
+                         improvement_u3_percent=pct(J2["same_surface"], J2["connecting"]))

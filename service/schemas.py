@@ -1,0 +1,334 @@
+"""The HTTP boundary's data: one schema family per resource (``*Request`` in, ``*Public`` out).
+
+pydantic lives here and nowhere in gaitlib. Responses carry plain floats and lists, never numpy values;
+a number that is not finite (a failed solve can leave one) is sent as ``null``, which JSON can carry and
+the schemas below allow where it can happen.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from gaitlib.planner import CHAINS, METHODS
+from gaitlib.transitions import MAX_STEPS
+
+__all__ = [
+    "Method",
+    "Chain",
+    "ErrorPublic",
+    "FieldErrorPublic",
+    "HealthPublic",
+    "ReadyPublic",
+    "CacheStatusPublic",
+    "MethodSupportPublic",
+    "LibraryPublic",
+    "GaitPublic",
+    "PlanRequest",
+    "CompareRequest",
+    "SurfacePublic",
+    "ProfilePublic",
+    "PlanStepPublic",
+    "PlanPublic",
+    "MethodComparisonPublic",
+    "ComparePublic",
+    "plain",
+]
+
+Method = Literal["ramp", "same_surface", "connecting", "best"]
+Chain = Literal["equal", "best"]
+if set(Method.__args__) != set(METHODS) or set(Chain.__args__) != set(CHAINS):  # type: ignore[attr-defined]
+    raise ImportError(f"service.schemas is out of date with gaitlib.planner: METHODS={METHODS}, CHAINS={CHAINS}")
+
+Num = float | None  # a computed number; null when it is not finite
+Row7 = Annotated[list[float], Field(min_length=7, max_length=7)]
+Alpha = Annotated[list[Row7], Field(min_length=4, max_length=4,
+                                    description="Bezier coefficients of the 4 desired outputs (15), 4 x 7")]
+RequestSpeed = Annotated[float, Field(allow_inf_nan=False, description="[m/s], inside the library's speed range "
+                                                                       "(GET /v1/library: speed_range)")]
+RequestSteps = Annotated[int, Field(ge=1, le=MAX_STEPS, description="N, the number of transition steps "
+                                                                    "(at most the service's max_steps)")]
+
+
+def plain(x: Any) -> Any:
+    """``x`` as JSON-able plain data: numpy scalars and arrays to floats and lists, non-finite floats to None."""
+    if isinstance(x, dict):
+        return {str(k): plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return plain(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    return x
+
+
+# ------------------------------------------------------------------------------------------------- errors
+class FieldErrorPublic(BaseModel):
+    """One rejected field of a request."""
+
+    field: str = Field(description="where: 'v1', 'steps', 'body', 'speed', ...")
+    message: str
+    input: str | None = Field(default=None, description="the value given (repr, shortened)")
+
+
+class ErrorPublic(BaseModel):
+    """Every 4xx/5xx answer: a message a person can act on, and the fields at fault if any."""
+
+    detail: str
+    errors: list[FieldErrorPublic] = Field(default_factory=list)
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "detail": "v1 must be in [0.15, 0.3] m/s (the library's speed range), got 0.5",
+        "errors": [{"field": "v1", "message": "must be in [0.15, 0.3] m/s (the library's speed range)",
+                    "input": "0.5"}]}]})
+
+
+# ------------------------------------------------------------------------------------------------- health
+class HealthPublic(BaseModel):
+    """Liveness: the process answers."""
+
+    status: Literal["ok"] = "ok"
+    version: str = Field(description="gaitlib version of the service")
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{"status": "ok", "version": "0.1.0"}]})
+
+
+class CacheStatusPublic(BaseModel):
+    """The plan cache of this worker process."""
+
+    entries: int
+    capacity: int
+    warm_up: Literal["disabled", "pending", "running", "done", "failed"]
+    warmed: int = Field(description="plans composed by the start-up warm-up so far")
+    warm_total: int = Field(description="plans the warm-up composes (every grid pair and method)")
+    warm_seconds: float | None = Field(description="how long the warm-up took (null while it runs)")
+
+
+class ReadyPublic(BaseModel):
+    """Readiness: the library is loaded and verified; plans can be answered."""
+
+    ready: bool
+    library_version: str
+    speeds: int = Field(description="grid speeds in the library")
+    cache: CacheStatusPublic
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "ready": True, "library_version": "20260101T000000000000Z-7e081b84c7fea6b4", "speeds": 16,
+        "cache": {"entries": 960, "capacity": 4096, "warm_up": "done", "warmed": 960, "warm_total": 960,
+                  "warm_seconds": 71.2}}]})
+
+
+# ------------------------------------------------------------------------------------------------ library
+class MethodSupportPublic(BaseModel):
+    """What one planning method answers from the library and what it solves on demand."""
+
+    method: Method
+    controller: str = Field(description="the seed's name for it (u1, u2, u3)")
+    description: str
+    library_speeds: list[float] = Field(description="speeds answered from the library (v1 and v2 both among them)")
+    library_steps: list[int] = Field(description="numbers of transition steps answered from the library")
+    on_demand: bool = Field(description="whether other speeds / step counts are solved on demand")
+    on_demand_speeds: str = Field(description="which requests are solved on demand, or why they are refused")
+
+
+class LibraryPublic(BaseModel):
+    """The loaded orbit library: what it was made for, what it holds, what each method supports."""
+
+    version: str = Field(description="the published version's id")
+    created: str | None
+    code_version: str | None
+    schema_version: int | None
+    counts: dict[str, int]
+    speeds: list[float] = Field(description="the speed grid [m/s]")
+    speed_range: Annotated[list[float], Field(min_length=2, max_length=2)] = Field(
+        description="[lowest, highest] speed accepted [m/s]")
+    max_jump: float = Field(description="connecting surfaces are stored for grid pairs at most this far apart [m/s]")
+    v_f: float = Field(description="the surface PZ_alpha(v_f) carrying ramp and same-surface plans [m/s]")
+    steps: int = Field(description="N of the stored same-surface profiles")
+    max_steps: int = Field(description="the most transition steps a request may ask for")
+    params: dict[str, Any] = Field(description="robot parameters")
+    settings: dict[str, Any] = Field(description="problem settings of (26)")
+    options: dict[str, Any] = Field(description="solver options the library was made with")
+    gait_status: dict[str, str] = Field(description="solver status of (26) at every grid speed")
+    methods: list[MethodSupportPublic]
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "version": "20260101T000000000000Z-7e081b84c7fea6b4", "created": "2026-01-01T00:00:00+00:00",
+        "code_version": "0.1.0", "schema_version": 1,
+        "counts": {"gaits": 3, "connections": 4, "same_surface": 6}, "speeds": [0.28, 0.29, 0.3],
+        "speed_range": [0.28, 0.3], "max_jump": 0.01, "v_f": 0.3, "steps": 3, "max_steps": 10,
+        "params": {"name": "default", "g": 9.81, "mu": 0.6}, "settings": {"epsilon": 8.0, "clearance": 0.02},
+        "options": {"linear_solver": "mumps"},
+        "gait_status": {"0.28": "Solve_Succeeded", "0.29": "Solve_Succeeded", "0.3": "Solve_Succeeded"},
+        "methods": [{"method": "ramp", "controller": "u1", "description": "v_d ramps linearly on PZ_alpha(v_f)",
+                     "library_speeds": [0.28, 0.29, 0.3], "library_steps": list(range(1, 11)), "on_demand": True,
+                     "on_demand_speeds": "any speed in [0.28, 0.3] m/s off the grid"}]}]})
+
+
+class GaitPublic(BaseModel):
+    """The optimal gait alpha(v) of (26) at one grid speed, as stored."""
+
+    speed: float = Field(description="[m/s]")
+    alpha: Alpha
+    z1_plus: float = Field(description="hip x at the start of the step [m]")
+    z1_minus: float = Field(description="hip x at the end of the step [m]")
+    z2_plus: Num = Field(description="hip velocity after impact on the orbit [m/s]")
+    period: Num = Field(description="step duration on the orbit [s]")
+    step_length: float = Field(description="[m]")
+    J1: Num = Field(description="the cost (25) of the orbit")
+    multiplier: Num = Field(description="stability multiplier of the step-to-step map of z2 (|.| < 1: stable)")
+    status: str = Field(description="solver status of (26)")
+    iterations: int
+    margins: dict[str, Num] = Field(description="smallest constraint margins on the fine grid")
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "speed": 0.29, "alpha": [[0.0] * 7] * 4, "z1_plus": -0.125, "z1_minus": 0.075, "z2_plus": 0.22,
+        "period": 0.72, "step_length": 0.2, "J1": 1.26, "multiplier": 0.002, "status": "Solve_Succeeded",
+        "iterations": 40, "margins": {"clearance": 0.0}}]})
+
+
+# -------------------------------------------------------------------------------------------------- plans
+_STRICT = ConfigDict(extra="forbid", strict=True)
+
+
+class PlanRequest(BaseModel):
+    """A transition from O(v1) to O(v2) in ``steps`` steps with one method."""
+
+    model_config = ConfigDict(**_STRICT, json_schema_extra={"examples": [
+        {"v1": 0.28, "v2": 0.30, "steps": 3, "method": "same_surface", "chain": "equal"}]})
+
+    v1: RequestSpeed
+    v2: RequestSpeed
+    steps: RequestSteps = 3
+    method: Method = Field(default="same_surface", description="ramp (u1), same_surface (u2, (29)), connecting "
+                                                                "(u3, chained (30)) or best (least J2 of the three)")
+    chain: Chain = Field(default="equal", description="connecting: equally spaced intermediate speeds (equal) "
+                                                      "or the grid chain of least J2 (best)")
+
+
+class CompareRequest(BaseModel):
+    """The same transition planned with every method."""
+
+    model_config = ConfigDict(**_STRICT, json_schema_extra={"examples": [{"v1": 0.28, "v2": 0.30, "steps": 3}]})
+
+    v1: RequestSpeed
+    v2: RequestSpeed
+    steps: RequestSteps = 3
+
+
+class SurfacePublic(BaseModel):
+    """A surface PZ: alpha (or beta) with the step's z1+ and z1-."""
+
+    alpha: Alpha
+    z1_plus: float = Field(description="[m]")
+    z1_minus: float = Field(description="[m]")
+
+
+class ProfilePublic(BaseModel):
+    """v_d on one step: a Bezier polynomial in normalised step time s = t / duration, s in [0, 1]."""
+
+    kind: Literal["bezier_in_normalised_step_time"]
+    coefficients: list[float] = Field(description="Bezier coefficients of v_d [m/s]")
+    duration: Num = Field(description="the profile's duration [s]; v_d is held after it")
+
+
+class PlanStepPublic(BaseModel):
+    """One step of a plan: the controller's parameters and the reduced model's predictions."""
+
+    role: Literal["initial_orbit", "transition", "final_orbit"]
+    surface: SurfacePublic
+    profile: ProfilePublic
+    epsilon: float = Field(description="gain of (17) [1/s]")
+    z2_plus: Num = Field(description="predicted hip velocity after the impact entering the step [m/s]")
+    z2_minus: Num = Field(description="predicted hip velocity before the impact ending the step [m/s]")
+    duration: Num = Field(description="predicted step duration [s]")
+    step_length: float = Field(description="[m]")
+    effort: Num = Field(description="predicted integral of u^T u over the step")
+
+
+class PlanPublic(BaseModel):
+    """A transition plan. The keys of ``gaitlib.plans.TransitionPlan.to_dict()`` plus ``ok``, ``J2_parts``,
+    ``requested_method``, ``n_transition_steps`` and ``source``: ``TransitionPlan.from_dict`` reads it back."""
+
+    v1: float
+    v2: float
+    method: str = Field(description="the method used (for method=best: the one chosen)")
+    requested_method: Method
+    chain: str = Field(description="connecting plans: the chain used (equal or best); empty otherwise")
+    v_f: float | None = Field(description="the speed whose surface carries ramp / same-surface plans [m/s]")
+    J2: Num = Field(description="the predicted index (31)")
+    J2_parts: list[Num] = Field(description="each step's share of J2: effort_k / (m g d_total); they sum to J2")
+    ok: bool = Field(description="every solve converged and every constraint holds on the fine grid")
+    violations: dict[str, Num] = Field(description="constraints violated on the fine grid, by step")
+    warnings: list[str]
+    status: dict[str, str] = Field(description="solver status of every solve behind the plan")
+    final_orbit_residual: Num = Field(description="|z2+ after the last transition impact - z2+ of O(v2)| [m/s]")
+    intermediate_speeds: list[float]
+    n_transition_steps: int
+    distance: Num = Field(description="d_total of (31) [m]")
+    duration: Num = Field(description="predicted duration of all the steps [s]")
+    params: dict[str, Any] = Field(description="robot parameters")
+    steps: list[PlanStepPublic] = Field(description="initial orbit step, the N transition steps, final orbit step")
+    source: Literal["library", "on_demand"] = Field(description="composed from the library, or solved on demand")
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "v1": 0.28, "v2": 0.3, "method": "same_surface", "requested_method": "same_surface", "chain": "",
+        "v_f": 0.3, "J2": 1.1548, "J2_parts": [0.2, 0.25, 0.25, 0.25, 0.2048], "ok": True, "violations": {},
+        "warnings": [], "status": {"same_surface_29": "Solve_Succeeded"}, "final_orbit_residual": 1e-12,
+        "intermediate_speeds": [], "n_transition_steps": 3, "distance": 1.0, "duration": 3.5,
+        "params": {"name": "default"},
+        "steps": [{"role": "initial_orbit", "surface": {"alpha": [[0.0] * 7] * 4, "z1_plus": -0.125,
+                                                        "z1_minus": 0.075},
+                   "profile": {"kind": "bezier_in_normalised_step_time", "coefficients": [0.28] * 4,
+                               "duration": 0.74},
+                   "epsilon": 8.0, "z2_plus": 0.22, "z2_minus": 0.28, "duration": 0.74, "step_length": 0.2,
+                   "effort": 26.7}],
+        "source": "library"}]})
+
+
+class MethodComparisonPublic(BaseModel):
+    """One method's plan in a comparison, or why it has none."""
+
+    method: Method
+    available: bool
+    reason: str | None = Field(default=None, description="why there is no plan (e.g. connecting off the grid)")
+    chosen_method: str | None = Field(default=None, description="the method whose plan this is (differs for best)")
+    chain: str | None = None
+    J2: Num = None
+    ok: bool | None = None
+    violations: dict[str, Num] = Field(default_factory=dict)
+    warnings: list[str] = Field(default_factory=list)
+    status: dict[str, str] = Field(default_factory=dict)
+    final_orbit_residual: Num = None
+    intermediate_speeds: list[float] = Field(default_factory=list)
+    distance: Num = None
+    duration: Num = None
+    source: Literal["library", "on_demand"] | None = None
+
+
+class ComparePublic(BaseModel):
+    """Every method side by side, with the seed's improvement percentages (Table I, last two columns)."""
+
+    v1: float
+    v2: float
+    steps: int
+    methods: list[MethodComparisonPublic] = Field(description="ramp (u1), same_surface (u2), connecting (u3), best")
+    improvement_u2_percent: Num = Field(description="100 (J2(u1) - J2(u2)) / J2(u1)")
+    improvement_u3_percent: Num = Field(description="100 (J2(u2) - J2(u3)) / J2(u2)")
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "v1": 0.28, "v2": 0.3, "steps": 3,
+        "methods": [{"method": "ramp", "available": True, "chosen_method": "ramp", "chain": "", "J2": 1.2738,
+                     "ok": True, "violations": {}, "warnings": [], "status": {"ramp": "ok"},
+                     "final_orbit_residual": 0.0, "intermediate_speeds": [], "distance": 1.0, "duration": 3.6,
+                     "source": "library"}],
+        "improvement_u2_percent": 9.34, "improvement_u3_percent": -2.92}]})

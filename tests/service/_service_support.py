@@ -1,0 +1,90 @@
+"""Helpers of the service tests (imported by conftest.py and the tests): building a small library's records,
+and running ``python -m service`` on a free loopback port."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from gaitlib.library import LibrarySpec
+
+GRID = (0.28, 0.29, 0.30)  # [m/s]
+MAX_JUMP = 0.01  # [m/s]
+START_TIMEOUT = 90.0  # [s] import, library load and worker spawn on a loaded CI machine
+
+
+def build_records(spec: LibrarySpec) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]]]:
+    """(26) at every grid speed, (30) for every pair within the max jump, (29) for every pair on alpha(v_f)."""
+    from gaitlib.library_build import solve_connection_entry, solve_gait_entry, solve_same_surface_entry
+
+    gaits = [solve_gait_entry(spec, v) for v in spec.speeds]
+    by_speed = {g["speed"]: g for g in gaits}
+    conns = [solve_connection_entry(spec, by_speed[a], by_speed[b]) for a, b in spec.connection_pairs()]
+    same = [solve_same_surface_entry(spec, by_speed[spec.v_f], a, b) for a, b in spec.same_surface_pairs()]
+    return gaits, conns, same
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def service_env(library: Path | str, **settings: Any) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GAITLIB_")}
+    env["GAITLIB_LIBRARY_PATH"] = str(library)
+    env.update({f"GAITLIB_{k.upper()}": str(v) for k, v in settings.items()})
+    return env
+
+
+@dataclass
+class Server:
+    base_url: str
+    process: subprocess.Popen[bytes]
+    log: Path
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace")
+
+
+@contextmanager
+def run_server(library: Path, log_dir: Path, *, wait_warm: bool = False, **settings: Any) -> Iterator[Server]:
+    """``python -m service`` on a free port; yields once /v1/ready answers; stops it afterwards."""
+    port = free_port()
+    log = log_dir / f"service-{port}.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "service", "--port", str(port), "--log-level", "warning"],
+                                env=service_env(library, **settings), stdout=out, stderr=subprocess.STDOUT)
+    server = Server(f"http://127.0.0.1:{port}", proc, log)
+    try:
+        deadline = time.monotonic() + START_TIMEOUT
+        while True:
+            if proc.poll() is not None:
+                raise RuntimeError(f"the service exited with {proc.returncode}:\n{server.output()}")
+            try:
+                r = httpx.get(f"{server.base_url}/v1/ready", timeout=2.0)
+                if r.status_code == 200 and (not wait_warm or r.json()["cache"]["warm_up"] in ("done", "failed")):
+                    break
+            except httpx.HTTPError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the service did not become ready in {START_TIMEOUT} s:\n{server.output()}")
+            time.sleep(0.2)
+        yield server
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)

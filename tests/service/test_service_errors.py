@@ -1,0 +1,145 @@
+"""Every bad request gets a 4xx whose message names the field, the allowed values and the value given;
+none gets a 5xx. Against the real server (raw httpx for bodies JSON cannot express, the client otherwise)."""
+
+from __future__ import annotations
+
+import httpx
+import pytest
+
+from gaitlib.client import GaitServiceError, GaitServiceInputError, GaitServiceNotFoundError
+
+
+def _post(server, path: str, body: str | bytes) -> httpx.Response:
+    return httpx.post(f"{server.base_url}{path}", content=body, headers={"content-type": "application/json"},
+                      timeout=30.0)
+
+
+def _detail(r: httpx.Response) -> str:
+    body = r.json()
+    assert set(body) >= {"detail", "errors"}
+    return str(body["detail"])
+
+
+def test_plan_outside_library_range_is_422_naming_field_range_and_value(client):
+    with pytest.raises(GaitServiceInputError) as exc:
+        client.plan(0.5, 0.30)
+    assert exc.value.status_code == 422
+    assert isinstance(exc.value, ValueError)
+    for part in ("v1", "[0.28, 0.3]", "0.5"):
+        assert part in exc.value.message
+
+
+@pytest.mark.parametrize("text", ["NaN", "Infinity", "-Infinity", "1e999"])
+def test_non_finite_speed_is_422(server, text):
+    r = _post(server, "/v1/plans", f'{{"v1": {text}, "v2": 0.30}}')
+    assert r.status_code == 422
+    detail = _detail(r)
+    assert "v1" in detail and "finite" in detail and "[0.28, 0.3]" in detail
+
+
+def test_unknown_method_is_422_listing_the_methods(client):
+    with pytest.raises(GaitServiceInputError) as exc:
+        client.plan(0.28, 0.30, method="teleport")
+    msg = exc.value.message
+    assert exc.value.status_code == 422
+    assert "method" in msg and "teleport" in msg and "same_surface" in msg and "connecting" in msg
+
+
+def test_unknown_chain_is_422(client):
+    with pytest.raises(GaitServiceInputError) as exc:
+        client.plan(0.28, 0.30, method="connecting", chain="longest")
+    assert "chain" in exc.value.message and "longest" in exc.value.message and "equal" in exc.value.message
+
+
+@pytest.mark.parametrize("steps", [0, 11, 1000])
+def test_too_many_or_too_few_steps_is_422(client, steps):
+    with pytest.raises(GaitServiceInputError) as exc:
+        client.plan(0.28, 0.30, steps=steps)
+    assert "steps" in exc.value.message and "[1, 10]" in exc.value.message and str(steps) in exc.value.message
+
+
+@pytest.mark.parametrize("body", ['{"v1": 0.28,', "not json", '{"v1": 0.28 "v2": 0.3}', "\xff\xfe"])
+def test_malformed_json_body_is_400(server, body):
+    r = _post(server, "/v1/plans", body.encode("latin-1"))
+    assert r.status_code == 400
+    assert "malformed JSON" in _detail(r)
+
+
+@pytest.mark.parametrize("body", ["[0.28, 0.3]", '"x"', "{}", '{"v1": "0.28", "v2": 0.3}', '{"v1": true, "v2": 0.3}',
+                                  '{"v1": 0.28, "v2": 0.3, "steps": 3.0}', '{"v1": 0.28, "v2": 0.3, "v_f": 0.29}'])
+def test_body_of_the_wrong_shape_is_422(server, body):
+    r = _post(server, "/v1/plans", body)
+    assert r.status_code == 422, r.text
+    assert r.json()["errors"]
+
+
+def test_oversized_body_is_413(server):
+    body = '{"v1": 0.28, "v2": 0.30, "method": "' + "x" * 20_000 + '"}'
+    r = _post(server, "/v1/plans", body)
+    assert r.status_code == 413
+    assert "16384" in _detail(r)
+
+
+def test_oversized_chunked_body_is_413(server):
+    def chunks():
+        yield b'{"v1": 0.28, "v2": 0.30, "pad": "'
+        for _ in range(40):
+            yield b"x" * 1000
+        yield b'"}'
+
+    r = httpx.post(f"{server.base_url}/v1/plans", content=chunks(), headers={"content-type": "application/json"})
+    assert r.status_code == 413
+
+
+def test_gait_off_grid_is_404_naming_nearest_grid_speeds(client):
+    with pytest.raises(GaitServiceNotFoundError) as exc:
+        client.gait(0.285)
+    assert exc.value.status_code == 404
+    assert "0.28" in exc.value.message and "0.29" in exc.value.message and "nearest" in exc.value.message
+
+
+@pytest.mark.parametrize("speed", ["nan", "inf", "abc"])
+def test_gait_speed_that_is_not_a_finite_number_is_422(server, speed):
+    r = httpx.get(f"{server.base_url}/v1/gaits/{speed}")
+    assert r.status_code == 422
+    assert "speed" in _detail(r)
+
+
+def test_connecting_off_grid_is_422_naming_nearest_grid_speeds(client):
+    with pytest.raises(GaitServiceInputError) as exc:
+        client.plan(0.285, 0.30, method="connecting")
+    assert "0.285" in exc.value.message and "nearest grid speeds" in exc.value.message
+    assert "0.28" in exc.value.message and "0.29" in exc.value.message
+
+
+def test_compare_outside_range_is_422(client):
+    with pytest.raises(GaitServiceInputError) as exc:
+        client.compare(0.1, 0.30)
+    assert "v1" in exc.value.message
+
+
+def test_unknown_path_is_404_and_wrong_verb_405(server):
+    assert httpx.get(f"{server.base_url}/v2/plans").status_code == 404
+    assert httpx.get(f"{server.base_url}/v1/plans").status_code == 405
+
+
+def test_errors_are_gaitlib_errors(client):
+    from gaitlib.errors import GaitlibError
+
+    with pytest.raises(GaitlibError):
+        client.plan(0.5, 0.3)
+    with pytest.raises(GaitServiceError):
+        client.gait(0.5)
+
+
+def test_openapi_declares_errors_and_examples(server):
+    spec = httpx.get(f"{server.base_url}/openapi.json").json()
+    assert {"/v1/health", "/v1/ready", "/v1/library", "/v1/gaits/{speed}", "/v1/plans", "/v1/compare"} <= set(
+        spec["paths"])
+    responses = spec["paths"]["/v1/plans"]["post"]["responses"]
+    assert {"200", "400", "413", "422", "503", "504"} <= set(responses)
+    assert "Retry-After" in responses["503"]["headers"]
+    schemas = spec["components"]["schemas"]
+    assert schemas["PlanRequest"]["properties"]["v1"]["minimum"] == 0.28
+    for name in ("PlanRequest", "PlanPublic", "ComparePublic", "LibraryPublic", "GaitPublic", "ErrorPublic"):
+        assert schemas[name].get("examples"), name

@@ -1,0 +1,121 @@
+"""End to end against a real uvicorn through :class:`gaitlib.client.GaitClient`: what the service answers
+is what the in-process planner computes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gaitlib.client import GaitInfo
+from gaitlib.library import OrbitLibrary
+from gaitlib.plans import TransitionPlan
+from gaitlib.table1 import improvement
+
+J2_TOL = 1e-12  # the same computation in another process; JSON carries floats exactly
+ON_DEMAND_TOL = 1e-9  # an IPOPT solve in another process
+
+
+def test_health_and_ready(client, library_path):
+    assert client.health()["status"] == "ok"
+    ready = client.ready()
+    assert ready["ready"] is True
+    assert ready["speeds"] == len(OrbitLibrary.open(library_path).speeds)
+    assert ready["cache"]["warm_up"] == "done"
+    assert ready["cache"]["entries"] >= ready["cache"]["warm_total"] > 0
+
+
+def test_library_describes_grid_parameters_and_methods(client, library_path):
+    lib = OrbitLibrary.open(library_path)
+    info = client.library()
+    assert tuple(info["speeds"]) == lib.speeds
+    assert info["speed_range"] == list(lib.speed_range)
+    assert (info["max_jump"], info["v_f"], info["steps"]) == (lib.spec.max_jump, lib.spec.v_f, lib.spec.steps)
+    assert info["params"] == lib.params.to_dict()
+    assert info["settings"] == lib.settings.to_dict()
+    assert info["created"] == lib.attrs["created"] and info["code_version"] == lib.attrs["code_version"]
+    methods = {m["method"]: m for m in info["methods"]}
+    assert set(methods) == {"ramp", "same_surface", "connecting", "best"}
+    assert methods["connecting"]["on_demand"] is False
+    assert methods["same_surface"]["library_steps"] == [lib.spec.steps]
+
+
+def test_gait_at_grid_speed_is_the_stored_gait(client, library_path):
+    stored = OrbitLibrary.open(library_path).gait(0.29)
+    g = client.gait(0.29)
+    assert isinstance(g, GaitInfo)
+    assert g.alpha.shape == (4, 7)
+    np.testing.assert_array_equal(g.alpha, stored.alpha)
+    assert (g.z1_plus, g.z1_minus, g.period, g.J1, g.multiplier, g.status) == (
+        stored.z1_plus, stored.z1_minus, stored.period, stored.J1, stored.multiplier, stored.status)
+    assert g.step_length == stored.step_length
+
+
+@pytest.mark.parametrize("method", ["ramp", "same_surface", "connecting", "best"])
+def test_library_plan_equals_in_process_planner(client, planner, method):
+    got = client.plan(0.28, 0.30, steps=3, method=method)
+    want = planner.plan(0.28, 0.30, steps=3, method=method)
+    assert isinstance(got, TransitionPlan)
+    assert abs(got.J2 - want.J2) <= J2_TOL
+    assert got.method == want.method and got.chain == want.chain and got.ok == want.ok
+    assert [s.role for s in got.steps] == [s.role for s in want.steps]
+    for a, b in zip(got.steps, want.steps, strict=True):
+        np.testing.assert_array_equal(a.surface.alpha, b.surface.alpha)
+        np.testing.assert_array_equal(a.profile.coefficients, b.profile.coefficients)
+        assert (a.duration, a.effort, a.z2_plus, a.z2_minus, a.step_length, a.epsilon) == (
+            b.duration, b.effort, b.z2_plus, b.z2_minus, b.step_length, b.epsilon)
+
+
+def test_plan_response_has_controller_parameters_and_J2_parts(client):
+    d = client.plan_json(0.30, 0.28, method="same_surface")
+    assert d["source"] == "library" and d["requested_method"] == "same_surface"
+    assert len(d["steps"]) == 5 and d["n_transition_steps"] == 3
+    step = d["steps"][1]
+    assert step["role"] == "transition"
+    assert np.asarray(step["surface"]["alpha"]).shape == (4, 7)
+    assert step["profile"]["kind"] == "bezier_in_normalised_step_time"
+    assert {"coefficients", "duration"} <= set(step["profile"])
+    for key in ("z1_plus", "z1_minus"):
+        assert isinstance(step["surface"][key], float)
+    for key in ("epsilon", "duration", "step_length", "effort", "z2_plus", "z2_minus"):
+        assert isinstance(step[key], float)
+    assert abs(sum(d["J2_parts"]) - d["J2"]) <= 1e-12
+    assert d["ok"] is True and d["violations"] == {} and d["final_orbit_residual"] < 1e-6
+
+
+def test_off_grid_same_surface_and_ramp_are_solved_on_demand(client, planner):
+    for method in ("same_surface", "ramp"):
+        d = client.plan_json(0.285, 0.30, method=method)
+        assert d["source"] == "on_demand"
+        want = planner.plan(0.285, 0.30, method=method)
+        assert abs(d["J2"] - want.J2) <= ON_DEMAND_TOL
+
+
+def test_compare_lists_every_method_with_the_seed_improvements(client, planner):
+    c = client.compare(0.28, 0.30, steps=3)
+    rows = {r["method"]: r for r in c["methods"]}
+    assert set(rows) == {"ramp", "same_surface", "connecting", "best"}
+    J2 = {m: planner.plan(0.28, 0.30, method=m).J2 for m in ("ramp", "same_surface", "connecting")}
+    for m, value in J2.items():
+        assert rows[m]["available"] and abs(rows[m]["J2"] - value) <= J2_TOL
+    assert c["improvement_u2_percent"] == pytest.approx(improvement(J2["ramp"], J2["same_surface"]), abs=1e-9)
+    assert c["improvement_u3_percent"] == pytest.approx(improvement(J2["same_surface"], J2["connecting"]), abs=1e-9)
+
+
+def test_compare_off_grid_marks_connecting_unavailable(client):
+    c = client.compare(0.285, 0.30)
+    rows = {r["method"]: r for r in c["methods"]}
+    assert rows["ramp"]["available"] and rows["same_surface"]["available"]
+    assert not rows["connecting"]["available"] and "nearest grid speeds" in rows["connecting"]["reason"]
+    assert c["improvement_u2_percent"] is not None and c["improvement_u3_percent"] is None
+
+
+def test_library_plans_are_answered_fast_from_the_cache(client):
+    import time
+
+    client.plan(0.29, 0.28, method="connecting")  # warm (it is, after the warm-up)
+    t = []
+    for _ in range(20):
+        t0 = time.perf_counter()
+        client.plan_json(0.29, 0.28, method="connecting")
+        t.append(time.perf_counter() - t0)
+    assert float(np.median(t)) < 0.05  # generous for a loaded CI machine; the benchmark measures ~1-2 ms
