@@ -96,6 +96,17 @@ def code_version() -> str:
     return __version__
 
 
+@functools.lru_cache(maxsize=1)
+def code_hash() -> str:
+    """SHA-256 (16 hex digits) of gaitlib's Python sources: staged entries of one code never mix with
+    another's, even between releases."""
+    h = hashlib.sha256()
+    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
 @dataclass(frozen=True)
 class LibrarySpec:
     """What a library contains and how it was made.
@@ -156,7 +167,8 @@ class LibrarySpec:
 
     def key(self) -> str:
         """A short content hash: staging of one spec never mixes with another's."""
-        blob = json.dumps({**self.to_dict(), "schema": SCHEMA_VERSION, "code": code_version()}, sort_keys=True)
+        blob = json.dumps({**self.to_dict(), "schema": SCHEMA_VERSION, "code": code_version(),
+                           "source": code_hash()}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -302,6 +314,7 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
         "manifest": _manifest(directory),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "code_version": code_version(),
+        "code_hash": code_hash(),
         "spec": spec.to_dict(),
         "counts": {"gaits": len(gaits), "connections": len(connections), "same_surface": len(same_surface)},
     }

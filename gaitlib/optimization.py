@@ -321,8 +321,9 @@ class GaitProblem:
             x0[LAYOUT.T] *= warm_start.speed / v  # same step length at the new speed
         else:
             x0 = initial_guess(self.params, v)
+        built = self.built  # built (once) before the clock starts: solve_time is the solve alone
         t0 = time.perf_counter()
-        sol, stats = self.built(x0, v)
+        sol, stats = built(x0, v)
         solve_time = time.perf_counter() - t0
         return self._judge(v, sol, stats, solve_time)
 

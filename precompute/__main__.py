@@ -1,0 +1,20 @@
+"""``python -m precompute``: see :mod:`precompute.cli`.
+
+Before numpy and casadi load, BLAS/OpenMP get one thread each, as in the Dask workers
+(:data:`precompute._env.SINGLE_THREAD_ENV`): a serial run then computes bit for bit what a cluster
+computes, and no IPOPT competes with its own BLAS threads. A value already in the environment is kept.
+"""
+
+import os
+
+from precompute._env import SINGLE_THREAD_ENV
+
+for _name, _value in SINGLE_THREAD_ENV.items():
+    os.environ.setdefault(_name, _value)
+
+from precompute.cli import main  # noqa: E402  (after the environment is set)
+
+__all__ = ["main"]
+
+if __name__ == "__main__":  # guarded: Dask's spawned workers import this module as __mp_main__
+    raise SystemExit(main())

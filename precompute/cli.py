@@ -1,0 +1,268 @@
+"""Command line of the precompute job: ``python -m precompute --out PATH [options]``.
+
+Builds the orbit library (26) + (30) + (29) over a speed grid and publishes it atomically at PATH
+(``PATH/current``). Killed at any moment, the same command resumes from the staged entries. Exit codes:
+0 published, 1 not published (an entry raised, the cluster failed, another job holds PATH), 2 bad
+arguments, 130 interrupted (staged entries kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+import signal
+import statistics
+import sys
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from gaitlib.errors import InvalidInputError
+from gaitlib.library import LibrarySpec, speed_key
+from gaitlib.parameters import BipedParams
+
+from .errors import JobError
+from .job import JobConfig, JobResult, run_job
+from .progress import LogReporter, NullReporter, Reporter, RichReporter
+from .tasks import KINDS
+
+__all__ = ["main", "parse_speeds", "build_parser"]
+
+log = logging.getLogger("precompute")
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+SPEED_LIMITS = (0.01, 2.0)  # [m/s] what LibrarySpec accepts
+MAX_JUMP_LIMITS = (0.0, 10.0)  # [m/s] open interval, as LibrarySpec
+STEPS_LIMITS = (1, 10)  # N of (29), as LibrarySpec
+DEFAULT_SPEEDS = "0.15:0.30:0.01"
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+
+
+def parse_speeds(text: str) -> tuple[float, ...]:
+    """``"0.15:0.30:0.01"`` (START:STOP:STEP, STOP included) or ``"0.28,0.29,0.30"`` -> speeds [m/s],
+    rounded to 6 decimals (the library's speed keys), each in [0.01, 2.0], strictly increasing."""
+    lo, hi = SPEED_LIMITS
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            if len(parts) != 3 or not all(math.isfinite(p) for p in parts):
+                raise ValueError
+            start, stop, step = parts
+            if not step > 0 or stop < start:
+                raise argparse.ArgumentTypeError(f"START:STOP:STEP needs STEP > 0 and STOP >= START, got {text!r}")
+            n = int(math.floor((stop - start) / step + 1e-9)) + 1
+            speeds = tuple(speed_key(start + step * i) for i in range(n))
+        else:
+            speeds = tuple(speed_key(float(p)) for p in text.split(","))
+            if not all(math.isfinite(v) for v in speeds):
+                raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be START:STOP:STEP (e.g. {DEFAULT_SPEEDS}) or a comma list of speeds in m/s, got {text!r}"
+        ) from None
+    if len(speeds) < 2:
+        raise argparse.ArgumentTypeError(f"needs at least two speeds, got {text!r} -> {list(speeds)}")
+    outside = [v for v in speeds if not lo <= v <= hi]
+    if outside:
+        raise argparse.ArgumentTypeError(f"speeds must be in [{lo:g}, {hi:g}] m/s, got {text!r} (outside: {outside})")
+    if any(b <= a for a, b in zip(speeds, speeds[1:], strict=False)):
+        raise argparse.ArgumentTypeError(
+            f"speeds must be strictly increasing after rounding to 6 decimals, got {text!r} -> {list(speeds)}")
+    return speeds
+
+
+def _max_jump(text: str) -> float:
+    lo, hi = MAX_JUMP_LIMITS
+    try:
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not lo < x < hi:
+        raise argparse.ArgumentTypeError(f"must be a number in ({lo:g}, {hi:g}) m/s, got {text!r}")
+    return x
+
+
+def _speed(text: str) -> float:
+    lo, hi = SPEED_LIMITS
+    try:
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not lo <= x <= hi:
+        raise argparse.ArgumentTypeError(f"must be a speed in [{lo:g}, {hi:g}] m/s on the --speeds grid, got {text!r}")
+    return speed_key(x)
+
+
+def _int_in(lo: int, hi: int | None) -> Any:
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            n = lo - 1
+        if n < lo or (hi is not None and n > hi):
+            allowed = f"[{lo}, {hi}]" if hi is not None else f">= {lo}"
+            raise argparse.ArgumentTypeError(f"must be an integer {allowed}, got {text!r}")
+        return n
+
+    return parse
+
+
+def _params(text: str) -> BipedParams:
+    try:
+        return BipedParams.from_file(text)
+    except FileNotFoundError:
+        raise argparse.ArgumentTypeError(f"no such file: {text!r}") from None
+    except (OSError, ValueError, TypeError) as exc:  # unreadable, bad JSON, unknown or invalid fields
+        raise argparse.ArgumentTypeError(f"cannot read robot parameters (BipedParams JSON) from {text!r}: {exc}") \
+            from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m precompute",
+        description="Build the orbit library over a speed grid: optimal gaits (26), connecting surfaces (30) and "
+                    "same-surface profiles (29); publish it atomically at --out. Killed, the same command resumes.",
+        epilog="Example: python -m precompute --speeds 0.15:0.30:0.01 --max-jump 0.05 --v-f 0.30 --steps 3 "
+               "--out lib --workers 2")
+    p.add_argument("--out", type=Path, required=True, metavar="PATH",
+                   help="library directory (created if missing; readers open PATH)")
+    p.add_argument("--speeds", type=parse_speeds, default=parse_speeds(DEFAULT_SPEEDS), metavar="SPEEDS",
+                   help=f"grid [m/s]: START:STOP:STEP (STOP included) or a comma list (default {DEFAULT_SPEEDS})")
+    p.add_argument("--max-jump", type=_max_jump, default=0.05, metavar="M/S",
+                   help="store connecting surfaces (30) for grid pairs at most this far apart (default 0.05)")
+    p.add_argument("--v-f", type=_speed, default=0.30, metavar="M/S",
+                   help="the grid speed whose surface carries the same-surface profiles (29) (default 0.30)")
+    p.add_argument("--steps", type=_int_in(*STEPS_LIMITS), default=3, metavar="N",
+                   help=f"N of the same-surface profiles (29), in [{STEPS_LIMITS[0]}, {STEPS_LIMITS[1]}] (default 3)")
+    p.add_argument("--params", type=_params, default=None, metavar="FILE",
+                   help="robot parameters as BipedParams JSON (default: the DESIGN.md robot)")
+    p.add_argument("--workers", type=_int_in(1, None), default=None, metavar="N",
+                   help="worker processes on a local Dask cluster; 1 runs serially without Dask "
+                        f"(default: the number of CPUs, {os.cpu_count()})")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="use the existing Dask cluster at ADDRESS (e.g. tcp://host:8786) instead of a local one")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar or progress lines")
+    p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, type=str.upper,
+                   help="logging to stderr (default INFO)")
+    return p
+
+
+def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
+    """Cross-checks of the arguments, then the job's configuration (p.error exits with 2)."""
+    if args.scheduler is not None and args.workers is not None:
+        p.error(f"argument --workers: not allowed with --scheduler (the cluster at {args.scheduler} has its own "
+                f"workers), got --workers {args.workers}")
+    if args.v_f not in args.speeds:
+        p.error(f"argument --v-f: must be one of the grid speeds of --speeds {list(args.speeds)}, got {args.v_f:g}")
+    if args.out.exists() and not args.out.is_dir():
+        p.error(f"argument --out: must be a directory (or not exist yet), got the file {str(args.out)!r}")
+    try:
+        spec = LibrarySpec(speeds=args.speeds, max_jump=args.max_jump, v_f=args.v_f, steps=args.steps,
+                           **({"params": args.params} if args.params is not None else {}))
+    except InvalidInputError as exc:  # the checks above should have caught it; say it in the spec's words
+        p.error(str(exc))
+    return JobConfig(spec=spec, out=args.out, workers=args.workers, scheduler=args.scheduler)
+
+
+def _setup_logging(level: str, console: Any | None) -> None:
+    handler: logging.Handler
+    if console is not None:
+        from rich.logging import RichHandler
+
+        handler = RichHandler(console=console, show_path=False, log_time_format="%H:%M:%S")
+        handler.setFormatter(logging.Formatter("%(message)s"))
+    else:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s", "%H:%M:%S"))
+    handler.set_name("precompute")
+    root = logging.getLogger()
+    for h in list(root.handlers):  # a second main() in one process replaces its own handler, no other
+        if h.get_name() == "precompute":
+            root.removeHandler(h)
+    root.addHandler(handler)
+    root.setLevel(min(root.level or logging.WARNING, logging.WARNING))
+    numeric = getattr(logging, level)
+    logging.getLogger("precompute").setLevel(numeric)
+    # gaitlib logs every solve at INFO: the job's detail level is DEBUG
+    logging.getLogger("gaitlib").setLevel(numeric if numeric <= logging.DEBUG else max(numeric, logging.WARNING))
+    # distributed sets its loggers' levels from the Dask config when it is imported (here and in every worker)
+    distributed_level = "debug" if numeric <= logging.DEBUG else "warning"
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", distributed_level)
+    logging.getLogger("distributed").setLevel(distributed_level.upper())
+
+
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM ends the job like Ctrl-C: the cluster is shut down, the staged entries stay."""
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def summary(result: JobResult) -> str:
+    """The table printed at the end of a job."""
+    lines = []
+    if result.version is not None:
+        lines.append(f"orbit library {result.spec.key()} published at {result.out} "
+                     f"(current -> {result.version.relative_to(result.out)})")
+    else:
+        lines.append(f"orbit library {result.spec.key()} NOT published at {result.out}: {len(result.failures)} "
+                     f"entries raised; staged entries kept, run the same command again to retry the rest")
+        for f in result.failures[:5]:
+            lines.append(f"  {f.kind} {f.key}: {f.message}")
+    lines.append(f"{'kind':<14}{'total':>7}{'found':>7}{'failed':>8}{'skipped':>9}{'errors':>8}{'reused':>8}"
+                 f"{'solved':>8}{'median solve [s]':>18}")
+    for kind in KINDS:
+        c = result.counts[kind]
+        times = [t for t in c.solve_times if math.isfinite(t)]
+        med = f"{statistics.median(times):.3f}" if times else "-"
+        lines.append(f"{kind:<14}{c.total:>7}{c.found:>7}{c.failed:>8}{c.skipped:>9}{c.errors:>8}{c.reused:>8}"
+                     f"{c.solved:>8}{med:>18}")
+    lines.append(f"wall time {result.wall_time:.1f} s on {result.executor}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the precompute job; returns the exit code (0 published, 1 not published, 2 usage, 130 interrupted)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        config = _config(parser, args)
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    console = None
+    reporter: Reporter = NullReporter()
+    if not args.no_progress:
+        if sys.stderr.isatty():
+            from rich.console import Console
+
+            console = Console(stderr=True)
+            reporter = RichReporter(console)
+        else:
+            reporter = LogReporter()
+    _setup_logging(args.log_level, console)
+    try:
+        with _sigterm_as_interrupt():
+            result = run_job(config, reporter=reporter)
+    except KeyboardInterrupt:
+        log.error("interrupted: the entries solved so far stay staged under %s; run the same command again to "
+                  "resume", config.out / "staging")
+        return EXIT_INTERRUPTED
+    except JobError as exc:
+        log.error("%s", exc)
+        return EXIT_FAILED
+    print(summary(result), flush=True)
+    return EXIT_OK if result.published else EXIT_FAILED

@@ -1,0 +1,357 @@
+"""The precompute job: solve every entry of an orbit library, stage each result, publish atomically.
+
+The job holds no math. Each entry is one call of :mod:`gaitlib.library_build` on plain data:
+
+1. (26) at every grid speed: ``solve_gait_entry(spec, v)``;
+2. (30) for every pair of :meth:`LibrarySpec.connection_pairs` whose two gaits were found:
+   ``solve_connection_entry(spec, gait(v), gait(v'))``;
+3. (29) for every pair of :meth:`LibrarySpec.same_surface_pairs` if the gait at v_f was found:
+   ``solve_same_surface_entry(spec, gait(v_f), v1, v2)``.
+
+The phases are dependencies, not barriers: a connection is submitted as soon as its two gaits are known
+and the same-surface entries as soon as the v_f gait is, so no worker idles while a phase drains. Every
+result is put into :class:`gaitlib.library.Staging` the moment it arrives (a killed job loses only the
+entries that were running); a restarted job reuses what is staged. A staged connection or same-surface
+entry carries the SHA-256 of the gait records it was solved from (``_inputs``) and is reused only if those
+records are still the same, so a re-solved gait can never be mixed with entries derived from another one.
+When every entry is in, :func:`gaitlib.library.publish` writes a new version and switches ``current`` to
+it; then the staging directory is removed.
+
+Executors (:mod:`precompute.executors`): in-process without Dask for one worker, else a
+``distributed.LocalCluster`` of single-threaded worker processes, or an existing scheduler. The solvers
+are built once per worker process by gaitlib itself (its problem classes cache their builds), so tasks
+carry only plain data: the spec as a dict, gait records, speeds.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import hashlib
+import json
+import logging
+import os
+import shutil
+import time
+import traceback
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gaitlib.errors import InvalidInputError
+from gaitlib.library import LibrarySpec, Staging, publish, speed_key
+
+from .errors import JobError, JobLockedError
+from .executors import Executor, make_executor
+from .progress import NullReporter, Reporter
+from .tasks import KINDS, Key, Task
+
+__all__ = ["JobConfig", "JobResult", "KindCounts", "TaskFailure", "library_lock", "run_job"]
+
+log = logging.getLogger(__name__)
+
+INPUTS_FIELD = "_inputs"  # staged-only field: digest of the gait records an entry was solved from
+LOCK_NAME = ".precompute.lock"  # in the library directory: one writing job at a time
+
+
+@dataclass(frozen=True)
+class JobConfig:
+    """What to build and where.
+
+    Attributes:
+        spec: the library to build.
+        out: the library directory (``current``, ``versions/``, ``staging/`` live inside).
+        workers: worker processes; 1 runs serially in-process without Dask; None means ``os.cpu_count()``.
+        scheduler: address of an existing Dask scheduler (then ``workers`` must be None).
+    """
+
+    spec: LibrarySpec
+    out: Path
+    workers: int | None = None
+    scheduler: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))
+        if self.scheduler is not None and self.workers is not None:
+            raise InvalidInputError("give either workers (a local cluster) or scheduler (an existing one), not both")
+        if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
+                                         or self.workers < 1):
+            raise InvalidInputError(f"workers must be an integer >= 1, got {self.workers!r}")
+
+    @property
+    def n_workers(self) -> int:
+        return self.workers if self.workers is not None else (os.cpu_count() or 1)
+
+
+@dataclass
+class KindCounts:
+    """Per kind of entry: how many there are, where they came from and how they ended."""
+
+    total: int = 0  # entries the spec asks for
+    reused: int = 0  # taken from staging
+    solved: int = 0  # solved by this run
+    found: int = 0  # found (gaits, connections) or ok (same-surface)
+    failed: int = 0  # solved or reused, not found / not ok (stored with their status)
+    skipped: int = 0  # not solved because an input gait failed (not stored)
+    errors: int = 0  # the task raised (not stored; the job does not publish)
+    solve_times: list[float] = field(default_factory=list)  # [s] the records' solve_time
+
+    @property
+    def done(self) -> int:
+        return self.reused + self.solved
+
+
+@dataclass(frozen=True)
+class TaskFailure:
+    """A task that raised instead of returning a record: an internal fault, logged with its context."""
+
+    kind: str
+    key: Key
+    message: str
+
+
+@dataclass
+class JobResult:
+    """The outcome of :func:`run_job`."""
+
+    spec: LibrarySpec
+    out: Path
+    executor: str
+    counts: dict[str, KindCounts]
+    failures: list[TaskFailure]
+    wall_time: float  # [s]
+    version: Path | None = None  # the published version directory, None if nothing was published
+
+    @property
+    def published(self) -> bool:
+        return self.version is not None
+
+
+# ------------------------------------------------------------------------------------------- helpers
+def _plain(record: Mapping[str, Any]) -> dict[str, Any]:
+    """The record as JSON would give it back (so in-memory and staged records are the same values)."""
+    return json.loads(json.dumps(record, allow_nan=True))
+
+
+def _digest(*records: Mapping[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(list(records), sort_keys=True, allow_nan=True).encode()).hexdigest()
+
+
+def _ok(kind: str, record: Mapping[str, Any]) -> bool:
+    return bool(record["ok"] if kind == "same_surface" else record["found"])
+
+
+def _record_key(kind: str, record: Mapping[str, Any]) -> Key:
+    if kind == "gaits":
+        return (speed_key(record["speed"]),)
+    if kind == "connections":
+        return speed_key(record["v"]), speed_key(record["v_next"])
+    return speed_key(record["v1"]), speed_key(record["v2"])
+
+
+def _public(record: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in record.items() if k != INPUTS_FIELD}
+
+
+@contextlib.contextmanager
+def library_lock(out: Path) -> Iterator[None]:
+    """One writer per library directory (an advisory flock; the kernel drops it if the job is killed)."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise
+            holder = path.read_text().strip() or "?"
+            raise JobLockedError(f"another precompute job (pid {holder}) is writing to {out}; wait for it or "
+                                 f"use another --out") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _remove_stale_partials(out: Path) -> None:
+    """Leftovers of a publish that was killed half-way (never visible to readers: ``current`` did not move)."""
+    versions = out / "versions"
+    if not versions.is_dir():
+        return
+    for p in versions.glob(".*.partial"):
+        log.warning("removing %s, left by a publish that was interrupted", p)
+        shutil.rmtree(p, ignore_errors=True)
+
+
+# ------------------------------------------------------------------------------------------- the job
+class _Run:
+    """State of one run: what is known, what is submitted, the counts."""
+
+    def __init__(self, config: JobConfig, staging: Staging, executor: Executor, reporter: Reporter) -> None:
+        self.spec = config.spec
+        self.spec_dict = self.spec.to_dict()
+        self.staging = staging
+        self.executor = executor
+        self.reporter = reporter
+        self.records: dict[str, dict[Key, dict[str, Any]]] = {k: {} for k in KINDS}
+        self.handled: dict[str, set[Key]] = {k: set() for k in KINDS}  # reused, submitted or skipped
+        self.counts = {k: KindCounts() for k in KINDS}
+        self.failures: list[TaskFailure] = []
+        conn = self.spec.connection_pairs()
+        self.conn_by_speed: dict[float, list[Key]] = {v: [] for v in self.spec.speeds}
+        for a, b in conn:
+            self.conn_by_speed[a].append((a, b))
+            self.conn_by_speed[b].append((a, b))
+        self.counts["gaits"].total = len(self.spec.speeds)
+        self.counts["connections"].total = len(conn)
+        self.counts["same_surface"].total = len(self.spec.same_surface_pairs())
+
+    # a record arrived (from staging or from a task): keep it, count it, unlock what depends on it
+    def accept(self, kind: str, key: Key, record: dict[str, Any], *, reused: bool) -> None:
+        self.records[kind][key] = record
+        c = self.counts[kind]
+        ok = _ok(kind, record)
+        c.reused += reused
+        c.solved += not reused
+        c.found += ok
+        c.failed += not ok
+        c.solve_times.append(float(record.get("solve_time", float("nan"))))
+        self.reporter.advance(kind, reused=reused, ok=ok)
+        what = "reused" if reused else "solved"
+        if not ok:
+            log.warning("%s %s %s but not found: %s %s", kind, _fmt(key), what, record.get("status"),
+                        record.get("reason", ""))
+        else:
+            log.debug("%s %s %s (%.3f s)", kind, _fmt(key), what, record.get("solve_time", float("nan")))
+        if kind == "gaits":
+            self._gait_known(key[0])
+
+    def _gait_known(self, v: float) -> None:
+        gaits = self.records["gaits"]
+        for pair in self.conn_by_speed[v]:
+            if pair in self.handled["connections"]:
+                continue
+            a, b = (gaits.get((s,)) for s in pair)
+            failed = [s for s, r in zip(pair, (a, b), strict=True) if r is not None and not r["found"]]
+            if failed:
+                self._skip("connections", [pair], f"no gait found at {_fmt(tuple(failed))}")
+            elif a is not None and b is not None:
+                self._schedule(Task("connections", pair, (a, b), _digest(a, b)))
+        if v == self.spec.v_f:
+            pairs = self.spec.same_surface_pairs()
+            f = gaits[(v,)]
+            if not f["found"]:
+                self._skip("same_surface", pairs, f"the gait at v_f = {v} m/s was not found")
+                return
+            inputs = _digest(f)
+            for v1, v2 in pairs:
+                self._schedule(Task("same_surface", (v1, v2), (f, v1, v2), inputs))
+
+    def _skip(self, kind: str, keys: Sequence[Key], why: str) -> None:
+        keys = [k for k in keys if k not in self.handled[kind]]
+        if not keys:
+            return
+        self.handled[kind].update(keys)
+        self.counts[kind].skipped += len(keys)
+        self.reporter.skip(kind, len(keys))
+        log.warning("skipping %d %s entr%s (%s): %s", len(keys), kind, "y" if len(keys) == 1 else "ies", why,
+                    ", ".join(_fmt(k) for k in keys[:6]) + (", ..." if len(keys) > 6 else ""))
+
+    def _schedule(self, task: Task) -> None:
+        """Reuse the staged record if it is valid for these inputs, else submit the task."""
+        self.handled[task.kind].add(task.key)
+        staged = self.staging.get(task.kind, task.key)
+        if staged is not None:
+            if _record_key(task.kind, staged) != task.key:
+                log.warning("ignoring staged %s %s: it holds the entry %s", task.kind, _fmt(task.key),
+                            _fmt(_record_key(task.kind, staged)))
+            elif task.inputs is not None and staged.get(INPUTS_FIELD) != task.inputs:
+                log.warning("ignoring staged %s %s: solved from other gait records", task.kind, _fmt(task.key))
+            else:
+                self.accept(task.kind, task.key, staged, reused=True)
+                return
+        self.executor.submit(task, self.spec_dict)
+
+    def collect(self, task: Task, record: dict[str, Any] | None, error: BaseException | None) -> None:
+        if error is not None or record is None:
+            self.counts[task.kind].errors += 1
+            message = "".join(traceback.format_exception_only(type(error), error)).strip() if error else "no record"
+            self.failures.append(TaskFailure(task.kind, task.key, message))
+            log.error("%s %s raised instead of returning a record: %s", task.kind, _fmt(task.key), message,
+                      exc_info=error if log.isEnabledFor(logging.DEBUG) else None)
+            return
+        record = _plain(record)
+        if _record_key(task.kind, record) != task.key:
+            raise JobError(f"task {task.name} returned the record of {_fmt(_record_key(task.kind, record))}")
+        if task.inputs is not None:
+            record[INPUTS_FIELD] = task.inputs
+        self.staging.put(task.kind, task.key, record)  # first: a kill after this line loses nothing
+        self.accept(task.kind, task.key, record, reused=False)
+
+    def run(self) -> None:
+        self.reporter.start({k: c.total for k, c in self.counts.items()})
+        for v in self.spec.speeds:
+            self._schedule(Task("gaits", (v,), (v,), None))
+        reused = {k: c.reused for k, c in self.counts.items()}
+        if sum(reused.values()):
+            log.info("reusing %d staged entries from %s (%s)", sum(reused.values()), self.staging.dir,
+                     ", ".join(f"{k} {n}" for k, n in reused.items()))
+        else:
+            log.info("nothing staged for this spec at %s; solving every entry", self.staging.dir)
+        while self.executor.pending():
+            self.collect(*self.executor.next_completed())
+
+
+def _fmt(key: Key) -> str:
+    return " -> ".join(f"{v:g}" for v in key) + " m/s"
+
+
+def run_job(config: JobConfig, *, reporter: Reporter | None = None) -> JobResult:
+    """Build (or finish building) the library ``config.spec`` at ``config.out`` and publish it.
+
+    Entries staged by an earlier, interrupted run of the same spec are reused. Nothing is published if a
+    task raised (``result.failures``); the staged entries stay, so running again retries only those.
+
+    Raises:
+        JobLockedError: another job holds the library directory. JobError: the cluster cannot be used.
+    """
+    reporter = reporter or NullReporter()
+    t0 = time.perf_counter()
+    spec = config.spec
+    with library_lock(config.out):
+        _remove_stale_partials(config.out)
+        staging = Staging(config.out, spec)
+        executor = make_executor(workers=config.n_workers, scheduler=config.scheduler, spec=spec)
+        log.info("building orbit library %s at %s: %d speeds %g..%g m/s, %d connections (max jump %g m/s), "
+                 "%d same-surface pairs on v_f = %g m/s, N = %d; %s", spec.key(), config.out, len(spec.speeds),
+                 spec.speeds[0], spec.speeds[-1], len(spec.connection_pairs()), spec.max_jump,
+                 len(spec.same_surface_pairs()), spec.v_f, spec.steps, executor.description)
+        try:
+            with executor:
+                state = _Run(config, staging, executor, reporter)
+                state.run()
+        finally:
+            reporter.close()
+        result = JobResult(spec=spec, out=config.out, executor=executor.description, counts=state.counts,
+                           failures=state.failures, wall_time=float("nan"))
+        if state.failures:
+            log.error("%d entries raised; not publishing. The %d staged entries at %s are kept: run the job again "
+                      "to retry only the rest", len(state.failures), sum(len(r) for r in state.records.values()),
+                      staging.dir)
+        else:
+            by_key = {k: [_public(state.records[k][key]) for key in sorted(state.records[k])] for k in KINDS}
+            try:
+                result.version = publish(config.out, spec, by_key["gaits"], by_key["connections"],
+                                         by_key["same_surface"])
+            except KeyError as exc:  # a staged record of an older layout under the same code version
+                raise JobError(f"a record lacks the field {exc} that this gaitlib writes: {staging.dir} holds "
+                               f"entries made by other code of the same version; delete it and run again") from exc
+            staging.remove()
+            with contextlib.suppress(OSError):  # staging/ itself, if no other spec has entries there
+                staging.dir.parent.rmdir()
+    result.wall_time = time.perf_counter() - t0
+    return result

@@ -1,0 +1,82 @@
+"""The job's unit of work: one library entry, solved by :mod:`gaitlib.library_build` from plain data.
+
+This module is what the Dask workers import; it holds no state beyond gaitlib's own per-process solver
+caches, which is what makes each worker build each solver once.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from gaitlib.library import LibrarySpec, Staging
+
+__all__ = ["KINDS", "PRIORITY", "Key", "Task", "solve_entry", "spec_key"]
+
+KINDS: tuple[str, ...] = tuple(Staging.KINDS)  # ("gaits", "connections", "same_surface")
+# higher runs first: gaits unlock the rest, and the short (29) solves fill the tail of the schedule
+PRIORITY = {"gaits": 2, "connections": 1, "same_surface": 0}
+
+Key = tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One entry to solve.
+
+    Attributes:
+        kind: "gaits", "connections" or "same_surface".
+        key: (v,), (v, v') or (v1, v2) [m/s].
+        args: the arguments of :func:`solve_entry` after the spec.
+        inputs: SHA-256 of the gait records the entry is solved from (None for gaits).
+    """
+
+    kind: str
+    key: Key
+    args: tuple[Any, ...]
+    inputs: str | None
+
+    @property
+    def name(self) -> str:
+        return f"{self.kind}-" + "-".join(f"{v:.6f}" for v in self.key)
+
+
+@functools.lru_cache(maxsize=4)
+def _spec_from_json(text: str) -> LibrarySpec:
+    return LibrarySpec.from_dict(json.loads(text))
+
+
+def _spec(spec: dict[str, Any]) -> LibrarySpec:
+    return _spec_from_json(json.dumps(spec, sort_keys=True))
+
+
+def solve_entry(kind: str, spec: dict[str, Any], args: tuple[Any, ...]) -> dict[str, Any]:
+    """Solve one library entry in this process (a worker's task: plain data in, plain data out).
+
+    Args:
+        kind: "gaits" (args = (speed,)), "connections" (args = (gait record at v, gait record at v')) or
+            "same_surface" (args = (gait record at v_f, v1, v2)).
+        spec: ``LibrarySpec.to_dict()``.
+        args: as above.
+
+    Returns:
+        The entry's record (:func:`gaitlib.library.gait_record`, ``connection_record``,
+        ``same_surface_record``); a failed solve is a record too, with its solver status.
+    """
+    from gaitlib import library_build
+
+    s = _spec(spec)
+    if kind == "gaits":
+        return library_build.solve_gait_entry(s, *args)
+    if kind == "connections":
+        return library_build.solve_connection_entry(s, *args)
+    if kind == "same_surface":
+        return library_build.solve_same_surface_entry(s, *args)
+    raise ValueError(f"unknown entry kind {kind!r}; expected one of {KINDS}")
+
+
+def spec_key(spec: dict[str, Any]) -> str:
+    """The spec's key as this process computes it (it includes this gaitlib's code and schema versions)."""
+    return _spec(spec).key()

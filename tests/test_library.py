@@ -1,0 +1,433 @@
+"""The orbit library format (gaitlib.library): write -> read round trips of every entry type (records made
+up by hypothesis, and real solves), refusal of corrupted, tampered, foreign and missing libraries, stored
+gaits that re-evaluate to their stored J1, staging that never trusts a damaged file, atomic publish."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import math
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import zarr
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from gaitlib.library import (
+    SCHEMA_VERSION,
+    EntryNotFoundError,
+    LibraryCorruptError,
+    LibraryError,
+    LibraryMismatchError,
+    LibrarySpec,
+    OrbitLibrary,
+    Staging,
+    publish,
+    write_version,
+)
+from gaitlib.library_build import solve_connection_entry, solve_gait_entry, solve_same_surface_entry
+from gaitlib.outputs import BEZIER_DEGREE, N_OUTPUTS
+from gaitlib.parameters import BipedParams
+from gaitlib.profiles import PROFILE_DEGREE
+from gaitlib.settings import GaitSettings
+
+# --- tolerances ---
+J1_REL_TOL = 1e-9  # stored J1 vs J1 of the orbit re-evaluated from the stored surface
+
+# --- the documented layout (gaitlib/library.py docstring) ---
+ALPHA_SHAPE = (N_OUTPUTS, BEZIER_DEGREE + 1)
+GAIT_FIELDS = ["speed", "found", "status", "reason", "alpha", "z1_plus", "z1_minus", "z2_plus", "z2_minus", "period",
+               "step_length", "J1", "effort", "multiplier", "iterations", "solve_time"]
+CONNECTION_FIELDS = ["v", "v_next", "found", "status", "beta", "z1_plus", "z1_minus", "profile", "duration", "J1",
+                     "z2_plus", "z2_minus", "tr1_residual", "step_length", "iterations", "solve_time"]
+SAME_SURFACE_FIELDS = ["v1", "v2", "ok", "status", "profile", "duration", "J2", "final_orbit_residual", "solve_time"]
+GRID = [0.15, 0.16, 0.2, 0.25, 0.28, 0.29, 0.3]  # [m/s] speeds the made-up libraries pick from
+SMALL_SPEEDS = (0.28, 0.29, 0.30)  # [m/s] the grid of the real solves
+
+
+# ------------------------------------------------------------------------------------------ made-up records
+any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
+finite = st.floats(min_value=-1e3, max_value=1e3, width=64)
+positive = st.floats(min_value=1e-3, max_value=1e3, width=64)
+words = st.text(st.characters(blacklist_categories=("Cs",)), max_size=24)  # any unicode but lone surrogates
+iterations = st.integers(min_value=-1, max_value=10**6)
+MARGIN_NAMES = ("clearance", "friction", "zmp_heel", "zmp_toe")
+
+
+def float_list(shape: tuple[int, ...], elements: st.SearchStrategy[float] = any_float) -> st.SearchStrategy[list[Any]]:
+    return arrays(np.float64, shape, elements=elements).map(lambda a: a.tolist())
+
+
+# An entry that was found must make a valid Surface / SpeedProfile when read (finite, z1+ < z1-, T > 0);
+# a failed one may hold anything its solver left, NaN and inf included.
+@st.composite
+def gait_records(draw: st.DrawFn, speed: float) -> dict[str, Any]:
+    found = draw(st.booleans())
+    rec = {name: draw(any_float) for name in ("z2_plus", "z2_minus", "period", "step_length", "J1", "effort",
+                                              "multiplier", "solve_time")}
+    rec.update(speed=speed, found=found, status=draw(words), reason=draw(words), iterations=draw(iterations),
+               margins={k: draw(any_float) for k in MARGIN_NAMES})
+    if found:
+        rec.update(z1_plus=draw(st.floats(-1.0, -1e-3)), z1_minus=draw(st.floats(1e-3, 1.0)),
+                   alpha=draw(float_list(ALPHA_SHAPE, finite)))
+    else:
+        rec.update(z1_plus=draw(any_float), z1_minus=draw(any_float), alpha=draw(float_list(ALPHA_SHAPE)))
+    return rec
+
+
+@st.composite
+def connection_records(draw: st.DrawFn, v: float, v_next: float) -> dict[str, Any]:
+    found = draw(st.booleans())
+    rec = {name: draw(any_float) for name in ("J1", "z2_plus", "z2_minus", "tr1_residual", "step_length",
+                                              "solve_time")}
+    rec.update(v=v, v_next=v_next, found=found, status=draw(words), iterations=draw(iterations))
+    if found:
+        rec.update(z1_plus=draw(st.floats(-1.0, -1e-3)), z1_minus=draw(st.floats(1e-3, 1.0)),
+                   beta=draw(float_list(ALPHA_SHAPE, finite)), profile=draw(float_list((PROFILE_DEGREE + 1,), finite)),
+                   duration=draw(positive))
+    else:
+        rec.update(z1_plus=draw(any_float), z1_minus=draw(any_float), beta=draw(float_list(ALPHA_SHAPE)),
+                   profile=draw(float_list((PROFILE_DEGREE + 1,))), duration=draw(any_float))
+    return rec
+
+
+@st.composite
+def same_surface_records(draw: st.DrawFn, v1: float, v2: float, steps: int) -> dict[str, Any]:
+    ok = draw(st.booleans())
+    rec = {name: draw(any_float) for name in ("J2", "final_orbit_residual", "solve_time")}
+    rec.update(v1=v1, v2=v2, ok=ok, status=draw(words))
+    if ok:
+        rec.update(profile=draw(float_list((steps, PROFILE_DEGREE + 1), finite)),
+                   duration=draw(float_list((steps,), positive)))
+    else:
+        rec.update(profile=draw(float_list((steps, PROFILE_DEGREE + 1))), duration=draw(float_list((steps,))))
+    return rec
+
+
+@st.composite
+def library_contents(draw: st.DrawFn) -> tuple[LibrarySpec, list[dict[str, Any]], list[dict[str, Any]],
+                                               list[dict[str, Any]]]:
+    speeds = tuple(sorted(draw(st.lists(st.sampled_from(GRID), min_size=2, max_size=4, unique=True))))
+    spec = LibrarySpec(speeds, max_jump=draw(st.sampled_from([0.005, 0.01, 0.05, 0.2])),
+                       v_f=draw(st.sampled_from(speeds)), steps=draw(st.integers(1, 3)))
+    gaits = [draw(gait_records(v)) for v in speeds]
+    connections = [draw(connection_records(a, b)) for a, b in spec.connection_pairs() if draw(st.booleans())]
+    same = [draw(same_surface_records(a, b, spec.steps)) for a, b in spec.same_surface_pairs() if draw(st.booleans())]
+    return spec, gaits, connections, same
+
+
+def stored_arrays(version_dir: Path) -> dict[str, dict[str, np.ndarray]]:
+    """Every array of a version, read with zarr itself (not through the library's reader)."""
+    root = zarr.open_group(str(version_dir), mode="r")
+    return {group: {name: np.asarray(arr[...]) for name, arr in root[group].arrays()}
+            for group in ("gaits", "connections", "same_surface")}
+
+
+def assert_records_stored(stored: dict[str, np.ndarray], records: list[dict[str, Any]], fields: list[str]) -> None:
+    for name in fields:
+        want = np.array([r[name] for r in records], dtype=object if isinstance(records[0][name], str) else None)
+        np.testing.assert_array_equal(stored[name].astype(want.dtype), want, err_msg=name)
+
+
+def canonical_digest(attrs: dict[str, Any]) -> str:
+    """The documented digest, written out independently: SHA-256 of the canonical JSON of the other attrs."""
+    body = {k: v for k, v in attrs.items() if k != "digest"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def edit_root_attrs(version_dir: Path, change: Any, *, reseal: bool) -> None:
+    meta_path = version_dir / "zarr.json"
+    meta = json.loads(meta_path.read_text())
+    change(meta["attributes"])
+    if reseal:
+        meta["attributes"]["digest"] = canonical_digest(meta["attributes"])
+    meta_path.write_text(json.dumps(meta))
+
+
+def made_up_gaits(spec: LibrarySpec) -> list[dict[str, Any]]:
+    """Constructed (not solved) gait records, all found."""
+    rng = np.random.default_rng(0)
+    return [{"speed": v, "found": True, "status": "Solve_Succeeded", "reason": "", "iterations": 20,
+             "solve_time": 0.5, "alpha": rng.normal(size=ALPHA_SHAPE).tolist(), "z1_plus": -0.1, "z1_minus": 0.15,
+             "z2_plus": v, "z2_minus": v, "period": 0.8, "step_length": 0.25, "J1": 0.1, "effort": 1.0,
+             "multiplier": 0.5, "margins": {k: float(x) for k, x in zip(MARGIN_NAMES, rng.random(4), strict=True)}}
+            for v in spec.speeds]
+
+
+def made_up_library(directory: Path, spec: LibrarySpec) -> Path:
+    return write_version(directory, spec, made_up_gaits(spec), [], [])
+
+
+# ------------------------------------------------------------------------------------------ real solves
+@pytest.fixture(scope="module")
+def solved() -> tuple[LibrarySpec, list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]]]:
+    """(26) at 0.28, 0.29, 0.30 m/s, (30) between neighbours, (29) on PZ_alpha(0.30): every record once."""
+    spec = LibrarySpec(SMALL_SPEEDS, max_jump=0.01, v_f=0.30, steps=3)
+    gaits = [solve_gait_entry(spec, v) for v in spec.speeds]
+    by_speed = {g["speed"]: g for g in gaits}
+    assert all(g["found"] for g in gaits), [(g["speed"], g["reason"]) for g in gaits]
+    connections = [solve_connection_entry(spec, by_speed[a], by_speed[b]) for a, b in spec.connection_pairs()]
+    same = [solve_same_surface_entry(spec, by_speed[spec.v_f], a, b) for a, b in spec.same_surface_pairs()]
+    return spec, gaits, connections, same
+
+
+@pytest.fixture(scope="module")
+def published(solved: Any, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("library")
+    publish(root, *solved)
+    return root
+
+
+@pytest.fixture()
+def version_copy(tmp_path: Path) -> Path:
+    """A published version of made-up records, to damage."""
+    spec = LibrarySpec(SMALL_SPEEDS, max_jump=0.01)
+    return publish(tmp_path / "lib", spec, made_up_gaits(spec), [], [])
+
+
+# ------------------------------------------------------------------------------------------ round trips
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(contents=library_contents())
+def test_every_entry_type_round_trips_exactly(contents: Any) -> None:
+    spec, gaits, connections, same = contents
+    with tempfile.TemporaryDirectory() as tmp:
+        directory = write_version(Path(tmp) / "v", spec, gaits, connections, same)
+        lib = OrbitLibrary.open(directory, params=BipedParams(), settings=GaitSettings())
+        stored = stored_arrays(directory)
+    assert lib.spec == spec
+    assert lib.attrs["counts"] == {"gaits": len(gaits), "connections": len(connections), "same_surface": len(same)}
+    # every field of every record, as stored
+    assert_records_stored(stored["gaits"], gaits, GAIT_FIELDS)
+    np.testing.assert_array_equal(stored["gaits"]["margins"], [[g["margins"][k] for k in MARGIN_NAMES] for g in gaits])
+    if connections:
+        assert_records_stored(stored["connections"], connections, CONNECTION_FIELDS)
+    if same:
+        assert_records_stored(stored["same_surface"], same, SAME_SURFACE_FIELDS)
+    # and through the reader's API
+    assert lib.gait_statuses() == {g["speed"]: g["status"] for g in gaits}
+    for g in gaits:
+        if not g["found"]:
+            with pytest.raises(EntryNotFoundError, match="failed"):
+                lib.gait(g["speed"])
+            continue
+        s = lib.gait(g["speed"])
+        np.testing.assert_array_equal(s.alpha, g["alpha"])
+        got = [s.z1_plus, s.z1_minus, s.J1, s.period, s.z2_plus, s.multiplier, s.solve_time]
+        np.testing.assert_array_equal(got, [g[k] for k in ("z1_plus", "z1_minus", "J1", "period", "z2_plus",
+                                                            "multiplier", "solve_time")])
+        assert (s.status, s.reason, s.iterations) == (g["status"], g["reason"], g["iterations"])
+        np.testing.assert_array_equal([s.margins[k] for k in MARGIN_NAMES], [g["margins"][k] for k in MARGIN_NAMES])
+    for c in connections:
+        assert lib.has_connection(c["v"], c["v_next"]) == c["found"]
+        if c["found"]:
+            sol = lib.connection(c["v"], c["v_next"])
+            np.testing.assert_array_equal(sol.surface.alpha, c["beta"])
+            np.testing.assert_array_equal(sol.profile.coefficients, c["profile"])
+            np.testing.assert_array_equal([sol.J1, sol.profile.duration, sol.tr1_residual],
+                                          [c["J1"], c["duration"], c["tr1_residual"]])
+    for r in same:
+        if not r["ok"]:
+            continue  # stored as is (checked above); a failed plan's profiles need not be valid profiles
+        profiles, status = lib.same_surface_profiles(r["v1"], r["v2"])
+        assert status == r["status"]
+        np.testing.assert_array_equal([p.coefficients for p in profiles], r["profile"])
+        np.testing.assert_array_equal([p.duration for p in profiles], r["duration"])
+
+
+@pytest.mark.slow
+def test_real_records_round_trip_through_publish(solved: Any, published: Path) -> None:
+    spec, gaits, connections, same = solved
+    lib = OrbitLibrary.open(published, params=BipedParams(), settings=GaitSettings())
+    assert lib.spec == spec and lib.speeds == SMALL_SPEEDS
+    for g in gaits:
+        s = lib.gait(g["speed"])
+        np.testing.assert_array_equal(s.alpha, g["alpha"])
+        assert (s.J1, s.period, s.z2_plus, s.margins) == (g["J1"], g["period"], g["z2_plus"], g["margins"])
+    for c in connections:
+        sol = lib.connection(c["v"], c["v_next"])
+        assert sol.found and sol.J1 == c["J1"] and sol.status == c["status"]
+        np.testing.assert_array_equal(sol.surface.alpha, c["beta"])
+    for r in same:
+        profiles, status = lib.same_surface_profiles(r["v1"], r["v2"])
+        assert status == r["status"]
+        np.testing.assert_array_equal([p.coefficients for p in profiles], r["profile"])
+
+
+@pytest.mark.slow
+def test_stored_gait_re_evaluates_to_its_stored_J1(solved: Any, published: Path) -> None:
+    lib = OrbitLibrary.open(published)
+    for g in solved[1]:
+        stored = lib.gait(g["speed"])
+        assert math.isclose(stored.orbit.J1, g["J1"], rel_tol=J1_REL_TOL), (g["speed"], stored.orbit.J1, g["J1"])
+        assert stored.orbit.feasible
+
+
+def test_empty_entry_groups_round_trip(tmp_path: Path) -> None:
+    spec = LibrarySpec((0.2, 0.3), max_jump=0.01, v_f=0.3, steps=2)  # no pair within 0.01 m/s
+    assert spec.connection_pairs() == []
+    made_up_library(tmp_path / "v", spec)
+    lib = OrbitLibrary.open(tmp_path / "v")
+    assert lib.attrs["counts"] == {"gaits": 2, "connections": 0, "same_surface": 0}
+    assert not lib.has_connection(0.2, 0.3)
+    with pytest.raises(EntryNotFoundError, match="no same-surface profile"):
+        lib.same_surface_profiles(0.2, 0.3)
+
+
+# ------------------------------------------------------------------------------------------ refusals
+def test_flipped_byte_in_a_chunk_is_refused_as_corrupt(version_copy: Path) -> None:
+    chunks = [p for p in (version_copy / "gaits" / "alpha" / "c").rglob("*") if p.is_file()]
+    assert chunks
+    data = bytearray(chunks[0].read_bytes())
+    data[len(data) // 2] ^= 0x10
+    chunks[0].write_bytes(bytes(data))
+    with pytest.raises(LibraryCorruptError, match="checksum|manifest") as err:
+        OrbitLibrary.open(version_copy)
+    assert "gaits/alpha" in str(err.value), "the message names the damaged array"
+
+
+def test_missing_chunk_is_refused_as_corrupt(version_copy: Path) -> None:
+    """zarr alone would read a missing chunk as its fill value (zeros) without complaint."""
+    chunks = [p for p in (version_copy / "gaits" / "alpha" / "c").rglob("*") if p.is_file()]
+    for p in chunks:
+        p.unlink()
+    with pytest.raises(LibraryCorruptError, match="missing") as err:
+        OrbitLibrary.open(version_copy)
+    assert chunks[0].relative_to(version_copy).as_posix() in str(err.value)
+
+
+def test_tampered_array_metadata_is_refused_as_corrupt(version_copy: Path) -> None:
+    meta_path = version_copy / "gaits" / "J1" / "zarr.json"
+    meta = json.loads(meta_path.read_text())
+    meta["fill_value"] = 1.0  # still valid zarr metadata; the data would read the same
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(LibraryCorruptError, match="gaits/J1/zarr.json"):
+        OrbitLibrary.open(version_copy)
+
+
+def test_tampered_metadata_attribute_fails_the_digest(version_copy: Path) -> None:
+    edit_root_attrs(version_copy, lambda a: a["spec"].update(max_jump=0.02), reseal=False)
+    with pytest.raises(LibraryCorruptError, match="digest"):
+        OrbitLibrary.open(version_copy)
+
+
+def test_documented_digest_matches_the_written_one(version_copy: Path) -> None:
+    attrs = json.loads((version_copy / "zarr.json").read_text())["attributes"]
+    assert attrs["digest"] == canonical_digest(attrs)
+
+
+def test_other_schema_version_is_refused_as_mismatch(version_copy: Path) -> None:
+    edit_root_attrs(version_copy, lambda a: a.update(schema_version=SCHEMA_VERSION + 1), reseal=True)
+    with pytest.raises(LibraryMismatchError, match=f"schema version {SCHEMA_VERSION + 1}"):
+        OrbitLibrary.open(version_copy)
+
+
+def test_other_format_is_refused_as_mismatch(version_copy: Path) -> None:
+    edit_root_attrs(version_copy, lambda a: a.update(format="something-else"), reseal=True)
+    with pytest.raises(LibraryMismatchError, match="something-else"):
+        OrbitLibrary.open(version_copy)
+
+
+def test_library_for_other_robot_parameters_is_refused_naming_the_difference(tmp_path: Path) -> None:
+    heavy_feet = dataclasses.replace(BipedParams(), foot_mass=0.55)
+    made_up_library(tmp_path / "v", LibrarySpec(SMALL_SPEEDS, max_jump=0.01, params=heavy_feet))
+    OrbitLibrary.open(tmp_path / "v", params=heavy_feet)  # its own parameters: fine
+    with pytest.raises(LibraryMismatchError, match="robot parameters") as err:
+        OrbitLibrary.open(tmp_path / "v", params=BipedParams())
+    msg = str(err.value)
+    assert "foot_mass" in msg and "0.4" in msg and "0.55" in msg
+    assert "shin_mass" not in msg  # only what differs
+
+
+def test_library_for_other_problem_settings_is_refused_naming_the_difference(tmp_path: Path) -> None:
+    made_up_library(tmp_path / "v", LibrarySpec(SMALL_SPEEDS, max_jump=0.01, settings=GaitSettings(epsilon=6.0)))
+    with pytest.raises(LibraryMismatchError, match="problem settings") as err:
+        OrbitLibrary.open(tmp_path / "v", settings=GaitSettings())
+    assert "epsilon" in str(err.value) and "6.0" in str(err.value)
+
+
+def test_missing_library_is_a_library_error_naming_the_path(tmp_path: Path) -> None:
+    for path in (tmp_path / "nowhere", tmp_path):
+        with pytest.raises(LibraryError, match=str(path)) as err:
+            OrbitLibrary.open(path)
+        assert type(err.value) is LibraryError  # not "corrupt", not "mismatch": just absent
+
+
+def test_library_with_only_staged_entries_is_not_a_library(tmp_path: Path) -> None:
+    spec = LibrarySpec(SMALL_SPEEDS, max_jump=0.01)
+    Staging(tmp_path, spec).put("gaits", (0.28,), {"speed": 0.28, "found": False})
+    with pytest.raises(LibraryError, match="no orbit library"):
+        OrbitLibrary.open(tmp_path)
+
+
+# ------------------------------------------------------------------------------------------ publish
+def test_publish_switches_current_and_keeps_the_previous_version(tmp_path: Path) -> None:
+    spec = LibrarySpec(SMALL_SPEEDS, max_jump=0.01)
+    first = publish(tmp_path, spec, made_up_gaits(spec), [], [])
+    second = publish(tmp_path, spec, made_up_gaits(spec), [], [])
+    assert first != second
+    assert (tmp_path / "current").resolve() == second
+    assert OrbitLibrary.open(first).path == first  # a reader holding the old version keeps reading it
+    assert OrbitLibrary.open(tmp_path).path == second
+    assert not list((tmp_path / "versions").glob(".*")), "no partial version left behind"
+
+
+def test_margins_of_every_gait_survive_a_failed_first_gait(tmp_path: Path) -> None:
+    """A gait whose orbit could not be evaluated has no margins; the others keep theirs."""
+    spec = LibrarySpec(SMALL_SPEEDS, max_jump=0.01)
+    gaits = made_up_gaits(spec)
+    gaits[0] = {**gaits[0], "found": False, "status": "Infeasible_Problem_Detected", "margins": {}}
+    directory = write_version(tmp_path / "v", spec, gaits, [], [])
+    assert OrbitLibrary.open(directory).gait(0.29).margins == gaits[1]["margins"]
+
+
+# ------------------------------------------------------------------------------------------ staging
+@settings(max_examples=30, deadline=None)
+@given(record=gait_records(0.29))
+def test_staged_record_round_trips(record: dict[str, Any]) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        staging = Staging(tmp, LibrarySpec(SMALL_SPEEDS, max_jump=0.01))
+        staging.put("gaits", (0.29,), record)
+        back = staging.get("gaits", (0.29,))
+    assert back is not None
+    assert json.dumps(back, sort_keys=True) == json.dumps(record, sort_keys=True)  # NaN-aware equality
+
+
+@pytest.mark.parametrize("damage", ["flip_byte", "truncate", "edit_value", "empty"])
+def test_staging_ignores_a_damaged_file(tmp_path: Path, damage: str, caplog: pytest.LogCaptureFixture) -> None:
+    staging = Staging(tmp_path, LibrarySpec(SMALL_SPEEDS, max_jump=0.01))
+    record = {"speed": 0.29, "found": True, "J1": 0.123456789, "status": "Solve_Succeeded"}
+    staging.put("gaits", (0.29,), record)
+    path = staging.path("gaits", (0.29,))
+    text = path.read_text()
+    if damage == "flip_byte":
+        data = bytearray(text.encode())
+        i = text.index("0.123456789") + 5
+        data[i] ^= 0x01  # one digit of J1 changes: still valid JSON, wrong checksum
+        path.write_bytes(bytes(data))
+    elif damage == "truncate":
+        path.write_text(text[: len(text) // 2])
+    elif damage == "edit_value":
+        wrapper = json.loads(text)
+        wrapper["record"]["found"] = False
+        path.write_text(json.dumps(wrapper))
+    else:
+        path.write_text("")
+    with caplog.at_level(logging.WARNING, logger="gaitlib.library"):
+        assert staging.get("gaits", (0.29,)) is None
+    assert "damaged staged entry" in caplog.text
+    assert staging.get("gaits", (0.30,)) is None  # absent: None, no warning needed
+
+
+def test_staging_of_two_specs_never_mixes(tmp_path: Path) -> None:
+    a = Staging(tmp_path, LibrarySpec(SMALL_SPEEDS, max_jump=0.01))
+    b = Staging(tmp_path, LibrarySpec(SMALL_SPEEDS, max_jump=0.01, steps=2))
+    a.put("gaits", (0.29,), {"speed": 0.29})
+    assert a.dir != b.dir
+    assert b.get("gaits", (0.29,)) is None

@@ -1,0 +1,240 @@
+"""The precompute job (``python -m precompute``), run for real: a job killed with SIGKILL and restarted
+ends with the same library and reuses what it had staged; a reader never sees a partial library; a
+2-worker LocalCluster builds the same library as the serial run; bad arguments exit 2 naming the flag."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import zarr
+
+from gaitlib.library import LibraryError, OrbitLibrary
+from precompute import main
+from precompute.job import library_lock
+
+# --- the small grid: 3 gaits, 4 connections (max jump 0.01 m/s), 6 same-surface pairs on v_f = 0.30 ---
+SPEEDS = (0.28, 0.29, 0.30)  # [m/s]
+GRID_ARGS = ["--speeds", "0.28,0.29,0.30", "--max-jump", "0.01", "--v-f", "0.30", "--steps", "3"]
+COUNTS = {"gaits": 3, "connections": 4, "same_surface": 6}
+N_ENTRIES = sum(COUNTS.values())
+
+# --- tolerances and timing ---
+RESUME_REL_TOL = 1e-9  # restarted vs uninterrupted serial run (same process kind: expected exact)
+CLUSTER_REL_TOL = 1e-8  # LocalCluster workers vs the serial run (both single-threaded BLAS: expected exact)
+ROUNDOFF_ATOL = 1e-12  # for entries that are zero up to round-off (e.g. alpha_0 of a relabelled output)
+JOB_TIMEOUT = 300.0  # [s] one job on the small grid (about 20 s on an idle 2-core machine)
+POLL = 0.02  # [s] staging / reader polling period
+KILL_AFTER_ENTRIES = 4  # SIGKILL once this many entries are staged: all gaits and a connection
+NOT_COMPARED = {"solve_time"}  # wall-clock, not a result
+
+
+def job_command(out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "precompute", *GRID_ARGS, "--out", str(out), "--log-level", "INFO", *extra]
+
+
+def run_job(out: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    proc = subprocess.run(job_command(out, *extra), capture_output=True, text=True, timeout=JOB_TIMEOUT)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return proc
+
+
+def staged_entries(out: Path) -> list[Path]:
+    """Staged entry files (a file being written is a hidden temporary, not counted)."""
+    return [p for p in out.glob("staging/*/*/*.json") if not p.name.startswith(".")]
+
+
+def library_arrays(out: Path) -> dict[str, dict[str, np.ndarray]]:
+    """Every stored array of the published version (after the reader has verified it), read with zarr."""
+    version = OrbitLibrary.open(out).path
+    root = zarr.open_group(str(version), mode="r")
+    return {group: {name: np.asarray(arr[...]) for name, arr in root[group].arrays() if name not in NOT_COMPARED}
+            for group in COUNTS}
+
+
+def assert_same_library(got: dict[str, Any], want: dict[str, Any], rel: float, atol: float = ROUNDOFF_ATOL) -> None:
+    assert got.keys() == want.keys()
+    for group in want:
+        assert got[group].keys() == want[group].keys(), group
+        for name, w in want[group].items():
+            g = got[group][name]
+            if w.dtype.kind == "f":
+                np.testing.assert_allclose(g, w, rtol=rel, atol=atol, equal_nan=True, err_msg=f"{group}/{name}")
+            else:
+                np.testing.assert_array_equal(g, w, err_msg=f"{group}/{name}")
+
+
+def open_outcome(out: Path) -> tuple[str, Any]:
+    """("missing", None) before the first publish, ("ok", (version, counts)) for a complete library."""
+    try:
+        lib = OrbitLibrary.open(out)
+    except LibraryError as exc:
+        assert type(exc) is LibraryError, f"a reader saw a damaged library: {exc!r}"
+        return "missing", None
+    for v in SPEEDS:
+        lib.gait(v)  # every entry readable, not just counted
+    for v, v_next in zip(SPEEDS, SPEEDS[1:], strict=False):
+        lib.connection(v, v_next)
+        lib.connection(v_next, v)
+    return "ok", (lib.path, lib.attrs["counts"])
+
+
+def poll_reader_during_job(out: Path, log_path: Path) -> list[tuple[str, Any]]:
+    """Run a serial job on ``out`` and open the library at ``out`` again and again while it runs."""
+    outcomes = []
+    with log_path.open("w") as log:
+        proc = subprocess.Popen(job_command(out, "--workers", "1"), stdout=log, stderr=subprocess.STDOUT, text=True)
+        deadline = time.monotonic() + JOB_TIMEOUT
+        while proc.poll() is None and time.monotonic() < deadline:
+            outcomes.append(open_outcome(out))
+            time.sleep(POLL)
+        assert proc.wait(timeout=10) == 0, log_path.read_text()
+    outcomes.append(open_outcome(out))
+    return outcomes
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The uninterrupted serial run."""
+    out = tmp_path_factory.mktemp("reference")
+    run_job(out, "--workers", "1")
+    return library_arrays(out)
+
+
+# ---------------------------------------------------------------------------------------- interruption
+@pytest.mark.slow
+def test_killed_job_resumes_to_the_same_library_reusing_its_staged_entries(tmp_path: Path,
+                                                                           reference: dict[str, Any]) -> None:
+    out = tmp_path / "lib"
+    log_path = tmp_path / "first.log"
+    with log_path.open("w") as log:
+        proc = subprocess.Popen(job_command(out, "--workers", "1"), stdout=log, stderr=subprocess.STDOUT, text=True)
+        deadline = time.monotonic() + JOB_TIMEOUT
+        while len(staged_entries(out)) < KILL_AFTER_ENTRIES:
+            assert proc.poll() is None, f"the job ended before it was killed:\n{log_path.read_text()}"
+            assert time.monotonic() < deadline, "no entry staged in time"
+            time.sleep(POLL)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    staged = staged_entries(out)
+    assert KILL_AFTER_ENTRIES <= len(staged) < N_ENTRIES
+    with pytest.raises(LibraryError):
+        OrbitLibrary.open(out)  # nothing published yet
+    # and one staged entry is damaged meanwhile: it must be solved again, not trusted
+    damaged = sorted(p for p in staged if p.parent.name == "connections")[0]
+    damaged.write_bytes(damaged.read_bytes()[:-10])
+
+    resumed = run_job(out, "--workers", "1")
+    reuse = re.search(r"reusing (\d+) staged entries", resumed.stderr)
+    assert reuse is not None, resumed.stderr
+    assert int(reuse.group(1)) == len(staged) - 1
+    assert "ignoring damaged staged entry" in resumed.stderr
+    assert re.search(r"gaits\s+3\s+3\s+0\s+0\s+0\s+3\s+0\s", resumed.stdout), resumed.stdout  # all 3 reused
+    assert_same_library(library_arrays(out), reference, RESUME_REL_TOL)
+    assert not staged_entries(out), "staging is removed once published"
+
+
+# ---------------------------------------------------------------------------------------- readers
+@pytest.mark.slow
+def test_reader_never_sees_a_partial_library(tmp_path: Path) -> None:
+    out = tmp_path / "lib"
+    # first build: nothing, then the complete library
+    first = poll_reader_during_job(out, tmp_path / "first.log")
+    kinds = [k for k, _ in first]
+    n_missing = kinds.index("ok")
+    assert n_missing >= 1 and all(k == "missing" for k in kinds[:n_missing])
+    assert all(k == "ok" for k in kinds[n_missing:]), "once published, a library stays readable"
+    assert all(counts == COUNTS for _, (_, counts) in first[n_missing:])
+    old_version = first[-1][1][0]
+
+    # rebuild: the old complete version until the switch, then the new one; never anything else
+    second = poll_reader_during_job(out, tmp_path / "second.log")
+    assert len(second) >= 20, "the reader polled while the job ran"
+    assert all(kind == "ok" and counts == COUNTS for kind, (_, counts) in second)
+    versions = [version for _, (version, _) in second]
+    new_version = versions[-1]
+    assert new_version != old_version
+    switch = versions.index(new_version)
+    assert switch >= 1 and set(versions[:switch]) == {old_version} and set(versions[switch:]) == {new_version}
+    assert OrbitLibrary.open(old_version).path == old_version  # the old version stays for readers holding it
+
+
+# ---------------------------------------------------------------------------------------- cluster
+@pytest.mark.slow
+def test_local_cluster_of_two_workers_builds_the_serial_library(tmp_path: Path, reference: dict[str, Any]) -> None:
+    proc = run_job(tmp_path / "lib", "--workers", "2")
+    assert "Dask LocalCluster (2 worker processes x 1 thread)" in proc.stdout
+    assert_same_library(library_arrays(tmp_path / "lib"), reference, CLUSTER_REL_TOL)
+
+
+# ---------------------------------------------------------------------------------------- arguments
+@pytest.mark.parametrize(("args", "flag", "says"), [
+    (["--speeds", "0.30:0.20:0.01"], "--speeds", "STOP >= START"),
+    (["--speeds", "fast"], "--speeds", "'fast'"),
+    (["--speeds", "0.005,0.30"], "--speeds", "[0.01, 2] m/s"),
+    (["--speeds", "0.30"], "--speeds", "at least two"),
+    (["--speeds", "0.2,0.2000001,0.3"], "--speeds", "strictly increasing"),
+    (["--max-jump", "-0.1"], "--max-jump", "(0, 10) m/s, got '-0.1'"),
+    (["--max-jump", "nan"], "--max-jump", "got 'nan'"),
+    (["--v-f", "0.33"], "--v-f", "got 0.33"),
+    (["--steps", "0"], "--steps", "[1, 10], got '0'"),
+    (["--steps", "2.5"], "--steps", "got '2.5'"),
+    (["--workers", "0"], "--workers", ">= 1, got '0'"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"], "--workers", "not allowed with --scheduler"),
+    (["--params", "no_such_robot.json"], "--params", "no such file"),
+    (["--log-level", "LOUD"], "--log-level", "'LOUD'"),
+])
+def test_bad_argument_exits_2_naming_the_flag(tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str],
+                                              flag: str, says: str) -> None:
+    out = tmp_path / "lib"
+    assert main(["--out", str(out), *args]) == 2
+    err = capsys.readouterr().err
+    assert f"argument {flag}" in err and says in err, err
+    assert not out.exists(), "nothing is written on bad arguments"
+
+
+def test_missing_out_and_out_that_is_a_file_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(GRID_ARGS) == 2
+    assert "--out" in capsys.readouterr().err
+    (tmp_path / "file").write_text("")
+    assert main([*GRID_ARGS, "--out", str(tmp_path / "file")]) == 2
+    assert "argument --out: must be a directory" in capsys.readouterr().err
+
+
+def test_bad_params_file_exits_2_naming_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    robot = tmp_path / "robot.json"
+    robot.write_text('{"foot_mass": 0.4, "wings": 2}')
+    assert main([*GRID_ARGS, "--out", str(tmp_path / "lib"), "--params", str(robot)]) == 2
+    err = capsys.readouterr().err
+    assert "argument --params" in err and "wings" in err
+
+
+def test_bad_argument_exits_2_from_the_command_line(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "precompute", "--out", str(tmp_path), "--steps", "11"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "argument --steps: must be an integer [1, 10], got '11'" in proc.stderr
+
+
+def test_second_job_on_the_same_library_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with library_lock(tmp_path):  # as a running job holds it
+        assert main([*GRID_ARGS, "--out", str(tmp_path), "--workers", "1", "--no-progress"]) == 1
+    assert "another precompute job" in capsys.readouterr().err
+
+
+def test_speed_grid_syntax_includes_the_stop_and_rounds_to_micrometres_per_second() -> None:
+    from precompute.cli import parse_speeds
+
+    grid = parse_speeds("0.15:0.30:0.01")
+    assert len(grid) == 16 and grid[0] == 0.15 and grid[-1] == 0.30
+    assert all(v == round(v, 6) for v in grid)
+    assert parse_speeds("0.28, 0.29,0.3") == (0.28, 0.29, 0.30)
+    assert parse_speeds("0.2:0.2000025:0.000001") == (0.2, 0.200001, 0.200002)
