@@ -323,6 +323,24 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     return directory
 
 
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree(directory: Path) -> None:
+    for path in sorted(directory.rglob("*"), reverse=True):
+        if path.is_file():
+            with open(path, "rb") as f:
+                os.fsync(f.fileno())
+        elif path.is_dir():
+            _fsync_dir(path)
+    _fsync_dir(directory)
+
+
 def _manifest(directory: Path) -> dict[str, str]:
     """SHA-256 of every file of a version but the root metadata: a missing chunk (which zarr would read
     as fill values) or a deleted array is found, not only a flipped byte."""
@@ -349,12 +367,15 @@ def publish(root: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]], co
     if tmp.exists():
         shutil.rmtree(tmp)
     write_version(tmp, spec, gaits, connections, same_surface)
+    _fsync_tree(tmp)  # the version's bytes are on disk before anything points at them
     final = root / "versions" / version
     os.replace(tmp, final)
+    _fsync_dir(root / "versions")
     link_tmp = root / ".current.tmp"
     link_tmp.unlink(missing_ok=True)
     os.symlink(Path("versions") / version, link_tmp)
     os.replace(link_tmp, root / "current")
+    _fsync_dir(root)
     log.info("published orbit library version %s at %s", version, root)
     return final
 

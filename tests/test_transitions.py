@@ -58,13 +58,9 @@ SIMULATED_ROWS = ((0.30, 0.25), (0.15, 0.20))
 # numbers, which the failing assertion also prints). The reason is physics, stated below.
 MEASURED_U3_U2 = set(TABLE1_ROWS)
 U3_U2_REASON = (
-    "on this robot J1 of the optimal orbits falls steeply with speed at the bound step length 0.20 m "
-    "(3.15 at 0.15 m/s, 2.20 at 0.20, 1.60 at 0.25, 1.19 at 0.30) while O(v, alpha(0.30)) costs only 0-5% more "
-    "than O(v, alpha(v)) (the seed's Fig. 2 gap is far larger), so changing surfaces gains little; (29) instead "
-    "runs its transition steps near 0.30 m/s (z2- at the landing-speed bound, v_d dipping mid-step) and slows "
-    "only in the last step, whereas the chain of one-step (30) solutions is pinned to the equally spaced "
-    "intermediate speeds at every impact and each link minimises its own J1. For v1 = 0.15 u2 also starts on "
-    "O(0.15, alpha(0.30)), which breaks the ZMP bound by 0.61 N m (u2 not ok, u3 ok)"
+    "physics of this robot, not a bug: J1 falls steeply with speed while another speed's optimal surface gains "
+    "at most 5% (Fig. 2), so (29) runs near 0.30 m/s and slows in the last step, whereas the (30) chain is pinned "
+    "to the intermediate orbits at every impact (README, 'Table I on this robot')"
 )
 
 
