@@ -103,11 +103,12 @@ def _build_model(p: BipedParams) -> pin.Model:
     j = model.addJoint(j, pin.JointModelPY(), eye, "base_y")
     # stance foot: frame at the sole mid-point, flat at th0 = 0
     foot_st = model.addJoint(j, pin.JointModelRZ(), eye, "base_th0")
-    model.appendBodyToJoint(foot_st, _planar_inertia(p.foot_mass, _xy(0.0, p.foot_com_height), _rod_inertia(p, 'foot')), eye)
+    i_foot, i_shin = _rod_inertia(p, "foot"), _rod_inertia(p, "shin")
+    model.appendBodyToJoint(foot_st, _planar_inertia(p.foot_mass, _xy(0.0, p.foot_com_height), i_foot), eye)
     # stance shin, from the ankle up to the knee
     shin_st = model.addJoint(foot_st, pin.JointModelRZ(), at(0.0, p.ankle_height), "stance_ankle")
     model.appendBodyToJoint(
-        shin_st, _planar_inertia(p.shin_mass, _xy(0.0, p.shin_length - p.shin_com_from_knee), _rod_inertia(p, 'shin')), eye
+        shin_st, _planar_inertia(p.shin_mass, _xy(0.0, p.shin_length - p.shin_com_from_knee), i_shin), eye
     )
     # stance thigh, from the knee up to the hip, and the pelvis point mass at the hip
     thigh_st = model.addJoint(shin_st, pin.JointModelRZ(), at(0.0, p.shin_length), "stance_knee")
@@ -124,7 +125,7 @@ def _build_model(p: BipedParams) -> pin.Model:
     )
     # swing shin, from the knee down to the ankle
     shin_sw = model.addJoint(thigh_sw, pin.JointModelRZ(), at(0.0, -p.thigh_length), "swing_knee")
-    model.appendBodyToJoint(shin_sw, _planar_inertia(p.shin_mass, _xy(0.0, -p.shin_com_from_knee), _rod_inertia(p, 'shin')), eye)
+    model.appendBodyToJoint(shin_sw, _planar_inertia(p.shin_mass, _xy(0.0, -p.shin_com_from_knee), i_shin), eye)
     # swing foot: ankle above the sole mid-point, CoM foot_com_height above the sole
     foot_sw = model.addJoint(shin_sw, pin.JointModelRZ(), at(0.0, -p.shin_length), "swing_ankle")
     model.appendBodyToJoint(
