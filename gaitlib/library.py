@@ -654,6 +654,15 @@ class OrbitLibrary:
         profiles = [SpeedProfile(s["profile"][i][k], float(s["duration"][i][k])) for k in range(self.spec.steps)]
         return profiles, str(s["status"][i])
 
+    def same_surface_entry(self, v1: float, v2: float) -> dict[str, Any]:
+        """What the library records of the (29) entry v1 -> v2: J2, ok, status, final_orbit_residual."""
+        i = self._same_index.get((speed_key(v1), speed_key(v2)))
+        if i is None:
+            raise EntryNotFoundError(f"no same-surface entry {v1} -> {v2} m/s in the library")
+        s = self._data["same_surface"]
+        return {"v1": float(s["v1"][i]), "v2": float(s["v2"][i]), "J2": float(s["J2"][i]), "ok": bool(s["ok"][i]),
+                "status": str(s["status"][i]), "final_orbit_residual": float(s["final_orbit_residual"][i])}
+
     def summary(self) -> dict[str, Any]:
         """Metadata for humans and the service: spec, counts, when and with what it was made."""
         return {"path": str(self.path), "created": self.attrs.get("created"),

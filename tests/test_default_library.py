@@ -71,3 +71,12 @@ def test_resolving_a_same_surface_profile_reproduces_the_shipped_one(library):
     assert status == "Solve_Succeeded" and plan.ok
     for step, stored in zip([s for s in plan.steps if s.role == "transition"], profiles, strict=True):
         np.testing.assert_allclose(step.profile.coefficients, stored.coefficients, atol=1e-6)
+
+
+def test_shipped_same_surface_entries_are_walkable_exactly_where_both_orbits_are(library):
+    """Orbits of PZ_alpha(0.30) below 0.22 m/s violate the ZMP (Fig. 2), so only entries between grid speeds
+    >= 0.22 m/s can be ok, and all of those are."""
+    for v1, v2 in library.spec.same_surface_pairs():
+        entry = library.same_surface_entry(v1, v2)
+        assert entry["status"] == "Solve_Succeeded"
+        assert entry["ok"] == (min(v1, v2) >= 0.22 - 1e-9), entry
