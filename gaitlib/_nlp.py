@@ -59,6 +59,16 @@ class BuiltNLP:
             return res, dict(self.solver.stats())
 
 
+class Problem:
+    """Base of the problems (26) and (30): one robot, one set of settings, one set of solver options."""
+
+    def __init__(self, params: BipedParams | None = None, settings: GaitSettings | None = None,
+                 options: SolverOptions | None = None) -> None:
+        self.params = params or BipedParams()
+        self.settings = settings or GaitSettings()
+        self.options = options or SolverOptions()
+
+
 def ipopt_options(options: SolverOptions, **ipopt: Any) -> dict[str, Any]:
     """nlpsol options for IPOPT from :class:`SolverOptions` (plus problem-specific IPOPT options)."""
     return {

@@ -26,7 +26,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ._nlp import BuiltNLP, Constraints, impact_scale, ipopt_options, path_scale
+from ._nlp import BuiltNLP, Constraints, Problem, impact_scale, ipopt_options, path_scale
 from .constraints import (
     PATH_KIND,
     constraint_functions,
@@ -287,7 +287,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     return built
 
 
-class GaitProblem:
+class GaitProblem(Problem):
     """Problem (26) for one robot and one set of settings; the CasADi/IPOPT solver is built once.
 
     Args:
@@ -295,12 +295,6 @@ class GaitProblem:
         settings: problem settings (DESIGN.md section 4 defaults if None).
         options: IPOPT options.
     """
-
-    def __init__(self, params: BipedParams | None = None, settings: GaitSettings | None = None,
-                 options: SolverOptions | None = None) -> None:
-        self.params = params or BipedParams()
-        self.settings = settings or GaitSettings()
-        self.options = options or SolverOptions()
 
     @property
     def built(self) -> BuiltNLP:

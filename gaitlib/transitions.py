@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
-from ._nlp import BuiltNLP, Constraints, impact_scale, ipopt_options, path_scale
+from ._nlp import BuiltNLP, Constraints, Problem, impact_scale, ipopt_options, path_scale
 from .constraints import PATH_KIND, constraint_functions, contact_margins
 from .errors import InvalidInputError, SolverFailedError
 from .model import NQ, symbolic_model
@@ -339,14 +339,8 @@ class ConnectingSolution:
         return self.status == "Solve_Succeeded" and not self.violations and self.tr1_residual <= 1e-8
 
 
-class ConnectingProblem:
+class ConnectingProblem(Problem):
     """Problem (30) for one robot and settings; the solver is built once and reused for every pair."""
-
-    def __init__(self, params: BipedParams | None = None, settings: GaitSettings | None = None,
-                 options: SolverOptions | None = None) -> None:
-        self.params = params or BipedParams()
-        self.settings = settings or GaitSettings()
-        self.options = options or SolverOptions()
 
     @property
     def built(self) -> BuiltNLP:
