@@ -9,8 +9,9 @@ With a library:
   intermediate speeds are equally spaced when those lie on the grid and every hop is stored ("equal"),
   otherwise the grid chain of least J2 is used ("best", with a warning); ``chain="best"`` asks for the
   latter directly. A hop may also stay on an orbit for a step (a -> a: one step of O(a, alpha(a))).
-  Candidates are ranked by the stored per-step costs and the best few are re-run as they chain, so the
-  J2 returned is the chained one, not a sum of stored numbers.
+  Candidates are ranked by the stored per-step costs (an exact shortest-path recursion over (speed, steps
+  taken): every chain of stored steps is considered) and the best few are re-run as they chain, so the J2
+  returned is the chained one, not a sum of stored numbers.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import logging
 from typing import Any
 
 from .errors import InvalidInputError
+from .library import EntryNotFoundError
 from .parameters import BipedParams
 from .plans import TransitionPlan
 from .settings import GaitSettings
@@ -79,6 +81,7 @@ class Planner:
                 raise InvalidInputError(f"library must be an OrbitLibrary, a path to one, or None; "
                                         f"got {type(library).__name__}")
         self.library = library
+        self._link_cache: dict[float, list[tuple[float, float]]] | None = None
         if library is not None:
             for name, given, stored in (("params", params, library.params), ("settings", settings, library.settings)):
                 if given is not None and given != stored:
@@ -192,25 +195,76 @@ class Planner:
         conns = [self._hop(a, b) for a, b in zip(speeds[:-1], speeds[1:], strict=True)]
         return dataclasses.replace(chain_plan(gaits, conns), chain=label)
 
-    def _best_chain(self, v1: float, v2: float, n: int) -> TransitionPlan:
-        """Rank grid chains of n hops by their stored per-step efforts, re-run the best few as they chain."""
-        lib = self.library
-        mg = self.params.total_mass * self.params.g
-        hop_cost: dict[tuple[float, float], float] = {}
-        for a in lib.speeds:
-            for b in lib.speeds:
-                if a == b or lib.has_connection(a, b):  # a == b: a step of the orbit itself
-                    c = self._hop(a, b)
-                    hop_cost[(a, b)] = c.J1 * mg * c.step_length  # the step's effort
-        # beam search over paths of exactly n hops ending at v2
-        paths: list[tuple[float, tuple[float, ...]]] = [(0.0, (v1,))]
+    def _links(self) -> dict[float, list[tuple[float, float]]]:
+        """Every step the library can chain, by the speed it leaves: a -> [(b, effort of the step)], with the
+        stored connections beta(a, b) and, for a == b, one step of the orbit O(a, alpha(a)) itself. Computed
+        once per planner (the library is read-only)."""
+        if self._link_cache is None:
+            lib = self.library
+            mg = self.params.total_mass * self.params.g
+            links: dict[float, list[tuple[float, float]]] = {}
+            for a in lib.speeds:
+                try:
+                    self.gait(a)
+                except EntryNotFoundError:  # its (26) failed when the library was made: no step leaves it
+                    continue
+                for b in lib.speeds:
+                    if a == b or lib.has_connection(a, b):
+                        c = self._hop(a, b)
+                        links.setdefault(a, []).append((b, c.J1 * mg * c.step_length))  # the step's effort
+            self._link_cache = links
+        return self._link_cache
+
+    def _fewest_links(self, v1: float, v2: float) -> int | None:
+        """The fewest stored steps from v1 to v2 (breadth first), or None if no chain joins them at all."""
+        links = self._links()
+        seen, frontier, k = {v1}, {v1}, 0
+        while frontier:
+            if v2 in frontier:
+                return k
+            frontier = {b for a in frontier for b, _ in links.get(a, ())} - seen
+            seen |= frontier
+            k += 1
+        return None
+
+    def chain_candidates(self, v1: float, v2: float, steps: int) -> list[tuple[float, tuple[float, ...]]]:
+        """The ``N_EXACT`` grid chains of exactly ``steps`` stored steps from v1 to v2 whose summed stored step
+        efforts are least, cheapest first: [(summed effort, (v1, ..., v2)), ...]; [] if no chain of stored
+        steps joins them in that many steps. A step is a stored connection beta(a, b) or one step of an
+        orbit O(a, alpha(a)) (a -> a).
+
+        Exact: a shortest-path recursion over (speed, steps taken) keeps, for every speed and number of
+        steps, the N_EXACT cheapest partial chains reaching it, ranked by (summed effort, speeds). Each of
+        the N_EXACT cheapest full chains extends one of those, so every chain that exists is considered.
+        """
+        if self.library is None:
+            raise InvalidInputError("chain candidates are chains of an orbit library's stored steps: pass library=...")
+        lo, hi = self.speed_range
+        v1, v2, n = _speed("v1", v1, lo, hi), _speed("v2", v2, lo, hi), _check_steps(steps)
+        links = self._links()
+        layer: dict[float, list[tuple[float, tuple[float, ...]]]] = {v1: [(0.0, (v1,))]} if v1 in links else {}
         for _ in range(n):
-            nxt = [(cost + hop_cost[(p[-1], b)], p + (b,)) for cost, p in paths for (a, b) in hop_cost if a == p[-1]]
-            paths = heapq.nsmallest(2000, nxt)
-        done = heapq.nsmallest(N_EXACT, [(c, p) for c, p in paths if p[-1] == v2])
+            reached: dict[float, list[tuple[float, tuple[float, ...]]]] = {}
+            for a, partial in layer.items():
+                for b, effort in links.get(a, ()):
+                    reached.setdefault(b, []).extend((cost + effort, path + (b,)) for cost, path in partial)
+            layer = {b: heapq.nsmallest(N_EXACT, paths) for b, paths in reached.items()}
+        return layer.get(v2, [])
+
+    def _best_chain(self, v1: float, v2: float, n: int) -> TransitionPlan:
+        """Of the :meth:`chain_candidates`, the one of least J2 when re-run as it chains (the J2 returned is the
+        chained one, not a sum of stored numbers)."""
+        lib = self.library
+        done = self.chain_candidates(v1, v2, n)
         if not done:
-            raise InvalidInputError(f"no chain of {n} stored connections joins {v1} and {v2} m/s on the library's grid "
-                                    f"(max jump {lib.spec.max_jump} m/s): use more steps")
+            fewest = self._fewest_links(v1, v2)
+            where = f"on the library's grid (max jump {lib.spec.max_jump} m/s)"
+            if fewest is None:
+                raise InvalidInputError(f"no chain of stored connections joins {v1} and {v2} m/s {where} in any "
+                                        "number of steps (connections that failed when the library was made are "
+                                        "not stored); use method ramp or same_surface")
+            raise InvalidInputError(f"steps must be at least {fewest} for a connecting plan {v1} -> {v2} m/s: the "
+                                    f"fewest stored connections that join them {where}; got {n}")
         plans = [self._chain(list(p), "best") for _, p in done]
         return min(plans, key=lambda pl: pl.J2)
 
