@@ -186,6 +186,8 @@ class PlanEngine:
         self._pools: dict[str, ProcessPoolExecutor] = {}
         self._started: dict[str, list[Future[int]]] = {}
         self._closed = False
+        self.hits = 0  # requests answered from the cache (the warm-up is not a request)
+        self.misses = 0  # requests whose plan was composed or solved (or joined one in flight)
         self.warm = WarmUp(state="pending" if settings.warm_cache and settings.cache_size else "disabled")
 
     # ------------------------------------------------------------------------------------ validation
@@ -219,7 +221,9 @@ class PlanEngine:
         key = self.key(v1, v2, steps, method, chain)
         hit = self._cache_get(key)
         if hit is not None:
+            self.hits += 1
             return hit
+        self.misses += 1
         grid = self.library.on_grid(v1) and self.library.on_grid(v2)
         if method == "best" and not grid:
             # best weighs the connecting plan too, which the planner refuses off the grid: let it say so

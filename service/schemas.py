@@ -107,6 +107,8 @@ class CacheStatusPublic(BaseModel):
 
     entries: int
     capacity: int
+    hits: int = Field(description="plan requests answered from the cache since the start")
+    misses: int = Field(description="plan requests that were composed or solved (not in the cache) since the start")
     warm_up: Literal["disabled", "pending", "running", "done", "failed"]
     warmed: int = Field(description="plans composed by the start-up warm-up so far")
     warm_total: int = Field(description="plans the warm-up composes (every grid pair and method)")
@@ -123,8 +125,8 @@ class ReadyPublic(BaseModel):
 
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "ready": True, "library_version": "20260101T000000000000Z-7e081b84c7fea6b4", "speeds": 16,
-        "cache": {"entries": 960, "capacity": 4096, "warm_up": "done", "warmed": 960, "warm_total": 960,
-                  "warm_seconds": 71.2}}]})
+        "cache": {"entries": 960, "capacity": 4096, "hits": 120, "misses": 7, "warm_up": "done", "warmed": 960,
+                  "warm_total": 960, "warm_seconds": 71.2}}]})
 
 
 # ------------------------------------------------------------------------------------------------ library

@@ -1,11 +1,29 @@
-"""Shared fixtures: the 16-speed sweep of (26) is solved once per test session."""
+"""Shared fixtures: the 16-speed sweep of (26) is solved once per test session.
+
+Two rules keep the suite independent of the machine's speed and give it a fast path:
+
+- hypothesis has no deadline and no too-slow health check (on a loaded machine either fails tests that are
+  right); the number of examples is what each test says;
+- a test that needs the 16-speed sweep (16 solves of (26), 20 s on an idle machine, minutes on a busy one) is
+  marked ``slow``, so ``pytest -m "not slow"`` skips it; ``pytest`` runs everything.
+"""
 
 from __future__ import annotations
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from gaitlib import GaitSolution
 from gaitlib.family import FIG2_SPEEDS, solve_sweep
+
+settings.register_profile("gaitlib", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("gaitlib")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if "sweep_solutions" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture(scope="session")

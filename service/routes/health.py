@@ -25,5 +25,6 @@ async def ready(library: LibraryDep, engine: EngineDep) -> ReadyPublic:
     w = engine.warm
     return ReadyPublic(ready=True, library_version=library.path.name, speeds=len(library.speeds),
                        cache=CacheStatusPublic(entries=engine.cache_entries, capacity=engine.settings.cache_size,
+                                               hits=engine.hits, misses=engine.misses,
                                                warm_up=w.state, warmed=w.done, warm_total=w.total,
                                                warm_seconds=w.seconds))

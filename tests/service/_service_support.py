@@ -1,9 +1,16 @@
 """Helpers of the service tests (imported by conftest.py and the tests): building a small library's records,
-and running ``python -m service`` on a free loopback port."""
+running ``python -m service`` on a free loopback port, and pausing its worker processes.
+
+No test may depend on the machine's speed: every time limit below is a guard against a hang, far above what
+any machine needs, never an assertion about performance. Where a test needs a solve that is slower than a limit
+(504) or a slot that stays taken (503), it stops the worker process with SIGSTOP (:func:`paused`) instead of
+racing a real solve against the clock.
+"""
 
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -20,7 +27,9 @@ from gaitlib.library import LibrarySpec
 
 GRID = (0.28, 0.29, 0.30)  # [m/s]
 MAX_JUMP = 0.01  # [m/s]
-START_TIMEOUT = 90.0  # [s] import, library load and worker spawn on a loaded CI machine
+START_TIMEOUT = 600.0  # [s] hang guard: import, library load and worker spawn (about 2 s on an idle machine)
+HTTP_TIMEOUT = 600.0  # [s] hang guard of every HTTP call of the tests
+NO_LIMIT = 3600.0  # [s] a solve_timeout no solve reaches: tests about answers, not about 504s
 
 
 def build_records(spec: LibrarySpec) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]]]:
@@ -72,7 +81,7 @@ def run_server(library: Path, log_dir: Path, *, wait_warm: bool = False, **setti
             if proc.poll() is not None:
                 raise RuntimeError(f"the service exited with {proc.returncode}:\n{server.output()}")
             try:
-                r = httpx.get(f"{server.base_url}/v1/ready", timeout=2.0)
+                r = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT)
                 if r.status_code == 200 and (not wait_warm or r.json()["cache"]["warm_up"] in ("done", "failed")):
                     break
             except httpx.HTTPError:
@@ -88,3 +97,39 @@ def run_server(library: Path, log_dir: Path, *, wait_warm: bool = False, **setti
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(timeout=5)
+
+
+def worker_processes(server: Server) -> list[int]:
+    """The pids of the service's worker processes (multiprocessing children: solvers and composer; not the
+    resource tracker), read from /proc."""
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            cmdline = (stat.parent / "cmdline").read_bytes()
+        except (OSError, IndexError, ValueError):  # the process ended meanwhile
+            continue
+        if ppid == server.process.pid and b"spawn_main" in cmdline:
+            pids.append(int(stat.parent.name))
+    return sorted(pids)
+
+
+@contextmanager
+def paused(server: Server, expected: int) -> Iterator[list[int]]:
+    """Stop the service's ``expected`` worker processes (SIGSTOP) for the block, then let them go on
+    (SIGCONT): a solve submitted meanwhile cannot finish, whatever the machine's speed."""
+    deadline = time.monotonic() + START_TIMEOUT
+    while len(pids := worker_processes(server)) < expected:  # spawned at start-up; wait if they are not yet
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"the service has {len(pids)} worker processes, expected {expected}")
+        time.sleep(0.1)
+    for pid in pids:
+        os.kill(pid, signal.SIGSTOP)
+    try:
+        yield pids
+    finally:
+        for pid in pids:
+            try:
+                os.kill(pid, signal.SIGCONT)
+            except ProcessLookupError:
+                pass

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from _service_support import GRID, MAX_JUMP, Server, build_records, run_server
+from _service_support import GRID, HTTP_TIMEOUT, MAX_JUMP, NO_LIMIT, Server, build_records, run_server
 
 from gaitlib.library import LibrarySpec, OrbitLibrary, publish
 from gaitlib.planner import Planner
@@ -54,8 +54,10 @@ def planner(library_path: Path) -> Planner:
 
 @pytest.fixture(scope="session")
 def server(library_path: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    """The service with its default settings, serving the test library, its cache warmed."""
-    with run_server(library_path, tmp_path_factory.mktemp("logs"), wait_warm=True) as s:
+    """The service with its default settings, serving the test library, its cache warmed (no time limit that a
+    slow machine could reach: the warm-up completes and no plan is a 504)."""
+    with run_server(library_path, tmp_path_factory.mktemp("logs"), wait_warm=True, solve_timeout=NO_LIMIT,
+                    warm_budget=NO_LIMIT) as s:
         yield s
 
 
@@ -63,5 +65,5 @@ def server(library_path: Path, tmp_path_factory: pytest.TempPathFactory) -> Iter
 def client(server: Server) -> Iterator[Any]:
     from gaitlib.client import GaitClient
 
-    with GaitClient(server.base_url, timeout=60.0) as c:
+    with GaitClient(server.base_url, timeout=HTTP_TIMEOUT) as c:
         yield c

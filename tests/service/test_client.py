@@ -77,7 +77,9 @@ def test_500_with_a_non_json_body_is_a_service_error():
 
 
 def test_no_server_is_unavailable():
-    with GaitClient("http://127.0.0.1:9", timeout=1.0, retries=0) as c, pytest.raises(GaitServiceUnavailableError) as e:
+    # nothing listens on port 9 (discard): refused at once, whatever the timeout
+    with GaitClient("http://127.0.0.1:9", timeout=60.0, retries=0) as c, \
+            pytest.raises(GaitServiceUnavailableError) as e:
         c.health()
     assert e.value.status_code == 0
 

@@ -1,5 +1,9 @@
-"""On-demand solves are bounded: with one slot, 20 simultaneous off-grid requests get plans or 503s with
-Retry-After, quickly, never a hang or a 500; a time-out is a 504 and the plan comes on the retry."""
+"""On-demand solves are bounded: with one slot, 20 simultaneous off-grid requests get a plan or a 503 with
+Retry-After, never a hang or a 500; a plan slower than the time limit is a 504 and comes on the retry.
+
+Nothing here depends on the machine's speed: the solver process is stopped (SIGSTOP) while the requests that
+must find the slot taken, or the limit passed, are made, and the time limits are far above any solve.
+"""
 
 from __future__ import annotations
 
@@ -8,55 +12,63 @@ import time
 
 import httpx
 import pytest
-from _service_support import run_server
+from _service_support import HTTP_TIMEOUT, NO_LIMIT, paused, run_server
 
 N_REQUESTS = 20
-BOUND = 60.0  # [s] total, on a loaded machine; typically ~2 s
+TIME_LIMIT = 1.0  # [s] solve_timeout of the 504 test (the solve cannot finish while its process is stopped)
+RETRY_PERIOD = 0.5  # [s]
 
 
 @pytest.mark.slow
 def test_simultaneous_on_demand_requests_get_answers_or_503(library_path, tmp_path):
-    with run_server(library_path, tmp_path, max_concurrent_solves=1, warm_cache="false") as server:
+    with run_server(library_path, tmp_path, max_concurrent_solves=1, warm_cache="false",
+                    solve_timeout=NO_LIMIT) as server:
         speeds = [round(0.2805 + 0.0009 * k, 6) for k in range(N_REQUESTS)]  # all off the grid, all distinct
         assert all(round(v, 2) != v for v in speeds)
 
-        async def fire() -> list[httpx.Response]:
-            async with httpx.AsyncClient(base_url=server.base_url, timeout=BOUND) as c:
-                return await asyncio.gather(*(c.post("/v1/plans", json={"v1": v, "v2": 0.30}) for v in speeds))
+        async def fire() -> tuple[list[httpx.Response], list[httpx.Response]]:
+            async with httpx.AsyncClient(base_url=server.base_url, timeout=HTTP_TIMEOUT) as c:
+                with paused(server, expected=2):  # the solver (one slot) and the composer
+                    tasks = [asyncio.create_task(c.post("/v1/plans", json={"v1": v, "v2": 0.30})) for v in speeds]
+                    early = []  # the slot is taken by one request, which cannot finish: the others are 503 now
+                    for next_done in asyncio.as_completed(tasks):
+                        early.append(await next_done)
+                        if len(early) == N_REQUESTS - 1:
+                            break
+                return early, list(await asyncio.gather(*tasks))  # resumed: the one holding the slot is answered
 
-        t0 = time.monotonic()
-        responses = asyncio.run(fire())
-        elapsed = time.monotonic() - t0
+        early, responses = asyncio.run(fire())
+        assert [r.status_code for r in early] == [503] * (N_REQUESTS - 1), [r.text for r in early]
+        for r in early:
+            assert int(r.headers["Retry-After"]) >= 1
+            assert "busy" in r.json()["detail"]
         codes = [r.status_code for r in responses]
-        assert set(codes) <= {200, 503}, codes
-        assert codes.count(200) >= 1 and codes.count(503) >= 1, codes
-        for r in responses:
-            if r.status_code == 503:
-                assert int(r.headers["Retry-After"]) >= 1
-                assert "busy" in r.json()["detail"]
-            else:
-                assert r.json()["source"] == "on_demand"
-        assert elapsed < BOUND
+        assert sorted(codes) == [200] + [503] * (N_REQUESTS - 1), codes
+        solved = next(r for r in responses if r.status_code == 200)
+        assert solved.json()["source"] == "on_demand"
 
         # the client retries 503s after Retry-After, so a later call gets its plan
         from gaitlib.client import GaitClient
 
-        with GaitClient(server.base_url, timeout=BOUND, retries=10) as client:
+        with GaitClient(server.base_url, timeout=HTTP_TIMEOUT, retries=10) as client:
             assert client.plan(speeds[-1], 0.30).n_transition_steps == 3
 
 
 @pytest.mark.slow
 def test_solve_slower_than_the_time_limit_is_504_then_cached(library_path, tmp_path):
-    with run_server(library_path, tmp_path, solve_timeout=0.05, warm_cache="false") as server:
-        body = {"v1": 0.2833, "v2": 0.2999, "steps": 2}  # a new N: its solver is built first (~1 s)
-        r = httpx.post(f"{server.base_url}/v1/plans", json=body, timeout=BOUND)
-        assert r.status_code == 504
-        assert "0.05 s" in r.json()["detail"] and r.headers["Retry-After"]
-        deadline = time.monotonic() + BOUND
-        while time.monotonic() < deadline:  # the solve went on; its plan is served from the cache
-            time.sleep(0.5)
-            r = httpx.post(f"{server.base_url}/v1/plans", json=body, timeout=BOUND)
-            if r.status_code == 200:
-                break
-            assert r.status_code in (503, 504)
-        assert r.status_code == 200 and r.json()["n_transition_steps"] == 2
+    with run_server(library_path, tmp_path, solve_timeout=TIME_LIMIT, warm_cache="false") as server:
+        body = {"v1": 0.2833, "v2": 0.2999, "steps": 2}
+        url = f"{server.base_url}/v1/plans"
+        with paused(server, expected=3):  # both solvers and the composer: the solve cannot finish in time
+            r = httpx.post(url, json=body, timeout=HTTP_TIMEOUT)
+        assert r.status_code == 504, r.text
+        assert f"{TIME_LIMIT:g} s" in r.json()["detail"] and int(r.headers["Retry-After"]) >= 1
+        # resumed, the solve goes on; a repeat joins it (504 again while it runs) and then gets it from the cache
+        deadline = time.monotonic() + HTTP_TIMEOUT
+        while (r := httpx.post(url, json=body, timeout=HTTP_TIMEOUT)).status_code == 504:
+            assert time.monotonic() < deadline, "the solve never finished"
+            time.sleep(RETRY_PERIOD)
+        assert r.status_code == 200, r.text
+        assert r.json()["n_transition_steps"] == 2 and r.json()["source"] == "on_demand"
+        ready = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT).json()
+        assert ready["cache"]["entries"] == 1  # the one plan, solved once

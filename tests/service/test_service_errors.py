@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import httpx
 import pytest
+from _service_support import HTTP_TIMEOUT
 
 from gaitlib.client import GaitServiceError, GaitServiceInputError, GaitServiceNotFoundError
 
 
 def _post(server, path: str, body: str | bytes) -> httpx.Response:
     return httpx.post(f"{server.base_url}{path}", content=body, headers={"content-type": "application/json"},
-                      timeout=30.0)
+                      timeout=HTTP_TIMEOUT)
 
 
 def _detail(r: httpx.Response) -> str:
@@ -87,7 +88,8 @@ def test_oversized_chunked_body_is_413(server):
             yield b"x" * 1000
         yield b'"}'
 
-    r = httpx.post(f"{server.base_url}/v1/plans", content=chunks(), headers={"content-type": "application/json"})
+    r = httpx.post(f"{server.base_url}/v1/plans", content=chunks(), headers={"content-type": "application/json"},
+                   timeout=HTTP_TIMEOUT)
     assert r.status_code == 413
 
 
@@ -100,7 +102,7 @@ def test_gait_off_grid_is_404_naming_nearest_grid_speeds(client):
 
 @pytest.mark.parametrize("speed", ["nan", "inf", "abc"])
 def test_gait_speed_that_is_not_a_finite_number_is_422(server, speed):
-    r = httpx.get(f"{server.base_url}/v1/gaits/{speed}")
+    r = httpx.get(f"{server.base_url}/v1/gaits/{speed}", timeout=HTTP_TIMEOUT)
     assert r.status_code == 422
     assert "speed" in _detail(r)
 
@@ -119,8 +121,8 @@ def test_compare_outside_range_is_422(client):
 
 
 def test_unknown_path_is_404_and_wrong_verb_405(server):
-    assert httpx.get(f"{server.base_url}/v2/plans").status_code == 404
-    assert httpx.get(f"{server.base_url}/v1/plans").status_code == 405
+    assert httpx.get(f"{server.base_url}/v2/plans", timeout=HTTP_TIMEOUT).status_code == 404
+    assert httpx.get(f"{server.base_url}/v1/plans", timeout=HTTP_TIMEOUT).status_code == 405
 
 
 def test_errors_are_gaitlib_errors(client):
@@ -133,7 +135,7 @@ def test_errors_are_gaitlib_errors(client):
 
 
 def test_openapi_declares_errors_and_examples(server):
-    spec = httpx.get(f"{server.base_url}/openapi.json").json()
+    spec = httpx.get(f"{server.base_url}/openapi.json", timeout=HTTP_TIMEOUT).json()
     assert {"/v1/health", "/v1/ready", "/v1/library", "/v1/gaits/{speed}", "/v1/plans", "/v1/compare"} <= set(
         spec["paths"])
     responses = spec["paths"]["/v1/plans"]["post"]["responses"]

@@ -4,6 +4,10 @@ response matches the schema, and its status code, content type and headers are d
 The operations are driven through ``APIOperation.as_strategy`` with hypothesis rather than
 ``schemathesis.pytest.from_fixture``: the latter reads ``request.node._nodeid``, which pytest 9 removed
 (schemathesis 4.32.5 + pytest 9.2: AttributeError).
+
+No time limit here can be reached by a slow machine: the service's solve_timeout is far above any solve (a 504
+is a 5xx, which would fail ``not_a_server_error``), and so is the read timeout of each call (schemathesis
+defaults to 10 s, which a loaded machine reached).
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ import os
 
 import pytest
 import schemathesis
+from _service_support import HTTP_TIMEOUT, NO_LIMIT
 from hypothesis import HealthCheck, given, settings
 from schemathesis import GenerationMode
 from schemathesis.checks import not_a_server_error
@@ -30,13 +35,14 @@ CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance,
 OPERATIONS = ["GET /v1/health", "GET /v1/ready", "GET /v1/library", "GET /v1/gaits/{speed}", "POST /v1/plans",
               "POST /v1/compare"]
 EXAMPLES = {"POST /v1/plans": 30, "POST /v1/compare": 15, "GET /v1/gaits/{speed}": 30}  # others: 5
+READ_TIMEOUT = 4 * NO_LIMIT + HTTP_TIMEOUT  # [s] hang guard: /v1/compare may wait for 4 plans in turn
 SCALE = int(os.environ.get("GAITLIB_SERVICE_FUZZ_SCALE", "1"))  # more examples for a longer hunt
 
 
 @pytest.fixture(scope="module")
 def api_schema(library_path):
-    # a generous time limit (a 504 is a 5xx) and N <= 3, whose solvers build in about a second
-    app = create_app(ServiceSettings(library_path=library_path, solve_timeout=120.0, max_steps=3,
+    # no time limit a solve reaches (a 504 is a 5xx) and N <= 3, whose solvers build in about a second
+    app = create_app(ServiceSettings(library_path=library_path, solve_timeout=NO_LIMIT, max_steps=3,
                                      warm_cache=False))
     yield schemathesis.openapi.from_asgi("/openapi.json", app)
     from schemathesis.python.asgi import shutdown_lifespans
@@ -63,6 +69,6 @@ def test_api_never_5xx_and_matches_its_schema(api_schema, label, mode):
     @settings(max_examples=SCALE * EXAMPLES.get(label, 5), deadline=None, suppress_health_check=list(HealthCheck),
               database=None)
     def check(case):
-        case.call_and_validate(checks=CHECKS)
+        case.call_and_validate(checks=CHECKS, timeout=READ_TIMEOUT)
 
     check()

@@ -109,13 +109,12 @@ def test_compare_off_grid_marks_connecting_unavailable(client):
     assert c["improvement_u2_percent"] is not None and c["improvement_u3_percent"] is None
 
 
-def test_library_plans_are_answered_fast_from_the_cache(client):
-    import time
-
-    client.plan(0.29, 0.28, method="connecting")  # warm (it is, after the warm-up)
-    t = []
-    for _ in range(20):
-        t0 = time.perf_counter()
-        client.plan_json(0.29, 0.28, method="connecting")
-        t.append(time.perf_counter() - t0)
-    assert float(np.median(t)) < 0.05  # generous for a loaded CI machine; the benchmark measures ~1-2 ms
+def test_library_plans_are_answered_from_the_cache(client):
+    """A warmed plan is a cache hit every time, with the same bytes (how fast that is, benchmarks/ measures)."""
+    first = client.plan_json(0.29, 0.28, method="connecting")  # warmed at start-up
+    before = client.ready()["cache"]
+    again = [client.plan_json(0.29, 0.28, method="connecting") for _ in range(20)]
+    after = client.ready()["cache"]
+    assert all(d == first for d in again)
+    assert after["hits"] - before["hits"] == 20 and after["misses"] == before["misses"]
+    assert after["entries"] == before["entries"]

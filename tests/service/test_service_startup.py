@@ -9,17 +9,15 @@ import sys
 from pathlib import Path
 
 import pytest
-from _service_support import service_env
+from _service_support import START_TIMEOUT, service_env
 
 from gaitlib.library import LibrarySpec, publish, resolve_version
 from gaitlib.parameters import BipedParams
 
-STARTUP_LIMIT = 60.0  # [s] it answers in ~2 s (the imports); generous for a loaded machine
-
 
 def _start(library: Path, *extra: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "service", "--port", "0", *extra], env=service_env(library),
-                          capture_output=True, text=True, timeout=STARTUP_LIMIT)
+                          capture_output=True, text=True, timeout=START_TIMEOUT)
 
 
 def test_missing_library_refuses_to_start(tmp_path):
