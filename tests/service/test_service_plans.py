@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from gaitlib.client import GaitInfo
-from gaitlib.library import OrbitLibrary
+from gaitlib.errors import InvalidInputError
+from gaitlib.library import OrbitLibrary, publish
+from gaitlib.planner import Planner
 from gaitlib.plans import TransitionPlan
 from gaitlib.table1 import improvement
 
@@ -118,3 +120,21 @@ def test_library_plans_are_answered_from_the_cache(client):
     assert all(d == first for d in again)
     assert after["hits"] - before["hits"] == 20 and after["misses"] == before["misses"]
     assert after["entries"] == before["entries"]
+
+
+def test_connecting_with_no_stored_chain_at_all_is_refused_clearly(test_library, tmp_path):
+    """A library whose 0.29 -> 0.30 connection failed: 0.28 -> 0.30 has no chain in any number of steps."""
+    if test_library.records is None:
+        pytest.skip("needs the records of a library built in this session")
+    gaits, conns, same = test_library.records
+    failed = [dict(c, found=False, status="Infeasible_Problem_Detected") if (c["v"], c["v_next"]) == (0.29, 0.30)
+              else c for c in conns]
+    assert failed != conns
+    publish(tmp_path / "lib", test_library.spec, gaits, failed, same)
+    planner = Planner(OrbitLibrary.open(tmp_path / "lib"))
+    assert planner.plan(0.30, 0.28, steps=2, method="connecting", chain="best").n_transition_steps == 2
+    for n in (2, 10):
+        with pytest.raises(InvalidInputError) as exc:
+            planner.plan(0.28, 0.30, steps=n, method="connecting", chain="best")
+        msg = str(exc.value)
+        assert "no chain of stored connections joins 0.28 and 0.3 m/s" in msg and "any number of steps" in msg, msg
