@@ -3,7 +3,10 @@
 Settings come from the flags below, else from GAITLIB_* environment variables, else the defaults of
 :class:`service.config.ServiceSettings`. The library is opened and verified before the server starts; a
 missing, corrupted or mismatched library stops the start with a message on stderr and exit status 1
-(exit status 2: invalid flags or settings).
+(exit status 2: invalid flags or settings, a missing or unreadable --params-file/--settings-file).
+
+SIGTERM or SIGINT (Ctrl-C) shut the server down gracefully (requests in flight are answered, worker processes
+stopped) and the exit status is 0, with one worker process or several.
 """
 
 from __future__ import annotations
@@ -11,8 +14,10 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
 import sys
 from collections.abc import Sequence
+from types import FrameType
 from typing import Any
 
 EXIT_OK, EXIT_LIBRARY, EXIT_USAGE = 0, 1, 2
@@ -55,9 +60,17 @@ def _hint(exc: Exception) -> str:
            "GAITLIB_LIBRARY_PATH"
 
 
+def _exit_cleanly(signum: int, frame: FrameType | None) -> None:
+    """SIGTERM/SIGINT outside uvicorn's own handling: before it starts, or re-raised by it once the server has
+    shut down gracefully (uvicorn >= 0.29 re-raises the signal it handled, which would end a one-worker
+    server with 143 where the multi-worker supervisor exits 0): either way a clean exit."""
+    raise SystemExit(EXIT_OK)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse flags, verify the library, run uvicorn; return the exit status."""
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     overrides: dict[str, Any] = {k: v for k, v in vars(args).items() if v is not None}
 
     from pydantic import ValidationError
@@ -69,7 +82,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         settings = ServiceSettings(**overrides)
     except ValidationError as exc:
-        lines = [f"  {'.'.join(str(p) for p in e['loc'])}: {e['msg']} (got {e.get('input')!r})" for e in exc.errors()]
+        flags = {a.dest: "/".join(a.option_strings) for a in parser._actions if a.option_strings}
+        lines = []
+        for e in exc.errors():
+            name = ".".join(str(p) for p in e["loc"])
+            where = f"{name} ({flags[name]} or GAITLIB_{name.upper()})" if name in flags else name
+            message = str(e["msg"]).removeprefix("Value error, ")
+            lines.append(f"  {where}: {message} (got {e.get('input')!r})")
         print(f"{PROG}: invalid settings:\n" + "\n".join(lines), file=sys.stderr)
         return EXIT_USAGE
     logging.basicConfig(level=settings.log_level.upper(), format="%(levelname)s:     %(name)s: %(message)s")
@@ -85,6 +104,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     import uvicorn
 
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, _exit_cleanly)
     if settings.workers == 1:
         uvicorn.run(create_app(settings, library=library), host=settings.host, port=settings.port,
                     log_level=settings.log_level)

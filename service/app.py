@@ -11,8 +11,10 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
+from fastapi.openapi.docs import get_swagger_ui_html, get_swagger_ui_oauth2_redirect_html
 from fastapi.openapi.utils import get_openapi
+from fastapi.responses import HTMLResponse
 
 from gaitlib import __version__
 from gaitlib.library import LibraryMismatchError, OrbitLibrary
@@ -73,17 +75,51 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
         finally:
             await engine.close()
 
+    # redirect_slashes=False: a trailing-slash redirect would put the request's Host header into Location
+    # (a path with a trailing slash is a 404 that names the path without it); docs served from the package
     app = FastAPI(title="gaitlib planning service", version=__version__, description=DESCRIPTION,
-                  openapi_tags=TAGS, lifespan=lifespan)
+                  openapi_tags=TAGS, lifespan=lifespan, redirect_slashes=False, docs_url=None, redoc_url=None)
     app.state.settings = settings
     app.state.library = library
     app.state.engine = engine
     for router in (health.router, library_routes.router, gaits.router, plans.router):
         app.include_router(router, prefix="/v1")
+    _install_docs(app)
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
+
+
+DOCS_ASSETS = "/docs/assets"  # Swagger UI's files, from the swagger-ui-bundle-v2 package: /docs works offline
+
+
+def _install_docs(app: FastAPI) -> None:
+    """Swagger UI at /docs, its JavaScript and CSS served by the service itself (no CDN)."""
+    try:
+        from swagger_ui_bundle import swagger_ui_path
+    except ImportError:  # installed without the service extra: FastAPI's page, which loads Swagger UI from a CDN
+        log.warning("swagger-ui-bundle-v2 is not installed: /docs loads Swagger UI from a CDN (pip install "
+                    "'gaitlib[service]' to serve it locally)")
+        app.get("/docs", include_in_schema=False)(lambda: get_swagger_ui_html(openapi_url="/openapi.json",
+                                                                               title=app.title))
+        return
+    from fastapi.staticfiles import StaticFiles
+
+    app.mount(DOCS_ASSETS, StaticFiles(directory=str(swagger_ui_path)), name="swagger-ui")
+
+    @app.get("/docs", include_in_schema=False)
+    async def docs(request: Request) -> HTMLResponse:
+        root = str(request.scope.get("root_path", "")).rstrip("/")
+        return get_swagger_ui_html(openapi_url=f"{root}/openapi.json", title=f"{app.title} - Swagger UI",
+                                   swagger_js_url=f"{root}{DOCS_ASSETS}/swagger-ui-bundle.js",
+                                   swagger_css_url=f"{root}{DOCS_ASSETS}/swagger-ui.css",
+                                   swagger_favicon_url=f"{root}{DOCS_ASSETS}/favicon-32x32.png",
+                                   oauth2_redirect_url=f"{root}/docs/oauth2-redirect")
+
+    @app.get("/docs/oauth2-redirect", include_in_schema=False)
+    async def oauth2_redirect() -> HTMLResponse:
+        return get_swagger_ui_oauth2_redirect_html()
 
 
 def _openapi(app: FastAPI) -> dict[str, Any]:

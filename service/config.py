@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, ValidationInfo, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from gaitlib.library import default_library_path
@@ -62,6 +62,26 @@ class ServiceSettings(BaseSettings):
     warm_budget: float = Field(default=300.0, ge=0, le=86400)
     retry_after: int = Field(default=1, ge=1, le=600)
     log_level: str = "info"
+
+    @field_validator("params_file", "settings_file")
+    @classmethod
+    def _readable(cls, path: Path | None, info: ValidationInfo) -> Path | None:
+        """The file is read now, so that a missing or bad one is a settings error (exit status 2) naming it,
+        not a library that seems not to match."""
+        if path is None:
+            return None
+        params = info.field_name == "params_file"
+        what = "robot parameters (BipedParams JSON)" if params else "problem settings (GaitSettings JSON)"
+        try:
+            if params:
+                BipedParams.from_file(path)
+            else:
+                GaitSettings.from_dict(json.loads(Path(path).read_text()))
+        except FileNotFoundError:
+            raise ValueError(f"no such file: {str(path)!r} (it should hold the {what})") from None
+        except (OSError, ValueError, TypeError, AttributeError) as exc:  # unreadable, bad JSON, unknown fields
+            raise ValueError(f"cannot read the {what} from {str(path)!r}: {exc}") from None
+        return path
 
     def robot_params(self) -> BipedParams:
         """The robot parameters the library must match."""

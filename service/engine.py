@@ -163,8 +163,8 @@ class CachedPlan:
 
 @dataclass
 class WarmUp:
-    state: Literal["disabled", "pending", "running", "done", "failed"] = "pending"
-    done: int = 0
+    state: Literal["disabled", "pending", "running", "done", "stopped", "failed"] = "pending"
+    done: int = 0  # plans composed (and cached)
     total: int = 0
     seconds: float | None = None
     task: asyncio.Task[None] | None = field(default=None, repr=False)
@@ -403,21 +403,26 @@ class PlanEngine:
             log.error("warm-up: the composer process did not start: %r", exc)
         self.warm.state = "running"
         t0 = time.perf_counter()
-        failures = 0
+        tried = failures = refused = 0
         budget = self.settings.warm_budget
         try:
             for key in keys:
-                if time.perf_counter() - t0 > budget:
+                if time.perf_counter() - t0 >= budget:
+                    self.warm.state = "stopped"
                     log.warning("warm-up stopped at its budget of %g s after %d of %d plans; the rest are cached "
-                                "when first asked for", budget, self.warm.done, len(keys))
+                                "when first asked for", budget, tried, len(keys))
                     break
+                tried += 1
                 try:
                     await self._get(key, on_demand=False, timeout=WARM_STEP_TIMEOUT)
                 except (InvalidInputError, EntryNotFoundError) as exc:
+                    refused += 1
                     log.info("warm-up: %s is not plannable: %s", key, exc)
+                    continue
                 except (SolveTimeoutError, PlanFailedError, ServiceBusyError) as exc:
                     failures += 1
                     log.warning("warm-up: %s failed: %s", key, exc)
+                    continue
                 except WorkerUnavailableError as exc:
                     log.error("warm-up stopped after %d plans: %s", self.warm.done, exc)
                     self.warm.state = "failed"
@@ -427,5 +432,9 @@ class PlanEngine:
             self.warm.state = "failed"
             raise
         self.warm.seconds = time.perf_counter() - t0
-        self.warm.state = "done" if failures == 0 else "failed"
-        log.info("warm-up composed %d plans in %.1f s (%d failed)", len(keys), self.warm.seconds, failures)
+        if self.warm.state != "stopped":
+            self.warm.state = "done" if failures == 0 else "failed"
+        log.log(logging.INFO if self.warm.state == "done" else logging.WARNING,
+                "warm-up composed %d of %d plans in %.1f s (%d not plannable, %d failed%s)", self.warm.done,
+                len(keys), self.warm.seconds, refused, failures,
+                f", {len(keys) - tried} not reached" if tried < len(keys) else "")

@@ -25,6 +25,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from gaitlib.errors import InvalidInputError
@@ -119,11 +120,21 @@ async def _plan_failed(request: Request, exc: Exception) -> JSONResponse:
     return _error(500, f"internal error while planning (logged): {exc}")
 
 
+def _is_a_path(request: Request, path: str) -> bool:
+    """Whether some route answers ``path`` (with this or another method)."""
+    scope = {**request.scope, "path": path, "raw_path": path.encode()}
+    return any(route.matches(scope)[0] != Match.NONE for route in request.app.router.routes)
+
+
 async def _http_error(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
     detail = exc.detail if isinstance(exc.detail, str) else json.dumps(exc.detail)
     if exc.status_code == 404 and detail == "Not Found":
-        detail = f"no such path {request.url.path}; the API lives under /v1 (see /docs)"
+        path = request.url.path
+        detail = f"no such path {path}; the API lives under /v1 (see /docs)"
+        bare = path.rstrip("/")
+        if bare != path and bare and _is_a_path(request, bare):
+            detail = f"no such path {path}: drop the trailing slash ({bare})"
     return _error(exc.status_code, detail, headers=getattr(exc, "headers", None))
 
 

@@ -11,7 +11,7 @@ import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 from gaitlib.planner import CHAINS, METHODS
 from gaitlib.transitions import MAX_STEPS
@@ -49,8 +49,19 @@ Alpha = Annotated[list[Row7], Field(min_length=4, max_length=4,
                                     description="Bezier coefficients of the 4 desired outputs (15), 4 x 7")]
 RequestSpeed = Annotated[float, Field(allow_inf_nan=False, description="[m/s], inside the library's speed range "
                                                                        "(GET /v1/library: speed_range)")]
-RequestSteps = Annotated[int, Field(ge=1, le=MAX_STEPS, description="N, the number of transition steps "
-                                                                    "(at most the service's max_steps)")]
+
+
+def _integral(value: Any) -> Any:
+    """A JSON number with no fractional part (4.0) is an integer, as JSON Schema's "integer" says; anything else
+    is left to the strict integer check (4.5, "4", true and NaN stay refused)."""
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+RequestSteps = Annotated[int, BeforeValidator(_integral),
+                         Field(ge=1, le=MAX_STEPS, description="N, the number of transition steps (at most the "
+                                                               "service's max_steps); 4 and 4.0 are the same")]
 
 
 def plain(x: Any) -> Any:
@@ -109,8 +120,10 @@ class CacheStatusPublic(BaseModel):
     capacity: int
     hits: int = Field(description="plan requests answered from the cache since the start")
     misses: int = Field(description="plan requests that were composed or solved (not in the cache) since the start")
-    warm_up: Literal["disabled", "pending", "running", "done", "failed"]
-    warmed: int = Field(description="plans composed by the start-up warm-up so far")
+    warm_up: Literal["disabled", "pending", "running", "done", "stopped", "failed"] = Field(
+        description="the start-up warm-up: done (every plan tried), stopped (its budget ran out first; the rest "
+                    "are cached when first asked for), failed (a plan failed or a worker stopped)")
+    warmed: int = Field(description="plans composed and cached by the start-up warm-up so far")
     warm_total: int = Field(description="plans the warm-up composes (every grid pair and method)")
     warm_seconds: float | None = Field(description="how long the warm-up took (null while it runs)")
 

@@ -29,6 +29,7 @@ GRID = (0.28, 0.29, 0.30)  # [m/s]
 MAX_JUMP = 0.01  # [m/s]
 START_TIMEOUT = 600.0  # [s] hang guard: import, library load and worker spawn (about 2 s on an idle machine)
 HTTP_TIMEOUT = 600.0  # [s] hang guard of every HTTP call of the tests
+WARM_ENDED = ("done", "stopped", "failed")  # warm-up states after which it composes nothing more
 NO_LIMIT = 3600.0  # [s] a solve_timeout no solve reaches: tests about answers, not about 504s
 
 
@@ -82,7 +83,7 @@ def run_server(library: Path, log_dir: Path, *, wait_warm: bool = False, **setti
                 raise RuntimeError(f"the service exited with {proc.returncode}:\n{server.output()}")
             try:
                 r = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT)
-                if r.status_code == 200 and (not wait_warm or r.json()["cache"]["warm_up"] in ("done", "failed")):
+                if r.status_code == 200 and (not wait_warm or r.json()["cache"]["warm_up"] in WARM_ENDED):
                     break
             except httpx.HTTPError:
                 pass

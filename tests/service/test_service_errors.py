@@ -67,11 +67,56 @@ def test_malformed_json_body_is_400(server, body):
 
 
 @pytest.mark.parametrize("body", ["[0.28, 0.3]", '"x"', "{}", '{"v1": "0.28", "v2": 0.3}', '{"v1": true, "v2": 0.3}',
-                                  '{"v1": 0.28, "v2": 0.3, "steps": 3.0}', '{"v1": 0.28, "v2": 0.3, "v_f": 0.29}'])
+                                  '{"v1": 0.28, "v2": 0.3, "steps": 3.5}', '{"v1": 0.28, "v2": 0.3, "steps": "3"}',
+                                  '{"v1": 0.28, "v2": 0.3, "steps": true}', '{"v1": 0.28, "v2": 0.3, "steps": NaN}',
+                                  '{"v1": 0.28, "v2": 0.3, "v_f": 0.29}'])
 def test_body_of_the_wrong_shape_is_422(server, body):
     r = _post(server, "/v1/plans", body)
     assert r.status_code == 422, r.text
     assert r.json()["errors"]
+
+
+@pytest.mark.parametrize(("path", "body", "steps"), [
+    ("/v1/plans", '{"v1": 0.28, "v2": 0.3, "steps": 4.0, "method": "ramp"}', 4),
+    ("/v1/plans", '{"v1": 0.28, "v2": 0.3, "steps": 3.0, "method": "connecting"}', 3),
+    ("/v1/plans", '{"v1": 0.28, "v2": 0.3, "steps": 2e0, "method": "connecting", "chain": "best"}', 2),
+])
+def test_steps_given_as_an_integral_number_is_an_integer(server, path, body, steps):
+    """JSON Schema's "integer" includes 4.0; the OpenAPI schema says integer, so 4.0 is accepted as 4."""
+    r = _post(server, path, body)
+    assert r.status_code == 200, r.text
+    assert r.json()["n_transition_steps"] == steps
+
+
+def test_compare_accepts_steps_as_an_integral_number(server):
+    r = _post(server, "/v1/compare", '{"v1": 0.28, "v2": 0.3, "steps": 3.0}')
+    assert r.status_code == 200, r.text
+    assert r.json()["steps"] == 3
+
+
+@pytest.mark.parametrize("path", ["/v1/health/", "/v1/library/", "/v1/gaits/0.29/", "/v1/plans/"])
+def test_trailing_slash_is_not_redirected_to_the_host_header(server, path):
+    """A redirect would carry the request's Host header into Location (an open redirect / cache poisoning)."""
+    r = httpx.request("POST" if "plans" in path else "GET", f"{server.base_url}{path}",
+                      headers={"Host": "evil.example"}, timeout=HTTP_TIMEOUT, follow_redirects=False)
+    assert r.status_code == 404, (r.status_code, r.headers)
+    assert "evil.example" not in r.text and "evil.example" not in str(r.headers)
+    assert f"drop the trailing slash ({path.rstrip('/')})" in _detail(r)
+
+
+def test_docs_are_served_without_a_cdn(server):
+    """/docs works offline: the page refers to no other host, and the files it loads are served here."""
+    import re
+
+    page = httpx.get(f"{server.base_url}/docs", timeout=HTTP_TIMEOUT)
+    assert page.status_code == 200 and "swagger" in page.text.lower()
+    refs = re.findall(r"""(?:src|href)=["']([^"']+)["']|url: *["']([^"']+)["']""", page.text)
+    urls = [a or b for a, b in refs]
+    assert urls and not [u for u in urls if "//" in u], urls
+    for url in urls:
+        r = httpx.get(f"{server.base_url}{url}", timeout=HTTP_TIMEOUT)
+        assert r.status_code == 200 and r.content, url
+    assert httpx.get(f"{server.base_url}/docs/oauth2-redirect", timeout=HTTP_TIMEOUT).status_code == 200
 
 
 def test_oversized_body_is_413(server):

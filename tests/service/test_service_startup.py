@@ -1,15 +1,19 @@
 """The service refuses to start, with a clear message and a non-zero exit, on a missing, a corrupted and a
-mismatched library."""
+mismatched library (1) and on bad settings files (2); it shuts down on SIGTERM/SIGINT with exit status 0, with
+one worker process or several; its warm-up reports what it composed."""
 
 from __future__ import annotations
 
+import re
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
+import httpx
 import pytest
-from _service_support import START_TIMEOUT, service_env
+from _service_support import HTTP_TIMEOUT, START_TIMEOUT, run_server, service_env
 
 from gaitlib.library import LibrarySpec, publish, resolve_version
 from gaitlib.parameters import BipedParams
@@ -63,3 +67,44 @@ def test_invalid_settings_exit_2(library_path):
     r = _start(library_path, "--max-concurrent-solves", "0")
     assert r.returncode == 2
     assert "max_concurrent_solves" in r.stderr
+
+
+@pytest.mark.parametrize(("flag", "field"), [("--params-file", "params_file"), ("--settings-file", "settings_file")])
+def test_missing_settings_file_exits_2_naming_it(library_path, tmp_path, flag, field):
+    missing = tmp_path / "missing.json"
+    r = _start(library_path, flag, str(missing))
+    assert r.returncode == 2, r.stderr
+    assert "invalid settings" in r.stderr and field in r.stderr and flag in r.stderr, r.stderr
+    assert "no such file" in r.stderr and str(missing) in r.stderr
+    assert "orbit library" not in r.stderr and "precompute" not in r.stderr  # not the library's fault
+
+
+def test_unreadable_params_file_exits_2_naming_the_field(library_path, tmp_path):
+    bad = tmp_path / "robot.json"
+    bad.write_text('{"foot_mass": 0.4, "wings": 2}')
+    r = _start(library_path, "--params-file", str(bad))
+    assert r.returncode == 2, r.stderr
+    assert "params_file" in r.stderr and "wings" in r.stderr and "orbit library" not in r.stderr
+
+
+@pytest.mark.parametrize(("workers", "sig"), [
+    (1, signal.SIGTERM), (1, signal.SIGINT),
+    pytest.param(2, signal.SIGTERM, marks=pytest.mark.slow), pytest.param(2, signal.SIGINT, marks=pytest.mark.slow)])
+def test_signal_shuts_down_cleanly_with_exit_status_0(library_path, tmp_path, workers, sig):
+    with run_server(library_path, tmp_path, workers=workers, max_concurrent_solves=1, warm_cache="false") as server:
+        server.process.send_signal(sig)
+        rc = server.process.wait(timeout=START_TIMEOUT)
+    assert rc == 0, f"exit status {rc} after {sig.name} with {workers} worker(s):\n{server.output()}"
+    assert "Traceback" not in server.output()
+
+
+def test_warm_up_reports_the_plans_it_composed(library_path, tmp_path):
+    """With no budget the warm-up composes nothing: it must say so (not 'composed 24 plans', not 'done')."""
+    with run_server(library_path, tmp_path, warm_budget=0) as server:
+        ready = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT).json()["cache"]
+        while ready["warm_up"] in ("pending", "running"):
+            ready = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT).json()["cache"]
+        assert ready["warm_up"] == "stopped" and ready["warmed"] == 0 and ready["warm_total"] == 24, ready
+        line = re.search(r"warm-up composed (\d+) of (\d+) plans", server.output())
+        assert line is not None, server.output()
+        assert (int(line.group(1)), int(line.group(2))) == (ready["warmed"], ready["warm_total"])
