@@ -8,14 +8,22 @@ from .errors import GaitlibError, InvalidInputError, SolverFailedError
 from .impact import ImpactResult, R, impact_map
 from .library import LibraryCorruptError, LibraryError, LibraryMismatchError, LibrarySpec, OrbitLibrary
 from .model import Biped, symbolic_model
-from .optimization import GaitOptimizationError, GaitProblem, GaitSolution, solve_gait, solve_gait_strict
-from .orbits import Orbit, OrbitNotFoundError, Tolerances, evaluate_orbit
+from .optimization import (
+    GaitOptimizationError,
+    GaitProblem,
+    GaitSolution,
+    StartReport,
+    solve_gait,
+    solve_gait_global,
+    solve_gait_strict,
+)
+from .orbits import Orbit, OrbitNotFoundError, evaluate_orbit
 from .outputs import bezier, bezier_derivative, phase
 from .parameters import BipedParams
 from .planner import Planner, plan_transition
 from .plans import PlanStep, TransitionPlan
 from .profiles import SpeedProfile
-from .settings import GaitSettings, SolverOptions
+from .settings import GaitSettings, SolverOptions, Tolerances
 from .simulation import Simulation, StepCommand, poincare_eigenvalues, simulate, simulate_passive
 from .transitions import (
     ConnectingProblem,
@@ -58,6 +66,7 @@ __all__ = [
     "R",
     "SolverFailedError",
     "SolverOptions",
+    "StartReport",
     "Simulation",
     "StepCommand",
     "Surface",
@@ -73,6 +82,7 @@ __all__ = [
     "simulate",
     "simulate_passive",
     "solve_gait",
+    "solve_gait_global",
     "solve_gait_strict",
     "symbolic_model",
 ]

@@ -24,11 +24,14 @@ class Constraints:
     g: list[Any] = field(default_factory=list)
     lbg: list[float] = field(default_factory=list)
     ubg: list[float] = field(default_factory=list)
+    blocks: list[tuple[str, int, int]] = field(default_factory=list)  # (name, first row, end row)
 
-    def add(self, expr: Any, lo: float, hi: float) -> None:
+    def add(self, expr: Any, lo: float, hi: float, name: str = "") -> None:
+        start = len(self.lbg)
         self.g.append(ca.vec(expr))
         self.lbg.extend([lo] * expr.numel())
         self.ubg.extend([hi] * expr.numel())
+        self.blocks.append((name or f"block{len(self.blocks)}", start, len(self.lbg)))
 
     def __len__(self) -> int:
         return len(self.lbg)
@@ -49,6 +52,7 @@ class BuiltNLP:
     lbx: np.ndarray
     ubx: np.ndarray
     build_time: float  # [s]
+    blocks: tuple[tuple[str, int, int], ...] = ()  # named row ranges of g (Constraints.blocks)
     # one IPOPT instance is not safe to call from two threads at once (NaNs, then a crash): serialise calls
     lock: threading.Lock = field(default_factory=threading.Lock, compare=False, repr=False)
 

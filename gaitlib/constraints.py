@@ -63,11 +63,15 @@ IMPACT_KIND = ("impulse",) * 3 + ("angular_impulse",) * 2 + ("speed",) * 6
 
 @dataclass(frozen=True)
 class ConstraintFunctions:
-    """``path(z1, z2, dz2, alpha, z1p, z1m, h_max) -> margins (9)`` and
-    ``impact(q-, dq-, d_before, d_after, h_max, v_max, slope_weight) -> margins (11)``."""
+    """``path(z1, z2, dz2, alpha, z1p, z1m, h_max) -> margins (9)``,
+    ``impact(q-, dq-, d_before, d_after, h_max, v_max, slope_weight) -> margins (11)`` and
+    ``clearance(tau, alpha, z1p, z1m, h_max) -> (toe, heel) margins``: the two clearance rows of ``path``
+    alone, which depend on the configuration only (no dynamics), so that the optimisers can impose them
+    on a dense grid of phases at little cost."""
 
     path: ca.Function
     impact: ca.Function
+    clearance: ca.Function
 
 
 def contact_margins(p: BipedParams, lam: Any) -> Any:
@@ -101,6 +105,18 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
         [z1, z2, dz2, alpha, z1p, z1m, h_max],
         [path],
         ["z1", "z2", "dz2", "alpha", "z1_plus", "z1_minus", "h_max"],
+        ["margins"],
+    )
+
+    tau_c = ca.SX.sym("tau")
+    q_c = fns.reconstruct(z1p + tau_c * (z1m - z1p), alpha, z1p, z1m)[0]
+    P_c = model.points(q_c)
+    h_c = h_max * ca.sin(ca.pi * tau_c)
+    clearance_fn = sx_function(
+        "clearance_margins",
+        [tau_c, alpha, z1p, z1m, h_max],
+        [ca.vertcat(P_c[1, idx["swing_toe"]] - h_c, P_c[1, idx["swing_heel"]] - h_c)],
+        ["tau", "alpha", "z1_plus", "z1_minus", "h_max"],
         ["margins"],
     )
 
@@ -138,4 +154,4 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
         ["q_minus", "dq_minus", "d_before", "d_after", "h_max", "v_max", "slope_weight"],
         ["margins"],
     )
-    return ConstraintFunctions(path=path_fn, impact=impact_fn)
+    return ConstraintFunctions(path=path_fn, impact=impact_fn, clearance=clearance_fn)

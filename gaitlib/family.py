@@ -25,7 +25,14 @@ from typing import Any
 import numpy as np
 
 from .errors import InvalidInputError
-from .optimization import SPEED_RANGE, GaitOptimizationError, GaitProblem, GaitSolution
+from .optimization import (
+    SPEED_RANGE,
+    GaitOptimizationError,
+    GaitProblem,
+    GaitSolution,
+    merge_starts,
+    rescaled_start,
+)
 from .orbits import Orbit, OrbitNotFoundError, evaluate_orbit
 from .parameters import BipedParams
 from .settings import GaitSettings, SolverOptions
@@ -47,6 +54,9 @@ log = logging.getLogger(__name__)
 V_F = 0.30  # [m/s] the seed's fixed speed v_f of Fig. 2
 FIG2_SPEEDS = np.round(np.arange(0.15, 0.3001, 0.01), 2)  # [m/s] the seed's Table I range, 16 speeds
 SPEED_MATCH = 1e-9  # [m/s] two speeds closer than this are the same speed
+SWEEP_COLD_STEP_LENGTHS = (0.25, 0.30)  # [m] cold starts per speed in a sweep (neighbours add the rest)
+MAX_POLISH_ROUNDS = 6  # polishing rounds of a sweep at most
+IMPROVEMENT = 1e-9  # relative decrease of J1 that counts as better when polishing
 
 #: Called after each speed of a sweep with (number done, number in total, the solution kept).
 ProgressCallback = Callable[[int, int, GaitSolution], None]
@@ -76,14 +86,6 @@ def check_speeds(name: str, speeds: Any) -> np.ndarray:
     return v
 
 
-def _better(a: GaitSolution, b: GaitSolution) -> GaitSolution:
-    """The found one of two solutions at the same speed with the lower J1 (``b`` if neither is found)."""
-    found = [s for s in (a, b) if s.found]
-    if not found:
-        return b
-    return min(found, key=lambda s: s.J1)
-
-
 def solve_sweep(
     speeds: Iterable[float],
     *,
@@ -92,54 +94,80 @@ def solve_sweep(
     options: SolverOptions | None = None,
     progress: ProgressCallback | None = None,
     start: float = V_F,
+    max_rounds: int = MAX_POLISH_ROUNDS,
 ) -> list[GaitSolution]:
-    """Solve (26) at each speed, continuing from neighbour to neighbour.
+    """Solve (26) at each speed from several starts, and polish the grid until it is smooth.
 
-    The chain starts (cold) at the speed nearest ``start`` and goes outward, up then down; each speed is
-    warm-started from the last found solution towards the start. Where the warm start fails, a cold start
-    is tried too and the found one with the lower J1 is kept (the cold one if neither is found). Where the
-    warm start succeeds no cold start is tried, so the sweep follows one branch of local minima.
+    First pass: the chain starts at the speed nearest ``start`` and goes outward, up then down; each
+    speed is solved by :meth:`GaitProblem.solve_global` from two cold starts, from the last found solution
+    towards the start (rescaled to the new speed) and from a perturbed copy of the better one. Polishing
+    rounds: every speed is re-solved from each grid neighbour's current optimum, rescaled, and keeps the
+    result where it is lower; rounds repeat until none improves (at most ``max_rounds``). On return no
+    neighbour's optimum, rescaled and re-solved, gives a lower J1 than the one returned (unless the
+    round limit was hit, which is logged as a warning).
 
     Args:
         speeds: walking speeds [m/s], each in the range (26) accepts, no repeats (any order).
         params, settings, options: the problem (defaults as in :class:`GaitProblem`).
-        progress: called after each speed with (done, total, solution).
+        progress: called after each speed of the first pass with (done, total, solution).
         start: the speed [m/s] the chain starts nearest to.
+        max_rounds: polishing rounds at most.
 
     Returns:
-        One :class:`GaitSolution` per speed, sorted by speed; failures have ``found=False``.
+        One :class:`GaitSolution` per speed, sorted by speed, each reporting every start it tried
+        (:attr:`GaitSolution.starts`); failures have ``found=False``.
     """
     v = check_speeds("speeds", speeds)
     problem = GaitProblem(params, settings, options)
     i0 = int(np.argmin(np.abs(v - float(start))))
     order = [i0, *range(i0 + 1, v.size), *range(i0 - 1, -1, -1)]
     out: dict[int, GaitSolution] = {}
+    tried: set[tuple[int, int, float]] = set()  # (speed, neighbour, neighbour's J1) started from
     for done, i in enumerate(order, start=1):
         speed = float(v[i])
         step = 1 if i < i0 else -1  # towards the start
         neighbour = next((out[j] for j in range(i + step, i0 + step, step) if j in out and out[j].found), None)
-        if i == i0 or neighbour is None:
-            sol = problem.solve(speed)
-            log.info("v=%.4g m/s: cold start %s (%s, %d iterations, %.2f s), J1=%.6g", speed,
-                     "found" if sol.found else "FAILED", sol.status, sol.iterations, sol.solve_time, sol.J1)
-        else:
-            warm = problem.solve(speed, warm_start=neighbour)
-            if warm.found:
-                sol = warm
-                log.info("v=%.4g m/s: warm start from %.4g m/s found (%d iterations, %.2f s), J1=%.6g",
-                         speed, neighbour.speed, warm.iterations, warm.solve_time, warm.J1)
-            else:
-                cold = problem.solve(speed)
-                sol = _better(warm, cold)
-                log.warning("v=%.4g m/s: warm start from %.4g m/s failed (%s); cold start %s (%s), J1=%.6g",
-                            speed, neighbour.speed, warm.reason, "found" if cold.found else "FAILED",
-                            cold.status, cold.J1)
+        sol = problem.solve_global(speed, neighbours=[neighbour] if neighbour is not None else [],
+                                   cold_step_lengths=SWEEP_COLD_STEP_LENGTHS, n_perturbed=1)
+        if neighbour is not None and i + step in out and out[i + step] is neighbour:
+            tried.add((i, i + step, neighbour.J1))  # the polish would repeat this start
+        log.info("v=%.4g m/s: %s, J1=%.6g (%d of %d starts converged, J1 spread %.3g)", speed,
+                 "found" if sol.found else "FAILED", sol.J1, sol.n_converged, len(sol.starts), sol.J1_spread)
         if not sol.found:
             log.warning("v=%.4g m/s: no gait found: %s", speed, sol.reason)
         out[i] = sol
         if progress is not None:
             progress(done, v.size, sol)
+    _polish(problem, v, out, max_rounds, tried)
     return [out[i] for i in range(v.size)]
+
+
+def _polish(problem: GaitProblem, v: np.ndarray, out: dict[int, GaitSolution], max_rounds: int,
+            tried: set[tuple[int, int, float]]) -> None:
+    """Re-solve every speed from its grid neighbours' optima until no neighbour gives a lower J1.
+
+    ``tried`` holds the (speed index, neighbour index, neighbour's J1) already started from; it grows.
+    """
+    for rnd in range(1, max_rounds + 1):
+        improved = 0
+        for i in range(v.size):
+            for j in (i - 1, i + 1):
+                nb = out.get(j)
+                if nb is None or not nb.found or (i, j, nb.J1) in tried:
+                    continue
+                tried.add((i, j, nb.J1))
+                label = f"warm from {nb.speed:g} m/s (polish {rnd})"
+                cand = problem.solve_from(float(v[i]), rescaled_start(nb, float(v[i])), label)
+                cur = out[i]
+                kept = merge_starts([("kept", cur), (label, cand)])
+                if cand.found and (not cur.found or cand.J1 < cur.J1 * (1.0 - IMPROVEMENT)):
+                    log.info("v=%.4g m/s: polish %d from %.4g m/s lowers J1 %.6g -> %.6g", v[i], rnd, nb.speed,
+                             cur.J1, cand.J1)
+                    improved += 1
+                out[i] = dataclasses.replace(kept, starts=tuple(r for r in kept.starts if r.label != "kept"))
+        if not improved:
+            return
+    log.warning("sweep polishing stopped after %d rounds with J1 still improving", max_rounds)
 
 
 def _surface_and_context(surface_solution: Any) -> tuple[Surface, BipedParams | None, GaitSettings | None]:

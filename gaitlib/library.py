@@ -415,6 +415,7 @@ def gait_record(sol: Any) -> dict[str, Any]:
         "effort": o.effort if o is not None else float("nan"),
         "multiplier": o.multiplier if o is not None else float("nan"),
         "margins": {k: float(v) for k, v in sol.margins.items()},
+        "starts": [r.to_dict() for r in getattr(sol, "starts", ())],
     }
 
 

@@ -5,6 +5,7 @@ records too, with their solver status, never exceptions that lose the entry."""
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from typing import Any
@@ -17,7 +18,7 @@ from .library import (
     same_surface_record,
     speed_key,
 )
-from .optimization import GaitProblem
+from .optimization import GaitSolution
 from .zero_dynamics import Surface
 
 __all__ = ["solve_gait_entry", "solve_connection_entry", "solve_same_surface_entry", "stored_gait"]
@@ -37,9 +38,21 @@ def stored_gait(record: dict[str, Any], spec: LibrarySpec) -> StoredGait:
         params=spec.params, settings=spec.settings)
 
 
+@functools.lru_cache(maxsize=2)
+def grid_optima(spec: LibrarySpec) -> dict[float, GaitSolution]:
+    """(26) over the whole grid by the multi-start sweep (:func:`gaitlib.family.solve_sweep`), once per
+    process and spec. The sweep polishes each speed from its neighbours' optima, so it is one sequential
+    computation; it is deterministic, so every process that runs it gets the same records."""
+    from .family import solve_sweep
+
+    sols = solve_sweep(spec.speeds, params=spec.params, settings=spec.settings, options=spec.options,
+                       start=spec.v_f)
+    return {speed_key(s.speed): s for s in sols}
+
+
 def solve_gait_entry(spec: LibrarySpec, speed: float) -> dict[str, Any]:
-    """(26) at one grid speed (cold start; the solver is built once per process)."""
-    sol = GaitProblem(spec.params, spec.settings, spec.options).solve(speed)
+    """(26) at one grid speed: the best of several starts, smooth along the grid (:func:`grid_optima`)."""
+    sol = grid_optima(spec)[speed_key(speed)]
     if not sol.found:
         log.warning("gait at %s m/s not found: %s", speed, sol.reason)
     return gait_record(sol)

@@ -16,10 +16,12 @@ re-judged on a fine grid by :func:`gaitlib.orbits.evaluate_orbit`, independently
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,25 +30,34 @@ import numpy as np
 
 from ._nlp import BuiltNLP, Constraints, Problem, impact_scale, ipopt_options, path_scale
 from .constraints import (
+    IMPACT_MARGIN_NAMES,
     PATH_KIND,
+    PATH_MARGIN_NAMES,
     constraint_functions,
 )
 from .errors import InvalidInputError, SolverFailedError, check_range
 from .impact import R, impact_function
 from .model import NQ, POINT_NAMES, SymbolicModel, symbolic_model
 from .orbits import Orbit, OrbitNotFoundError, evaluate_orbit
-from .outputs import BEZIER_DEGREE, actual_outputs, actual_outputs_matrix
+from .outputs import BEZIER_DEGREE, actual_outputs, actual_outputs_matrix, bernstein, subdivision_matrix
 from .parameters import BipedParams
 from .settings import GaitSettings, SolverOptions
 from .zero_dynamics import Surface, pz_functions, reduced_state
 
-__all__ = ["GaitProblem", "GaitSolution", "solve_gait", "solve_gait_strict", "GaitOptimizationError",
-           "clenshaw_curtis"]
+__all__ = ["GaitProblem", "GaitSolution", "StartReport", "solve_gait", "solve_gait_global", "solve_gait_strict",
+           "GaitOptimizationError", "clenshaw_curtis", "COLD_STEP_LENGTHS", "N_PERTURBED"]
 
 log = logging.getLogger(__name__)
 
 N_X = 5 + 16 + 2  # decision variables
 SPEED_RANGE = (0.01, 2.0)  # [m/s] speeds the problem accepts
+# [rad] the knee bounds are imposed this far inside 0, so that IPOPT's bound relaxation (1e-8) and
+# constraint tolerance (1e-9) cannot leave the served knee a hair past straight; costs nothing measurable
+KNEE_BACKOFF = 1e-6
+Q_BOX = 1.6  # [rad] box on the pre-impact joint angles (never active at an optimum)
+# [rad] box on the interior Bezier coefficients. They are not angles the robot takes (the curve stays
+# far inside its hull): a box of 1.6 was active at every optimum below 0.25 m/s, costing up to 7% of J1
+ALPHA_BOX = 6.0
 
 
 class GaitOptimizationError(SolverFailedError):
@@ -71,6 +82,37 @@ def clenshaw_curtis(n: int) -> tuple[np.ndarray, np.ndarray]:
             v -= 2.0 * np.cos(2 * k * theta[1:-1]) / (4 * k**2 - 1)
     w[1:-1] = 2.0 * v / N
     return 0.5 * (x + 1.0), 0.5 * w
+
+
+# the deterministic starts of :meth:`GaitProblem.solve_global`
+COLD_STEP_LENGTHS = (0.20, 0.25, 0.30, 0.35)  # [m] step lengths of the cold-start postures
+N_PERTURBED = 2  # perturbed copies of the best start, re-solved
+PERTURBATION = 0.05  # [rad] standard deviation of the perturbation of q- and alpha; T by this fraction
+J1_MATCH = 1e-6  # relative: two starts that reach J1 this close found the same minimum
+
+
+@dataclass(frozen=True)
+class StartReport:
+    """What one start of a multi-start solve reached.
+
+    Attributes:
+        label: where the start came from ("cold d=0.25", "warm from 0.29 m/s", "perturbed 1", ...).
+        found: IPOPT converged and the fine-grid re-check passed.
+        J1: the cost reached [-] (re-evaluated on the orbit when it exists).
+        iterations: IPOPT iterations.
+        solve_time: [s] wall time of the IPOPT call.
+        status: IPOPT's return status.
+    """
+
+    label: str
+    found: bool
+    J1: float
+    iterations: int
+    solve_time: float
+    status: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
 
 
 class LAYOUT:
@@ -112,6 +154,24 @@ class GaitSolution:
     x: np.ndarray = field(repr=False)
     lam_g: np.ndarray = field(repr=False)
     lam_x: np.ndarray = field(repr=False)
+    starts: tuple[StartReport, ...] = ()  # every start tried (multi-start solves), in the order tried
+
+    @property
+    def n_converged(self) -> int:
+        """How many of :attr:`starts` were found (1 or 0 for a single solve)."""
+        return sum(s.found for s in self.starts) if self.starts else int(self.found)
+
+    @property
+    def J1_spread(self) -> float:
+        """Largest minus smallest J1 over the found starts [-] (0 with fewer than two)."""
+        J = [s.J1 for s in self.starts if s.found]
+        return max(J) - min(J) if len(J) > 1 else 0.0
+
+    @property
+    def n_minima(self) -> int:
+        """Distinct local minima among the found starts (J1 equal to :data:`J1_MATCH` relative)."""
+        J = sorted(s.J1 for s in self.starts if s.found)
+        return sum(1 for i, j in enumerate(J) if i == 0 or j > J[i - 1] * (1 + J1_MATCH))
 
     @property
     def epsilon(self) -> float:
@@ -146,7 +206,8 @@ class GaitSolution:
             "iterations": self.iterations, "solve_time": self.solve_time, "J1": self.J1,
             "step_length": self.step_length, "period": self.period, "z1_plus": self.z1_plus,
             "z1_minus": self.z1_minus, "z2_plus": self.z2_plus, "multiplier": self.multiplier,
-            "periodicity_residual": self.periodicity_residual,
+            "periodicity_residual": self.periodicity_residual, "n_starts": len(self.starts),
+            "n_converged": self.n_converged, "J1_spread": self.J1_spread,
         }
 
 
@@ -185,6 +246,39 @@ def initial_guess(params: BipedParams, speed: float, step_length: float = 0.25) 
     x[LAYOUT.T] = d / speed
     x[LAYOUT.z2_plus] = speed
     return x
+
+
+def knee_matrix(settings: GaitSettings) -> np.ndarray:
+    """The linear map from a Bezier row of alpha to the values the knee bounds are imposed on.
+
+    ``"subdivision"`` (default): the control points of the row split into ``knee_resolution`` sub-curves
+    by de Casteljau; bounding them bounds the curve for every tau, and the hull's gap to the curve falls
+    like 1/k^2. ``"hull"``: the seven raw coefficients (certified, but far from tight). ``"points"``: the
+    curve's values at ``knee_resolution`` equally spaced phases (tight, not certified between them; the
+    relaxation the benchmark measures the certified forms against).
+    """
+    k = settings.knee_resolution
+    if settings.knee_bound == "hull":
+        return np.eye(BEZIER_DEGREE + 1)
+    if settings.knee_bound == "subdivision":
+        return subdivision_matrix(k)
+    return np.array(bernstein(np.linspace(0.0, 1.0, k)))
+
+
+def knee_rows(alpha: Any, settings: GaitSettings) -> Any:
+    """Stance-knee (row 0, >= 0) and swing-knee (row 1, <= 0) values the knee bounds apply to, linear in
+    alpha: q2 = yd_2(tau) and q4 = yd_4(tau) on PZ_alpha (eq. (15), DESIGN.md section 4)."""
+    S = ca.DM(knee_matrix(settings))
+    return ca.vertcat(alpha[1, :] @ S, alpha[3, :] @ S)
+
+
+def dense_clearance(cons: Any, alpha: Any, z1p: Any, z1m: Any, settings: GaitSettings) -> Any:
+    """Toe and heel clearance margins at ``settings.n_clearance`` equally spaced interior phases."""
+    n = settings.n_clearance
+    tau = np.linspace(0.0, 1.0, n + 2)[1:-1]
+    ones = ca.DM.ones(1, n)
+    return cons.clearance.map(n)(ca.DM(tau).T, ca.repmat(alpha, 1, n), z1p * ones, z1m * ones,
+                                 settings.clearance * ones)
 
 
 def _symbolic_step(model: SymbolicModel, x: ca.SX, v: ca.SX, eps: float) -> dict[str, ca.SX]:
@@ -231,18 +325,20 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
 
     # landing flat on the ground (N3): swing sole height and angle zero at q-
     P_m = model.points(s["q_minus"])
-    add(P_m[1, POINT_NAMES.index("swing_sole")], 0.0, 0.0)
-    add(ca.sum1(s["q_minus"]), 0.0, 0.0)
+    add(P_m[1, POINT_NAMES.index("swing_sole")], 0.0, 0.0, "landing_height")
+    add(ca.sum1(s["q_minus"]), 0.0, 0.0, "landing_angle")
     # periodic orbit: the step ends at z1- and z2+ is the fixed point of the step-to-step map
-    add(s["z1_T"] - z1m, 0.0, 0.0)
-    add(z2p - s["z2p_after"], 0.0, 0.0)
-    # step length and knees for every tau (Bezier convex hull)
-    add(d, settings.min_step_length, ca.inf)
-    add(alpha[1, :], 0.0, ca.inf)
-    add(alpha[3, :], -ca.inf, 0.0)
+    add(s["z1_T"] - z1m, 0.0, 0.0, "step_end")
+    add(z2p - s["z2p_after"], 0.0, 0.0, "periodicity")
+    # step length, and the knees for every tau (see knee_rows)
+    add(d, settings.min_step_length, ca.inf, "step_length")
+    knees = knee_rows(alpha, settings)
+    add(knees[0, :], KNEE_BACKOFF, ca.inf, "stance_knee")
+    add(knees[1, :], -ca.inf, -KNEE_BACKOFF, "swing_knee")
     # physical impact
     imp = cons.impact(s["q_minus"], s["dq_minus"], d, d, settings.clearance, settings.max_landing_speed, 1.0)
-    add(imp / impact_scale(params), 0.0, ca.inf)
+    for i, name in enumerate(IMPACT_MARGIN_NAMES):
+        add(imp[i] / impact_scale(params)[i], 0.0, ca.inf, name)
     # path constraints and J1 at the nodes
     t_nodes = T * ca.DM(nodes)
     z1_n, z2_n = reduced_state(t_nodes, z1p, z2p, v, eps)
@@ -258,7 +354,12 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
         row = path[i, :] / scale_path[PATH_KIND[i]]
         if PATH_KIND[i] == "height":
             row = row[:, 1:-1]  # both ends are on the ground by construction
-        add(row, 0.0, ca.inf)
+        add(row, 0.0, ca.inf, PATH_MARGIN_NAMES[i])
+    # swing-foot clearance also on a dense grid of phases (kinematics only): between the time nodes the
+    # optimum otherwise dips under h(tau) where the foot comes down
+    dense = dense_clearance(cons, alpha, z1p, z1m, settings) / settings.clearance
+    add(dense[0, :], 0.0, ca.inf, "toe_clearance_dense")
+    add(dense[1, :], 0.0, ca.inf, "heel_clearance_dense")
     # J1 = r^T r with r_k = sqrt(w_k T / (m g d)) u_k: a least-squares objective
     r = ca.vec(u_n * ca.repmat(ca.sqrt(ca.DM(weights).T * T / (mg * d)), NQ, 1))
     J1 = ca.dot(r, r)
@@ -277,12 +378,13 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     solver = ca.nlpsol("gait_26", "ipopt", nlp, {**extra, **ipopt_options(options, mu_strategy="adaptive")})
     unpack = ca.Function("unpack", [x, v], [alpha, z1p, z1m, T, z2p, s["z2m"], J1],
                          ["x", "v"], ["alpha", "z1p", "z1m", "T", "z2p", "z2m", "J1"])
-    lbx = np.full(N_X, -1.6)
-    ubx = np.full(N_X, 1.6)
+    lbx = np.full(N_X, -Q_BOX)  # joint angles of q-: a box that only keeps IPOPT in the physical range
+    ubx = np.full(N_X, Q_BOX)
+    lbx[LAYOUT.alpha_mid], ubx[LAYOUT.alpha_mid] = -ALPHA_BOX, ALPHA_BOX
     lbx[LAYOUT.T], ubx[LAYOUT.T] = 0.05, 10.0
     lbx[LAYOUT.z2_plus], ubx[LAYOUT.z2_plus] = 1e-3, 5.0
     built = BuiltNLP(solver=solver, unpack=unpack, lbg=np.array(cons_g.lbg), ubg=np.array(cons_g.ubg), lbx=lbx,
-                     ubx=ubx, build_time=time.perf_counter() - t0)
+                     ubx=ubx, build_time=time.perf_counter() - t0, blocks=tuple(cons_g.blocks))
     log.info("built gait problem (26): %d variables, %d constraints in %.2f s", N_X, len(cons_g), built.build_time)
     return built
 
@@ -306,20 +408,69 @@ class GaitProblem(Problem):
         return self.built.build_time
 
     def solve(self, speed: float, *, warm_start: GaitSolution | None = None) -> GaitSolution:
-        """Solve (26) at ``speed`` [m/s], optionally warm-started from a neighbouring solution."""
+        """Solve (26) at ``speed`` [m/s] from one start: cold, or warm from a neighbouring solution."""
         v = check_range("speed", speed, SPEED_RANGE[0], SPEED_RANGE[1], " m/s")
         if warm_start is not None and not isinstance(warm_start, GaitSolution):
             raise InvalidInputError(f"warm_start must be a GaitSolution or None, got {type(warm_start).__name__}")
-        if warm_start is not None:
-            x0 = warm_start.x.copy()
-            x0[LAYOUT.T] *= warm_start.speed / v  # same step length at the new speed
-        else:
-            x0 = initial_guess(self.params, v)
+        x0 = rescaled_start(warm_start, v) if warm_start is not None else initial_guess(self.params, v)
+        return self.solve_from(v, x0)
+
+    def solve_from(self, speed: float, x0: np.ndarray, label: str = "") -> GaitSolution:
+        """Solve (26) at ``speed`` [m/s] from the decision vector ``x0`` (see :class:`LAYOUT`)."""
+        v = check_range("speed", speed, SPEED_RANGE[0], SPEED_RANGE[1], " m/s")
         built = self.built  # built (once) before the clock starts: solve_time is the solve alone
         t0 = time.perf_counter()
-        sol, stats = built(x0, v)
+        sol, stats = built(np.clip(x0, built.lbx, built.ubx), v)
         solve_time = time.perf_counter() - t0
-        return self._judge(v, sol, stats, solve_time)
+        out = self._judge(v, sol, stats, solve_time)
+        log.debug("v=%.4g m/s, start %s: %s (%s, %d iterations, %.2f s), J1=%.6g", v, label or "given",
+                  "found" if out.found else "not found", out.status, out.iterations, solve_time, out.J1)
+        return out
+
+    def multipliers(self, solution: GaitSolution) -> dict[str, float]:
+        """Largest |Lagrange multiplier| of each named constraint block and of the variable boxes at
+        ``solution`` (0 for a constraint that is not active). A multiplier is the rate dJ1/d(bound) in the
+        NLP's scaled rows, so it says which constraints shape the optimum and by how much."""
+        lam = np.abs(solution.lam_g)
+        out = {name: float(lam[a:b].max()) if b > a else 0.0 for name, a, b in self.built.blocks}
+        lam_x = np.abs(solution.lam_x)
+        for name in ("q_minus", "alpha_mid"):
+            out[f"box {name}"] = float(lam_x[getattr(LAYOUT, name)].max())
+        out["box T"] = float(lam_x[LAYOUT.T])
+        out["box z2_plus"] = float(lam_x[LAYOUT.z2_plus])
+        return out
+
+    def solve_global(self, speed: float, *, neighbours: Sequence[GaitSolution] = (),
+                     cold_step_lengths: Sequence[float] = COLD_STEP_LENGTHS, n_perturbed: int = N_PERTURBED,
+                     seed: int = 0) -> GaitSolution:
+        """The best found gait of (26) at ``speed`` over a small deterministic set of starts.
+
+        The starts, in order: a cold posture for each of ``cold_step_lengths``; each of ``neighbours``
+        (solutions at other speeds) rescaled to ``speed`` (same step length, period scaled); then
+        ``n_perturbed`` copies of the best so far with a seeded perturbation of q-, alpha and T. The
+        result is the found start of least J1 (or, if none is found, the first start's result), with
+        every start reported in :attr:`GaitSolution.starts`.
+
+        Raises:
+            InvalidInputError: speed out of range, or a neighbour that is not a :class:`GaitSolution`.
+        """
+        v = check_range("speed", speed, SPEED_RANGE[0], SPEED_RANGE[1], " m/s")
+        for nb in neighbours:
+            if not isinstance(nb, GaitSolution):
+                raise InvalidInputError(f"neighbours must be GaitSolutions, got {type(nb).__name__}")
+        tried: list[tuple[str, GaitSolution]] = []
+        for d in cold_step_lengths:
+            label = f"cold d={d:g}"
+            tried.append((label, self.solve_from(v, initial_guess(self.params, v, step_length=d), label)))
+        for nb in neighbours:
+            label = f"warm from {nb.speed:g} m/s"
+            tried.append((label, self.solve_from(v, rescaled_start(nb, v), label)))
+        rng = np.random.default_rng([seed, int(round(v * 1e6))])
+        for k in range(n_perturbed):
+            base = _best(tried) or tried[0][1]
+            label = f"perturbed {k + 1}"
+            tried.append((label, self.solve_from(v, perturbed_start(base.x, rng), label)))
+        return merge_starts(tried)
 
     def _judge(self, v: float, sol: dict[str, Any], stats: dict[str, Any], solve_time: float) -> GaitSolution:
         b = self.built
@@ -348,6 +499,45 @@ class GaitProblem(Problem):
             settings=self.settings, orbit=orbit, violations=violations, x=x,
             lam_g=np.array(sol["lam_g"]).ravel(), lam_x=np.array(sol["lam_x"]).ravel(),
         )
+
+
+def rescaled_start(solution: GaitSolution, speed: float) -> np.ndarray:
+    """``solution``'s decision vector as a start at ``speed``: same step length, period scaled by speed."""
+    x0 = solution.x.copy()
+    x0[LAYOUT.T] *= solution.speed / speed
+    x0[LAYOUT.z2_plus] *= speed / solution.speed
+    return x0
+
+
+def perturbed_start(x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``x`` with q- and the interior Bezier columns moved by N(0, PERTURBATION) rad and T by that fraction."""
+    x0 = x.copy()
+    n = LAYOUT.alpha_mid.stop
+    x0[:n] += PERTURBATION * rng.standard_normal(n)
+    x0[LAYOUT.T] *= 1.0 + PERTURBATION * rng.standard_normal()
+    return x0
+
+
+def _best(tried: Sequence[tuple[str, GaitSolution]]) -> GaitSolution | None:
+    found = [sol for _, sol in tried if sol.found]
+    return min(found, key=lambda s: s.J1) if found else None
+
+
+def merge_starts(tried: Sequence[tuple[str, GaitSolution]]) -> GaitSolution:
+    """The found solution of least J1 among ``tried`` (or the first one), carrying a report of them all."""
+    reports = tuple(StartReport(label, sol.found, sol.J1, sol.iterations, sol.solve_time, sol.status)
+                    for label, sol in tried)
+    prior = tuple(r for _, sol in tried for r in sol.starts)  # starts merged from earlier rounds
+    best = _best(tried) or tried[0][1]
+    return dataclasses.replace(best, starts=prior + reports)
+
+
+def solve_gait_global(speed: float, *, params: BipedParams | None = None, settings: GaitSettings | None = None,
+                      neighbours: Sequence[GaitSolution] = (), options: SolverOptions | None = None,
+                      **starts: Any) -> GaitSolution:
+    """(26) at ``speed`` [m/s] from several deterministic starts, the best found kept
+    (:meth:`GaitProblem.solve_global`); never raises on solver failure (see ``found``)."""
+    return GaitProblem(params, settings, options).solve_global(speed, neighbours=neighbours, **starts)
 
 
 def solve_gait(speed: float, *, params: BipedParams | None = None, settings: GaitSettings | None = None,

@@ -25,7 +25,7 @@ from .constraints import (
 from .errors import GaitlibError, InvalidInputError, check_finite_positive
 from .model import SymbolicModel, symbolic_model
 from .parameters import BipedParams
-from .settings import GaitSettings
+from .settings import GaitSettings, Tolerances
 from .zero_dynamics import (
     ResetMap,
     Surface,
@@ -39,22 +39,6 @@ __all__ = ["Orbit", "OrbitNotFoundError", "Tolerances", "evaluate_orbit"]
 
 N_QUADRATURE = 48  # Gauss-Legendre nodes for J1: the integrand is smooth, so this is exact to ~1e-12
 FINE_GRID = 401  # points on which constraints are re-checked
-
-
-@dataclass(frozen=True)
-class Tolerances:
-    """How much a margin may be negative on the fine grid and still count as satisfied."""
-
-    force: float = 1e-6  # [N], also [N m] for moments and [N s] for impulses
-    angle: float = 1e-6  # [rad]
-    height: float = 1e-4  # [m]
-    speed: float = 1e-6  # [m/s]
-    invariance: float = 1e-6  # impact invariance (N1) residual [rad], [rad/m]
-    periodicity: float = 1e-8  # |P(z2+) - z2+| [m/s]
-
-    def for_kind(self, kind: str) -> float:
-        return {"force": self.force, "moment": self.force, "impulse": self.force, "angular_impulse": self.force,
-                "angle": self.angle, "height": self.height, "speed": self.speed}[kind]
 
 
 class OrbitNotFoundError(GaitlibError, ValueError):
@@ -97,7 +81,11 @@ class Orbit:
     periodicity_residual: float
     params: BipedParams
     settings: GaitSettings = GaitSettings()
-    tolerances: Tolerances = Tolerances()
+
+    @property
+    def tolerances(self) -> Tolerances:
+        """The fine-grid tolerances of :attr:`settings` (the one place they are set)."""
+        return self.settings.tolerances
 
     @property
     def step_length(self) -> float:

@@ -20,6 +20,7 @@ __all__ = [
     "bezier",
     "bezier_derivative",
     "bernstein",
+    "subdivision_matrix",
     "phase",
     "actual_outputs",
     "actual_outputs_matrix",
@@ -62,6 +63,31 @@ def bezier_derivative(alpha: Any, tau: Any, order: int = 1) -> Any:
         return 0 * bezier(alpha, tau)
     diff = degree * (alpha[:, 1:] - alpha[:, :-1])
     return bezier_derivative(diff, tau, order - 1)
+
+
+def subdivision_matrix(pieces: int, degree: int = BEZIER_DEGREE) -> np.ndarray:
+    """Control points of a Bezier curve split into ``pieces`` equal sub-curves, as a linear map.
+
+    For coefficients ``a`` (shape (..., M + 1)), ``a @ S`` holds the control points of the sub-curves on
+    [j/k, (j+1)/k], j = 0..k-1, side by side with their shared end points stored once: shape
+    (..., M k + 1). Each sub-curve stays inside the convex hull of its own control points (de Casteljau),
+    so bounds on ``a @ S`` hold for every tau in [0, 1]; their distance to the curve falls like 1/k^2.
+    """
+    if not (isinstance(pieces, int) and pieces >= 1):
+        raise ValueError(f"pieces must be an integer >= 1, got {pieces!r}")
+    M = degree
+    S = np.zeros((M + 1, M * pieces + 1))
+    for j in range(pieces):
+        a, b = j / pieces, (j + 1) / pieces
+        # control point i of the restriction to [a, b] is the blossom f(a, ..., a, b, ..., b) with i b's:
+        # de Casteljau levels run at b for the first i levels and at a for the rest
+        for i in range(M + 1):
+            P = np.eye(M + 1)  # row r: the basis coefficient vector e_r
+            for level in range(M):
+                t = b if level < i else a
+                P = (1.0 - t) * P[:-1] + t * P[1:]
+            S[:, M * j + i] = P[0]
+    return S
 
 
 def phase(z1: Any, z1_plus: Any, z1_minus: Any) -> Any:

@@ -22,10 +22,10 @@ from scipy.optimize import brentq
 from .constraints import IMPACT_KIND, IMPACT_MARGIN_NAMES, PATH_KIND, PATH_MARGIN_NAMES, constraint_functions
 from .errors import InvalidInputError
 from .model import SymbolicModel, symbolic_model
-from .orbits import Tolerances, _gauss_legendre, cached_reset
+from .orbits import _gauss_legendre, cached_reset
 from .parameters import BipedParams
 from .profiles import SpeedProfile, profile_state
-from .settings import GaitSettings
+from .settings import GaitSettings, Tolerances
 from .zero_dynamics import Surface, pz_functions, reduced_state, reset_map, step_time
 
 __all__ = ["PlanStep", "TransitionPlan", "StepRun", "run_step", "run_plan", "METHODS"]
@@ -108,9 +108,8 @@ def step_margins(model: SymbolicModel, surface: Surface, run: StepRun, profile: 
     return out
 
 
-def violated(margins: dict[str, float], tol: Tolerances | None = None) -> dict[str, float]:
-    """The margins of :func:`step_margins` that are violated beyond the tolerances."""
-    tol = tol or Tolerances()
+def violated(margins: dict[str, float], tol: Tolerances) -> dict[str, float]:
+    """The margins of :func:`step_margins` that are violated beyond the tolerances (``settings.tolerances``)."""
     kinds = dict(zip(PATH_MARGIN_NAMES, PATH_KIND, strict=True)) | dict(
         zip(IMPACT_MARGIN_NAMES, IMPACT_KIND, strict=True))
     out = {}
@@ -247,7 +246,8 @@ def run_plan(steps: list[tuple[str, Surface, SpeedProfile]], z2_plus: float, *, 
         run = run_step(model, surface, z2p, profile, epsilon)
         nxt = steps[k + 1][1] if k + 1 < len(steps) else None
         if check:
-            for name, value in violated(step_margins(model, surface, run, profile, epsilon, settings, nxt)).items():
+            for name, value in violated(step_margins(model, surface, run, profile, epsilon, settings, nxt),
+                                           settings.tolerances).items():
                 bad[f"step{k}.{name}"] = value
         reset = cached_reset(model, surface)  # (24): depends on this surface only
         out.append(PlanStep(role=role, surface=surface, profile=profile, epsilon=epsilon, z2_plus=z2p,

@@ -8,7 +8,9 @@ from typing import Any
 
 from .errors import InvalidInputError
 
-__all__ = ["GaitSettings", "SolverOptions"]
+__all__ = ["GaitSettings", "SolverOptions", "Tolerances", "KNEE_BOUNDS"]
+
+KNEE_BOUNDS = ("subdivision", "hull", "points")
 
 
 def _validate(obj: Any, positive: tuple[str, ...], ints: tuple[str, ...] = ()) -> None:
@@ -38,6 +40,47 @@ class _Data:
 
 
 @dataclasses.dataclass(frozen=True)
+class Tolerances(_Data):
+    """How far below zero a constraint margin may be on the fine grid and still count as satisfied.
+
+    The one place these numbers live: :meth:`gaitlib.orbits.Orbit.violations` and the plan checks apply
+    them, and the benchmark prints them beside the margins. Each is a measured or derived gap, not slack
+    to hide a violation:
+
+    Attributes:
+        force: [N] normal force and friction cone; also [N m] ZMP moments and [N s], [N m s] impulses.
+            IPOPT's constraint tolerance (1e-9 on O(1)-scaled rows) times the row scale m g ~ 100 N,
+            with margin for the re-evaluation's rounding.
+        angle: [rad] knees and the landing foot angle; the knee bound is certified for every tau (de
+            Casteljau sub-curves, 1e-6 rad inside the limit), so the fine grid sees 0 or more.
+        height: [m] swing toe and heel above the clearance profile h(tau). The profile is imposed at
+            finitely many points (the time nodes plus ``n_clearance`` phases): between them the foot may
+            dip under h(tau) by the curvature of its path times the squared spacing, measured at most
+            1.6e-5 m at the default settings (3.4e-5 m with 41 time nodes alone). 0.1 mm under a profile
+            that is 20 mm at mid-step is still clear of the floor; at the ends of the step the impact's
+            lift-off and touch-down margins, not this tolerance, keep the foot off the floor.
+        speed: [m/s] the landing sole's horizontal speed bound (IPOPT leaves ~1e-11).
+        invariance: impact invariance (N1) residual [rad], [rad/m].
+        periodicity: |P(z2+) - z2+| [m/s].
+    """
+
+    force: float = 1e-6
+    angle: float = 1e-6
+    height: float = 1e-4
+    speed: float = 1e-6
+    invariance: float = 1e-6
+    periodicity: float = 1e-8
+
+    def __post_init__(self) -> None:
+        _validate(self, ("force", "angle", "height", "speed", "invariance", "periodicity"))
+
+    def for_kind(self, kind: str) -> float:
+        """The tolerance of a kind of margin (``PATH_KIND`` / ``IMPACT_KIND`` of :mod:`gaitlib.constraints`)."""
+        return {"force": self.force, "moment": self.force, "impulse": self.force, "angular_impulse": self.force,
+                "angle": self.angle, "height": self.height, "speed": self.speed}[kind]
+
+
+@dataclasses.dataclass(frozen=True)
 class GaitSettings(_Data):
     """The default gait problem (26) of DESIGN.md section 4.
 
@@ -47,7 +90,14 @@ class GaitSettings(_Data):
         clearance: h_max of the swing-foot clearance h(tau) = h_max sin(pi tau) [m].
         min_step_length: lower bound on d [m].
         max_landing_speed: bound on the landing sole's horizontal speed [m/s].
-        n_quadrature: Gauss-Legendre nodes for J1 inside the optimiser.
+        knee_bound: how the knee bounds q2 >= 0, q4 <= 0 are imposed for every tau: ``"subdivision"``
+            (control points of ``knee_resolution`` de Casteljau sub-curves; certified and tight),
+            ``"hull"`` (the raw Bezier coefficients; certified, far from tight) or ``"points"`` (values
+            at ``knee_resolution`` phases; tight, not certified between them).
+        knee_resolution: sub-curves (``"subdivision"``) or phases (``"points"``) of the knee bound.
+        n_clearance: equally spaced interior phases at which the optimisers also impose the swing-foot
+            clearance (it depends on the configuration only, so these points are cheap).
+        tolerances: how far below zero a margin may be on the fine grid (:class:`Tolerances`).
     """
 
     epsilon: float = 8.0
@@ -55,11 +105,21 @@ class GaitSettings(_Data):
     clearance: float = 0.02
     min_step_length: float = 0.20
     max_landing_speed: float = 0.10
-    n_quadrature: int = 32
+    knee_bound: str = "subdivision"
+    knee_resolution: int = 16
+    n_clearance: int = 100
+    tolerances: Tolerances = Tolerances()
 
     def __post_init__(self) -> None:
         _validate(self, ("epsilon", "n_nodes", "clearance", "min_step_length", "max_landing_speed",
-                         "n_quadrature"), ints=("n_nodes", "n_quadrature"))
+                         "knee_resolution", "n_clearance"),
+                  ints=("n_nodes", "knee_resolution", "n_clearance"))
+        if isinstance(self.tolerances, dict):
+            object.__setattr__(self, "tolerances", Tolerances.from_dict(self.tolerances))
+        if not isinstance(self.tolerances, Tolerances):
+            raise InvalidInputError(f"GaitSettings.tolerances must be Tolerances, got {self.tolerances!r}")
+        if self.knee_bound not in KNEE_BOUNDS:
+            raise InvalidInputError(f"GaitSettings.knee_bound must be one of {KNEE_BOUNDS}, got {self.knee_bound!r}")
         if self.n_nodes < 5:
             raise InvalidInputError(f"GaitSettings.n_nodes must be >= 5, got {self.n_nodes}")
 

@@ -29,7 +29,7 @@ from ._nlp import BuiltNLP, Constraints, Problem, impact_scale, ipopt_options, p
 from .constraints import PATH_KIND, constraint_functions, contact_margins
 from .errors import InvalidInputError, SolverFailedError
 from .model import NQ, symbolic_model
-from .optimization import GaitSolution, clenshaw_curtis
+from .optimization import ALPHA_BOX, KNEE_BACKOFF, GaitSolution, clenshaw_curtis, dense_clearance, knee_rows
 from .orbits import Orbit, evaluate_orbit
 from .parameters import BipedParams
 from .plans import J2_of, TransitionPlan, run_plan
@@ -286,15 +286,16 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     u = pzf.torque.map(m)(*args)[0]
     effort = T * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
     path = cons.path.map(m)(*args, settings.clearance * ones)
-    # knees at the nodes, not on the coefficients: beta_5 is alpha(v')'s end rescaled to beta's length,
-    # which can push a coefficient of a straight knee (an active bound of alpha(v')) just past zero while
-    # the knee itself stays bent; the fine-grid re-check judges the knee angle.
     scale_path = path_scale(params, settings)
     for i, kind in enumerate(PATH_KIND):
+        if kind == "angle":
+            continue  # the knees: certified for every tau below
         row = path[i, :] / scale_path[kind]
         add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf)
-    add(mid[1, :], 0.0, ca.inf)  # the free coefficients keep the convex-hull bounds
-    add(mid[3, :], -ca.inf, 0.0)
+    add(dense_clearance(cons, beta, z1p, z1m, settings) / settings.clearance, 0.0, ca.inf)
+    knees = knee_rows(beta, settings)
+    add(knees[0, :], KNEE_BACKOFF, ca.inf)
+    add(knees[1, :], -ca.inf, -KNEE_BACKOFF)
     z1e, z2e, _ = profile_state(T, T, coeffs, z1p, z2_entry, eps)
     add(z1e - z1m, 0.0, 0.0)
     q_m, psi_m, _ = pzf.reconstruct(z1m, beta, z1p, z1m)
@@ -306,8 +307,8 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     nlp = {"x": x, "p": p, "f": J1, "g": cons_g.expr}
     solver = ca.nlpsol("connecting_30", "ipopt", nlp, ipopt_options(options, mu_strategy="adaptive"))
     unpack = ca.Function("unpack30", [x, p], [beta, coeffs, T, z2e, J1])
-    lbx = np.r_[np.full(12, -1.6), np.full(K - 1, 0.01), 0.05]
-    ubx = np.r_[np.full(12, 1.6), np.full(K - 1, 2.0), 10.0]
+    lbx = np.r_[np.full(12, -ALPHA_BOX), np.full(K - 1, 0.01), 0.05]
+    ubx = np.r_[np.full(12, ALPHA_BOX), np.full(K - 1, 2.0), 10.0]
     return BuiltNLP(solver, unpack, np.array(cons_g.lbg), np.array(cons_g.ubg), lbx, ubx, time.perf_counter() - t0)
 
 
@@ -379,7 +380,8 @@ class ConnectingProblem(Problem):
         surface = Surface(alpha=np.array(beta), z1_plus=Sa.z1_plus, z1_minus=Sb.z1_minus)
         profile = SpeedProfile(np.array(coeffs).ravel(), float(T))
         run = run_step(model, surface, oa.z2_plus, profile, self.settings.epsilon)
-        bad = violated(step_margins(model, surface, run, profile, self.settings.epsilon, self.settings, Sb))
+        bad = violated(step_margins(model, surface, run, profile, self.settings.epsilon, self.settings, Sb),
+                       self.settings.tolerances)
         into_b = reset_map(model, surface, Sb)
         tr1 = max(reset_map(model, Sa, surface).invariance_residual, into_b.invariance_residual)
         landing = into_b.step_length  # beta ends in alpha(v')'s pre-impact configuration (TR1)
@@ -422,10 +424,14 @@ DEFAULT_SPEED_RANGE = (0.15, 0.30)  # [m/s] the speeds the default problem is va
 
 @functools.lru_cache(maxsize=64)
 def optimal_gait(speed: float, params: BipedParams, settings: GaitSettings) -> GaitSolution:
-    """alpha(speed) of (26), solved once per process and speed; raises TransitionError if not found."""
-    from .optimization import solve_gait
+    """alpha(speed) of (26), the best of the sweep's starts (two cold postures and a perturbed copy of the
+    better; :meth:`GaitProblem.solve_global`), solved once per process and speed; raises TransitionError
+    if not found."""
+    from .family import SWEEP_COLD_STEP_LENGTHS
+    from .optimization import solve_gait_global
 
-    sol = solve_gait(speed, params=params, settings=settings)
+    sol = solve_gait_global(speed, params=params, settings=settings, cold_step_lengths=SWEEP_COLD_STEP_LENGTHS,
+                            n_perturbed=1)
     if not sol.found:
         raise TransitionError(f"no optimal gait at {speed} m/s: {sol.reason}", status=sol.status, result=sol)
     return sol

@@ -100,65 +100,72 @@ def test_fig2_reuses_given_solutions(family: FamilyResult, sweep_solutions: list
 
 
 class _Recorder:
-    """Stands in for GaitProblem.solve, answering with the session's solutions and recording the calls."""
+    """Stands in for GaitProblem.solve_from, answering every start with the session's solution at that speed
+    (optionally changed for starts whose label begins with a prefix) and recording (speed, label)."""
 
-    def __init__(self, solutions: list[GaitSolution], fail_warm: float | None = None) -> None:
+    def __init__(self, solutions: list[GaitSolution],
+                 override: dict[tuple[float, str], tuple[bool, float]] | None = None) -> None:
         self.solutions = solutions
-        self.fail_warm = fail_warm
-        self.calls: list[tuple[float, float | None]] = []
+        self.override = override or {}
+        self.calls: list[tuple[float, str]] = []
 
-    def __call__(self, problem: GaitProblem, speed: float, *, warm_start: GaitSolution | None = None):
-        self.calls.append((speed, None if warm_start is None else warm_start.speed))
-        sol = _at(self.solutions, speed)
-        if warm_start is not None and self.fail_warm is not None and abs(speed - self.fail_warm) < 1e-9:
-            return dataclasses.replace(sol, found=False, status="Forced_Failure", reason="forced")
+    def __call__(self, problem: GaitProblem, speed: float, x0: object, label: str = "") -> GaitSolution:
+        self.calls.append((speed, label))
+        sol = dataclasses.replace(_at(self.solutions, speed), starts=())
+        for (v, prefix), (found, factor) in self.override.items():
+            if abs(speed - v) < 1e-9 and label.startswith(prefix):
+                return dataclasses.replace(sol, found=found, J1=sol.J1 * factor,
+                                           status="Solve_Succeeded" if found else "Forced_Failure")
         return sol
 
     def install(self, monkeypatch: pytest.MonkeyPatch) -> None:
-        def solve(problem: GaitProblem, speed: float, *, warm_start: GaitSolution | None = None) -> GaitSolution:
-            return self(problem, speed, warm_start=warm_start)
+        def solve_from(problem: GaitProblem, speed: float, x0: object, label: str = "") -> GaitSolution:
+            return self(problem, speed, x0, label)
 
-        monkeypatch.setattr(GaitProblem, "solve", solve)
+        monkeypatch.setattr(GaitProblem, "solve_from", solve_from)
 
 
-def test_sweep_starts_at_v_f_and_warm_starts_outward(monkeypatch: pytest.MonkeyPatch,
-                                                     sweep_solutions: list[GaitSolution]) -> None:
+FIRST = ["cold d=0.25", "cold d=0.3"]  # the sweep's cold starts at every speed
+
+
+def test_sweep_starts_at_v_f_goes_outward_then_polishes_from_untried_neighbours(
+        monkeypatch: pytest.MonkeyPatch, sweep_solutions: list[GaitSolution]) -> None:
     rec = _Recorder(sweep_solutions)
     rec.install(monkeypatch)
     seen = []
     out = solve_sweep([0.20, 0.30, 0.25, 0.28], start=0.27,
                       progress=lambda done, n, sol: seen.append((done, n, sol.speed)))
-    assert rec.calls == [(0.28, None), (0.30, 0.28), (0.25, 0.28), (0.20, 0.25)]
+    first = [(0.28, x) for x in [*FIRST, "perturbed 1"]]
+    for v, nb in ((0.30, 0.28), (0.25, 0.28), (0.20, 0.25)):
+        first += [(v, x) for x in [*FIRST, f"warm from {nb:g} m/s", "perturbed 1"]]
+    polish = [(0.25, "warm from 0.2 m/s (polish 1)"), (0.28, "warm from 0.25 m/s (polish 1)"),
+              (0.28, "warm from 0.3 m/s (polish 1)")]
+    assert rec.calls == first + polish
     assert [s.speed for s in out] == [0.20, 0.25, 0.28, 0.30]
     assert seen == [(1, 4, 0.28), (2, 4, 0.30), (3, 4, 0.25), (4, 4, 0.20)]
-    rec.calls.clear()
-    solve_sweep([0.25, 0.28, 0.30])  # default start: v_f = 0.30
-    assert rec.calls == [(0.30, None), (0.28, 0.30), (0.25, 0.28)]
+    assert all(len(s.starts) >= 3 for s in out)
 
 
-def test_sweep_tries_a_cold_start_where_the_warm_one_fails(monkeypatch: pytest.MonkeyPatch,
-                                                           sweep_solutions: list[GaitSolution],
-                                                           caplog: pytest.LogCaptureFixture) -> None:
-    rec = _Recorder(sweep_solutions, fail_warm=0.29)
+def test_sweep_keeps_a_lower_minimum_found_by_polishing_and_passes_it_on(
+        monkeypatch: pytest.MonkeyPatch, sweep_solutions: list[GaitSolution]) -> None:
+    rec = _Recorder(sweep_solutions, override={(0.25, "warm from 0.2 m/s (polish 1)"): (True, 0.9)})
     rec.install(monkeypatch)
-    with caplog.at_level(logging.WARNING, logger="gaitlib.family"):
-        out = solve_sweep([0.28, 0.29, 0.30])
-    assert rec.calls == [(0.30, None), (0.29, 0.30), (0.29, None), (0.28, 0.29)]
-    assert all(s.found for s in out)
-    assert "warm start from 0.3 m/s failed" in caplog.text
+    out = {s.speed: s for s in solve_sweep([0.20, 0.25, 0.28, 0.30], start=0.27)}
+    assert out[0.25].J1 == pytest.approx(0.9 * _at(sweep_solutions, 0.25).J1, rel=1e-12)
+    assert out[0.25].starts[-1].label == "warm from 0.2 m/s (polish 1)"
+    # the new optimum at 0.25 is tried again from both sides in the next round
+    assert (0.20, "warm from 0.25 m/s (polish 2)") in rec.calls
+    assert (0.28, "warm from 0.25 m/s (polish 2)") in rec.calls
 
 
-def test_sweep_keeps_the_lower_J1_of_two_found_solutions() -> None:
-    from gaitlib.family import _better
-
-    class S:
-        def __init__(self, found: bool, J1: float) -> None:
-            self.found, self.J1 = found, J1
-
-    a, b, c = S(True, 2.0), S(True, 1.0), S(False, 0.5)
-    assert _better(a, b) is b and _better(b, a) is b
-    assert _better(a, c) is a and _better(c, a) is a  # a failure never wins, however low its J1
-    assert _better(S(False, 1.0), c) is c
+def test_sweep_never_keeps_a_failed_start_however_low_its_J1(
+        monkeypatch: pytest.MonkeyPatch, sweep_solutions: list[GaitSolution]) -> None:
+    rec = _Recorder(sweep_solutions, override={(0.28, "cold d=0.25"): (False, 0.5)})
+    rec.install(monkeypatch)
+    out = {s.speed: s for s in solve_sweep([0.28, 0.29, 0.30])}
+    assert out[0.28].found
+    assert out[0.28].J1 == _at(sweep_solutions, 0.28).J1
+    assert out[0.28].n_converged == len(out[0.28].starts) - 1
 
 
 # ---------------------------------------------------------------------------------------------------------

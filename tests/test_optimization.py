@@ -23,9 +23,11 @@ from gaitlib import (
     bezier_derivative,
     impact_map,
     solve_gait,
+    solve_gait_global,
     solve_gait_strict,
 )
 from gaitlib.family import FIG2_SPEEDS
+from gaitlib.optimization import COLD_STEP_LENGTHS, N_PERTURBED, rescaled_start
 from gaitlib.outputs import actual_outputs, actual_outputs_matrix
 from gaitlib.zero_dynamics import reduced_state, step_time
 
@@ -36,6 +38,7 @@ MAX_LANDING_SPEED = 0.10  # [m/s]
 
 # --- tolerances ---
 N_FINE = 801  # fine-grid points per step (>= 400)
+N_KNEE_CHECK = 2001  # phases at which the served knees are checked, no tolerance
 N_QUAD = 2001  # points of the independent Simpson quadrature of J1
 FORCE_TOL = 1e-6  # [N] normal force, friction cone; also [N m] ZMP moments and [N s], [N m s] impulses
 ANGLE_TOL = 1e-6  # [rad] knees, landing foot angle, (N1) position level
@@ -171,6 +174,16 @@ def test_knees_do_not_hyperextend(grid: FineGrid) -> None:
     assert q[:, 3].max() <= ANGLE_TOL, f"swing knee q4 max {q[:, 3].max():.3g} rad"
 
 
+@pytest.mark.slow
+def test_served_knees_hold_for_every_tau_at_2001_phases(sweep_solutions: list[GaitSolution]) -> None:
+    """The knee bound is certified (de Casteljau sub-curves): no tolerance at all, q2 >= 0 and q4 <= 0."""
+    tau = np.linspace(0.0, 1.0, N_KNEE_CHECK)
+    for sol in sweep_solutions:
+        y = bezier(sol.alpha, tau)
+        assert y[1].min() >= 0.0, (sol.speed, y[1].min())
+        assert y[3].max() <= 0.0, (sol.speed, y[3].max())
+
+
 def test_step_length_meets_its_bound(grid: FineGrid) -> None:
     sole_x = Biped(grid.sol.params).points(_pre_impact(grid)[0])["swing_sole"][0]
     assert sole_x == pytest.approx(grid.sol.step_length, abs=1e-12)
@@ -266,17 +279,55 @@ def test_J1_equals_independent_quadrature(grid: FineGrid) -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("speed", WARM_COLD_SPEEDS, ids=[f"v={v:.2f}" for v in WARM_COLD_SPEEDS])
-def test_warm_start_from_neighbour_finds_the_cold_start_optimum(
+def test_sweep_optimum_is_no_worse_than_a_single_warm_or_cold_start(
     speed: float, sweep_solutions: list[GaitSolution]
 ) -> None:
     neighbour = _at(sweep_solutions, round(speed + 0.01, 2))
     problem = GaitProblem()
-    warm = problem.solve(speed, warm_start=neighbour)
-    cold = problem.solve(speed)
-    assert warm.found and cold.found, (warm.reason, cold.reason)
-    assert warm.J1 == pytest.approx(cold.J1, rel=WARM_COLD_REL_TOL), (
-        f"another local minimum at {speed} m/s: warm J1={warm.J1:.10g}, cold J1={cold.J1:.10g}"
-    )
+    single = [problem.solve(speed, warm_start=neighbour), problem.solve(speed)]
+    best = _at(sweep_solutions, speed)
+    for sol in single:
+        if sol.found:
+            assert best.J1 <= sol.J1 * (1 + WARM_COLD_REL_TOL), (best.J1, sol.J1)
+
+
+@pytest.mark.slow
+def test_no_neighbour_optimum_rescaled_and_resolved_gives_a_lower_J1(sweep_solutions: list[GaitSolution]) -> None:
+    """J1 along the grid is the lower envelope of its neighbours' basins: re-solving any speed from either
+    neighbour's optimum (rescaled to the speed) never beats what the sweep returned."""
+    problem = GaitProblem()
+    lower = []
+    for i, sol in enumerate(sweep_solutions):
+        for j in (i - 1, i + 1):
+            if 0 <= j < len(sweep_solutions):
+                nb = sweep_solutions[j]
+                again = problem.solve_from(sol.speed, rescaled_start(nb, sol.speed))
+                if again.found and again.J1 < sol.J1 * (1 - WARM_COLD_REL_TOL):
+                    lower.append((sol.speed, nb.speed, sol.J1, again.J1))
+    assert not lower, f"(speed, from neighbour, returned J1, lower J1 found): {lower}"
+
+
+@pytest.mark.slow
+def test_multistart_reports_every_start_and_keeps_the_best() -> None:
+    sol = solve_gait_global(0.15)
+    assert sol.found
+    assert len(sol.starts) == len(COLD_STEP_LENGTHS) + N_PERTURBED
+    found = [r for r in sol.starts if r.found]
+    assert sol.n_converged == len(found) >= 1
+    assert sol.J1 == pytest.approx(min(r.J1 for r in found), rel=1e-12)
+    assert sol.J1_spread == pytest.approx(max(r.J1 for r in found) - min(r.J1 for r in found), abs=1e-15)
+    assert all(r.iterations >= 0 and r.status for r in sol.starts)
+
+
+@pytest.mark.slow
+def test_multistart_finds_the_lower_of_two_minima_at_slow_speed() -> None:
+    """Measured: at 0.15 m/s the cold start with d = 0.25 m ends in a minimum ~6% above the one the other
+    starts reach; the multi-start result is the lower one."""
+    single = GaitProblem().solve(0.15)
+    best = solve_gait_global(0.15)
+    assert single.found and best.found
+    assert best.n_minima >= 2, [(r.label, r.J1) for r in best.starts]
+    assert best.J1 < single.J1 * (1 - 0.01), (best.J1, single.J1)
 
 
 # ---------------------------------------------------------------------------------------------------------
