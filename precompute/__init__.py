@@ -13,10 +13,11 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__all__ = ["main", "run_job", "JobConfig", "JobResult", "KindCounts", "TaskFailure", "JobError", "JobLockedError"]
+__all__ = ["main", "run_job", "JobConfig", "JobResult", "KindCounts", "TaskFailure", "JobError", "JobLockedError",
+           "JobInterrupted"]
 
 _WHERE = {"main": "cli", "run_job": "job", "JobConfig": "job", "JobResult": "job", "KindCounts": "job",
-          "TaskFailure": "job", "JobError": "errors", "JobLockedError": "errors"}
+          "TaskFailure": "job", "JobError": "errors", "JobLockedError": "errors", "JobInterrupted": "interrupt"}
 
 
 def __getattr__(name: str) -> Any:

@@ -3,7 +3,8 @@
 Builds the orbit library (26) + (30) + (29) over a speed grid and publishes it atomically at PATH
 (``PATH/current``). Killed at any moment, the same command resumes from the staged entries. Exit codes:
 0 published, 1 not published (an entry raised, the cluster failed, another job holds PATH), 2 bad
-arguments, 130 interrupted (staged entries kept).
+arguments, 130 / 143 interrupted by SIGINT / SIGTERM (nothing published, the staged entries kept; a solve the
+signal cut short is not staged, see :mod:`precompute.interrupt`).
 """
 
 from __future__ import annotations
@@ -12,13 +13,10 @@ import argparse
 import logging
 import math
 import os
-import signal
 import statistics
 import sys
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 from gaitlib.errors import InvalidInputError
@@ -26,6 +24,7 @@ from gaitlib.library import LibrarySpec, speed_key
 from gaitlib.parameters import BipedParams
 
 from .errors import JobError
+from .interrupt import Interruption, JobInterrupted
 from .job import JobConfig, JobResult, run_job
 from .progress import LogReporter, NullReporter, Reporter, RichReporter
 from .tasks import KINDS
@@ -34,7 +33,7 @@ __all__ = ["main", "parse_speeds", "build_parser"]
 
 log = logging.getLogger("precompute")
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2  # interrupted: 128 + the signal (130 SIGINT, 143 SIGTERM)
 SPEED_LIMITS = (0.01, 2.0)  # [m/s] what LibrarySpec accepts
 MAX_JUMP_LIMITS = (0.0, 10.0)  # [m/s] open interval, as LibrarySpec
 STEPS_LIMITS = (1, 10)  # N of (29), as LibrarySpec
@@ -125,7 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m precompute",
         description="Build the orbit library over a speed grid: optimal gaits (26), connecting surfaces (30) and "
-                    "same-surface profiles (29); publish it atomically at --out. Killed, the same command resumes.",
+                    "same-surface profiles (29); publish it atomically at --out. Killed, the same command resumes. "
+                    "SIGINT (Ctrl-C) or SIGTERM stops it without publishing (exit status 130 / 143), keeping every "
+                    "entry solved so far staged.",
         epilog="Example: python -m precompute --speeds 0.15:0.30:0.01 --max-jump 0.05 --v-f 0.30 --steps 3 "
                "--out lib --workers 2")
     p.add_argument("--out", type=Path, required=True, metavar="PATH",
@@ -195,23 +196,6 @@ def _setup_logging(level: str, console: Any | None) -> None:
     logging.getLogger("distributed").setLevel(distributed_level.upper())
 
 
-@contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM ends the job like Ctrl-C: the cluster is shut down, the staged entries stay."""
-    def handler(signum: int, frame: FrameType | None) -> None:
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread: leave signals alone
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def summary(result: JobResult) -> str:
     """The table printed at the end of a job."""
     lines = []
@@ -236,7 +220,8 @@ def summary(result: JobResult) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the precompute job; returns the exit code (0 published, 1 not published, 2 usage, 130 interrupted)."""
+    """Run the precompute job; returns the exit code (0 published, 1 not published, 2 usage, 130 / 143
+    interrupted by SIGINT / SIGTERM)."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -255,12 +240,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             reporter = LogReporter()
     _setup_logging(args.log_level, console)
     try:
-        with _sigterm_as_interrupt():
-            result = run_job(config, reporter=reporter)
-    except KeyboardInterrupt:
-        log.error("interrupted: the entries solved so far stay staged under %s; run the same command again to "
-                  "resume", config.out / "staging")
-        return EXIT_INTERRUPTED
+        interruption = Interruption()
+        with interruption.installed():
+            result = run_job(config, reporter=reporter, interruption=interruption)
+    except KeyboardInterrupt as exc:  # JobInterrupted, or a KeyboardInterrupt from outside the handlers
+        code = exc.exit_code if isinstance(exc, JobInterrupted) else interruption.exit_code
+        log.error("%s: nothing published; the entries solved so far stay staged under %s; run the same command "
+                  "again to resume", exc or "interrupted", config.out / "staging")
+        return code
     except JobError as exc:
         log.error("%s", exc)
         return EXIT_FAILED

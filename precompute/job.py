@@ -17,6 +17,9 @@ records are still the same, so a re-solved gait can never be mixed with entries 
 When every entry is in, :func:`gaitlib.library.publish` writes a new version and switches ``current`` to
 it; then the staging directory is removed.
 
+Interrupted (SIGINT, SIGTERM; see :mod:`precompute.interrupt`), the job publishes nothing and stages no solve
+that the signal may have cut short; it raises :class:`~precompute.interrupt.JobInterrupted`.
+
 Executors (:mod:`precompute.executors`): in-process without Dask for one worker, else a
 ``distributed.LocalCluster`` of single-threaded worker processes, or an existing scheduler. The solvers
 are built once per worker process by gaitlib itself (its problem classes cache their builds), so tasks
@@ -45,6 +48,7 @@ from gaitlib.library import LibrarySpec, Staging, publish, speed_key
 
 from .errors import JobError, JobLockedError
 from .executors import Executor, make_executor
+from .interrupt import Interruption
 from .progress import NullReporter, Reporter
 from .tasks import KINDS, Key, Task
 
@@ -191,7 +195,9 @@ def _remove_stale_partials(out: Path) -> None:
 class _Run:
     """State of one run: what is known, what is submitted, the counts."""
 
-    def __init__(self, config: JobConfig, staging: Staging, executor: Executor, reporter: Reporter) -> None:
+    def __init__(self, config: JobConfig, staging: Staging, executor: Executor, reporter: Reporter,
+                 interruption: Interruption) -> None:
+        self.interruption = interruption
         self.spec = config.spec
         self.spec_dict = self.spec.to_dict()
         self.staging = staging
@@ -277,6 +283,17 @@ class _Run:
         self.executor.submit(task, self.spec_dict)
 
     def collect(self, task: Task, record: dict[str, Any] | None, error: BaseException | None) -> None:
+        if self.interruption.requested:  # the solve may have been cut short by the signal: only a success counts
+            try:
+                ok = error is None and record is not None and _ok(task.kind, record)
+            except (KeyError, TypeError):
+                ok = False
+            if self.interruption.discards(f"{task.kind} {_fmt(task.key)}", record if error is None else None, ok):
+                self.interruption.check()
+        with self.interruption.deferred():  # a signal now takes effect once the entry is staged and counted
+            self._collect(task, record, error)
+
+    def _collect(self, task: Task, record: dict[str, Any] | None, error: BaseException | None) -> None:
         if error is not None or record is None:
             self.counts[task.kind].errors += 1
             message = "".join(traceback.format_exception_only(type(error), error)).strip() if error else "no record"
@@ -310,16 +327,24 @@ def _fmt(key: Key) -> str:
     return " -> ".join(f"{v:g}" for v in key) + " m/s"
 
 
-def run_job(config: JobConfig, *, reporter: Reporter | None = None) -> JobResult:
+def run_job(config: JobConfig, *, reporter: Reporter | None = None,
+            interruption: Interruption | None = None) -> JobResult:
     """Build (or finish building) the library ``config.spec`` at ``config.out`` and publish it.
 
     Entries staged by an earlier, interrupted run of the same spec are reused. Nothing is published if a
     task raised (``result.failures``); the staged entries stay, so running again retries only those.
 
+    Args:
+        interruption: where the signal handlers record SIGINT/SIGTERM (see :mod:`precompute.interrupt`;
+            installed by the command line). Without one, signals are not looked at.
+
     Raises:
         JobLockedError: another job holds the library directory. JobError: the cluster cannot be used.
+        JobInterrupted: a signal came; nothing was published (unless it came during the publish itself, which
+            is then completed) and no solve it may have cut short was staged.
     """
     reporter = reporter or NullReporter()
+    interruption = interruption or Interruption()
     t0 = time.perf_counter()
     spec = config.spec
     with library_lock(config.out):
@@ -332,7 +357,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None) -> JobResult
                  len(spec.same_surface_pairs()), spec.v_f, spec.steps, executor.description)
         try:
             with executor:
-                state = _Run(config, staging, executor, reporter)
+                state = _Run(config, staging, executor, reporter, interruption)
                 state.run()
         finally:
             reporter.close()
@@ -343,15 +368,20 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None) -> JobResult
                       "to retry only the rest", len(state.failures), sum(len(r) for r in state.records.values()),
                       staging.dir)
         else:
+            interruption.check()  # a signal after the last entry: nothing is published
             by_key = {k: [_public(state.records[k][key]) for key in sorted(state.records[k])] for k in KINDS}
-            try:
-                result.version = publish(config.out, spec, by_key["gaits"], by_key["connections"],
-                                         by_key["same_surface"])
-            except KeyError as exc:  # a staged record of an older layout under the same code version
-                raise JobError(f"a record lacks the field {exc} that this gaitlib writes: {staging.dir} holds "
-                               f"entries made by other code of the same version; delete it and run again") from exc
-            staging.remove()
-            with contextlib.suppress(OSError):  # staging/ itself, if no other spec has entries there
-                staging.dir.parent.rmdir()
+            with interruption.deferred():  # begun, the publish is completed (it is atomic and short)
+                try:
+                    result.version = publish(config.out, spec, by_key["gaits"], by_key["connections"],
+                                             by_key["same_surface"])
+                except KeyError as exc:  # a staged record of an older layout under the same code version
+                    raise JobError(f"a record lacks the field {exc} that this gaitlib writes: {staging.dir} holds "
+                                   f"entries made by other code of the same version; delete it and run again"
+                                   ) from exc
+                staging.remove()
+                with contextlib.suppress(OSError):  # staging/ itself, if no other spec has entries there
+                    staging.dir.parent.rmdir()
+                if interruption.requested:
+                    log.warning("the signal came while publishing; the publish was completed: %s", result.version)
     result.wall_time = time.perf_counter() - t0
     return result

@@ -1,9 +1,13 @@
 """The precompute job (``python -m precompute``), run for real: a job killed with SIGKILL and restarted
-ends with the same library and reuses what it had staged; a reader never sees a partial library; a
-2-worker LocalCluster builds the same library as the serial run; bad arguments exit 2 naming the flag."""
+ends with the same library and reuses what it had staged; a job interrupted with SIGINT or SIGTERM at any
+moment publishes nothing, stages no solve the signal cut short, exits 130 / 143 and resumes; a reader never
+sees a partial library; a 2-worker LocalCluster builds the same library as the serial run; bad arguments exit 2
+naming the flag."""
 
 from __future__ import annotations
 
+import json
+import os
 import re
 import signal
 import subprocess
@@ -18,6 +22,7 @@ import zarr
 
 from gaitlib.library import LibraryError, OrbitLibrary
 from precompute import main
+from precompute.interrupt import INTERRUPTED_STATUSES
 from precompute.job import library_lock
 
 # --- the small grid: 3 gaits, 4 connections (max jump 0.01 m/s), 6 same-surface pairs on v_f = 0.30 ---
@@ -140,6 +145,83 @@ def test_killed_job_resumes_to_the_same_library_reusing_its_staged_entries(tmp_p
     assert re.search(r"gaits\s+3\s+3\s+0\s+0\s+0\s+3\s+0\s", resumed.stdout), resumed.stdout  # all 3 reused
     assert_same_library(library_arrays(out), reference, RESUME_REL_TOL)
     assert not staged_entries(out), "staging is removed once published"
+
+
+# the grid of the interrupt test (issue 11): 2 gaits, 2 connections, 2 same-surface pairs
+SMALL_GRID_ARGS = ["--speeds", "0.28:0.30:0.02", "--max-jump", "0.02", "--v-f", "0.30", "--steps", "3"]
+MID_SOLVE_DELAY = 0.3  # [s] after an entry is staged the next solve runs (a gait takes 1 s or more to solve)
+
+
+def current_target(out: Path) -> str | None:
+    link = out / "current"
+    return os.readlink(link) if link.is_symlink() else None
+
+
+def staged_statuses(out: Path) -> list[str]:
+    return [json.loads(p.read_text())["record"]["status"] for p in staged_entries(out)]
+
+
+def interrupted_job(out: Path, log_path: Path, sig: signal.Signals, *, after_log: str | None = None,
+                    after_entries: int | None = None, delay: float = 0.0) -> tuple[int, str]:
+    """Start a serial job on the small grid, send ``sig`` once its log shows ``after_log`` or once
+    ``after_entries`` entries are staged (then ``delay`` seconds later), and return its exit status and log."""
+    with log_path.open("w") as log:
+        proc = subprocess.Popen([sys.executable, "-m", "precompute", *SMALL_GRID_ARGS, "--out", str(out),
+                                 "--workers", "1", "--no-progress", "--log-level", "INFO"],
+                                stdout=log, stderr=subprocess.STDOUT, text=True)
+        deadline = time.monotonic() + JOB_TIMEOUT
+        while not ((after_log is not None and after_log in log_path.read_text())
+                   or (after_entries is not None and len(staged_entries(out)) >= after_entries)):
+            assert proc.poll() is None, f"the job ended before the signal:\n{log_path.read_text()}"
+            assert time.monotonic() < deadline, "the job never got there"
+            time.sleep(POLL)
+        time.sleep(delay)
+        proc.send_signal(sig)
+        rc = proc.wait(timeout=JOB_TIMEOUT)
+    return rc, log_path.read_text()
+
+
+@pytest.mark.slow
+def test_signal_at_any_moment_publishes_nothing_and_the_job_resumes(tmp_path: Path) -> None:
+    """SIGINT / SIGTERM before the first solve finished, in the middle of a solve, and later while a library is
+    already published: exit 130 / 143, nothing published (current unchanged), no solve cut short by the signal
+    staged (CasADi turns the KeyboardInterrupt into a failed solve, NonIpopt_Exception_Thrown); then the same
+    command resumes from the staged entries and publishes."""
+    out = tmp_path / "lib"
+    # 1. SIGINT while the first gait is being solved (its solver being built): at most that gait is kept, and
+    #    only if its solve was not cut short (CasADi may finish a build it was in when the signal came)
+    rc, log = interrupted_job(out, tmp_path / "1.log", signal.SIGINT, after_log="building orbit library")
+    assert rc == 130, log
+    assert current_target(out) is None and len(staged_entries(out)) <= 1, log
+    assert not INTERRUPTED_STATUSES & set(staged_statuses(out)), log
+    assert "nothing published" in log and "published at" not in log
+
+    # 2. SIGTERM in the middle of the next solve: what was staged stays, the solve cut short is not staged
+    rc, log = interrupted_job(out, tmp_path / "2.log", signal.SIGTERM, after_entries=len(staged_entries(out)) + 1,
+                              delay=MID_SOLVE_DELAY)
+    assert rc == 143, log
+    assert current_target(out) is None, log
+    staged = staged_statuses(out)
+    assert staged and not INTERRUPTED_STATUSES & set(staged), (staged, log)
+
+    # 3. the same command resumes from what is staged and publishes
+    resumed = subprocess.run([sys.executable, "-m", "precompute", *SMALL_GRID_ARGS, "--out", str(out), "--workers",
+                              "1", "--no-progress"], capture_output=True, text=True, timeout=JOB_TIMEOUT)
+    assert resumed.returncode == 0, resumed.stderr[-4000:]
+    assert f"reusing {len(staged)} staged entries" in resumed.stderr, resumed.stderr
+    published = current_target(out)
+    assert published is not None
+    lib = OrbitLibrary.open(out)
+    assert lib.attrs["counts"] == {"gaits": 2, "connections": 2, "same_surface": 2}
+    assert not INTERRUPTED_STATUSES & set(lib.gait_statuses().values())
+
+    # 4. a rebuild interrupted later (gaits done, connections running): the published library stays current
+    versions = sorted(p.name for p in (out / "versions").iterdir())
+    rc, log = interrupted_job(out, tmp_path / "4.log", signal.SIGINT, after_entries=3, delay=MID_SOLVE_DELAY)
+    assert rc == 130, log
+    assert current_target(out) == published and sorted(p.name for p in (out / "versions").iterdir()) == versions
+    assert not INTERRUPTED_STATUSES & set(staged_statuses(out)), log
+    assert OrbitLibrary.open(out).path == lib.path  # readers still get the complete library
 
 
 # ---------------------------------------------------------------------------------------- readers
