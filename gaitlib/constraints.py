@@ -1,4 +1,4 @@
-"""Constraints of the default problem (DESIGN.md section 4) as margins that are >= 0 when satisfied.
+"""Constraints of the default problem (docs/design.md section 4) as margins that are >= 0 when satisfied.
 
 One definition serves the optimiser (called on CasADi symbols at its nodes) and the checker (called on
 numbers on a fine grid): the served gait is judged by the same formulas that shaped it.

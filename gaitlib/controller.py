@@ -7,7 +7,7 @@ Asking for (O1)-(O2), dz2 = -eps (z2 - v_d) and ddy2 = -2 eps dy2 - eps^2 y2, gi
 
     u = A^-1 (desired - L_f),  A = H M^-1 (the decoupling matrix (18)),
 
-which is (17) with the sign the seed drops (DESIGN.md section 7). Since A^-1 = M H^-1, this is computed as
+which is (17) with the sign the seed drops (docs/design.md section 7). Since A^-1 = M H^-1, this is computed as
 u = M ddq* + C dq + G with ddq* = H^-1 (desired - dH dq): no explicit inverse of M is formed.
 """
 

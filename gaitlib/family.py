@@ -222,7 +222,7 @@ class FamilyRow:
         J1_fixed: J1 of O(v, alpha(v_f)) on the fixed surface (red) [-]; NaN if that orbit does not exist.
         optimal_found: (26) converged at v and its gait passed the fine-grid re-check.
         optimal_status: IPOPT's return status at v.
-        fixed_feasible: O(v, alpha(v_f)) satisfies every DESIGN.md section 4 constraint on the fine grid.
+        fixed_feasible: O(v, alpha(v_f)) satisfies every docs/design.md section 4 constraint on the fine grid.
         fixed_violations: the constraints O(v, alpha(v_f)) violates, with their (negative) margins.
         multiplier_optimal, multiplier_fixed: step-to-step multipliers (|.| < 1: stable).
         period_optimal, period_fixed: step durations T [s].

@@ -4,7 +4,7 @@ Kinematics of the named points, the floating-base dynamics (D1), the pinned sing
 M(q) ddq + C(q, dq) dq + G(q) = u, the contact wrench lambda of (D1)-(D2) and the contact quantities
 (D3)-(D5), and the domain / guard quantities (7)-(8).
 
-Coordinates follow DESIGN.md section 2: absolute link angles th0..th5 (stance foot, stance shin, stance
+Coordinates follow docs/design.md section 2: absolute link angles th0..th5 (stance foot, stance shin, stance
 thigh, swing thigh, swing shin, swing foot), relative joint angles q_i = th_i - th_{i-1}; the floating
 base adds (x, y, th0) of the stance sole mid-point in front of q. Every formula is written once, in
 CasADi SX, and exposed as named ``casadi.Function`` objects (:class:`SymbolicModel`) and as numpy calls
@@ -225,7 +225,7 @@ def _vec(name: str, value: object) -> np.ndarray:
 
 
 class Biped:
-    """Numpy interface to the pinned single-support model of one robot (DESIGN.md section 2).
+    """Numpy interface to the pinned single-support model of one robot (docs/design.md section 2).
 
     Args:
         params: robot parameters; ``None`` means the default robot.

@@ -1,4 +1,4 @@
-"""Gait optimisation (26): min J1 (25) over the surface, on its periodic orbit, s.t. DESIGN.md section 4.
+"""Gait optimisation (26): min J1 (25) over the surface, on its periodic orbit, s.t. docs/design.md section 4.
 
 Decision variables (23): the pre-impact configuration q- (5), the interior Bezier columns alpha_2..alpha_5
 (16), the step time T and the post-impact hip velocity z2+. Everything else follows:
@@ -129,7 +129,7 @@ class GaitSolution:
     """A solution of (26) that judges itself.
 
     ``found`` is true only when IPOPT converged *and* the gait passes the fine-grid re-check (every
-    constraint of DESIGN.md section 4 on 401 points, (N1), periodicity and stability); ``reason`` says why
+    constraint of docs/design.md section 4 on 401 points, (N1), periodicity and stability); ``reason`` says why
     not otherwise. ``orbit`` is the independent re-evaluation of O(speed, alpha) (None if it failed).
     """
 
@@ -267,7 +267,7 @@ def knee_matrix(settings: GaitSettings) -> np.ndarray:
 
 def knee_rows(alpha: Any, settings: GaitSettings) -> Any:
     """Stance-knee (row 0, >= 0) and swing-knee (row 1, <= 0) values the knee bounds apply to, linear in
-    alpha: q2 = yd_2(tau) and q4 = yd_4(tau) on PZ_alpha (eq. (15), DESIGN.md section 4)."""
+    alpha: q2 = yd_2(tau) and q4 = yd_4(tau) on PZ_alpha (eq. (15), docs/design.md section 4)."""
     S = ca.DM(knee_matrix(settings))
     return ca.vertcat(alpha[1, :] @ S, alpha[3, :] @ S)
 
@@ -394,7 +394,7 @@ class GaitProblem(Problem):
 
     Args:
         params: robot parameters (default robot if None).
-        settings: problem settings (DESIGN.md section 4 defaults if None).
+        settings: problem settings (docs/design.md section 4 defaults if None).
         options: IPOPT options.
     """
 

@@ -158,7 +158,7 @@ class Orbit:
 
     @property
     def feasible(self) -> bool:
-        """All constraints of DESIGN.md section 4 hold on the fine grid, (N1) holds and the orbit is stable."""
+        """All constraints of docs/design.md section 4 hold on the fine grid, (N1) holds and the orbit is stable."""
         return not self.violations()
 
     def summary(self) -> dict[str, Any]:

@@ -1,6 +1,6 @@
 """Virtual constraints: actual outputs (14), Bezier desired outputs (15) and the phase (16).
 
-Actual outputs follow DESIGN.md section 2: ya(q) = (th5, q2, q3, q4), the absolute swing-foot angle,
+Actual outputs follow docs/design.md section 2: ya(q) = (th5, q2, q3, q4), the absolute swing-foot angle,
 the stance knee, the hip and the swing knee. Desired outputs are Bezier polynomials of degree
 M = 6 in the Bernstein form summed from k = 0 (the seed's sum from k = 1 drops the first term), so
 alpha is a 4 x 7 array of coefficients, one row per output.
@@ -96,7 +96,7 @@ def phase(z1: Any, z1_plus: Any, z1_minus: Any) -> Any:
 
 
 def actual_outputs_matrix() -> np.ndarray:
-    """The constant 4 x 5 matrix H0 with ya(q) = H0 q, eq. (14) in the coordinates of DESIGN.md."""
+    """The constant 4 x 5 matrix H0 with ya(q) = H0 q, eq. (14) in the coordinates of docs/design.md."""
     H0 = np.zeros((N_OUTPUTS, 5))
     H0[0, :] = 1.0  # th5 = q1 + ... + q5 (stance foot flat, th0 = 0)
     H0[1, 1] = 1.0  # stance knee q2

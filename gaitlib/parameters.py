@@ -1,4 +1,4 @@
-"""Robot parameters as data (DESIGN.md section 1).
+"""Robot parameters as data (docs/design.md section 1).
 
 :class:`BipedParams` is a frozen, validated description of the six-link planar biped with feet. It
 round-trips through plain dicts and JSON files, so another robot is one file away.
@@ -22,7 +22,7 @@ class BipedParams:
     """Geometry and inertia of the planar biped, in SI units.
 
     Inertias left as ``None`` take the slender-rod value ``m L^2 / 12`` about the link's CoM (the foot
-    uses its length ``foot_length``), as DESIGN.md section 1 prescribes.
+    uses its length ``foot_length``), as docs/design.md section 1 prescribes.
     """
 
     foot_length: float = 0.20  # [m] sole length L_foot; the ankle sits above its mid-point

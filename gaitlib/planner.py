@@ -285,7 +285,7 @@ def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same
         library: an :class:`~gaitlib.library.OrbitLibrary` to compose from; None solves on demand.
         chain: for "connecting": "equal" (equally spaced intermediate speeds, as in the seed) or "best" (the
             grid chain of least J2; needs a library). The plan's ``chain`` says which was used.
-        params, settings: robot and problem (default: DESIGN.md's, or the library's).
+        params, settings: robot and problem (default: docs/design.md's, or the library's).
         speed_range: speeds accepted without a library [m/s].
 
     Returns:

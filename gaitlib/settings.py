@@ -82,7 +82,7 @@ class Tolerances(_Data):
 
 @dataclasses.dataclass(frozen=True)
 class GaitSettings(_Data):
-    """The default gait problem (26) of DESIGN.md section 4.
+    """The default gait problem (26) of docs/design.md section 4.
 
     Attributes:
         epsilon: gain of (17) and (22) [1/s].
@@ -126,7 +126,7 @@ class GaitSettings(_Data):
 
 @dataclasses.dataclass(frozen=True)
 class SolverOptions(_Data):
-    """IPOPT options (MUMPS or SPRAL only: ma97 crashes the process, DESIGN.md section 7).
+    """IPOPT options (MUMPS or SPRAL only: ma97 crashes the process, docs/design.md section 7).
 
     Attributes:
         hessian: ``"exact"`` (second derivatives of the whole NLP, quadratic convergence) or

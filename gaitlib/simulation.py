@@ -16,7 +16,7 @@ combined into one CasADi Function per model and called through CasADi's buffer i
 microseconds per call, against ~50 us for a plain Python call of a Function).
 
 Conventions: ``t`` is absolute time, the state of step k is in the pinned coordinates of step k's stance
-foot (DESIGN.md section 2), and at an impact time the trajectory holds two samples, the pre-impact one
+foot (docs/design.md section 2), and at an impact time the trajectory holds two samples, the pre-impact one
 (the last of step k) and the post-impact one (the first of step k + 1).
 
 The full-order Poincare map P: x+ -> next x+ (post-impact state to post-impact state, 10-dim) is
@@ -334,7 +334,7 @@ class Simulation:
     - ``contact_margins``: dict with "normal_force" [N], "friction" (mu Fy - |Fx|) [N] and "zmp"
       (L/2 Fy - |M|) [N m], the minimum over the step's samples of the (D3)-(D5) margins;
     - ``min_swing_clearance``: min over samples with tau in CLEARANCE_WINDOW of min(toe, heel height) -
-      h_max sin(pi tau), h_max = 0.02 m by default (DESIGN.md section 4) [m] (NaN if no sample fell in
+      h_max sin(pi tau), h_max = 0.02 m by default (docs/design.md section 4) [m] (NaN if no sample fell in
       the window);
     - ``max_output_error``: max over the step's samples of |y2| (13) [rad].
 

@@ -11,7 +11,7 @@ and the two improvements as the seed defines them (Table I, last two columns):
 
     (J2(u1) - J2(u2)) / J2(u1) * 100,        (J2(u2) - J2(u3)) / J2(u2) * 100.
 
-The seed's numbers belong to another robot (DESIGN.md section 5): they are kept beside ours as data
+The seed's numbers belong to another robot (docs/design.md section 5): they are kept beside ours as data
 (:data:`SEED_TABLE1`) so that the orderings and percentages can be compared, not the absolute values. Each
 plan also says whether its constraints hold on the fine grid (``ok``): on PZ_alpha(0.30) the slow orbits
 violate the ZMP constraint, so u1 and u2 from or to slow speeds are the least-violating plans, not feasible
@@ -235,7 +235,7 @@ class Table1Result:
                   + (f"; fails for {_pairs(o['u2_not_better_than_u1'])}" if o["u2_not_better_than_u1"] else ""),
                   f"J2(u3) < J2(u2) (seed: every row): holds in {len(o['u3_beats_u2'])} of {len(self.rows)} rows"
                   + (f"; fails for {_pairs(o['u3_not_better_than_u2'])}" if o["u3_not_better_than_u2"] else ""),
-                  "ok = every solve converged and every constraint of DESIGN.md section 4 holds on the fine grid; "
+                  "ok = every solve converged and every constraint of docs/design.md section 4 holds on the fine grid; "
                   "a plan that is not ok is (29)'s least-violating plan (elastic contact slack) or a ramp that "
                   "breaks a constraint."]
         for r in self.rows:
@@ -338,7 +338,7 @@ def table1(*, v_f: float = 0.30, steps: int = 3, rows: Sequence[tuple[float, flo
         v_f: the speed of the surface carrying u1 and u2 [m/s].
         steps: N, the number of transition steps.
         rows: the transitions (v1, v2) [m/s]; default the seed's 12 rows.
-        params, settings: robot and problem (defaults of DESIGN.md).
+        params, settings: robot and problem (defaults of docs/design.md).
 
     Returns:
         The :class:`Table1Result`. A plan whose solve raised a :class:`~gaitlib.errors.SolverFailedError` is

@@ -1,4 +1,4 @@
-"""An independent Pinocchio model of the planar biped, built by hand from BipedParams (DESIGN.md section 1-2).
+"""An independent Pinocchio model of the planar biped, built by hand from BipedParams (docs/design.md section 1-2).
 
 Nothing here uses gaitlib's kinematics: the robot is written down again as a Pinocchio kinematic tree.
 The robot lies in the world x-y plane (x forward, y up), every joint axis is the world z axis, angles are
@@ -77,7 +77,7 @@ def _xy(x: float, y: float) -> np.ndarray:
 
 
 def _rod_inertia(p: BipedParams, link: str) -> float:
-    """The inertia DESIGN.md prescribes (m L^2 / 12) unless the parameters give one explicitly."""
+    """The inertia docs/design.md prescribes (m L^2 / 12) unless the parameters give one explicitly."""
     given = getattr(p, f"{link}_inertia")
     if given is not None:
         return float(given)

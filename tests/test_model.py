@@ -31,7 +31,7 @@ Y1_TOL = 1e-12  # [m/s]
 
 BASE_RANGE = 1.0  # [m] random floating-base position
 
-EPSILON = 8.0  # [1/s] controller gain of (17), DESIGN.md section 4
+EPSILON = 8.0  # [1/s] controller gain of (17), docs/design.md section 4
 Z1_PLUS, Z1_MINUS = -0.12, 0.08  # [m]
 ALPHA_RANGE = 0.2  # [rad] random Bezier coefficients
 

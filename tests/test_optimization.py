@@ -1,4 +1,4 @@
-"""Gait optimisation (26): convergence over the Table I speeds, every DESIGN.md section 4 constraint re-checked
+"""Gait optimisation (26): convergence over the Table I speeds, every docs/design.md section 4 constraint re-checked
 here on a fine grid from the model (not from the optimiser's own margins), J1 against an independent
 quadrature, warm against cold starts, failures reported as failures, and input validation."""
 
@@ -31,7 +31,7 @@ from gaitlib.optimization import COLD_STEP_LENGTHS, N_PERTURBED, rescaled_start
 from gaitlib.outputs import actual_outputs, actual_outputs_matrix
 from gaitlib.zero_dynamics import reduced_state, step_time
 
-# --- the problem (DESIGN.md section 4) ---
+# --- the problem (docs/design.md section 4) ---
 CLEARANCE = 0.02  # [m] h(tau) = 0.02 sin(pi tau)
 MIN_STEP_LENGTH = 0.20  # [m]
 MAX_LANDING_SPEED = 0.10  # [m/s]

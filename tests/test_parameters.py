@@ -1,4 +1,4 @@
-"""BipedParams: the default robot of DESIGN.md section 1, round trips, validation."""
+"""BipedParams: the default robot of docs/design.md section 1, round trips, validation."""
 
 from __future__ import annotations
 

@@ -17,7 +17,7 @@ from gaitlib.simulation import (
 )
 from gaitlib.zero_dynamics import reduced_state, reduced_step
 
-SPEED = 0.3  # [m/s] the gait every test walks (DESIGN.md section 5: v_f = 0.30 m/s)
+SPEED = 0.3  # [m/s] the gait every test walks (docs/design.md section 5: v_f = 0.30 m/s)
 N_STEPS = 10
 PERTURBATION = 0.05  # [rad] added to the hip q3 and subtracted from the swing knee q4 at the start
 

@@ -5,7 +5,7 @@ three controllers each: ~80 s cold on two cores). The expensive full-order simul
 representative rows, 0.30 -> 0.25 and 0.15 -> 0.20, for each controller.
 
 The seed's orderings J2(u2) < J2(u1) and J2(u3) < J2(u2) are asserted per row; where this robot's physics
-disagrees, the assertion is a strict xfail carrying the measured numbers (DESIGN.md section 5: the orderings
+disagrees, the assertion is a strict xfail carrying the measured numbers (docs/design.md section 5: the orderings
 are results to measure, not targets to tune towards).
 """
 
@@ -32,7 +32,7 @@ from gaitlib.plans import TransitionPlan
 from gaitlib.table1 import SEED_TABLE1, TABLE1_ROWS, Table1Result, Table1Row, improvement, table1
 from gaitlib.transitions import MAX_STEPS, connection, optimal_gait
 
-V_F = 0.30  # [m/s] the surface of u1 and u2 (DESIGN.md section 5)
+V_F = 0.30  # [m/s] the surface of u1 and u2 (docs/design.md section 5)
 N = 3  # transition steps
 SPEED_RANGE = (0.15, 0.30)  # [m/s] what plan_transition accepts by default
 
