@@ -54,13 +54,13 @@ ROW_IDS = [f"{a:.2f}->{b:.2f}" for a, b in TABLE1_ROWS]
 CONTROLLERS = ("u1", "u2", "u3")
 SIMULATED_ROWS = ((0.30, 0.25), (0.15, 0.20))
 
-# Rows where J2(u3) >= J2(u2) was measured on this robot (every row; see README "Table I on this robot" for the
+# Rows where J2(u3) >= J2(u2) was measured on this robot (7 of 12; see README "Table I on this robot" for the
 # numbers, which the failing assertion also prints). The reason is physics, stated below.
-MEASURED_U3_U2 = set(TABLE1_ROWS)
+MEASURED_U3_U2 = {(0.15, 0.20), (0.15, 0.22), (0.30, 0.25), (0.30, 0.23), (0.30, 0.21), (0.30, 0.19), (0.30, 0.17)}
 U3_U2_REASON = (
-    "physics of this robot, not a bug: J1 falls steeply with speed while another speed's optimal surface gains "
-    "at most 5% (Fig. 2), so (29) runs near 0.30 m/s and slows in the last step, whereas the (30) chain is pinned "
-    "to the intermediate orbits at every impact (README, 'Table I on this robot')"
+    "physics of this robot, not a bug: J1 falls steeply with speed, and (29)'s ends-only conditions let it run "
+    "near 0.30 m/s mid-transition, whereas the (30) chain is pinned to the intermediate orbits at every impact; "
+    "u3 wins only where the start on PZ_alpha(0.30) is costly enough (README, 'Table I on this robot')"
 )
 
 
@@ -137,11 +137,9 @@ def test_ramp_reports_its_finite_distance_from_final_orbit(table, v1, v2):
 
 
 # -------------------------------------------------------------------------------------- (30) connections
-CONNECTION_NOT_FOUND = {
-    (0.15, 0.26): "the (30) link 0.2233 -> 0.26 m/s converges (Solve_Succeeded, TR1 ~1e-11) but its swing toe "
-    "dips ~1.1e-4 m under h(tau) between the optimiser's 41 nodes (fine-grid tolerance 1e-4 m), so found=False; "
-    "the chain's status and violations report it and the u3 plan is not ok",
-}
+# (30) links of the Table I chains measured not found (none since 0.2: in 0.1, 0.2233 -> 0.26 m/s dipped 1.1e-4 m
+# under the clearance profile between the nodes; the clearance is now also imposed at 100 phases)
+CONNECTION_NOT_FOUND: dict[tuple[float, float], str] = {}
 CONNECTION_CASES = [pytest.param(a, b, id=i, marks=pytest.mark.xfail(strict=True, reason=CONNECTION_NOT_FOUND[(a, b)])
                                  if (a, b) in CONNECTION_NOT_FOUND else ())
                     for (a, b), i in zip(TABLE1_ROWS, ROW_IDS, strict=True)]
