@@ -30,7 +30,7 @@ def spd_solve(A: ca.SX, B: ca.SX) -> ca.SX:
             L[i][j] = (A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0.0))) / L[j][j]
     cols = []
     for c in range(B.shape[1]):
-        y = []
+        y: list[ca.SX] = []
         for i in range(n):  # L y = b
             y.append((B[i, c] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0.0))) / L[i][i])
         x = [ca.SX(0.0)] * n

@@ -35,13 +35,17 @@ import shutil
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import GaitlibError, InvalidInputError
 from .parameters import BipedParams
 from .settings import GaitSettings, SolverOptions
+
+if TYPE_CHECKING:
+    from .orbits import Orbit
+    from .zero_dynamics import Surface
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -308,7 +312,7 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     put(s, "profile", _stack(same_surface, "profile", (spec.steps, PROFILE_DEGREE + 1)))
     put(s, "duration", _stack(same_surface, "duration", (spec.steps,)))
 
-    attrs = {
+    attrs: dict[str, Any] = {
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,
         "manifest": _manifest(directory),
@@ -445,14 +449,14 @@ def same_surface_record(plan: Any, solve_time: float = float("nan")) -> dict[str
 # ----------------------------------------------------------------------------------------------- reading
 @dataclass(frozen=True)
 class StoredGait:
-    """An optimal surface as stored: it serves wherever a GaitSolution is read (surface, speed, params,
-    settings, epsilon, status, orbit)."""
+    """An optimal surface as stored: a :class:`~gaitlib.gait.Gait`, as is the solver's GaitSolution, so it
+    serves wherever a gait is read (surface, speed, params, settings, epsilon, found, status, orbit)."""
 
     speed: float
     found: bool
     status: str
     reason: str
-    surface: Any
+    surface: Surface
     J1: float
     period: float
     z2_plus: float
@@ -484,7 +488,7 @@ class StoredGait:
         return self.surface.step_length
 
     @functools.cached_property
-    def orbit(self) -> Any:
+    def orbit(self) -> Orbit:
         from .orbits import evaluate_orbit
 
         return evaluate_orbit(self.surface, self.speed, params=self.params, settings=self.settings)
@@ -527,7 +531,7 @@ class OrbitLibrary:
         version_dir = resolve_version(path)
         try:
             root = zarr.open_group(str(version_dir), mode="r")
-            attrs = dict(root.attrs)
+            attrs: dict[str, Any] = dict(root.attrs)  # JSON as written by write_version (the digest checks it)
         except Exception as exc:  # zarr raises several types for unreadable metadata
             raise LibraryCorruptError(f"cannot read the library metadata at {version_dir}: {exc}") from exc
         if attrs.get("format") != FORMAT:
@@ -556,8 +560,10 @@ class OrbitLibrary:
         try:
             for group in ("gaits", "connections", "same_surface"):
                 grp = root[group]
+                assert isinstance(grp, zarr.Group)  # write_version's layout, which the manifest has just checked
                 data[group] = {name: np.asarray(arr[...]) for name, arr in grp.arrays()}
-            margin_names = list(root["gaits"].attrs.get("margin_names", []))
+            gait_attrs: dict[str, Any] = dict(root["gaits"].attrs)
+            margin_names = list(gait_attrs.get("margin_names", []))
         except ValueError as exc:
             raise LibraryCorruptError(f"{version_dir} is corrupted: {exc}") from exc
         except KeyError as exc:

@@ -63,7 +63,7 @@ class _Chain:
 
     theta: list[ca.SX]  # absolute angles th0..th5
     points: dict[str, ca.SX]  # named points, 2-vectors
-    coms: list[tuple[float, float, ca.SX, ca.SX]]  # (mass, inertia, CoM position, absolute angle)
+    coms: list[tuple[float, float, ca.SX, ca.SX | None]]  # (mass, inertia, CoM position, absolute angle or None)
 
 
 def _chain(p: BipedParams, qf: ca.SX) -> _Chain:

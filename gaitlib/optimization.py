@@ -312,7 +312,9 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     cons = constraint_functions(model)
     pzf = pz_functions(model)
     eps = settings.epsilon
-    sym = ca.MX if options.graph == "mx" else ca.SX
+    # SX or MX (options.graph): the same code builds either graph; casadi's stubs overload each function per
+    # type, which cannot express that, so the symbols are typed Any
+    sym: Any = ca.MX if options.graph == "mx" else ca.SX
     x = sym.sym("x", N_X)
     v = sym.sym("v")
     s = _symbolic_step(model, x, v, eps)
@@ -367,8 +369,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     nlp = {"x": x, "p": v, "f": J1, "g": cons_g.expr}
     extra: dict[str, Any] = {}
     if options.hessian == "gauss-newton":
-        lam_f = ca.MX.sym("lam_f") if isinstance(x, ca.MX) else ca.SX.sym("lam_f")
-        lam_g = (ca.MX if isinstance(x, ca.MX) else ca.SX).sym("lam_g", len(cons_g))
+        lam_f: Any = ca.MX.sym("lam_f") if isinstance(x, ca.MX) else ca.SX.sym("lam_f")  # x's type (see sym)
+        lam_g: Any = (ca.MX if isinstance(x, ca.MX) else ca.SX).sym("lam_g", len(cons_g))
         # Gauss-Newton: 2 Jr^T Jr for the objective, constraint curvature left out. Cheap iterations (no
         # second derivatives of the dynamics) but linear convergence; see benchmarks/bench_gait.py.
         Jr = ca.jacobian(r, x)

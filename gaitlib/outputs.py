@@ -50,8 +50,8 @@ def bezier(alpha: Any, tau: Any) -> Any:
         return sum(alpha[:, k] * b[k] for k in range(len(b)))
     alpha = np.asarray(alpha, dtype=float)
     tau = np.asarray(tau, dtype=float)
-    b = np.array(bernstein(tau, alpha.shape[1] - 1))  # (M+1,) or (M+1, n)
-    return alpha @ b
+    basis = np.array(bernstein(tau, alpha.shape[1] - 1))  # (M+1,) or (M+1, n)
+    return alpha @ basis
 
 
 def bezier_derivative(alpha: Any, tau: Any, order: int = 1) -> Any:

@@ -53,7 +53,7 @@ def bezier_antiderivative_coefficients(c: Any) -> Any:
     A_{k+1} = (b_0 + ... + b_k) / (K + 1)."""
     K = c.shape[1] - 1
     if isinstance(c, (ca.SX, ca.MX, ca.DM)):
-        cols = [c[:, 0] * 0]
+        cols: list[Any] = [c[:, 0] * 0]  # of c's type (SX, MX or DM); horzcat is overloaded per type
         for k in range(K + 1):
             cols.append(cols[-1] + c[:, k] / (K + 1))
         return ca.horzcat(*cols)

@@ -18,6 +18,7 @@ import functools
 import logging
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,6 +29,7 @@ from scipy.optimize import brentq
 from ._nlp import BuiltNLP, Constraints, Problem, impact_scale, ipopt_options, path_scale
 from .constraints import PATH_KIND, constraint_functions, contact_margins
 from .errors import InvalidInputError, SolverFailedError
+from .gait import Gait
 from .model import NQ, symbolic_model
 from .optimization import ALPHA_BOX, KNEE_BACKOFF, GaitSolution, clenshaw_curtis, dense_clearance, knee_rows
 from .orbits import Orbit, evaluate_orbit
@@ -74,7 +76,7 @@ def _finish(method: str, v1: float, v2: float, entries: list[tuple[str, Surface,
 
 
 # --------------------------------------------------------------------------------------------- u1: ramp
-def ramp_plan(surface: GaitSolution, v1: float, v2: float, *, steps: int = 3) -> TransitionPlan:
+def ramp_plan(surface: Gait, v1: float, v2: float, *, steps: int = 3) -> TransitionPlan:
     """u1 of Remark 1 on ``surface`` = PZ_alpha(v_f): v_d linear from v1 to v2 over exactly ``steps`` steps."""
     n = _check_steps(steps)
     params, settings = surface.params, surface.settings
@@ -109,7 +111,7 @@ def ramp_plan(surface: GaitSolution, v1: float, v2: float, *, steps: int = 3) ->
 
 
 # ------------------------------------------------------------------------------------- u2: problem (29)
-def same_surface_plan(surface: Any, v1: float, v2: float, profiles: list[SpeedProfile], status: dict[str, str],
+def same_surface_plan(surface: Gait, v1: float, v2: float, profiles: list[SpeedProfile], status: dict[str, str],
                       orbits: tuple[Orbit, Orbit] | None = None) -> TransitionPlan:
     """The plan O(v1, alpha) -> transition steps with ``profiles`` -> O(v2, alpha) on one surface, as it runs
     (used for (29)'s solutions and for profiles read from a library)."""
@@ -200,7 +202,7 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
 class SameSurfaceProblem:
     """Problem (29) on one surface PZ_alpha(v_f) for N steps; the solver is built once and reused."""
 
-    def __init__(self, surface: GaitSolution, *, steps: int = 3, options: SolverOptions | None = None) -> None:
+    def __init__(self, surface: Gait, *, steps: int = 3, options: SolverOptions | None = None) -> None:
         self.surface = surface
         self.steps = _check_steps(steps)
         self.options = options or SolverOptions()
@@ -347,7 +349,7 @@ class ConnectingProblem(Problem):
     def built(self) -> BuiltNLP:
         return _build30(self.params, self.settings, self.options)
 
-    def solve(self, a: GaitSolution, b: GaitSolution) -> ConnectingSolution:
+    def solve(self, a: Gait, b: Gait) -> ConnectingSolution:
         """beta(a.speed, b.speed) from O(a.speed, alpha_a) onto PZ_alpha_b in one step."""
         from .plans import run_step, step_margins, violated
 
@@ -396,7 +398,7 @@ class ConnectingProblem(Problem):
                                   tr1_residual=tr1, violations=bad)
 
 
-def chain_plan(gaits: list[GaitSolution], connections: list[ConnectingSolution]) -> TransitionPlan:
+def chain_plan(gaits: Sequence[Gait], connections: list[ConnectingSolution]) -> TransitionPlan:
     """u3: one step of O(v1, alpha(v1)), the connecting steps as they chain, one step of alpha(v2)'s orbit.
 
     ``gaits`` are the optimal surfaces at v1, the intermediate speeds and v2; ``connections[k]`` connects
