@@ -18,6 +18,7 @@ from gaitlib.library import LibrarySpec
 
 from ._env import SINGLE_THREAD_ENV
 from .errors import JobError
+from .interrupt import Interruption
 from .tasks import PRIORITY, Task, solve_entry, spec_key
 
 __all__ = ["Outcome", "Executor", "SerialExecutor", "DaskExecutor", "make_executor"]
@@ -45,10 +46,12 @@ class Executor(Protocol):
 
 
 class SerialExecutor:
-    """Runs each task in this process when a result is asked for, highest priority first."""
+    """Runs each task in this process when a result is asked for, highest priority first. A signal noted by
+    ``interruption`` keeps interrupting the running solve until it ends (see :mod:`precompute.interrupt`)."""
 
-    def __init__(self) -> None:
+    def __init__(self, interruption: Interruption | None = None) -> None:
         self.description = "serial, in-process (1 worker)"
+        self.interruption = interruption or Interruption()
         self._queue: list[tuple[int, int, Task, dict[str, Any]]] = []
         self._seq = itertools.count()
 
@@ -67,7 +70,8 @@ class SerialExecutor:
     def next_completed(self) -> Outcome:
         _, _, task, spec = heapq.heappop(self._queue)
         try:
-            return task, solve_entry(task.kind, spec, task.args), None
+            with self.interruption.solving():
+                return task, solve_entry(task.kind, spec, task.args), None
         except Exception as exc:  # an internal fault of one entry: reported by the job, the others go on
             return task, None, exc
 
@@ -154,10 +158,12 @@ class DaskExecutor:
             fut.release()
 
 
-def make_executor(*, workers: int, scheduler: str | None = None, spec: LibrarySpec | None = None) -> Executor:
-    """Serial for one worker, else Dask: the scheduler at ``scheduler`` if given, else a new LocalCluster."""
+def make_executor(*, workers: int, scheduler: str | None = None, spec: LibrarySpec | None = None,
+                  interruption: Interruption | None = None) -> Executor:
+    """Serial for one worker, else Dask: the scheduler at ``scheduler`` if given, else a new LocalCluster.
+    (On Dask the solves run in other processes: a signal to this one ends the wait for them at once.)"""
     if scheduler is not None:
         return DaskExecutor(scheduler=scheduler, spec=spec)
     if workers == 1:
-        return SerialExecutor()
+        return SerialExecutor(interruption)
     return DaskExecutor(n_workers=workers, spec=spec)

@@ -1,13 +1,18 @@
 """SIGINT and SIGTERM end the job without publishing, whatever it is doing when they come.
 
-Why a flag and not just KeyboardInterrupt: IPOPT, run by CasADi inside this process, checks Python's signals
-during a solve, and CasADi turns the KeyboardInterrupt raised there into an ordinary failed solve (status
-``NonIpopt_Exception_Thrown``): the exception never reaches the job, which would then record the gait as
-failed, skip what depends on it, and publish. So the handler first notes the signal (:class:`Interruption`),
-then raises KeyboardInterrupt to cut the running solve short. After every solve the job asks
-:meth:`Interruption.discards`: a result that is not a success, coming back after a signal, is taken as cut
-short and not staged. Where an interruption would leave a half-done step (staging an entry, publishing), the
-handler only notes the signal (:meth:`Interruption.deferred`) and the job stops right after the step.
+Why a flag and not just KeyboardInterrupt: IPOPT, run by CasADi inside this process (the serial executor),
+checks Python's signals during a solve, and CasADi turns the KeyboardInterrupt raised there into an ordinary
+failed solve (status ``NonIpopt_Exception_Thrown``). The exception never reaches the job, which would then
+record the gait as failed, skip what depends on it, and publish; and an entry made of several solves (the
+multi-start sweep of (26)) would simply go on with its next start. So:
+
+- the handler notes the signal (:class:`Interruption`) and raises KeyboardInterrupt (:class:`JobInterrupted`);
+- while a solve runs in this process (:meth:`Interruption.solving`), it then keeps interrupting it every
+  ``PUMP_PERIOD`` seconds (SIGALRM), so that an entry of many solves ends promptly too;
+- every result that comes back after the signal is dropped, not staged, whatever its status: it may have been
+  cut short (:meth:`Interruption.discards`);
+- where an interruption would leave a half-done step (staging an entry, publishing), the signal is only noted
+  (:meth:`Interruption.deferred`) and acted on right after the step.
 
 The job ends with :class:`JobInterrupted` (a KeyboardInterrupt) and exit status 128 + the signal's number:
 130 for SIGINT, 143 for SIGTERM. Every entry staged before is kept, so the same command resumes.
@@ -22,11 +27,12 @@ from collections.abc import Iterator
 from types import FrameType
 from typing import Any
 
-__all__ = ["Interruption", "JobInterrupted", "INTERRUPTED_STATUSES"]
+__all__ = ["Interruption", "JobInterrupted", "INTERRUPTED_STATUSES", "PUMP_PERIOD"]
 
 log = logging.getLogger(__name__)
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+PUMP_PERIOD = 0.1  # [s] how often a solve running after the signal is interrupted again
 # what a solve cut short by KeyboardInterrupt reports (IPOPT through CasADi; CasADi's own stop)
 INTERRUPTED_STATUSES = frozenset({"NonIpopt_Exception_Thrown", "User_Requested_Stop", "Interrupted"})
 
@@ -44,11 +50,13 @@ class JobInterrupted(KeyboardInterrupt):
 
 
 class Interruption:
-    """The signals received by the job (the first one counts) and the handler that records them."""
+    """The signal received by the job (the first one counts) and the handlers that record it."""
 
     def __init__(self) -> None:
         self.signum: int | None = None
         self._deferring = 0
+        self._solving = False
+        self._previous_alarm: Any = None  # SIGALRM's handler while the pump runs, else None
 
     @property
     def requested(self) -> bool:
@@ -59,30 +67,65 @@ class Interruption:
         """128 + the signal's number (130 SIGINT, 143 SIGTERM); 130 if none was recorded."""
         return 128 + (self.signum if self.signum is not None else signal.SIGINT)
 
+    # ------------------------------------------------------------------------------------ handlers
     def handle(self, signum: int, frame: FrameType | None) -> None:
-        """The signal handler: note the signal; outside a deferred step, stop what runs now."""
-        first = self.signum is None
-        if first:
+        """SIGINT/SIGTERM: note the signal; outside a deferred step, stop what runs now."""
+        if self.signum is None:
             self.signum = signum
             log.warning("%s received: stopping (the entries staged so far are kept)", signal.Signals(signum).name)
+        if self._solving:
+            self._start_pump()
         if self._deferring == 0:
-            raise JobInterrupted(self.signum if self.signum is not None else signum)
+            raise JobInterrupted(self.signum)
 
+    def _pump(self, signum: int, frame: FrameType | None) -> None:
+        """SIGALRM after the signal: interrupt the solve again (CasADi swallowed the last KeyboardInterrupt)."""
+        if not self._solving or self.signum is None:
+            self._stop_pump()
+        elif self._deferring == 0:
+            raise JobInterrupted(self.signum)
+
+    def _start_pump(self) -> None:
+        if self._previous_alarm is None:
+            self._previous_alarm = signal.signal(signal.SIGALRM, self._pump)
+            signal.setitimer(signal.ITIMER_REAL, PUMP_PERIOD, PUMP_PERIOD)
+
+    def _stop_pump(self) -> None:
+        if self._previous_alarm is not None:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            # a SIGALRM tripped but not yet handled is skipped by Python once its handler is the default again
+            signal.signal(signal.SIGALRM, self._previous_alarm)
+            self._previous_alarm = None
+
+    # ------------------------------------------------------------------------------------- the job's side
     def check(self) -> None:
         """Raise JobInterrupted if a signal came."""
         if self.signum is not None:
             raise JobInterrupted(self.signum)
 
-    def discards(self, kind: str, record: dict[str, Any] | None, ok: bool) -> bool:
-        """Whether a solve that came back is to be dropped (not staged): after a signal, anything but a success
-        may have been cut short by it (status ``NonIpopt_Exception_Thrown`` and the like)."""
-        if self.signum is None or (record is not None and ok):
+    def discards(self, what: str, record: dict[str, Any] | None) -> bool:
+        """Whether a result that came back is to be dropped (not staged): after the signal, any may have been
+        cut short by it (a failed solve with status ``NonIpopt_Exception_Thrown``, or the best of the starts
+        that were not cut short), so none is staged; it is solved again on the next run."""
+        if self.signum is None:
             return False
         status = None if record is None else record.get("status")
-        why = "its solver was interrupted" if status in INTERRUPTED_STATUSES else "it may have been cut short"
-        log.warning("not staging the %s entry that ended after the signal with status %s: %s; it is solved again "
-                    "on the next run", kind, status, why)
+        why = "its solver was interrupted" if status in INTERRUPTED_STATUSES else "the signal may have cut it short"
+        log.warning("not staging %s, which came back after the signal (status %s): %s; it is solved again on the "
+                    "next run", what, status, why)
         return True
+
+    @contextlib.contextmanager
+    def solving(self) -> Iterator[None]:
+        """A solve running in this process: after a signal it is interrupted again and again until it ends."""
+        self._solving = True
+        try:
+            if self.signum is not None:
+                raise JobInterrupted(self.signum)
+            yield
+        finally:
+            self._solving = False  # first: a SIGALRM from now on only stops the pump
+            self._stop_pump()
 
     @contextlib.contextmanager
     def deferred(self) -> Iterator[None]:
@@ -106,5 +149,7 @@ class Interruption:
         try:
             yield self
         finally:
+            self._solving = False
+            self._stop_pump()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)

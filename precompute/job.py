@@ -17,8 +17,9 @@ records are still the same, so a re-solved gait can never be mixed with entries 
 When every entry is in, :func:`gaitlib.library.publish` writes a new version and switches ``current`` to
 it; then the staging directory is removed.
 
-Interrupted (SIGINT, SIGTERM; see :mod:`precompute.interrupt`), the job publishes nothing and stages no solve
-that the signal may have cut short; it raises :class:`~precompute.interrupt.JobInterrupted`.
+Interrupted (SIGINT, SIGTERM; see :mod:`precompute.interrupt`), the job publishes nothing and stages nothing
+that comes back after the signal (it may have been cut short); it raises
+:class:`~precompute.interrupt.JobInterrupted`.
 
 Executors (:mod:`precompute.executors`): in-process without Dask for one worker, else a
 ``distributed.LocalCluster`` of single-threaded worker processes, or an existing scheduler. The solvers
@@ -283,13 +284,9 @@ class _Run:
         self.executor.submit(task, self.spec_dict)
 
     def collect(self, task: Task, record: dict[str, Any] | None, error: BaseException | None) -> None:
-        if self.interruption.requested:  # the solve may have been cut short by the signal: only a success counts
-            try:
-                ok = error is None and record is not None and _ok(task.kind, record)
-            except (KeyError, TypeError):
-                ok = False
-            if self.interruption.discards(f"{task.kind} {_fmt(task.key)}", record if error is None else None, ok):
-                self.interruption.check()
+        # after a signal nothing is staged: the solve may have been cut short by it, whatever it reports
+        if self.interruption.discards(f"the {task.kind} entry {_fmt(task.key)}", record if error is None else None):
+            self.interruption.check()
         with self.interruption.deferred():  # a signal now takes effect once the entry is staged and counted
             self._collect(task, record, error)
 
@@ -341,7 +338,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
     Raises:
         JobLockedError: another job holds the library directory. JobError: the cluster cannot be used.
         JobInterrupted: a signal came; nothing was published (unless it came during the publish itself, which
-            is then completed) and no solve it may have cut short was staged.
+            is then completed) and nothing that came back after it was staged.
     """
     reporter = reporter or NullReporter()
     interruption = interruption or Interruption()
@@ -350,7 +347,8 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
     with library_lock(config.out):
         _remove_stale_partials(config.out)
         staging = Staging(config.out, spec)
-        executor = make_executor(workers=config.n_workers, scheduler=config.scheduler, spec=spec)
+        executor = make_executor(workers=config.n_workers, scheduler=config.scheduler, spec=spec,
+                                 interruption=interruption)
         log.info("building orbit library %s at %s: %d speeds %g..%g m/s, %d connections (max jump %g m/s), "
                  "%d same-surface pairs on v_f = %g m/s, N = %d; %s", spec.key(), config.out, len(spec.speeds),
                  spec.speeds[0], spec.speeds[-1], len(spec.connection_pairs()), spec.max_jump,

@@ -150,6 +150,7 @@ def test_killed_job_resumes_to_the_same_library_reusing_its_staged_entries(tmp_p
 # the grid of the interrupt test (issue 11): 2 gaits, 2 connections, 2 same-surface pairs
 SMALL_GRID_ARGS = ["--speeds", "0.28:0.30:0.02", "--max-jump", "0.02", "--v-f", "0.30", "--steps", "3"]
 MID_SOLVE_DELAY = 0.3  # [s] after an entry is staged the next solve runs (a gait takes 1 s or more to solve)
+SOLVING_DELAY = 2.0  # [s] after the job says it is solving, its first entry (the gaits' multi-start sweep) runs
 
 
 def current_target(out: Path) -> str | None:
@@ -183,17 +184,15 @@ def interrupted_job(out: Path, log_path: Path, sig: signal.Signals, *, after_log
 
 @pytest.mark.slow
 def test_signal_at_any_moment_publishes_nothing_and_the_job_resumes(tmp_path: Path) -> None:
-    """SIGINT / SIGTERM before the first solve finished, in the middle of a solve, and later while a library is
-    already published: exit 130 / 143, nothing published (current unchanged), no solve cut short by the signal
-    staged (CasADi turns the KeyboardInterrupt into a failed solve, NonIpopt_Exception_Thrown); then the same
-    command resumes from the staged entries and publishes."""
+    """SIGINT / SIGTERM before the first solve finished, in the middle of a later solve, and in the middle of a
+    rebuild while a library is published: exit 130 / 143, nothing published (current unchanged), nothing that
+    came back after the signal staged (CasADi turns the KeyboardInterrupt into a failed solve,
+    NonIpopt_Exception_Thrown); then the same command resumes from the staged entries and publishes."""
     out = tmp_path / "lib"
-    # 1. SIGINT while the first gait is being solved (its solver being built): at most that gait is kept, and
-    #    only if its solve was not cut short (CasADi may finish a build it was in when the signal came)
+    # 1. SIGINT while the first gait is being solved: nothing is kept
     rc, log = interrupted_job(out, tmp_path / "1.log", signal.SIGINT, after_log="building orbit library")
     assert rc == 130, log
-    assert current_target(out) is None and len(staged_entries(out)) <= 1, log
-    assert not INTERRUPTED_STATUSES & set(staged_statuses(out)), log
+    assert current_target(out) is None and not staged_entries(out), log
     assert "nothing published" in log and "published at" not in log
 
     # 2. SIGTERM in the middle of the next solve: what was staged stays, the solve cut short is not staged
@@ -215,9 +214,10 @@ def test_signal_at_any_moment_publishes_nothing_and_the_job_resumes(tmp_path: Pa
     assert lib.attrs["counts"] == {"gaits": 2, "connections": 2, "same_surface": 2}
     assert not INTERRUPTED_STATUSES & set(lib.gait_statuses().values())
 
-    # 4. a rebuild interrupted later (gaits done, connections running): the published library stays current
+    # 4. a rebuild interrupted in the middle of its first solves: the published library stays current
     versions = sorted(p.name for p in (out / "versions").iterdir())
-    rc, log = interrupted_job(out, tmp_path / "4.log", signal.SIGINT, after_entries=3, delay=MID_SOLVE_DELAY)
+    rc, log = interrupted_job(out, tmp_path / "4.log", signal.SIGINT, after_log="solving every entry",
+                              delay=SOLVING_DELAY)
     assert rc == 130, log
     assert current_target(out) == published and sorted(p.name for p in (out / "versions").iterdir()) == versions
     assert not INTERRUPTED_STATUSES & set(staged_statuses(out)), log
