@@ -34,11 +34,21 @@ NO_LIMIT = 3600.0  # [s] a solve_timeout no solve reaches: tests about answers, 
 
 
 def build_records(spec: LibrarySpec) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]]]:
-    """(26) at every grid speed, (30) for every pair within the max jump, (29) for every pair on alpha(v_f)."""
-    from gaitlib.library_build import solve_connection_entry, solve_gait_entry, solve_same_surface_entry
+    """(26) at every grid speed, (30) for every pair within the max jump, (29) for every pair on alpha(v_f).
 
-    gaits = [solve_gait_entry(spec, v) for v in spec.speeds]
-    by_speed = {g["speed"]: g for g in gaits}
+    The gaits are solved one after the other outward from v_f, each warm-started from its neighbour: on this
+    small grid that finds the optima the precompute job's multi-start sweep finds (same J1 to 1e-6), in about a
+    sixth of the time, which keeps the service tests' fast path fast. The rest is what the job does."""
+    from gaitlib.library import gait_record
+    from gaitlib.library_build import solve_connection_entry, solve_same_surface_entry
+    from gaitlib.optimization import GaitProblem
+
+    problem, previous, by_speed = GaitProblem(spec.params, spec.settings, spec.options), None, {}
+    for v in sorted(spec.speeds, key=lambda v: abs(v - spec.v_f)):
+        previous = problem.solve(v, warm_start=previous)
+        assert previous.found, f"the test library's gait at {v} m/s was not found: {previous.reason}"
+        by_speed[v] = gait_record(previous)
+    gaits = [by_speed[v] for v in spec.speeds]
     conns = [solve_connection_entry(spec, by_speed[a], by_speed[b]) for a, b in spec.connection_pairs()]
     same = [solve_same_surface_entry(spec, by_speed[spec.v_f], a, b) for a, b in spec.same_surface_pairs()]
     return gaits, conns, same
