@@ -99,11 +99,11 @@ def solve_sweep(
     """Solve (26) at each speed from several starts, and polish the grid until it is smooth.
 
     First pass: the chain starts at the speed nearest ``start`` and goes outward, up then down; each
-    speed is solved by :meth:`GaitProblem.solve_global` from two cold starts, from the last found solution
-    towards the start (rescaled to the new speed) and from a perturbed copy of the better one. Polishing
-    rounds: every speed is re-solved from each grid neighbour's current optimum, rescaled, and keeps the
-    result where it is lower; rounds repeat until none improves (at most ``max_rounds``). On return no
-    neighbour's optimum, rescaled and re-solved, gives a lower J1 than the one returned (unless the
+    speed is solved by :meth:`GaitProblem.solve_global` from two cold starts and from the last found
+    solution towards the start (rescaled to the new speed). Polishing rounds: every speed is re-solved
+    from each grid neighbour's current optimum, rescaled, and keeps the result where it is lower; rounds
+    repeat until none improves (at most ``max_rounds``). On return no neighbour's optimum, rescaled and
+    re-solved, gives a lower J1 than the one returned (unless the
     round limit was hit, which is logged as a warning).
 
     Args:
@@ -128,7 +128,7 @@ def solve_sweep(
         step = 1 if i < i0 else -1  # towards the start
         neighbour = next((out[j] for j in range(i + step, i0 + step, step) if j in out and out[j].found), None)
         sol = problem.solve_global(speed, neighbours=[neighbour] if neighbour is not None else [],
-                                   cold_step_lengths=SWEEP_COLD_STEP_LENGTHS, n_perturbed=1)
+                                   cold_step_lengths=SWEEP_COLD_STEP_LENGTHS, n_perturbed=0)
         if neighbour is not None and i + step in out and out[i + step] is neighbour:
             tried.add((i, i + step, neighbour.J1))  # the polish would repeat this start
         log.info("v=%.4g m/s: %s, J1=%.6g (%d of %d starts converged, J1 spread %.3g)", speed,

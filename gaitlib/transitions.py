@@ -426,14 +426,13 @@ DEFAULT_SPEED_RANGE = (0.15, 0.30)  # [m/s] the speeds the default problem is va
 
 @functools.lru_cache(maxsize=64)
 def optimal_gait(speed: float, params: BipedParams, settings: GaitSettings) -> GaitSolution:
-    """alpha(speed) of (26), the best of the sweep's starts (two cold postures and a perturbed copy of the
-    better; :meth:`GaitProblem.solve_global`), solved once per process and speed; raises TransitionError
-    if not found."""
+    """alpha(speed) of (26), the best of the sweep's cold starts (two postures; :meth:`GaitProblem.solve_global`),
+    solved once per process and speed; raises TransitionError if not found."""
     from .family import SWEEP_COLD_STEP_LENGTHS
     from .optimization import solve_gait_global
 
     sol = solve_gait_global(speed, params=params, settings=settings, cold_step_lengths=SWEEP_COLD_STEP_LENGTHS,
-                            n_perturbed=1)
+                            n_perturbed=0)
     if not sol.found:
         raise TransitionError(f"no optimal gait at {speed} m/s: {sol.reason}", status=sol.status, result=sol)
     return sol

@@ -135,15 +135,15 @@ def test_sweep_starts_at_v_f_goes_outward_then_polishes_from_untried_neighbours(
     seen = []
     out = solve_sweep([0.20, 0.30, 0.25, 0.28], start=0.27,
                       progress=lambda done, n, sol: seen.append((done, n, sol.speed)))
-    first = [(0.28, x) for x in [*FIRST, "perturbed 1"]]
+    first = [(0.28, x) for x in FIRST]
     for v, nb in ((0.30, 0.28), (0.25, 0.28), (0.20, 0.25)):
-        first += [(v, x) for x in [*FIRST, f"warm from {nb:g} m/s", "perturbed 1"]]
+        first += [(v, x) for x in [*FIRST, f"warm from {nb:g} m/s"]]
     polish = [(0.25, "warm from 0.2 m/s (polish 1)"), (0.28, "warm from 0.25 m/s (polish 1)"),
               (0.28, "warm from 0.3 m/s (polish 1)")]
     assert rec.calls == first + polish
     assert [s.speed for s in out] == [0.20, 0.25, 0.28, 0.30]
     assert seen == [(1, 4, 0.28), (2, 4, 0.30), (3, 4, 0.25), (4, 4, 0.20)]
-    assert all(len(s.starts) >= 3 for s in out)
+    assert all(len(s.starts) >= 2 for s in out)
 
 
 def test_sweep_keeps_a_lower_minimum_found_by_polishing_and_passes_it_on(
@@ -153,9 +153,11 @@ def test_sweep_keeps_a_lower_minimum_found_by_polishing_and_passes_it_on(
     out = {s.speed: s for s in solve_sweep([0.20, 0.25, 0.28, 0.30], start=0.27)}
     assert out[0.25].J1 == pytest.approx(0.9 * _at(sweep_solutions, 0.25).J1, rel=1e-12)
     assert out[0.25].starts[-1].label == "warm from 0.2 m/s (polish 1)"
-    # the new optimum at 0.25 is tried again from both sides in the next round
+    # the new optimum at 0.25 is passed on to both sides: to 0.28 later in the same round, to 0.20 (already
+    # visited in that round) in the next
+    improved_at = rec.calls.index((0.25, "warm from 0.2 m/s (polish 1)"))
+    assert (0.28, "warm from 0.25 m/s (polish 1)") in rec.calls[improved_at:]
     assert (0.20, "warm from 0.25 m/s (polish 2)") in rec.calls
-    assert (0.28, "warm from 0.25 m/s (polish 2)") in rec.calls
 
 
 def test_sweep_never_keeps_a_failed_start_however_low_its_J1(
@@ -279,11 +281,11 @@ def test_sweep_command_writes_each_summary(tmp_path) -> None:
 def test_command_exits_non_zero_listing_failed_speeds(tmp_path, monkeypatch: pytest.MonkeyPatch,
                                                       sweep_solutions: list[GaitSolution],
                                                       caplog: pytest.LogCaptureFixture) -> None:
-    def solve(problem: GaitProblem, speed: float, *, warm_start: GaitSolution | None = None) -> GaitSolution:
-        sol = _at(sweep_solutions, speed)
+    def solve_from(problem: GaitProblem, speed: float, x0: object, label: str = "") -> GaitSolution:
+        sol = dataclasses.replace(_at(sweep_solutions, speed), starts=())
         return dataclasses.replace(sol, found=False, status="Forced_Failure") if speed == 0.29 else sol
 
-    monkeypatch.setattr(GaitProblem, "solve", solve)
+    monkeypatch.setattr(GaitProblem, "solve_from", solve_from)
     with caplog.at_level(logging.ERROR):
         code = main(["fig2", "--out", str(tmp_path), "--speeds", CLI_SPEEDS, "--no-progress"])
     assert code == 1

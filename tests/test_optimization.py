@@ -307,9 +307,15 @@ def test_no_neighbour_optimum_rescaled_and_resolved_gives_a_lower_J1(sweep_solut
     assert not lower, f"(speed, from neighbour, returned J1, lower J1 found): {lower}"
 
 
+@pytest.fixture(scope="module")
+def global_015() -> GaitSolution:
+    """The multi-start solve of (26) at 0.15 m/s, where two local minima are known."""
+    return solve_gait_global(0.15)
+
+
 @pytest.mark.slow
-def test_multistart_reports_every_start_and_keeps_the_best() -> None:
-    sol = solve_gait_global(0.15)
+def test_multistart_reports_every_start_and_keeps_the_best(global_015: GaitSolution) -> None:
+    sol = global_015
     assert sol.found
     assert len(sol.starts) == len(COLD_STEP_LENGTHS) + N_PERTURBED
     found = [r for r in sol.starts if r.found]
@@ -320,11 +326,11 @@ def test_multistart_reports_every_start_and_keeps_the_best() -> None:
 
 
 @pytest.mark.slow
-def test_multistart_finds_the_lower_of_two_minima_at_slow_speed() -> None:
+def test_multistart_finds_the_lower_of_two_minima_at_slow_speed(global_015: GaitSolution) -> None:
     """Measured: at 0.15 m/s the cold start with d = 0.25 m ends in a minimum ~6% above the one the other
     starts reach; the multi-start result is the lower one."""
     single = GaitProblem().solve(0.15)
-    best = solve_gait_global(0.15)
+    best = global_015
     assert single.found and best.found
     assert best.n_minima >= 2, [(r.label, r.J1) for r in best.starts]
     assert best.J1 < single.J1 * (1 - 0.01), (best.J1, single.J1)

@@ -33,7 +33,7 @@ STEP_LENGTH_TOL = 1e-7  # [m] x of the swing sole at impact vs the surface's ste
 # error (rtol = atol = 1e-10 per step, <= ~100x that over a step) times the sensitivity of y2 to q
 # (|d yd / d tau| |dz1/dq| / d, ~10 here): 1e-10 * 100 * 10 = 1e-7 rad, i.e. 2e-6 of the perturbation.
 O2_TOL = 1e-7  # [rad] (observed ~1e-11)
-CONVERGENCE_RATIO = 1e-6  # max |y2| in the last step / in the first, after 9 impacts (observed ~6e-9)
+CONVERGENCE_FACTOR = 10.0  # max |y2| in the last step / in the first <= this x |lambda_max|^9 (observed 1.3x)
 MULTIPLIER_REL_TOL = 1e-4  # PZ multiplier among the full-order Poincare eigenvalues (observed ~1e-5)
 SECTION_EIG_TOL = 1e-6  # the eigenvalue from the section (the guard is one condition) (observed ~1e-14)
 DECAY_RATE_REL_TOL = 0.05  # per-step decay of max |y2| vs the dominant Poincare eigenvalue (observed 1.3%)
@@ -138,10 +138,14 @@ def biped_z2(q: np.ndarray, dq: np.ndarray) -> float:
 # ------------------------------------------------------------------------------------- off the orbit
 
 
-def test_perturbed_outputs_converge(perturbed):
+def test_perturbed_outputs_converge(perturbed, eigenvalues):
+    """|y2| contracts over the impacts at the full-order Poincare rate: after N - 1 impacts by about
+    |lambda_max|^(N-1) (0.28^9 ~ 1e-5 on the gait at 0.30 m/s), within a factor for the transient."""
     err = perturbed.max_output_error
     assert err[0] == pytest.approx(PERTURBATION, rel=1e-12)
-    assert err[-1] <= CONVERGENCE_RATIO * err[0]
+    rho = float(np.max(np.abs(eigenvalues)))
+    assert rho < 1.0
+    assert err[-1] <= CONVERGENCE_FACTOR * rho ** (N_STEPS - 1) * err[0], (err[-1] / err[0], rho)
 
 
 def test_perturbed_hip_velocity_converges_to_orbit(perturbed, gait):
