@@ -140,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=_int_in(*STEPS_LIMITS), default=3, metavar="N",
                    help=f"N of the same-surface profiles (29), in [{STEPS_LIMITS[0]}, {STEPS_LIMITS[1]}] (default 3)")
     p.add_argument("--params", type=_params, default=None, metavar="FILE",
-                   help="robot parameters as BipedParams JSON (default: the DESIGN.md robot)")
+                   help="robot parameters as BipedParams JSON (default: the robot of docs/design.md)")
     p.add_argument("--workers", type=_int_in(1, None), default=None, metavar="N",
                    help="worker processes on a local Dask cluster; 1 runs serially without Dask "
                         f"(default: the number of CPUs, {os.cpu_count()})")

@@ -27,7 +27,7 @@ class ServiceSettings(BaseSettings):
         library_path: the orbit library (a library directory or one version directory); default: the
             library shipped inside the package.
         params_file: JSON robot parameters (``BipedParams.to_file``) the library must have been made for;
-            default: the default robot of DESIGN.md.
+            default: the default robot of docs/design.md.
         settings_file: JSON problem settings (``GaitSettings.to_dict``) the library must have been made for;
             default: the default problem.
         host, port: where to listen.
