@@ -33,6 +33,7 @@ from gaitlib import GaitProblem, GaitSettings, GaitSolution, bezier
 from gaitlib.__main__ import parse_speeds
 from gaitlib.constraints import IMPACT_KIND, IMPACT_MARGIN_NAMES, PATH_KIND, PATH_MARGIN_NAMES
 from gaitlib.family import FIG2_SPEEDS, solve_sweep
+from gaitlib.optimization import merge_starts
 
 SPEEDS = (0.15, 0.20, 0.25, 0.30)  # [m/s]
 FORMS = (("hull", 7), ("subdivision", 4), ("subdivision", 8), ("subdivision", 16), ("points", 201))
@@ -58,23 +59,39 @@ def knee_extremes(sol: GaitSolution) -> tuple[float, float]:
     return float(y[1].min()), float(y[3].max())
 
 
-def bench_forms(speeds: list[float]) -> tuple[dict[tuple[str, int], dict[float, GaitSolution]], dict[str, float]]:
+def bench_forms(speeds: list[float], forms: tuple[tuple[str, int], ...] = FORMS
+                ) -> tuple[dict[tuple[str, int], dict[float, GaitSolution]], dict[str, float]]:
+    """Each form from the same deterministic starts; the reference relaxation is then also started from
+    every other form's optimum (each is feasible for it), so that it is compared in its best basin."""
     results: dict[tuple[str, int], dict[float, GaitSolution]] = {}
     builds: dict[str, float] = {}
-    for form, k in FORMS:
+    for form, k in forms:
         problem = GaitProblem(settings=GaitSettings(knee_bound=form, knee_resolution=k))
         builds[f"{form} {k}"] = problem.build_time
         results[(form, k)] = {v: problem.solve_global(v) for v in speeds}
+    if REFERENCE in results:
+        ref = GaitProblem(settings=GaitSettings(knee_bound=REFERENCE[0], knee_resolution=REFERENCE[1]))
+        for v in speeds:
+            others = [sols[v] for key, sols in results.items() if key != REFERENCE and sols[v].found]
+            again = ref.solve_global(v, neighbours=others, cold_step_lengths=(), n_perturbed=0)
+            results[REFERENCE][v] = merge_starts([("cold and perturbed", results[REFERENCE][v]),
+                                                  ("from the other forms", again)])
     return results, builds
 
 
+def _best_J1(sol: GaitSolution) -> float:
+    """The least J1 a form reached over its starts, found or not (the relaxation's gaits are never found:
+    its knees dip between the points, which is why it is only a reference)."""
+    return min([sol.J1, *(r.J1 for r in sol.starts if r.status == "Solve_Succeeded")])
+
+
 def forms_table(results: dict[tuple[str, int], dict[float, GaitSolution]], speeds: list[float]) -> str:
-    ref = results[REFERENCE]
+    ref = {v: _best_J1(s) for v, s in results[REFERENCE].items()}
     default = GaitSettings()
     head = ["knee bound", *[f"J1 {v:.2f}" for v in speeds], "excess (max)", "min q2 [rad]", "max q4 [rad]", "found"]
     rows = []
     for (form, k), sols in results.items():
-        excess = [sols[v].J1 / ref[v].J1 - 1.0 for v in speeds]
+        excess = [sols[v].J1 / ref[v] - 1.0 for v in speeds]
         q2 = min(knee_extremes(sols[v])[0] for v in speeds)
         q4 = max(knee_extremes(sols[v])[1] for v in speeds)
         tag = " (default)" if (form, k) == (default.knee_bound, default.knee_resolution) else ""
@@ -82,7 +99,8 @@ def forms_table(results: dict[tuple[str, int], dict[float, GaitSolution]], speed
         verdict = ""
         if tag == " (default)":
             verdict = " ok" if max(excess) <= TARGET_EXCESS else " MISSED"
-        rows.append([f"{form} k={k}{tag}", *[f"{sols[v].J1:.5f}" for v in speeds],
+        shown = [ref[v] if (form, k) == REFERENCE else sols[v].J1 for v in speeds]
+        rows.append([f"{form} k={k}{tag}", *[f"{J:.5f}" for J in shown],
                      f"{100 * max(excess):+.3f}%{verdict}", f"{q2:.2e}", f"{q4:.2e}",
                      f"{sum(sols[v].found for v in speeds)}/{len(speeds)}"])
     return _plain(head, rows)
@@ -133,11 +151,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--speeds", type=parse_speeds, default=list(SPEEDS), help="START:STOP:STEP or a list")
     parser.add_argument("--no-sweep", action="store_true", help="skip the 16-speed multi-start sweep")
+    parser.add_argument("--forms", default=",".join(f"{f}:{k}" for f, k in FORMS),
+                        help="knee bound forms FORM:K, comma separated (the default form and the reference are "
+                             "always included)")
     args = parser.parse_args(argv)
     speeds = [float(v) for v in np.sort(np.asarray(args.speeds, dtype=float))]
     t0 = time.perf_counter()
-    results, builds = bench_forms(speeds)
     default = GaitSettings()
+    forms = [tuple(f.split(":")) for f in args.forms.split(",") if f]
+    chosen = {(f, int(k)) for f, k in forms} | {REFERENCE, (default.knee_bound, default.knee_resolution)}
+    results, builds = bench_forms(speeds, tuple(fk for fk in FORMS if fk in chosen) + tuple(
+        sorted(chosen - set(FORMS))))
     print("1. knee bound forms: J1 of (26), best of the same deterministic starts; excess over the 201-point "
           "relaxation")
     print(forms_table(results, speeds))
