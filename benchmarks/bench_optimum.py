@@ -91,7 +91,8 @@ def forms_table(results: dict[tuple[str, int], dict[float, GaitSolution]], speed
     head = ["knee bound", *[f"J1 {v:.2f}" for v in speeds], "excess (max)", "min q2 [rad]", "max q4 [rad]", "found"]
     rows = []
     for (form, k), sols in results.items():
-        excess = [sols[v].J1 / ref[v] - 1.0 for v in speeds]
+        shown = [ref[v] if (form, k) == REFERENCE else sols[v].J1 for v in speeds]
+        excess = [J / ref[v] - 1.0 for J, v in zip(shown, speeds, strict=True)]
         q2 = min(knee_extremes(sols[v])[0] for v in speeds)
         q4 = max(knee_extremes(sols[v])[1] for v in speeds)
         tag = " (default)" if (form, k) == (default.knee_bound, default.knee_resolution) else ""
@@ -99,7 +100,6 @@ def forms_table(results: dict[tuple[str, int], dict[float, GaitSolution]], speed
         verdict = ""
         if tag == " (default)":
             verdict = " ok" if max(excess) <= TARGET_EXCESS else " MISSED"
-        shown = [ref[v] if (form, k) == REFERENCE else sols[v].J1 for v in speeds]
         rows.append([f"{form} k={k}{tag}", *[f"{J:.5f}" for J in shown],
                      f"{100 * max(excess):+.3f}%{verdict}", f"{q2:.2e}", f"{q4:.2e}",
                      f"{sum(sols[v].found for v in speeds)}/{len(speeds)}"])
