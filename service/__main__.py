@@ -30,8 +30,10 @@ def _parser() -> argparse.ArgumentParser:
     a = p.add_argument
     a("--library", dest="library_path", metavar="PATH",
       help="orbit library directory (env GAITLIB_LIBRARY_PATH; default: the library shipped in gaitlib)")
-    a("--params-file", metavar="JSON", help="robot parameters the library must match (default: the robot of docs/design.md)")
-    a("--settings-file", metavar="JSON", help="problem settings the library must match (default: those of docs/design.md)")
+    a("--params-file", metavar="JSON",
+      help="robot parameters the library must match (default: the robot of docs/design.md)")
+    a("--settings-file", metavar="JSON",
+      help="problem settings the library must match (default: those of docs/design.md)")
     a("--host", help="address to listen on (default 127.0.0.1)")
     a("--port", type=int, help="port (default 8000)")
     a("--workers", type=int, help="uvicorn worker processes (default 1)")
