@@ -30,7 +30,7 @@ from .optimization import (
     GaitOptimizationError,
     GaitProblem,
     GaitSolution,
-    merge_starts,
+    StartReport,
     rescaled_start,
 )
 from .orbits import Orbit, OrbitNotFoundError, evaluate_orbit
@@ -159,12 +159,12 @@ def _polish(problem: GaitProblem, v: np.ndarray, out: dict[int, GaitSolution], m
                 label = f"warm from {nb.speed:g} m/s (polish {rnd})"
                 cand = problem.solve_from(float(v[i]), rescaled_start(nb, float(v[i])), label)
                 cur = out[i]
-                kept = merge_starts([("kept", cur), (label, cand)])
-                if cand.found and (not cur.found or cand.J1 < cur.J1 * (1.0 - IMPROVEMENT)):
+                better = cand.found and (not cur.found or cand.J1 < cur.J1 * (1.0 - IMPROVEMENT))
+                if better:
                     log.info("v=%.4g m/s: polish %d from %.4g m/s lowers J1 %.6g -> %.6g", v[i], rnd, nb.speed,
                              cur.J1, cand.J1)
                     improved += 1
-                out[i] = dataclasses.replace(kept, starts=tuple(r for r in kept.starts if r.label != "kept"))
+                out[i] = dataclasses.replace(cand if better else cur, starts=(*cur.starts, StartReport.of(label, cand)))
         if not improved:
             return
     log.warning("sweep polishing stopped after %d rounds with J1 still improving", max_rounds)

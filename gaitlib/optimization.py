@@ -114,6 +114,11 @@ class StartReport:
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
+    @classmethod
+    def of(cls, label: str, solution: GaitSolution) -> StartReport:
+        """The report of one solve started from ``label``."""
+        return cls(label, solution.found, solution.J1, solution.iterations, solution.solve_time, solution.status)
+
 
 class LAYOUT:
     """Where each quantity sits in the decision vector."""
@@ -527,8 +532,7 @@ def _best(tried: Sequence[tuple[str, GaitSolution]]) -> GaitSolution | None:
 
 def merge_starts(tried: Sequence[tuple[str, GaitSolution]]) -> GaitSolution:
     """The found solution of least J1 among ``tried`` (or the first one), carrying a report of them all."""
-    reports = tuple(StartReport(label, sol.found, sol.J1, sol.iterations, sol.solve_time, sol.status)
-                    for label, sol in tried)
+    reports = tuple(StartReport.of(label, sol) for label, sol in tried)
     prior = tuple(r for _, sol in tried for r in sol.starts)  # starts merged from earlier rounds
     best = _best(tried) or tried[0][1]
     return dataclasses.replace(best, starts=prior + reports)
