@@ -5,7 +5,7 @@ Measures, for each ``SolverOptions.hessian``:
 - the one-off build time of the CasADi/IPOPT solver, in a fresh subprocess (no caches warm);
 - per speed, a cold solve (from the built-in initial guess) and a solve warm-started from the cold
   solution of the neighbour towards v_f = 0.30 m/s: wall time and IPOPT iterations, and their medians;
-- the wall time of a whole sweep (:func:`gaitlib.family.solve_sweep`, the chain the library uses);
+- the wall time of a whole sweep (:func:`gaitlib.optimization.sweep.solve_sweep`, the chain the library uses);
 
 and, once, the median time of :func:`gaitlib.evaluate_orbit` (the reduced J1 of one orbit) over 200 calls.
 
@@ -27,7 +27,8 @@ import numpy as np
 
 from gaitlib import GaitProblem, GaitSolution, SolverOptions, evaluate_orbit
 from gaitlib.__main__ import parse_speeds
-from gaitlib.family import FIG2_SPEEDS, V_F, solve_sweep
+from gaitlib.experiments.fig2 import FIG2_SPEEDS, V_F
+from gaitlib.optimization.sweep import solve_sweep
 
 TARGETS = {"build": 5.0, "cold": 1.0, "warm": 0.5, "evaluate_orbit": 1.0}  # [s], [s], [s], [ms]
 N_EVALUATE = 200  # calls of evaluate_orbit timed

@@ -13,7 +13,7 @@ Prints four tables:
    constraint block and variable box that is active (> 1e-6), and its smallest fine-grid margin.
 3. **Fine-grid margins against the tolerances** of ``GaitSettings.tolerances``: the negative margins a
    found gait shows, and the tolerance that admits each.
-4. **Multi-start sweep** of (26) over the 16 grid speeds (:func:`gaitlib.family.solve_sweep`): wall time
+4. **Multi-start sweep** of (26) over the 16 grid speeds (:func:`gaitlib.optimization.sweep.solve_sweep`): wall time
    (target <= 60 s), starts, how many converged, how many distinct minima and the J1 spread, and the
    IPOPT iterations of every start.
 
@@ -32,8 +32,9 @@ import numpy as np
 from gaitlib import GaitProblem, GaitSettings, GaitSolution, bezier
 from gaitlib.__main__ import parse_speeds
 from gaitlib.constraints import IMPACT_KIND, IMPACT_MARGIN_NAMES, PATH_KIND, PATH_MARGIN_NAMES
-from gaitlib.family import FIG2_SPEEDS, solve_sweep
-from gaitlib.optimization import merge_starts
+from gaitlib.experiments.fig2 import FIG2_SPEEDS
+from gaitlib.optimization.gait import merge_starts
+from gaitlib.optimization.sweep import solve_sweep
 
 SPEEDS = (0.15, 0.20, 0.25, 0.30)  # [m/s]
 FORMS = (("hull", 7), ("subdivision", 4), ("subdivision", 8), ("subdivision", 16), ("points", 201))

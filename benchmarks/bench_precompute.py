@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import zarr
 
-from gaitlib.library import OrbitLibrary
+from gaitlib.library.reader import OrbitLibrary
 
 TARGETS = {"speedup": 1.6, "wall_parallel": 180.0}  # [-], [s]
 DEFAULT = {"speeds": "0.15:0.30:0.01", "max_jump": "0.05", "v_f": "0.30", "steps": "3"}

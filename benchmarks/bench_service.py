@@ -44,12 +44,14 @@ def _free_port() -> int:
 def _library(path: str | None) -> Path:
     if path:
         return Path(path)
-    from gaitlib.library import LibrarySpec, default_library_path, publish
+    from gaitlib.library.format import LibrarySpec
+    from gaitlib.library.reader import default_library_path
+    from gaitlib.library.writer import publish
 
     default = default_library_path()
     if (default / "current").exists() or (default / "zarr.json").exists():
         return default
-    from gaitlib.library_build import solve_connection_entry, solve_gait_entry, solve_same_surface_entry
+    from gaitlib.library.build import solve_connection_entry, solve_gait_entry, solve_same_surface_entry
 
     print("no default library: building a three-speed one (0.28, 0.29, 0.30 m/s) ...", flush=True)
     spec = LibrarySpec(speeds=(0.28, 0.29, 0.30), max_jump=0.01)
@@ -185,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     levels = [int(x) for x in args.clients.split(",")]
 
     library = _library(args.library)
-    from gaitlib.library import OrbitLibrary
+    from gaitlib.library.reader import OrbitLibrary
 
     lib = OrbitLibrary.open(library)
     pairs = [(a, b) for a in lib.speeds for b in lib.speeds if a != b]

@@ -2,14 +2,14 @@
 
 Measures, in one process, in this order:
 
-1. Table I (:func:`gaitlib.table1.table1`, the seed's 12 rows, u1/u2/u3 each) from cold: every optimal gait
+1. Table I (:func:`gaitlib.experiments.table1.table1`, the seed's 12 rows, u1/u2/u3 each) from cold: every optimal gait
    (26), every connection (30) and the one-off builds of the three solvers are inside this wall time;
-2. (29) with one :class:`~gaitlib.transitions.SameSurfaceProblem` built once and reused: per Table I row, the
-   wall time of ``solve(v1, v2)`` (IPOPT plus the two orbits and the fine-grid re-check of the plan) and
+2. (29) with one :class:`~gaitlib.transitions.same_surface.SameSurfaceProblem` built once and reused: per Table I
+   row, the wall time of ``solve(v1, v2)`` (IPOPT plus the two orbits and the fine-grid re-check of the plan) and
    the part of it IPOPT spends evaluating the NLP's functions (its ``t_wall_nlp_*``); medians over the 12 rows;
-3. (30) with one :class:`~gaitlib.transitions.ConnectingProblem` reused: per pair of the Table I chains (the
+3. (30) with one :class:`~gaitlib.transitions.connecting.ConnectingProblem` reused: per pair of the Table I chains (the
    gaits come from the cache filled by 1), the wall time of ``solve`` and IPOPT's time (up to three starts);
-4. J2 of an existing plan: :func:`gaitlib.plans.run_plan` on the (role, surface, profile) steps of the
+4. J2 of an existing plan: :func:`gaitlib.transitions.plans.run_plan` on the (role, surface, profile) steps of the
    0.30 -> 0.25 u2 plan, without (J2 only) and with the fine-grid constraint re-check; median over runs.
 
 Run: ``.venv/bin/python benchmarks/bench_transitions.py [--runs 50] [--pairs all|N]``.
@@ -23,9 +23,10 @@ import statistics
 import time
 
 from gaitlib import BipedParams, GaitSettings
-from gaitlib.plans import J2_of, run_plan
-from gaitlib.table1 import TABLE1_ROWS, table1
-from gaitlib.transitions import ConnectingProblem, SameSurfaceProblem, optimal_gait
+from gaitlib.experiments.table1 import TABLE1_ROWS, table1
+from gaitlib.transitions.connecting import ConnectingProblem, optimal_gait
+from gaitlib.transitions.plans import J2_of, run_plan
+from gaitlib.transitions.same_surface import SameSurfaceProblem
 
 TARGETS = {"29": 0.100, "30": 1.0, "J2": 0.005}  # [s] per plan, per pair, per evaluation
 V_F = 0.30  # [m/s]

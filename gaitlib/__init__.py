@@ -3,12 +3,19 @@
 The public names below are the stable API; see README.md for a tour.
 """
 
-from .controller import controller_functions
+from .dynamics.biped import Biped
+from .dynamics.impact import ImpactResult, R, impact_map
+from .dynamics.model import symbolic_model
 from .errors import GaitlibError, InvalidInputError, SolverFailedError
-from .impact import ImpactResult, R, impact_map
-from .library import LibraryCorruptError, LibraryError, LibraryMismatchError, LibrarySpec, OrbitLibrary
-from .model import Biped, symbolic_model
-from .optimization import (
+from .hzd.bezier import bezier, bezier_derivative
+from .hzd.controller import controller_functions
+from .hzd.orbits import Orbit, OrbitNotFoundError, evaluate_orbit
+from .hzd.outputs import phase
+from .hzd.profiles import SpeedProfile
+from .hzd.surface import Surface, reset_map
+from .library.format import LibraryCorruptError, LibraryError, LibraryMismatchError, LibrarySpec
+from .library.reader import OrbitLibrary
+from .optimization.gait import (
     GaitOptimizationError,
     GaitProblem,
     GaitSolution,
@@ -17,22 +24,15 @@ from .optimization import (
     solve_gait_global,
     solve_gait_strict,
 )
-from .orbits import Orbit, OrbitNotFoundError, evaluate_orbit
-from .outputs import bezier, bezier_derivative, phase
 from .parameters import BipedParams
 from .planner import Planner, plan_transition
-from .plans import PlanStep, TransitionPlan
-from .profiles import SpeedProfile
 from .settings import GaitSettings, SolverOptions, Tolerances
-from .simulation import Simulation, StepCommand, poincare_eigenvalues, simulate, simulate_passive
-from .transitions import (
-    ConnectingProblem,
-    SameSurfaceProblem,
-    TransitionError,
-    chain_plan,
-    ramp_plan,
-)
-from .zero_dynamics import Surface, reset_map
+from .simulation.closed_loop import Simulation, StepCommand, simulate, simulate_passive
+from .simulation.poincare import poincare_eigenvalues
+from .transitions.connecting import ConnectingProblem, chain_plan
+from .transitions.plans import PlanStep, TransitionError, TransitionPlan
+from .transitions.ramp import ramp_plan
+from .transitions.same_surface import SameSurfaceProblem
 
 __version__ = "0.1.0"
 

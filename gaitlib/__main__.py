@@ -22,8 +22,9 @@ import numpy as np
 
 from . import __version__
 from .errors import InvalidInputError
-from .family import FIG2_SPEEDS, V_F, fig2, solve_sweep
-from .optimization import GaitOptimizationError, GaitSolution
+from .experiments.fig2 import FIG2_SPEEDS, V_F, fig2
+from .optimization.gait import GaitOptimizationError, GaitSolution
+from .optimization.sweep import solve_sweep
 from .settings import SolverOptions
 
 log = logging.getLogger("gaitlib")
@@ -182,7 +183,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "fig2":
             return _run_fig2(args, options)
         if args.command == "table1":
-            from .table1 import main_table1
+            from .experiments.table1 import main_table1
 
             return main_table1(args.out)
         return _run_sweep(args, options)

@@ -5,7 +5,7 @@
     ...     plan = client.plan(0.28, 0.30, method="same_surface")
     ...     print(plan.J2, plan.ok, [s.role for s in plan.steps])
 
-Plans come back as :class:`gaitlib.plans.TransitionPlan`, exactly as the in-process planner makes them (the
+Plans come back as :class:`gaitlib.transitions.plans.TransitionPlan`, exactly as the in-process planner makes them (the
 server sends ``TransitionPlan.to_dict()``'s keys; floats survive JSON exactly). A 503 (busy) or 504 (the
 solve is still running) is retried after the server's Retry-After, a bounded number of times; every other
 error is raised as a :class:`GaitServiceError` carrying the status code and the server's message.
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from .errors import GaitlibError
-from .plans import TransitionPlan
+from .transitions.plans import TransitionPlan
 
 __all__ = [
     "GaitClient",

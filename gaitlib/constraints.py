@@ -25,10 +25,10 @@ from typing import Any
 import casadi as ca
 
 from ._casadi import sx_function
-from .impact import impact_function
-from .model import NQ, POINT_NAMES, SymbolicModel
+from .dynamics.impact import impact_function
+from .dynamics.model import NQ, POINT_NAMES, SymbolicModel
+from .hzd.surface import ALPHA_SHAPE, pz_functions
 from .parameters import BipedParams
-from .zero_dynamics import ALPHA_SHAPE, pz_functions
 
 __all__ = ["contact_margins", "PATH_MARGIN_NAMES", "IMPACT_MARGIN_NAMES", "ConstraintFunctions", "constraint_functions"]
 

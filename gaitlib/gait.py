@@ -5,17 +5,17 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Protocol
 
 if TYPE_CHECKING:
-    from .orbits import Orbit
+    from .hzd.orbits import Orbit
+    from .hzd.surface import Surface
     from .parameters import BipedParams
     from .settings import GaitSettings
-    from .zero_dynamics import Surface
 
 __all__ = ["Gait"]
 
 
 class Gait(Protocol):
     """What the transition solvers read of a gait: the solver's result
-    (:class:`~gaitlib.optimization.GaitSolution`) and the library's stored record
+    (:class:`~gaitlib.optimization.gait.GaitSolution`) and the library's stored record
     (:class:`~gaitlib.library.StoredGait`) both satisfy it structurally.
 
     Attributes:

@@ -22,20 +22,13 @@ import logging
 from typing import Any
 
 from .errors import InvalidInputError
-from .library import EntryNotFoundError
+from .library.format import EntryNotFoundError
 from .parameters import BipedParams
-from .plans import TransitionPlan
 from .settings import GaitSettings
-from .transitions import (
-    DEFAULT_SPEED_RANGE,
-    SameSurfaceProblem,
-    _check_steps,
-    chain_plan,
-    connection,
-    optimal_gait,
-    ramp_plan,
-    same_surface_plan,
-)
+from .transitions.connecting import DEFAULT_SPEED_RANGE, chain_plan, connection, optimal_gait
+from .transitions.plans import TransitionPlan, check_steps
+from .transitions.ramp import ramp_plan
+from .transitions.same_surface import SameSurfaceProblem, same_surface_plan
 
 __all__ = ["Planner", "plan_transition", "METHODS", "CHAINS"]
 
@@ -73,7 +66,8 @@ class Planner:
         if library is not None:
             from pathlib import Path
 
-            from .library import LibraryMismatchError, OrbitLibrary
+            from .library.format import LibraryMismatchError
+            from .library.reader import OrbitLibrary
 
             if isinstance(library, (str, Path)):
                 library = OrbitLibrary.open(library)
@@ -112,7 +106,7 @@ class Planner:
         v2 = _speed("v2", v2, lo, hi)
         default_vf = self.library.spec.v_f if self.library is not None else 0.30
         v_f = _speed("v_f", default_vf if v_f is None else v_f, lo, hi)
-        n = _check_steps(steps)
+        n = check_steps(steps)
         if method not in METHODS:
             raise InvalidInputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
         if chain not in CHAINS:
@@ -180,8 +174,8 @@ class Planner:
         """The step from the orbit at a towards b: beta(a, b), or for a == b one step of O(a, alpha(a))."""
         if a != b:
             return self.connection(a, b)
-        from .profiles import SpeedProfile
-        from .transitions import ConnectingSolution
+        from .hzd.profiles import SpeedProfile
+        from .transitions.connecting import ConnectingSolution
 
         g = self.gait(a)
         o = g.orbit
@@ -240,7 +234,7 @@ class Planner:
         if self.library is None:
             raise InvalidInputError("chain candidates are chains of an orbit library's stored steps: pass library=...")
         lo, hi = self.speed_range
-        v1, v2, n = _speed("v1", v1, lo, hi), _speed("v2", v2, lo, hi), _check_steps(steps)
+        v1, v2, n = _speed("v1", v1, lo, hi), _speed("v2", v2, lo, hi), check_steps(steps)
         links = self._links()
         layer: dict[float, list[tuple[float, tuple[float, ...]]]] = {v1: [(0.0, (v1,))]} if v1 in links else {}
         for _ in range(n):

@@ -43,7 +43,7 @@ class _Data:
 class Tolerances(_Data):
     """How far below zero a constraint margin may be on the fine grid and still count as satisfied.
 
-    The one place these numbers live: :meth:`gaitlib.orbits.Orbit.violations` and the plan checks apply
+    The one place these numbers live: :meth:`gaitlib.hzd.orbits.Orbit.violations` and the plan checks apply
     them, and the benchmark prints them beside the margins. Each is a measured or derived gap, not slack
     to hide a violation:
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from gaitlib.errors import InvalidInputError
-from gaitlib.library import LibrarySpec, speed_key
+from gaitlib.library.format import LibrarySpec, speed_key
 from gaitlib.parameters import BipedParams
 
 from .errors import JobError

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from gaitlib.library import LibraryError
+from gaitlib.library.format import LibraryError
 
 __all__ = ["JobError", "JobLockedError"]
 

@@ -14,7 +14,7 @@ import logging
 import uuid
 from typing import Any, Protocol
 
-from gaitlib.library import LibrarySpec
+from gaitlib.library.format import LibrarySpec
 
 from ._env import SINGLE_THREAD_ENV
 from .errors import JobError

@@ -1,6 +1,6 @@
 """The precompute job: solve every entry of an orbit library, stage each result, publish atomically.
 
-The job holds no math. Each entry is one call of :mod:`gaitlib.library_build` on plain data:
+The job holds no math. Each entry is one call of :mod:`gaitlib.library.build` on plain data:
 
 1. (26) at every grid speed: ``solve_gait_entry(spec, v)``;
 2. (30) for every pair of :meth:`LibrarySpec.connection_pairs` whose two gaits were found:
@@ -45,7 +45,9 @@ from pathlib import Path
 from typing import Any
 
 from gaitlib.errors import InvalidInputError
-from gaitlib.library import LibrarySpec, Staging, publish, speed_key
+from gaitlib.library.format import LibrarySpec, speed_key
+from gaitlib.library.staging import Staging
+from gaitlib.library.writer import publish
 
 from .errors import JobError, JobLockedError
 from .executors import Executor, make_executor

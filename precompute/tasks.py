@@ -1,4 +1,4 @@
-"""The job's unit of work: one library entry, solved by :mod:`gaitlib.library_build` from plain data.
+"""The job's unit of work: one library entry, solved by :mod:`gaitlib.library.build` from plain data.
 
 This module is what the Dask workers import; it holds no state beyond gaitlib's own per-process solver
 caches, which is what makes each worker build each solver once.
@@ -11,7 +11,8 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-from gaitlib.library import LibrarySpec, Staging
+from gaitlib.library.format import LibrarySpec
+from gaitlib.library.staging import Staging
 
 __all__ = ["KINDS", "PRIORITY", "Key", "Task", "solve_entry", "spec_key"]
 
@@ -65,7 +66,7 @@ def solve_entry(kind: str, spec: dict[str, Any], args: tuple[Any, ...]) -> dict[
         The entry's record (:func:`gaitlib.library.gait_record`, ``connection_record``,
         ``same_surface_record``); a failed solve is a record too, with its solver status.
     """
-    from gaitlib import library_build
+    from gaitlib.library import build as library_build
 
     s = _spec(spec)
     if kind == "gaits":

@@ -17,7 +17,8 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 
 from gaitlib import __version__
-from gaitlib.library import LibraryMismatchError, OrbitLibrary
+from gaitlib.library.format import LibraryMismatchError
+from gaitlib.library.reader import OrbitLibrary
 
 from .config import ServiceSettings
 from .engine import PlanEngine

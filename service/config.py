@@ -12,10 +12,10 @@ from pathlib import Path
 from pydantic import Field, ValidationInfo, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from gaitlib.library import default_library_path
+from gaitlib.library.reader import default_library_path
 from gaitlib.parameters import BipedParams
 from gaitlib.settings import GaitSettings
-from gaitlib.transitions import MAX_STEPS
+from gaitlib.transitions.plans import MAX_STEPS
 
 __all__ = ["ServiceSettings"]
 

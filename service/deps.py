@@ -10,7 +10,7 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 
-from gaitlib.library import OrbitLibrary
+from gaitlib.library.reader import OrbitLibrary
 
 from .config import ServiceSettings
 from .engine import PlanEngine

@@ -10,8 +10,8 @@
   504, while the solve finishes in the background and its plan is cached for the retry.
 
 Why processes and not threads: gaitlib builds one CasADi/IPOPT solver per problem size and shares it
-(``gaitlib.transitions._build29`` is an lru_cache), and two same-surface solves running at once in two threads
-of one process crash it (NaNs, then a segmentation fault; measured with casadi 3.8.2). Each worker process
+(``gaitlib.transitions.same_surface._build29`` is an lru_cache), and two same-surface solves running at once in
+two threads of one process crash it (NaNs, then a segmentation fault; measured with casadi 3.8.2). Each worker process
 holds its own solver. The service process itself composes nothing, so its event loop never waits on the GIL
 of a running composition.
 
@@ -36,7 +36,8 @@ from typing import Any, Literal
 from pydantic import ValidationError
 
 from gaitlib.errors import InvalidInputError, check_range
-from gaitlib.library import EntryNotFoundError, OrbitLibrary, speed_key
+from gaitlib.library.format import EntryNotFoundError, speed_key
+from gaitlib.library.reader import OrbitLibrary
 from gaitlib.parameters import BipedParams
 from gaitlib.settings import GaitSettings
 

@@ -29,7 +29,7 @@ from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from gaitlib.errors import InvalidInputError
-from gaitlib.library import EntryNotFoundError
+from gaitlib.library.format import EntryNotFoundError
 
 from .engine import PlanFailedError, ServiceBusyError, SolveTimeoutError, WorkerUnavailableError
 from .schemas import ErrorPublic, FieldErrorPublic

@@ -14,7 +14,7 @@ import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 from gaitlib.planner import CHAINS, METHODS
-from gaitlib.transitions import MAX_STEPS
+from gaitlib.transitions.plans import MAX_STEPS
 
 __all__ = [
     "Method",
@@ -271,7 +271,7 @@ class PlanStepPublic(BaseModel):
 
 
 class PlanPublic(BaseModel):
-    """A transition plan. The keys of ``gaitlib.plans.TransitionPlan.to_dict()`` plus ``ok``, ``J2_parts``,
+    """A transition plan. The keys of ``gaitlib.transitions.plans.TransitionPlan.to_dict()`` plus ``ok``, ``J2_parts``,
     ``requested_method``, ``n_transition_steps`` and ``source``: ``TransitionPlan.from_dict`` reads it back."""
 
     v1: float

@@ -14,7 +14,8 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 from gaitlib import GaitSolution
-from gaitlib.family import FIG2_SPEEDS, solve_sweep
+from gaitlib.experiments.fig2 import FIG2_SPEEDS
+from gaitlib.optimization.sweep import solve_sweep
 
 settings.register_profile("gaitlib", deadline=None, suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("gaitlib")

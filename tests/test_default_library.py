@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from gaitlib import BipedParams, GaitSettings, evaluate_orbit
-from gaitlib.library import SCHEMA_VERSION, default_library_path, open_default_library
-from gaitlib.transitions import ConnectingProblem, SameSurfaceProblem
+from gaitlib.library.format import SCHEMA_VERSION
+from gaitlib.library.reader import default_library_path, open_default_library
+from gaitlib.transitions.connecting import ConnectingProblem
+from gaitlib.transitions.same_surface import SameSurfaceProblem
 
 DEFAULT_GRID = tuple(round(0.15 + 0.01 * k, 6) for k in range(16))
 RESOLVE_REL = 1e-6  # re-solving an entry reproduces the stored cost to this relative tolerance
@@ -46,7 +48,7 @@ def test_every_shipped_gait_was_found(library):
 
 @pytest.mark.slow
 def test_the_multistart_sweep_reproduces_every_shipped_gait(library, sweep_solutions):
-    """The job stores the multi-start sweep of (26) (gaitlib.library_build.grid_optima): the same sweep, run
+    """The job stores the multi-start sweep of (26) (gaitlib.library.build.grid_optima): the same sweep, run
     here, gives every stored gait."""
     for sol in sweep_solutions:
         stored = library.gait(sol.speed)

@@ -14,7 +14,8 @@ import pytest
 
 from gaitlib import GaitProblem, GaitSolution, InvalidInputError, evaluate_orbit
 from gaitlib.__main__ import main, parse_speeds
-from gaitlib.family import FIG2_SPEEDS, V_F, FamilyResult, fig2, orbit_family, solve_sweep
+from gaitlib.experiments.fig2 import FIG2_SPEEDS, V_F, FamilyResult, fig2, orbit_family
+from gaitlib.optimization.sweep import solve_sweep
 
 OPTIMUM_REL_TOL = 1e-9  # O(v, alpha(v)) is a local optimum: the fixed surface may not beat it by more
 AT_V_F_REL_TOL = 1e-8  # at v_f the two curves are the same orbit

@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from gaitlib import GaitProblem, GaitSettings, Surface, bezier, evaluate_orbit
-from gaitlib.optimization import knee_matrix
-from gaitlib.outputs import BEZIER_DEGREE, subdivision_matrix
+from gaitlib.hzd.bezier import BEZIER_DEGREE, subdivision_matrix
+from gaitlib.optimization.nlp import knee_matrix
 
 N_DENSE = 4001  # phases at which a curve's minimum is taken
 EXACT = 1e-12  # sub-curves reproduce the curve to rounding

@@ -12,7 +12,7 @@ from _pinocchio_model import (
 )
 
 from gaitlib import Biped, BipedParams, controller_functions, symbolic_model
-from gaitlib.model import POINT_NAMES
+from gaitlib.dynamics.model import POINT_NAMES
 
 SEED = 20240611
 N_STATES = 12  # random states per check

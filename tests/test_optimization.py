@@ -26,10 +26,10 @@ from gaitlib import (
     solve_gait_global,
     solve_gait_strict,
 )
-from gaitlib.family import FIG2_SPEEDS
-from gaitlib.optimization import COLD_STEP_LENGTHS, N_PERTURBED, rescaled_start
-from gaitlib.outputs import actual_outputs, actual_outputs_matrix
-from gaitlib.zero_dynamics import reduced_state, step_time
+from gaitlib.experiments.fig2 import FIG2_SPEEDS
+from gaitlib.hzd.outputs import actual_outputs, actual_outputs_matrix
+from gaitlib.hzd.reduced import reduced_state, step_time
+from gaitlib.optimization.gait import COLD_STEP_LENGTHS, N_PERTURBED, rescaled_start
 
 # --- the problem (docs/design.md section 4) ---
 CLEARANCE = 0.02  # [m] h(tau) = 0.02 sin(pi tau)

@@ -15,9 +15,9 @@ from collections.abc import Iterator
 import pytest
 
 from gaitlib.errors import InvalidInputError
-from gaitlib.library import OrbitLibrary, open_default_library
+from gaitlib.library.reader import OrbitLibrary, open_default_library
 from gaitlib.planner import N_EXACT, Planner
-from gaitlib.transitions import MAX_STEPS
+from gaitlib.transitions.plans import MAX_STEPS
 
 EFFORT_REL_TOL = 1e-12  # summed efforts: the same sums in another order
 

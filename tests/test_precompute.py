@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 import zarr
 
-from gaitlib.library import LibraryError, OrbitLibrary
+from gaitlib.library.format import LibraryError
+from gaitlib.library.reader import OrbitLibrary
 from precompute import main
 from precompute.interrupt import INTERRUPTED_STATUSES
 from precompute.job import library_lock

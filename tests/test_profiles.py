@@ -8,7 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from gaitlib.errors import InvalidInputError
-from gaitlib.profiles import SpeedProfile, profile_state
+from gaitlib.hzd.profiles import SpeedProfile, profile_state
 
 EPS = 8.0  # [1/s]
 ODE_TOL = 1e-10  # [m], [m/s]: closed form vs a tight numerical integration of (T1)

@@ -8,14 +8,9 @@ import numpy as np
 import pytest
 
 from gaitlib import Biped, InvalidInputError, solve_gait, symbolic_model
-from gaitlib.simulation import (
-    Simulation,
-    StepCommand,
-    poincare_eigenvalues,
-    simulate,
-    simulate_passive,
-)
-from gaitlib.zero_dynamics import reduced_state, reduced_step
+from gaitlib.hzd.reduced import reduced_state, reduced_step
+from gaitlib.simulation.closed_loop import Simulation, StepCommand, simulate, simulate_passive
+from gaitlib.simulation.poincare import poincare_eigenvalues
 
 SPEED = 0.3  # [m/s] the gait every test walks (docs/design.md section 5: v_f = 0.30 m/s)
 N_STEPS = 10

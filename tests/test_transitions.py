@@ -1,6 +1,6 @@
 """Transitions between walking speeds (seed sections IV-V, Table I): u1 ramp, u2 (29), u3 chained (30).
 
-Every plan is computed once, by :func:`gaitlib.table1.table1` in a module fixture (the 12 rows of Table I,
+Every plan is computed once, by :func:`gaitlib.experiments.table1.table1` in a module fixture (the 12 rows of Table I,
 three controllers each: ~80 s cold on two cores). The expensive full-order simulations run on two
 representative rows, 0.30 -> 0.25 and 0.15 -> 0.20, for each controller.
 
@@ -28,9 +28,9 @@ from gaitlib import (
     plan_transition,
     simulate,
 )
-from gaitlib.plans import TransitionPlan
-from gaitlib.table1 import SEED_TABLE1, TABLE1_ROWS, Table1Result, Table1Row, improvement, table1
-from gaitlib.transitions import MAX_STEPS, connection, optimal_gait
+from gaitlib.experiments.table1 import SEED_TABLE1, TABLE1_ROWS, Table1Result, Table1Row, improvement, table1
+from gaitlib.transitions.connecting import connection, optimal_gait
+from gaitlib.transitions.plans import MAX_STEPS, TransitionPlan
 
 V_F = 0.30  # [m/s] the surface of u1 and u2 (docs/design.md section 5)
 N = 3  # transition steps
@@ -47,7 +47,7 @@ OUTPUT_TOL = 1e-6  # [rad] |y2| in the simulation: the impacts land on the next 
 # the two minima of an active margin differ by its curvature between samples.
 CONTACT_TOL = 1e-3  # [N], [N m] a margin the plan claims is >= 0 may be this negative in the simulation
 CONTACT_MATCH_TOL = 1e-2  # [N], [N m] a violation the plan reports is reproduced to this
-CLEARANCE_TOL = 1e-4  # [m] the fine-grid height tolerance of gaitlib.orbits.Tolerances
+CLEARANCE_TOL = 1e-4  # [m] the fine-grid height tolerance of gaitlib.settings.Tolerances
 RECORD_DT = 0.002  # [s] simulation sampling (~350-700 samples per step)
 
 ROW_IDS = [f"{a:.2f}->{b:.2f}" for a, b in TABLE1_ROWS]
@@ -348,7 +348,7 @@ def test_library_that_is_not_an_orbit_library_is_rejected():
 
 
 def test_library_path_without_a_library_is_refused(tmp_path):
-    from gaitlib.library import LibraryError
+    from gaitlib.library.format import LibraryError
 
     with pytest.raises(LibraryError, match="no orbit library"):
         plan_transition(0.30, 0.25, library=tmp_path / "missing")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from gaitlib.library import OrbitLibrary
+from gaitlib.library.reader import OrbitLibrary
 
 from ..deps import LibraryDep, SettingsDep
 from ..schemas import LibraryPublic, MethodSupportPublic, plain

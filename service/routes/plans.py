@@ -6,8 +6,8 @@ from fastapi import APIRouter
 from fastapi.responses import Response
 
 from gaitlib.errors import InvalidInputError
-from gaitlib.library import EntryNotFoundError
-from gaitlib.table1 import improvement
+from gaitlib.experiments.table1 import improvement
+from gaitlib.library.format import EntryNotFoundError
 
 from ..deps import EngineDep
 from ..errors import error_responses

@@ -23,7 +23,7 @@ from typing import Any
 
 import httpx
 
-from gaitlib.library import LibrarySpec
+from gaitlib.library.format import LibrarySpec
 
 GRID = (0.28, 0.29, 0.30)  # [m/s]
 MAX_JUMP = 0.01  # [m/s]
@@ -39,9 +39,9 @@ def build_records(spec: LibrarySpec) -> tuple[list[dict[str, Any]], list[dict[st
     The gaits are solved one after the other outward from v_f, each warm-started from its neighbour: on this
     small grid that finds the optima the precompute job's multi-start sweep finds (same J1 to 1e-6), in about a
     sixth of the time, which keeps the service tests' fast path fast. The rest is what the job does."""
-    from gaitlib.library import gait_record
-    from gaitlib.library_build import solve_connection_entry, solve_same_surface_entry
-    from gaitlib.optimization import GaitProblem
+    from gaitlib.library.build import solve_connection_entry, solve_same_surface_entry
+    from gaitlib.library.format import gait_record
+    from gaitlib.optimization.gait import GaitProblem
 
     problem, previous, by_speed = GaitProblem(spec.params, spec.settings, spec.options), None, {}
     for v in sorted(spec.speeds, key=lambda v: abs(v - spec.v_f)):

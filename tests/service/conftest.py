@@ -15,7 +15,9 @@ from typing import Any
 import pytest
 from _service_support import GRID, HTTP_TIMEOUT, MAX_JUMP, NO_LIMIT, Server, build_records, run_server
 
-from gaitlib.library import LibrarySpec, OrbitLibrary, publish
+from gaitlib.library.format import LibrarySpec
+from gaitlib.library.reader import OrbitLibrary
+from gaitlib.library.writer import publish
 from gaitlib.planner import Planner
 
 

@@ -15,7 +15,9 @@ import httpx
 import pytest
 from _service_support import HTTP_TIMEOUT, START_TIMEOUT, run_server, service_env
 
-from gaitlib.library import LibrarySpec, publish, resolve_version
+from gaitlib.library.format import LibrarySpec
+from gaitlib.library.reader import resolve_version
+from gaitlib.library.writer import publish
 from gaitlib.parameters import BipedParams
 
 

@@ -15,25 +15,19 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
-from .constraints import (
+from ..constraints import (
     IMPACT_KIND,
     IMPACT_MARGIN_NAMES,
     PATH_KIND,
     PATH_MARGIN_NAMES,
     constraint_functions,
 )
-from .errors import GaitlibError, InvalidInputError, check_finite_positive
-from .model import SymbolicModel, symbolic_model
-from .parameters import BipedParams
-from .settings import GaitSettings, Tolerances
-from .zero_dynamics import (
-    ResetMap,
-    Surface,
-    pz_functions,
-    reduced_state,
-    reset_map,
-    step_time,
-)
+from ..dynamics.model import SymbolicModel, symbolic_model
+from ..errors import GaitlibError, InvalidInputError, check_finite_positive
+from ..parameters import BipedParams
+from ..settings import GaitSettings, Tolerances
+from .reduced import reduced_state, step_time
+from .surface import ResetMap, Surface, pz_functions, reset_map
 
 __all__ = ["Orbit", "OrbitNotFoundError", "Tolerances", "evaluate_orbit"]
 
@@ -46,7 +40,7 @@ class OrbitNotFoundError(GaitlibError, ValueError):
 
 
 @functools.lru_cache(maxsize=4)
-def _gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+def gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
     x, w = np.polynomial.legendre.leggauss(n)
     return 0.5 * (x + 1.0), 0.5 * w  # nodes and weights on [0, 1]
 
@@ -179,7 +173,7 @@ def cached_reset(model: SymbolicModel, surface: Surface) -> ResetMap:
 def step_effort(model: SymbolicModel, surface: Surface, z2_plus: float, v: float, epsilon: float,
                 period: float, n: int = N_QUADRATURE) -> float:
     """Integral of u^T u over one step of (22) with constant v (Gauss-Legendre in time)."""
-    s, w = _gauss_legendre(n)
+    s, w = gauss_legendre(n)
     t = s * period
     z1, z2 = reduced_state(t, surface.z1_plus, z2_plus, v, epsilon)
     dz2 = -epsilon * (z2 - v)

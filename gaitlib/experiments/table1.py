@@ -31,12 +31,12 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InvalidInputError, SolverFailedError, check_range
-from .parameters import BipedParams
-from .planner import plan_transition
-from .plans import TransitionPlan
-from .settings import GaitSettings
-from .transitions import DEFAULT_SPEED_RANGE, MAX_STEPS
+from ..errors import InvalidInputError, SolverFailedError, check_range
+from ..parameters import BipedParams
+from ..planner import plan_transition
+from ..settings import GaitSettings
+from ..transitions.connecting import DEFAULT_SPEED_RANGE
+from ..transitions.plans import MAX_STEPS, TransitionPlan
 
 __all__ = [
     "TABLE1_ROWS",
@@ -331,8 +331,8 @@ def table1(*, v_f: float = 0.30, steps: int = 3, rows: Sequence[tuple[float, flo
            params: BipedParams | None = None, settings: GaitSettings | None = None) -> Table1Result:
     """Compute Table I: for each (v1, v2), the plans u1 (ramp), u2 ((29)) and u3 (chained (30)) and J2 (31).
 
-    Optimal gaits (26) and connections (30) are cached per process (:func:`gaitlib.transitions.optimal_gait`,
-    :func:`gaitlib.transitions.connection`), so a second table in the same process re-solves only (29).
+    Optimal gaits (26) and connections (30) are cached per process (:func:`gaitlib.transitions.connecting.optimal_gait`,
+    :func:`gaitlib.transitions.connecting.connection`), so a second table in the same process re-solves only (29).
 
     Args:
         v_f: the speed of the surface carrying u1 and u2 [m/s].

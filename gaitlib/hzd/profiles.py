@@ -23,8 +23,8 @@ import casadi as ca
 import numpy as np
 from numpy.polynomial import Polynomial
 
-from .errors import InvalidInputError, check_finite_positive
-from .outputs import bezier
+from ..errors import InvalidInputError, check_finite_positive
+from .bezier import bezier
 
 __all__ = ["PROFILE_DEGREE", "SpeedProfile", "profile_state", "bezier_antiderivative_coefficients"]
 
@@ -36,7 +36,7 @@ def _exp(x: Any) -> Any:
 
 
 def _row(c: Any) -> Any:
-    """Coefficients as a 1 x (K+1) row (the shape :func:`gaitlib.outputs.bezier` expects)."""
+    """Coefficients as a 1 x (K+1) row (the shape :func:`gaitlib.hzd.bezier.bezier` expects)."""
     if isinstance(c, (ca.SX, ca.MX, ca.DM)):
         return ca.reshape(c, 1, c.numel())
     return np.asarray(c, dtype=float).reshape(1, -1)

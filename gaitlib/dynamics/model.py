@@ -8,7 +8,8 @@ Coordinates follow docs/design.md section 2: absolute link angles th0..th5 (stan
 thigh, swing thigh, swing shin, swing foot), relative joint angles q_i = th_i - th_{i-1}; the floating
 base adds (x, y, th0) of the stance sole mid-point in front of q. Every formula is written once, in
 CasADi SX, and exposed as named ``casadi.Function`` objects (:class:`SymbolicModel`) and as numpy calls
-(:class:`Biped`).
+(:class:`~gaitlib.dynamics.biped.Biped`, which adds the impact of :mod:`gaitlib.dynamics.impact`: this
+module does not import it, so the dependency runs model -> impact -> biped).
 """
 
 from __future__ import annotations
@@ -17,17 +18,13 @@ import functools
 from dataclasses import dataclass
 
 import casadi as ca
-import numpy as np
 
-from ._casadi import spd_solve, sx_function
-from .errors import check_array
-from .parameters import BipedParams
+from .._casadi import spd_solve, sx_function
+from ..parameters import BipedParams
 
-__all__ = ["Biped", "SymbolicModel", "symbolic_model", "POINT_NAMES", "NQ", "NQ_FLOAT"]
-
+__all__ = ["SymbolicModel", "symbolic_model", "POINT_NAMES", "NQ", "NQ_FLOAT"]
 NQ = 5  # pinned coordinates q1..q5
 NQ_FLOAT = 8  # floating-base coordinates (x, y, th0, q1..q5)
-
 POINT_NAMES = (
     "stance_toe",
     "stance_heel",
@@ -220,98 +217,3 @@ def symbolic_model(params: BipedParams | None = None) -> SymbolicModel:
     )
 
 
-def _vec(name: str, value: object) -> np.ndarray:
-    return check_array(name, value, (NQ,))
-
-
-class Biped:
-    """Numpy interface to the pinned single-support model of one robot (docs/design.md section 2).
-
-    Args:
-        params: robot parameters; ``None`` means the default robot.
-    """
-
-    def __init__(self, params: BipedParams | None = None) -> None:
-        self.params = params or BipedParams()
-        self.model = symbolic_model(self.params)
-
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """M(q) of the pinned model (5x5), eq. (D1) restricted to the joints."""
-        return np.array(self.model.M(_vec("q", q)))
-
-    def bias(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """C(q, dq) dq + G(q) (5)."""
-        return np.array(self.model.h(_vec("q", q), _vec("dq", dq))).ravel()
-
-    def gravity(self, q: np.ndarray) -> np.ndarray:
-        """G(q) (5)."""
-        return np.array(self.model.G(_vec("q", q))).ravel()
-
-    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
-        """Joint torques u = M(q) ddq + C(q, dq) dq + G(q) with the stance foot flat (B = I)."""
-        return np.array(self.model.inverse_dynamics(_vec("q", q), _vec("dq", dq), _vec("ddq", ddq))).ravel()
-
-    def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Joint accelerations ddq = M^-1 (u - C dq - G), the drift and input of (9)."""
-        return np.array(self.model.forward_dynamics(_vec("q", q), _vec("dq", dq), _vec("u", u))).ravel()
-
-    def contact_wrench(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
-        """Ground wrench lambda = (Fx [N], Fy [N], moment about the sole mid-point [N m]), (D1)-(D2)."""
-        return np.array(self.model.contact_wrench(_vec("q", q), _vec("dq", dq), _vec("ddq", ddq))).ravel()
-
-    def contact_margins(self, lam: np.ndarray) -> dict[str, np.ndarray]:
-        """Margins of (D3)-(D5), each >= 0 when satisfied (forces in N, moment in N m)."""
-        lam = np.asarray(lam, dtype=float)
-        Fx, Fy, Mz = lam[..., 0], lam[..., 1], lam[..., 2]
-        half = 0.5 * self.params.foot_length
-        return {
-            "normal_force": Fy,
-            "friction": self.params.mu * Fy - np.abs(Fx),
-            "zmp": half * Fy - np.abs(Mz),
-        }
-
-    def points(self, q: np.ndarray) -> dict[str, np.ndarray]:
-        """Named points (joints, hip, toe and heel of both feet) in the stance-sole frame [m]."""
-        P = np.array(self.model.points(_vec("q", q)))
-        return {name: P[:, i] for i, name in enumerate(POINT_NAMES)}
-
-    def point_velocities(self, q: np.ndarray, dq: np.ndarray) -> dict[str, np.ndarray]:
-        """Velocities of the named points [m/s]."""
-        V = np.array(self.model.point_velocities(_vec("q", q), _vec("dq", dq)))
-        return {name: V[:, i] for i, name in enumerate(POINT_NAMES)}
-
-    def z1(self, q: np.ndarray) -> float:
-        """Hip x relative to the stance sole mid-point, eq. (10) [m]."""
-        return float(self.model.z1(_vec("q", q)))
-
-    def z2(self, q: np.ndarray, dq: np.ndarray) -> float:
-        """Hip forward velocity, eq. (12) [m/s]."""
-        return float((np.array(self.model.Jz1(_vec("q", q))) @ _vec("dq", dq))[0])
-
-    def energy(self, q: np.ndarray, dq: np.ndarray) -> tuple[float, float]:
-        """(kinetic, potential) energy of the pinned model [J]."""
-        T, V = self.model.energy(_vec("q", q), _vec("dq", dq))
-        return float(T), float(V)
-
-    def swing_foot_heights(self, q: np.ndarray) -> tuple[float, float]:
-        """Heights of the swing toe and heel, the domain functions of (7) [m]."""
-        P = self.points(q)
-        return float(P["swing_toe"][1]), float(P["swing_heel"][1])
-
-    def in_domain(self, q: np.ndarray) -> bool:
-        """(7): both ends of the swing foot at or above the ground."""
-        toe, heel = self.swing_foot_heights(q)
-        return toe >= 0.0 and heel >= 0.0
-
-    def guard(self, q: np.ndarray, dq: np.ndarray) -> tuple[float, float]:
-        """(8): height of the swing sole mid-point and its vertical velocity; impact when (0, < 0)."""
-        P = self.points(q)
-        V = self.point_velocities(q, dq)
-        return float(P["swing_sole"][1]), float(V["swing_sole"][1])
-
-    def impact(self, q_minus: np.ndarray, dq_minus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Reset map (6): post-impact, relabelled (q+, dq+) from the pre-impact state, eqs. (3)-(5)."""
-        from .impact import impact_map
-
-        result = impact_map(self.model, _vec("q_minus", q_minus), _vec("dq_minus", dq_minus))
-        return result.q_plus, result.dq_plus

@@ -1,9 +1,8 @@
-"""Virtual constraints: actual outputs (14), Bezier desired outputs (15) and the phase (16).
+"""Bezier polynomials of the desired outputs (15): the Bernstein basis, evaluation, derivatives
+and de Casteljau subdivision.
 
-Actual outputs follow docs/design.md section 2: ya(q) = (th5, q2, q3, q4), the absolute swing-foot angle,
-the stance knee, the hip and the swing knee. Desired outputs are Bezier polynomials of degree
-M = 6 in the Bernstein form summed from k = 0 (the seed's sum from k = 1 drops the first term), so
-alpha is a 4 x 7 array of coefficients, one row per output.
+The degree is M = 6 in the Bernstein form summed from k = 0 (the seed's sum from k = 1 drops the
+first term), so alpha is a 4 x 7 array of coefficients, one row per output.
 """
 
 from __future__ import annotations
@@ -14,20 +13,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-__all__ = [
-    "BEZIER_DEGREE",
-    "N_OUTPUTS",
-    "bezier",
-    "bezier_derivative",
-    "bernstein",
-    "subdivision_matrix",
-    "phase",
-    "actual_outputs",
-    "actual_outputs_matrix",
-]
-
+__all__ = ["BEZIER_DEGREE", "bezier", "bezier_derivative", "bernstein", "subdivision_matrix"]
 BEZIER_DEGREE = 6  # M of (15)
-N_OUTPUTS = 4  # relative-degree-two outputs y2
 
 
 def bernstein(tau: Any, degree: int = BEZIER_DEGREE) -> list[Any]:
@@ -88,25 +75,3 @@ def subdivision_matrix(pieces: int, degree: int = BEZIER_DEGREE) -> np.ndarray:
                 P = (1.0 - t) * P[:-1] + t * P[1:]
             S[:, M * j + i] = P[0]
     return S
-
-
-def phase(z1: Any, z1_plus: Any, z1_minus: Any) -> Any:
-    """Phase variable tau of (16): 0 at the start of the step, 1 at its end."""
-    return (z1 - z1_plus) / (z1_minus - z1_plus)
-
-
-def actual_outputs_matrix() -> np.ndarray:
-    """The constant 4 x 5 matrix H0 with ya(q) = H0 q, eq. (14) in the coordinates of docs/design.md."""
-    H0 = np.zeros((N_OUTPUTS, 5))
-    H0[0, :] = 1.0  # th5 = q1 + ... + q5 (stance foot flat, th0 = 0)
-    H0[1, 1] = 1.0  # stance knee q2
-    H0[2, 2] = 1.0  # hip q3
-    H0[3, 3] = 1.0  # swing knee q4
-    return H0
-
-
-def actual_outputs(q: Any) -> Any:
-    """Actual outputs ya(q) of (14): (th5, q2, q3, q4)."""
-    if isinstance(q, (ca.SX, ca.MX, ca.DM)):
-        return ca.DM(actual_outputs_matrix()) @ q
-    return actual_outputs_matrix() @ np.asarray(q, dtype=float)

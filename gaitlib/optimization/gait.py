@@ -11,7 +11,7 @@ Decision variables (23): the pre-impact configuration q- (5), the interior Bezie
 
 Path constraints are imposed at Chebyshev-Lobatto nodes in time and J1 uses Clenshaw-Curtis quadrature on
 the same nodes; the knee bounds hold for every tau through the Bezier convex hull. The solution is then
-re-judged on a fine grid by :func:`gaitlib.orbits.evaluate_orbit`, independently of these formulas' nodes.
+re-judged on a fine grid by :func:`gaitlib.hzd.orbits.evaluate_orbit`, independently of these formulas' nodes.
 """
 
 from __future__ import annotations
@@ -28,60 +28,48 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ._nlp import BuiltNLP, Constraints, Problem, impact_scale, ipopt_options, path_scale
-from .constraints import (
+from ..constraints import (
     IMPACT_MARGIN_NAMES,
     PATH_KIND,
     PATH_MARGIN_NAMES,
     constraint_functions,
 )
-from .errors import InvalidInputError, SolverFailedError, check_range
-from .impact import R, impact_function
-from .model import NQ, POINT_NAMES, SymbolicModel, symbolic_model
-from .orbits import Orbit, OrbitNotFoundError, evaluate_orbit
-from .outputs import BEZIER_DEGREE, actual_outputs, actual_outputs_matrix, bernstein, subdivision_matrix
-from .parameters import BipedParams
-from .settings import GaitSettings, SolverOptions
-from .zero_dynamics import Surface, pz_functions, reduced_state
+from ..dynamics.impact import R, impact_function
+from ..dynamics.model import NQ, POINT_NAMES, SymbolicModel, symbolic_model
+from ..errors import InvalidInputError, SolverFailedError, check_range
+from ..hzd.bezier import BEZIER_DEGREE
+from ..hzd.orbits import Orbit, OrbitNotFoundError, evaluate_orbit
+from ..hzd.outputs import actual_outputs, actual_outputs_matrix
+from ..hzd.reduced import reduced_state
+from ..hzd.surface import Surface, pz_functions
+from ..parameters import BipedParams
+from ..settings import GaitSettings, SolverOptions
+from .nlp import (
+    ALPHA_BOX,
+    KNEE_BACKOFF,
+    BuiltNLP,
+    Constraints,
+    Problem,
+    clenshaw_curtis,
+    dense_clearance,
+    impact_scale,
+    ipopt_options,
+    knee_rows,
+    path_scale,
+)
 
 __all__ = ["GaitProblem", "GaitSolution", "StartReport", "solve_gait", "solve_gait_global", "solve_gait_strict",
-           "GaitOptimizationError", "clenshaw_curtis", "COLD_STEP_LENGTHS", "N_PERTURBED"]
+           "GaitOptimizationError", "COLD_STEP_LENGTHS", "N_PERTURBED"]
 
 log = logging.getLogger(__name__)
 
 N_X = 5 + 16 + 2  # decision variables
 SPEED_RANGE = (0.01, 2.0)  # [m/s] speeds the problem accepts
-# [rad] the knee bounds are imposed this far inside 0, so that IPOPT's bound relaxation (1e-8) and
-# constraint tolerance (1e-9) cannot leave the served knee a hair past straight; costs nothing measurable
-KNEE_BACKOFF = 1e-6
 Q_BOX = 1.6  # [rad] box on the pre-impact joint angles (never active at an optimum)
-# [rad] box on the interior Bezier coefficients. They are not angles the robot takes (the curve stays
-# far inside its hull): a box of 1.6 was active at every optimum below 0.25 m/s, costing up to 7% of J1
-ALPHA_BOX = 6.0
 
 
 class GaitOptimizationError(SolverFailedError):
     """(26) did not produce a gait that passes its own checks; ``result`` is the :class:`GaitSolution`."""
-
-
-def clenshaw_curtis(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Chebyshev-Lobatto nodes on [0, 1] (ascending) and their Clenshaw-Curtis weights (sum 1)."""
-    N = n - 1
-    theta = np.pi * np.arange(n) / N
-    x = -np.cos(theta)  # ascending on [-1, 1]
-    w = np.zeros(n)
-    v = np.ones(N - 1)
-    if N % 2 == 0:
-        w[0] = w[N] = 1.0 / (N**2 - 1)
-        for k in range(1, N // 2):
-            v -= 2.0 * np.cos(2 * k * theta[1:-1]) / (4 * k**2 - 1)
-        v -= np.cos(N * theta[1:-1]) / (N**2 - 1)
-    else:
-        w[0] = w[N] = 1.0 / N**2
-        for k in range(1, (N - 1) // 2 + 1):
-            v -= 2.0 * np.cos(2 * k * theta[1:-1]) / (4 * k**2 - 1)
-    w[1:-1] = 2.0 * v / N
-    return 0.5 * (x + 1.0), 0.5 * w
 
 
 # the deterministic starts of :meth:`GaitProblem.solve_global`
@@ -251,39 +239,6 @@ def initial_guess(params: BipedParams, speed: float, step_length: float = 0.25) 
     x[LAYOUT.T] = d / speed
     x[LAYOUT.z2_plus] = speed
     return x
-
-
-def knee_matrix(settings: GaitSettings) -> np.ndarray:
-    """The linear map from a Bezier row of alpha to the values the knee bounds are imposed on.
-
-    ``"subdivision"`` (default): the control points of the row split into ``knee_resolution`` sub-curves
-    by de Casteljau; bounding them bounds the curve for every tau, and the hull's gap to the curve falls
-    like 1/k^2. ``"hull"``: the seven raw coefficients (certified, but far from tight). ``"points"``: the
-    curve's values at ``knee_resolution`` equally spaced phases (tight, not certified between them; the
-    relaxation the benchmark measures the certified forms against).
-    """
-    k = settings.knee_resolution
-    if settings.knee_bound == "hull":
-        return np.eye(BEZIER_DEGREE + 1)
-    if settings.knee_bound == "subdivision":
-        return subdivision_matrix(k)
-    return np.array(bernstein(np.linspace(0.0, 1.0, k)))
-
-
-def knee_rows(alpha: Any, settings: GaitSettings) -> Any:
-    """Stance-knee (row 0, >= 0) and swing-knee (row 1, <= 0) values the knee bounds apply to, linear in
-    alpha: q2 = yd_2(tau) and q4 = yd_4(tau) on PZ_alpha (eq. (15), docs/design.md section 4)."""
-    S = ca.DM(knee_matrix(settings))
-    return ca.vertcat(alpha[1, :] @ S, alpha[3, :] @ S)
-
-
-def dense_clearance(cons: Any, alpha: Any, z1p: Any, z1m: Any, settings: GaitSettings) -> Any:
-    """Toe and heel clearance margins at ``settings.n_clearance`` equally spaced interior phases."""
-    n = settings.n_clearance
-    tau = np.linspace(0.0, 1.0, n + 2)[1:-1]
-    ones = ca.DM.ones(1, n)
-    return cons.clearance.map(n)(ca.DM(tau).T, ca.repmat(alpha, 1, n), z1p * ones, z1m * ones,
-                                 settings.clearance * ones)
 
 
 def _symbolic_step(model: SymbolicModel, x: ca.SX, v: ca.SX, eps: float) -> dict[str, ca.SX]:

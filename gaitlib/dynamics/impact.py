@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ._casadi import spd_solve, sx_function
+from .._casadi import spd_solve, sx_function
 from .model import NQ, POINT_NAMES, SymbolicModel
 
 __all__ = ["R", "ImpactResult", "impact_function", "impact_map"]

@@ -5,7 +5,7 @@ every v_d (the fixed point of the step-to-step map of (22)/(24) with v_d in plac
 at v_f is optimal. Section V, Fig. 2: J1 (25) of O(v_d, alpha(v_d)) (blue, each speed on its own optimal
 surface) and of O(v_d, alpha(v_f)) (red, every speed on the surface of v_f), v_f = 0.30 m/s.
 
-:func:`solve_sweep` solves (26) along a list of speeds, warm-starting each from its neighbour;
+:func:`~gaitlib.optimization.sweep.solve_sweep` solves (26) along a list of speeds (the blue curve);
 :func:`orbit_family` evaluates the red curve; :func:`fig2` does both and returns a :class:`FamilyResult`
 that writes the figure, a CSV table and a JSON file.
 """
@@ -17,157 +17,27 @@ import dataclasses
 import json
 import logging
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import InvalidInputError
-from .optimization import (
-    SPEED_RANGE,
-    GaitOptimizationError,
-    GaitProblem,
-    GaitSolution,
-    StartReport,
-    rescaled_start,
-)
-from .orbits import Orbit, OrbitNotFoundError, evaluate_orbit
-from .parameters import BipedParams
-from .settings import GaitSettings, SolverOptions
-from .zero_dynamics import Surface
+from ..errors import InvalidInputError
+from ..hzd.orbits import Orbit, OrbitNotFoundError, evaluate_orbit
+from ..hzd.surface import Surface
+from ..limits import V_F
+from ..optimization.gait import GaitOptimizationError, GaitSolution
+from ..optimization.sweep import SPEED_MATCH, ProgressCallback, check_speeds, solve_sweep
+from ..parameters import BipedParams
+from ..settings import GaitSettings, SolverOptions
 
-__all__ = [
-    "V_F",
-    "FIG2_SPEEDS",
-    "FamilyRow",
-    "FamilyResult",
-    "check_speeds",
-    "solve_sweep",
-    "orbit_family",
-    "fig2",
-]
+__all__ = ["V_F", "FIG2_SPEEDS", "FamilyRow", "FamilyResult", "orbit_family", "fig2"]
 
 log = logging.getLogger(__name__)
 
-V_F = 0.30  # [m/s] the seed's fixed speed v_f of Fig. 2
 FIG2_SPEEDS = np.round(np.arange(0.15, 0.3001, 0.01), 2)  # [m/s] the seed's Table I range, 16 speeds
-SPEED_MATCH = 1e-9  # [m/s] two speeds closer than this are the same speed
-SWEEP_COLD_STEP_LENGTHS = (0.25, 0.30)  # [m] cold starts per speed in a sweep (neighbours add the rest)
-MAX_POLISH_ROUNDS = 6  # polishing rounds of a sweep at most
-IMPROVEMENT = 1e-9  # relative decrease of J1 that counts as better when polishing
-
-#: Called after each speed of a sweep with (number done, number in total, the solution kept).
-ProgressCallback = Callable[[int, int, GaitSolution], None]
-
-
-def check_speeds(name: str, speeds: Any) -> np.ndarray:
-    """Return ``speeds`` as a sorted 1-D float array, or raise :class:`InvalidInputError` naming ``name``.
-
-    Every speed must be finite and inside the range (26) accepts, and no speed may appear twice.
-    """
-    lo, hi = SPEED_RANGE
-    try:
-        v = np.atleast_1d(np.asarray(speeds, dtype=float))
-    except (TypeError, ValueError):
-        raise InvalidInputError(
-            f"{name} must be a sequence of numbers in [{lo:g}, {hi:g}] m/s, got {speeds!r}"
-        ) from None
-    if v.ndim != 1 or v.size == 0:
-        raise InvalidInputError(f"{name} must be a non-empty 1-D sequence of speeds [m/s], got {speeds!r}")
-    bad = [float(x) for x in v if not (lo <= x <= hi)]  # also catches NaN
-    if bad:
-        raise InvalidInputError(f"{name} must be finite and in [{lo:g}, {hi:g}] m/s, got {bad}")
-    v = np.sort(v)
-    dup = v[1:][np.diff(v) < SPEED_MATCH]
-    if dup.size:
-        raise InvalidInputError(f"{name} must not repeat a speed, got {dup.tolist()} more than once")
-    return v
-
-
-def solve_sweep(
-    speeds: Iterable[float],
-    *,
-    params: BipedParams | None = None,
-    settings: GaitSettings | None = None,
-    options: SolverOptions | None = None,
-    progress: ProgressCallback | None = None,
-    start: float = V_F,
-    max_rounds: int = MAX_POLISH_ROUNDS,
-) -> list[GaitSolution]:
-    """Solve (26) at each speed from several starts, and polish the grid until it is smooth.
-
-    First pass: the chain starts at the speed nearest ``start`` and goes outward, up then down; each
-    speed is solved by :meth:`GaitProblem.solve_global` from two cold starts and from the last found
-    solution towards the start (rescaled to the new speed). Polishing rounds: every speed is re-solved
-    from each grid neighbour's current optimum, rescaled, and keeps the result where it is lower; rounds
-    repeat until none improves (at most ``max_rounds``). On return no neighbour's optimum, rescaled and
-    re-solved, gives a lower J1 than the one returned (unless the
-    round limit was hit, which is logged as a warning).
-
-    Args:
-        speeds: walking speeds [m/s], each in the range (26) accepts, no repeats (any order).
-        params, settings, options: the problem (defaults as in :class:`GaitProblem`).
-        progress: called after each speed of the first pass with (done, total, solution).
-        start: the speed [m/s] the chain starts nearest to.
-        max_rounds: polishing rounds at most.
-
-    Returns:
-        One :class:`GaitSolution` per speed, sorted by speed, each reporting every start it tried
-        (:attr:`GaitSolution.starts`); failures have ``found=False``.
-    """
-    v = check_speeds("speeds", speeds)
-    problem = GaitProblem(params, settings, options)
-    i0 = int(np.argmin(np.abs(v - float(start))))
-    order = [i0, *range(i0 + 1, v.size), *range(i0 - 1, -1, -1)]
-    out: dict[int, GaitSolution] = {}
-    tried: set[tuple[int, int, float]] = set()  # (speed, neighbour, neighbour's J1) started from
-    for done, i in enumerate(order, start=1):
-        speed = float(v[i])
-        step = 1 if i < i0 else -1  # towards the start
-        neighbour = next((out[j] for j in range(i + step, i0 + step, step) if j in out and out[j].found), None)
-        sol = problem.solve_global(speed, neighbours=[neighbour] if neighbour is not None else [],
-                                   cold_step_lengths=SWEEP_COLD_STEP_LENGTHS, n_perturbed=0)
-        if neighbour is not None and i + step in out and out[i + step] is neighbour:
-            tried.add((i, i + step, neighbour.J1))  # the polish would repeat this start
-        log.info("v=%.4g m/s: %s, J1=%.6g (%d of %d starts converged, J1 spread %.3g)", speed,
-                 "found" if sol.found else "FAILED", sol.J1, sol.n_converged, len(sol.starts), sol.J1_spread)
-        if not sol.found:
-            log.warning("v=%.4g m/s: no gait found: %s", speed, sol.reason)
-        out[i] = sol
-        if progress is not None:
-            progress(done, v.size, sol)
-    _polish(problem, v, out, max_rounds, tried)
-    return [out[i] for i in range(v.size)]
-
-
-def _polish(problem: GaitProblem, v: np.ndarray, out: dict[int, GaitSolution], max_rounds: int,
-            tried: set[tuple[int, int, float]]) -> None:
-    """Re-solve every speed from its grid neighbours' optima until no neighbour gives a lower J1.
-
-    ``tried`` holds the (speed index, neighbour index, neighbour's J1) already started from; it grows.
-    """
-    for rnd in range(1, max_rounds + 1):
-        improved = 0
-        for i in range(v.size):
-            for j in (i - 1, i + 1):
-                nb = out.get(j)
-                if nb is None or not nb.found or (i, j, nb.J1) in tried:
-                    continue
-                tried.add((i, j, nb.J1))
-                label = f"warm from {nb.speed:g} m/s (polish {rnd})"
-                cand = problem.solve_from(float(v[i]), rescaled_start(nb, float(v[i])), label)
-                cur = out[i]
-                better = cand.found and (not cur.found or cand.J1 < cur.J1 * (1.0 - IMPROVEMENT))
-                if better:
-                    log.info("v=%.4g m/s: polish %d from %.4g m/s lowers J1 %.6g -> %.6g", v[i], rnd, nb.speed,
-                             cur.J1, cand.J1)
-                    improved += 1
-                out[i] = dataclasses.replace(cand if better else cur, starts=(*cur.starts, StartReport.of(label, cand)))
-        if not improved:
-            return
-    log.warning("sweep polishing stopped after %d rounds with J1 still improving", max_rounds)
 
 
 def _surface_and_context(surface_solution: Any) -> tuple[Surface, BipedParams | None, GaitSettings | None]:

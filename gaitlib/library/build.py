@@ -10,16 +10,10 @@ import logging
 import time
 from typing import Any
 
-from .library import (
-    LibrarySpec,
-    StoredGait,
-    connection_record,
-    gait_record,
-    same_surface_record,
-    speed_key,
-)
-from .optimization import GaitSolution
-from .zero_dynamics import Surface
+from ..hzd.surface import Surface
+from ..optimization.gait import GaitSolution
+from .format import LibrarySpec, connection_record, gait_record, same_surface_record, speed_key
+from .reader import StoredGait
 
 __all__ = ["solve_gait_entry", "solve_connection_entry", "solve_same_surface_entry", "stored_gait"]
 
@@ -40,10 +34,10 @@ def stored_gait(record: dict[str, Any], spec: LibrarySpec) -> StoredGait:
 
 @functools.lru_cache(maxsize=2)
 def grid_optima(spec: LibrarySpec) -> dict[float, GaitSolution]:
-    """(26) over the whole grid by the multi-start sweep (:func:`gaitlib.family.solve_sweep`), once per
+    """(26) over the whole grid by the multi-start sweep (:func:`gaitlib.optimization.sweep.solve_sweep`), once per
     process and spec. The sweep polishes each speed from its neighbours' optima, so it is one sequential
     computation; it is deterministic, so every process that runs it gets the same records."""
-    from .family import solve_sweep
+    from ..optimization.sweep import solve_sweep
 
     sols = solve_sweep(spec.speeds, params=spec.params, settings=spec.settings, options=spec.options,
                        start=spec.v_f)
@@ -60,7 +54,7 @@ def solve_gait_entry(spec: LibrarySpec, speed: float) -> dict[str, Any]:
 
 def solve_connection_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[str, Any]) -> dict[str, Any]:
     """(30) from O(v, alpha(v)) onto PZ_alpha(v') (the solver is built once per process)."""
-    from .transitions import ConnectingProblem
+    from ..transitions.connecting import ConnectingProblem
 
     c = ConnectingProblem(spec.params, spec.settings, spec.options).solve(stored_gait(gait_a, spec),
                                                                           stored_gait(gait_b, spec))
@@ -71,7 +65,7 @@ def solve_connection_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: di
 
 def solve_same_surface_entry(spec: LibrarySpec, gait_f: dict[str, Any], v1: float, v2: float) -> dict[str, Any]:
     """(29) from O(v1, alpha(v_f)) to O(v2, alpha(v_f)) in spec.steps steps."""
-    from .transitions import SameSurfaceProblem
+    from ..transitions.same_surface import SameSurfaceProblem
 
     problem = SameSurfaceProblem(stored_gait(gait_f, spec), steps=spec.steps, options=spec.options)
     problem.built  # noqa: B018 -- build (once per process) outside the timed solve

@@ -1,48 +1,30 @@
-"""Partial hybrid zero dynamics: surfaces, reconstruction (23), reduced dynamics (22)/(T1), reset (24).
+"""Partial hybrid zero dynamics surfaces PZ_alpha (20), the reconstruction (23) and the reset on PZ (24).
 
 On PZ_alpha the outputs y2 = ya(q) - yd(tau(q)) and their derivatives vanish, so the state is a function
 of (z1, z2): the configuration q = phi(z1) solves ya(q) = yd(tau(z1)) and z1(q) = z1, which for this
 robot has a closed form (the stance ankle angle q1 from the hip position, eq. (10)); velocities are
 dq = psi(z1) z2 with psi = d phi / d z1, and accelerations ddq = psi' z2^2 + psi dz2. Torques follow from
-the inverse dynamics of the pinned model, which on PZ equals the controller (17).
+the inverse dynamics of the pinned model, which on PZ equals the controller (17). The motion along the
+surface, (22)/(T1), is in :mod:`gaitlib.hzd.reduced`.
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import brentq
 
-from ._casadi import sx_function
-from .errors import InvalidInputError, check_array, check_finite_positive
-from .impact import impact_function
-from .model import SymbolicModel
-from .outputs import (
-    BEZIER_DEGREE,
-    N_OUTPUTS,
-    actual_outputs,
-    bezier,
-    bezier_derivative,
-    phase,
-)
+from .._casadi import sx_function
+from ..dynamics.impact import impact_function
+from ..dynamics.model import SymbolicModel
+from ..errors import InvalidInputError, check_array
+from .bezier import BEZIER_DEGREE, bezier, bezier_derivative
+from .outputs import N_OUTPUTS, actual_outputs, phase
 
-__all__ = [
-    "Surface",
-    "PZFunctions",
-    "pz_functions",
-    "reduced_state",
-    "step_time",
-    "ResetMap",
-    "reset_map",
-    "ReducedStep",
-    "reduced_step",
-]
-
+__all__ = ["Surface", "PZFunctions", "pz_functions", "ResetMap", "reset_map"]
 ALPHA_SHAPE = (N_OUTPUTS, BEZIER_DEGREE + 1)
 
 
@@ -155,34 +137,6 @@ def pz_functions(model: SymbolicModel) -> PZFunctions:
     return PZFunctions(model=model, reconstruct=reconstruct, state=state, torque=torque)
 
 
-def _exp(x: Any) -> Any:
-    return ca.exp(x) if isinstance(x, (ca.SX, ca.MX)) else np.exp(x)
-
-
-def reduced_state(t: Any, z1_plus: Any, z2_plus: Any, v: Any, epsilon: Any) -> tuple[Any, Any]:
-    """Closed-form solution of (22) with constant v: (z1(t), z2(t)) from (z1+, z2+) at t = 0.
-
-    z2(t) = v + (z2+ - v) e^{-eps t},  z1(t) = z1+ + v t + (z2+ - v)(1 - e^{-eps t}) / eps.
-    Works on numpy arrays and CasADi symbols.
-    """
-    e = _exp(-epsilon * t)
-    z2 = v + (z2_plus - v) * e
-    z1 = z1_plus + v * t + (z2_plus - v) * (1 - e) / epsilon
-    return z1, z2
-
-
-def step_time(step_length: float, z2_plus: float, v: float, epsilon: float) -> float:
-    """Time T at which (22) from z1+ reaches z1- = z1+ + d; z1 is strictly increasing for z2+, v > 0."""
-
-    def gap(T: float) -> float:
-        return float(reduced_state(T, 0.0, z2_plus, v, epsilon)[0]) - step_length
-
-    hi = 2.0 * step_length / min(v, z2_plus)
-    while gap(hi) < 0.0:
-        hi *= 2.0
-    return float(brentq(gap, 0.0, hi, xtol=1e-15, rtol=1e-14))
-
-
 @dataclass(frozen=True)
 class ResetMap:
     """The reset on PZ (24) of one surface, linear in z2: z2+ = delta z2-.
@@ -259,61 +213,3 @@ def reset_map(model: SymbolicModel, surface: Surface, next_surface: Surface | No
     )
 
 
-@dataclass(frozen=True)
-class ReducedStep:
-    """One step of (T1) on a surface with a time-varying v_d(t): duration, exit speed and effort."""
-
-    period: float  # [s] time at which z1 reaches z1-
-    z2_minus: float  # [m/s] hip velocity just before impact
-    effort: float  # integral of u^T u over the step
-    t: np.ndarray  # [s] samples of the step
-    z1: np.ndarray  # [m]
-    z2: np.ndarray  # [m/s]
-
-
-def reduced_step(
-    model: SymbolicModel,
-    surface: Surface,
-    z2_plus: float,
-    v_d: Callable[[float], float] | float,
-    epsilon: float,
-    *,
-    max_time: float = 10.0,
-    rtol: float = 1e-11,
-    atol: float = 1e-12,
-) -> ReducedStep:
-    """Integrate (T1), dz1 = z2, dz2 = -eps (z2 - v_d(t)), from (z1+, z2+) until z1 = z1- (the guard on PZ).
-
-    The integral of u^T u rides along as a third state, u from (23) and inverse dynamics. With a constant
-    v_d this reproduces the closed form of :func:`reduced_state`; it exists for profiles v_d(t) of (29)-(30).
-
-    Raises:
-        InvalidInputError: z2_plus or epsilon not finite and positive.
-        OrbitNotFoundError-like ``InvalidInputError``: z1- not reached within ``max_time``.
-    """
-    from scipy.integrate import solve_ivp
-
-    z2p = check_finite_positive("z2_plus", z2_plus)
-    eps = check_finite_positive("epsilon", epsilon)
-    vd = (lambda t, c=float(v_d): c) if not callable(v_d) else v_d
-    torque = pz_functions(model).torque
-    a, zp, zm = surface.alpha, surface.z1_plus, surface.z1_minus
-
-    def rhs(t: float, x: np.ndarray) -> list[float]:
-        dz2 = -eps * (x[1] - vd(t))
-        u = np.array(torque(x[0], x[1], dz2, a, zp, zm)[0]).ravel()
-        return [x[1], dz2, float(u @ u)]
-
-    def guard(t: float, x: np.ndarray) -> float:
-        return x[0] - zm
-
-    guard.terminal = True  # type: ignore[attr-defined]
-    guard.direction = 1.0  # type: ignore[attr-defined]
-    sol = solve_ivp(rhs, (0.0, max_time), [zp, z2p, 0.0], method="DOP853", events=guard, rtol=rtol, atol=atol)
-    if sol.status != 1 or len(sol.t_events[0]) == 0:
-        raise InvalidInputError(
-            f"the step does not reach z1- = {zm:.4g} m within max_time = {max_time} s (z2+ = {z2p}, epsilon = {eps})"
-        )
-    x_end = sol.y_events[0][0]
-    return ReducedStep(period=float(sol.t_events[0][0]), z2_minus=float(x_end[1]), effort=float(x_end[2]),
-                       t=sol.t, z1=sol.y[0], z2=sol.y[1])

@@ -18,10 +18,11 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from ._casadi import sx_function
-from .model import NQ, SymbolicModel
-from .outputs import actual_outputs, bezier, phase
-from .zero_dynamics import ALPHA_SHAPE
+from .._casadi import sx_function
+from ..dynamics.model import NQ, SymbolicModel
+from .bezier import bezier
+from .outputs import actual_outputs, phase
+from .surface import ALPHA_SHAPE
 
 __all__ = ["ControllerFunctions", "controller_functions"]
 

@@ -1,13 +1,13 @@
 """Full-order simulation of the hybrid system (1): the closed loop (9) + (17) through impacts (8), (6).
 
 Each step integrates the pinned single-support dynamics (9) of the current stance foot under the
-controller (17) (:func:`gaitlib.controller.controller_functions`, ``closed_loop``) from any state
+controller (17) (:func:`gaitlib.hzd.controller.controller_functions`, ``closed_loop``) from any state
 x = (q, dq), with the desired speed v_d given per step (constant or a function of the time since the
 start of the step, as in (T1)). The ODE is augmented with the running integral of u^T u, so the effort of
 a step (the integrand of (25), (27), (31)) is exact to the integrator's tolerance. The step ends at the
 guard (8): the swing sole mid-point crossing the ground downward; the crossing is looked for only once
 the phase (16) is past ``GUARD_PHASE`` (the sole starts on the ground at lift-off, tau = 0). The reset
-(6) (:func:`gaitlib.impact.impact_map`) then gives the post-impact state in the new stance frame, and the
+(6) (:func:`gaitlib.dynamics.impact.impact_map`) then gives the post-impact state in the new stance frame, and the
 next step starts with the next command.
 
 Nothing here re-derives the model: the right-hand side is ``closed_loop`` of the controller, and the
@@ -19,9 +19,7 @@ Conventions: ``t`` is absolute time, the state of step k is in the pinned coordi
 foot (docs/design.md section 2), and at an impact time the trajectory holds two samples, the pre-impact one
 (the last of step k) and the post-impact one (the first of step k + 1).
 
-The full-order Poincare map P: x+ -> next x+ (post-impact state to post-impact state, 10-dim) is
-linearised by central differences in :func:`poincare_jacobian`; see :func:`poincare_eigenvalues` for
-what its spectrum should be.
+The full-order Poincare map built on these steps is in :mod:`gaitlib.simulation.poincare`.
 """
 
 from __future__ import annotations
@@ -38,25 +36,18 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ._casadi import sx_function
-from .controller import controller_functions
-from .errors import InvalidInputError, check_array, check_finite_positive
-from .impact import ImpactResult, impact_function, impact_map
-from .model import NQ, POINT_NAMES, Biped, SymbolicModel, symbolic_model
-from .outputs import phase
-from .parameters import BipedParams
-from .settings import GaitSettings
-from .zero_dynamics import ALPHA_SHAPE, Surface
+from .._casadi import sx_function
+from ..dynamics.biped import Biped
+from ..dynamics.impact import ImpactResult, impact_map
+from ..dynamics.model import NQ, POINT_NAMES, SymbolicModel, symbolic_model
+from ..errors import InvalidInputError, check_array, check_finite_positive
+from ..hzd.controller import controller_functions
+from ..hzd.outputs import phase
+from ..hzd.surface import ALPHA_SHAPE, Surface
+from ..parameters import BipedParams
+from ..settings import GaitSettings
 
-__all__ = [
-    "StepCommand",
-    "Simulation",
-    "PassiveSimulation",
-    "simulate",
-    "simulate_passive",
-    "poincare_jacobian",
-    "poincare_eigenvalues",
-]
+__all__ = ["StepCommand", "Simulation", "PassiveSimulation", "simulate", "simulate_passive"]
 
 log = logging.getLogger(__name__)
 
@@ -69,15 +60,13 @@ CLEARANCE_WINDOW = (0.05, 0.95)
 GUARD_HEIGHT_TOL = 1e-7
 #: Default integrator; non-stiff closed loop (eigenvalues -epsilon), so explicit 8th order wins (measured).
 DEFAULT_METHOD = "DOP853"
-
 _N_ALPHA = ALPHA_SHAPE[0] * ALPHA_SHAPE[1]
 _N_P = _N_ALPHA + 4  # alpha (column-major), z1+, z1-, v_d, epsilon
-_NX = 2 * NQ
+NX = 2 * NQ
 _CHUNK = 256  # samples per call of the mapped post-processing Function
 _SOLE = POINT_NAMES.index("swing_sole")
 _TOE = POINT_NAMES.index("swing_toe")
 _HEEL = POINT_NAMES.index("swing_heel")
-
 SpeedCommand = float | Callable[[float], float]
 
 
@@ -181,7 +170,7 @@ def _unpack_p(p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
 @functools.lru_cache(maxsize=16)
 def _rhs_function(model: SymbolicModel) -> ca.Function:
     """(x, p) -> (dx/dt of (9) under (17) augmented with u^T u (11), (sole height, tau, lambda) (5))."""
-    x, p = ca.SX.sym("x", _NX), ca.SX.sym("p", _N_P)
+    x, p = ca.SX.sym("x", NX), ca.SX.sym("p", _N_P)
     q, dq = x[:NQ], x[NQ:]
     alpha, z1p, z1m, v_d, eps = _unpack_p(p)
     ddq, u = controller_functions(model).closed_loop(q, dq, alpha, z1p, z1m, v_d, eps)
@@ -195,7 +184,7 @@ def _rhs_function(model: SymbolicModel) -> ca.Function:
 @functools.lru_cache(maxsize=16)
 def _sample_function(model: SymbolicModel) -> ca.Function:
     """(x, p) -> (u, lambda, y2, dy2, tau, z1, z2, heights of sole/toe/heel), mapped over _CHUNK samples."""
-    x, p = ca.SX.sym("x", _NX), ca.SX.sym("p", _N_P)
+    x, p = ca.SX.sym("x", NX), ca.SX.sym("p", _N_P)
     q, dq = x[:NQ], x[NQ:]
     alpha, z1p, z1m, v_d, eps = _unpack_p(p)
     cf = controller_functions(model)
@@ -213,7 +202,7 @@ def _sample_function(model: SymbolicModel) -> ca.Function:
 @functools.lru_cache(maxsize=16)
 def _passive_function(model: SymbolicModel) -> ca.Function:
     """x -> dx/dt of the pinned model with u = 0 (``forward_dynamics``)."""
-    x = ca.SX.sym("x", _NX)
+    x = ca.SX.sym("x", NX)
     ddq = model.forward_dynamics(x[:NQ], x[NQ:], ca.DM.zeros(NQ))
     return sx_function("passive_rhs", [x], [ca.vertcat(x[NQ:], ddq)], ["x"], ["dx"])
 
@@ -241,7 +230,7 @@ class _NonFinite(Exception):
     """The closed loop produced a non-finite value (singular decoupling matrix, bad v_d(t), ...)."""
 
 
-class _StepODE:
+class StepODE:
     """Right-hand side and events of one step, sharing one buffered evaluation of :func:`_rhs_function`."""
 
     def __init__(self, model: SymbolicModel, biped: Biped, contact_limit: float) -> None:
@@ -277,9 +266,9 @@ class _StepODE:
 
     def evaluate(self, s: float, y: np.ndarray) -> None:
         """Evaluate the closed loop at time ``s`` into the step and state ``y`` (cached for one point)."""
-        if s == self._last_s and np.array_equal(self.x, y[:_NX]):
+        if s == self._last_s and np.array_equal(self.x, y[:NX]):
             return  # events at the end of a step reuse the FSAL evaluation
-        self.x[:] = y[:_NX]
+        self.x[:] = y[:NX]
         if callable(self.command.v_d):  # type: ignore[union-attr]
             self.p[_N_ALPHA + 2] = self.command.speed(s)  # type: ignore[union-attr]
         self.f()
@@ -338,7 +327,7 @@ class Simulation:
       the window);
     - ``max_output_error``: max over the step's samples of |y2| (13) [rad].
 
-    ``impacts`` holds the :class:`~gaitlib.impact.ImpactResult` of every impact, ``q_final``/``dq_final``
+    ``impacts`` holds the :class:`~gaitlib.dynamics.impact.ImpactResult` of every impact, ``q_final``/``dq_final``
     the last state (post-impact if the last step completed). ``completed`` is false when a step failed to
     reach the guard within ``max_step_time``, violated the contact constraints beyond the allowed limit,
     touched down early or produced a non-finite state; ``reason`` says which.
@@ -434,7 +423,7 @@ class _StepRun:
     failure: str  # "" if the impact was reached
 
 
-def _run_step(ode: _StepODE, command: StepCommand, epsilon: float, q: np.ndarray, dq: np.ndarray, *,
+def run_step(ode: StepODE, command: StepCommand, epsilon: float, q: np.ndarray, dq: np.ndarray, *,
               method: str, rtol: float, atol: float, max_step_time: float,
               record_dt: float | None, record: bool = True) -> _StepRun:
     """Integrate one step from (q, dq) until the guard (8), a contact violation or ``max_step_time``."""
@@ -446,7 +435,7 @@ def _run_step(ode: _StepODE, command: StepCommand, epsilon: float, q: np.ndarray
 
     def stopped(failure: str, s: np.ndarray, Y: np.ndarray) -> _StepRun:
         return _StepRun(s=s, Y=Y, p=_sample_params(ode, command, s), q_minus=None, dq_minus=None,
-                        effort=float(Y[_NX, -1]), failure=failure)
+                        effort=float(Y[NX, -1]), failure=failure)
 
     try:
         if check_contact and (c0 := ode.contact_violation(0.0, y0)) < 0.0:
@@ -474,10 +463,10 @@ def _run_step(ode: _StepODE, command: StepCommand, epsilon: float, q: np.ndarray
         return stopped(f"swing sole under the ground ({ode.aux[0]:.4g} m) when the guard was armed at "
                        f"tau = {GUARD_PHASE}: early touch-down", s, Y)
     return _StepRun(s=s, Y=Y, p=_sample_params(ode, command, s), q_minus=y_e[:NQ].copy(),
-                    dq_minus=y_e[NQ:_NX].copy(), effort=float(y_e[_NX]), failure="")
+                    dq_minus=y_e[NQ:NX].copy(), effort=float(y_e[NX]), failure="")
 
 
-def _sample_params(ode: _StepODE, command: StepCommand, s: np.ndarray) -> np.ndarray:
+def _sample_params(ode: StepODE, command: StepCommand, s: np.ndarray) -> np.ndarray:
     P = np.repeat(ode.p[:, None], len(s), axis=1)
     if callable(command.v_d):
         P[_N_ALPHA + 2] = [command.speed(float(si)) for si in s]
@@ -508,8 +497,8 @@ def simulate(commands: Surface | StepCommand | Sequence[StepCommand] | Any, q0: 
     """Simulate the hybrid system (1): (9) under the controller (17), guard (8) and reset (6), step by step.
 
     Args:
-        commands: what each step runs. A :class:`~gaitlib.zero_dynamics.Surface` (with ``v_d``), a
-            ``GaitSolution`` or :class:`~gaitlib.orbits.Orbit` (its surface, speed, params and epsilon are the
+        commands: what each step runs. A :class:`~gaitlib.hzd.surface.Surface` (with ``v_d``), a
+            ``GaitSolution`` or :class:`~gaitlib.hzd.orbits.Orbit` (its surface, speed, params and epsilon are the
             defaults), a :class:`StepCommand`, or a sequence of StepCommand (step k runs ``commands[k]``).
         q0: initial joint angles (5) in the pinned coordinates of the stance foot [rad].
         dq0: initial joint velocities (5) [rad/s].
@@ -548,7 +537,7 @@ def simulate(commands: Surface | StepCommand | Sequence[StepCommand] | Any, q0: 
     model = symbolic_model(p)
     biped = Biped(p)
     limit = math.inf if max_contact_violation is None else max_contact_violation * p.total_mass * p.g
-    ode = _StepODE(model, biped, limit)
+    ode = StepODE(model, biped, limit)
 
     t0 = 0.0
     runs: list[_StepRun] = []
@@ -556,13 +545,13 @@ def simulate(commands: Surface | StepCommand | Sequence[StepCommand] | Any, q0: 
     impacts: list[ImpactResult] = []
     reason = ""
     for k, cmd in enumerate(seq):
-        run = _run_step(ode, cmd, eps, q, dq, method=method, rtol=rtol, atol=atol,
+        run = run_step(ode, cmd, eps, q, dq, method=method, rtol=rtol, atol=atol,
                         max_step_time=max_step_time, record_dt=record_dt)
         runs.append(run)
         starts.append(t0)
         if run.failure:
             reason = f"step {k}: {run.failure}"
-            q, dq = run.Y[:NQ, -1].copy(), run.Y[NQ:_NX, -1].copy()
+            q, dq = run.Y[:NQ, -1].copy(), run.Y[NQ:NX, -1].copy()
             break
         assert run.q_minus is not None and run.dq_minus is not None  # reached the guard
         imp = impact_map(model, run.q_minus, run.dq_minus)
@@ -584,7 +573,7 @@ def simulate(commands: Surface | StepCommand | Sequence[StepCommand] | Any, q0: 
 def _assemble(model: SymbolicModel, biped: Biped, runs: list[_StepRun], starts: list[float],
               impacts: list[ImpactResult], q_final: np.ndarray, dq_final: np.ndarray, reason: str,
               params: BipedParams, eps: float, h_max: float, n_evals: int, seq: list[StepCommand]) -> Simulation:
-    X = np.concatenate([r.Y[:_NX] for r in runs], axis=1)
+    X = np.concatenate([r.Y[:NX] for r in runs], axis=1)
     P = np.concatenate([r.p for r in runs], axis=1)
     t = np.concatenate([t0 + r.s for t0, r in zip(starts, runs, strict=True)])
     idx = np.concatenate([np.full(len(r.s), k) for k, r in enumerate(runs)])
@@ -661,106 +650,3 @@ def simulate_passive(q0: Any, dq0: Any, duration: float, params: BipedParams | N
 # Poincare map
 
 
-def _orbit_of(orbit_or_solution: Any) -> Any:
-    orbit = getattr(orbit_or_solution, "orbit", orbit_or_solution)
-    if orbit is None or not all(hasattr(orbit, a) for a in ("reset", "z2_minus", "surface", "speed")):
-        raise InvalidInputError(
-            f"expected an Orbit or a GaitSolution with an orbit, got {type(orbit_or_solution).__name__}"
-        )
-    return orbit
-
-
-@functools.lru_cache(maxsize=16)
-def _impact_jacobian(model: SymbolicModel) -> ca.Function:
-    """(q-, dq-) -> d(q+, dq+)/d(q-, dq-) (10 x 10): the derivative of the reset (6) of
-    :func:`gaitlib.impact.impact_function`, differentiated symbolically."""
-    q, dq = ca.SX.sym("q_minus", NQ), ca.SX.sym("dq_minus", NQ)
-    q_plus, dq_plus, *_ = impact_function(model)(q, dq)
-    jac = ca.jacobian(ca.vertcat(q_plus, dq_plus), ca.vertcat(q, dq))
-    return sx_function("impact_jacobian", [q, dq], [jac], ["q_minus", "dq_minus"], ["jacobian"])
-
-
-def poincare_jacobian(orbit_or_solution: Any, *, h: float = 1e-5, rtol: float = 1e-12, atol: float = 1e-12,
-                      method: str = DEFAULT_METHOD) -> tuple[np.ndarray, np.ndarray]:
-    """Jacobian of the full-order Poincare map at the orbit's post-impact fixed point.
-
-    P maps a post-impact state x+ = (q+, dq+) (10) through one step of (9) + (17) to the guard (8) and
-    through the reset (6) to the next post-impact state: P = Delta o Phi. The fixed point is
-    q+ = ``orbit.reset.q_plus``, dq+ = ``orbit.reset.dq_plus_per_z2 * orbit.z2_minus``. The flow to the guard
-    Phi (including the change of the impact time) is differentiated by central differences of one simulated
-    step, column i = (Phi(x+ + h e_i) - Phi(x+ - h e_i)) / (2 h); the reset by its symbolic Jacobian
-    (chain rule). Differencing through :func:`gaitlib.impact.impact_map` itself is not usable: its
-    dq+ carries ~3e-9 rad/s (up to 1e-8) of rounding noise (the symbolic solve of (4)), which
-    2 h = 2e-6 turns into ~3e-3 of noise in the Jacobian, while the integrated flow is smooth to ~1e-12.
-
-    Args:
-        orbit_or_solution: an :class:`~gaitlib.orbits.Orbit` or a ``GaitSolution`` (its ``orbit``).
-        h: finite-difference step (the state's own units, rad and rad/s). Measured on the 0.3 m/s gait
-            with rtol = atol = 1e-12, the PZ multiplier is reproduced to 3.8e-6 (h = 1e-4), 1.0e-5 (1e-5),
-            3.0e-4 (1e-6) and 1.7e-3 (1e-7) relative: below 1e-5 the integrator's and the closed loop's
-            rounding noise (~1e-12 in the pre-impact state) divided by 2 h dominates.
-        rtol, atol: integrator tolerances (tighter than :func:`simulate`'s default: the differences divide
-            the integration error by 2 h).
-        method: ``solve_ivp`` method.
-
-    Returns:
-        (Jacobian of P (10 x 10), fixed-point residual P(x+) - x+ (10)).
-
-    Raises:
-        InvalidInputError: not an orbit, or a bad ``h``.
-        RuntimeError: a perturbed step failed to reach the guard.
-    """
-    orbit = _orbit_of(orbit_or_solution)
-    h = check_finite_positive("h", h)
-    model = symbolic_model(orbit.params)
-    ode = _StepODE(model, Biped(orbit.params), math.inf)  # a map of the ODE: no contact check
-    cmd = StepCommand(orbit.surface, orbit.speed)
-    max_time = 3.0 * orbit.period
-
-    def flow(x: np.ndarray) -> np.ndarray:
-        run = _run_step(ode, cmd, orbit.epsilon, x[:NQ], x[NQ:], method=method, rtol=rtol, atol=atol,
-                        max_step_time=max_time, record_dt=None, record=False)
-        if run.failure or run.q_minus is None or run.dq_minus is None:
-            raise RuntimeError(f"Poincare map: the step from a perturbed state failed: {run.failure}")
-        return np.concatenate([run.q_minus, run.dq_minus])
-
-    x_star = np.concatenate([orbit.reset.q_plus, orbit.reset.dq_plus_per_z2 * orbit.z2_minus])
-    d_flow = np.empty((_NX, _NX))
-    for i in range(_NX):
-        e = np.zeros(_NX)
-        e[i] = h
-        d_flow[:, i] = (flow(x_star + e) - flow(x_star - e)) / (2.0 * h)
-    x_minus = flow(x_star)
-    d_reset = np.array(_impact_jacobian(model)(x_minus[:NQ], x_minus[NQ:]))
-    imp = impact_map(model, x_minus[:NQ], x_minus[NQ:])
-    residual = np.concatenate([imp.q_plus, imp.dq_plus]) - x_star
-    log.debug("Poincare map: fixed-point residual %.3g", float(np.max(np.abs(residual))))
-    return d_reset @ d_flow, residual
-
-
-def poincare_eigenvalues(orbit_or_solution: Any, *, h: float = 1e-5, rtol: float = 1e-12, atol: float = 1e-12,
-                         method: str = DEFAULT_METHOD) -> np.ndarray:
-    """Eigenvalues of the full-order Poincare map at the orbit's fixed point, largest modulus first.
-
-    What to expect (10 eigenvalues; numbers measured on the 0.3 m/s gait of (26), eps T = 5.5):
-
-    - the PZ multiplier ``orbit.multiplier`` (2.4997e-3), the restriction of P to PZ (24): the
-      (N1)-invariant direction along the orbit's z2. Reproduced to ~1e-5 relative.
-    - two zeros up to rounding (~1e-14, ~4e-10): the image of P is 8-dim. One is the section (the guard
-      (8) is one condition on the pre-impact state); the other is the plastic flat-foot impact (4), which
-      stops the landing foot whatever its ankle rate, so d(q+, dq+)/d(dq5-) = 0 (a null vector of the
-      reset's Jacobian, singular value ~5e-12).
-    - seven transversal ones from the outputs y2: inside a step (O2) decays them exactly, but its
-      transition matrix e^{-eps T} [[1 + eps T, T], [-eps^2 T, 1 - eps T]] is far from normal (entries up
-      to eps^2 T e^{-eps T} = 0.17 per rad), and off PZ the impact does not keep y2 = dy2 = 0, so the
-      step-to-step factor is not e^{-eps T} (3.9e-3) but up to 25 times that: 9.73e-2, 2.74e-2,
-      |8.9e-3| (complex pair), |7.8e-4| (pair), 4.8e-6. The largest is the per-step decay of |y2| seen in
-      a perturbed :func:`simulate` run (0.097-0.098 per step).
-
-    All moduli below one is the stability of the full-order orbit under (17).
-
-    Args and the finite-difference scheme: see :func:`poincare_jacobian`.
-    """
-    jac, _ = poincare_jacobian(orbit_or_solution, h=h, rtol=rtol, atol=atol, method=method)
-    ev = np.linalg.eigvals(jac)
-    return ev[np.argsort(-np.abs(ev))]

@@ -1,5 +1,6 @@
 """Plumbing shared by the three optimisation problems (26), (29) and (30): constraint lists, scaling of the
-constraint margins, IPOPT options and the built-solver record."""
+constraint margins, IPOPT options, the built-solver record, the knee bounds on Bezier rows, the dense swing
+clearance and the Clenshaw-Curtis rule."""
 
 from __future__ import annotations
 
@@ -10,11 +11,12 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .constraints import IMPACT_KIND
-from .parameters import BipedParams
-from .settings import GaitSettings, SolverOptions
+from ..constraints import IMPACT_KIND
+from ..hzd.bezier import BEZIER_DEGREE, bernstein, subdivision_matrix
+from ..parameters import BipedParams
+from ..settings import GaitSettings, SolverOptions
 
-__all__ = ["Constraints", "BuiltNLP", "ipopt_options", "path_scale", "impact_scale"]
+__all__ = ["Constraints", "BuiltNLP", "ipopt_options", "path_scale", "impact_scale", "clenshaw_curtis"]
 
 
 @dataclass
@@ -96,3 +98,66 @@ def impact_scale(params: BipedParams) -> ca.DM:
     p0 = params.total_mass * 0.3
     scale = {"impulse": p0, "angular_impulse": p0 * 0.1, "speed": 0.1}
     return ca.DM([scale[k] for k in IMPACT_KIND])
+
+
+# [rad] the knee bounds are imposed this far inside 0, so that IPOPT's bound relaxation (1e-8) and
+# constraint tolerance (1e-9) cannot leave the served knee a hair past straight; costs nothing measurable
+KNEE_BACKOFF = 1e-6
+
+
+# [rad] box on the interior Bezier coefficients. They are not angles the robot takes (the curve stays
+# far inside its hull): a box of 1.6 was active at every optimum below 0.25 m/s, costing up to 7% of J1
+ALPHA_BOX = 6.0
+
+
+def clenshaw_curtis(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Chebyshev-Lobatto nodes on [0, 1] (ascending) and their Clenshaw-Curtis weights (sum 1)."""
+    N = n - 1
+    theta = np.pi * np.arange(n) / N
+    x = -np.cos(theta)  # ascending on [-1, 1]
+    w = np.zeros(n)
+    v = np.ones(N - 1)
+    if N % 2 == 0:
+        w[0] = w[N] = 1.0 / (N**2 - 1)
+        for k in range(1, N // 2):
+            v -= 2.0 * np.cos(2 * k * theta[1:-1]) / (4 * k**2 - 1)
+        v -= np.cos(N * theta[1:-1]) / (N**2 - 1)
+    else:
+        w[0] = w[N] = 1.0 / N**2
+        for k in range(1, (N - 1) // 2 + 1):
+            v -= 2.0 * np.cos(2 * k * theta[1:-1]) / (4 * k**2 - 1)
+    w[1:-1] = 2.0 * v / N
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+def knee_matrix(settings: GaitSettings) -> np.ndarray:
+    """The linear map from a Bezier row of alpha to the values the knee bounds are imposed on.
+
+    ``"subdivision"`` (default): the control points of the row split into ``knee_resolution`` sub-curves
+    by de Casteljau; bounding them bounds the curve for every tau, and the hull's gap to the curve falls
+    like 1/k^2. ``"hull"``: the seven raw coefficients (certified, but far from tight). ``"points"``: the
+    curve's values at ``knee_resolution`` equally spaced phases (tight, not certified between them; the
+    relaxation the benchmark measures the certified forms against).
+    """
+    k = settings.knee_resolution
+    if settings.knee_bound == "hull":
+        return np.eye(BEZIER_DEGREE + 1)
+    if settings.knee_bound == "subdivision":
+        return subdivision_matrix(k)
+    return np.array(bernstein(np.linspace(0.0, 1.0, k)))
+
+
+def knee_rows(alpha: Any, settings: GaitSettings) -> Any:
+    """Stance-knee (row 0, >= 0) and swing-knee (row 1, <= 0) values the knee bounds apply to, linear in
+    alpha: q2 = yd_2(tau) and q4 = yd_4(tau) on PZ_alpha (eq. (15), docs/design.md section 4)."""
+    S = ca.DM(knee_matrix(settings))
+    return ca.vertcat(alpha[1, :] @ S, alpha[3, :] @ S)
+
+
+def dense_clearance(cons: Any, alpha: Any, z1p: Any, z1m: Any, settings: GaitSettings) -> Any:
+    """Toe and heel clearance margins at ``settings.n_clearance`` equally spaced interior phases."""
+    n = settings.n_clearance
+    tau = np.linspace(0.0, 1.0, n + 2)[1:-1]
+    ones = ca.DM.ones(1, n)
+    return cons.clearance.map(n)(ca.DM(tau).T, ca.repmat(alpha, 1, n), z1p * ones, z1m * ones,
+                                 settings.clearance * ones)

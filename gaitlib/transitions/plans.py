@@ -1,7 +1,7 @@
 """Transition plans as data, and their evaluation on the reduced model as they actually run (J2, (31)).
 
 A plan is an ordered list of steps. Each step names its surface (alpha or beta with z1+, z1-), its speed
-profile v_d (a :class:`~gaitlib.profiles.SpeedProfile`), epsilon, and the predictions: entry and exit hip
+profile v_d (a :class:`~gaitlib.hzd.profiles.SpeedProfile`), epsilon, and the predictions: entry and exit hip
 velocity, duration, step length and the integral of u^T u. The first step is one step of the initial
 orbit, the last one step of the final orbit, and the N in between are the transition.
 
@@ -19,17 +19,17 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
-from .constraints import IMPACT_KIND, IMPACT_MARGIN_NAMES, PATH_KIND, PATH_MARGIN_NAMES, constraint_functions
-from .errors import InvalidInputError
-from .model import SymbolicModel, symbolic_model
-from .orbits import _gauss_legendre, cached_reset
-from .parameters import BipedParams
-from .profiles import SpeedProfile, profile_state
-from .settings import GaitSettings, Tolerances
-from .zero_dynamics import Surface, pz_functions, reduced_state, reset_map, step_time
+from ..constraints import IMPACT_KIND, IMPACT_MARGIN_NAMES, PATH_KIND, PATH_MARGIN_NAMES, constraint_functions
+from ..dynamics.model import SymbolicModel, symbolic_model
+from ..errors import InvalidInputError, SolverFailedError
+from ..hzd.orbits import Orbit, cached_reset, gauss_legendre
+from ..hzd.profiles import SpeedProfile, profile_state
+from ..hzd.reduced import reduced_state, step_time
+from ..hzd.surface import Surface, pz_functions, reset_map
+from ..parameters import BipedParams
+from ..settings import GaitSettings, Tolerances
 
-__all__ = ["PlanStep", "TransitionPlan", "StepRun", "run_step", "run_plan", "METHODS"]
-
+__all__ = ["PlanStep", "TransitionPlan", "StepRun", "run_step", "run_plan", "METHODS", "MAX_STEPS", "TransitionError"]
 METHODS = ("ramp", "same_surface", "connecting", "best")
 N_QUAD = 40  # Gauss-Legendre nodes per piece of a step
 N_CHECK = 401  # fine-grid points per step for the constraint re-check
@@ -79,7 +79,7 @@ def run_step(model: SymbolicModel, surface: Surface, z2_plus: float, profile: Sp
         t_end = T + step_time(zm - float(z1T), float(z2T), profile.v_end, epsilon)
     pieces = [(0.0, min(t_end, T))] + ([(T, t_end)] if t_end > T else [])
     effort = 0.0
-    s, w = _gauss_legendre(N_QUAD)
+    s, w = gauss_legendre(N_QUAD)
     torque = pz_functions(model).mapped("torque", N_QUAD)
     for a, b in pieces:
         t = a + (b - a) * s
@@ -260,3 +260,30 @@ def run_plan(steps: list[tuple[str, Surface, SpeedProfile]], z2_plus: float, *, 
 def J2_of(steps: list[PlanStep], params: BipedParams) -> float:
     """(31): total effort over m g d_total."""
     return float(sum(s.effort for s in steps) / (params.total_mass * params.g * sum(s.step_length for s in steps)))
+
+
+MAX_STEPS = 10  # transition steps accepted by the planner
+
+
+class TransitionError(SolverFailedError):
+    """A transition problem failed; ``result`` carries what was found."""
+
+
+def check_steps(steps: Any) -> int:
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 1 <= int(steps) <= MAX_STEPS:
+        raise InvalidInputError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r}")
+    return int(steps)
+
+
+def orbit_step(orbit: Orbit) -> tuple[Surface, SpeedProfile]:
+    return orbit.surface, SpeedProfile.constant(orbit.speed, orbit.period)
+
+
+def finish_plan(method: str, v1: float, v2: float, entries: list[tuple[str, Surface, SpeedProfile]], z2_entry: float,
+            target_orbit: Orbit, params: BipedParams, settings: GaitSettings, status: dict[str, str],
+            **kw: Any) -> TransitionPlan:
+    steps, bad = run_plan(entries, z2_entry, epsilon=settings.epsilon, params=params, settings=settings)
+    # the post-impact speed entering the final orbit step
+    residual = abs(steps[-1].z2_plus - target_orbit.z2_plus)
+    return TransitionPlan(v1=v1, v2=v2, method=method, steps=tuple(steps), J2=J2_of(steps, params),
+                          final_orbit_residual=residual, status=status, violations=bad, params=params, **kw)

@@ -8,7 +8,7 @@ inverse dynamics and the contact wrench are affine in ddq and quadratic in dq, s
 exactly, with coefficient functions of the phase alone. For a fixed surface they are smooth in tau and are
 interpolated here by Chebyshev series of degree 32 (error ~3e-11 N m on the default robot, against
 torques of ~200 N m). The optimiser of (29) uses the series at its nodes; every plan is then re-evaluated
-with the exact model (:mod:`gaitlib.plans`), so the surrogate shapes the optimum but never judges it.
+with the exact model (:mod:`gaitlib.transitions.plans`), so the surrogate shapes the optimum but never judges it.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import casadi as ca
 import numpy as np
 from numpy.polynomial import chebyshev as cheb
 
-from .model import SymbolicModel
-from .zero_dynamics import Surface, pz_functions
+from ..dynamics.model import SymbolicModel
+from ..hzd.surface import Surface, pz_functions
 
 __all__ = ["SURROGATE_DEGREE", "surface_series", "series_eval"]
 

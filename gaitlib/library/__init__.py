@@ -1,0 +1,44 @@
+"""The orbit library (Zarr v3): optimal surfaces over a speed grid, connecting surfaces (30) and
+same-surface profiles (29), written by the precompute job and read back as plan ingredients.
+
+- :mod:`.format`: the spec (:class:`LibrarySpec`), the plain-data records, the errors
+- :mod:`.staging`: per-entry results of an unfinished job, so an interrupted job resumes
+- :mod:`.writer`: writing a version and publishing it atomically
+- :mod:`.reader`: the verified reader (:class:`OrbitLibrary`, :class:`StoredGait`) and the shipped library
+- :mod:`.build`: the library's three kinds of entry as pure functions of plain records
+"""
+
+from .format import (
+    SCHEMA_VERSION,
+    EntryNotFoundError,
+    LibraryCorruptError,
+    LibraryError,
+    LibraryMismatchError,
+    LibrarySpec,
+    connection_record,
+    gait_record,
+    same_surface_record,
+)
+from .reader import OrbitLibrary, StoredGait, default_library_path, open_default_library, resolve_version
+from .staging import Staging
+from .writer import publish, write_version
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "EntryNotFoundError",
+    "LibraryCorruptError",
+    "LibraryError",
+    "LibraryMismatchError",
+    "LibrarySpec",
+    "OrbitLibrary",
+    "Staging",
+    "StoredGait",
+    "connection_record",
+    "default_library_path",
+    "gait_record",
+    "open_default_library",
+    "publish",
+    "resolve_version",
+    "same_surface_record",
+    "write_version",
+]

@@ -1,0 +1,183 @@
+"""The orbit library's format: its name and schema version, the spec of what a library holds
+(:class:`LibrarySpec`), the plain-data records of its three kinds of entry, and its errors.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import GaitlibError, InvalidInputError
+from ..parameters import BipedParams
+from ..settings import GaitSettings, SolverOptions
+
+__all__ = ["SCHEMA_VERSION", "LibrarySpec", "LibraryError", "LibraryCorruptError", "LibraryMismatchError",
+           "EntryNotFoundError", "gait_record", "connection_record", "same_surface_record"]
+FORMAT = "gaitlib-orbit-library"
+SCHEMA_VERSION = 2  # 2: per-file manifest, connections/step_length
+SPEED_DECIMALS = 6  # speeds are keys: rounded to a micrometre per second
+
+
+class LibraryError(GaitlibError):
+    """Base class of orbit-library errors."""
+
+
+class LibraryCorruptError(LibraryError, ValueError):
+    """The library's bytes do not match their checksums, or its metadata is unreadable."""
+
+
+class LibraryMismatchError(LibraryError, ValueError):
+    """The library was made for other parameters, settings or a different schema."""
+
+
+class EntryNotFoundError(LibraryError, KeyError):
+    """No stored entry for the requested speed or pair."""
+
+
+def speed_key(v: float) -> float:
+    return round(float(v), SPEED_DECIMALS)
+
+
+def code_version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
+@functools.lru_cache(maxsize=1)
+def code_hash() -> str:
+    """SHA-256 (16 hex digits) of gaitlib's Python sources, every subpackage included: staged entries of
+    one code never mix with another's, even between releases."""
+    h = hashlib.sha256()
+    package = Path(__file__).resolve().parent.parent
+    for path in sorted(package.rglob("*.py")):
+        h.update(path.relative_to(package).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class LibrarySpec:
+    """What a library contains and how it was made.
+
+    Attributes:
+        speeds: the speed grid [m/s], ascending.
+        max_jump: connecting surfaces (30) are stored for ordered pairs with |v - v'| <= max_jump [m/s].
+        v_f: the speed whose surface carries the same-surface profiles (29) [m/s], on the grid.
+        steps: N of the stored same-surface profiles.
+    """
+
+    speeds: tuple[float, ...]
+    max_jump: float = 0.05
+    v_f: float = 0.30
+    steps: int = 3
+    params: BipedParams = field(default_factory=BipedParams)
+    settings: GaitSettings = field(default_factory=GaitSettings)
+    options: SolverOptions = field(default_factory=SolverOptions)
+
+    def __post_init__(self) -> None:
+        try:
+            speeds = tuple(speed_key(v) for v in self.speeds)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"speeds must be numbers, got {self.speeds!r}") from None
+        if len(speeds) < 2 or any(not (0.01 <= v <= 2.0) for v in speeds):
+            raise InvalidInputError(f"speeds must be at least two values in [0.01, 2.0] m/s, got {self.speeds!r}")
+        if list(speeds) != sorted(set(speeds)):
+            raise InvalidInputError(f"speeds must be strictly increasing, got {self.speeds!r}")
+        object.__setattr__(self, "speeds", speeds)
+        if not (isinstance(self.max_jump, (int, float)) and 0 < self.max_jump < 10):
+            raise InvalidInputError(f"max_jump must be in (0, 10) m/s, got {self.max_jump!r}")
+        object.__setattr__(self, "max_jump", float(self.max_jump))
+        if speed_key(self.v_f) not in speeds:
+            raise InvalidInputError(f"v_f must be one of the grid speeds {list(speeds)}, got {self.v_f!r}")
+        object.__setattr__(self, "v_f", speed_key(self.v_f))
+        if isinstance(self.steps, bool) or not isinstance(self.steps, int) or not 1 <= self.steps <= 10:
+            raise InvalidInputError(f"steps must be an integer in [1, 10], got {self.steps!r}")
+
+    def connection_pairs(self) -> list[tuple[float, float]]:
+        """Ordered pairs (v, v') of grid speeds, v != v', |v - v'| <= max_jump."""
+        tol = 1e-9
+        return [(a, b) for a in self.speeds for b in self.speeds if a != b and abs(a - b) <= self.max_jump + tol]
+
+    def same_surface_pairs(self) -> list[tuple[float, float]]:
+        """All ordered pairs of distinct grid speeds."""
+        return [(a, b) for a in self.speeds for b in self.speeds if a != b]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"speeds": list(self.speeds), "max_jump": self.max_jump, "v_f": self.v_f, "steps": self.steps,
+                "params": self.params.to_dict(), "settings": self.settings.to_dict(),
+                "options": self.options.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> LibrarySpec:
+        return cls(speeds=tuple(d["speeds"]), max_jump=d["max_jump"], v_f=d["v_f"], steps=d["steps"],
+                   params=BipedParams.from_dict(d["params"]), settings=GaitSettings.from_dict(d["settings"]),
+                   options=SolverOptions.from_dict(d["options"]))
+
+    def key(self) -> str:
+        """A short content hash: staging of one spec never mixes with another's."""
+        blob = json.dumps({**self.to_dict(), "schema": SCHEMA_VERSION, "code": code_version(),
+                           "source": code_hash()}, sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def canonical_json(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=True)
+
+
+def attrs_digest(attrs: dict[str, Any]) -> str:
+    return hashlib.sha256(canonical_json({k: v for k, v in attrs.items() if k != "digest"}).encode()).hexdigest()
+
+
+def file_manifest(directory: Path) -> dict[str, str]:
+    """SHA-256 of every file of a version but the root metadata: a missing chunk (which zarr would read
+    as fill values) or a deleted array is found, not only a flipped byte."""
+    out = {}
+    for path in sorted(directory.rglob("*")):
+        rel = path.relative_to(directory).as_posix()
+        if path.is_file() and rel != "zarr.json":
+            out[rel] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
+
+
+# ----------------------------------------------------------------------------------------------- records
+def gait_record(sol: Any) -> dict[str, Any]:
+    """Plain-data record of a :class:`~gaitlib.optimization.gait.GaitSolution` (failed ones included)."""
+    o = sol.orbit
+    return {
+        "speed": speed_key(sol.speed), "found": bool(sol.found), "status": sol.status, "reason": sol.reason,
+        "iterations": int(sol.iterations), "solve_time": float(sol.solve_time), "alpha": sol.alpha.tolist(),
+        "z1_plus": sol.z1_plus, "z1_minus": sol.z1_minus, "z2_plus": sol.z2_plus, "z2_minus": sol.z2_minus,
+        "period": sol.period, "step_length": sol.step_length, "J1": sol.J1,
+        "effort": o.effort if o is not None else float("nan"),
+        "multiplier": o.multiplier if o is not None else float("nan"),
+        "margins": {k: float(v) for k, v in sol.margins.items()},
+        "starts": [r.to_dict() for r in getattr(sol, "starts", ())],
+    }
+
+
+def connection_record(c: Any) -> dict[str, Any]:
+    """Plain-data record of a :class:`~gaitlib.transitions.connecting.ConnectingSolution`."""
+    return {
+        "v": speed_key(c.v), "v_next": speed_key(c.v_next), "found": bool(c.found), "status": c.status,
+        "iterations": int(c.iterations), "solve_time": float(c.solve_time), "beta": c.surface.alpha.tolist(),
+        "z1_plus": c.surface.z1_plus, "z1_minus": c.surface.z1_minus,
+        "profile": c.profile.coefficients.tolist(), "duration": c.profile.duration, "J1": c.J1,
+        "z2_plus": c.z2_plus, "z2_minus": c.z2_minus, "tr1_residual": c.tr1_residual,
+        "step_length": c.step_length,
+    }
+
+
+def same_surface_record(plan: Any, solve_time: float = float("nan")) -> dict[str, Any]:
+    """Plain-data record of a same-surface (29) :class:`~gaitlib.transitions.plans.TransitionPlan`."""
+    steps = [s for s in plan.steps if s.role == "transition"]
+    return {
+        "v1": speed_key(plan.v1), "v2": speed_key(plan.v2), "ok": bool(plan.ok),
+        "status": plan.status.get("same_surface_29", "unknown"), "J2": plan.J2,
+        "final_orbit_residual": plan.final_orbit_residual, "solve_time": float(solve_time),
+        "profile": [s.profile.coefficients.tolist() for s in steps], "duration": [s.profile.duration for s in steps],
+    }

@@ -1,0 +1,311 @@
+"""Reading the orbit library: optimal surfaces over a speed grid, connecting surfaces (30) and same-surface
+profiles (29), stored in Zarr v3 and read back as the plan types of :mod:`gaitlib.transitions.plans`.
+
+Layout of ``PATH`` (a library directory)::
+
+    PATH/current -> versions/<id>     the published version (a symlink switched atomically)
+    PATH/versions/<id>/               one complete Zarr v3 group per published version
+    PATH/staging/<spec key>/...       per-entry results of an unfinished job (one JSON file per entry)
+
+A version directory (also usable on its own, e.g. the library shipped inside the package) holds::
+
+    zarr.json   attrs: format, schema_version, created, code_version, spec (speed grid, max jump, v_f,
+                steps, robot parameters, problem settings, solver options), counts, ``manifest`` (the
+                SHA-256 of every other file of the version), and ``digest``, the SHA-256 of the
+                canonical JSON of all other attrs
+    gaits/            speed, found, status, alpha (n, 4, 7), z1_plus, z1_minus, z2_plus, z2_minus, period,
+                      step_length, J1, effort, multiplier, iterations, solve_time, margins (n, m)
+    connections/      v, v_next, found, status, beta (k, 4, 7), z1_plus, z1_minus, profile (k, K+1),
+                      duration, J1, z2_plus, z2_minus, tr1_residual, step_length, iterations, solve_time
+    same_surface/     v1, v2, ok, status, profile (k, N, K+1), duration (k, N), J2, final_orbit_residual
+
+Every array carries a crc32c checksum (a flipped byte fails the read); the reader loads and so verifies
+every chunk when it opens, and checks the digest, the schema version and, if asked, the parameters.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..parameters import BipedParams
+from ..settings import GaitSettings
+from .format import (
+    FORMAT,
+    SCHEMA_VERSION,
+    EntryNotFoundError,
+    LibraryCorruptError,
+    LibraryError,
+    LibraryMismatchError,
+    LibrarySpec,
+    attrs_digest,
+    file_manifest,
+    speed_key,
+)
+
+if TYPE_CHECKING:
+    from ..hzd.orbits import Orbit
+    from ..hzd.surface import Surface
+
+__all__ = ["resolve_version", "default_library_path", "open_default_library", "StoredGait", "OrbitLibrary"]
+
+log = logging.getLogger(__name__)
+
+
+def default_library_path() -> Path:
+    """Where the library shipped inside the package lives (grid 0.15..0.30 m/s in 0.01 steps, max jump
+    0.05 m/s, v_f = 0.30 m/s, N = 3); rebuild it with ``python -m precompute --out gaitlib/data/default_library``
+    (see README)."""
+    return Path(__file__).resolve().parent.parent / "data" / "default_library"
+
+
+def open_default_library() -> OrbitLibrary:
+    """The shipped default library, verified (checksums, digest, schema, default parameters and settings)."""
+    return OrbitLibrary.open(default_library_path(), params=BipedParams(), settings=GaitSettings())
+
+
+def resolve_version(path: str | Path) -> Path:
+    """The version directory a reader should open: ``path/current`` if present, else ``path`` itself."""
+    path = Path(path)
+    current = path / "current"
+    if current.exists():
+        return current.resolve()
+    if (path / "zarr.json").exists():
+        return path
+    raise LibraryError(f"no orbit library at {path} (neither {current} nor {path / 'zarr.json'} exists)")
+
+
+# ----------------------------------------------------------------------------------------------- reading
+@dataclass(frozen=True)
+class StoredGait:
+    """An optimal surface as stored: a :class:`~gaitlib.gait.Gait`, as is the solver's GaitSolution, so it
+    serves wherever a gait is read (surface, speed, params, settings, epsilon, found, status, orbit)."""
+
+    speed: float
+    found: bool
+    status: str
+    reason: str
+    surface: Surface
+    J1: float
+    period: float
+    z2_plus: float
+    multiplier: float
+    iterations: int
+    solve_time: float
+    margins: dict[str, float]
+    params: BipedParams
+    settings: GaitSettings
+
+    @property
+    def epsilon(self) -> float:
+        return self.settings.epsilon
+
+    @property
+    def alpha(self) -> np.ndarray:
+        return self.surface.alpha
+
+    @property
+    def z1_plus(self) -> float:
+        return self.surface.z1_plus
+
+    @property
+    def z1_minus(self) -> float:
+        return self.surface.z1_minus
+
+    @property
+    def step_length(self) -> float:
+        return self.surface.step_length
+
+    @functools.cached_property
+    def orbit(self) -> Orbit:
+        from ..hzd.orbits import evaluate_orbit
+
+        return evaluate_orbit(self.surface, self.speed, params=self.params, settings=self.settings)
+
+
+class OrbitLibrary:
+    """A read-only orbit library, loaded and verified in full when opened.
+
+    Use :meth:`open`; every chunk's crc32c is checked on load, as are the metadata digest, the format and
+    schema version, and the parameters/settings if given.
+    """
+
+    def __init__(self, version_dir: Path, attrs: dict[str, Any], data: dict[str, dict[str, np.ndarray]],
+                 margin_names: list[str]) -> None:
+        self.path = version_dir
+        self.attrs = attrs
+        self.spec = LibrarySpec.from_dict(attrs["spec"])
+        self._data = data
+        self._margin_names = margin_names
+        g = data["gaits"]
+        self._gait_index = {speed_key(v): i for i, v in enumerate(g["speed"])}
+        c = data["connections"]
+        self._conn_index = {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(zip(c["v"], c["v_next"],
+                                                                                            strict=True))}
+        s = data["same_surface"]
+        self._same_index = {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(zip(s["v1"], s["v2"],
+                                                                                            strict=True))}
+
+    @classmethod
+    def open(cls, path: str | Path, *, params: BipedParams | None = None,
+             settings: GaitSettings | None = None) -> OrbitLibrary:
+        """Open the library at ``path`` (a library directory or one version directory).
+
+        Raises:
+            LibraryError: nothing there. LibraryCorruptError: a checksum or the metadata digest fails.
+            LibraryMismatchError: other format, schema version, parameters or settings than asked for.
+        """
+        import zarr
+
+        version_dir = resolve_version(path)
+        try:
+            root = zarr.open_group(str(version_dir), mode="r")
+            attrs: dict[str, Any] = dict(root.attrs)  # JSON as written by write_version (the digest checks it)
+        except Exception as exc:  # zarr raises several types for unreadable metadata
+            raise LibraryCorruptError(f"cannot read the library metadata at {version_dir}: {exc}") from exc
+        if attrs.get("format") != FORMAT:
+            raise LibraryMismatchError(f"{version_dir} is not a {FORMAT} (format={attrs.get('format')!r})")
+        if attrs.get("digest") != attrs_digest(attrs):
+            raise LibraryCorruptError(f"the metadata digest of {version_dir} does not match its contents")
+        if attrs.get("schema_version") != SCHEMA_VERSION:
+            raise LibraryMismatchError(f"{version_dir} has schema version {attrs.get('schema_version')!r}; this "
+                                       f"code reads version {SCHEMA_VERSION}: rebuild it with the precompute job")
+        manifest = attrs.get("manifest", {})
+        found = file_manifest(version_dir)
+        missing = sorted(set(manifest) - set(found))
+        changed = sorted(k for k in manifest if k in found and found[k] != manifest[k])
+        extra = sorted(set(found) - set(manifest))
+        if missing or changed or extra:
+            raise LibraryCorruptError(f"{version_dir} does not match its manifest: missing {missing[:5]}, "
+                                      f"changed {changed[:5]}, unexpected {extra[:5]}")
+        spec = LibrarySpec.from_dict(attrs["spec"])
+        for name, expected, stored in (("robot parameters", params, spec.params),
+                                       ("problem settings", settings, spec.settings)):
+            if expected is not None and expected != stored:
+                diff = {k: (v, stored.to_dict()[k]) for k, v in expected.to_dict().items()
+                        if stored.to_dict().get(k) != v}
+                raise LibraryMismatchError(f"{version_dir} was made for other {name}: (wanted, stored) = {diff}")
+        data: dict[str, dict[str, np.ndarray]] = {}
+        try:
+            for group in ("gaits", "connections", "same_surface"):
+                grp = root[group]
+                assert isinstance(grp, zarr.Group)  # write_version's layout, which the manifest has just checked
+                data[group] = {name: np.asarray(arr[...]) for name, arr in grp.arrays()}
+            gait_attrs: dict[str, Any] = dict(root["gaits"].attrs)
+            margin_names = list(gait_attrs.get("margin_names", []))
+        except ValueError as exc:
+            raise LibraryCorruptError(f"{version_dir} is corrupted: {exc}") from exc
+        except KeyError as exc:
+            raise LibraryCorruptError(f"{version_dir} is incomplete: missing {exc}") from exc
+        counts = attrs.get("counts", {})
+        for group, n in counts.items():
+            got = len(next(iter(data[group].values()), []))
+            if got != n:
+                raise LibraryCorruptError(f"{version_dir}: {group} holds {got} entries, its metadata says {n}")
+        return cls(version_dir, attrs, data, margin_names)
+
+    # grid and metadata
+    @property
+    def speeds(self) -> tuple[float, ...]:
+        return self.spec.speeds
+
+    @property
+    def speed_range(self) -> tuple[float, float]:
+        return self.spec.speeds[0], self.spec.speeds[-1]
+
+    @property
+    def params(self) -> BipedParams:
+        return self.spec.params
+
+    @property
+    def settings(self) -> GaitSettings:
+        return self.spec.settings
+
+    def on_grid(self, v: float) -> bool:
+        return speed_key(v) in self._gait_index
+
+    def nearest_grid_speeds(self, v: float) -> tuple[float, float]:
+        below = [s for s in self.speeds if s <= v]
+        above = [s for s in self.speeds if s >= v]
+        return (below[-1] if below else self.speeds[0]), (above[0] if above else self.speeds[-1])
+
+    # entries
+    def gait(self, speed: float) -> StoredGait:
+        """The optimal surface alpha(speed) of (26); raises EntryNotFoundError off the grid or if it failed."""
+        from ..hzd.surface import Surface
+
+        i = self._gait_index.get(speed_key(speed))
+        if i is None:
+            raise EntryNotFoundError(f"no gait at {speed} m/s; grid speeds: {list(self.speeds)}")
+        g = self._data["gaits"]
+        if not bool(g["found"][i]):
+            raise EntryNotFoundError(f"the gait at {speed} m/s failed when the library was made: "
+                                     f"{g['status'][i]} ({g['reason'][i]})")
+        return StoredGait(
+            speed=float(g["speed"][i]), found=True, status=str(g["status"][i]), reason=str(g["reason"][i]),
+            surface=Surface(alpha=g["alpha"][i], z1_plus=float(g["z1_plus"][i]), z1_minus=float(g["z1_minus"][i])),
+            J1=float(g["J1"][i]), period=float(g["period"][i]), z2_plus=float(g["z2_plus"][i]),
+            multiplier=float(g["multiplier"][i]), iterations=int(g["iterations"][i]),
+            solve_time=float(g["solve_time"][i]),
+            margins={k: float(g["margins"][i][j]) for j, k in enumerate(self._margin_names)},
+            params=self.params, settings=self.settings)
+
+    def gait_statuses(self) -> dict[float, str]:
+        g = self._data["gaits"]
+        return {float(v): str(s) for v, s in zip(g["speed"], g["status"], strict=True)}
+
+    def connection(self, v: float, v_next: float) -> Any:
+        """beta(v, v') of (30) as a ConnectingSolution; EntryNotFoundError if not stored or failed."""
+        from ..hzd.profiles import SpeedProfile
+        from ..hzd.surface import Surface
+        from ..transitions.connecting import ConnectingSolution
+
+        i = self._conn_index.get((speed_key(v), speed_key(v_next)))
+        if i is None:
+            raise EntryNotFoundError(f"no connecting surface {v} -> {v_next} m/s (stored for grid pairs at most "
+                                     f"{self.spec.max_jump} m/s apart)")
+        c = self._data["connections"]
+        if not bool(c["found"][i]):
+            raise EntryNotFoundError(f"the connecting surface {v} -> {v_next} m/s failed: {c['status'][i]}")
+        return ConnectingSolution(
+            v=float(c["v"][i]), v_next=float(c["v_next"][i]),
+            surface=Surface(alpha=c["beta"][i], z1_plus=float(c["z1_plus"][i]), z1_minus=float(c["z1_minus"][i])),
+            profile=SpeedProfile(c["profile"][i], float(c["duration"][i])), J1=float(c["J1"][i]),
+            z2_plus=float(c["z2_plus"][i]), z2_minus=float(c["z2_minus"][i]), status=str(c["status"][i]),
+            iterations=int(c["iterations"][i]), solve_time=float(c["solve_time"][i]),
+            tr1_residual=float(c["tr1_residual"][i]), violations={}, step_length=float(c["step_length"][i]))
+
+    def has_connection(self, v: float, v_next: float) -> bool:
+        i = self._conn_index.get((speed_key(v), speed_key(v_next)))
+        return i is not None and bool(self._data["connections"]["found"][i])
+
+    def same_surface_profiles(self, v1: float, v2: float) -> tuple[list[Any], str]:
+        """The stored (29) profiles of the N transition steps from v1 to v2 on PZ_alpha(v_f), and the status."""
+        from ..hzd.profiles import SpeedProfile
+
+        i = self._same_index.get((speed_key(v1), speed_key(v2)))
+        if i is None:
+            raise EntryNotFoundError(f"no same-surface profile {v1} -> {v2} m/s in the library")
+        s = self._data["same_surface"]
+        profiles = [SpeedProfile(s["profile"][i][k], float(s["duration"][i][k])) for k in range(self.spec.steps)]
+        return profiles, str(s["status"][i])
+
+    def same_surface_entry(self, v1: float, v2: float) -> dict[str, Any]:
+        """What the library records of the (29) entry v1 -> v2: J2, ok, status, final_orbit_residual."""
+        i = self._same_index.get((speed_key(v1), speed_key(v2)))
+        if i is None:
+            raise EntryNotFoundError(f"no same-surface entry {v1} -> {v2} m/s in the library")
+        s = self._data["same_surface"]
+        return {"v1": float(s["v1"][i]), "v2": float(s["v2"][i]), "J2": float(s["J2"][i]), "ok": bool(s["ok"][i]),
+                "status": str(s["status"][i]), "final_orbit_residual": float(s["final_orbit_residual"][i])}
+
+    def summary(self) -> dict[str, Any]:
+        """Metadata for humans and the service: spec, counts, when and with what it was made."""
+        return {"path": str(self.path), "created": self.attrs.get("created"),
+                "code_version": self.attrs.get("code_version"), "schema_version": self.attrs.get("schema_version"),
+                "counts": self.attrs.get("counts"), **self.spec.to_dict()}

@@ -1,0 +1,155 @@
+"""Writing a library version (Zarr v3, every array checksummed, a manifest and a digest) and publishing
+it atomically (the ``current`` symlink is switched only after the whole version is on disk).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import logging
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .format import (
+    FORMAT,
+    SCHEMA_VERSION,
+    LibraryError,
+    LibrarySpec,
+    attrs_digest,
+    code_hash,
+    code_version,
+    file_manifest,
+)
+
+__all__ = ["write_version", "publish"]
+
+log = logging.getLogger(__name__)
+
+
+# ----------------------------------------------------------------------------------------------- writing
+def _stack(records: list[dict[str, Any]], name: str, shape: tuple[int, ...]) -> np.ndarray:
+    if not records:
+        return np.zeros((0, *shape))
+    return np.array([np.asarray(r[name], dtype=float).reshape(shape) for r in records])
+
+
+def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]],
+                  connections: list[dict[str, Any]], same_surface: list[dict[str, Any]]) -> Path:
+    """Write one complete version as a Zarr v3 group at ``directory`` (which must not exist)."""
+    import zarr
+    from zarr.codecs import Crc32cCodec
+
+    from ..hzd.bezier import BEZIER_DEGREE
+    from ..hzd.outputs import N_OUTPUTS
+    from ..hzd.profiles import PROFILE_DEGREE
+
+    directory = Path(directory)
+    if directory.exists():
+        raise LibraryError(f"refusing to overwrite {directory}")
+    root = zarr.open_group(str(directory), mode="w-")
+    crc = [Crc32cCodec()]
+    alpha_shape = (N_OUTPUTS, BEZIER_DEGREE + 1)
+
+    def put(group: Any, name: str, data: Any) -> None:
+        data = np.asarray(data)
+        if data.dtype.kind in "OUS":
+            arr = group.create_array(name, shape=data.shape, dtype="string", compressors=crc)
+            if data.size:
+                arr[...] = data.astype(object)
+        else:
+            group.create_array(name, data=data, compressors=crc)
+
+    def scalars(group: Any, records: list[dict[str, Any]], names: list[str], kind: str = "f8") -> None:
+        for name in names:
+            put(group, name, np.array([r[name] for r in records], dtype=kind))
+
+    g = root.create_group("gaits")
+    scalars(g, gaits, ["speed", "z1_plus", "z1_minus", "z2_plus", "z2_minus", "period", "step_length", "J1",
+                       "effort", "multiplier", "solve_time"])
+    scalars(g, gaits, ["iterations"], "i8")
+    scalars(g, gaits, ["found"], "bool")
+    put(g, "status", np.array([r["status"] for r in gaits], dtype=object))
+    put(g, "reason", np.array([r["reason"] for r in gaits], dtype=object))
+    put(g, "alpha", _stack(gaits, "alpha", alpha_shape))
+    margin_names = sorted({k for r in gaits for k in r["margins"]})  # a failed gait may have none
+    put(g, "margins", np.array([[r["margins"].get(k, np.nan) for k in margin_names] for r in gaits], dtype=float))
+    g.attrs["margin_names"] = margin_names
+
+    c = root.create_group("connections")
+    scalars(c, connections, ["v", "v_next", "z1_plus", "z1_minus", "duration", "J1", "z2_plus", "z2_minus",
+                             "tr1_residual", "solve_time", "step_length"])
+    scalars(c, connections, ["iterations"], "i8")
+    scalars(c, connections, ["found"], "bool")
+    put(c, "status", np.array([r["status"] for r in connections], dtype=object))
+    put(c, "beta", _stack(connections, "beta", alpha_shape))
+    put(c, "profile", _stack(connections, "profile", (PROFILE_DEGREE + 1,)))
+
+    s = root.create_group("same_surface")
+    scalars(s, same_surface, ["v1", "v2", "J2", "final_orbit_residual", "solve_time"])
+    scalars(s, same_surface, ["ok"], "bool")
+    put(s, "status", np.array([r["status"] for r in same_surface], dtype=object))
+    put(s, "profile", _stack(same_surface, "profile", (spec.steps, PROFILE_DEGREE + 1)))
+    put(s, "duration", _stack(same_surface, "duration", (spec.steps,)))
+
+    attrs: dict[str, Any] = {
+        "format": FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "manifest": file_manifest(directory),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "code_version": code_version(),
+        "code_hash": code_hash(),
+        "spec": spec.to_dict(),
+        "counts": {"gaits": len(gaits), "connections": len(connections), "same_surface": len(same_surface)},
+    }
+    attrs["digest"] = attrs_digest(attrs)
+    root.attrs.update(attrs)
+    return directory
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree(directory: Path) -> None:
+    for path in sorted(directory.rglob("*"), reverse=True):
+        if path.is_file():
+            with open(path, "rb") as f:
+                os.fsync(f.fileno())
+        elif path.is_dir():
+            _fsync_dir(path)
+    _fsync_dir(directory)
+
+
+def publish(root: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]], connections: list[dict[str, Any]],
+            same_surface: list[dict[str, Any]]) -> Path:
+    """Write a new version under ``root/versions`` and switch ``root/current`` to it atomically.
+
+    Readers that opened the previous version keep reading it (it stays on disk); readers opening after the
+    switch see the new one; nobody sees a partial version.
+    """
+    root = Path(root)
+    (root / "versions").mkdir(parents=True, exist_ok=True)
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S%fZ")
+    version = f"{stamp}-{spec.key()}"
+    tmp = root / "versions" / f".{version}.partial"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    write_version(tmp, spec, gaits, connections, same_surface)
+    _fsync_tree(tmp)  # the version's bytes are on disk before anything points at them
+    final = root / "versions" / version
+    os.replace(tmp, final)
+    _fsync_dir(root / "versions")
+    link_tmp = root / ".current.tmp"
+    link_tmp.unlink(missing_ok=True)
+    os.symlink(Path("versions") / version, link_tmp)
+    os.replace(link_tmp, root / "current")
+    _fsync_dir(root)
+    log.info("published orbit library version %s at %s", version, root)
+    return final
