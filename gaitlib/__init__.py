@@ -6,31 +6,37 @@ The public names below are the stable API; see README.md for a tour.
 from .dynamics.biped import Biped
 from .dynamics.impact import ImpactResult, R, impact_map
 from .dynamics.model import symbolic_model
-from .errors import GaitlibError, InvalidInputError, SolverFailedError
+from .errors import (
+    EntryNotFoundError,
+    GaitlibError,
+    GaitOptimizationError,
+    InvalidInputError,
+    LibraryCorruptError,
+    LibraryError,
+    LibraryMismatchError,
+    OrbitNotFoundError,
+    SimulationError,
+    SolverFailedError,
+    TransitionError,
+)
+from .gait import Gait
 from .hzd.bezier import bezier, bezier_derivative
 from .hzd.controller import controller_functions
-from .hzd.orbits import Orbit, OrbitNotFoundError, evaluate_orbit
+from .hzd.orbits import Orbit, evaluate_orbit
 from .hzd.outputs import phase
 from .hzd.profiles import SpeedProfile
 from .hzd.surface import Surface, reset_map
-from .library.format import LibraryCorruptError, LibraryError, LibraryMismatchError, LibrarySpec
+from .library.format import LibrarySpec
 from .library.reader import OrbitLibrary
-from .optimization.gait import (
-    GaitOptimizationError,
-    GaitProblem,
-    GaitSolution,
-    StartReport,
-    solve_gait,
-    solve_gait_global,
-    solve_gait_strict,
-)
+from .limits import DEFAULT_SPEED_RANGE, MAX_STEPS, METHODS, V_F
+from .optimization.gait import GaitProblem, GaitSolution, StartReport, solve_gait, solve_gait_global, solve_gait_strict
 from .parameters import BipedParams
 from .planner import Planner, plan_transition
 from .settings import GaitSettings, SolverOptions, Tolerances
 from .simulation.closed_loop import Simulation, StepCommand, simulate, simulate_passive
 from .simulation.poincare import poincare_eigenvalues
 from .transitions.connecting import ConnectingProblem, chain_plan
-from .transitions.plans import PlanStep, TransitionError, TransitionPlan
+from .transitions.plans import PlanStep, TransitionPlan
 from .transitions.ramp import ramp_plan
 from .transitions.same_surface import SameSurfaceProblem
 
@@ -85,4 +91,12 @@ __all__ = [
     "solve_gait_global",
     "solve_gait_strict",
     "symbolic_model",
+    # added with the layout by layers
+    "DEFAULT_SPEED_RANGE",
+    "EntryNotFoundError",
+    "Gait",
+    "MAX_STEPS",
+    "METHODS",
+    "SimulationError",
+    "V_F",
 ]

@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .errors import InvalidInputError
+from .errors import GaitOptimizationError, InvalidInputError
 from .experiments.fig2 import FIG2_SPEEDS, V_F, fig2
-from .optimization.gait import GaitOptimizationError, GaitSolution
+from .optimization.gait import GaitSolution
 from .optimization.sweep import solve_sweep
 from .settings import SolverOptions
 

@@ -20,7 +20,12 @@ from typing import Any
 
 import numpy as np
 
-from .errors import GaitlibError
+from .errors import (
+    GaitServiceError,
+    GaitServiceInputError,
+    GaitServiceNotFoundError,
+    GaitServiceUnavailableError,
+)
 from .transitions.plans import TransitionPlan
 
 __all__ = [
@@ -34,39 +39,6 @@ __all__ = [
 
 MAX_RETRY_WAIT = 10.0  # [s] the longest a single Retry-After is honoured
 RETRIED = (503, 504)
-
-
-class GaitServiceError(GaitlibError):
-    """The service answered with an error (or could not be reached: ``status_code`` 0).
-
-    Attributes:
-        status_code: the HTTP status (0 if there was no answer).
-        message: the server's ``detail`` (or the transport error).
-        errors: the server's per-field errors, if any.
-    """
-
-    def __init__(self, message: str, *, status_code: int, errors: list[dict[str, Any]] | None = None) -> None:
-        super().__init__(message)
-        self.message = message
-        self.status_code = status_code
-        self.errors = errors or []
-
-    def __str__(self) -> str:
-        return f"{self.message} (HTTP {self.status_code})" if self.status_code else self.message
-
-
-class GaitServiceInputError(GaitServiceError, ValueError):
-    """400 / 413 / 422: the request was refused; the message names the field, the allowed range and the value."""
-
-
-class GaitServiceNotFoundError(GaitServiceError, KeyError):
-    """404: not in the library (a gait off the grid; the message names the nearest grid speeds)."""
-
-    __str__ = GaitServiceError.__str__  # not KeyError's repr
-
-
-class GaitServiceUnavailableError(GaitServiceError, RuntimeError):
-    """503 / 504 after the retries, or no answer at all."""
 
 
 @dataclass(frozen=True)

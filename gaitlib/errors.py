@@ -1,4 +1,4 @@
-"""Project exceptions.
+"""Project exceptions, all in one place.
 
 Every error a user can trigger subclasses both :class:`GaitlibError` and the matching builtin, so that
 ``except ValueError`` keeps working for callers who do not know this package.
@@ -12,8 +12,19 @@ __all__ = [
     "GaitlibError",
     "InvalidInputError",
     "SolverFailedError",
+    "OrbitNotFoundError",
+    "GaitOptimizationError",
+    "TransitionError",
+    "SimulationError",
+    "LibraryError",
+    "LibraryCorruptError",
+    "LibraryMismatchError",
+    "EntryNotFoundError",
+    "GaitServiceError",
+    "GaitServiceInputError",
+    "GaitServiceNotFoundError",
+    "GaitServiceUnavailableError",
     "check_finite_positive",
-    "check_range",
     "check_array",
 ]
 
@@ -35,6 +46,72 @@ class SolverFailedError(GaitlibError, RuntimeError):
         self.result = result
 
 
+class OrbitNotFoundError(GaitlibError, ValueError):
+    """No periodic orbit of (22)/(24) exists on the surface for the requested speed."""
+
+
+class GaitOptimizationError(SolverFailedError):
+    """(26) did not produce a gait that passes its own checks; ``result`` is the
+    :class:`~gaitlib.optimization.gait.GaitSolution`."""
+
+
+class TransitionError(SolverFailedError):
+    """A transition problem failed; ``result`` carries what was found."""
+
+
+class SimulationError(GaitlibError, RuntimeError):
+    """The full-order integration failed (the integrator's own message says why)."""
+
+
+class LibraryError(GaitlibError):
+    """Base class of orbit-library errors."""
+
+
+class LibraryCorruptError(LibraryError, ValueError):
+    """The library's bytes do not match their checksums, or its metadata is unreadable."""
+
+
+class LibraryMismatchError(LibraryError, ValueError):
+    """The library was made for other parameters, settings or a different schema."""
+
+
+class EntryNotFoundError(LibraryError, KeyError):
+    """No stored entry for the requested speed or pair."""
+
+
+class GaitServiceError(GaitlibError):
+    """The service answered with an error (or could not be reached: ``status_code`` 0).
+
+    Attributes:
+        status_code: the HTTP status (0 if there was no answer).
+        message: the server's ``detail`` (or the transport error).
+        errors: the server's per-field errors, if any.
+    """
+
+    def __init__(self, message: str, *, status_code: int, errors: list[dict[str, Any]] | None = None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.status_code = status_code
+        self.errors = errors or []
+
+    def __str__(self) -> str:
+        return f"{self.message} (HTTP {self.status_code})" if self.status_code else self.message
+
+
+class GaitServiceInputError(GaitServiceError, ValueError):
+    """400 / 413 / 422: the request was refused; the message names the field, the allowed range and the value."""
+
+
+class GaitServiceNotFoundError(GaitServiceError, KeyError):
+    """404: not in the library (a gait off the grid; the message names the nearest grid speeds)."""
+
+    __str__ = GaitServiceError.__str__  # not KeyError's repr
+
+
+class GaitServiceUnavailableError(GaitServiceError, RuntimeError):
+    """503 / 504 after the retries, or no answer at all."""
+
+
 def check_finite_positive(name: str, value: Any) -> float:
     """Return ``value`` as a float or raise :class:`InvalidInputError` naming ``name``."""
     try:
@@ -43,21 +120,6 @@ def check_finite_positive(name: str, value: Any) -> float:
         raise InvalidInputError(f"{name} must be a finite number > 0, got {value!r}") from None
     if not (x > 0.0 and x < float("inf")):
         raise InvalidInputError(f"{name} must be a finite number > 0, got {value!r}")
-    return x
-
-
-def check_range(name: str, value: Any, low: float, high: float, unit: str = "") -> float:
-    """Return ``value`` as a float if ``low <= value <= high``, else raise naming the range."""
-    if isinstance(value, bool):
-        raise InvalidInputError(f"{name} must be a number in [{low:g}, {high:g}]{unit}, got {value!r}")
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(
-            f"{name} must be a number in [{low:g}, {high:g}]{unit}, got {value!r}"
-        ) from None
-    if not (low <= x <= high):  # also false for NaN
-        raise InvalidInputError(f"{name} must be in [{low:g}, {high:g}]{unit}, got {value!r}")
     return x
 
 

@@ -21,12 +21,12 @@ import heapq
 import logging
 from typing import Any
 
-from .errors import InvalidInputError
-from .library.format import EntryNotFoundError
+from .errors import EntryNotFoundError, InvalidInputError
+from .limits import CHAINS, DEFAULT_SPEED_RANGE, METHODS, SPEED_MATCH, V_F, check_speed, check_steps
 from .parameters import BipedParams
 from .settings import GaitSettings
-from .transitions.connecting import DEFAULT_SPEED_RANGE, chain_plan, connection, optimal_gait
-from .transitions.plans import TransitionPlan, check_steps
+from .transitions.connecting import chain_plan, connection, optimal_gait
+from .transitions.plans import TransitionPlan
 from .transitions.ramp import ramp_plan
 from .transitions.same_surface import SameSurfaceProblem, same_surface_plan
 
@@ -34,21 +34,7 @@ __all__ = ["Planner", "plan_transition", "METHODS", "CHAINS"]
 
 log = logging.getLogger(__name__)
 
-METHODS = ("ramp", "same_surface", "connecting", "best")
-CHAINS = ("equal", "best")
 N_EXACT = 3  # best-chain candidates re-run exactly
-
-
-def _speed(name: str, value: Any, lo: float, hi: float) -> float:
-    if isinstance(value, bool):
-        raise InvalidInputError(f"{name} must be a number in [{lo}, {hi}] m/s, got {value!r}")
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be a number in [{lo}, {hi}] m/s, got {value!r}") from None
-    if not (lo - 1e-9 <= x <= hi + 1e-9):  # False for NaN
-        raise InvalidInputError(f"{name} must be in [{lo}, {hi}] m/s (the speeds the surfaces support), got {value!r}")
-    return round(x, 6)
 
 
 class Planner:
@@ -66,7 +52,7 @@ class Planner:
         if library is not None:
             from pathlib import Path
 
-            from .library.format import LibraryMismatchError
+            from .errors import LibraryMismatchError
             from .library.reader import OrbitLibrary
 
             if isinstance(library, (str, Path)):
@@ -97,15 +83,18 @@ class Planner:
             return self.library.connection(a, b)
         return connection(a, b, self.params, self.settings)
 
+    def _speed(self, name: str, value: Any) -> float:
+        """A requested speed inside the planner's range (to a grid key's rounding), as a key."""
+        where = " (the speeds the surfaces support)"
+        return round(check_speed(name, value, self.speed_range, where=where, tol=SPEED_MATCH), 6)
+
     # planning
     def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float | None = None,
              chain: str = "equal") -> TransitionPlan:
         """A transition plan; see :func:`plan_transition`."""
-        lo, hi = self.speed_range
-        v1 = _speed("v1", v1, lo, hi)
-        v2 = _speed("v2", v2, lo, hi)
-        default_vf = self.library.spec.v_f if self.library is not None else 0.30
-        v_f = _speed("v_f", default_vf if v_f is None else v_f, lo, hi)
+        v1, v2 = self._speed("v1", v1), self._speed("v2", v2)
+        default_vf = self.library.spec.v_f if self.library is not None else V_F
+        v_f = self._speed("v_f", default_vf if v_f is None else v_f)
         n = check_steps(steps)
         if method not in METHODS:
             raise InvalidInputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -233,8 +222,7 @@ class Planner:
         """
         if self.library is None:
             raise InvalidInputError("chain candidates are chains of an orbit library's stored steps: pass library=...")
-        lo, hi = self.speed_range
-        v1, v2, n = _speed("v1", v1, lo, hi), _speed("v2", v2, lo, hi), check_steps(steps)
+        v1, v2, n = self._speed("v1", v1), self._speed("v2", v2), check_steps(steps)
         links = self._links()
         layer: dict[float, list[tuple[float, tuple[float, ...]]]] = {v1: [(0.0, (v1,))]} if v1 in links else {}
         for _ in range(n):

@@ -21,6 +21,7 @@ from typing import Any
 
 from gaitlib.errors import InvalidInputError
 from gaitlib.library.format import LibrarySpec, speed_key
+from gaitlib.limits import MAX_JUMP_RANGE, MAX_STEPS, SPEED_RANGE, V_F
 from gaitlib.parameters import BipedParams
 
 from .errors import JobError
@@ -34,9 +35,7 @@ __all__ = ["main", "parse_speeds", "build_parser"]
 log = logging.getLogger("precompute")
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2  # interrupted: 128 + the signal (130 SIGINT, 143 SIGTERM)
-SPEED_LIMITS = (0.01, 2.0)  # [m/s] what LibrarySpec accepts
-MAX_JUMP_LIMITS = (0.0, 10.0)  # [m/s] open interval, as LibrarySpec
-STEPS_LIMITS = (1, 10)  # N of (29), as LibrarySpec
+STEPS_LIMITS = (1, MAX_STEPS)  # N of (29), as LibrarySpec
 DEFAULT_SPEEDS = "0.15:0.30:0.01"
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
@@ -44,7 +43,7 @@ LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 def parse_speeds(text: str) -> tuple[float, ...]:
     """``"0.15:0.30:0.01"`` (START:STOP:STEP, STOP included) or ``"0.28,0.29,0.30"`` -> speeds [m/s],
     rounded to 6 decimals (the library's speed keys), each in [0.01, 2.0], strictly increasing."""
-    lo, hi = SPEED_LIMITS
+    lo, hi = SPEED_RANGE
     try:
         if ":" in text:
             parts = [float(p) for p in text.split(":")]
@@ -75,7 +74,7 @@ def parse_speeds(text: str) -> tuple[float, ...]:
 
 
 def _max_jump(text: str) -> float:
-    lo, hi = MAX_JUMP_LIMITS
+    lo, hi = MAX_JUMP_RANGE
     try:
         x = float(text)
     except ValueError:
@@ -86,7 +85,7 @@ def _max_jump(text: str) -> float:
 
 
 def _speed(text: str) -> float:
-    lo, hi = SPEED_LIMITS
+    lo, hi = SPEED_RANGE
     try:
         x = float(text)
     except ValueError:
@@ -135,8 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"grid [m/s]: START:STOP:STEP (STOP included) or a comma list (default {DEFAULT_SPEEDS})")
     p.add_argument("--max-jump", type=_max_jump, default=0.05, metavar="M/S",
                    help="store connecting surfaces (30) for grid pairs at most this far apart (default 0.05)")
-    p.add_argument("--v-f", type=_speed, default=0.30, metavar="M/S",
-                   help="the grid speed whose surface carries the same-surface profiles (29) (default 0.30)")
+    p.add_argument("--v-f", type=_speed, default=V_F, metavar="M/S",
+                   help=f"the grid speed whose surface carries the same-surface profiles (29) (default {V_F:.2f})")
     p.add_argument("--steps", type=_int_in(*STEPS_LIMITS), default=3, metavar="N",
                    help=f"N of the same-surface profiles (29), in [{STEPS_LIMITS[0]}, {STEPS_LIMITS[1]}] (default 3)")
     p.add_argument("--params", type=_params, default=None, metavar="FILE",

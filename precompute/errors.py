@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from gaitlib.library.format import LibraryError
+from gaitlib.errors import LibraryError
 
 __all__ = ["JobError", "JobLockedError"]
 

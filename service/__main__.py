@@ -50,7 +50,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _hint(exc: Exception) -> str:
-    from gaitlib.library.format import LibraryCorruptError, LibraryMismatchError
+    from gaitlib.errors import LibraryCorruptError, LibraryMismatchError
 
     if isinstance(exc, LibraryCorruptError):
         return "the library is damaged: rebuild it with `python -m precompute` (see README) or point " \

@@ -17,7 +17,7 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
 
 from gaitlib import __version__
-from gaitlib.library.format import LibraryMismatchError
+from gaitlib.errors import LibraryMismatchError
 from gaitlib.library.reader import OrbitLibrary
 
 from .config import ServiceSettings

@@ -13,9 +13,9 @@ from pydantic import Field, ValidationInfo, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from gaitlib.library.reader import default_library_path
+from gaitlib.limits import MAX_STEPS
 from gaitlib.parameters import BipedParams
 from gaitlib.settings import GaitSettings
-from gaitlib.transitions.plans import MAX_STEPS
 
 __all__ = ["ServiceSettings"]
 

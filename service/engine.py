@@ -35,9 +35,10 @@ from typing import Any, Literal
 
 from pydantic import ValidationError
 
-from gaitlib.errors import InvalidInputError, check_range
-from gaitlib.library.format import EntryNotFoundError, speed_key
+from gaitlib.errors import EntryNotFoundError, InvalidInputError
+from gaitlib.library.format import speed_key
 from gaitlib.library.reader import OrbitLibrary
+from gaitlib.limits import check_speed, check_steps
 from gaitlib.parameters import BipedParams
 from gaitlib.settings import GaitSettings
 
@@ -194,13 +195,10 @@ class PlanEngine:
     # ------------------------------------------------------------------------------------ validation
     def check_request(self, v1: float, v2: float, steps: int) -> tuple[float, float]:
         """Speeds inside the library's range, steps within the service's limit; the speeds as keys."""
-        lo, hi = self.library.speed_range
-        unit = " m/s (the library's speed range)"
-        v1 = speed_key(check_range("v1", v1, lo, hi, unit))
-        v2 = speed_key(check_range("v2", v2, lo, hi, unit))
-        n = self.settings.max_steps
-        if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= n:
-            raise InvalidInputError(f"steps must be an integer in [1, {n}] (the service's max_steps), got {steps!r}")
+        where = " (the library's speed range)"
+        v1 = speed_key(check_speed("v1", v1, self.library.speed_range, where=where))
+        v2 = speed_key(check_speed("v2", v2, self.library.speed_range, where=where))
+        check_steps(steps, self.settings.max_steps, where=" (the service's max_steps)")
         return v1, v2
 
     @staticmethod

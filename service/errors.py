@@ -28,8 +28,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from gaitlib.errors import InvalidInputError
-from gaitlib.library.format import EntryNotFoundError
+from gaitlib.errors import EntryNotFoundError, InvalidInputError
 
 from .engine import PlanFailedError, ServiceBusyError, SolveTimeoutError, WorkerUnavailableError
 from .schemas import ErrorPublic, FieldErrorPublic
@@ -55,7 +54,7 @@ def _short(value: Any) -> str:
 
 def allowed_values(app: FastAPI) -> dict[str, str]:
     """What each request field accepts, for messages (depends on the loaded library and the settings)."""
-    from gaitlib.planner import CHAINS, METHODS
+    from gaitlib.limits import CHAINS, METHODS
 
     lo, hi = app.state.library.speed_range
     speed = f"a finite number in [{lo:g}, {hi:g}] m/s (the library's speed range)"

@@ -13,8 +13,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
-from gaitlib.planner import CHAINS, METHODS
-from gaitlib.transitions.plans import MAX_STEPS
+from gaitlib.limits import CHAINS, MAX_STEPS, METHODS
 
 __all__ = [
     "Method",

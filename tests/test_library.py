@@ -20,18 +20,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from gaitlib.errors import EntryNotFoundError, LibraryCorruptError, LibraryError, LibraryMismatchError
 from gaitlib.hzd.bezier import BEZIER_DEGREE
 from gaitlib.hzd.outputs import N_OUTPUTS
 from gaitlib.hzd.profiles import PROFILE_DEGREE
 from gaitlib.library.build import solve_connection_entry, solve_gait_entry, solve_same_surface_entry
-from gaitlib.library.format import (
-    SCHEMA_VERSION,
-    EntryNotFoundError,
-    LibraryCorruptError,
-    LibraryError,
-    LibraryMismatchError,
-    LibrarySpec,
-)
+from gaitlib.library.format import SCHEMA_VERSION, LibrarySpec
 from gaitlib.library.reader import OrbitLibrary
 from gaitlib.library.staging import Staging
 from gaitlib.library.writer import publish, write_version

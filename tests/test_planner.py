@@ -16,8 +16,8 @@ import pytest
 
 from gaitlib.errors import InvalidInputError
 from gaitlib.library.reader import OrbitLibrary, open_default_library
+from gaitlib.limits import MAX_STEPS
 from gaitlib.planner import N_EXACT, Planner
-from gaitlib.transitions.plans import MAX_STEPS
 
 EFFORT_REL_TOL = 1e-12  # summed efforts: the same sums in another order
 

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import zarr
 
-from gaitlib.library.format import LibraryError
+from gaitlib.errors import LibraryError
 from gaitlib.library.reader import OrbitLibrary
 from precompute import main
 from precompute.interrupt import INTERRUPTED_STATUSES

@@ -29,8 +29,9 @@ from gaitlib import (
     simulate,
 )
 from gaitlib.experiments.table1 import SEED_TABLE1, TABLE1_ROWS, Table1Result, Table1Row, improvement, table1
+from gaitlib.limits import MAX_STEPS
 from gaitlib.transitions.connecting import connection, optimal_gait
-from gaitlib.transitions.plans import MAX_STEPS, TransitionPlan
+from gaitlib.transitions.plans import TransitionPlan
 
 V_F = 0.30  # [m/s] the surface of u1 and u2 (docs/design.md section 5)
 N = 3  # transition steps
@@ -348,7 +349,7 @@ def test_library_that_is_not_an_orbit_library_is_rejected():
 
 
 def test_library_path_without_a_library_is_refused(tmp_path):
-    from gaitlib.library.format import LibraryError
+    from gaitlib.errors import LibraryError
 
     with pytest.raises(LibraryError, match="no orbit library"):
         plan_transition(0.30, 0.25, library=tmp_path / "missing")

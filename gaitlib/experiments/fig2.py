@@ -24,12 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InvalidInputError
-from ..hzd.orbits import Orbit, OrbitNotFoundError, evaluate_orbit
+from ..errors import GaitOptimizationError, InvalidInputError, OrbitNotFoundError
+from ..hzd.orbits import Orbit, evaluate_orbit
 from ..hzd.surface import Surface
-from ..limits import V_F
-from ..optimization.gait import GaitOptimizationError, GaitSolution
-from ..optimization.sweep import SPEED_MATCH, ProgressCallback, check_speeds, solve_sweep
+from ..limits import SPEED_MATCH, V_F, check_speeds
+from ..optimization.gait import GaitSolution
+from ..optimization.sweep import ProgressCallback, solve_sweep
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 

@@ -31,12 +31,12 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InvalidInputError, SolverFailedError, check_range
+from ..errors import InvalidInputError, SolverFailedError
+from ..limits import DEFAULT_SPEED_RANGE, V_F, check_speed, check_steps
 from ..parameters import BipedParams
 from ..planner import plan_transition
 from ..settings import GaitSettings
-from ..transitions.connecting import DEFAULT_SPEED_RANGE
-from ..transitions.plans import MAX_STEPS, TransitionPlan
+from ..transitions.plans import TransitionPlan
 
 __all__ = [
     "TABLE1_ROWS",
@@ -327,7 +327,7 @@ def _check_rows(rows: Any) -> tuple[tuple[float, float], ...]:
     return out
 
 
-def table1(*, v_f: float = 0.30, steps: int = 3, rows: Sequence[tuple[float, float]] = TABLE1_ROWS,
+def table1(*, v_f: float = V_F, steps: int = 3, rows: Sequence[tuple[float, float]] = TABLE1_ROWS,
            params: BipedParams | None = None, settings: GaitSettings | None = None) -> Table1Result:
     """Compute Table I: for each (v1, v2), the plans u1 (ramp), u2 ((29)) and u3 (chained (30)) and J2 (31).
 
@@ -377,13 +377,9 @@ def table1(*, v_f: float = 0.30, steps: int = 3, rows: Sequence[tuple[float, flo
 def _validate(v1: float, v2: float, steps: Any, v_f: float) -> None:
     """The planner's argument checks (speeds in its default range, N an integer in [1, MAX_STEPS]), made for
     every row before the first (slow) solve."""
-    lo, hi = DEFAULT_SPEED_RANGE
     for name, v in (("v1", v1), ("v2", v2), ("v_f", v_f)):
-        if isinstance(v, bool):
-            raise InvalidInputError(f"{name} must be a number in [{lo}, {hi}] m/s, got {v!r}")
-        check_range(name, v, lo, hi, " m/s")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 1 <= int(steps) <= MAX_STEPS:
-        raise InvalidInputError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r}")
+        check_speed(name, v, DEFAULT_SPEED_RANGE)
+    check_steps(steps)
 
 
 def main_table1(out_dir: str | Path) -> int:

@@ -23,20 +23,15 @@ from ..constraints import (
     constraint_functions,
 )
 from ..dynamics.model import SymbolicModel, symbolic_model
-from ..errors import GaitlibError, InvalidInputError, check_finite_positive
+from ..errors import InvalidInputError, OrbitNotFoundError, check_finite_positive
 from ..parameters import BipedParams
 from ..settings import GaitSettings, Tolerances
 from .reduced import reduced_state, step_time
 from .surface import ResetMap, Surface, pz_functions, reset_map
 
-__all__ = ["Orbit", "OrbitNotFoundError", "Tolerances", "evaluate_orbit"]
-
+__all__ = ["Orbit", "evaluate_orbit", "cached_reset", "step_effort"]
 N_QUADRATURE = 48  # Gauss-Legendre nodes for J1: the integrand is smooth, so this is exact to ~1e-12
 FINE_GRID = 401  # points on which constraints are re-checked
-
-
-class OrbitNotFoundError(GaitlibError, ValueError):
-    """No periodic orbit of (22)/(24) exists on the surface for the requested speed."""
 
 
 @functools.lru_cache(maxsize=4)

@@ -8,17 +8,8 @@ same-surface profiles (29), written by the precompute job and read back as plan 
 - :mod:`.build`: the library's three kinds of entry as pure functions of plain records
 """
 
-from .format import (
-    SCHEMA_VERSION,
-    EntryNotFoundError,
-    LibraryCorruptError,
-    LibraryError,
-    LibraryMismatchError,
-    LibrarySpec,
-    connection_record,
-    gait_record,
-    same_surface_record,
-)
+from ..errors import EntryNotFoundError, LibraryCorruptError, LibraryError, LibraryMismatchError
+from .format import SCHEMA_VERSION, LibrarySpec, connection_record, gait_record, same_surface_record
 from .reader import OrbitLibrary, StoredGait, default_library_path, open_default_library, resolve_version
 from .staging import Staging
 from .writer import publish, write_version

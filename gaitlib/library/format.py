@@ -11,31 +11,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import GaitlibError, InvalidInputError
+from ..errors import (
+    InvalidInputError,
+)
+from ..limits import MAX_JUMP_RANGE, MAX_STEPS, SPEED_RANGE, V_F
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 
-__all__ = ["SCHEMA_VERSION", "LibrarySpec", "LibraryError", "LibraryCorruptError", "LibraryMismatchError",
-           "EntryNotFoundError", "gait_record", "connection_record", "same_surface_record"]
+__all__ = ["SCHEMA_VERSION", "LibrarySpec", "gait_record", "connection_record", "same_surface_record"]
 FORMAT = "gaitlib-orbit-library"
 SCHEMA_VERSION = 2  # 2: per-file manifest, connections/step_length
 SPEED_DECIMALS = 6  # speeds are keys: rounded to a micrometre per second
-
-
-class LibraryError(GaitlibError):
-    """Base class of orbit-library errors."""
-
-
-class LibraryCorruptError(LibraryError, ValueError):
-    """The library's bytes do not match their checksums, or its metadata is unreadable."""
-
-
-class LibraryMismatchError(LibraryError, ValueError):
-    """The library was made for other parameters, settings or a different schema."""
-
-
-class EntryNotFoundError(LibraryError, KeyError):
-    """No stored entry for the requested speed or pair."""
 
 
 def speed_key(v: float) -> float:
@@ -73,7 +59,7 @@ class LibrarySpec:
 
     speeds: tuple[float, ...]
     max_jump: float = 0.05
-    v_f: float = 0.30
+    v_f: float = V_F
     steps: int = 3
     params: BipedParams = field(default_factory=BipedParams)
     settings: GaitSettings = field(default_factory=GaitSettings)
@@ -84,19 +70,21 @@ class LibrarySpec:
             speeds = tuple(speed_key(v) for v in self.speeds)
         except (TypeError, ValueError):
             raise InvalidInputError(f"speeds must be numbers, got {self.speeds!r}") from None
-        if len(speeds) < 2 or any(not (0.01 <= v <= 2.0) for v in speeds):
-            raise InvalidInputError(f"speeds must be at least two values in [0.01, 2.0] m/s, got {self.speeds!r}")
+        lo, hi = SPEED_RANGE
+        if len(speeds) < 2 or any(not (lo <= v <= hi) for v in speeds):
+            raise InvalidInputError(f"speeds must be at least two values in [{lo:g}, {hi:g}] m/s, got {self.speeds!r}")
         if list(speeds) != sorted(set(speeds)):
             raise InvalidInputError(f"speeds must be strictly increasing, got {self.speeds!r}")
         object.__setattr__(self, "speeds", speeds)
-        if not (isinstance(self.max_jump, (int, float)) and 0 < self.max_jump < 10):
-            raise InvalidInputError(f"max_jump must be in (0, 10) m/s, got {self.max_jump!r}")
+        lo, hi = MAX_JUMP_RANGE
+        if not (isinstance(self.max_jump, (int, float)) and lo < self.max_jump < hi):
+            raise InvalidInputError(f"max_jump must be in ({lo:g}, {hi:g}) m/s, got {self.max_jump!r}")
         object.__setattr__(self, "max_jump", float(self.max_jump))
         if speed_key(self.v_f) not in speeds:
             raise InvalidInputError(f"v_f must be one of the grid speeds {list(speeds)}, got {self.v_f!r}")
         object.__setattr__(self, "v_f", speed_key(self.v_f))
-        if isinstance(self.steps, bool) or not isinstance(self.steps, int) or not 1 <= self.steps <= 10:
-            raise InvalidInputError(f"steps must be an integer in [1, 10], got {self.steps!r}")
+        if isinstance(self.steps, bool) or not isinstance(self.steps, int) or not 1 <= self.steps <= MAX_STEPS:
+            raise InvalidInputError(f"steps must be an integer in [1, {MAX_STEPS}], got {self.steps!r}")
 
     def connection_pairs(self) -> list[tuple[float, float]]:
         """Ordered pairs (v, v') of grid speeds, v != v', |v - v'| <= max_jump."""

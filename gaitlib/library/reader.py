@@ -33,20 +33,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..errors import EntryNotFoundError, LibraryCorruptError, LibraryError, LibraryMismatchError
 from ..parameters import BipedParams
 from ..settings import GaitSettings
-from .format import (
-    FORMAT,
-    SCHEMA_VERSION,
-    EntryNotFoundError,
-    LibraryCorruptError,
-    LibraryError,
-    LibraryMismatchError,
-    LibrarySpec,
-    attrs_digest,
-    file_manifest,
-    speed_key,
-)
+from .format import FORMAT, SCHEMA_VERSION, LibrarySpec, attrs_digest, file_manifest, speed_key
 
 if TYPE_CHECKING:
     from ..hzd.orbits import Orbit

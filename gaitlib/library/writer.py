@@ -13,16 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from .format import (
-    FORMAT,
-    SCHEMA_VERSION,
-    LibraryError,
-    LibrarySpec,
-    attrs_digest,
-    code_hash,
-    code_version,
-    file_manifest,
-)
+from ..errors import LibraryError
+from .format import FORMAT, SCHEMA_VERSION, LibrarySpec, attrs_digest, code_hash, code_version, file_manifest
 
 __all__ = ["write_version", "publish"]
 

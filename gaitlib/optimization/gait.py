@@ -36,12 +36,13 @@ from ..constraints import (
 )
 from ..dynamics.impact import R, impact_function
 from ..dynamics.model import NQ, POINT_NAMES, SymbolicModel, symbolic_model
-from ..errors import InvalidInputError, SolverFailedError, check_range
+from ..errors import GaitOptimizationError, InvalidInputError, OrbitNotFoundError
 from ..hzd.bezier import BEZIER_DEGREE
-from ..hzd.orbits import Orbit, OrbitNotFoundError, evaluate_orbit
+from ..hzd.orbits import Orbit, evaluate_orbit
 from ..hzd.outputs import actual_outputs, actual_outputs_matrix
 from ..hzd.reduced import reduced_state
 from ..hzd.surface import Surface, pz_functions
+from ..limits import check_speed
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .nlp import (
@@ -59,17 +60,12 @@ from .nlp import (
 )
 
 __all__ = ["GaitProblem", "GaitSolution", "StartReport", "solve_gait", "solve_gait_global", "solve_gait_strict",
-           "GaitOptimizationError", "COLD_STEP_LENGTHS", "N_PERTURBED"]
+           "COLD_STEP_LENGTHS", "N_PERTURBED"]
 
 log = logging.getLogger(__name__)
 
 N_X = 5 + 16 + 2  # decision variables
-SPEED_RANGE = (0.01, 2.0)  # [m/s] speeds the problem accepts
 Q_BOX = 1.6  # [rad] box on the pre-impact joint angles (never active at an optimum)
-
-
-class GaitOptimizationError(SolverFailedError):
-    """(26) did not produce a gait that passes its own checks; ``result`` is the :class:`GaitSolution`."""
 
 
 # the deterministic starts of :meth:`GaitProblem.solve_global`
@@ -371,7 +367,7 @@ class GaitProblem(Problem):
 
     def solve(self, speed: float, *, warm_start: GaitSolution | None = None) -> GaitSolution:
         """Solve (26) at ``speed`` [m/s] from one start: cold, or warm from a neighbouring solution."""
-        v = check_range("speed", speed, SPEED_RANGE[0], SPEED_RANGE[1], " m/s")
+        v = check_speed("speed", speed)
         if warm_start is not None and not isinstance(warm_start, GaitSolution):
             raise InvalidInputError(f"warm_start must be a GaitSolution or None, got {type(warm_start).__name__}")
         x0 = rescaled_start(warm_start, v) if warm_start is not None else initial_guess(self.params, v)
@@ -379,7 +375,7 @@ class GaitProblem(Problem):
 
     def solve_from(self, speed: float, x0: np.ndarray, label: str = "") -> GaitSolution:
         """Solve (26) at ``speed`` [m/s] from the decision vector ``x0`` (see :class:`LAYOUT`)."""
-        v = check_range("speed", speed, SPEED_RANGE[0], SPEED_RANGE[1], " m/s")
+        v = check_speed("speed", speed)
         built = self.built  # built (once) before the clock starts: solve_time is the solve alone
         t0 = time.perf_counter()
         sol, stats = built(np.clip(x0, built.lbx, built.ubx), v)
@@ -416,7 +412,7 @@ class GaitProblem(Problem):
         Raises:
             InvalidInputError: speed out of range, or a neighbour that is not a :class:`GaitSolution`.
         """
-        v = check_range("speed", speed, SPEED_RANGE[0], SPEED_RANGE[1], " m/s")
+        v = check_speed("speed", speed)
         for nb in neighbours:
             if not isinstance(nb, GaitSolution):
                 raise InvalidInputError(f"neighbours must be GaitSolutions, got {type(nb).__name__}")

@@ -7,51 +7,24 @@ from __future__ import annotations
 import dataclasses
 import logging
 from collections.abc import Callable, Iterable
-from typing import Any
 
 import numpy as np
 
-from ..errors import InvalidInputError
-from ..limits import V_F
+from ..limits import V_F, check_speeds
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .gait import SPEED_RANGE, GaitProblem, GaitSolution, StartReport, rescaled_start
+from .gait import GaitProblem, GaitSolution, StartReport, rescaled_start
 
 __all__ = ["check_speeds", "solve_sweep"]
 
 log = logging.getLogger(__name__)
 
 
-SPEED_MATCH = 1e-9  # [m/s] two speeds closer than this are the same speed
 SWEEP_COLD_STEP_LENGTHS = (0.25, 0.30)  # [m] cold starts per speed in a sweep (neighbours add the rest)
 MAX_POLISH_ROUNDS = 6  # polishing rounds of a sweep at most
 IMPROVEMENT = 1e-9  # relative decrease of J1 that counts as better when polishing
 #: Called after each speed of a sweep with (number done, number in total, the solution kept).
 ProgressCallback = Callable[[int, int, GaitSolution], None]
-
-
-def check_speeds(name: str, speeds: Any) -> np.ndarray:
-    """Return ``speeds`` as a sorted 1-D float array, or raise :class:`InvalidInputError` naming ``name``.
-
-    Every speed must be finite and inside the range (26) accepts, and no speed may appear twice.
-    """
-    lo, hi = SPEED_RANGE
-    try:
-        v = np.atleast_1d(np.asarray(speeds, dtype=float))
-    except (TypeError, ValueError):
-        raise InvalidInputError(
-            f"{name} must be a sequence of numbers in [{lo:g}, {hi:g}] m/s, got {speeds!r}"
-        ) from None
-    if v.ndim != 1 or v.size == 0:
-        raise InvalidInputError(f"{name} must be a non-empty 1-D sequence of speeds [m/s], got {speeds!r}")
-    bad = [float(x) for x in v if not (lo <= x <= hi)]  # also catches NaN
-    if bad:
-        raise InvalidInputError(f"{name} must be finite and in [{lo:g}, {hi:g}] m/s, got {bad}")
-    v = np.sort(v)
-    dup = v[1:][np.diff(v) < SPEED_MATCH]
-    if dup.size:
-        raise InvalidInputError(f"{name} must not repeat a speed, got {dup.tolist()} more than once")
-    return v
 
 
 def solve_sweep(

@@ -40,7 +40,7 @@ from .._casadi import sx_function
 from ..dynamics.biped import Biped
 from ..dynamics.impact import ImpactResult, impact_map
 from ..dynamics.model import NQ, POINT_NAMES, SymbolicModel, symbolic_model
-from ..errors import InvalidInputError, check_array, check_finite_positive
+from ..errors import InvalidInputError, SimulationError, check_array, check_finite_positive
 from ..hzd.controller import controller_functions
 from ..hzd.outputs import phase
 from ..hzd.surface import ALPHA_SHAPE, Surface
@@ -628,6 +628,7 @@ def simulate_passive(q0: Any, dq0: Any, duration: float, params: BipedParams | N
 
     Raises:
         InvalidInputError: bad shapes, non-finite values or a non-positive duration.
+        SimulationError: the integrator failed.
     """
     q = check_array("q0", q0, (NQ,))
     dq = check_array("dq0", dq0, (NQ,))
@@ -642,7 +643,7 @@ def simulate_passive(q0: Any, dq0: Any, duration: float, params: BipedParams | N
 
     sol = solve_ivp(rhs, (0.0, T), np.concatenate([q, dq]), method=method, rtol=rtol, atol=atol)
     if sol.status != 0:
-        raise RuntimeError(f"passive integration failed: {sol.message}")
+        raise SimulationError(f"passive integration over {T:g} s failed: {sol.message}")
     return PassiveSimulation(t=sol.t, q=sol.y[:NQ].T.copy(), dq=sol.y[NQ:].T.copy())
 
 

@@ -18,7 +18,7 @@ from .._casadi import sx_function
 from ..dynamics.biped import Biped
 from ..dynamics.impact import impact_function, impact_map
 from ..dynamics.model import NQ, SymbolicModel, symbolic_model
-from ..errors import InvalidInputError, check_finite_positive
+from ..errors import InvalidInputError, SimulationError, check_finite_positive
 from .closed_loop import DEFAULT_METHOD, NX, StepCommand, StepODE, run_step
 
 __all__ = ["poincare_jacobian", "poincare_eigenvalues"]
@@ -73,7 +73,7 @@ def poincare_jacobian(orbit_or_solution: Any, *, h: float = 1e-5, rtol: float = 
 
     Raises:
         InvalidInputError: not an orbit, or a bad ``h``.
-        RuntimeError: a perturbed step failed to reach the guard.
+        SimulationError: a perturbed step failed to reach the guard.
     """
     orbit = _orbit_of(orbit_or_solution)
     h = check_finite_positive("h", h)
@@ -86,7 +86,7 @@ def poincare_jacobian(orbit_or_solution: Any, *, h: float = 1e-5, rtol: float = 
         run = run_step(ode, cmd, orbit.epsilon, x[:NQ], x[NQ:], method=method, rtol=rtol, atol=atol,
                         max_step_time=max_time, record_dt=None, record=False)
         if run.failure or run.q_minus is None or run.dq_minus is None:
-            raise RuntimeError(f"Poincare map: the step from a perturbed state failed: {run.failure}")
+            raise SimulationError(f"Poincare map: the step from a perturbed state failed: {run.failure}")
         return np.concatenate([run.q_minus, run.dq_minus])
 
     x_star = np.concatenate([orbit.reset.q_plus, orbit.reset.dq_plus_per_z2 * orbit.z2_minus])

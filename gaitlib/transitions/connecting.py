@@ -22,7 +22,7 @@ import numpy as np
 
 from ..constraints import PATH_KIND, constraint_functions
 from ..dynamics.model import symbolic_model
-from ..errors import InvalidInputError
+from ..errors import InvalidInputError, TransitionError
 from ..gait import Gait
 from ..hzd.orbits import evaluate_orbit
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
@@ -44,7 +44,7 @@ from ..optimization.nlp import (
 from ..optimization.sweep import SWEEP_COLD_STEP_LENGTHS
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .plans import TransitionError, TransitionPlan, finish_plan, orbit_step, run_step, step_margins, violated
+from .plans import TransitionPlan, finish_plan, orbit_step, run_step, step_margins, violated
 
 __all__ = ["ConnectingProblem", "ConnectingSolution", "chain_plan", "optimal_gait", "connection", "beta_boundary"]
 
@@ -229,10 +229,6 @@ def chain_plan(gaits: Sequence[Gait], connections: list[ConnectingSolution]) -> 
                    for c in connections})
     return finish_plan("connecting", first.speed, last.speed, entries, o1.z2_plus, o2, first.params, first.settings,
                    status, intermediate_speeds=tuple(g.speed for g in gaits[1:-1]))
-
-
-# ------------------------------------------------------------------------------------------ entry point
-DEFAULT_SPEED_RANGE = (0.15, 0.30)  # [m/s] the speeds the default problem is validated for
 
 
 @functools.lru_cache(maxsize=64)

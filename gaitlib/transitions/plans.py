@@ -21,7 +21,7 @@ from scipy.optimize import brentq
 
 from ..constraints import IMPACT_KIND, IMPACT_MARGIN_NAMES, PATH_KIND, PATH_MARGIN_NAMES, constraint_functions
 from ..dynamics.model import SymbolicModel, symbolic_model
-from ..errors import InvalidInputError, SolverFailedError
+from ..errors import InvalidInputError
 from ..hzd.orbits import Orbit, cached_reset, gauss_legendre
 from ..hzd.profiles import SpeedProfile, profile_state
 from ..hzd.reduced import reduced_state, step_time
@@ -29,8 +29,8 @@ from ..hzd.surface import Surface, pz_functions, reset_map
 from ..parameters import BipedParams
 from ..settings import GaitSettings, Tolerances
 
-__all__ = ["PlanStep", "TransitionPlan", "StepRun", "run_step", "run_plan", "METHODS", "MAX_STEPS", "TransitionError"]
-METHODS = ("ramp", "same_surface", "connecting", "best")
+__all__ = ["PlanStep", "TransitionPlan", "StepRun", "run_step", "run_plan", "orbit_step", "finish_plan"]
+
 N_QUAD = 40  # Gauss-Legendre nodes per piece of a step
 N_CHECK = 401  # fine-grid points per step for the constraint re-check
 
@@ -260,19 +260,6 @@ def run_plan(steps: list[tuple[str, Surface, SpeedProfile]], z2_plus: float, *, 
 def J2_of(steps: list[PlanStep], params: BipedParams) -> float:
     """(31): total effort over m g d_total."""
     return float(sum(s.effort for s in steps) / (params.total_mass * params.g * sum(s.step_length for s in steps)))
-
-
-MAX_STEPS = 10  # transition steps accepted by the planner
-
-
-class TransitionError(SolverFailedError):
-    """A transition problem failed; ``result`` carries what was found."""
-
-
-def check_steps(steps: Any) -> int:
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 1 <= int(steps) <= MAX_STEPS:
-        raise InvalidInputError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r}")
-    return int(steps)
 
 
 def orbit_step(orbit: Orbit) -> tuple[Surface, SpeedProfile]:

@@ -10,7 +10,8 @@ from ..dynamics.model import symbolic_model
 from ..gait import Gait
 from ..hzd.orbits import evaluate_orbit
 from ..hzd.profiles import SpeedProfile
-from .plans import TransitionPlan, check_steps, finish_plan, orbit_step, run_step
+from ..limits import check_steps
+from .plans import TransitionPlan, finish_plan, orbit_step, run_step
 
 __all__ = ["ramp_plan"]
 

@@ -18,11 +18,12 @@ from ..dynamics.model import NQ, symbolic_model
 from ..gait import Gait
 from ..hzd.orbits import Orbit, evaluate_orbit
 from ..hzd.profiles import SpeedProfile, profile_state
+from ..limits import check_steps
 from ..optimization.nlp import BuiltNLP, Constraints, clenshaw_curtis, impact_scale, ipopt_options, path_scale
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .connecting import K
-from .plans import TransitionPlan, check_steps, finish_plan, orbit_step
+from .plans import TransitionPlan, finish_plan, orbit_step
 from .surrogate import N_SERIES, SURROGATE_DEGREE, surface_series, torque_and_wrench
 
 __all__ = ["SameSurfaceProblem"]

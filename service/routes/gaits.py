@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path
 
-from gaitlib.library.format import EntryNotFoundError
+from gaitlib.errors import EntryNotFoundError
 
 from ..deps import LibraryDep
 from ..errors import error_responses

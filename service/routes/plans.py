@@ -5,9 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter
 from fastapi.responses import Response
 
-from gaitlib.errors import InvalidInputError
+from gaitlib.errors import EntryNotFoundError, InvalidInputError
 from gaitlib.experiments.table1 import improvement
-from gaitlib.library.format import EntryNotFoundError
 
 from ..deps import EngineDep
 from ..errors import error_responses

@@ -7,14 +7,14 @@ import httpx
 import pytest
 
 from gaitlib import client as client_module
-from gaitlib.client import (
-    GaitClient,
+from gaitlib.client import GaitClient
+from gaitlib.errors import (
+    GaitlibError,
     GaitServiceError,
     GaitServiceInputError,
     GaitServiceNotFoundError,
     GaitServiceUnavailableError,
 )
-from gaitlib.errors import GaitlibError
 
 
 def _client(handler, retries: int = 3) -> GaitClient:

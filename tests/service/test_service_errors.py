@@ -7,7 +7,7 @@ import httpx
 import pytest
 from _service_support import HTTP_TIMEOUT
 
-from gaitlib.client import GaitServiceError, GaitServiceInputError, GaitServiceNotFoundError
+from gaitlib.errors import GaitServiceError, GaitServiceInputError, GaitServiceNotFoundError
 
 
 def _post(server, path: str, body: str | bytes) -> httpx.Response:
