@@ -14,23 +14,28 @@ as the clearance profile h(tau) rises and falls at the ends of the step (the opt
 the foot clears h near tau = 0 and 1 where no node can see it); with ``slope_weight = 0`` they are the
 plain physical conditions (vy > 0 after lift-off, vy < 0 at touch-down), which the fine-grid re-check uses
 together with the clearance on the fine grid itself.
+
+The fine-grid judge (:func:`path_margins`, :func:`impact_margins`, :func:`violated`) evaluates these same
+Functions on numbers: the orbits, the plans and the library's gaits are all judged by it, on
+``settings.tolerances.fine_grid`` points per step, with the tolerances of :class:`~gaitlib.settings.Tolerances`.
 """
 
 from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from ._casadi import sx_function
 from .dynamics.impact import impact_function
-from .dynamics.model import NQ, POINT_NAMES, SymbolicModel
-from .hzd.surface import ALPHA_SHAPE, pz_functions
-from .parameters import BipedParams
+from .dynamics.model import NQ, POINT_NAMES, SymbolicModel, contact_margins
+from .hzd.surface import ALPHA_SHAPE, ResetMap, Surface, pz_functions
+from .settings import GaitSettings, Tolerances
 
-__all__ = ["contact_margins", "PATH_MARGIN_NAMES", "IMPACT_MARGIN_NAMES", "ConstraintFunctions", "constraint_functions"]
+__all__ = ["contact_margins", "PATH_MARGIN_NAMES", "IMPACT_MARGIN_NAMES", "ConstraintFunctions", "constraint_functions",
+           "path_margins", "impact_margins", "violated", "MARGIN_KIND"]
 
 PATH_MARGIN_NAMES = (
     "normal_force",  # (D4) [N]
@@ -59,6 +64,9 @@ IMPACT_MARGIN_NAMES = (
     "landing_speed_neg",  # v_max + vx [m/s]
 )
 IMPACT_KIND = ("impulse",) * 3 + ("angular_impulse",) * 2 + ("speed",) * 6
+#: The kind of every margin (its tolerance is ``Tolerances.for_kind(kind)``); "invariance" is (N1)/(TR1).
+MARGIN_KIND = dict(zip(PATH_MARGIN_NAMES, PATH_KIND, strict=True)) | dict(
+    zip(IMPACT_MARGIN_NAMES, IMPACT_KIND, strict=True))
 
 
 @dataclass(frozen=True)
@@ -72,13 +80,6 @@ class ConstraintFunctions:
     path: ca.Function
     impact: ca.Function
     clearance: ca.Function
-
-
-def contact_margins(p: BipedParams, lam: Any) -> Any:
-    """(D4), (D3) both sides, (D5) both sides from lambda = (Fx, Fy, Mz) (rows of any number of columns)."""
-    Fx, Fy, Mz = lam[0, :], lam[1, :], lam[2, :]
-    half = 0.5 * p.foot_length
-    return ca.vertcat(Fy, p.mu * Fy - Fx, p.mu * Fy + Fx, half * Fy - Mz, half * Fy + Mz)
 
 
 @functools.lru_cache(maxsize=16)
@@ -155,3 +156,33 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
         ["margins"],
     )
     return ConstraintFunctions(path=path_fn, impact=impact_fn, clearance=clearance_fn)
+
+
+# ------------------------------------------------------------------------------------- the fine-grid judge
+def path_margins(model: SymbolicModel, surface: Surface, z1: np.ndarray, z2: np.ndarray, dz2: np.ndarray,
+                 h_max: float) -> dict[str, float]:
+    """Smallest value of every path margin over the samples (z1, z2, dz2) of one step on ``surface``."""
+    fn = constraint_functions(model).path.map(len(z1))
+    m = np.array(fn(z1, z2, dz2, surface.alpha, surface.z1_plus, surface.z1_minus, h_max))
+    return {name: float(m[i].min()) for i, name in enumerate(PATH_MARGIN_NAMES)}
+
+
+def impact_margins(model: SymbolicModel, reset: ResetMap, z2_minus: float, d_before: float, d_after: float,
+                   settings: GaitSettings) -> dict[str, float]:
+    """Every impact margin of the step that ends in ``reset`` with hip velocity ``z2_minus``: the plain
+    physical conditions (``slope_weight = 0``), the clearance being judged on the fine grid itself."""
+    m = np.array(constraint_functions(model).impact(
+        reset.q_minus, reset.psi_minus * z2_minus, d_before, d_after, settings.clearance,
+        settings.max_landing_speed, 0.0)).ravel()
+    return {name: float(m[i]) for i, name in enumerate(IMPACT_MARGIN_NAMES)}
+
+
+def violated(margins: dict[str, float], tol: Tolerances) -> dict[str, float]:
+    """The margins violated beyond their tolerance (in the order given); "invariance" is judged by
+    ``tol.invariance``, every other margin by the tolerance of its kind (:data:`MARGIN_KIND`)."""
+    out = {}
+    for name, value in margins.items():
+        limit = tol.invariance if name == "invariance" else tol.for_kind(MARGIN_KIND[name])
+        if value < -limit:
+            out[name] = value
+    return out

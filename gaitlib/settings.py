@@ -41,7 +41,8 @@ class _Data:
 
 @dataclasses.dataclass(frozen=True)
 class Tolerances(_Data):
-    """How far below zero a constraint margin may be on the fine grid and still count as satisfied.
+    """How far below zero a constraint margin may be on the fine grid and still count as satisfied, and how
+    fine that grid (and the effort quadrature) is.
 
     The one place these numbers live: :meth:`gaitlib.hzd.orbits.Orbit.violations` and the plan checks apply
     them, and the benchmark prints them beside the margins. Each is a measured or derived gap, not slack
@@ -62,6 +63,11 @@ class Tolerances(_Data):
         speed: [m/s] the landing sole's horizontal speed bound (IPOPT leaves ~1e-11).
         invariance: impact invariance (N1) residual [rad], [rad/m].
         periodicity: |P(z2+) - z2+| [m/s].
+        fine_grid: equally spaced times per step at which every path constraint is re-checked (orbits,
+            plans, the library's gaits), by :mod:`gaitlib.constraints`.
+        quadrature: Gauss-Legendre nodes per smooth piece of a step for the effort integral of u^T u
+            (J1 (25), J2 (31)); the integrand is smooth, so 48 nodes are exact to round-off (40 and 48
+            agree to 2e-15 relative on J2).
     """
 
     force: float = 1e-6
@@ -70,9 +76,14 @@ class Tolerances(_Data):
     speed: float = 1e-6
     invariance: float = 1e-6
     periodicity: float = 1e-8
+    fine_grid: int = 401
+    quadrature: int = 48
 
     def __post_init__(self) -> None:
-        _validate(self, ("force", "angle", "height", "speed", "invariance", "periodicity"))
+        _validate(self, ("force", "angle", "height", "speed", "invariance", "periodicity", "fine_grid", "quadrature"),
+                  ints=("fine_grid", "quadrature"))
+        if self.fine_grid < 2:
+            raise InvalidInputError(f"Tolerances.fine_grid must be >= 2, got {self.fine_grid}")
 
     def for_kind(self, kind: str) -> float:
         """The tolerance of a kind of margin (``PATH_KIND`` / ``IMPACT_KIND`` of :mod:`gaitlib.constraints`)."""

@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import check_array
 from ..parameters import BipedParams
 from .impact import impact_map
-from .model import NQ, POINT_NAMES, symbolic_model
+from .model import NQ, POINT_NAMES, contact_margins, symbolic_model
 
 __all__ = ["Biped"]
 
@@ -54,15 +54,11 @@ class Biped:
         return np.array(self.model.contact_wrench(_vec("q", q), _vec("dq", dq), _vec("ddq", ddq))).ravel()
 
     def contact_margins(self, lam: np.ndarray) -> dict[str, np.ndarray]:
-        """Margins of (D3)-(D5), each >= 0 when satisfied (forces in N, moment in N m)."""
+        """Margins of (D3)-(D5), each >= 0 when satisfied (forces in N, moment in N m): those of
+        :func:`~gaitlib.dynamics.model.contact_margins`, the friction cone and the ZMP on their nearer side."""
         lam = np.asarray(lam, dtype=float)
-        Fx, Fy, Mz = lam[..., 0], lam[..., 1], lam[..., 2]
-        half = 0.5 * self.params.foot_length
-        return {
-            "normal_force": Fy,
-            "friction": self.params.mu * Fy - np.abs(Fx),
-            "zmp": half * Fy - np.abs(Mz),
-        }
+        m = contact_margins(self.params, np.moveaxis(lam, -1, 0))  # lam[..., (Fx, Fy, Mz)]
+        return {"normal_force": m[0], "friction": np.minimum(m[1], m[2]), "zmp": np.minimum(m[3], m[4])}
 
     def points(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """Named points (joints, hip, toe and heel of both feet) in the stance-sole frame [m]."""

@@ -16,13 +16,15 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from .._casadi import spd_solve, sx_function
 from ..parameters import BipedParams
 
-__all__ = ["SymbolicModel", "symbolic_model", "POINT_NAMES", "NQ", "NQ_FLOAT"]
+__all__ = ["SymbolicModel", "symbolic_model", "contact_margins", "POINT_NAMES", "NQ", "NQ_FLOAT"]
 NQ = 5  # pinned coordinates q1..q5
 NQ_FLOAT = 8  # floating-base coordinates (x, y, th0, q1..q5)
 POINT_NAMES = (
@@ -217,3 +219,17 @@ def symbolic_model(params: BipedParams | None = None) -> SymbolicModel:
     )
 
 
+def contact_margins(p: BipedParams, lam: Any) -> Any:
+    """(D4), (D3) both sides, (D5) both sides from lambda = (Fx, Fy, Mz).
+
+    CasADi in (rows Fx, Fy, Mz of any number of columns), CasADi out: the optimisers' nodes. A numpy array
+    in (first axis Fx, Fy, Mz), a numpy array out whose first axis holds the five margins: the full-order
+    simulation's samples.
+    """
+    if isinstance(lam, (ca.SX, ca.MX, ca.DM)):
+        Fx, Fy, Mz = lam[0, :], lam[1, :], lam[2, :]
+    else:
+        Fx, Fy, Mz = lam[0], lam[1], lam[2]
+    half = 0.5 * p.foot_length
+    rows = (Fy, p.mu * Fy - Fx, p.mu * Fy + Fx, half * Fy - Mz, half * Fy + Mz)
+    return ca.vertcat(*rows) if isinstance(lam, (ca.SX, ca.MX, ca.DM)) else np.array(rows)

@@ -16,11 +16,9 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..constraints import (
-    IMPACT_KIND,
-    IMPACT_MARGIN_NAMES,
-    PATH_KIND,
-    PATH_MARGIN_NAMES,
-    constraint_functions,
+    impact_margins,
+    path_margins,
+    violated,
 )
 from ..dynamics.model import SymbolicModel, symbolic_model
 from ..errors import InvalidInputError, OrbitNotFoundError, check_finite_positive
@@ -30,8 +28,6 @@ from .reduced import reduced_state, step_time
 from .surface import ResetMap, Surface, pz_functions, reset_map
 
 __all__ = ["Orbit", "evaluate_orbit", "cached_reset", "step_effort"]
-N_QUADRATURE = 48  # Gauss-Legendre nodes for J1: the integrand is smooth, so this is exact to ~1e-12
-FINE_GRID = 401  # points on which constraints are re-checked
 
 
 @functools.lru_cache(maxsize=4)
@@ -85,8 +81,10 @@ class Orbit:
     def model(self) -> SymbolicModel:
         return symbolic_model(self.params)
 
-    def trajectory(self, n: int = FINE_GRID) -> dict[str, np.ndarray]:
-        """The step sampled at ``n`` equally spaced times: t, z1, z2, dz2, tau, q, dq, ddq, u, lam."""
+    def trajectory(self, n: int | None = None) -> dict[str, np.ndarray]:
+        """The step sampled at ``n`` equally spaced times (default the fine grid of :attr:`tolerances`):
+        t, z1, z2, dz2, tau, q, dq, ddq, u, lam."""
+        n = self.tolerances.fine_grid if n is None else n
         t = np.linspace(0.0, self.period, n)
         z1, z2 = reduced_state(t, self.surface.z1_plus, self.z2_plus, self.speed, self.epsilon)
         dz2 = -self.epsilon * (z2 - self.speed)
@@ -102,38 +100,23 @@ class Orbit:
 
     @functools.cached_property
     def path_margins(self) -> dict[str, float]:
-        """Smallest value of each path margin over the fine grid of :data:`FINE_GRID` points."""
-        t = np.linspace(0.0, self.period, FINE_GRID)
+        """Smallest value of each path margin over the fine grid (``tolerances.fine_grid`` times)."""
+        t = np.linspace(0.0, self.period, self.tolerances.fine_grid)
         z1, z2 = reduced_state(t, self.surface.z1_plus, self.z2_plus, self.speed, self.epsilon)
         dz2 = -self.epsilon * (z2 - self.speed)
-        s = self.surface
-        fn = constraint_functions(self.model).path.map(FINE_GRID)
-        m = np.array(fn(z1, z2, dz2, s.alpha, s.z1_plus, s.z1_minus, self.settings.clearance))
-        return {name: float(m[i].min()) for i, name in enumerate(PATH_MARGIN_NAMES)}
+        return path_margins(self.model, self.surface, z1, z2, dz2, self.settings.clearance)
 
     @functools.cached_property
     def impact_margins(self) -> dict[str, float]:
         """Margins of the physical-impact constraints at the end of the step (same surface after it)."""
-        r = self.reset
-        m = np.array(
-            constraint_functions(self.model).impact(
-                r.q_minus, r.psi_minus * self.z2_minus, self.step_length, self.step_length,
-                self.settings.clearance, self.settings.max_landing_speed, 0.0,
-            )
-        ).ravel()
-        return {name: float(m[i]) for i, name in enumerate(IMPACT_MARGIN_NAMES)}
+        return impact_margins(self.model, self.reset, self.z2_minus, self.step_length, self.step_length,
+                              self.settings)
 
     def violations(self) -> dict[str, float]:
         """Constraints of :attr:`settings` violated beyond :attr:`tolerances` with their margins (empty when
         feasible), plus (N1), periodicity and stability."""
         tol = self.tolerances
-        out: dict[str, float] = {}
-        for name, kind in zip(PATH_MARGIN_NAMES, PATH_KIND, strict=True):
-            if self.path_margins[name] < -tol.for_kind(kind):
-                out[name] = self.path_margins[name]
-        for name, kind in zip(IMPACT_MARGIN_NAMES, IMPACT_KIND, strict=True):
-            if self.impact_margins[name] < -tol.for_kind(kind):
-                out[name] = self.impact_margins[name]
+        out = violated(self.path_margins | self.impact_margins, tol)
         r = self.reset
         if r.invariance_residual > tol.invariance:
             out["impact_invariance"] = -r.invariance_residual
@@ -166,8 +149,8 @@ def cached_reset(model: SymbolicModel, surface: Surface) -> ResetMap:
 
 
 def step_effort(model: SymbolicModel, surface: Surface, z2_plus: float, v: float, epsilon: float,
-                period: float, n: int = N_QUADRATURE) -> float:
-    """Integral of u^T u over one step of (22) with constant v (Gauss-Legendre in time)."""
+                period: float, n: int) -> float:
+    """Integral of u^T u over one step of (22) with constant v (Gauss-Legendre in time, ``n`` nodes)."""
     s, w = gauss_legendre(n)
     t = s * period
     z1, z2 = reduced_state(t, surface.z1_plus, z2_plus, v, epsilon)
@@ -229,7 +212,7 @@ def evaluate_orbit(surface: Any, speed: float, *, epsilon: float | None = None,
     e = np.exp(-eps * T)
     # P'(z2+) = delta dz2-/dz2+, with dT/dz2+ from the implicit step equation z1(T) = z1-
     multiplier = delta * e * (1.0 + (z2p - v) * (1.0 - e) / z2m)
-    effort = step_effort(model, surface, z2p, v, eps, T)
+    effort = step_effort(model, surface, z2p, v, eps, T, settings.tolerances.quadrature)
     return Orbit(
         surface=surface, speed=v, epsilon=eps, z2_plus=z2p, z2_minus=z2m, period=T, effort=effort,
         J1=effort / (p.total_mass * p.g * d), multiplier=float(multiplier), reset=reset,

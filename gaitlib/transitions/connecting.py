@@ -20,7 +20,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..constraints import PATH_KIND, constraint_functions
+from ..constraints import PATH_KIND, constraint_functions, violated
 from ..dynamics.model import symbolic_model
 from ..errors import InvalidInputError, TransitionError
 from ..gait import Gait
@@ -44,7 +44,7 @@ from ..optimization.nlp import (
 from ..optimization.sweep import SWEEP_COLD_STEP_LENGTHS
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .plans import TransitionPlan, finish_plan, orbit_step, run_step, step_margins, violated
+from .plans import TransitionPlan, finish_plan, orbit_step, run_step, step_margins
 
 __all__ = ["ConnectingProblem", "ConnectingSolution", "chain_plan", "optimal_gait", "connection", "beta_boundary"]
 
@@ -192,7 +192,8 @@ class ConnectingProblem(Problem):
         beta, coeffs, T, _, J1 = bl.unpack(res["x"], p)
         surface = Surface(alpha=np.array(beta), z1_plus=Sa.z1_plus, z1_minus=Sb.z1_minus)
         profile = SpeedProfile(np.array(coeffs).ravel(), float(T))
-        run = run_step(model, surface, oa.z2_plus, profile, self.settings.epsilon)
+        run = run_step(model, surface, oa.z2_plus, profile, self.settings.epsilon,
+                       quadrature=self.settings.tolerances.quadrature)
         bad = violated(step_margins(model, surface, run, profile, self.settings.epsilon, self.settings, Sb),
                        self.settings.tolerances)
         into_b = reset_map(model, surface, Sb)

@@ -19,7 +19,11 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
-from ..constraints import IMPACT_KIND, IMPACT_MARGIN_NAMES, PATH_KIND, PATH_MARGIN_NAMES, constraint_functions
+from ..constraints import (
+    impact_margins,
+    path_margins,
+    violated,
+)
 from ..dynamics.model import SymbolicModel, symbolic_model
 from ..errors import InvalidInputError
 from ..hzd.orbits import Orbit, cached_reset, gauss_legendre
@@ -27,12 +31,9 @@ from ..hzd.profiles import SpeedProfile, profile_state
 from ..hzd.reduced import reduced_state, step_time
 from ..hzd.surface import Surface, pz_functions, reset_map
 from ..parameters import BipedParams
-from ..settings import GaitSettings, Tolerances
+from ..settings import GaitSettings
 
 __all__ = ["PlanStep", "TransitionPlan", "StepRun", "run_step", "run_plan", "orbit_step", "finish_plan"]
-
-N_QUAD = 40  # Gauss-Legendre nodes per piece of a step
-N_CHECK = 401  # fine-grid points per step for the constraint re-check
 
 
 @dataclass(frozen=True)
@@ -63,9 +64,10 @@ def _state(t: np.ndarray, surface: Surface, z2p: float, profile: SpeedProfile, e
     return z1, z2, vd
 
 
-def run_step(model: SymbolicModel, surface: Surface, z2_plus: float, profile: SpeedProfile, epsilon: float
-             ) -> StepRun:
-    """Run (T1) on ``surface`` from (z1+, z2+) with ``profile`` until the guard z1 = z1- (closed form)."""
+def run_step(model: SymbolicModel, surface: Surface, z2_plus: float, profile: SpeedProfile, epsilon: float,
+             *, quadrature: int) -> StepRun:
+    """Run (T1) on ``surface`` from (z1+, z2+) with ``profile`` until the guard z1 = z1- (closed form); the
+    effort by Gauss-Legendre with ``quadrature`` nodes per smooth piece (``Tolerances.quadrature``)."""
     T = profile.duration
     zm = surface.z1_minus
     z1T, z2T, _ = profile_state(T, T, profile.coefficients, surface.z1_plus, z2_plus, epsilon)
@@ -79,8 +81,8 @@ def run_step(model: SymbolicModel, surface: Surface, z2_plus: float, profile: Sp
         t_end = T + step_time(zm - float(z1T), float(z2T), profile.v_end, epsilon)
     pieces = [(0.0, min(t_end, T))] + ([(T, t_end)] if t_end > T else [])
     effort = 0.0
-    s, w = gauss_legendre(N_QUAD)
-    torque = pz_functions(model).mapped("torque", N_QUAD)
+    s, w = gauss_legendre(quadrature)
+    torque = pz_functions(model).mapped("torque", quadrature)
     for a, b in pieces:
         t = a + (b - a) * s
         z1, z2, vd = _state(t, surface, z2_plus, profile, epsilon)
@@ -92,31 +94,15 @@ def run_step(model: SymbolicModel, surface: Surface, z2_plus: float, profile: Sp
 
 def step_margins(model: SymbolicModel, surface: Surface, run: StepRun, profile: SpeedProfile, epsilon: float,
                  settings: GaitSettings, next_surface: Surface | None) -> dict[str, float]:
-    """Smallest margin of every path and impact constraint of one executed step, on a fine grid."""
-    t = np.linspace(0.0, run.duration, N_CHECK)
+    """Smallest margin of every path and impact constraint of one executed step, on the fine grid, and its
+    (N1)/(TR1) residual as the margin "invariance" (judge them with :func:`gaitlib.constraints.violated`)."""
+    t = np.linspace(0.0, run.duration, settings.tolerances.fine_grid)
     z1, z2, vd = _state(t, surface, run.z2_plus, profile, epsilon)
-    cons = constraint_functions(model)
-    m = np.array(cons.path.map(N_CHECK)(z1, z2, -epsilon * (z2 - vd), surface.alpha, surface.z1_plus,
-                                        surface.z1_minus, settings.clearance))
-    out = {name: float(m[i].min()) for i, name in enumerate(PATH_MARGIN_NAMES)}
+    out = path_margins(model, surface, z1, z2, -epsilon * (z2 - vd), settings.clearance)
     r = reset_map(model, surface, next_surface)
     d_after = (next_surface or surface).step_length
-    imp = np.array(cons.impact(r.q_minus, r.psi_minus * run.z2_minus, surface.step_length, d_after,
-                               settings.clearance, settings.max_landing_speed, 0.0)).ravel()
-    out.update({name: float(imp[i]) for i, name in enumerate(IMPACT_MARGIN_NAMES)})
+    out |= impact_margins(model, r, run.z2_minus, surface.step_length, d_after, settings)
     out["invariance"] = -r.invariance_residual
-    return out
-
-
-def violated(margins: dict[str, float], tol: Tolerances) -> dict[str, float]:
-    """The margins of :func:`step_margins` that are violated beyond the tolerances (``settings.tolerances``)."""
-    kinds = dict(zip(PATH_MARGIN_NAMES, PATH_KIND, strict=True)) | dict(
-        zip(IMPACT_MARGIN_NAMES, IMPACT_KIND, strict=True))
-    out = {}
-    for name, value in margins.items():
-        limit = tol.invariance if name == "invariance" else tol.for_kind(kinds[name])
-        if value < -limit:
-            out[name] = value
     return out
 
 
@@ -243,7 +229,7 @@ def run_plan(steps: list[tuple[str, Surface, SpeedProfile]], z2_plus: float, *, 
     bad: dict[str, float] = {}
     z2p = z2_plus
     for k, (role, surface, profile) in enumerate(steps):
-        run = run_step(model, surface, z2p, profile, epsilon)
+        run = run_step(model, surface, z2p, profile, epsilon, quadrature=settings.tolerances.quadrature)
         nxt = steps[k + 1][1] if k + 1 < len(steps) else None
         if check:
             for name, value in violated(step_margins(model, surface, run, profile, epsilon, settings, nxt),

@@ -33,7 +33,7 @@ def ramp_plan(surface: Gait, v1: float, v2: float, *, steps: int = 3) -> Transit
             remaining = max(T_ramp - t0, 1e-3)
             va = v1 + (v2 - v1) * min(t0 / T_ramp, 1.0)
             prof = SpeedProfile.linear(va, v2, remaining) if t0 < T_ramp else SpeedProfile.constant(v2, 1.0)
-            run = run_step(model, S, z2p, prof, eps)
+            run = run_step(model, S, z2p, prof, eps, quadrature=settings.tolerances.quadrature)
             vb = v1 + (v2 - v1) * min((t0 + run.duration) / T_ramp, 1.0)
             profiles.append(SpeedProfile.linear(va, vb, run.duration))
             t0 += run.duration

@@ -13,8 +13,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..constraints import PATH_KIND, constraint_functions, contact_margins
-from ..dynamics.model import NQ, symbolic_model
+from ..constraints import PATH_KIND, constraint_functions
+from ..dynamics.model import NQ, contact_margins, symbolic_model
 from ..gait import Gait
 from ..hzd.orbits import Orbit, evaluate_orbit
 from ..hzd.profiles import SpeedProfile, profile_state
