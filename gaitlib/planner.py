@@ -22,15 +22,17 @@ import logging
 from typing import Any
 
 from .errors import EntryNotFoundError, InvalidInputError
+from .library.reader import OrbitLibrary
 from .limits import CHAINS, DEFAULT_SPEED_RANGE, METHODS, SPEED_MATCH, V_F, check_speed, check_steps
 from .parameters import BipedParams
 from .settings import GaitSettings
-from .transitions.connecting import chain_plan, connection, optimal_gait
+from .transitions.connecting import ChainLink, OrbitStep, chain_plan, connection, optimal_gait
 from .transitions.plans import TransitionPlan
 from .transitions.ramp import ramp_plan
 from .transitions.same_surface import SameSurfaceProblem, same_surface_plan
 
-__all__ = ["Planner", "plan_transition", "METHODS", "CHAINS"]
+__all__ = ["Planner", "plan_transition", "METHODS", "CHAINS", "solved_on_demand", "stores_same_surface",
+           "MethodSupport", "method_support"]
 
 log = logging.getLogger(__name__)
 
@@ -53,7 +55,6 @@ class Planner:
             from pathlib import Path
 
             from .errors import LibraryMismatchError
-            from .library.reader import OrbitLibrary
 
             if isinstance(library, (str, Path)):
                 library = OrbitLibrary.open(library)
@@ -130,8 +131,7 @@ class Planner:
 
     def _same_surface(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
         lib = self.library
-        if lib is not None and n == lib.spec.steps and v_f == lib.spec.v_f and lib.on_grid(v1) and lib.on_grid(v2) \
-                and v1 != v2:
+        if lib is not None and stores_same_surface(lib, v1, v2, n, v_f):
             profiles, status = lib.same_surface_profiles(v1, v2)
             return same_surface_plan(lib.gait(v_f), v1, v2, profiles, {"same_surface_29": status})
         return SameSurfaceProblem(self.gait(v_f), steps=n).solve(v1, v2)
@@ -159,19 +159,9 @@ class Planner:
                 f"(max jump {lib.spec.max_jump} m/s); used the least-J2 grid chain {list(plan.intermediate_speeds)}",))
         return plan
 
-    def _hop(self, a: float, b: float) -> Any:
+    def _hop(self, a: float, b: float) -> ChainLink:
         """The step from the orbit at a towards b: beta(a, b), or for a == b one step of O(a, alpha(a))."""
-        if a != b:
-            return self.connection(a, b)
-        from .hzd.profiles import SpeedProfile
-        from .transitions.connecting import ConnectingSolution
-
-        g = self.gait(a)
-        o = g.orbit
-        return ConnectingSolution(v=a, v_next=a, surface=g.surface, profile=SpeedProfile.constant(a, o.period),
-                                  J1=o.J1, z2_plus=o.z2_plus, z2_minus=o.z2_minus, status="Solve_Succeeded",
-                                  iterations=0, solve_time=0.0, tr1_residual=o.reset.invariance_residual,
-                                  violations={}, step_length=o.reset.step_length)
+        return self.connection(a, b) if a != b else OrbitStep.of(self.gait(a))
 
     def _chain(self, speeds: list[float], label: str) -> TransitionPlan:
         gaits = [self.gait(v) for v in speeds]
@@ -276,3 +266,72 @@ def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same
     """
     return Planner(library, params=params, settings=settings, speed_range=speed_range).plan(
         v1, v2, steps=steps, method=method, v_f=v_f, chain=chain)
+
+
+# ---------------------------------------------------------------------------- what the library answers
+def stores_same_surface(library: OrbitLibrary, v1: float, v2: float, steps: int, v_f: float) -> bool:
+    """Whether ``library`` holds the same-surface profiles (29) of this request: grid speeds v1 != v2 and the
+    library's own N and v_f. Anything else is solved on demand."""
+    return (steps == library.spec.steps and v_f == library.spec.v_f and library.on_grid(v1)
+            and library.on_grid(v2) and v1 != v2)
+
+
+def solved_on_demand(library: OrbitLibrary, v1: float, v2: float, steps: int, method: str,
+                     v_f: float | None = None) -> bool:
+    """Whether :meth:`Planner.plan` solves (or, for ramp, evaluates) off the library for this request.
+
+    ramp: off the grid. same_surface and best (which contains a same-surface plan): unless the library stores
+    the profiles (:func:`stores_same_surface`). connecting: never (off the grid the planner refuses).
+    """
+    if method == "ramp":
+        return not (library.on_grid(v1) and library.on_grid(v2))
+    if method == "connecting":
+        return False
+    return not stores_same_surface(library, v1, v2, steps, library.spec.v_f if v_f is None else v_f)
+
+
+@dataclasses.dataclass(frozen=True)
+class MethodSupport:
+    """What one method answers from a library and what it solves on demand (GET /v1/library says it)."""
+
+    method: str
+    controller: str
+    library_speeds: tuple[float, ...]
+    library_steps: tuple[int, ...]
+    on_demand: bool
+    description: str
+    on_demand_speeds: str
+
+
+def method_support(library: OrbitLibrary, max_steps: int) -> list[MethodSupport]:
+    """Which requests each method answers from ``library`` and which it solves on demand, for requests of
+    at most ``max_steps`` steps: the policy of :class:`Planner` (and :func:`solved_on_demand`) in words."""
+    grid = tuple(library.speeds)
+    lo, hi = library.speed_range
+    n, v_f = library.spec.steps, library.spec.v_f
+    any_steps = tuple(range(1, max_steps + 1))
+    span = f"[{lo:g}, {hi:g}] m/s"
+    return [
+        MethodSupport(
+            method="ramp", controller="u1", library_speeds=grid, library_steps=any_steps, on_demand=True,
+            description=f"v_d ramps linearly from v1 to v2 over the N steps on PZ_alpha(v_f = {v_f:g})",
+            on_demand_speeds=f"v1 or v2 off the grid, anywhere in {span}: evaluated on demand"),
+        MethodSupport(
+            method="same_surface", controller="u2", library_speeds=grid, library_steps=(n,) if n <= max_steps else (),
+            on_demand=True, description=f"v_d optimised by (29) on PZ_alpha(v_f = {v_f:g}); stored for grid pairs "
+                                        f"v1 != v2 and N = {n}",
+            on_demand_speeds=f"v1 or v2 off the grid (anywhere in {span}), v1 == v2, or N != {n}: (29) solved on "
+                             "demand (about 0.1 s; the first solve of a new N builds its solver, 1-15 s)"),
+        MethodSupport(
+            method="connecting", controller="u3", library_speeds=grid, library_steps=any_steps, on_demand=False,
+            description=f"connecting surfaces (30) chained through grid speeds (stored for grid pairs at most "
+                        f"{library.spec.max_jump:g} m/s apart); chain=equal uses equally spaced intermediate "
+                        "speeds when they are on the grid and connected, otherwise the least-J2 grid chain",
+            on_demand_speeds="none: off the grid it is refused (422) with the nearest grid speeds named"),
+        MethodSupport(
+            method="best", controller="least J2 of u1, u2, u3", library_speeds=grid,
+            library_steps=(n,) if n <= max_steps else (), on_demand=True,
+            description="the least J2 of ramp, same_surface and connecting, preferring plans whose constraints hold",
+            on_demand_speeds=f"grid speeds with v1 == v2 or N != {n} (its same-surface part is solved on demand); "
+                             "off the grid it is refused (422), as connecting is"),
+    ]

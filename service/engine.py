@@ -15,7 +15,7 @@ two threads of one process crash it (NaNs, then a segmentation fault; measured w
 holds its own solver. The service process itself composes nothing, so its event loop never waits on the GIL
 of a running composition.
 
-Which requests are on demand mirrors ``Planner.plan`` (see :func:`solved_on_demand`).
+Which requests are solved on demand the planner decides (:func:`gaitlib.planner.solved_on_demand`).
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ from gaitlib.library.format import speed_key
 from gaitlib.library.reader import OrbitLibrary
 from gaitlib.limits import check_speed, check_steps
 from gaitlib.parameters import BipedParams
+from gaitlib.planner import solved_on_demand
 from gaitlib.settings import GaitSettings
 
 from .config import ServiceSettings
@@ -52,7 +53,6 @@ __all__ = [
     "SolveTimeoutError",
     "WorkerUnavailableError",
     "PlanFailedError",
-    "solved_on_demand",
     "WARM_METHODS",
 ]
 
@@ -138,21 +138,6 @@ def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -
     record.update(ok=plan.ok, n_transition_steps=plan.n_transition_steps,
                   J2_parts=[s.effort / mgd for s in plan.steps])  # (31) split by step; they sum to J2
     return "ok", record
-
-
-# ------------------------------------------------------------------------------------ service side
-def solved_on_demand(library: OrbitLibrary, v1: float, v2: float, steps: int, method: str) -> bool:
-    """Whether ``Planner.plan`` solves (or, for ramp, is asked to evaluate) off the library for this request.
-
-    ramp: off the grid. same_surface and best (which contains a same-surface plan): unless both speeds are on
-    the grid, differ, and N is the library's. connecting: never (off the grid the planner refuses).
-    """
-    grid = library.on_grid(v1) and library.on_grid(v2)
-    if method == "ramp":
-        return not grid
-    if method == "connecting":
-        return False
-    return not (grid and steps == library.spec.steps and v1 != v2)
 
 
 @dataclass(frozen=True)

@@ -226,10 +226,9 @@ def contact_margins(p: BipedParams, lam: Any) -> Any:
     in (first axis Fx, Fy, Mz), a numpy array out whose first axis holds the five margins: the full-order
     simulation's samples.
     """
-    if isinstance(lam, (ca.SX, ca.MX, ca.DM)):
-        Fx, Fy, Mz = lam[0, :], lam[1, :], lam[2, :]
-    else:
-        Fx, Fy, Mz = lam[0], lam[1], lam[2]
+    symbolic = isinstance(lam, (ca.SX, ca.MX, ca.DM))
+    rows: Any = lam
+    Fx, Fy, Mz = (rows[0, :], rows[1, :], rows[2, :]) if symbolic else (rows[0], rows[1], rows[2])
     half = 0.5 * p.foot_length
-    rows = (Fy, p.mu * Fy - Fx, p.mu * Fy + Fx, half * Fy - Mz, half * Fy + Mz)
-    return ca.vertcat(*rows) if isinstance(lam, (ca.SX, ca.MX, ca.DM)) else np.array(rows)
+    margins = (Fy, p.mu * Fy - Fx, p.mu * Fy + Fx, half * Fy - Mz, half * Fy + Mz)
+    return ca.vertcat(*margins) if symbolic else np.array(margins)

@@ -36,7 +36,7 @@ from ..limits import DEFAULT_SPEED_RANGE, V_F, check_speed, check_steps
 from ..parameters import BipedParams
 from ..planner import plan_transition
 from ..settings import GaitSettings
-from ..transitions.plans import TransitionPlan
+from ..transitions.plans import TransitionPlan, improvement
 
 __all__ = [
     "TABLE1_ROWS",
@@ -93,11 +93,6 @@ SEED_TABLE1: tuple[SeedRow, ...] = (
 TABLE1_ROWS: tuple[tuple[float, float], ...] = tuple((r.v1, r.v2) for r in SEED_TABLE1)
 
 SPEED_MATCH = 1e-9  # [m/s] a row is the seed's row when both speeds agree to this
-
-
-def improvement(J_before: float, J_after: float) -> float:
-    """The seed's performance improvement (J_before - J_after) / J_before * 100 [%]."""
-    return (J_before - J_after) / J_before * 100.0
 
 
 def _seed_row(v1: float, v2: float) -> SeedRow | None:

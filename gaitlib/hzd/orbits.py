@@ -22,6 +22,7 @@ from ..constraints import (
 )
 from ..dynamics.model import SymbolicModel, symbolic_model
 from ..errors import InvalidInputError, OrbitNotFoundError, check_finite_positive
+from ..gait import Gait
 from ..parameters import BipedParams
 from ..settings import GaitSettings, Tolerances
 from .reduced import reduced_state, step_time
@@ -160,12 +161,12 @@ def step_effort(model: SymbolicModel, surface: Surface, z2_plus: float, v: float
     return float(period * np.dot(w, np.sum(u * u, axis=0)))
 
 
-def evaluate_orbit(surface: Any, speed: float, *, epsilon: float | None = None,
+def evaluate_orbit(surface: Surface | Gait, speed: float, *, epsilon: float | None = None,
                    params: BipedParams | None = None, settings: GaitSettings | None = None) -> Orbit:
     """The periodic orbit O(speed, alpha) on ``surface`` (a :class:`Surface` or a gait solution).
 
     Args:
-        surface: the surface; a ``GaitSolution`` brings its own parameters and epsilon.
+        surface: the surface; a :class:`~gaitlib.gait.Gait` brings its own parameters, settings and epsilon.
         speed: v of (22) [m/s], finite and > 0.
         epsilon: gain of (22) [1/s]; default the surface's own or 8.
         params: robot parameters; default the surface's own or the default robot.
@@ -176,13 +177,18 @@ def evaluate_orbit(surface: Any, speed: float, *, epsilon: float | None = None,
         OrbitNotFoundError: the step-to-step map has no fixed point (e.g. delta >= 1 with no bracket).
     """
     v = check_finite_positive("speed", speed)
-    if hasattr(surface, "surface") and not isinstance(surface, Surface):
-        params = params or surface.params
-        settings = settings or surface.settings
-        epsilon = epsilon if epsilon is not None else surface.epsilon
-        surface = surface.surface
+    if not isinstance(surface, Surface):  # a Gait: its surface, with its own robot, settings and epsilon
+        try:
+            params = params or surface.params
+            settings = settings or surface.settings
+            epsilon = epsilon if epsilon is not None else surface.epsilon
+            surface = surface.surface
+        except AttributeError:
+            raise InvalidInputError(f"surface must be a Surface or a Gait (a GaitSolution or a stored gait), "
+                                    f"got {type(surface).__name__}") from None
     if not isinstance(surface, Surface):
-        raise InvalidInputError(f"surface must be a Surface or a GaitSolution, got {type(surface).__name__}")
+        raise InvalidInputError(f"surface must be a Surface or a Gait, got a gait whose surface is "
+                                f"{type(surface).__name__}")
     settings = settings or GaitSettings()
     eps = check_finite_positive("epsilon", settings.epsilon if epsilon is None else epsilon)
     p = params or BipedParams()

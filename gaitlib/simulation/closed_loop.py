@@ -41,7 +41,9 @@ from ..dynamics.biped import Biped
 from ..dynamics.impact import ImpactResult, impact_map
 from ..dynamics.model import NQ, POINT_NAMES, SymbolicModel, symbolic_model
 from ..errors import InvalidInputError, SimulationError, check_array, check_finite_positive
+from ..gait import Gait
 from ..hzd.controller import controller_functions
+from ..hzd.orbits import Orbit
 from ..hzd.outputs import phase
 from ..hzd.surface import ALPHA_SHAPE, Surface
 from ..parameters import BipedParams
@@ -105,13 +107,6 @@ class StepCommand:
         return float(self.v_d(s)) if callable(self.v_d) else float(self.v_d)  # type: ignore[arg-type]
 
 
-def _is_gait(obj: Any) -> bool:
-    """A GaitSolution or an Orbit: anything with its own surface, speed, params and epsilon."""
-    return not isinstance(obj, (Surface, StepCommand)) and all(
-        hasattr(obj, a) for a in ("surface", "speed", "params", "epsilon")
-    )
-
-
 def _commands(commands: Any, v_d: SpeedCommand | None, steps: int | None, epsilon: float | None,
               params: BipedParams | None, clearance: float | None
               ) -> tuple[list[StepCommand], float, BipedParams, float]:
@@ -128,12 +123,6 @@ def _commands(commands: Any, v_d: SpeedCommand | None, steps: int | None, epsilo
         if v_d is not None:
             raise InvalidInputError("v_d must not be given with a StepCommand (it carries its own)")
         seq = [commands] * (steps or 1)
-    elif _is_gait(commands):
-        params = params or commands.params
-        epsilon = commands.epsilon if epsilon is None else epsilon
-        if clearance is None and hasattr(commands, "settings"):
-            clearance = commands.settings.clearance
-        seq = [StepCommand(commands.surface, commands.speed if v_d is None else v_d)] * (steps or 1)
     elif isinstance(commands, Sequence) and not isinstance(commands, (str, bytes)):
         if v_d is not None:
             raise InvalidInputError("v_d must not be given with a sequence of StepCommand")
@@ -147,11 +136,20 @@ def _commands(commands: Any, v_d: SpeedCommand | None, steps: int | None, epsilo
             if steps > len(seq):
                 raise InvalidInputError(f"steps={steps} exceeds the {len(seq)} commands given")
             seq = seq[:steps]
-    else:
-        raise InvalidInputError(
-            "commands must be a Surface, a GaitSolution/Orbit, a StepCommand or a sequence of StepCommand, "
-            f"got {type(commands).__name__}"
-        )
+    else:  # a Gait (GaitSolution, stored gait) or an Orbit: its own surface, speed, robot, epsilon, clearance
+        try:
+            gait: Gait | Orbit = commands
+            surface, speed, own_params, own_eps, own_settings = (
+                gait.surface, gait.speed, gait.params, gait.epsilon, gait.settings)
+        except AttributeError:
+            raise InvalidInputError(
+                "commands must be a Surface, a Gait (GaitSolution, stored gait), an Orbit, a StepCommand or a "
+                f"sequence of StepCommand, got {type(commands).__name__}"
+            ) from None
+        params = params or own_params
+        epsilon = own_eps if epsilon is None else epsilon
+        clearance = own_settings.clearance if clearance is None else clearance
+        seq = [StepCommand(surface, speed if v_d is None else v_d)] * (steps or 1)
     defaults = GaitSettings()
     eps = check_finite_positive("epsilon", defaults.epsilon if epsilon is None else epsilon)
     h_max = check_finite_positive("clearance", defaults.clearance if clearance is None else clearance)

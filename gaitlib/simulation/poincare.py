@@ -19,6 +19,8 @@ from ..dynamics.biped import Biped
 from ..dynamics.impact import impact_function, impact_map
 from ..dynamics.model import NQ, SymbolicModel, symbolic_model
 from ..errors import InvalidInputError, SimulationError, check_finite_positive
+from ..gait import Gait
+from ..hzd.orbits import Orbit
 from .closed_loop import DEFAULT_METHOD, NX, StepCommand, StepODE, run_step
 
 __all__ = ["poincare_jacobian", "poincare_eigenvalues"]
@@ -26,11 +28,14 @@ __all__ = ["poincare_jacobian", "poincare_eigenvalues"]
 log = logging.getLogger(__name__)
 
 
-def _orbit_of(orbit_or_solution: Any) -> Any:
-    orbit = getattr(orbit_or_solution, "orbit", orbit_or_solution)
-    if orbit is None or not all(hasattr(orbit, a) for a in ("reset", "z2_minus", "surface", "speed")):
+def _orbit_of(orbit_or_solution: Orbit | Gait) -> Orbit:
+    """The orbit itself, or a Gait's orbit."""
+    if isinstance(orbit_or_solution, Orbit):
+        return orbit_or_solution
+    orbit = getattr(orbit_or_solution, "orbit", None)
+    if not isinstance(orbit, Orbit):
         raise InvalidInputError(
-            f"expected an Orbit or a GaitSolution with an orbit, got {type(orbit_or_solution).__name__}"
+            f"expected an Orbit or a Gait with an orbit, got {type(orbit_or_solution).__name__}"
         )
     return orbit
 

@@ -24,7 +24,7 @@ from ..constraints import PATH_KIND, constraint_functions, violated
 from ..dynamics.model import symbolic_model
 from ..errors import InvalidInputError, TransitionError
 from ..gait import Gait
-from ..hzd.orbits import evaluate_orbit
+from ..hzd.orbits import Orbit, evaluate_orbit
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
 from ..hzd.surface import ALPHA_SHAPE, Surface, pz_functions, reset_map
 from ..optimization.gait import GaitSolution, solve_gait_global
@@ -46,7 +46,8 @@ from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .plans import TransitionPlan, finish_plan, orbit_step, run_step, step_margins
 
-__all__ = ["ConnectingProblem", "ConnectingSolution", "chain_plan", "optimal_gait", "connection", "beta_boundary"]
+__all__ = ["OrbitStep", "ChainLink", "ConnectingProblem", "ConnectingSolution", "chain_plan", "optimal_gait",
+           "connection", "beta_boundary"]
 
 log = logging.getLogger(__name__)
 
@@ -210,11 +211,68 @@ class ConnectingProblem(Problem):
                                   tr1_residual=tr1, violations=bad)
 
 
-def chain_plan(gaits: Sequence[Gait], connections: list[ConnectingSolution]) -> TransitionPlan:
+@dataclass(frozen=True)
+class OrbitStep:
+    """One step of the optimal orbit O(v, alpha(v)) as the link v -> v of a chain.
+
+    Nothing is solved for it: the gait's own orbit is walked once, so it has no solver status of its own;
+    it is as good as the gait (``found``) and holds (TR1) as the gait holds (N1).
+    """
+
+    gait: Gait
+    orbit: Orbit
+
+    @classmethod
+    def of(cls, gait: Gait) -> OrbitStep:
+        return cls(gait=gait, orbit=gait.orbit if gait.orbit is not None else evaluate_orbit(gait, gait.speed))
+
+    @property
+    def v(self) -> float:
+        return self.gait.speed
+
+    @property
+    def v_next(self) -> float:
+        return self.gait.speed
+
+    @property
+    def surface(self) -> Surface:
+        return self.gait.surface
+
+    @property
+    def profile(self) -> SpeedProfile:
+        return SpeedProfile.constant(self.v, self.orbit.period)
+
+    @property
+    def J1(self) -> float:
+        return self.orbit.J1
+
+    @property
+    def step_length(self) -> float:
+        return self.orbit.reset.step_length
+
+    @property
+    def found(self) -> bool:
+        return self.gait.found
+
+
+#: A link of a chain: a connecting surface beta(v, v') of (30), or one step of an orbit (v -> v).
+ChainLink = ConnectingSolution | OrbitStep
+
+
+def _link_status(c: ChainLink) -> tuple[str, str]:
+    """The plan's status entry of one link of a chain."""
+    if isinstance(c, OrbitStep):
+        return f"orbit_step@{c.v:.4f}", "ok"  # nothing solved: the gait's own orbit (its status is gait_26@v)
+    return f"connecting_30@{c.v:.4f}->{c.v_next:.4f}", c.status if c.found else \
+        f"{c.status}, rejected by the fine-grid re-check: {c.violations or c.tr1_residual}"
+
+
+def chain_plan(gaits: Sequence[Gait], connections: Sequence[ChainLink]) -> TransitionPlan:
     """u3: one step of O(v1, alpha(v1)), the connecting steps as they chain, one step of alpha(v2)'s orbit.
 
     ``gaits`` are the optimal surfaces at v1, the intermediate speeds and v2; ``connections[k]`` connects
-    gaits[k] to gaits[k+1]. Each step enters with the speed the previous one left it with.
+    gaits[k] to gaits[k+1] (an :class:`OrbitStep` where the two speeds are the same). Each step enters with
+    the speed the previous one left it with.
     """
     if len(connections) != len(gaits) - 1 or not connections:
         raise InvalidInputError(f"a chain needs len(gaits) - 1 >= 1 connections, got {len(gaits)} gaits and "
@@ -225,9 +283,7 @@ def chain_plan(gaits: Sequence[Gait], connections: list[ConnectingSolution]) -> 
     entries = [("initial_orbit", *orbit_step(o1))] + [("transition", c.surface, c.profile) for c in connections]
     entries.append(("final_orbit", last.surface, SpeedProfile.constant(last.speed, o2.period)))
     status = {f"gait_26@{g.speed:.4f}": g.status for g in gaits}
-    status.update({f"connecting_30@{c.v:.4f}->{c.v_next:.4f}": c.status if c.found else
-                   f"{c.status}, rejected by the fine-grid re-check: {c.violations or c.tr1_residual}"
-                   for c in connections})
+    status.update(_link_status(c) for c in connections)
     return finish_plan("connecting", first.speed, last.speed, entries, o1.z2_plus, o2, first.params, first.settings,
                    status, intermediate_speeds=tuple(g.speed for g in gaits[1:-1]))
 

@@ -33,7 +33,7 @@ from ..hzd.surface import Surface, pz_functions, reset_map
 from ..parameters import BipedParams
 from ..settings import GaitSettings
 
-__all__ = ["PlanStep", "TransitionPlan", "StepRun", "run_step", "run_plan", "orbit_step", "finish_plan"]
+__all__ = ["PlanStep", "TransitionPlan", "StepRun", "run_step", "run_plan", "orbit_step", "finish_plan", "improvement"]
 
 
 @dataclass(frozen=True)
@@ -188,6 +188,8 @@ class TransitionPlan:
 
     @property
     def ok(self) -> bool:
+        """No constraint violated, and every part a solver success or "ok" (a part nothing was solved for:
+        the ramp, a chain's orbit step)."""
         return not self.violations and all(v in ("Solve_Succeeded", "ok") for v in self.status.values())
 
     def to_dict(self) -> dict[str, Any]:
@@ -260,3 +262,8 @@ def finish_plan(method: str, v1: float, v2: float, entries: list[tuple[str, Surf
     residual = abs(steps[-1].z2_plus - target_orbit.z2_plus)
     return TransitionPlan(v1=v1, v2=v2, method=method, steps=tuple(steps), J2=J2_of(steps, params),
                           final_orbit_residual=residual, status=status, violations=bad, params=params, **kw)
+
+
+def improvement(J_before: float, J_after: float) -> float:
+    """The seed's performance improvement (J_before - J_after) / J_before * 100 [%]."""
+    return (J_before - J_after) / J_before * 100.0

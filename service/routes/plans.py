@@ -6,7 +6,7 @@ from fastapi import APIRouter
 from fastapi.responses import Response
 
 from gaitlib.errors import EntryNotFoundError, InvalidInputError
-from gaitlib.experiments.table1 import improvement
+from gaitlib.transitions.plans import improvement
 
 from ..deps import EngineDep
 from ..errors import error_responses
