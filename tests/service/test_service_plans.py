@@ -8,11 +8,10 @@ import pytest
 
 from gaitlib.client import GaitInfo
 from gaitlib.errors import InvalidInputError
-from gaitlib.experiments.table1 import improvement
 from gaitlib.library.reader import OrbitLibrary
 from gaitlib.library.writer import publish
 from gaitlib.planner import Planner
-from gaitlib.transitions.plans import TransitionPlan
+from gaitlib.transitions.plans import TransitionPlan, improvement
 
 J2_TOL = 1e-12  # the same computation in another process; JSON carries floats exactly
 ON_DEMAND_TOL = 1e-9  # an IPOPT solve in another process

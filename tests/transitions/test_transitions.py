@@ -28,10 +28,10 @@ from gaitlib import (
     plan_transition,
     simulate,
 )
-from gaitlib.experiments.table1 import SEED_TABLE1, TABLE1_ROWS, Table1Result, Table1Row, improvement, table1
+from gaitlib.experiments.table1 import SEED_TABLE1, TABLE1_ROWS, Table1Result, Table1Row, table1
 from gaitlib.limits import MAX_STEPS
 from gaitlib.transitions.connecting import connection, optimal_gait
-from gaitlib.transitions.plans import TransitionPlan
+from gaitlib.transitions.plans import TransitionPlan, improvement
 
 V_F = 0.30  # [m/s] the surface of u1 and u2 (docs/design.md section 5)
 N = 3  # transition steps
