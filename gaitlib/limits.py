@@ -32,7 +32,8 @@ DEFAULT_SPEED_RANGE = (0.15, 0.30)  # [m/s] the speeds the default problem is va
 V_F = 0.30  # [m/s] the seed's fixed speed v_f: the surface of Fig. 2, of the ramp u1 and of the profiles u2
 MAX_STEPS = 10  # transition steps N a plan (and a library's same-surface entries) may have
 MAX_JUMP_RANGE = (0.0, 10.0)  # [m/s] a library's max jump between connected speeds: the open interval
-METHODS = ("ramp", "same_surface", "connecting", "best")  # u1, u2 (29), u3 (30), the least J2 of the three
+# u1, u2 (29), u3 (30), the least J2 of those three, and the whole transition optimised as one NLP
+METHODS = ("ramp", "same_surface", "connecting", "best", "optimal")
 CHAINS = ("equal", "best")  # how a connecting plan picks its intermediate speeds
 SPEED_MATCH = 1e-9  # [m/s] two speeds closer than this are the same speed
 

@@ -27,6 +27,7 @@ from .limits import CHAINS, DEFAULT_SPEED_RANGE, METHODS, SPEED_MATCH, V_F, chec
 from .parameters import BipedParams
 from .settings import GaitSettings
 from .transitions.connecting import ChainLink, OrbitStep, chain_plan, connection, optimal_gait
+from .transitions.optimal import Envelope, OptimalTransitionProblem
 from .transitions.plans import TransitionPlan
 from .transitions.ramp import ramp_plan
 from .transitions.same_surface import SameSurfaceProblem, same_surface_plan
@@ -91,9 +92,11 @@ class Planner:
 
     # planning
     def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float | None = None,
-             chain: str = "equal") -> TransitionPlan:
+             chain: str = "equal", envelope: tuple[float, float] | None = None) -> TransitionPlan:
         """A transition plan; see :func:`plan_transition`."""
         v1, v2 = self._speed("v1", v1), self._speed("v2", v2)
+        if envelope is not None and method != "optimal":
+            raise InvalidInputError(f"envelope applies to method 'optimal' only, got method {method!r}")
         default_vf = self.library.spec.v_f if self.library is not None else V_F
         v_f = self._speed("v_f", default_vf if v_f is None else v_f)
         n = check_steps(steps)
@@ -109,6 +112,8 @@ class Planner:
             return self._same_surface(v1, v2, n, v_f)
         if method == "connecting":
             return self._connecting(v1, v2, n, chain)
+        if method == "optimal":
+            return self._optimal(v1, v2, n, envelope)
         candidates: dict[str, TransitionPlan] = {}
         refused: list[str] = []
         for m in ("connecting", "ramp", "same_surface"):  # connecting first: it may be refused off the grid
@@ -135,6 +140,39 @@ class Planner:
             profiles, status = lib.same_surface_profiles(v1, v2)
             return same_surface_plan(lib.gait(v_f), v1, v2, profiles, {"same_surface_29": status})
         return SameSurfaceProblem(self.gait(v_f), steps=n).solve(v1, v2)
+
+    def _optimal(self, v1: float, v2: float, n: int, envelope: tuple[float, float] | None) -> TransitionPlan:
+        """The whole transition optimised as one NLP (:mod:`gaitlib.transitions.optimal`), solved on demand from
+        the u3 chain (the equally spaced or least-J2 grid chain, where one exists) and from both end orbits."""
+        env = self._envelope(envelope)
+        for name, v in (("v1", v1), ("v2", v2)):
+            if not env.contains(v):
+                raise InvalidInputError(f"{name} = {v:g} m/s is outside the speed envelope [{env.lo:g}, {env.hi:g}] m/s")
+        lib = self.library
+        if lib is not None:
+            for name, v in (("v1", v1), ("v2", v2)):
+                if not lib.on_grid(v):
+                    a, b = lib.nearest_grid_speeds(v)
+                    raise InvalidInputError(f"optimal plans from a library need grid speeds (its optimal gaits); "
+                                            f"{name}={v} m/s is off the grid, nearest grid speeds: {a} and {b} m/s")
+        starts = []
+        if v1 != v2:
+            try:
+                starts.append(self._connecting(v1, v2, n, "equal"))
+            except InvalidInputError as exc:  # no stored chain in n steps: the end orbits still start it
+                log.info("optimal %.3f -> %.3f: no u3 start (%s)", v1, v2, exc)
+        problem = OptimalTransitionProblem(self.params, self.settings, steps=n)
+        return problem.solve(self.gait(v1), self.gait(v2), starts=starts, envelope=env)
+
+    def _envelope(self, envelope: tuple[float, float] | None) -> Envelope:
+        """The requested speed envelope, by default the planner's speed range (the library's grid range)."""
+        if envelope is None:
+            return Envelope(*self.speed_range)
+        try:
+            lo, hi = (float(x) for x in envelope)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"envelope must be two speeds [lo, hi] in m/s, got {envelope!r}") from None
+        return Envelope(lo, hi)
 
     def _connecting(self, v1: float, v2: float, n: int, chain: str) -> TransitionPlan:
         lib = self.library
@@ -244,14 +282,16 @@ class Planner:
 def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float | None = None,
                     library: Any = None, chain: str = "equal", params: BipedParams | None = None,
                     settings: GaitSettings | None = None,
-                    speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE) -> TransitionPlan:
+                    speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE,
+                    envelope: tuple[float, float] | None = None) -> TransitionPlan:
     """Plan a transition from O(v1) to O(v2) in ``steps`` steps.
 
     Args:
         v1, v2: initial and final speeds [m/s], inside ``speed_range`` (or the library's grid range).
         steps: N, the number of transition steps, 1..10.
-        method: "ramp" (u1), "same_surface" (u2, (29)), "connecting" (u3, chained (30)) or "best" (the least
-            J2 of the three, preferring plans whose constraints hold).
+        method: "ramp" (u1), "same_surface" (u2, (29)), "connecting" (u3, chained (30)), "best" (the least
+            J2 of those three, preferring plans whose constraints hold) or "optimal" (the whole transition as one
+            NLP, :mod:`gaitlib.transitions.optimal`; solved on demand, tens of seconds).
         v_f: the speed whose optimal surface carries "ramp" and "same_surface" [m/s] (default 0.30, or the
             library's v_f).
         library: an :class:`~gaitlib.library.OrbitLibrary` to compose from; None solves on demand.
@@ -259,13 +299,15 @@ def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same
             grid chain of least J2; needs a library). The plan's ``chain`` says which was used.
         params, settings: robot and problem (default: docs/design.md's, or the library's).
         speed_range: speeds accepted without a library [m/s].
+        envelope: for "optimal": [lo, hi] bounding each transition step's v_d and mean speed [m/s] (default
+            the planner's speed range: the library's grid range, or ``speed_range``).
 
     Returns:
         The plan. ``plan.ok`` says whether every solve converged and every constraint holds on the fine grid;
         ``plan.violations`` names what does not; ``plan.warnings`` what the user should know.
     """
     return Planner(library, params=params, settings=settings, speed_range=speed_range).plan(
-        v1, v2, steps=steps, method=method, v_f=v_f, chain=chain)
+        v1, v2, steps=steps, method=method, v_f=v_f, chain=chain, envelope=envelope)
 
 
 # ---------------------------------------------------------------------------- what the library answers
@@ -282,11 +324,14 @@ def solved_on_demand(library: OrbitLibrary, v1: float, v2: float, steps: int, me
 
     ramp: off the grid. same_surface and best (which contains a same-surface plan): unless the library stores
     the profiles (:func:`stores_same_surface`). connecting: never (off the grid the planner refuses).
+    optimal: always (the library does not store optimal transitions yet).
     """
     if method == "ramp":
         return not (library.on_grid(v1) and library.on_grid(v2))
     if method == "connecting":
         return False
+    if method == "optimal":
+        return True
     return not stores_same_surface(library, v1, v2, steps, library.spec.v_f if v_f is None else v_f)
 
 
@@ -334,4 +379,12 @@ def method_support(library: OrbitLibrary, max_steps: int) -> list[MethodSupport]
             description="the least J2 of ramp, same_surface and connecting, preferring plans whose constraints hold",
             on_demand_speeds=f"grid speeds with v1 == v2 or N != {n} (its same-surface part is solved on demand); "
                              "off the grid it is refused (422), as connecting is"),
+        MethodSupport(
+            method="optimal", controller="the whole transition as one NLP", library_speeds=(),
+            library_steps=(), on_demand=True,
+            description="every transition step on its own surface with its own v_d, J2 (31) minimised over the whole "
+                        "transition, speeds kept in an envelope (default the library's range); started from the u3 "
+                        "chain and from both end orbits",
+            on_demand_speeds="grid speeds, any N: solved on demand (tens of seconds; the first request of an N "
+                             "builds its solver, about 30 s for N = 3); off the grid it is refused (422)"),
     ]

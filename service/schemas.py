@@ -37,7 +37,7 @@ __all__ = [
     "plain",
 ]
 
-Method = Literal["ramp", "same_surface", "connecting", "best"]
+Method = Literal["ramp", "same_surface", "connecting", "best", "optimal"]
 Chain = Literal["equal", "best"]
 if set(Method.__args__) != set(METHODS) or set(Chain.__args__) != set(CHAINS):  # type: ignore[attr-defined]
     raise ImportError(f"service.schemas is out of date with gaitlib.planner: METHODS={METHODS}, CHAINS={CHAINS}")
@@ -224,7 +224,9 @@ class PlanRequest(BaseModel):
     v2: RequestSpeed
     steps: RequestSteps = 3
     method: Method = Field(default="same_surface", description="ramp (u1), same_surface (u2, (29)), connecting "
-                                                                "(u3, chained (30)) or best (least J2 of the three)")
+                                                                "(u3, chained (30)), best (least J2 of those three) "
+                                                                "or optimal (the whole transition as one NLP, solved "
+                                                                "on demand: tens of seconds)")
     chain: Chain = Field(default="equal", description="connecting: equally spaced intermediate speeds (equal) "
                                                       "or the grid chain of least J2 (best)")
 

@@ -149,7 +149,7 @@ class TransitionPlan:
 
     Attributes:
         v1, v2: initial and final speeds [m/s].
-        method: "ramp", "same_surface" or "connecting".
+        method: "ramp", "same_surface", "connecting" or "optimal".
         steps: the N + 2 steps, as they run.
         J2: (31) over all the steps [-].
         final_orbit_residual: |z2+ after the last transition impact - z2+ of the final orbit| [m/s].
@@ -170,8 +170,10 @@ class TransitionPlan:
     violations: dict[str, float] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     v_f: float | None = None
-    chain: str = ""  # connecting plans: "equal" (equally spaced intermediates) or "best" (least J2 on a grid)
+    chain: str = ""  # connecting plans: "equal" (equally spaced intermediates) or "best" (least J2 on a grid);
+    # optimal plans: the start the kept solve came from
     params: BipedParams = field(default_factory=BipedParams)
+    envelope: tuple[float, float] | None = None  # optimal plans: the speed envelope [lo, hi] [m/s] it kept to
 
     @property
     def n_transition_steps(self) -> int:
@@ -197,7 +199,7 @@ class TransitionPlan:
                 "final_orbit_residual": self.final_orbit_residual,
                 "intermediate_speeds": list(self.intermediate_speeds), "status": dict(self.status),
                 "violations": dict(self.violations), "warnings": list(self.warnings), "v_f": self.v_f,
-                "chain": self.chain,
+                "chain": self.chain, "envelope": list(self.envelope) if self.envelope else None,
                 "params": self.params.to_dict(), "steps": [s.to_dict() for s in self.steps],
                 "distance": self.distance, "duration": self.duration}
 
@@ -209,6 +211,7 @@ class TransitionPlan:
                    intermediate_speeds=tuple(float(v) for v in d.get("intermediate_speeds", ())),
                    status=dict(d.get("status", {})), violations=dict(d.get("violations", {})),
                    warnings=tuple(d.get("warnings", ())), v_f=d.get("v_f"), chain=d.get("chain", ""),
+                   envelope=(float(d["envelope"][0]), float(d["envelope"][1])) if d.get("envelope") else None,
                    params=BipedParams.from_dict(d["params"]) if "params" in d else BipedParams())
 
     def to_json(self) -> str:

@@ -36,8 +36,9 @@ def test_library_describes_grid_parameters_and_methods(client, library_path):
     assert info["settings"] == lib.settings.to_dict()
     assert info["created"] == lib.attrs["created"] and info["code_version"] == lib.attrs["code_version"]
     methods = {m["method"]: m for m in info["methods"]}
-    assert set(methods) == {"ramp", "same_surface", "connecting", "best"}
+    assert set(methods) == {"ramp", "same_surface", "connecting", "best", "optimal"}
     assert methods["connecting"]["on_demand"] is False
+    assert methods["optimal"]["on_demand"] is True and methods["optimal"]["library_steps"] == []
     assert methods["same_surface"]["library_steps"] == [lib.spec.steps]
 
 

@@ -1,0 +1,420 @@
+"""The optimal N-step transition: one NLP over the whole transition (method ``"optimal"``).
+
+The seed's methods each optimise a part: (29) the speed profile on one fixed surface, (30) one step at a
+time between fixed intermediate orbits. Here every transition step k = 1..N has its own surface
+(alpha^k, z1+_k, z1-_k) and its own v_d profile, the intermediate speeds are whatever the optimum makes
+them, and the cost is J2 (31) over the N + 2 steps as they run.
+
+Decision variables per transition step k (the layout of (26), step by step):
+
+- the pre-impact configuration q-_k (5) for k < N; for k = N it is q- of O(v2, alpha(v2)), fixed;
+- the interior Bezier columns alpha^k_2..alpha^k_5 (16) for k < N; alpha^N_2..alpha^N_4 (12) for k = N;
+- the step time T_k, and the v_d profile's two interior Bezier coefficients; the N - 1 junction values of
+  v_d between steps (v_d is continuous at the impacts and equals v1 entering, v2 leaving, (T3)).
+
+Everything else follows, so that the generalised (TR1) holds by construction at every impact:
+
+- q+_k = R q-_{k-1} and dq+_k = Delta(q-_{k-1}) dq-_{k-1} (3)-(5), starting from O(v1, alpha(v1))'s
+  pre-impact state; z1+_k = z1(q+_k), z2+_k = z1'(q+_k) dq+_k;
+- alpha^k_0 = ya(q+_k), alpha^k_1 = alpha^k_0 + D_k J_ya dq+_k / (M z2+_k) (position and velocity level
+  of (N1)/(TR1) into surface k), alpha^k_6 = ya(q-_k), z1-_k = z1(q-_k), D_k = z1-_k - z1+_k;
+- on the last step, alpha^N_5 copies the end direction of alpha(v2) rescaled to D_N, so that the impact
+  lands on PZ_alpha(v2) at position and velocity level; one equality puts its z2+ on O(v2, alpha(v2)).
+
+Each step runs (T1) in closed form with its profile; the step ends where z1(T_k) = z1-_k. Every
+constraint of the default problem (docs/design.md section 4) is imposed on every step as in (26), with
+the same margin Functions, knee bounds certified by subdivision and the dense clearance. An optional
+speed envelope [lo, hi] bounds each step's mean hip speed D_k / T_k and its v_d coefficients (which
+bound v_d through the Bezier hull). The plan is then re-run and re-judged on the fine grid by
+:func:`gaitlib.plans.run_plan`, independently of the NLP's nodes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import logging
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..constraints import IMPACT_MARGIN_NAMES, PATH_KIND, PATH_MARGIN_NAMES, constraint_functions
+from ..dynamics.impact import R, impact_function
+from ..dynamics.model import NQ, POINT_NAMES, symbolic_model
+from ..errors import InvalidInputError
+from ..gait import Gait
+from ..hzd.bezier import BEZIER_DEGREE, subdivision_matrix
+from ..hzd.orbits import Orbit, evaluate_orbit
+from ..hzd.outputs import actual_outputs, actual_outputs_matrix
+from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
+from ..hzd.surface import Surface, pz_functions
+from ..limits import check_steps
+from ..optimization.gait import Q_BOX
+from ..optimization.nlp import (
+    ALPHA_BOX,
+    KNEE_BACKOFF,
+    BuiltNLP,
+    Constraints,
+    clenshaw_curtis,
+    dense_clearance,
+    impact_scale,
+    ipopt_options,
+    knee_rows,
+    path_scale,
+)
+from ..parameters import BipedParams
+from ..settings import GaitSettings, SolverOptions
+from .plans import J2_of, TransitionPlan, run_plan
+
+__all__ = ["OptimalTransitionProblem", "Envelope", "OptimalLayout", "VD_PIECES", "OPTIMAL_OPTIONS"]
+
+log = logging.getLogger(__name__)
+
+K = PROFILE_DEGREE
+M = BEZIER_DEGREE
+UNBOUNDED = (1e-3, 10.0)  # [m/s] the envelope that bounds nothing
+# a start that converges takes 20-110 iterations (measured on Table I rows); one that does not wanders off to
+# J2 ~ 15 and would run to SolverOptions' 500, so the starts of this problem are capped lower
+OPTIMAL_OPTIONS = SolverOptions(max_iter=200, max_cpu_time=120.0)
+VD_PIECES = 8  # de Casteljau sub-curves of v_d for the envelope (certified for every t; gap ~ 1/k^2)
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Speed envelope of the transition steps: mean hip speed D_k / T_k and v_d within [lo, hi] [m/s]."""
+
+    lo: float
+    hi: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lo) and math.isfinite(self.hi) and 0.0 < self.lo < self.hi):
+            raise InvalidInputError(f"envelope must be two finite speeds [lo, hi] with 0 < lo < hi m/s, got "
+                                    f"[{self.lo}, {self.hi}]")
+
+    @classmethod
+    def unbounded(cls) -> Envelope:
+        return cls(*UNBOUNDED)
+
+    def contains(self, v: float) -> bool:
+        return self.lo - 1e-12 <= v <= self.hi + 1e-12
+
+    def mean_speed_bounds(self, *orbits: Orbit) -> tuple[float, float]:
+        """Bounds of a transition step's mean hip speed D_k / T_k [m/s]: [lo, hi], widened to the mean
+        speeds of the end orbits. An orbit's mean speed d / T is below its v (z2 drops at every impact and
+        recovers towards v), so O(lo) itself walks slower than lo: a step into it may walk as slowly."""
+        means = [o.surface.step_length / o.period for o in orbits]
+        return min(self.lo, *means), max(self.hi, *means)
+
+
+@dataclass(frozen=True)
+class OptimalLayout:
+    """Where each quantity sits in the decision vector x of the N-step problem (no positional magic)."""
+
+    n: int
+
+    @property
+    def per_step(self) -> int:
+        return NQ + 16 + 1  # q-_k, alpha_2..alpha_5, T_k
+
+    def q_minus(self, k: int) -> slice:
+        """q-_k (k < n - 1; 0-based step index)."""
+        b = k * self.per_step
+        return slice(b, b + NQ)
+
+    def mid(self, k: int) -> slice:
+        """alpha^k_2..alpha^k_5 (16) for k < n - 1, alpha^k_2..alpha^k_4 (12) for the last step."""
+        if k < self.n - 1:
+            b = k * self.per_step + NQ
+            return slice(b, b + 16)
+        b = (self.n - 1) * self.per_step
+        return slice(b, b + 12)
+
+    def T(self, k: int) -> int:
+        if k < self.n - 1:
+            return k * self.per_step + NQ + 16
+        return (self.n - 1) * self.per_step + 12
+
+    @property
+    def profile_start(self) -> int:
+        return (self.n - 1) * self.per_step + 13
+
+    def profile_interior(self, k: int) -> slice:
+        b = self.profile_start + k * (K - 1)
+        return slice(b, b + K - 1)
+
+    def junction(self, k: int) -> int:
+        """v_d at the impact ending step k (k < n - 1)."""
+        return self.profile_start + self.n * (K - 1) + k
+
+    @property
+    def size(self) -> int:
+        return self.profile_start + self.n * (K - 1) + (self.n - 1)
+
+
+# p = [q-(v1) (5), dq-(v1) (5), alpha(v2) (28), q-(v2) (5), v1, v2, effort of both orbits, d(v1) + d(v2),
+#      envelope lo, hi of v_d, z2+ of O(v2, alpha(v2)), bounds of the mean hip speed]
+P_SIZE = 5 + 5 + 28 + 5 + 9
+
+
+@functools.lru_cache(maxsize=4)
+def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int) -> BuiltNLP:
+    t0 = time.perf_counter()
+    model = symbolic_model(params)
+    cons = constraint_functions(model)
+    pzf = pz_functions(model)
+    impact = impact_function(model)
+    eps = settings.epsilon
+    mg = params.total_mass * params.g
+    L = OptimalLayout(n)
+    x = ca.SX.sym("x", L.size)
+    p = ca.SX.sym("p", P_SIZE)
+    q_m1, dq_m1 = p[0:5], p[5:10]
+    alpha_v2 = ca.reshape(p[10:38], 4, 7)
+    q_m2 = p[38:43]
+    v1, v2, e_fixed, d_fixed, lo, hi, z2_target, mean_lo, mean_hi = (p[43 + i] for i in range(9))
+
+    nodes, weights = clenshaw_curtis(settings.n_nodes)
+    m = settings.n_nodes
+    ones = ca.DM.ones(1, m)
+    scale_path = path_scale(params, settings)
+    Jya = ca.DM(actual_outputs_matrix())
+    S_vd = ca.DM(subdivision_matrix(VD_PIECES, K)[:, 1:-1])  # the ends are v1, v2 or junctions
+    cons_g = Constraints()
+    add = cons_g.add
+    junction = [v1] + [x[L.junction(k)] for k in range(n - 1)] + [v2]
+
+    q_prev, dq_prev = q_m1, dq_m1
+    effort: Any = 0
+    distance: Any = 0
+    ends = []  # (q-_k, dq-_k, D_k) for the impact constraints, once D_{k+1} is known
+    unpack_out = []
+    # hip travel of O(v2, alpha(v2)) on its own surface, for the slope terms of the last impact
+    q_plus2 = ca.DM(R) @ q_m2
+    D_v2 = model.z1(q_m2) - model.z1(q_plus2)
+    for k in range(n):
+        last = k == n - 1
+        q_plus, dq_plus, *_ = impact(q_prev, dq_prev)  # (3)-(5) from the end of the previous step
+        z1p = model.z1(q_plus)
+        z2p = model.Jz1(q_plus) @ dq_plus
+        q_minus = q_m2 if last else x[L.q_minus(k)]
+        z1m = model.z1(q_minus)
+        D = z1m - z1p
+        a0 = actual_outputs(q_plus)
+        a1 = a0 + D * (Jya @ dq_plus) / (M * z2p)  # (TR1) at velocity level into surface k
+        a6 = actual_outputs(q_minus)
+        if last:
+            mid = ca.reshape(x[L.mid(k)], 4, 3)
+            d2 = alpha_v2[:, 6] - alpha_v2[:, 5]
+            a5 = a6 - d2 * D / D_v2  # the end direction of alpha(v2): its impact lands on PZ_alpha(v2)
+            alpha = ca.horzcat(a0, a1, mid, a5, a6)
+        else:
+            mid = ca.reshape(x[L.mid(k)], 4, 4)
+            alpha = ca.horzcat(a0, a1, mid, a6)
+        T = x[L.T(k)]
+        coeffs = ca.horzcat(junction[k], x[L.profile_interior(k)].T, junction[k + 1])
+        # (T1) in closed form at the nodes, the torques (17) and the path constraints
+        t = T * ca.DM(nodes).T
+        z1n, z2n, vdn = profile_state(t, T, coeffs, z1p, z2p, eps)
+        args = (z1n, z2n, -eps * (z2n - vdn), ca.repmat(alpha, 1, m), z1p * ones, z1m * ones)
+        u = pzf.torque.map(m)(*args)[0]
+        effort += T * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
+        path = cons.path.map(m)(*args, settings.clearance * ones)
+        for i, kind in enumerate(PATH_KIND):
+            if kind == "angle":
+                continue  # the knees: certified for every tau below
+            row = path[i, :] / scale_path[kind]
+            add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf, f"step{k}.{PATH_MARGIN_NAMES[i]}")
+        dense = dense_clearance(cons, alpha, z1p, z1m, settings) / settings.clearance
+        add(dense, 0.0, ca.inf, f"step{k}.clearance_dense")
+        knees = knee_rows(alpha, settings)
+        add(knees[0, :], KNEE_BACKOFF, ca.inf, f"step{k}.stance_knee")
+        add(knees[1, :], -ca.inf, -KNEE_BACKOFF, f"step{k}.swing_knee")
+        # the step ends at the guard
+        z1e, z2e, _ = profile_state(T, T, coeffs, z1p, z2p, eps)
+        add(z1e - z1m, 0.0, 0.0, f"step{k}.step_end")
+        # where the swing foot lands: d of (31); flat-foot landing (N3) and the step-length bound
+        d_land = z1m - model.z1(ca.DM(R) @ q_minus)
+        if not last:
+            P_m = model.points(q_minus)
+            add(P_m[1, POINT_NAMES.index("swing_sole")], 0.0, 0.0, f"step{k}.landing_height")
+            add(ca.sum1(q_minus), 0.0, 0.0, f"step{k}.landing_angle")
+            add(d_land, settings.min_step_length, ca.inf, f"step{k}.step_length")
+        distance += d_land
+        # speed envelope: the mean hip speed, and v_d through its sub-curves' control points
+        add(D - mean_lo * T, 0.0, ca.inf, f"step{k}.mean_speed_lo")
+        add(mean_hi * T - D, 0.0, ca.inf, f"step{k}.mean_speed_hi")
+        vd_points = coeffs @ S_vd  # control points of v_d's sub-curves: bound v_d for every t, tightly
+        add(vd_points - lo, 0.0, ca.inf, f"step{k}.vd_lo")
+        add(hi - vd_points, 0.0, ca.inf, f"step{k}.vd_hi")
+        _, psi_m, _ = pzf.reconstruct(z1m, alpha, z1p, z1m)
+        dq_minus = psi_m * z2e
+        ends.append((q_minus, dq_minus, D))
+        unpack_out += [alpha, z1p, z1m, coeffs.T, T]
+        q_prev, dq_prev = q_minus, dq_minus
+    # the impact at the end of every transition step; the slope terms use the hip travel before and after
+    for k, (q_minus, dq_minus, D) in enumerate(ends):
+        D_after = ends[k + 1][2] if k + 1 < n else D_v2
+        imp = cons.impact(q_minus, dq_minus, D, D_after, settings.clearance, settings.max_landing_speed, 1.0)
+        for i, name in enumerate(IMPACT_MARGIN_NAMES):
+            add(imp[i] / impact_scale(params)[i], 0.0, ca.inf, f"step{k}.{name}")
+    # the last impact lands on O(v2, alpha(v2)): z2+ equals the orbit's (position and velocity level hold
+    # by construction)
+    q_plus, dq_plus, *_ = impact(q_prev, dq_prev)
+    z2_after = model.Jz1(q_plus) @ dq_plus
+    J2 = (e_fixed + effort) / (mg * (d_fixed + distance))
+    add(z2_after - z2_target, 0.0, 0.0, "final_orbit_z2")
+    nlp = {"x": x, "p": p, "f": J2, "g": cons_g.expr}
+    solver = ca.nlpsol(f"optimal_transition_{n}", "ipopt", nlp, ipopt_options(options, mu_strategy="adaptive"))
+    unpack = ca.Function("unpack_optimal", [x, p], [*unpack_out, J2, z2_after])
+    lbx = np.full(L.size, -np.inf)
+    ubx = np.full(L.size, np.inf)
+    for k in range(n):
+        if k < n - 1:
+            lbx[L.q_minus(k)], ubx[L.q_minus(k)] = -Q_BOX, Q_BOX
+            lbx[L.junction(k)], ubx[L.junction(k)] = 0.01, 2.0
+        lbx[L.mid(k)], ubx[L.mid(k)] = -ALPHA_BOX, ALPHA_BOX
+        lbx[L.T(k)], ubx[L.T(k)] = 0.05, 10.0
+        lbx[L.profile_interior(k)], ubx[L.profile_interior(k)] = 0.01, 2.0
+    lbg, ubg, blocks = np.array(cons_g.lbg), np.array(cons_g.ubg), tuple(cons_g.blocks)
+    built = BuiltNLP(solver, unpack, lbg, ubg, lbx, ubx, time.perf_counter() - t0, blocks)
+    log.info("built the optimal %d-step transition: %d variables, %d constraints in %.1f s", n, L.size,
+             len(lbg), built.build_time)
+    return built
+
+
+def _orbit(g: Gait) -> Orbit:
+    """O(g.speed, alpha(g)): the gait's own orbit, evaluated if it did not come with one."""
+    return g.orbit if g.orbit is not None else evaluate_orbit(g, g.speed)
+
+
+class OptimalTransitionProblem:
+    """The optimal N-step transition between two optimal gaits; the solver is built once per (robot,
+    settings, N) and reused for every pair."""
+
+    def __init__(self, params: BipedParams | None = None, settings: GaitSettings | None = None,
+                 options: SolverOptions | None = None, *, steps: int = 3) -> None:
+        self.params = params or BipedParams()
+        self.settings = settings or GaitSettings()
+        self.options = options or OPTIMAL_OPTIONS
+        self.steps = check_steps(steps)
+        self.layout = OptimalLayout(self.steps)
+
+    @property
+    def built(self) -> BuiltNLP:
+        return _build(self.params, self.settings, self.options, self.steps)
+
+    def parameters(self, a: Gait, b: Gait, envelope: Envelope) -> np.ndarray:
+        oa, ob = _orbit(a), _orbit(b)
+        ra, rb = oa.reset, ob.reset
+        mean_lo, mean_hi = envelope.mean_speed_bounds(oa, ob)
+        return np.r_[ra.q_minus, ra.psi_minus * oa.z2_minus, b.surface.alpha.ravel(order="F"), rb.q_minus,
+                     a.speed, b.speed, oa.effort + ob.effort, oa.step_length + ob.step_length, envelope.lo,
+                     envelope.hi, ob.z2_plus, mean_lo, mean_hi]
+
+    def start_from_plan(self, plan: TransitionPlan, envelope: Envelope | None = None) -> np.ndarray:
+        """x0 from the transition steps of any plan with N steps (e.g. the u3 chain): its surfaces' interior
+        columns and pre-impact configurations, its step times and its profiles (clipped into ``envelope``:
+        a (30) link's v_d may leave it)."""
+        L, n = self.layout, self.steps
+        steps = [s for s in plan.steps if s.role == "transition"]
+        if len(steps) != n:
+            raise InvalidInputError(f"the start plan has {len(steps)} transition steps, the problem {n}")
+        fns = pz_functions(symbolic_model(self.params))
+        x0 = np.zeros(L.size)
+        for k, s in enumerate(steps):
+            S = s.surface
+            if k < n - 1:
+                q, _, _ = fns.reconstruct(S.z1_minus, S.alpha, S.z1_plus, S.z1_minus)
+                x0[L.q_minus(k)] = np.array(q).ravel()
+                x0[L.mid(k)] = S.alpha[:, 2:6].ravel(order="F")
+                x0[L.junction(k)] = s.profile.coefficients[-1]
+            else:
+                x0[L.mid(k)] = S.alpha[:, 2:5].ravel(order="F")
+            x0[L.T(k)] = s.duration
+            x0[L.profile_interior(k)] = s.profile.coefficients[1:K]
+            if envelope is not None:
+                x0[L.profile_interior(k)] = np.clip(x0[L.profile_interior(k)], envelope.lo, envelope.hi)
+                if k < n - 1:
+                    x0[L.junction(k)] = np.clip(x0[L.junction(k)], envelope.lo, envelope.hi)
+        return np.clip(x0, self.built.lbx, self.built.ubx)
+
+    def solve_from(self, a: Gait, b: Gait, x0: np.ndarray, envelope: Envelope
+                   ) -> tuple[np.ndarray, dict[str, Any], float]:
+        p = self.parameters(a, b, envelope)
+        t0 = time.perf_counter()
+        res, stats = self.built(x0, p)
+        return np.array(res["x"]).ravel(), stats, time.perf_counter() - t0
+
+    def plan(self, a: Gait, b: Gait, x: np.ndarray, envelope: Envelope, status: str) -> TransitionPlan:
+        """The plan of a solution x, re-run from O(v1, alpha(v1)) and judged on the fine grid."""
+        p = self.parameters(a, b, envelope)
+        out = self.built.unpack(x, p)
+        n = self.steps
+        oa, ob = _orbit(a), _orbit(b)
+        entries: list[tuple[str, Surface, SpeedProfile]] = [
+            ("initial_orbit", a.surface, SpeedProfile.constant(a.speed, oa.period))]
+        for k in range(n):
+            alpha, z1p, z1m, coeffs, T = out[5 * k:5 * k + 5]
+            S = Surface(alpha=np.array(alpha), z1_plus=float(z1p), z1_minus=float(z1m))
+            entries.append(("transition", S, SpeedProfile(np.array(coeffs).ravel(), float(T))))
+        entries.append(("final_orbit", b.surface, SpeedProfile.constant(b.speed, ob.period)))
+        steps, bad = run_plan(entries, oa.z2_plus, epsilon=self.settings.epsilon, params=self.params,
+                              settings=self.settings)
+        residual = abs(steps[-1].z2_plus - ob.z2_plus)
+        return TransitionPlan(v1=a.speed, v2=b.speed, method="optimal", steps=tuple(steps),
+                              J2=J2_of(steps, self.params), final_orbit_residual=residual,
+                              intermediate_speeds=tuple(s.surface.step_length / s.duration for s in steps[1:-1]),
+                              status={"optimal_transition": status}, violations=bad, params=self.params,
+                              envelope=(envelope.lo, envelope.hi))
+
+
+    def start_from_orbit(self, g: Gait) -> np.ndarray:
+        """x0 that walks every transition step on O(g.speed, alpha(g)): a start that needs no other solve."""
+        L, n = self.layout, self.steps
+        o = _orbit(g)
+        x0 = np.zeros(L.size)
+        for k in range(n):
+            if k < n - 1:
+                x0[L.q_minus(k)] = o.reset.q_minus
+                x0[L.mid(k)] = g.surface.alpha[:, 2:6].ravel(order="F")
+                x0[L.junction(k)] = g.speed
+            else:
+                x0[L.mid(k)] = g.surface.alpha[:, 2:5].ravel(order="F")
+            x0[L.T(k)] = o.period
+            x0[L.profile_interior(k)] = g.speed
+        return np.clip(x0, self.built.lbx, self.built.ubx)
+
+    def solve(self, a: Gait, b: Gait, *, starts: Sequence[TransitionPlan] = (),
+              envelope: Envelope | None = None) -> TransitionPlan:
+        """The optimal transition from O(a) to O(b): the best of the solves from ``starts`` (plans with N
+        transition steps, e.g. u3; their v_d is clipped into the envelope) and from both end orbits.
+
+        The best is the walkable plan (IPOPT converged, every constraint holds on the fine grid) of least
+        J2; if none is walkable, the least-J2 plan is returned with ``ok`` False and its violations named.
+        ``plan.status`` has one entry per start.
+        """
+        env = envelope or Envelope.unbounded()
+        for name, v in (("v1", a.speed), ("v2", b.speed)):
+            if not env.contains(v):
+                raise InvalidInputError(f"{name} = {v:g} m/s is outside the speed envelope [{env.lo:g}, {env.hi:g}] m/s")
+        x0s = [(f"{p.method}{'/' + p.chain if p.chain else ''}", self.start_from_plan(p, env)) for p in starts]
+        x0s += [("orbit_v1", self.start_from_orbit(a)), ("orbit_v2", self.start_from_orbit(b))]
+        tried: list[tuple[str, TransitionPlan]] = []
+        for label, x0 in x0s:
+            x, stats, wall = self.solve_from(a, b, x0, env)
+            status = str(stats.get("return_status", "unknown"))
+            plan = self.plan(a, b, x, env, status)
+            log.info("optimal %.3f -> %.3f from %s: %s in %d iterations, %.2f s, J2 = %.5f%s", a.speed, b.speed,
+                     label, status, stats.get("iter_count", -1), wall, plan.J2, "" if plan.ok else " (not ok)")
+            tried.append((label, plan))
+        walkable = [(lab, p) for lab, p in tried if p.ok]
+        label, best = min(walkable or tried, key=lambda t: t[1].J2)
+        summary = ", ".join(f"{lab}: {p.status['optimal_transition']}, J2={p.J2:.5g}"
+                            f"{'' if p.ok else ' (not walkable)'}" for lab, p in tried)
+        return dataclasses.replace(best, warnings=best.warnings + (f"starts {summary}; kept {label}",),
+                                   chain=label)

@@ -1,0 +1,143 @@
+"""The optimal N-step transition (method "optimal"): one NLP over the whole transition.
+
+Solved on demand from the shipped default library's gaits, once per row in a module fixture, on three Table I rows
+(0.15 -> 0.30, 0.30 -> 0.15, 0.30 -> 0.21: the rows an independent prototype of this problem was measured on).
+Each solve tries three starts (the u3 chain and both end orbits), so the fixture takes a few minutes: slow.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gaitlib import BipedParams, GaitSettings, InvalidInputError, StepCommand, evaluate_orbit, simulate
+from gaitlib.dynamics.model import symbolic_model
+from gaitlib.hzd.surface import reset_map
+from gaitlib.library import open_default_library
+from gaitlib.planner import Planner
+from gaitlib.transitions.optimal import Envelope, OptimalLayout
+from gaitlib.transitions.plans import TransitionPlan
+
+N = 3
+ROWS = ((0.15, 0.30), (0.30, 0.15), (0.30, 0.21))
+ROW_IDS = [f"{a:.2f}->{b:.2f}" for a, b in ROWS]
+ENVELOPE = (0.15, 0.30)  # [m/s] the default library's range: the planner's default envelope
+FINAL_ORBIT_TOL = 1e-8  # [m/s] z2+ after the last impact vs O(v2, alpha(v2)) (an equality of the NLP)
+TR1_TOL = 1e-8  # (TR1) at every impact: holds by construction (observed ~1e-12)
+ENVELOPE_TOL = 1e-9  # [m/s] v_d sampled on a fine grid against the envelope (certified by subdivision)
+J2_REL_TOL = 5e-3  # simulated J2 vs the plan's (as for u3 in test_transitions)
+IMPACT_TIME_TOL = 1e-6  # [s]
+
+
+@pytest.fixture(scope="module")
+def planner() -> Planner:
+    return Planner(open_default_library())
+
+
+@pytest.fixture(scope="module")
+def plans(planner: Planner) -> dict[tuple[float, float], dict[str, TransitionPlan]]:
+    out = {}
+    for v1, v2 in ROWS:
+        out[(v1, v2)] = {m: planner.plan(v1, v2, steps=N, method=m)
+                         for m in ("same_surface", "connecting", "optimal")}
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
+def test_optimal_transition_never_costs_more_than_the_connecting_chain(plans, v1, v2):
+    row = plans[(v1, v2)]
+    assert row["optimal"].ok, (row["optimal"].violations, row["optimal"].status, row["optimal"].warnings)
+    assert row["optimal"].J2 <= row["connecting"].J2, row["optimal"].warnings
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
+def test_optimal_transition_costs_less_than_the_one_surface_profile(plans, v1, v2):
+    row = plans[(v1, v2)]
+    assert row["optimal"].J2 < row["same_surface"].J2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
+def test_optimal_transition_lands_exactly_on_the_final_orbit(plans, planner, v1, v2):
+    plan = plans[(v1, v2)]["optimal"]
+    assert plan.final_orbit_residual <= FINAL_ORBIT_TOL
+    assert plan.steps[0].surface == planner.gait(v1).surface
+    assert plan.steps[-1].surface == planner.gait(v2).surface
+    assert plan.n_transition_steps == N and plan.method == "optimal"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
+def test_every_impact_of_the_optimal_transition_lands_on_the_next_surface(plans, v1, v2):
+    """(TR1) generalised: the end of every step, through the impact, is the next step's start (position and
+    velocity level)."""
+    plan = plans[(v1, v2)]["optimal"]
+    model = symbolic_model(BipedParams())
+    for a, b in zip(plan.steps[:-1], plan.steps[1:], strict=True):
+        assert reset_map(model, a.surface, b.surface).invariance_residual <= TR1_TOL
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
+def test_optimal_transition_keeps_v_d_inside_its_envelope_and_continuous(plans, v1, v2):
+    plan = plans[(v1, v2)]["optimal"]
+    assert plan.envelope == ENVELOPE
+    lo, hi = ENVELOPE
+    transition = [s for s in plan.steps if s.role == "transition"]
+    for s in transition:
+        vd = np.array([s.profile(t) for t in np.linspace(0.0, s.profile.duration, 2001)])
+        assert vd.min() >= lo - ENVELOPE_TOL and vd.max() <= hi + ENVELOPE_TOL
+    ends = [plan.steps[0].profile.v_end] + [x for s in transition for x in (s.profile.v_start, s.profile.v_end)]
+    ends.append(plan.steps[-1].profile.v_start)
+    np.testing.assert_allclose(ends[0::2], ends[1::2], atol=1e-12)  # v_d continuous at every impact (T3)
+
+
+@pytest.mark.slow
+def test_full_order_simulation_reproduces_the_optimal_transition(plans, planner):
+    plan = plans[(0.30, 0.21)]["optimal"]
+    p, st = BipedParams(), GaitSettings()
+    o = evaluate_orbit(planner.gait(plan.v1), plan.v1, params=p, settings=st)
+    sim = simulate([StepCommand(s.surface, s.profile) for s in plan.steps], o.reset.q_plus.copy(),
+                   o.reset.dq_plus_per_z2 * o.z2_minus, epsilon=st.epsilon, params=p, max_contact_violation=None,
+                   record_dt=0.002)
+    assert sim.completed, sim.reason
+    assert sim.n_completed == N + 2
+    J2_sim = sim.effort_total / (p.total_mass * p.g * sim.distance)
+    assert J2_sim == pytest.approx(plan.J2, rel=J2_REL_TOL)
+    np.testing.assert_allclose(sim.impact_times, np.cumsum([s.duration for s in plan.steps]), atol=IMPACT_TIME_TOL)
+
+
+def test_decision_vector_layout_covers_every_entry_once():
+    for n in (1, 2, 3, 10):
+        L = OptimalLayout(n)
+        seen = np.zeros(L.size, dtype=int)
+        for k in range(n):
+            for sl in ([L.q_minus(k)] if k < n - 1 else []) + [L.mid(k), L.profile_interior(k)]:
+                seen[sl] += 1
+            seen[L.T(k)] += 1
+            if k < n - 1:
+                seen[L.junction(k)] += 1
+        assert np.all(seen == 1), n
+
+
+@pytest.mark.parametrize("envelope", [(0.3, 0.15), (0.0, 0.3), (float("nan"), 0.3), (0.15, float("inf"))])
+def test_envelope_that_is_not_an_interval_of_speeds_is_rejected(envelope):
+    with pytest.raises(InvalidInputError, match="envelope"):
+        Envelope(*envelope)
+
+
+def test_envelope_must_contain_both_speeds(planner):
+    with pytest.raises(InvalidInputError, match=r"v2 = 0.3 m/s is outside the speed envelope \[0.15, 0.25\]"):
+        planner.plan(0.15, 0.30, steps=N, method="optimal", envelope=(0.15, 0.25))
+
+
+def test_envelope_is_refused_for_other_methods(planner):
+    with pytest.raises(InvalidInputError, match="envelope applies to method 'optimal' only"):
+        planner.plan(0.15, 0.30, steps=N, method="ramp", envelope=(0.15, 0.30))
+
+
+def test_optimal_from_a_library_refuses_speeds_off_its_grid(planner):
+    with pytest.raises(InvalidInputError, match=r"v1=0.155 m/s is off the grid, nearest grid speeds: 0.15 and 0.16"):
+        planner.plan(0.155, 0.30, steps=N, method="optimal")
