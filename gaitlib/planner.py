@@ -145,9 +145,8 @@ class Planner:
         """The whole transition optimised as one NLP (:mod:`gaitlib.transitions.optimal`), solved on demand from
         the u3 chain (the equally spaced or least-J2 grid chain, where one exists) and from both end orbits."""
         env = self._envelope(envelope)
-        for name, v in (("v1", v1), ("v2", v2)):
-            if not env.contains(v):
-                raise InvalidInputError(f"{name} = {v:g} m/s is outside the speed envelope [{env.lo:g}, {env.hi:g}] m/s")
+        env.check("v1", v1)
+        env.check("v2", v2)
         lib = self.library
         if lib is not None:
             for name, v in (("v1", v1), ("v2", v2)):

@@ -103,6 +103,11 @@ class Envelope:
     def contains(self, v: float) -> bool:
         return self.lo - 1e-12 <= v <= self.hi + 1e-12
 
+    def check(self, name: str, v: float) -> None:
+        """Raise InvalidInputError if the speed ``name`` = v is outside the envelope."""
+        if not self.contains(v):
+            raise InvalidInputError(f"{name} = {v:g} m/s is outside the speed envelope [{self.lo:g}, {self.hi:g}] m/s")
+
     def mean_speed_bounds(self, *orbits: Orbit) -> tuple[float, float]:
         """Bounds of a transition step's mean hip speed D_k / T_k [m/s]: [lo, hi], widened to the mean
         speeds of the end orbits. An orbit's mean speed d / T is below its v (z2 drops at every impact and
@@ -399,9 +404,8 @@ class OptimalTransitionProblem:
         ``plan.status`` has one entry per start.
         """
         env = envelope or Envelope.unbounded()
-        for name, v in (("v1", a.speed), ("v2", b.speed)):
-            if not env.contains(v):
-                raise InvalidInputError(f"{name} = {v:g} m/s is outside the speed envelope [{env.lo:g}, {env.hi:g}] m/s")
+        env.check("v1", a.speed)
+        env.check("v2", b.speed)
         x0s = [(f"{p.method}{'/' + p.chain if p.chain else ''}", self.start_from_plan(p, env)) for p in starts]
         x0s += [("orbit_v1", self.start_from_orbit(a)), ("orbit_v2", self.start_from_orbit(b))]
         tried: list[tuple[str, TransitionPlan]] = []
