@@ -1,0 +1,26 @@
+"""An independent check of gaits and plans in MuJoCo (optional extra ``gaitlib[mujoco]``).
+
+- :mod:`.mjcf`: the robot of a :class:`~gaitlib.BipedParams` as MJCF (masses and inertias exactly the model's).
+- :mod:`.replay`: closed-loop replay of a gait or a plan with the controller (17) on the measured state.
+- :mod:`.verdict`: what the replay says, against the reduced model's prediction.
+"""
+
+from .mjcf import MjcfOptions, build_model, mjcf_xml, reroot
+from .replay import Replay, ReplayOptions, StepPrediction, predictions_of, replay, validate
+from .verdict import StepVerdict, Verdict, VerdictTolerances
+
+__all__ = [
+    "MjcfOptions",
+    "Replay",
+    "ReplayOptions",
+    "StepPrediction",
+    "StepVerdict",
+    "Verdict",
+    "VerdictTolerances",
+    "build_model",
+    "mjcf_xml",
+    "predictions_of",
+    "replay",
+    "reroot",
+    "validate",
+]

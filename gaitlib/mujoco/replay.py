@@ -1,0 +1,410 @@
+"""Closed-loop replay of a gait or a transition plan in MuJoCo, with the controller (17)-(18) in the loop.
+
+Every control period the controller (17) of the step's surface and speed command v_d is evaluated on the
+*measured* MuJoCo state (``gaitlib.controller_functions(...).control``, the same Function the model's own
+closed loop integrates, :mod:`gaitlib.simulation`), and its torques drive the five motors. MuJoCo knows
+nothing of PHZD: the stance foot is a box held by friction and a stiff contact, the impact is MuJoCo's
+contact resolution, and the step switches when the swing foot really touches the floor.
+
+Three details make the replay faithful to the robot rather than to the numerics (measured on this robot):
+
+- the kinematic tree is re-rooted at the new stance foot after each touch-down (:func:`~.mjcf.reroot`); a
+  stance foot at a leaf of the chain wanders by ~10 um, its contacts flicker and it rocks;
+- the measured stance-foot pitch th0 is folded into the ankle coordinate (q1 + th0, the absolute shin
+  angle), since (17) assumes a flat foot; otherwise the light foot and the controller diverge at the first
+  impact;
+- the robot starts 1 um inside the floor (``start_depth``): at exactly 0 the first step has no contact force.
+
+The step's own quantities are compared with what the reduced model predicted for it (:class:`StepPrediction`)
+in a :class:`~.verdict.Verdict`. A replay that falls returns a verdict saying so; it does not raise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from gaitlib import (
+    BipedParams,
+    InvalidInputError,
+    Surface,
+    TransitionPlan,
+    controller_functions,
+    reset_map,
+    symbolic_model,
+)
+
+from .mjcf import SITE_NAMES, MjcfOptions, build_model, reroot
+from .verdict import StepVerdict, Verdict, VerdictTolerances
+
+__all__ = ["ReplayOptions", "StepPrediction", "Replay", "replay", "predictions_of", "validate"]
+
+log = logging.getLogger(__name__)
+
+#: A touch-down is a swing-foot contact once the phase (16) is past this (as the model's guard (8)).
+GUARD_PHASE = 0.5
+#: Swing-foot contacts at phases in (EARLY_CONTACT_FROM, GUARD_PHASE] are early swing contacts (scuffing);
+#: before it the trailing foot is still lifting off.
+EARLY_CONTACT_FROM = 0.05
+
+
+@dataclass(frozen=True)
+class ReplayOptions:
+    """How the replay runs (simulation settings, not the robot's or the plan's).
+
+    Attributes:
+        mjcf: MuJoCo time step and contact (:class:`~.mjcf.MjcfOptions`).
+        control_period: the controller runs every this many MuJoCo steps (zero-order hold) [-].
+        start_depth: the stance foot starts this far inside the floor [m].
+        impact_window: time after a touch-down during which the impact is under way [s]; the post-impact
+            speed is measured at its end, and the stance-foot slip and friction ratio after it.
+        max_step_time: a step without touch-down after this long ends the replay [s].
+        fall_hip_height: the robot has fallen when the hip is below this fraction of the leg length [-].
+        fall_pitch: the robot has fallen when the stance foot has rotated by more than this [rad].
+        record: keep the sampled trajectory (for plots and animations).
+    """
+
+    mjcf: MjcfOptions = MjcfOptions()
+    control_period: int = 2
+    start_depth: float = 1e-6
+    impact_window: float = 0.01
+    max_step_time: float = 5.0
+    fall_hip_height: float = 0.6
+    fall_pitch: float = 0.3
+    record: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.control_period, bool) or not isinstance(self.control_period, int) \
+                or self.control_period < 1:
+            raise InvalidInputError(f"ReplayOptions.control_period must be an integer >= 1, got "
+                                    f"{self.control_period!r}")
+        for name in ("start_depth", "impact_window", "max_step_time", "fall_hip_height", "fall_pitch"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+                raise InvalidInputError(f"ReplayOptions.{name} must be a finite number >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class StepPrediction:
+    """One step as the reduced model predicts it, and the command that runs it.
+
+    Attributes:
+        role: "gait", "initial_orbit", "transition" or "final_orbit".
+        surface: the step's surface (alpha or beta, z1+, z1-).
+        v_d: desired speed [m/s] as a function of the time since the start of the step [s].
+        epsilon: gain of (17) [1/s].
+        z2_plus, z2_minus: predicted hip velocity after / before the step's impacts [m/s].
+        duration: predicted step duration [s].
+        effort: predicted integral of u^T u over the step [N^2 m^2 s].
+    """
+
+    role: str
+    surface: Surface
+    v_d: Callable[[float], float]
+    epsilon: float
+    z2_plus: float
+    z2_minus: float
+    duration: float
+    effort: float
+
+
+def _constant(v: float) -> Callable[[float], float]:
+    def v_d(_s: float) -> float:
+        return v
+    return v_d
+
+
+def _check_steps(steps: Any, minimum: int = 1) -> int:
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < minimum:
+        raise InvalidInputError(f"steps must be an integer >= {minimum}, got {steps!r}")
+    return int(steps)
+
+
+def predictions_of(plan_or_gait: Any, steps: int = 20) -> tuple[list[StepPrediction], BipedParams,
+                                                                  np.ndarray, np.ndarray]:
+    """The per-step predictions and commands of ``steps`` steps, the robot and the initial state (q+, dq+).
+
+    A gait (:class:`~gaitlib.gait.Gait`: a ``GaitSolution`` or a ``StoredGait``) walks its orbit O(v, alpha)
+    ``steps`` times from the orbit's post-impact state. A :class:`~gaitlib.TransitionPlan` runs its N + 2
+    steps from the initial orbit's post-impact state, then repeats its final-orbit step up to ``steps``
+    (``steps`` below N + 2 is an error).
+
+    Raises:
+        InvalidInputError: not a gait or a plan, a gait without an orbit, or a bad ``steps``.
+    """
+    if isinstance(plan_or_gait, TransitionPlan):
+        plan = plan_or_gait
+        n = _check_steps(steps, len(plan.steps))
+        preds = [StepPrediction(role=s.role, surface=s.surface, v_d=s.profile, epsilon=s.epsilon,
+                                z2_plus=s.z2_plus, z2_minus=s.z2_minus, duration=s.duration, effort=s.effort)
+                 for s in plan.steps]
+        last = plan.steps[-1]
+        final = dataclasses.replace(preds[-1], v_d=_constant(last.profile.v_end))
+        preds += [final] * (n - len(preds))
+        first = plan.steps[0]
+        r = reset_map(symbolic_model(plan.params), first.surface)
+        q0 = np.asarray(r.q_plus, dtype=float)
+        dq0 = np.asarray(r.dq_plus_per_z2, dtype=float) * (first.z2_plus / r.delta)
+        return preds, plan.params, q0, dq0
+    if all(hasattr(plan_or_gait, a) for a in ("surface", "speed", "params", "epsilon", "orbit")):
+        gait = plan_or_gait
+        n = _check_steps(steps)
+        orbit = gait.orbit
+        if orbit is None:
+            raise InvalidInputError(f"the gait at {gait.speed} m/s has no periodic orbit to replay "
+                                    f"(status {getattr(gait, 'status', '?')!r})")
+        pred = StepPrediction(role="gait", surface=orbit.surface, v_d=_constant(float(orbit.speed)),
+                              epsilon=float(orbit.epsilon), z2_plus=float(orbit.z2_plus),
+                              z2_minus=float(orbit.z2_minus), duration=float(orbit.period),
+                              effort=float(orbit.effort))
+        q0 = np.asarray(orbit.reset.q_plus, dtype=float)
+        dq0 = np.asarray(orbit.reset.dq_plus_per_z2, dtype=float) * float(orbit.z2_minus)
+        return [pred] * n, gait.params, q0, dq0
+    raise InvalidInputError("expected a TransitionPlan or a gait (GaitSolution, StoredGait), got "
+                            f"{type(plan_or_gait).__name__}")
+
+
+class _Control:
+    """``control`` of (17) evaluated in place through CasADi's buffer interface (not thread-safe)."""
+
+    def __init__(self, params: BipedParams) -> None:
+        fn = controller_functions(symbolic_model(params)).control
+        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        self.q, self.dq, self.alpha, self.z1p, self.z1m, self.v_d, self.eps = self.args
+        self.u, self.y1, _y2, _dy2, self.tau, _A = self.res
+        self._buf, self._eval = fn.buffer()
+        for i, a in enumerate(self.args):
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+        for i, r in enumerate(self.res):
+            self._buf.set_res(i, memoryview(r))  # type: ignore[call-arg, arg-type]
+
+    def set_step(self, pred: StepPrediction) -> None:
+        self.alpha[:] = pred.surface.alpha.ravel(order="F")  # column-major, as CasADi stores 4 x 7
+        self.z1p[0], self.z1m[0], self.eps[0] = pred.surface.z1_plus, pred.surface.z1_minus, pred.epsilon
+
+    def __call__(self) -> None:
+        self._eval()
+
+
+@dataclass(frozen=True)
+class Replay:
+    """A MuJoCo replay: the verdict and, if recorded, the trajectory (one sample per control period).
+
+    Attributes:
+        verdict: the :class:`~.verdict.Verdict`.
+        t: sample times [s].
+        qpos, qvel: MuJoCo state (x, y, th0, q1..q5) rooted at the stance foot of the sample's step.
+        u: torques applied [N m].
+        v_d: desired speed [m/s]; z2: measured hip speed relative to the stance sole (12) [m/s].
+        step_index: step of every sample.
+        points: world (x, y) of the named points of :data:`~.mjcf.SITE_NAMES`, shape (n, 11, 2) [m].
+        lam: generalised constraint force on the root (Fx [N], Fy [N], moment about the stance sole mid-point
+            [N m]): the stance foot's contact wrench of (D1)-(D2) while the swing foot is off the floor.
+        predictions: the per-step predictions replayed.
+    """
+
+    verdict: Verdict
+    t: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    u: np.ndarray
+    v_d: np.ndarray
+    z2: np.ndarray
+    step_index: np.ndarray
+    points: np.ndarray
+    lam: np.ndarray
+    predictions: tuple[StepPrediction, ...]
+
+
+class _Recorder:
+    def __init__(self, enabled: bool, sites: np.ndarray) -> None:
+        self.enabled = enabled
+        self.sites = sites
+        self.rows: dict[str, list[Any]] = {k: [] for k in ("t", "qpos", "qvel", "u", "v_d", "z2", "k", "pts", "lam")}
+
+    def add(self, t: float, data: mujoco.MjData, u: np.ndarray, v_d: float, z2: float, k: int) -> None:
+        if not self.enabled:
+            return
+        r = self.rows
+        r["t"].append(t)
+        r["qpos"].append(data.qpos.copy())
+        r["qvel"].append(data.qvel.copy())
+        r["u"].append(u.copy())
+        r["v_d"].append(v_d)
+        r["z2"].append(z2)
+        r["k"].append(k)
+        r["pts"].append(data.site_xpos[self.sites][:, [0, 2]])
+        r["lam"].append(data.qfrc_constraint[:3].copy())
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        r = self.rows
+        n = len(r["t"])
+        if n == 0:
+            return {"t": np.zeros(0), "qpos": np.zeros((0, 8)), "qvel": np.zeros((0, 8)), "u": np.zeros((0, 5)),
+                    "v_d": np.zeros(0), "z2": np.zeros(0), "k": np.zeros(0, dtype=int), "pts": np.zeros((0, 11, 2)),
+                    "lam": np.zeros((0, 3))}
+        return {"t": np.array(r["t"]), "qpos": np.array(r["qpos"]), "qvel": np.array(r["qvel"]),
+                "u": np.array(r["u"]), "v_d": np.array(r["v_d"]), "z2": np.array(r["z2"]),
+                "k": np.array(r["k"], dtype=int), "pts": np.array(r["pts"]),
+                "lam": np.array(r["lam"])}
+
+
+@dataclass
+class _StepLog:
+    """What is measured while one step runs."""
+
+    t_start: float
+    effort: float = 0.0
+    z2_minus: float = math.nan
+    z2_plus: float = math.nan  # back-extrapolated from the end of the impact window
+    max_pitch: float = 0.0
+    slip: float = 0.0
+    sole_x0: float = math.nan
+    early_contact: bool = False
+    lifted: bool = False
+    max_friction_ratio: float = 0.0
+    max_zmp_ratio: float = 0.0
+    touchdown_phase: float = math.nan
+
+
+def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None = None,
+           tolerances: VerdictTolerances | None = None) -> Replay:
+    """Replay a gait or a transition plan in MuJoCo under the controller (17) on the measured state.
+
+    Args:
+        plan_or_gait: a :class:`~gaitlib.TransitionPlan`, a ``GaitSolution`` or a ``StoredGait``.
+        steps: steps to walk (for a plan at least its N + 2; the final orbit is repeated after it).
+        options: simulation settings (:class:`ReplayOptions`).
+        tolerances: what the verdict accepts (:class:`~.verdict.VerdictTolerances`).
+
+    Returns:
+        The :class:`Replay` (verdict and trajectory). A fall is a verdict (``fell``), not an exception.
+
+    Raises:
+        InvalidInputError: not a gait or a plan, or bad ``steps`` / options.
+    """
+    opts = options or ReplayOptions()
+    tol = tolerances or VerdictTolerances()
+    preds, params, q0, dq0 = predictions_of(plan_or_gait, steps)
+    wall0 = time.perf_counter()
+    m = build_model(params, opts.mjcf)
+    d = mujoco.MjData(m)
+    sites = np.array([m.site(name).id for name in SITE_NAMES])
+    hip_z = d.site_xpos[m.site("hip").id, 2:3]  # views: they follow the state
+    toe_z, heel_z = d.site_xpos[m.site("swing_toe").id, 2:3], d.site_xpos[m.site("swing_heel").id, 2:3]
+    # Generalised constraint force on the root (x, y, th0) at the stance sole mid-point: while the swing foot
+    # is off the floor, the stance foot's contact wrench lambda = (Fx, Fy, moment) of (D1)-(D2).
+    lam = d.qfrc_constraint[:3]
+    half = 0.5 * params.foot_length
+    ctrl = _Control(params)
+    h = m.opt.timestep * opts.control_period
+    fall_height = opts.fall_hip_height * params.leg_length
+    min_normal = tol.min_normal_force_fraction * params.total_mass * params.g
+    qpos, qvel, u = d.qpos, d.qvel, ctrl.u
+
+    qpos[:] = np.concatenate([[0.0, -opts.start_depth, 0.0], q0])
+    qvel[:] = np.concatenate([[0.0, 0.0, 0.0], dq0])
+    mujoco.mj_forward(m, d)
+    rec = _Recorder(opts.record, sites)
+    logs: list[_StepLog] = []
+    fell, reason = False, ""
+    t = 0.0
+    for k, pred in enumerate(preds):
+        ctrl.set_step(pred)
+        lg = _StepLog(t_start=t, z2_plus=pred.z2_plus if k == 0 else math.nan, sole_x0=float(qpos[0]))
+        logs.append(lg)
+        window_done = k == 0  # step 0 starts on the predicted post-impact state
+        while True:
+            s = t - lg.t_start
+            if s > opts.max_step_time:
+                reason = f"step {k}: no touch-down within max_step_time = {opts.max_step_time:g} s"
+                break
+            # (17) on the measured state, the stance-foot pitch folded into the ankle (absolute shin angle)
+            ctrl.q[:] = qpos[3:]
+            ctrl.dq[:] = qvel[3:]
+            ctrl.q[0] += qpos[2]
+            ctrl.dq[0] += qvel[2]
+            v_d = float(pred.v_d(s))
+            ctrl.v_d[0] = v_d
+            ctrl()
+            tau = float(ctrl.tau[0])
+            z2 = float(ctrl.y1[0]) + v_d
+            effort_rate = float(u @ u)
+            if not (math.isfinite(effort_rate) and math.isfinite(z2)):
+                reason = f"step {k}: non-finite control at t = {s:.4g} s into the step (singular decoupling)"
+                break
+            rec.add(t, d, u, v_d, z2, k)
+            if not window_done and s >= opts.impact_window:
+                # (O1): dz2/dt = -eps (z2 - v_d) in closed loop, so z2+ = v_d + (z2(s) - v_d) e^{eps s}
+                lg.z2_plus = v_d + (z2 - v_d) * math.exp(pred.epsilon * s)
+                lg.sole_x0 = float(qpos[0])
+                window_done = True
+            lg.z2_minus = z2
+            d.ctrl[:] = u
+            mujoco.mj_step(m, d, opts.control_period)
+            t += h
+            lg.effort += effort_rate * h
+            pitch = abs(float(qpos[2]))
+            if pitch > lg.max_pitch:
+                lg.max_pitch = pitch
+            # the box sole touches the plane when a bottom corner is below it (MuJoCo's box-plane contact)
+            swing_contact = toe_z[0] < 0.0 or heel_z[0] < 0.0
+            if window_done and not swing_contact:
+                lg.slip = max(lg.slip, abs(float(qpos[0]) - lg.sole_x0))
+                Fx, Fy, Mz = float(lam[0]), float(lam[1]), float(lam[2])
+                if Fy > min_normal:
+                    lg.max_friction_ratio = max(lg.max_friction_ratio, abs(Fx) / Fy)
+                    lg.max_zmp_ratio = max(lg.max_zmp_ratio, abs(Mz) / (half * Fy))
+            if not swing_contact:
+                lg.lifted = True
+            elif lg.lifted and tau > GUARD_PHASE:
+                lg.touchdown_phase = tau
+                break
+            elif lg.lifted and tau > EARLY_CONTACT_FROM:
+                lg.early_contact = True
+            if hip_z[0] < fall_height:
+                fell, reason = True, f"step {k}: fell (hip at {hip_z[0]:.3f} m, below {fall_height:.3f} m)"
+                break
+            if pitch > opts.fall_pitch:
+                fell, reason = True, (f"step {k}: fell by foot rotation (stance foot pitched {pitch:.3f} rad, "
+                                      f"more than {opts.fall_pitch:g} rad)")
+                break
+            if not math.isfinite(float(qpos.sum())):
+                fell, reason = True, f"step {k}: the MuJoCo state became non-finite"
+                break
+        if math.isnan(lg.touchdown_phase):
+            break
+        reroot(m, d)
+    wall = time.perf_counter() - wall0
+    ends = [lg.t_start for lg in logs[1:]] + [t]
+    verdict = Verdict(
+        steps_requested=len(preds), fell=fell, reason=reason, simulated_time=t, wall_time=wall, mu=params.mu,
+        tolerances=tol,
+        steps=tuple(StepVerdict(
+            index=k, role=pred.role, completed=not math.isnan(lg.touchdown_phase),
+            duration=end - lg.t_start, duration_predicted=pred.duration, effort=lg.effort,
+            effort_predicted=pred.effort, z2_plus=lg.z2_plus, z2_plus_predicted=pred.z2_plus,
+            z2_minus=lg.z2_minus, z2_minus_predicted=pred.z2_minus, max_stance_pitch=lg.max_pitch,
+            stance_slip=lg.slip, early_swing_contact=lg.early_contact, touchdown_phase=lg.touchdown_phase,
+            max_friction_ratio=lg.max_friction_ratio, max_zmp_ratio=lg.max_zmp_ratio)
+            for k, (pred, lg, end) in enumerate(zip(preds, logs, ends, strict=False))))
+    log.info("MuJoCo replay: %.2f s of motion in %.2f s wall; %s", t, wall, verdict.summary())
+    a = rec.arrays()
+    return Replay(verdict=verdict, t=a["t"], qpos=a["qpos"], qvel=a["qvel"], u=a["u"], v_d=a["v_d"], z2=a["z2"],
+                  step_index=a["k"], points=a["pts"], lam=a["lam"], predictions=tuple(preds))
+
+
+def validate(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None = None,
+             tolerances: VerdictTolerances | None = None) -> Verdict:
+    """Walk a gait or a plan ``steps`` steps in MuJoCo and judge it (:func:`replay` without the trajectory)."""
+    opts = dataclasses.replace(options or ReplayOptions(), record=False)
+    return replay(plan_or_gait, steps, options=opts, tolerances=tolerances).verdict

@@ -1,0 +1,241 @@
+"""What a MuJoCo replay says about a gait or a plan: per-step measurements against the reduced model's prediction.
+
+A :class:`Verdict` judges itself (:attr:`Verdict.passed`, :meth:`Verdict.failures`) against named
+:class:`VerdictTolerances`, and round-trips through plain dicts (for JSON, the service and the library).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from gaitlib import InvalidInputError
+
+__all__ = ["VerdictTolerances", "StepVerdict", "Verdict"]
+
+
+@dataclass(frozen=True)
+class VerdictTolerances:
+    """What a replay must achieve to pass.
+
+    Attributes:
+        effort: largest relative error of a step's integral of u^T u against the prediction [-].
+        duration: largest relative error of a step's duration [-].
+        z2_plus: largest relative error of the post-impact hip speed [-].
+        pitch: largest stance-foot pitch [rad] (the model's stance foot is flat).
+        slip: largest horizontal travel of the stance sole after the impact window [m].
+        min_normal_force_fraction: the friction ratio |Fx| / Fy is measured while the stance foot carries at
+            least this fraction of the weight [-] (lift-off makes it 0 / 0).
+        zmp_edge: a centre of pressure this far out (a fraction of L/2) is at the toe or the heel [-]. MuJoCo's
+            centre of pressure cannot leave the foot, so a foot that starts to rotate shows a ratio of 1 up to
+            rounding, never more.
+    """
+
+    effort: float = 0.05
+    duration: float = 0.05
+    z2_plus: float = 0.05
+    pitch: float = 1e-2
+    slip: float = 1e-3
+    min_normal_force_fraction: float = 0.05
+    zmp_edge: float = 0.999
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise InvalidInputError(f"VerdictTolerances.{f.name} must be a finite number > 0, got {value!r}")
+
+    def to_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+
+def _rel(measured: float, predicted: float) -> float:
+    return abs(measured - predicted) / abs(predicted) if predicted else math.inf
+
+
+@dataclass(frozen=True)
+class StepVerdict:
+    """One replayed step against its prediction.
+
+    Attributes:
+        index, role: step number and its role in the plan ("gait", "initial_orbit", "transition", "final_orbit").
+        completed: the swing foot touched down (after phase 0.5).
+        duration, duration_predicted: touch-down to touch-down [s].
+        effort, effort_predicted: integral of u^T u [N^2 m^2 s].
+        z2_plus, z2_plus_predicted: hip speed just after the step's starting impact [m/s] (the measured one
+            back-extrapolated from the end of the impact window by (O1); step 0 starts on the prediction).
+        z2_minus, z2_minus_predicted: hip speed just before touch-down [m/s].
+        max_stance_pitch: largest |th0| of the stance foot [rad].
+        stance_slip: largest horizontal travel of the stance sole after the impact window [m].
+        early_swing_contact: the swing foot touched the floor after lifting off and before phase 0.5.
+        touchdown_phase: the phase (16) at touch-down (1 on the model) [-].
+        max_friction_ratio: largest |Fx| / Fy on the stance foot after the impact window [-] (<= mu, (D4)).
+        max_zmp_ratio: largest |moment| / (L/2 Fy), the centre of pressure's distance from the sole mid-point
+            over half the foot length, after the impact window [-] (<= 1, (D5); at 1 the foot rotates).
+    """
+
+    index: int
+    role: str
+    completed: bool
+    duration: float
+    duration_predicted: float
+    effort: float
+    effort_predicted: float
+    z2_plus: float
+    z2_plus_predicted: float
+    z2_minus: float
+    z2_minus_predicted: float
+    max_stance_pitch: float
+    stance_slip: float
+    early_swing_contact: bool
+    touchdown_phase: float
+    max_friction_ratio: float
+    max_zmp_ratio: float
+
+    @property
+    def effort_error(self) -> float:
+        """|effort / predicted - 1| [-]."""
+        return _rel(self.effort, self.effort_predicted)
+
+    @property
+    def duration_error(self) -> float:
+        return _rel(self.duration, self.duration_predicted)
+
+    @property
+    def z2_plus_error(self) -> float:
+        return _rel(self.z2_plus, self.z2_plus_predicted)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> StepVerdict:
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The outcome of a MuJoCo replay.
+
+    Attributes:
+        steps_requested: steps the replay was asked to walk.
+        steps: one :class:`StepVerdict` per step started.
+        fell: the robot fell (hip too low, or the stance foot rotated, see ``reason``).
+        reason: why the replay stopped early ("" if it walked every step).
+        simulated_time, wall_time: seconds of motion and of computation [s].
+        mu: the friction coefficient of the floor [-].
+        tolerances: what :attr:`passed` checks.
+    """
+
+    steps_requested: int
+    steps: tuple[StepVerdict, ...]
+    fell: bool
+    reason: str
+    simulated_time: float
+    wall_time: float
+    mu: float
+    tolerances: VerdictTolerances = field(default_factory=VerdictTolerances)
+
+    @property
+    def completed(self) -> tuple[StepVerdict, ...]:
+        return tuple(s for s in self.steps if s.completed)
+
+    @property
+    def steps_completed(self) -> int:
+        return len(self.completed)
+
+    def _max(self, attr: str, steps: tuple[StepVerdict, ...] | None = None) -> float:
+        values = [float(getattr(s, attr)) for s in (self.completed if steps is None else steps)]
+        values = [v for v in values if not math.isnan(v)]
+        return max(values) if values else math.nan
+
+    @property
+    def max_effort_error(self) -> float:
+        return self._max("effort_error")
+
+    @property
+    def max_duration_error(self) -> float:
+        return self._max("duration_error")
+
+    @property
+    def max_z2_plus_error(self) -> float:
+        return self._max("z2_plus_error")
+
+    @property
+    def max_stance_pitch(self) -> float:
+        """Over every step started, the last (unfinished) one included [rad]."""
+        return self._max("max_stance_pitch", self.steps)
+
+    @property
+    def max_slip(self) -> float:
+        return self._max("stance_slip", self.steps)
+
+    @property
+    def max_friction_ratio(self) -> float:
+        return self._max("max_friction_ratio", self.steps)
+
+    @property
+    def max_zmp_ratio(self) -> float:
+        return self._max("max_zmp_ratio", self.steps)
+
+    @property
+    def early_swing_contacts(self) -> int:
+        return sum(1 for s in self.steps if s.early_swing_contact)
+
+    @property
+    def real_time_factor(self) -> float:
+        """Seconds of motion per second of computation [-]."""
+        return self.simulated_time / self.wall_time if self.wall_time > 0.0 else math.inf
+
+    def failures(self) -> list[str]:
+        """Every reason the replay does not pass, empty if it does."""
+        tol = self.tolerances
+        out = []
+        if self.fell or self.steps_completed < self.steps_requested:
+            out.append(self.reason or f"walked {self.steps_completed} of {self.steps_requested} steps")
+        checks = (("effort", self.max_effort_error, tol.effort, "relative effort error"),
+                  ("duration", self.max_duration_error, tol.duration, "relative duration error"),
+                  ("z2_plus", self.max_z2_plus_error, tol.z2_plus, "relative post-impact speed error"),
+                  ("pitch", self.max_stance_pitch, tol.pitch, "stance-foot pitch [rad]"),
+                  ("slip", self.max_slip, tol.slip, "stance-foot slip [m]"),
+                  ("friction", self.max_friction_ratio, self.mu, "friction ratio |Fx|/Fy (mu)"),
+                  ("zmp", self.max_zmp_ratio, tol.zmp_edge, "centre of pressure at the foot's edge: |M| / (L/2 Fy)"))
+        for _name, value, limit, what in checks:
+            if value > limit:
+                out.append(f"{what} {value:.4g} > {limit:.4g}")
+        if self.early_swing_contacts:
+            out.append(f"early swing-foot contact in {self.early_swing_contacts} step(s)")
+        return out
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures()
+
+    def summary(self) -> str:
+        """One line: passed or the failures, with the headline numbers."""
+        head = (f"{self.steps_completed}/{self.steps_requested} steps, effort error <= {self.max_effort_error:.2%}, "
+                f"pitch <= {self.max_stance_pitch:.2e} rad, friction ratio <= {self.max_friction_ratio:.3f}")
+        return f"passed ({head})" if self.passed else f"failed: {'; '.join(self.failures())} ({head})"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (JSON-ready), with the derived figures and ``passed`` for readers."""
+        return {"steps_requested": self.steps_requested, "steps_completed": self.steps_completed,
+                "fell": self.fell, "reason": self.reason, "passed": self.passed, "failures": self.failures(),
+                "simulated_time": self.simulated_time, "wall_time": self.wall_time, "mu": self.mu,
+                "max_effort_error": self.max_effort_error, "max_duration_error": self.max_duration_error,
+                "max_z2_plus_error": self.max_z2_plus_error, "max_stance_pitch": self.max_stance_pitch,
+                "max_slip": self.max_slip, "max_friction_ratio": self.max_friction_ratio,
+                "max_zmp_ratio": self.max_zmp_ratio,
+                "early_swing_contacts": self.early_swing_contacts, "tolerances": self.tolerances.to_dict(),
+                "steps": [s.to_dict() for s in self.steps]}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Verdict:
+        """Inverse of :meth:`to_dict` (derived figures are recomputed, not read)."""
+        return cls(steps_requested=int(d["steps_requested"]),
+                   steps=tuple(StepVerdict.from_dict(s) for s in d["steps"]), fell=bool(d["fell"]),
+                   reason=str(d["reason"]), simulated_time=float(d["simulated_time"]),
+                   wall_time=float(d["wall_time"]), mu=float(d["mu"]),
+                   tolerances=VerdictTolerances(**d.get("tolerances", {})))
