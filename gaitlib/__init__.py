@@ -6,7 +6,14 @@ The public names below are the stable API; see README.md for a tour.
 from .controller import controller_functions
 from .errors import GaitlibError, InvalidInputError, SolverFailedError
 from .impact import ImpactResult, R, impact_map
-from .library import LibraryCorruptError, LibraryError, LibraryMismatchError, LibrarySpec, OrbitLibrary
+from .library import (
+    LibraryCorruptError,
+    LibraryError,
+    LibraryMismatchError,
+    LibrarySpec,
+    OrbitLibrary,
+    open_default_library,
+)
 from .model import Biped, symbolic_model
 from .optimization import (
     GaitOptimizationError,
@@ -36,12 +43,23 @@ from .zero_dynamics import Surface, reset_map
 
 __version__ = "0.1.0"
 
+
+def validate(plan_or_gait: object, steps: int = 20, **kwargs: object) -> object:
+    """Walk a gait or a plan ``steps`` steps in MuJoCo and return its verdict (:func:`gaitlib.mujoco.validate`;
+    needs the optional extra ``gaitlib[mujoco]``)."""
+    from .mujoco import validate as _validate
+
+    return _validate(plan_or_gait, steps, **kwargs)  # type: ignore[arg-type]
+
+
 __all__ = [
     "LibraryCorruptError",
     "LibraryError",
     "LibraryMismatchError",
     "LibrarySpec",
     "OrbitLibrary",
+    "open_default_library",
+    "validate",
     "Planner",
     "ConnectingProblem",
     "PlanStep",
