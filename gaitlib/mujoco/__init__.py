@@ -5,8 +5,9 @@
 - :mod:`.verdict`: what the replay says, against the reduced model's prediction.
 """
 
+from ..runs import StepPrediction, predictions_of
 from .mjcf import MjcfOptions, build_model, mjcf_xml, reroot
-from .replay import Replay, ReplayOptions, StepPrediction, predictions_of, replay, validate
+from .replay import Replay, ReplayOptions, replay, validate
 from .verdict import StepVerdict, Verdict, VerdictTolerances
 
 __all__ = [
