@@ -215,3 +215,68 @@ def test_plan_replay_needs_at_least_its_own_steps(library):
 def test_bad_replay_options_name_the_field(field, value):
     with pytest.raises(InvalidInputError, match=f"ReplayOptions.{field}"):
         ReplayOptions(**{field: value})
+
+
+# ------------------------------------------------------------------------------------------ command line
+def test_cli_validate_passes_a_library_plan_and_writes_the_verdict(library, tmp_path, capsys):
+    from gaitlib.__main__ import main
+
+    plan_file = tmp_path / "plan.json"
+    plan_file.write_text(Planner(library).plan(0.30, 0.25, method="same_surface").to_json())
+    out = tmp_path / "verdict.json"
+    assert main(["validate", str(plan_file), "--steps", "5", "--out", str(out)]) == 0
+    assert Verdict.from_dict(json.loads(out.read_text())).passed
+    assert capsys.readouterr().out.startswith("passed (5/5 steps")
+
+
+def test_cli_validate_exits_1_on_a_plan_that_falls(library, tmp_path):
+    from gaitlib.__main__ import main
+
+    plan_file = tmp_path / "plan.json"
+    plan_file.write_text(_zmp_breaking_plan(library).to_json())
+    assert main(["validate", str(plan_file), "--steps", "3"]) == 1
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ('{"v1": 0.3', "is not valid JSON: Expecting"),
+    ("[1, 2]", "must be a JSON object"),
+    ('{"v1": 0.3, "v2": 0.25}', "it lacks method, steps, J2, final_orbit_residual"),
+])
+def test_cli_validate_names_what_is_wrong_with_a_malformed_plan(tmp_path, caplog, text, message):
+    from gaitlib.__main__ import main
+
+    bad = tmp_path / "plan.json"
+    bad.write_text(text)
+    assert main(["validate", str(bad)]) == 2
+    assert message in caplog.text
+
+
+def test_cli_validate_refuses_a_plan_for_other_robot_parameters(library, tmp_path, caplog):
+    from gaitlib.__main__ import main
+
+    d = Planner(library).plan(0.30, 0.25, method="same_surface").to_dict()
+    d["params"] = OTHER_PARAMS.to_dict()
+    bad = tmp_path / "plan.json"
+    bad.write_text(json.dumps(d))
+    assert main(["validate", str(bad)]) == 2
+    assert "is for other robot parameters: foot_length=0.24 (expected 0.2)" in caplog.text
+
+
+def test_cli_plot_and_animate_write_their_files(library, tmp_path):
+    from PIL import Image
+
+    from gaitlib.__main__ import main
+
+    png, gif = tmp_path / "gait.png", tmp_path / "gait.gif"
+    assert main(["plot", "--speed", "0.25", "--out", str(png), "--mujoco"]) == 0
+    assert main(["animate", "--speed", "0.25", "--out", str(gif), "--steps", "1", "--fps", "10"]) == 0
+    assert Image.open(png).size[0] > 500
+    frames = Image.open(gif).n_frames
+    assert frames == pytest.approx(10 * library.gait(0.25).orbit.period, abs=1.5)
+
+
+def test_cli_animate_refuses_an_unknown_format(tmp_path, caplog):
+    from gaitlib.__main__ import main
+
+    assert main(["animate", "--speed", "0.25", "--out", str(tmp_path / "a.avi"), "--no-mujoco"]) == 2
+    assert "must end in .gif or .mp4, got 'a.avi'" in caplog.text
