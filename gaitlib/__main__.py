@@ -1,4 +1,5 @@
-"""Command line: ``python -m gaitlib fig2 --out DIR`` and ``python -m gaitlib sweep --out DIR``.
+"""Command line: ``python -m gaitlib fig2 --out DIR`` and ``python -m gaitlib sweep --out DIR``
+(and ``validate``, ``plot``, ``animate`` of a plan, :mod:`gaitlib.commands`).
 
 ``fig2`` solves (26) at every speed, evaluates the orbits on PZ_alpha(v_f) and writes DIR/fig2.png,
 DIR/fig2.csv and DIR/fig2.json (Fig. 2 of the seed); ``sweep`` solves (26) at every speed and writes
@@ -80,6 +81,9 @@ def _build_parser() -> argparse.ArgumentParser:
     p_table.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                          help="logging to stderr (default INFO)")
     p_table.set_defaults(hessian="exact")
+    from .commands import add_commands
+
+    add_commands(sub)  # validate, plot, animate
     return parser
 
 
@@ -176,6 +180,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     logging.getLogger("matplotlib").setLevel(max(logging.WARNING, logging.getLevelName(args.log_level)))
+    from .commands import COMMANDS, run_command
+
+    if args.command in COMMANDS:
+        return run_command(args)
     options = SolverOptions(hessian=args.hessian)
     try:
         args.out.mkdir(parents=True, exist_ok=True)
