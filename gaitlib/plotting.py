@@ -32,7 +32,7 @@ __all__ = ["PlanTrace", "plan_trace", "plot_plan", "animate"]
 
 log = logging.getLogger(__name__)
 
-RECORD_DT = 0.002  # [s] sampling of the model's closed loop for the pictures
+RECORD_DT = 0.004  # [s] sampling of the model's closed loop for the pictures
 #: The model's points drawn as the stick figure, in chain order (stance toe ... swing toe).
 _CHAIN = ("stance_toe", "stance_heel", "stance_ankle", "stance_knee", "hip", "swing_knee", "swing_ankle",
           "swing_heel", "swing_toe")
