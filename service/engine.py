@@ -10,8 +10,8 @@
   504, while the solve finishes in the background and its plan is cached for the retry.
 
 Why processes and not threads: gaitlib builds one CasADi/IPOPT solver per problem size and shares it
-(``gaitlib.transitions._build29`` is an lru_cache), and two same-surface solves running at once in two threads
-of one process crash it (NaNs, then a segmentation fault; measured with casadi 3.8.2). Each worker process
+(``gaitlib.transitions.same_surface._build29`` is an lru_cache), and two same-surface solves running at once in
+two threads of one process crash it (NaNs, then a segmentation fault; measured with casadi 3.8.2). Each worker process
 holds its own solver. The service process itself composes nothing, so its event loop never waits on the GIL
 of a running composition.
 
@@ -35,8 +35,10 @@ from typing import Any, Literal
 
 from pydantic import ValidationError
 
-from gaitlib.errors import InvalidInputError, check_range
-from gaitlib.library import EntryNotFoundError, OrbitLibrary, speed_key
+from gaitlib.errors import EntryNotFoundError, InvalidInputError
+from gaitlib.library.format import speed_key
+from gaitlib.library.reader import OrbitLibrary
+from gaitlib.limits import check_speed, check_steps
 from gaitlib.parameters import BipedParams
 from gaitlib.settings import GaitSettings
 
@@ -193,13 +195,10 @@ class PlanEngine:
     # ------------------------------------------------------------------------------------ validation
     def check_request(self, v1: float, v2: float, steps: int) -> tuple[float, float]:
         """Speeds inside the library's range, steps within the service's limit; the speeds as keys."""
-        lo, hi = self.library.speed_range
-        unit = " m/s (the library's speed range)"
-        v1 = speed_key(check_range("v1", v1, lo, hi, unit))
-        v2 = speed_key(check_range("v2", v2, lo, hi, unit))
-        n = self.settings.max_steps
-        if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= n:
-            raise InvalidInputError(f"steps must be an integer in [1, {n}] (the service's max_steps), got {steps!r}")
+        where = " (the library's speed range)"
+        v1 = speed_key(check_speed("v1", v1, self.library.speed_range, where=where))
+        v2 = speed_key(check_speed("v2", v2, self.library.speed_range, where=where))
+        check_steps(steps, self.settings.max_steps, where=" (the service's max_steps)")
         return v1, v2
 
     @staticmethod

@@ -1,0 +1,163 @@
+"""Plumbing shared by the three optimisation problems (26), (29) and (30): constraint lists, scaling of the
+constraint margins, IPOPT options, the built-solver record, the knee bounds on Bezier rows, the dense swing
+clearance and the Clenshaw-Curtis rule."""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..constraints import IMPACT_KIND
+from ..hzd.bezier import BEZIER_DEGREE, bernstein, subdivision_matrix
+from ..parameters import BipedParams
+from ..settings import GaitSettings, SolverOptions
+
+__all__ = ["Constraints", "BuiltNLP", "ipopt_options", "path_scale", "impact_scale", "clenshaw_curtis"]
+
+
+@dataclass
+class Constraints:
+    """lbg <= g <= ubg, assembled one block at a time."""
+
+    g: list[Any] = field(default_factory=list)
+    lbg: list[float] = field(default_factory=list)
+    ubg: list[float] = field(default_factory=list)
+    blocks: list[tuple[str, int, int]] = field(default_factory=list)  # (name, first row, end row)
+
+    def add(self, expr: Any, lo: float, hi: float, name: str = "") -> None:
+        start = len(self.lbg)
+        self.g.append(ca.vec(expr))
+        self.lbg.extend([lo] * expr.numel())
+        self.ubg.extend([hi] * expr.numel())
+        self.blocks.append((name or f"block{len(self.blocks)}", start, len(self.lbg)))
+
+    def __len__(self) -> int:
+        return len(self.lbg)
+
+    @property
+    def expr(self) -> Any:
+        return ca.vertcat(*self.g)
+
+
+@dataclass(frozen=True)
+class BuiltNLP:
+    """A solver built once, its unpacking Function and the bounds it is called with."""
+
+    solver: ca.Function
+    unpack: ca.Function
+    lbg: np.ndarray
+    ubg: np.ndarray
+    lbx: np.ndarray
+    ubx: np.ndarray
+    build_time: float  # [s]
+    blocks: tuple[tuple[str, int, int], ...] = ()  # named row ranges of g (Constraints.blocks)
+    # one IPOPT instance is not safe to call from two threads at once (NaNs, then a crash): serialise calls
+    lock: threading.Lock = field(default_factory=threading.Lock, compare=False, repr=False)
+
+    def __call__(self, x0: np.ndarray, p: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Solve from ``x0`` with parameters ``p``; returns (result, IPOPT statistics). Thread-safe."""
+        with self.lock:
+            res = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+            return res, dict(self.solver.stats())
+
+
+class Problem:
+    """Base of the problems (26) and (30): one robot, one set of settings, one set of solver options."""
+
+    def __init__(self, params: BipedParams | None = None, settings: GaitSettings | None = None,
+                 options: SolverOptions | None = None) -> None:
+        self.params = params or BipedParams()
+        self.settings = settings or GaitSettings()
+        self.options = options or SolverOptions()
+
+
+def ipopt_options(options: SolverOptions, **ipopt: Any) -> dict[str, Any]:
+    """nlpsol options for IPOPT from :class:`SolverOptions` (plus problem-specific IPOPT options)."""
+    return {
+        "ipopt": {
+            "tol": options.tol, "constr_viol_tol": options.constr_viol_tol, "max_iter": options.max_iter,
+            "max_cpu_time": options.max_cpu_time, "linear_solver": options.linear_solver,
+            "print_level": options.print_level, "sb": "yes", **ipopt,
+        },
+        "print_time": False,
+    }
+
+
+def path_scale(params: BipedParams, settings: GaitSettings) -> dict[str, float]:
+    """Scale of each kind of path margin, so that the NLP's constraint rows are O(1)."""
+    mg = params.total_mass * params.g
+    return {"force": mg, "moment": mg * 0.5 * params.foot_length, "height": settings.clearance, "angle": 1.0}
+
+
+def impact_scale(params: BipedParams) -> ca.DM:
+    """Scale of the impact margins (impulses of a robot at ~0.3 m/s, speeds of ~0.1 m/s), in order."""
+    p0 = params.total_mass * 0.3
+    scale = {"impulse": p0, "angular_impulse": p0 * 0.1, "speed": 0.1}
+    return ca.DM([scale[k] for k in IMPACT_KIND])
+
+
+# [rad] the knee bounds are imposed this far inside 0, so that IPOPT's bound relaxation (1e-8) and
+# constraint tolerance (1e-9) cannot leave the served knee a hair past straight; costs nothing measurable
+KNEE_BACKOFF = 1e-6
+
+
+# [rad] box on the interior Bezier coefficients. They are not angles the robot takes (the curve stays
+# far inside its hull): a box of 1.6 was active at every optimum below 0.25 m/s, costing up to 7% of J1
+ALPHA_BOX = 6.0
+
+
+def clenshaw_curtis(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Chebyshev-Lobatto nodes on [0, 1] (ascending) and their Clenshaw-Curtis weights (sum 1)."""
+    N = n - 1
+    theta = np.pi * np.arange(n) / N
+    x = -np.cos(theta)  # ascending on [-1, 1]
+    w = np.zeros(n)
+    v = np.ones(N - 1)
+    if N % 2 == 0:
+        w[0] = w[N] = 1.0 / (N**2 - 1)
+        for k in range(1, N // 2):
+            v -= 2.0 * np.cos(2 * k * theta[1:-1]) / (4 * k**2 - 1)
+        v -= np.cos(N * theta[1:-1]) / (N**2 - 1)
+    else:
+        w[0] = w[N] = 1.0 / N**2
+        for k in range(1, (N - 1) // 2 + 1):
+            v -= 2.0 * np.cos(2 * k * theta[1:-1]) / (4 * k**2 - 1)
+    w[1:-1] = 2.0 * v / N
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+def knee_matrix(settings: GaitSettings) -> np.ndarray:
+    """The linear map from a Bezier row of alpha to the values the knee bounds are imposed on.
+
+    ``"subdivision"`` (default): the control points of the row split into ``knee_resolution`` sub-curves
+    by de Casteljau; bounding them bounds the curve for every tau, and the hull's gap to the curve falls
+    like 1/k^2. ``"hull"``: the seven raw coefficients (certified, but far from tight). ``"points"``: the
+    curve's values at ``knee_resolution`` equally spaced phases (tight, not certified between them; the
+    relaxation the benchmark measures the certified forms against).
+    """
+    k = settings.knee_resolution
+    if settings.knee_bound == "hull":
+        return np.eye(BEZIER_DEGREE + 1)
+    if settings.knee_bound == "subdivision":
+        return subdivision_matrix(k)
+    return np.array(bernstein(np.linspace(0.0, 1.0, k)))
+
+
+def knee_rows(alpha: Any, settings: GaitSettings) -> Any:
+    """Stance-knee (row 0, >= 0) and swing-knee (row 1, <= 0) values the knee bounds apply to, linear in
+    alpha: q2 = yd_2(tau) and q4 = yd_4(tau) on PZ_alpha (eq. (15), docs/design.md section 4)."""
+    S = ca.DM(knee_matrix(settings))
+    return ca.vertcat(alpha[1, :] @ S, alpha[3, :] @ S)
+
+
+def dense_clearance(cons: Any, alpha: Any, z1p: Any, z1m: Any, settings: GaitSettings) -> Any:
+    """Toe and heel clearance margins at ``settings.n_clearance`` equally spaced interior phases."""
+    n = settings.n_clearance
+    tau = np.linspace(0.0, 1.0, n + 2)[1:-1]
+    ones = ca.DM.ones(1, n)
+    return cons.clearance.map(n)(ca.DM(tau).T, ca.repmat(alpha, 1, n), z1p * ones, z1m * ones,
+                                 settings.clearance * ones)
