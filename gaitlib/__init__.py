@@ -27,7 +27,7 @@ from .hzd.outputs import phase
 from .hzd.profiles import SpeedProfile
 from .hzd.surface import Surface, reset_map
 from .library.format import LibrarySpec
-from .library.reader import OrbitLibrary
+from .library.reader import OrbitLibrary, open_default_library
 from .limits import DEFAULT_SPEED_RANGE, MAX_STEPS, METHODS, V_F
 from .optimization.gait import GaitProblem, GaitSolution, StartReport, solve_gait, solve_gait_global, solve_gait_strict
 from .parameters import BipedParams
@@ -42,12 +42,23 @@ from .transitions.same_surface import SameSurfaceProblem
 
 __version__ = "0.1.0"
 
+
+def validate(plan_or_gait: object, steps: int = 20, **kwargs: object) -> object:
+    """Walk a gait or a plan ``steps`` steps in MuJoCo and return its verdict (:func:`gaitlib.mujoco.validate`;
+    needs the optional extra ``gaitlib[mujoco]``)."""
+    from .mujoco import validate as _validate
+
+    return _validate(plan_or_gait, steps, **kwargs)  # type: ignore[arg-type]
+
+
 __all__ = [
     "LibraryCorruptError",
     "LibraryError",
     "LibraryMismatchError",
     "LibrarySpec",
     "OrbitLibrary",
+    "open_default_library",
+    "validate",
     "Planner",
     "ConnectingProblem",
     "PlanStep",
