@@ -81,6 +81,8 @@ def _build_parser() -> argparse.ArgumentParser:
     p_table.add_argument("--out", type=Path, required=True, help="output directory (created if missing)")
     p_table.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                          help="logging to stderr (default INFO)")
+    p_table.add_argument("--optimal", action="store_true",
+                         help="also the whole transition as one NLP (method optimal): a column 'opt', minutes per row")
     p_table.set_defaults(hessian="exact")
     from .commands import add_commands
 
@@ -193,7 +195,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "table1":
             from .experiments.table1 import main_table1
 
-            return main_table1(args.out)
+            return main_table1(args.out, optimal=args.optimal)
         return _run_sweep(args, options)
     except InvalidInputError as exc:
         log.error("%s", exc)

@@ -39,6 +39,7 @@ from ..settings import GaitSettings
 from ..transitions.plans import TransitionPlan, improvement
 
 __all__ = [
+    "OPTIMAL",
     "TABLE1_ROWS",
     "SEED_TABLE1",
     "METHOD_OF",
@@ -54,6 +55,8 @@ log = logging.getLogger(__name__)
 
 #: The controllers of Table I and the planner method that produces each.
 METHOD_OF = {"u1": "ramp", "u2": "same_surface", "u3": "connecting"}
+#: Beyond the seed: the whole transition optimised as one NLP (``table1(optimal=True)``; minutes per row).
+OPTIMAL = "opt"
 
 
 @dataclass(frozen=True)
@@ -119,7 +122,7 @@ class Table1Row:
     seed: SeedRow | None = None
 
     def J2(self, u: str) -> float:
-        """J2 (31) of controller ``u`` ("u1", "u2" or "u3"); NaN if it has no plan."""
+        """J2 (31) of controller ``u`` ("u1", "u2", "u3" or "opt"); NaN if it has no plan."""
         plan = self.plans.get(u)
         return plan.J2 if plan is not None else math.nan
 
@@ -148,9 +151,23 @@ class Table1Row:
         """The seed's second ordering J2(u3) < J2(u2)."""
         return self.J2("u3") < self.J2("u2")
 
+    @property
+    def improvement_opt(self) -> float:
+        """(J2(u2) - J2(opt)) / J2(u2) * 100 [%]: what optimising the whole transition gains over (29)."""
+        return improvement(self.J2("u2"), self.J2(OPTIMAL))
+
+    @property
+    def improvement_opt_u3(self) -> float:
+        """(J2(u3) - J2(opt)) / J2(u3) * 100 [%]."""
+        return improvement(self.J2("u3"), self.J2(OPTIMAL))
+
     def summary(self) -> dict[str, Any]:
         """Plain data: speeds, J2 and ok of each controller, the improvements, the orderings, the seed's row."""
         out: dict[str, Any] = {"v1": self.v1, "v2": self.v2}
+        if OPTIMAL in self.plans or OPTIMAL in self.errors:
+            out.update({f"J2_{OPTIMAL}": _num(self.J2(OPTIMAL)), f"ok_{OPTIMAL}": self.ok(OPTIMAL),
+                        "improvement_opt": _num(self.improvement_opt),
+                        "improvement_opt_u3": _num(self.improvement_opt_u3)})
         for u in METHOD_OF:
             out[f"J2_{u}"] = _num(self.J2(u))
             out[f"ok_{u}"] = self.ok(u)
@@ -198,9 +215,15 @@ class Table1Result:
     settings: GaitSettings = field(default_factory=GaitSettings)
 
     @property
+    def has_optimal(self) -> bool:
+        """Whether the table was computed with the optimal transition (``table1(optimal=True)``)."""
+        return any(OPTIMAL in r.plans or OPTIMAL in r.errors for r in self.rows)
+
+    @property
     def complete(self) -> bool:
-        """Every row has all three plans."""
-        return all(not r.errors and len(r.plans) == len(METHOD_OF) for r in self.rows)
+        """Every row has all its plans (three, or four with the optimal transition)."""
+        n = len(METHOD_OF) + (1 if self.has_optimal else 0)
+        return all(not r.errors and len(r.plans) == n for r in self.rows)
 
     def orderings(self) -> dict[str, list[tuple[float, float]]]:
         """Rows (v1, v2) where each of the seed's orderings holds / fails on this robot."""
@@ -233,6 +256,18 @@ class Table1Result:
                   "ok = every solve converged and every constraint of docs/design.md section 4 holds on the fine grid; "
                   "a plan that is not ok is (29)'s least-violating plan (elastic contact slack) or a ramp that "
                   "breaks a constraint."]
+        if self.has_optimal:
+            lines += ["", "Beyond the seed: the whole transition as one NLP (method optimal; v_d and the mean "
+                      "speeds kept in [0.15, 0.30] m/s)", "",
+                      "| v1 -> v2 [m/s] | J2(u2) | J2(u3) | J2(opt) | (u2-opt)/u2 [%] | (u3-opt)/u3 [%] | ok opt "
+                      "| mean speeds of the transition steps [m/s] |", "|" + "---|" * 8]
+            for r in self.rows:
+                p = r.plans.get(OPTIMAL)
+                speeds = ", ".join(f"{v:.3f}" for v in p.intermediate_speeds) if p else "n/a"
+                lines.append("| " + " | ".join([f"{r.v1:.2f} -> {r.v2:.2f}", _fmt(r.J2("u2")), _fmt(r.J2("u3")),
+                                                 _fmt(r.J2(OPTIMAL)), _fmt(r.improvement_opt, 2),
+                                                 _fmt(r.improvement_opt_u3, 2), "yes" if r.ok(OPTIMAL) else "no",
+                                                 speeds]) + " |")
         for r in self.rows:
             for u, msg in r.errors.items():
                 lines.append(f"- {r.v1:.2f} -> {r.v2:.2f} {u}: {msg}")
@@ -269,13 +304,14 @@ class Table1Result:
         labels = [f"{r.v1:.2f}\n→{r.v2:.2f}" for r in self.rows]
         x = np.arange(len(self.rows))
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(12, 8), sharex=True)
-        width = 0.27
-        colours = {"u1": "tab:gray", "u2": "tab:red", "u3": "tab:blue"}
+        controllers = [*METHOD_OF, *([OPTIMAL] if self.has_optimal else [])]
+        width = 0.8 / len(controllers)
+        colours = {"u1": "tab:gray", "u2": "tab:red", "u3": "tab:blue", OPTIMAL: "tab:green"}
         names = {"u1": "u1 ramp on PZ α(v_f)", "u2": "u2 optimal (29) on PZ α(v_f)",
-                 "u3": "u3 connecting surfaces (30)"}
-        for i, u in enumerate(METHOD_OF):
+                 "u3": "u3 connecting surfaces (30)", OPTIMAL: "whole transition as one NLP (optimal)"}
+        for i, u in enumerate(controllers):
             J = [r.J2(u) for r in self.rows]
-            bars = ax1.bar(x + (i - 1) * width, J, width, color=colours[u], label=names[u])
+            bars = ax1.bar(x + (i - (len(controllers) - 1) / 2) * width, J, width, color=colours[u], label=names[u])
             for bar, r in zip(bars, self.rows, strict=True):
                 if not r.ok(u):
                     bar.set_hatch("//")
@@ -323,7 +359,8 @@ def _check_rows(rows: Any) -> tuple[tuple[float, float], ...]:
 
 
 def table1(*, v_f: float = V_F, steps: int = 3, rows: Sequence[tuple[float, float]] = TABLE1_ROWS,
-           params: BipedParams | None = None, settings: GaitSettings | None = None) -> Table1Result:
+           params: BipedParams | None = None, settings: GaitSettings | None = None,
+           optimal: bool = False) -> Table1Result:
     """Compute Table I: for each (v1, v2), the plans u1 (ramp), u2 ((29)) and u3 (chained (30)) and J2 (31).
 
     Optimal gaits (26) and connections (30) are cached per process (:func:`gaitlib.transitions.connecting.optimal_gait`,
@@ -334,6 +371,8 @@ def table1(*, v_f: float = V_F, steps: int = 3, rows: Sequence[tuple[float, floa
         steps: N, the number of transition steps.
         rows: the transitions (v1, v2) [m/s]; default the seed's 12 rows.
         params, settings: robot and problem (defaults of docs/design.md).
+        optimal: also plan each row with method "optimal" (the whole transition as one NLP; about a minute
+            or more per row), the column "opt".
 
     Returns:
         The :class:`Table1Result`. A plan whose solve raised a :class:`~gaitlib.errors.SolverFailedError` is
@@ -353,10 +392,12 @@ def table1(*, v_f: float = V_F, steps: int = 3, rows: Sequence[tuple[float, floa
     for v1, v2 in pairs:
         plans: dict[str, TransitionPlan] = {}
         errors: dict[str, str] = {}
-        for u, method in METHOD_OF.items():
+        controllers = {**METHOD_OF, **({OPTIMAL: "optimal"} if optimal else {})}
+        for u, method in controllers.items():
             t1 = time.perf_counter()
             try:
-                plans[u] = plan_transition(v1, v2, steps=steps, method=method, v_f=v_f, params=p, settings=st)
+                kw: dict[str, Any] = {} if method == "optimal" else {"v_f": v_f}
+                plans[u] = plan_transition(v1, v2, steps=steps, method=method, params=p, settings=st, **kw)
             except SolverFailedError as exc:
                 log.error("Table I %.2f -> %.2f %s (%s): %s", v1, v2, u, method, exc)
                 errors[u] = str(exc)
@@ -377,12 +418,12 @@ def _validate(v1: float, v2: float, steps: Any, v_f: float) -> None:
     check_steps(steps)
 
 
-def main_table1(out_dir: str | Path) -> int:
+def main_table1(out_dir: str | Path, *, optimal: bool = False) -> int:
     """Command-line entry: compute Table I, write table1.md, table1.json, table1.png into ``out_dir`` and
     print the markdown. Returns 0 if every plan was made, 1 otherwise (the files are written either way)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    result = table1()
+    result = table1(optimal=optimal)
     md = result.to_markdown()
     (out / "table1.md").write_text(md)
     result.to_json(out / "table1.json")
