@@ -1,0 +1,87 @@
+"""Benchmark of the optimal N-step transition (method "optimal", :mod:`gaitlib.transitions.optimal`).
+
+Measures, in one process, with the shipped default library's gaits and u3 chains:
+
+1. the one-off build of the N = 3 solver (CasADi graph, exact Hessian, IPOPT instance);
+2. per Table I row and per start (the u3 chain, O(v1), O(v2)): IPOPT's status, iterations and wall time of
+   ``solve_from``, and J2 of the plan it gives (re-run and re-judged on the fine grid);
+3. per row: the kept plan's J2 against u2 and u3, and the wall time of the whole ``solve`` (all starts);
+4. medians over the rows: wall time per start that converged, per row, iterations.
+
+Target (issue 9): median <= 3 s per pair with the solver built once.
+
+Run: ``.venv/bin/python benchmarks/bench_optimal.py [--rows all|3] [--envelope 0.15 0.30]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import statistics
+import time
+
+from gaitlib.experiments.table1 import TABLE1_ROWS
+from gaitlib.library import open_default_library
+from gaitlib.planner import Planner
+from gaitlib.transitions.optimal import Envelope, OptimalTransitionProblem
+
+N = 3
+TARGET = 3.0  # [s] per pair, median
+THREE_ROWS = ((0.15, 0.30), (0.30, 0.15), (0.30, 0.21))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rows", choices=["all", "3"], default="3", help="all 12 Table I rows, or the 3 of the tests")
+    ap.add_argument("--envelope", type=float, nargs=2, default=(0.15, 0.30), metavar=("LO", "HI"))
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    rows = TABLE1_ROWS if args.rows == "all" else THREE_ROWS
+    env = Envelope(*args.envelope)
+    planner = Planner(open_default_library())
+    prob = OptimalTransitionProblem(planner.params, planner.settings, steps=N)
+    t0 = time.perf_counter()
+    built = prob.built
+    build = time.perf_counter() - t0
+    print(f"build of the N = {N} solver: {build:.1f} s ({prob.layout.size} variables, {len(built.lbg)} constraints)")
+    print()
+    print(f"{'row':>12} {'start':>18} {'status':>28} {'iter':>5} {'wall [s]':>9} {'J2':>8} {'ok':>4}")
+    per_start, per_row, iters = [], [], []
+    summary = []
+    for v1, v2 in rows:
+        a, b = planner.gait(v1), planner.gait(v2)
+        u2 = planner.plan(v1, v2, steps=N, method="same_surface")
+        u3 = planner.plan(v1, v2, steps=N, method="connecting")
+        starts = [("u3 chain", prob.start_from_plan(u3, env)), ("orbit v1", prob.start_from_orbit(a)),
+                  ("orbit v2", prob.start_from_orbit(b))]
+        t_row = time.perf_counter()
+        best = None
+        for label, x0 in starts:
+            x, stats, wall = prob.solve_from(a, b, x0, env)
+            status = str(stats.get("return_status"))
+            plan = prob.plan(a, b, x, env, status)
+            it = int(stats.get("iter_count", -1))
+            print(f"{v1:5.2f}->{v2:5.2f} {label:>18} {status:>28} {it:5d} {wall:9.2f} {plan.J2:8.4f} "
+                  f"{'yes' if plan.ok else 'no':>4}")
+            if plan.ok:
+                per_start.append(wall)
+                iters.append(it)
+                if best is None or plan.J2 < best.J2:
+                    best = plan
+        row_wall = time.perf_counter() - t_row
+        per_row.append(row_wall)
+        summary.append((v1, v2, u2.J2, u3.J2, best.J2 if best else float("nan"), row_wall))
+    print()
+    print(f"{'row':>12} {'J2(u2)':>8} {'J2(u3)':>8} {'J2(opt)':>8} {'vs u2':>7} {'vs u3':>7} {'row wall [s]':>13}")
+    for v1, v2, j2, j3, jo, w in summary:
+        print(f"{v1:5.2f}->{v2:5.2f} {j2:8.4f} {j3:8.4f} {jo:8.4f} {100 * (jo - j2) / j2:6.1f}% "
+              f"{100 * (jo - j3) / j3:6.1f}% {w:13.1f}")
+    print()
+    med = statistics.median(per_start) if per_start else float("nan")
+    print(f"median wall time of a converged start: {med:.2f} s at {statistics.median(iters) if iters else 0} "
+          f"iterations (target {TARGET:.0f} s per pair: {'met' if med <= TARGET else 'missed'})")
+    print(f"median wall time per row (all three starts): {statistics.median(per_row):.1f} s")
+
+
+if __name__ == "__main__":
+    main()
