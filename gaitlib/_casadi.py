@@ -1,12 +1,19 @@
-"""The one way this package builds its CasADi Functions."""
+"""The one way this package builds its CasADi Functions, and the helpers that take numpy and CasADi alike."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import casadi as ca
+import numpy as np
 
-__all__ = ["spd_solve", "sx_function"]
+__all__ = ["exp", "spd_solve", "sx_function"]
+
+
+def exp(x: Any) -> Any:
+    """e^x for numpy values and CasADi symbols alike (the closed forms of (22) and (T1) take both)."""
+    return ca.exp(x) if isinstance(x, (ca.SX, ca.MX)) else np.exp(x)
 
 
 def sx_function(name: str, inputs: Sequence[ca.SX], outputs: Sequence[ca.SX], input_names: Sequence[str],

@@ -13,7 +13,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-__all__ = ["BEZIER_DEGREE", "bezier", "bezier_derivative", "bernstein", "subdivision_matrix"]
+__all__ = ["BEZIER_DEGREE", "bezier", "bezier_derivative", "bernstein", "hodograph", "subdivision_matrix"]
 BEZIER_DEGREE = 6  # M of (15)
 
 
@@ -41,15 +41,20 @@ def bezier(alpha: Any, tau: Any) -> Any:
     return alpha @ basis
 
 
+def hodograph(alpha: Any) -> Any:
+    """Coefficients (degree M - 1) of d yd / d tau for coefficients ``alpha`` of degree M (one row per output):
+    M (alpha_{k+1} - alpha_k), k = 0..M-1. Works on numpy arrays and CasADi matrices."""
+    degree = alpha.shape[1] - 1
+    return degree * (alpha[:, 1:] - alpha[:, :-1])
+
+
 def bezier_derivative(alpha: Any, tau: Any, order: int = 1) -> Any:
-    """d^order yd / d tau^order, by differencing the coefficients (Bezier hodograph)."""
+    """d^order yd / d tau^order, by differencing the coefficients (:func:`hodograph`)."""
     if order == 0:
         return bezier(alpha, tau)
-    degree = alpha.shape[1] - 1
-    if degree == 0:
+    if alpha.shape[1] == 1:
         return 0 * bezier(alpha, tau)
-    diff = degree * (alpha[:, 1:] - alpha[:, :-1])
-    return bezier_derivative(diff, tau, order - 1)
+    return bezier_derivative(hodograph(alpha), tau, order - 1)
 
 
 def subdivision_matrix(pieces: int, degree: int = BEZIER_DEGREE) -> np.ndarray:

@@ -22,6 +22,7 @@ from .._casadi import sx_function
 from ..dynamics.model import NQ, SymbolicModel
 from .bezier import bezier
 from .outputs import actual_outputs, phase
+from .reduced import dz2
 from .surface import ALPHA_SHAPE
 
 __all__ = ["ControllerFunctions", "controller_functions"]
@@ -52,7 +53,7 @@ def controller_functions(model: SymbolicModel) -> ControllerFunctions:
     rates = H @ dq  # (z2, dy2)
     drift = ca.jtimes(rates, q, dq)  # dH/dt dq
     z2, dy2 = rates[0], rates[1:]
-    desired = ca.vertcat(-eps * (z2 - v_d), -2.0 * eps * dy2 - eps**2 * y2)
+    desired = ca.vertcat(dz2(z2, v_d, eps), -2.0 * eps * dy2 - eps**2 * y2)
     ddq_star = ca.solve(H, desired - drift)
     u = model.inverse_dynamics(q, dq, ddq_star)
     M = model.M(q)

@@ -25,7 +25,7 @@ from ..errors import InvalidInputError, OrbitNotFoundError, check_finite_positiv
 from ..gait import Gait
 from ..parameters import BipedParams
 from ..settings import GaitSettings, Tolerances
-from .reduced import reduced_state, step_time
+from .reduced import dz2, reduced_state, step_time
 from .surface import ResetMap, Surface, pz_functions, reset_map
 
 __all__ = ["Orbit", "evaluate_orbit", "cached_reset", "step_effort"]
@@ -88,13 +88,13 @@ class Orbit:
         n = self.tolerances.fine_grid if n is None else n
         t = np.linspace(0.0, self.period, n)
         z1, z2 = reduced_state(t, self.surface.z1_plus, self.z2_plus, self.speed, self.epsilon)
-        dz2 = -self.epsilon * (z2 - self.speed)
+        dz2_t = dz2(z2, self.speed, self.epsilon)
         s = self.surface
         u, lam, q, dq, ddq, tau = pz_functions(self.model).mapped("torque", n)(
-            z1, z2, dz2, s.alpha, s.z1_plus, s.z1_minus
+            z1, z2, dz2_t, s.alpha, s.z1_plus, s.z1_minus
         )
         return {
-            "t": t, "z1": z1, "z2": z2, "dz2": dz2, "tau": np.array(tau).ravel(),
+            "t": t, "z1": z1, "z2": z2, "dz2": dz2_t, "tau": np.array(tau).ravel(),
             "q": np.array(q).T, "dq": np.array(dq).T, "ddq": np.array(ddq).T,
             "u": np.array(u).T, "lam": np.array(lam).T,
         }
@@ -104,8 +104,8 @@ class Orbit:
         """Smallest value of each path margin over the fine grid (``tolerances.fine_grid`` times)."""
         t = np.linspace(0.0, self.period, self.tolerances.fine_grid)
         z1, z2 = reduced_state(t, self.surface.z1_plus, self.z2_plus, self.speed, self.epsilon)
-        dz2 = -self.epsilon * (z2 - self.speed)
-        return path_margins(self.model, self.surface, z1, z2, dz2, self.settings.clearance)
+        return path_margins(self.model, self.surface, z1, z2, dz2(z2, self.speed, self.epsilon),
+                            self.settings.clearance)
 
     @functools.cached_property
     def impact_margins(self) -> dict[str, float]:
@@ -155,9 +155,8 @@ def step_effort(model: SymbolicModel, surface: Surface, z2_plus: float, v: float
     s, w = gauss_legendre(n)
     t = s * period
     z1, z2 = reduced_state(t, surface.z1_plus, z2_plus, v, epsilon)
-    dz2 = -epsilon * (z2 - v)
-    u = np.array(pz_functions(model).mapped("torque", n)(z1, z2, dz2, surface.alpha, surface.z1_plus,
-                                                          surface.z1_minus)[0])
+    u = np.array(pz_functions(model).mapped("torque", n)(z1, z2, dz2(z2, v, epsilon), surface.alpha,
+                                                          surface.z1_plus, surface.z1_minus)[0])
     return float(period * np.dot(w, np.sum(u * u, axis=0)))
 
 

@@ -23,16 +23,13 @@ import casadi as ca
 import numpy as np
 from numpy.polynomial import Polynomial
 
+from .._casadi import exp
 from ..errors import InvalidInputError, check_finite_positive
-from .bezier import bezier
+from .bezier import bezier, hodograph
 
 __all__ = ["PROFILE_DEGREE", "SpeedProfile", "profile_state", "bezier_antiderivative_coefficients"]
 
 PROFILE_DEGREE = 3  # K: cubic Bezier per step
-
-
-def _exp(x: Any) -> Any:
-    return ca.exp(x) if isinstance(x, (ca.SX, ca.MX)) else np.exp(x)
 
 
 def _row(c: Any) -> Any:
@@ -40,12 +37,6 @@ def _row(c: Any) -> Any:
     if isinstance(c, (ca.SX, ca.MX, ca.DM)):
         return ca.reshape(c, 1, c.numel())
     return np.asarray(c, dtype=float).reshape(1, -1)
-
-
-def _hodograph(c: Any) -> Any:
-    """Coefficients of dB/ds for Bezier coefficients c (row)."""
-    K = c.shape[1] - 1
-    return K * (c[:, 1:] - c[:, :-1])
 
 
 def bezier_antiderivative_coefficients(c: Any) -> Any:
@@ -80,7 +71,7 @@ def profile_state(t: Any, T: Any, coeffs: Any, z1_plus: Any, z2_plus: Any, epsil
     # p(t) = sum_j k^j B^(j)(s); its s-antiderivative P(s) = A(s) + sum_{j>=1} k^j (B^(j-1)(s) - B^(j-1)(0))
     derivs = [c]
     while derivs[-1].shape[1] > 1:
-        derivs.append(_hodograph(derivs[-1]))
+        derivs.append(hodograph(derivs[-1]))
     p = 0
     p0 = 0
     P = bezier(bezier_antiderivative_coefficients(c), s)[0] if not isinstance(s, (ca.SX, ca.MX)) else None
@@ -92,7 +83,7 @@ def profile_state(t: Any, T: Any, coeffs: Any, z1_plus: Any, z2_plus: Any, epsil
         if j >= 1:
             prev = derivs[j - 1]
             P = P + k**j * (_bz(prev, s) - _bz(prev, 0.0 * s))
-    e = _exp(-epsilon * t)
+    e = exp(-epsilon * t)
     z2 = p + (z2_plus - p0) * e
     z1 = z1_plus + T * P + (z2_plus - p0) * (1 - e) / epsilon
     v_d = _bz(c, s)

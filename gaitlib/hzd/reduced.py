@@ -10,19 +10,25 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
+from .._casadi import exp
 from ..dynamics.model import SymbolicModel
 from ..errors import InvalidInputError, check_finite_positive
 from .surface import Surface, pz_functions
 
-__all__ = ["reduced_state", "step_time", "ReducedStep", "reduced_step"]
+__all__ = ["dz2", "reduced_state", "step_time", "ReducedStep", "reduced_step"]
 
 
-def _exp(x: Any) -> Any:
-    return ca.exp(x) if isinstance(x, (ca.SX, ca.MX)) else np.exp(x)
+def dz2(z2: Any, v_d: Any, epsilon: Any) -> Any:
+    """Right-hand side of (22)/(T1) for the hip velocity: dz2/dt = -eps (z2 - v_d).
+
+    The one place this formula is written: the closed loop (O1) of the controller (17), the orbits of (22),
+    the plans' steps of (T1) and the optimisers (26), (29), (30) all call it. Works on numpy arrays and
+    CasADi symbols (v_d constant or a profile's values at the same times).
+    """
+    return -epsilon * (z2 - v_d)
 
 
 def reduced_state(t: Any, z1_plus: Any, z2_plus: Any, v: Any, epsilon: Any) -> tuple[Any, Any]:
@@ -31,7 +37,7 @@ def reduced_state(t: Any, z1_plus: Any, z2_plus: Any, v: Any, epsilon: Any) -> t
     z2(t) = v + (z2+ - v) e^{-eps t},  z1(t) = z1+ + v t + (z2+ - v)(1 - e^{-eps t}) / eps.
     Works on numpy arrays and CasADi symbols.
     """
-    e = _exp(-epsilon * t)
+    e = exp(-epsilon * t)
     z2 = v + (z2_plus - v) * e
     z1 = z1_plus + v * t + (z2_plus - v) * (1 - e) / epsilon
     return z1, z2
@@ -90,9 +96,9 @@ def reduced_step(
     a, zp, zm = surface.alpha, surface.z1_plus, surface.z1_minus
 
     def rhs(t: float, x: np.ndarray) -> list[float]:
-        dz2 = -eps * (x[1] - vd(t))
-        u = np.array(torque(x[0], x[1], dz2, a, zp, zm)[0]).ravel()
-        return [x[1], dz2, float(u @ u)]
+        dz2_t = dz2(x[1], vd(t), eps)
+        u = np.array(torque(x[0], x[1], dz2_t, a, zp, zm)[0]).ravel()
+        return [x[1], dz2_t, float(u @ u)]
 
     def guard(t: float, x: np.ndarray) -> float:
         return x[0] - zm

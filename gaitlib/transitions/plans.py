@@ -28,7 +28,7 @@ from ..dynamics.model import SymbolicModel, symbolic_model
 from ..errors import InvalidInputError
 from ..hzd.orbits import Orbit, cached_reset, gauss_legendre
 from ..hzd.profiles import SpeedProfile, profile_state
-from ..hzd.reduced import reduced_state, step_time
+from ..hzd.reduced import dz2, reduced_state, step_time
 from ..hzd.surface import Surface, pz_functions, reset_map
 from ..parameters import BipedParams
 from ..settings import GaitSettings
@@ -86,7 +86,7 @@ def run_step(model: SymbolicModel, surface: Surface, z2_plus: float, profile: Sp
     for a, b in pieces:
         t = a + (b - a) * s
         z1, z2, vd = _state(t, surface, z2_plus, profile, epsilon)
-        u = np.array(torque(z1, z2, -epsilon * (z2 - vd), surface.alpha, surface.z1_plus, surface.z1_minus)[0])
+        u = np.array(torque(z1, z2, dz2(z2, vd, epsilon), surface.alpha, surface.z1_plus, surface.z1_minus)[0])
         effort += (b - a) * float(w @ np.sum(u * u, axis=0))
     z2m = float(_state(np.array([t_end]), surface, z2_plus, profile, epsilon)[1][0])
     return StepRun(duration=t_end, z2_plus=z2_plus, z2_minus=z2m, effort=effort)
@@ -98,7 +98,7 @@ def step_margins(model: SymbolicModel, surface: Surface, run: StepRun, profile: 
     (N1)/(TR1) residual as the margin "invariance" (judge them with :func:`gaitlib.constraints.violated`)."""
     t = np.linspace(0.0, run.duration, settings.tolerances.fine_grid)
     z1, z2, vd = _state(t, surface, run.z2_plus, profile, epsilon)
-    out = path_margins(model, surface, z1, z2, -epsilon * (z2 - vd), settings.clearance)
+    out = path_margins(model, surface, z1, z2, dz2(z2, vd, epsilon), settings.clearance)
     r = reset_map(model, surface, next_surface)
     d_after = (next_surface or surface).step_length
     out |= impact_margins(model, r, run.z2_minus, surface.step_length, d_after, settings)
