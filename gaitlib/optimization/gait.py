@@ -28,35 +28,27 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..constraints import (
-    IMPACT_MARGIN_NAMES,
-    PATH_KIND,
-    PATH_MARGIN_NAMES,
-    constraint_functions,
-)
 from ..dynamics.impact import R, impact_function
-from ..dynamics.model import NQ, POINT_NAMES, SymbolicModel, symbolic_model
+from ..dynamics.model import NQ, POINT_NAMES, SymbolicModel
 from ..errors import GaitOptimizationError, InvalidInputError, OrbitNotFoundError
 from ..hzd.bezier import BEZIER_DEGREE
 from ..hzd.orbits import Orbit, evaluate_orbit
 from ..hzd.outputs import actual_outputs, actual_outputs_matrix
-from ..hzd.reduced import reduced_state
+from ..hzd.reduced import dz2, reduced_state
 from ..hzd.surface import Surface, pz_functions
 from ..limits import check_speed
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .nlp import (
     ALPHA_BOX,
-    KNEE_BACKOFF,
+    BuildContext,
     BuiltNLP,
     Constraints,
     Problem,
+    SolveStatus,
     clenshaw_curtis,
     dense_clearance,
-    impact_scale,
-    ipopt_options,
-    knee_rows,
-    path_scale,
+    ipopt_solver,
 )
 
 __all__ = ["GaitProblem", "GaitSolution", "StartReport", "solve_gait", "solve_gait_global", "solve_gait_strict",
@@ -64,7 +56,6 @@ __all__ = ["GaitProblem", "GaitSolution", "StartReport", "solve_gait", "solve_ga
 
 log = logging.getLogger(__name__)
 
-N_X = 5 + 16 + 2  # decision variables
 Q_BOX = 1.6  # [rad] box on the pre-impact joint angles (never active at an optimum)
 
 
@@ -111,6 +102,10 @@ class LAYOUT:
     alpha_mid = slice(5, 21)  # alpha[:, 2:6], column-major
     T = 21
     z2_plus = 22
+    size = 23
+
+
+N_X = LAYOUT.size  # decision variables
 
 
 @dataclass
@@ -263,11 +258,8 @@ def _symbolic_step(model: SymbolicModel, x: ca.SX, v: ca.SX, eps: float) -> dict
 
 @functools.lru_cache(maxsize=8)
 def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) -> BuiltNLP:
-    t0 = time.perf_counter()
-    model = symbolic_model(params)
-    cons = constraint_functions(model)
-    pzf = pz_functions(model)
-    eps = settings.epsilon
+    ctx = BuildContext.start(params, settings)
+    model, cons, pzf, eps = ctx.model, ctx.cons, ctx.pzf, ctx.eps
     # SX or MX (options.graph): the same code builds either graph; casadi's stubs overload each function per
     # type, which cannot express that, so the symbols are typed Any
     sym: Any = ca.MX if options.graph == "mx" else ca.SX
@@ -275,7 +267,6 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     v = sym.sym("v")
     s = _symbolic_step(model, x, v, eps)
     alpha, z1p, z1m, T, z2p, d = s["alpha"], s["z1p"], s["z1m"], s["T"], s["z2p"], s["d"]
-    mg = params.total_mass * params.g
 
     nodes, weights = clenshaw_curtis(settings.n_nodes)
     cons_g = Constraints()
@@ -290,50 +281,30 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     add(z2p - s["z2p_after"], 0.0, 0.0, "periodicity")
     # step length, and the knees for every tau (see knee_rows)
     add(d, settings.min_step_length, ca.inf, "step_length")
-    knees = knee_rows(alpha, settings)
-    add(knees[0, :], KNEE_BACKOFF, ca.inf, "stance_knee")
-    add(knees[1, :], -ca.inf, -KNEE_BACKOFF, "swing_knee")
+    cons_g.add_knees(alpha, settings)
     # physical impact
-    imp = cons.impact(s["q_minus"], s["dq_minus"], d, d, settings.clearance, settings.max_landing_speed, 1.0)
-    for i, name in enumerate(IMPACT_MARGIN_NAMES):
-        add(imp[i] / impact_scale(params)[i], 0.0, ca.inf, name)
+    cons_g.add_impact(cons.impact(s["q_minus"], s["dq_minus"], d, d, settings.clearance,
+                                  settings.max_landing_speed, 1.0), params)
     # path constraints and J1 at the nodes
     t_nodes = T * ca.DM(nodes)
     z1_n, z2_n = reduced_state(t_nodes, z1p, z2p, v, eps)
-    dz2_n = -eps * (z2_n - v)
+    dz2_n = dz2(z2_n, v, eps)
     n = settings.n_nodes
     ones = ca.DM.ones(1, n)
     args = (z1_n.T, z2_n.T, dz2_n.T, ca.repmat(alpha, 1, n), z1p * ones, z1m * ones)
     u_n = pzf.torque.map(n)(*args)[0]
-    path = cons.path.map(n)(*args, settings.clearance * ones)
-    scale_path = path_scale(params, settings)
-    keep = [i for i, k in enumerate(PATH_KIND) if k != "angle"]
-    for i in keep:
-        row = path[i, :] / scale_path[PATH_KIND[i]]
-        if PATH_KIND[i] == "height":
-            row = row[:, 1:-1]  # both ends are on the ground by construction
-        add(row, 0.0, ca.inf, PATH_MARGIN_NAMES[i])
+    cons_g.add_path(cons.path.map(n)(*args, settings.clearance * ones), ctx.scale_path)
     # swing-foot clearance also on a dense grid of phases (kinematics only): between the time nodes the
     # optimum otherwise dips under h(tau) where the foot comes down
     dense = dense_clearance(cons, alpha, z1p, z1m, settings) / settings.clearance
     add(dense[0, :], 0.0, ca.inf, "toe_clearance_dense")
     add(dense[1, :], 0.0, ca.inf, "heel_clearance_dense")
     # J1 = r^T r with r_k = sqrt(w_k T / (m g d)) u_k: a least-squares objective
-    r = ca.vec(u_n * ca.repmat(ca.sqrt(ca.DM(weights).T * T / (mg * d)), NQ, 1))
+    r = ca.vec(u_n * ca.repmat(ca.sqrt(ca.DM(weights).T * T / (ctx.mg * d)), NQ, 1))
     J1 = ca.dot(r, r)
 
     nlp = {"x": x, "p": v, "f": J1, "g": cons_g.expr}
-    extra: dict[str, Any] = {}
-    if options.hessian == "gauss-newton":
-        lam_f: Any = ca.MX.sym("lam_f") if isinstance(x, ca.MX) else ca.SX.sym("lam_f")  # x's type (see sym)
-        lam_g: Any = (ca.MX if isinstance(x, ca.MX) else ca.SX).sym("lam_g", len(cons_g))
-        # Gauss-Newton: 2 Jr^T Jr for the objective, constraint curvature left out. Cheap iterations (no
-        # second derivatives of the dynamics) but linear convergence; see benchmarks/bench_gait.py.
-        Jr = ca.jacobian(r, x)
-        H = 2.0 * lam_f * (Jr.T @ Jr)
-        extra["hess_lag"] = ca.Function("nlp_hess_l", [x, v, lam_f, lam_g], [ca.triu(H)],
-                                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    solver = ca.nlpsol("gait_26", "ipopt", nlp, {**extra, **ipopt_options(options, mu_strategy="adaptive")})
+    solver = ipopt_solver("gait_26", nlp, options, residual=r, mu_strategy="adaptive")
     unpack = ca.Function("unpack", [x, v], [alpha, z1p, z1m, T, z2p, s["z2m"], J1],
                          ["x", "v"], ["alpha", "z1p", "z1m", "T", "z2p", "z2m", "J1"])
     lbx = np.full(N_X, -Q_BOX)  # joint angles of q-: a box that only keeps IPOPT in the physical range
@@ -341,8 +312,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     lbx[LAYOUT.alpha_mid], ubx[LAYOUT.alpha_mid] = -ALPHA_BOX, ALPHA_BOX
     lbx[LAYOUT.T], ubx[LAYOUT.T] = 0.05, 10.0
     lbx[LAYOUT.z2_plus], ubx[LAYOUT.z2_plus] = 1e-3, 5.0
-    built = BuiltNLP(solver=solver, unpack=unpack, lbg=np.array(cons_g.lbg), ubg=np.array(cons_g.ubg), lbx=lbx,
-                     ubx=ubx, build_time=time.perf_counter() - t0, blocks=tuple(cons_g.blocks))
+    built = ctx.finish(solver, unpack, cons_g, lbx, ubx)
     log.info("built gait problem (26): %d variables, %d constraints in %.2f s", N_X, len(cons_g), built.build_time)
     return built
 
@@ -434,8 +404,8 @@ class GaitProblem(Problem):
         b = self.built
         x = np.array(sol["x"]).ravel()
         alpha, z1p, z1m, T, z2p, z2m, J1 = b.unpack(x, v)
-        status = str(stats.get("return_status", "unknown"))
-        ok = bool(stats.get("success", False))
+        st = SolveStatus.of(stats)
+        status, ok = st.status, st.success
         reason = "" if ok else f"IPOPT did not converge: {status}"
         orbit = None
         violations: dict[str, float] = {}
@@ -450,7 +420,7 @@ class GaitProblem(Problem):
             reason = "fine-grid re-check failed: " + ", ".join(f"{k}={val:.3g}" for k, val in violations.items())
         found = ok and not violations
         return GaitSolution(
-            speed=v, found=found, status=status, reason=reason, iterations=int(stats.get("iter_count", -1)),
+            speed=v, found=found, status=status, reason=reason, iterations=st.iterations,
             solve_time=solve_time, alpha=np.array(alpha), z1_plus=float(z1p), z1_minus=float(z1m),
             z2_plus=float(z2p), z2_minus=float(z2m), period=float(T),
             J1=orbit.J1 if orbit is not None else float(J1), J1_nlp=float(J1), params=self.params,

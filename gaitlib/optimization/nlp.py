@@ -1,22 +1,35 @@
-"""Plumbing shared by the three optimisation problems (26), (29) and (30): constraint lists, scaling of the
-constraint margins, IPOPT options, the built-solver record, the knee bounds on Bezier rows, the dense swing
-clearance and the Clenshaw-Curtis rule."""
+"""Plumbing shared by the three optimisation problems (26), (29) and (30): the build context (model, margin
+Functions, clock), constraint lists with the scaled path, impact and knee rows, IPOPT options and solver (with
+the Gauss-Newton Hessian), the built-solver record and the unpacked solver status, the dense swing clearance and
+the Clenshaw-Curtis rule."""
 
 from __future__ import annotations
 
 import threading
+import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from ..constraints import IMPACT_KIND
+from ..constraints import (
+    IMPACT_KIND,
+    IMPACT_MARGIN_NAMES,
+    PATH_KIND,
+    PATH_MARGIN_NAMES,
+    ConstraintFunctions,
+    constraint_functions,
+)
+from ..dynamics.model import SymbolicModel, symbolic_model
 from ..hzd.bezier import BEZIER_DEGREE, bernstein, subdivision_matrix
+from ..hzd.surface import PZFunctions, pz_functions
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 
-__all__ = ["Constraints", "BuiltNLP", "ipopt_options", "path_scale", "impact_scale", "clenshaw_curtis"]
+__all__ = ["Constraints", "BuiltNLP", "BuildContext", "SolveStatus", "ipopt_options", "ipopt_solver", "path_scale",
+           "impact_scale", "clenshaw_curtis"]
 
 
 @dataclass
@@ -42,6 +55,28 @@ class Constraints:
     def expr(self) -> Any:
         return ca.vertcat(*self.g)
 
+    def add_path(self, path: Any, scale: Mapping[str, float], prefix: str = "") -> None:
+        """The path margins at the NLP's nodes (rows in :data:`PATH_KIND` order), >= 0, each row divided by its
+        kind's scale (:func:`path_scale`). The knee-angle rows are left out (:meth:`add_knees` bounds the knees
+        for every tau); the height rows drop both ends, which are on the ground by construction."""
+        for i, kind in enumerate(PATH_KIND):
+            if kind == "angle":
+                continue
+            row = path[i, :] / scale[kind]
+            self.add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf, prefix + PATH_MARGIN_NAMES[i])
+
+    def add_impact(self, margins: Any, params: BipedParams, prefix: str = "") -> None:
+        """The physical-impact margins (rows in :data:`IMPACT_KIND` order), >= 0, scaled by :func:`impact_scale`."""
+        scale = impact_scale(params)
+        for i, name in enumerate(IMPACT_MARGIN_NAMES):
+            self.add(margins[i] / scale[i], 0.0, ca.inf, prefix + name)
+
+    def add_knees(self, alpha: Any, settings: GaitSettings, prefix: str = "") -> None:
+        """Stance knee >= 0 and swing knee <= 0 for every tau (:func:`knee_rows`), :data:`KNEE_BACKOFF` inside."""
+        knees = knee_rows(alpha, settings)
+        self.add(knees[0, :], KNEE_BACKOFF, ca.inf, prefix + "stance_knee")
+        self.add(knees[1, :], -ca.inf, -KNEE_BACKOFF, prefix + "swing_knee")
+
 
 @dataclass(frozen=True)
 class BuiltNLP:
@@ -65,6 +100,76 @@ class BuiltNLP:
             return res, dict(self.solver.stats())
 
 
+@dataclass(frozen=True)
+class SolveStatus:
+    """What IPOPT's statistics say about one solve.
+
+    Attributes:
+        status: IPOPT's return status ("Solve_Succeeded", "Infeasible_Problem_Detected", ...).
+        success: IPOPT converged.
+        iterations: IPOPT iterations (-1 if not reported).
+    """
+
+    status: str
+    success: bool
+    iterations: int
+
+    @classmethod
+    def of(cls, stats: Mapping[str, Any]) -> SolveStatus:
+        return cls(status=str(stats.get("return_status", "unknown")), success=bool(stats.get("success", False)),
+                   iterations=int(stats.get("iter_count", -1)))
+
+
+@dataclass(frozen=True)
+class BuildContext:
+    """What every build of (26), (29) and (30) starts from: the robot's model and Functions, and the clock.
+
+    Attributes:
+        params, settings: the problem's robot and settings.
+        model: the robot's symbolic model.
+        cons: the margin Functions of docs/design.md section 4 (:func:`gaitlib.constraints.constraint_functions`).
+        t0: [s] ``time.perf_counter()`` when the build started.
+    """
+
+    params: BipedParams
+    settings: GaitSettings
+    model: SymbolicModel
+    cons: ConstraintFunctions
+    t0: float
+
+    @classmethod
+    def start(cls, params: BipedParams, settings: GaitSettings) -> BuildContext:
+        """Start the clock and build (or fetch) the model and margin Functions."""
+        t0 = time.perf_counter()
+        model = symbolic_model(params)
+        return cls(params=params, settings=settings, model=model, cons=constraint_functions(model), t0=t0)
+
+    @property
+    def pzf(self) -> PZFunctions:
+        """The Functions of the surface PZ (reconstruction (23), torques (17))."""
+        return pz_functions(self.model)
+
+    @property
+    def eps(self) -> float:
+        """epsilon of (22)/(T1) [1/s]."""
+        return self.settings.epsilon
+
+    @property
+    def mg(self) -> float:
+        """m g [N], the normalisation of J1 (25) and J2 (31)."""
+        return self.params.total_mass * self.params.g
+
+    @property
+    def scale_path(self) -> dict[str, float]:
+        return path_scale(self.params, self.settings)
+
+    def finish(self, solver: ca.Function, unpack: ca.Function, cons_g: Constraints, lbx: np.ndarray,
+               ubx: np.ndarray) -> BuiltNLP:
+        """The built solver, with the bounds of ``cons_g`` and the time since :meth:`start`."""
+        return BuiltNLP(solver=solver, unpack=unpack, lbg=np.array(cons_g.lbg), ubg=np.array(cons_g.ubg),
+                        lbx=lbx, ubx=ubx, build_time=time.perf_counter() - self.t0, blocks=tuple(cons_g.blocks))
+
+
 class Problem:
     """Base of the problems (26) and (30): one robot, one set of settings, one set of solver options."""
 
@@ -85,6 +190,29 @@ def ipopt_options(options: SolverOptions, **ipopt: Any) -> dict[str, Any]:
         },
         "print_time": False,
     }
+
+
+def ipopt_solver(name: str, nlp: dict[str, Any], options: SolverOptions, *, residual: Any = None,
+                 residual_scale: Any = None, **ipopt: Any) -> ca.Function:
+    """IPOPT on ``nlp`` (keys x, p, f, g) with :func:`ipopt_options`.
+
+    With ``options.hessian == "gauss-newton"`` and the residual r of an objective f = |r|^2 / residual_scale
+    (plus terms linear in x), IPOPT is given the Gauss-Newton Hessian of the Lagrangian 2 lam_f Jr^T Jr /
+    residual_scale: the constraints' curvature left out. Cheap iterations (no second derivatives of the
+    dynamics) but linear convergence; see benchmarks/bench_gait.py. Without a residual the exact Hessian is used.
+    """
+    x, p = nlp["x"], nlp["p"]
+    extra: dict[str, Any] = {}
+    if options.hessian == "gauss-newton" and residual is not None:
+        sym: Any = ca.MX if isinstance(x, ca.MX) else ca.SX  # x's type
+        lam_f, lam_g = sym.sym("lam_f"), sym.sym("lam_g", nlp["g"].numel())
+        Jr = ca.jacobian(residual, x)
+        H = 2.0 * lam_f * (Jr.T @ Jr)
+        if residual_scale is not None:
+            H = H / residual_scale
+        extra["hess_lag"] = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(H)],
+                                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return ca.nlpsol(name, "ipopt", nlp, {**extra, **ipopt_options(options, **ipopt)})
 
 
 def path_scale(params: BipedParams, settings: GaitSettings) -> dict[str, float]:

@@ -20,34 +20,34 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..constraints import PATH_KIND, constraint_functions, violated
+from ..constraints import violated
 from ..dynamics.model import symbolic_model
 from ..errors import InvalidInputError, TransitionError
 from ..gait import Gait
 from ..hzd.orbits import Orbit, evaluate_orbit
+from ..hzd.outputs import N_OUTPUTS
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
-from ..hzd.surface import ALPHA_SHAPE, Surface, pz_functions, reset_map
+from ..hzd.reduced import dz2
+from ..hzd.surface import ALPHA_SHAPE, Surface, reset_map
 from ..optimization.gait import GaitSolution, solve_gait_global
 from ..optimization.nlp import (
     ALPHA_BOX,
-    KNEE_BACKOFF,
+    BuildContext,
     BuiltNLP,
     Constraints,
     Problem,
+    SolveStatus,
     clenshaw_curtis,
     dense_clearance,
-    impact_scale,
-    ipopt_options,
-    knee_rows,
-    path_scale,
+    ipopt_solver,
 )
 from ..optimization.sweep import SWEEP_COLD_STEP_LENGTHS
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .plans import TransitionPlan, finish_plan, orbit_step, run_step, step_margins
 
-__all__ = ["OrbitStep", "ChainLink", "ConnectingProblem", "ConnectingSolution", "chain_plan", "optimal_gait",
-           "connection", "beta_boundary"]
+__all__ = ["OrbitStep", "ChainLink", "ConnectingProblem", "ConnectingSolution", "ConnectingLayout", "chain_plan",
+           "optimal_gait", "connection", "beta_boundary"]
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +56,51 @@ K = PROFILE_DEGREE
 
 # ------------------------------------------------------------------------------ u3: problem (30), chains
 N_NODES_CONNECTING = 41  # the surface shape is optimised, so as many nodes as (26)
+
+
+@dataclass(frozen=True)
+class ConnectingLayout:
+    """Where each quantity sits in the decision vector x of (30) (no positional magic): the free columns
+    beta_2..beta_4 (column-major), the profile's K - 1 interior coefficients, the step time T."""
+
+    @property
+    def mid_columns(self) -> slice:
+        """The columns of beta (and of a gait's alpha, for a start) that are free; the others are (TR1)'s."""
+        return slice(2, 5)
+
+    @property
+    def n_mid(self) -> int:
+        return N_OUTPUTS * (self.mid_columns.stop - self.mid_columns.start)
+
+    @property
+    def mid(self) -> slice:
+        return slice(0, self.n_mid)
+
+    @property
+    def profile_interior(self) -> slice:
+        return slice(self.n_mid, self.n_mid + K - 1)
+
+    @property
+    def T(self) -> int:
+        return self.n_mid + K - 1
+
+    @property
+    def size(self) -> int:
+        return self.T + 1
+
+    def mid_matrix(self, x: Any) -> Any:
+        """beta_2..beta_4 as an N_OUTPUTS x 3 matrix from the symbolic x."""
+        return ca.reshape(x[self.mid], N_OUTPUTS, self.n_mid // N_OUTPUTS)
+
+
+LAYOUT30 = ConnectingLayout()
+
+
+def parameters30(alpha_a: Any, z1p_a: Any, z1m_a: Any, alpha_b: Any, z1p_b: Any, z1m_b: Any, v: Any, v_next: Any,
+                 z2_entry: Any) -> Any:
+    """The parameter vector p of (30), in one order for the symbolic build and the numeric call: PZ_alpha(v)
+    (alpha column-major, z1+, z1-), PZ_alpha(v') likewise, v, v' and z2+ of O(v, alpha(v))."""
+    return ca.vertcat(ca.vec(alpha_a), z1p_a, z1m_a, ca.vec(alpha_b), z1p_b, z1m_b, v, v_next, z2_entry)
 
 
 def beta_boundary(alpha_a: Any, z1p_a: Any, z1m_a: Any, alpha_b: Any, z1p_b: Any, z1m_b: Any, mid: Any) -> Any:
@@ -73,20 +118,17 @@ def beta_boundary(alpha_a: Any, z1p_a: Any, z1m_a: Any, alpha_b: Any, z1p_b: Any
 
 @functools.lru_cache(maxsize=8)
 def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions) -> BuiltNLP:
-    t0 = time.perf_counter()
-    model = symbolic_model(params)
-    cons = constraint_functions(model)
-    pzf = pz_functions(model)
-    eps = settings.epsilon
-    mg = params.total_mass * params.g
-    x = ca.SX.sym("x", 12 + (K - 1) + 1)  # beta_2..beta_4, interior profile coefficients, T
-    mid = ca.reshape(x[:12], 4, 3)
-    prof_mid = x[12:12 + K - 1]
-    T = x[12 + K - 1]
+    ctx = BuildContext.start(params, settings)
+    cons, pzf, eps = ctx.cons, ctx.pzf, ctx.eps
+    L = LAYOUT30
+    x = ca.SX.sym("x", L.size)
+    mid = L.mid_matrix(x)
+    prof_mid = x[L.profile_interior]
+    T = x[L.T]
     alpha_a, alpha_b = ca.SX.sym("alpha_a", *ALPHA_SHAPE), ca.SX.sym("alpha_b", *ALPHA_SHAPE)
     z1p_a, z1m_a, z1p_b, z1m_b = (ca.SX.sym(n) for n in ("z1p_a", "z1m_a", "z1p_b", "z1m_b"))
     v, v_next, z2_entry = ca.SX.sym("v"), ca.SX.sym("v_next"), ca.SX.sym("z2_entry")
-    p = ca.vertcat(ca.vec(alpha_a), z1p_a, z1m_a, ca.vec(alpha_b), z1p_b, z1m_b, v, v_next, z2_entry)
+    p = parameters30(alpha_a, z1p_a, z1m_a, alpha_b, z1p_b, z1m_b, v, v_next, z2_entry)
     beta = beta_boundary(alpha_a, z1p_a, z1m_a, alpha_b, z1p_b, z1m_b, mid)
     z1p, z1m = z1p_a, z1m_b
     coeffs = ca.horzcat(v, prof_mid.T, v_next)
@@ -98,34 +140,28 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     ones = ca.DM.ones(1, m)
     t = T * ca.DM(nodes).T
     z1n, z2n, vdn = profile_state(t, T, coeffs, z1p, z2_entry, eps)
-    args = (z1n, z2n, -eps * (z2n - vdn), ca.repmat(beta, 1, m), z1p * ones, z1m * ones)
+    args = (z1n, z2n, dz2(z2n, vdn, eps), ca.repmat(beta, 1, m), z1p * ones, z1m * ones)
     u = pzf.torque.map(m)(*args)[0]
     effort = T * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
-    path = cons.path.map(m)(*args, settings.clearance * ones)
-    scale_path = path_scale(params, settings)
-    for i, kind in enumerate(PATH_KIND):
-        if kind == "angle":
-            continue  # the knees: certified for every tau below
-        row = path[i, :] / scale_path[kind]
-        add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf)
-    add(dense_clearance(cons, beta, z1p, z1m, settings) / settings.clearance, 0.0, ca.inf)
-    knees = knee_rows(beta, settings)
-    add(knees[0, :], KNEE_BACKOFF, ca.inf)
-    add(knees[1, :], -ca.inf, -KNEE_BACKOFF)
+    cons_g.add_path(cons.path.map(m)(*args, settings.clearance * ones), ctx.scale_path)
+    add(dense_clearance(cons, beta, z1p, z1m, settings) / settings.clearance, 0.0, ca.inf, "clearance_dense")
+    cons_g.add_knees(beta, settings)
     z1e, z2e, _ = profile_state(T, T, coeffs, z1p, z2_entry, eps)
-    add(z1e - z1m, 0.0, 0.0)
+    add(z1e - z1m, 0.0, 0.0, "step_end")
     q_m, psi_m, _ = pzf.reconstruct(z1m, beta, z1p, z1m)
     # the end of beta is alpha(v')'s end (TR1), so its touch-down is judged with alpha(v')'s own step length
     d_b = z1m_b - z1p_b
-    imp = cons.impact(q_m, psi_m * z2e, d_b, d_b, settings.clearance, settings.max_landing_speed, 1.0)
-    add(imp / impact_scale(params), 0.0, ca.inf)
-    J1 = effort / (mg * d_b)  # the foot lands where alpha(v') lands it: d_b, not the hip's travel d
+    cons_g.add_impact(cons.impact(q_m, psi_m * z2e, d_b, d_b, settings.clearance, settings.max_landing_speed, 1.0),
+                      params)
+    J1 = effort / (ctx.mg * d_b)  # the foot lands where alpha(v') lands it: d_b, not the hip's travel d
     nlp = {"x": x, "p": p, "f": J1, "g": cons_g.expr}
-    solver = ca.nlpsol("connecting_30", "ipopt", nlp, ipopt_options(options, mu_strategy="adaptive"))
+    solver = ipopt_solver("connecting_30", nlp, options, mu_strategy="adaptive")  # exact Hessian
     unpack = ca.Function("unpack30", [x, p], [beta, coeffs, T, z2e, J1])
-    lbx = np.r_[np.full(12, -ALPHA_BOX), np.full(K - 1, 0.01), 0.05]
-    ubx = np.r_[np.full(12, ALPHA_BOX), np.full(K - 1, 2.0), 10.0]
-    return BuiltNLP(solver, unpack, np.array(cons_g.lbg), np.array(cons_g.ubg), lbx, ubx, time.perf_counter() - t0)
+    lbx, ubx = np.empty(L.size), np.empty(L.size)
+    lbx[L.mid], ubx[L.mid] = -ALPHA_BOX, ALPHA_BOX
+    lbx[L.profile_interior], ubx[L.profile_interior] = 0.01, 2.0
+    lbx[L.T], ubx[L.T] = 0.05, 10.0
+    return ctx.finish(solver, unpack, cons_g, lbx, ubx)
 
 
 @dataclass(frozen=True)
@@ -169,8 +205,8 @@ class ConnectingProblem(Problem):
         oa = a.orbit if a.orbit is not None else evaluate_orbit(a, a.speed)
         ob = b.orbit if b.orbit is not None else evaluate_orbit(b, b.speed)
         Sa, Sb = a.surface, b.surface
-        p = np.r_[Sa.alpha.ravel(order="F"), Sa.z1_plus, Sa.z1_minus, Sb.alpha.ravel(order="F"), Sb.z1_plus,
-                  Sb.z1_minus, a.speed, b.speed, oa.z2_plus]
+        p = np.array(parameters30(ca.DM(Sa.alpha), Sa.z1_plus, Sa.z1_minus, ca.DM(Sb.alpha), Sb.z1_plus, Sb.z1_minus,
+                                  a.speed, b.speed, oa.z2_plus)).ravel()
         prof0 = a.speed + (b.speed - a.speed) * np.arange(1, K) / K
         T0 = 0.5 * (oa.period + ob.period)
         bl = self.built
@@ -178,10 +214,13 @@ class ConnectingProblem(Problem):
         # them, and keep the best converged solution (deterministic, at most three solves).
         t0 = time.perf_counter()
         best: tuple[float, Any, dict[str, Any]] | None = None
-        for mid0 in (0.5 * (Sa.alpha[:, 2:5] + Sb.alpha[:, 2:5]), Sb.alpha[:, 2:5], Sa.alpha[:, 2:5]):
-            x0 = np.r_[mid0.ravel(order="F"), prof0, T0]
+        L = LAYOUT30
+        mid_a, mid_b = Sa.alpha[:, L.mid_columns], Sb.alpha[:, L.mid_columns]
+        for mid0 in (0.5 * (mid_a + mid_b), mid_b, mid_a):
+            x0 = np.empty(L.size)
+            x0[L.mid], x0[L.profile_interior], x0[L.T] = mid0.ravel(order="F"), prof0, T0
             res, stats = bl(x0, p)
-            ok = bool(stats.get("success", False))
+            ok = SolveStatus.of(stats).success
             key = float(res["f"]) if ok else math.inf
             if best is None or key < best[0]:
                 best = (key, res, stats)
@@ -200,14 +239,14 @@ class ConnectingProblem(Problem):
         into_b = reset_map(model, surface, Sb)
         tr1 = max(reset_map(model, Sa, surface).invariance_residual, into_b.invariance_residual)
         landing = into_b.step_length  # beta ends in alpha(v')'s pre-impact configuration (TR1)
-        status = str(stats.get("return_status", "unknown"))
-        log.info("(30) %.3f -> %.3f: %s, %d iterations, %.3f s, J1 = %.5f", a.speed, b.speed, status,
-                 stats.get("iter_count", -1), solve_time, float(J1))
+        st = SolveStatus.of(stats)
+        log.info("(30) %.3f -> %.3f: %s, %d iterations, %.3f s, J1 = %.5f", a.speed, b.speed, st.status,
+                 st.iterations, solve_time, float(J1))
         return ConnectingSolution(v=a.speed, v_next=b.speed, surface=surface, profile=profile,
                                   J1=run.effort / (self.params.total_mass * self.params.g * landing),
                                   step_length=landing,
-                                  z2_plus=oa.z2_plus, z2_minus=run.z2_minus, status=status,
-                                  iterations=int(stats.get("iter_count", -1)), solve_time=solve_time,
+                                  z2_plus=oa.z2_plus, z2_minus=run.z2_minus, status=st.status,
+                                  iterations=st.iterations, solve_time=solve_time,
                                   tr1_residual=tr1, violations=bad)
 
 
