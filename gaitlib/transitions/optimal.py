@@ -81,6 +81,9 @@ UNBOUNDED = (1e-3, 10.0)  # [m/s] the envelope that bounds nothing
 # a start that converges takes 20-110 iterations (measured on Table I rows); one that does not wanders off to
 # J2 ~ 15 and would run to SolverOptions' 500, so the starts of this problem are capped lower
 OPTIMAL_OPTIONS = SolverOptions(max_iter=200, max_cpu_time=120.0)
+# [m/s] v_d's control points are kept this far inside the envelope, so that IPOPT's tolerances (~1e-9) cannot
+# leave v_d a hair outside it (as KNEE_BACKOFF does for the knees); costs nothing measurable
+ENVELOPE_BACKOFF = 1e-6
 VD_PIECES = 8  # de Casteljau sub-curves of v_d for the envelope (certified for every t; gap ~ 1/k^2)
 
 
@@ -254,8 +257,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         add(D - mean_lo * T, 0.0, ca.inf, f"step{k}.mean_speed_lo")
         add(mean_hi * T - D, 0.0, ca.inf, f"step{k}.mean_speed_hi")
         vd_points = coeffs @ S_vd  # control points of v_d's sub-curves: bound v_d for every t, tightly
-        add(vd_points - lo, 0.0, ca.inf, f"step{k}.vd_lo")
-        add(hi - vd_points, 0.0, ca.inf, f"step{k}.vd_hi")
+        add(vd_points - lo, ENVELOPE_BACKOFF, ca.inf, f"step{k}.vd_lo")
+        add(hi - vd_points, ENVELOPE_BACKOFF, ca.inf, f"step{k}.vd_hi")
         _, psi_m, _ = pzf.reconstruct(z1m, alpha, z1p, z1m)
         dq_minus = psi_m * z2e
         ends.append((q_minus, dq_minus, D))
