@@ -47,7 +47,7 @@ from ..settings import GaitSettings, SolverOptions
 from .plans import TransitionPlan, finish_plan, orbit_step, run_step, step_margins
 
 __all__ = ["OrbitStep", "ChainLink", "ConnectingProblem", "ConnectingSolution", "ConnectingLayout", "chain_plan",
-           "optimal_gait", "connection", "beta_boundary"]
+           "optimal_gait", "connection", "beta_boundary", "parameters30"]
 
 log = logging.getLogger(__name__)
 

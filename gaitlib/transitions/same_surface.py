@@ -27,7 +27,7 @@ from ..settings import GaitSettings, SolverOptions
 from .plans import TransitionPlan, finish_plan, orbit_step
 from .surrogate import N_SERIES, SURROGATE_DEGREE, surface_series, torque_and_wrench
 
-__all__ = ["SameSurfaceProblem", "SameSurfaceLayout"]
+__all__ = ["SameSurfaceProblem", "SameSurfaceLayout", "parameters29"]
 
 log = logging.getLogger(__name__)
 
@@ -88,6 +88,14 @@ def same_surface_plan(surface: Gait, v1: float, v2: float, profiles: list[SpeedP
                    v_f=surface.speed)
 
 
+def parameters29(series: Any, z1p: Any, z1m: Any, delta: Any, q_minus: Any, psi_minus: Any, v1: Any, v2: Any,
+                 z2_entry: Any, z2_target: Any, e_fixed: Any) -> Any:
+    """The parameter vector p of (29), in one order for the symbolic build and the numeric call: the surface's
+    torque/wrench series (column-major, :mod:`gaitlib.transitions.surrogate`), its z1+ and z1-, its reset
+    (delta, q-, psi(z1-)), v1, v2, z2+ of O(v1, alpha) and of O(v2, alpha), and both orbits' effort."""
+    return ca.vertcat(ca.vec(series), z1p, z1m, delta, q_minus, psi_minus, v1, v2, z2_entry, z2_target, e_fixed)
+
+
 def _profile_matrix(x: Any, v_start: Any, v_end: Any, L: SameSurfaceLayout) -> list[Any]:
     """Per-step coefficient rows [v_d entering, interior, v_d leaving] from the decision vector (see ``L``)."""
     junction = [v_start] + [x[L.junction(k)] for k in range(L.n - 1)] + [v_end]
@@ -110,7 +118,7 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     z1p, z1m, delta = ca.SX.sym("z1p"), ca.SX.sym("z1m"), ca.SX.sym("delta")
     q_minus, psi_minus = ca.SX.sym("q_minus", NQ), ca.SX.sym("psi_minus", NQ)
     v1, v2, z2_entry, z2_target, e_fixed = (ca.SX.sym(s) for s in ("v1", "v2", "z2_entry", "z2_target", "e_fixed"))
-    p = ca.vertcat(ca.vec(series), z1p, z1m, delta, q_minus, psi_minus, v1, v2, z2_entry, z2_target, e_fixed)
+    p = parameters29(series, z1p, z1m, delta, q_minus, psi_minus, v1, v2, z2_entry, z2_target, e_fixed)
     rows = _profile_matrix(x, v1, v2, L)
     Ts = [x[L.T(k)] for k in range(n)]
     d = z1m - z1p
@@ -172,8 +180,8 @@ class SameSurfaceProblem:
         r = o1.reset
         S = sol.surface
         series = surface_series(symbolic_model(params), S)
-        p = np.r_[series.ravel(order="F"), S.z1_plus, S.z1_minus, r.delta, r.q_minus, r.psi_minus, v1, v2,
-                  o1.z2_plus, o2.z2_plus, o1.effort + o2.effort]
+        p = np.array(parameters29(ca.DM(series), S.z1_plus, S.z1_minus, r.delta, ca.DM(r.q_minus),
+                                  ca.DM(r.psi_minus), v1, v2, o1.z2_plus, o2.z2_plus, o1.effort + o2.effort)).ravel()
         # initial guess: the ramp's shape, per-step durations interpolated between the orbits'
         vs = v1 + (v2 - v1) * np.arange(n + 1) / n
         L = SameSurfaceLayout(n)
