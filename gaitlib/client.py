@@ -4,6 +4,7 @@
     >>> with GaitClient("http://127.0.0.1:8000") as client:          # doctest: +SKIP
     ...     plan = client.plan(0.28, 0.30, method="same_surface")
     ...     print(plan.J2, plan.ok, [s.role for s in plan.steps])
+    ...     print(client.validate(plan).summary())                        # walked in MuJoCo
 
 Plans come back as :class:`gaitlib.transitions.plans.TransitionPlan`, exactly as the in-process planner makes them (the
 server sends ``TransitionPlan.to_dict()``'s keys; floats survive JSON exactly). A 503 (busy) or 504 (the
@@ -16,7 +17,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +28,9 @@ from .errors import (
     GaitServiceUnavailableError,
 )
 from .transitions.plans import TransitionPlan
+
+if TYPE_CHECKING:
+    from .mujoco.verdict import Verdict
 
 __all__ = [
     "GaitClient",
@@ -74,6 +78,15 @@ def _num(x: Any) -> float:
 
 _PLAN_NUMBERS = ("J2", "final_orbit_residual", "distance", "duration")
 _STEP_NUMBERS = ("z2_plus", "z2_minus", "duration", "effort")
+
+
+def _nan_to_null(x: Any) -> Any:
+    """Non-finite floats to None, which JSON can carry (the server reads them back as NaN)."""
+    if isinstance(x, dict):
+        return {k: _nan_to_null(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_nan_to_null(v) for v in x]
+    return None if isinstance(x, float) and not math.isfinite(x) else x
 
 
 def _nulls_to_nan(d: dict[str, Any]) -> dict[str, Any]:
@@ -150,6 +163,21 @@ class GaitClient:
     def compare(self, v1: float, v2: float, steps: int = 3) -> dict[str, Any]:
         """POST /v1/compare: every method side by side with the seed's improvement percentages."""
         return self._request("POST", "/v1/compare", json={"v1": v1, "v2": v2, "steps": steps})  # type: ignore
+
+    def validate(self, plan: TransitionPlan | dict[str, Any], steps: int = 4) -> Verdict:
+        """POST /v1/plans/validate: the plan's N + 2 steps and ``steps`` more of its final orbit walked in MuJoCo,
+        as a :class:`gaitlib.mujoco.Verdict` (which needs the extra ``gaitlib[mujoco]`` on this side; without it
+        use :meth:`validate_json`). A plan that falls is a verdict with ``fell``, not an error."""
+        from .mujoco.verdict import Verdict
+
+        return Verdict.from_dict(self.validate_json(plan, steps))
+
+    def validate_json(self, plan: TransitionPlan | dict[str, Any], steps: int = 4) -> dict[str, Any]:
+        """POST /v1/plans/validate as the server's JSON (with passed, failures, summary); nulls become NaN."""
+        body = {"plan": _nan_to_null(plan.to_dict() if isinstance(plan, TransitionPlan) else plan), "steps": steps}
+        verdict = self._request("POST", "/v1/plans/validate", json=body)
+        verdict["steps"] = [{k: math.nan if v is None else v for k, v in s.items()} for s in verdict["steps"]]
+        return verdict  # type: ignore[no-any-return]
 
     # transport
     def _request(self, method: str, path: str, **kwargs: Any) -> Any:

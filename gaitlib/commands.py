@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from gaitlib import BipedParams, InvalidInputError, TransitionPlan, open_default_library
+from gaitlib import BipedParams, InvalidInputError, PlanStep, TransitionPlan, open_default_library
 
 __all__ = ["COMMANDS", "add_commands", "run_command", "load_plan", "parse_plan"]
 
@@ -27,17 +27,20 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 _PLAN_KEYS = ("v1", "v2", "method", "steps", "J2", "final_orbit_residual")
 
 
-def parse_plan(data: Any, params: BipedParams | None = None, *, source: str = "plan") -> TransitionPlan:
+def parse_plan(data: Any, params: BipedParams | None = None, *, source: str = "plan",
+               remedy: str = "pass --params-file with that robot's parameters to use it") -> TransitionPlan:
     """A :class:`~gaitlib.TransitionPlan` from its dict form, checked against the robot ``params``.
 
     Args:
-        data: the output of :meth:`~gaitlib.TransitionPlan.to_dict` (extra keys, e.g. the service's, are ignored).
+        data: the output of :meth:`~gaitlib.TransitionPlan.to_dict`, or a plan response of the service (whose
+            non-finite predictions are null; its extra keys are ignored).
         params: the robot the plan must be for (default the default robot).
         source: how to name the plan in error messages.
+        remedy: what the message about a plan for other robot parameters advises.
 
     Raises:
-        InvalidInputError: not a plan (naming the missing or bad field), or a plan for other robot parameters
-            (naming the fields that differ).
+        InvalidInputError: not a plan (naming the missing or bad field, and its step), or a plan for other robot
+            parameters (naming the fields that differ).
     """
     expected = params or BipedParams()
     if not isinstance(data, dict):
@@ -47,19 +50,47 @@ def parse_plan(data: Any, params: BipedParams | None = None, *, source: str = "p
         raise InvalidInputError(f"{source} is not a transition plan: it lacks {', '.join(missing)}")
     if not isinstance(data["steps"], list) or not data["steps"]:
         raise InvalidInputError(f"{source}: 'steps' must be a non-empty list of plan steps")
+    steps = [_parse_step(s, f"{source}.steps[{k}]") for k, s in enumerate(data["steps"])]
     try:
-        plan = TransitionPlan.from_dict(data)
+        plan = TransitionPlan.from_dict({**_null_is_nan(data, _NULLABLE_PLAN), "steps": []})
     except InvalidInputError as exc:
         raise InvalidInputError(f"{source}: {exc}") from None
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        what = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
-        raise InvalidInputError(f"{source} is a malformed transition plan: {what}") from None
+    except _MALFORMED as exc:
+        raise InvalidInputError(f"{source} is a malformed transition plan: {_what(exc)}") from None
+    plan = dataclasses.replace(plan, steps=tuple(steps))
     if plan.params != expected:
         diff = [f"{f.name}={getattr(plan.params, f.name)!r} (expected {getattr(expected, f.name)!r})"
                 for f in dataclasses.fields(BipedParams) if getattr(plan.params, f.name) != getattr(expected, f.name)]
-        raise InvalidInputError(f"{source} is for other robot parameters: {', '.join(diff)}; pass --params-file "
-                                f"with that robot's parameters to use it")
+        raise InvalidInputError(f"{source} is for other robot parameters: {', '.join(diff)}; {remedy}")
     return plan
+
+
+_MALFORMED = (KeyError, TypeError, ValueError, AttributeError, IndexError)
+_NULLABLE_PLAN = ("J2", "final_orbit_residual")  # numbers the service sends as null when they are not finite
+_NULLABLE_STEP = ("z2_plus", "z2_minus", "duration", "effort")
+
+
+def _null_is_nan(d: dict[str, Any], keys: tuple[str, ...]) -> dict[str, Any]:
+    return {**d, **{k: math.nan for k in keys if d.get(k, 0.0) is None}}
+
+
+def _what(exc: Exception) -> str:
+    return f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
+
+
+def _parse_step(data: Any, where: str) -> PlanStep:
+    """One plan step (:meth:`PlanStep.from_dict`) whose gain epsilon of (17) is finite and positive."""
+    if not isinstance(data, dict):
+        raise InvalidInputError(f"{where} must be a JSON object (a plan step), got {type(data).__name__}")
+    try:
+        step = PlanStep.from_dict(_null_is_nan(data, _NULLABLE_STEP))
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{where}: {exc}") from None
+    except _MALFORMED as exc:
+        raise InvalidInputError(f"{where} is a malformed plan step: {_what(exc)}") from None
+    if not (math.isfinite(step.epsilon) and step.epsilon > 0.0):
+        raise InvalidInputError(f"{where}.epsilon (the gain of (17)) must be a finite number > 0, got {step.epsilon}")
+    return step
 
 
 def load_plan(path: str | Path, params: BipedParams | None = None) -> TransitionPlan:

@@ -23,7 +23,7 @@ from gaitlib.library.reader import OrbitLibrary
 from .config import ServiceSettings
 from .engine import PlanEngine
 from .errors import BodySizeLimit, install_error_handlers
-from .routes import gaits, health, plans
+from .routes import gaits, health, plans, validate
 from .routes import library as library_routes
 
 __all__ = ["create_app", "load_library"]
@@ -83,7 +83,7 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
     app.state.settings = settings
     app.state.library = library
     app.state.engine = engine
-    for router in (health.router, library_routes.router, gaits.router, plans.router):
+    for router in (health.router, library_routes.router, gaits.router, plans.router, validate.router):
         app.include_router(router, prefix="/v1")
     _install_docs(app)
     install_error_handlers(app)

@@ -14,8 +14,10 @@ from gaitlib.library.reader import OrbitLibrary
 
 from .config import ServiceSettings
 from .engine import PlanEngine
+from .validation import ReplayPool
 
-__all__ = ["LibraryDep", "SettingsDep", "EngineDep", "get_library", "get_settings", "get_engine"]
+__all__ = ["LibraryDep", "SettingsDep", "EngineDep", "ReplaysDep", "get_library", "get_settings", "get_engine",
+           "get_replays"]
 
 
 async def get_library(request: Request) -> OrbitLibrary:
@@ -33,6 +35,12 @@ async def get_engine(request: Request) -> PlanEngine:
     return request.app.state.engine  # type: ignore[no-any-return]
 
 
+async def get_replays(request: Request) -> ReplayPool:
+    """The pool of MuJoCo replays (POST /v1/plans/validate) of this process."""
+    return request.app.state.replays  # type: ignore[no-any-return]
+
+
 LibraryDep = Annotated[OrbitLibrary, Depends(get_library)]
 SettingsDep = Annotated[ServiceSettings, Depends(get_settings)]
 EngineDep = Annotated[PlanEngine, Depends(get_engine)]
+ReplaysDep = Annotated[ReplayPool, Depends(get_replays)]

@@ -8,7 +8,8 @@ field, the allowed values and the value given.
 | wrong method on a path | 405 |
 | body larger than ``max_body_bytes`` | 413 |
 | a field of the wrong type, non-finite, out of range, unknown method/chain, too many steps, a plan gaitlib
-  refuses (``InvalidInputError``, e.g. connecting off the grid) | 422 |
+  refuses (``InvalidInputError``, e.g. connecting off the grid), a malformed plan or one for other robot
+  parameters (POST /v1/plans/validate) | 422 |
 | every on-demand slot busy, or a worker process died | 503 with Retry-After |
 | the plan took longer than ``solve_timeout`` | 504 with Retry-After (the solve goes on; retry) |
 | a fault inside gaitlib or the service (a bug: logged with its context) | 500 |
@@ -31,14 +32,14 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from gaitlib.errors import EntryNotFoundError, InvalidInputError
 
 from .engine import PlanFailedError, ServiceBusyError, SolveTimeoutError, WorkerUnavailableError
-from .schemas import ErrorPublic, FieldErrorPublic
+from .schemas import MAX_VALIDATE_STEPS, ErrorPublic, FieldErrorPublic
 
 __all__ = ["install_error_handlers", "BodySizeLimit", "error_responses", "allowed_values"]
 
 log = logging.getLogger("service.errors")
 
 MAX_INPUT_REPR = 80
-KNOWN_FIELDS = ("v1", "v2", "steps", "method", "chain", "speed", "v_f")
+KNOWN_FIELDS = ("v1", "v2", "steps", "method", "chain", "speed", "v_f", "plan")
 
 
 def _error(status: int, detail: str, errors: list[FieldErrorPublic] | None = None,
@@ -64,8 +65,8 @@ def allowed_values(app: FastAPI) -> dict[str, str]:
 
 
 def _field_of(message: str) -> str:
-    first = message.split(" ", 1)[0].strip(":=,")
-    return first if first in KNOWN_FIELDS else "body"
+    first = message.split(" ", 1)[0].strip(":=,")  # a field, or a path into one: plan.steps[2].epsilon
+    return first if first.split(".", 1)[0].split("[", 1)[0] in KNOWN_FIELDS else "body"
 
 
 async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
@@ -80,6 +81,10 @@ async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
                                '{"v1": 0.28, "v2": 0.30, "steps": 3, "method": "same_surface"}',
                           [FieldErrorPublic(field="body", message="malformed JSON")])
     allowed = allowed_values(request.app)
+    validating = request.url.path.endswith("/plans/validate")
+    if validating:
+        allowed.update(steps=f"an integer in [0, {MAX_VALIDATE_STEPS}] (steps of the final orbit after the plan)",
+                       plan="a JSON object: a /v1/plans response or TransitionPlan.to_dict()")
     out = []
     for e in errors:
         loc = [str(p) for p in e.get("loc", ())]
@@ -89,8 +94,8 @@ async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
         if field in allowed:
             message += f"; allowed: {allowed[field]}"
         if e.get("type") == "extra_forbidden":
-            fields = ("v1", "v2", "steps") if request.url.path.endswith("/compare") else (
-                "v1", "v2", "steps", "method", "chain")
+            fields = ("v1", "v2", "steps") if request.url.path.endswith("/compare") else ("plan", "steps") if (
+                validating) else ("v1", "v2", "steps", "method", "chain")
             message += "; allowed fields: " + ", ".join(fields)
         out.append(FieldErrorPublic(field=field, message=message,
                                     input=None if e.get("type") == "missing" else _short(e.get("input"))))

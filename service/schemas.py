@@ -11,7 +11,7 @@ import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
 from gaitlib.limits import CHAINS, MAX_STEPS, METHODS
 
@@ -34,6 +34,11 @@ __all__ = [
     "PlanPublic",
     "MethodComparisonPublic",
     "ComparePublic",
+    "ValidateRequest",
+    "StepVerdictPublic",
+    "VerdictTolerancesPublic",
+    "VerdictPublic",
+    "MAX_VALIDATE_STEPS",
     "plain",
 ]
 
@@ -348,3 +353,101 @@ class ComparePublic(BaseModel):
                      "final_orbit_residual": 0.0, "intermediate_speeds": [], "distance": 1.0, "duration": 3.6,
                      "source": "library"}],
         "improvement_u2_percent": 9.34, "improvement_u3_percent": -2.92}]})
+
+
+# --------------------------------------------------------------------------------------------- validation
+MAX_VALIDATE_STEPS = 20  # steps of the final orbit a validation may add after the plan
+
+
+class ValidateRequest(BaseModel):
+    """A plan to walk in MuJoCo, and how many steps of its final orbit to walk after it."""
+
+    model_config = ConfigDict(**_STRICT, json_schema_extra={"examples": [
+        {"plan": {"v1": 0.28, "v2": 0.3, "method": "same_surface", "steps": ["..."]}, "steps": 4}]})
+
+    plan: dict[str, Any] = Field(description="a plan: the body of a /v1/plans response, or "
+                                             "TransitionPlan.to_dict(); for the library's robot parameters")
+    steps: Annotated[int, BeforeValidator(_integral), Field(
+        ge=0, le=MAX_VALIDATE_STEPS, description="steps of the final orbit walked after the plan's own N + 2 "
+                                                 "(to see it land on the orbit)")] = 4
+
+    @model_validator(mode="before")
+    @classmethod
+    def _plan_under_plan(cls, data: Any) -> Any:
+        """A bare plan as the body is the likeliest mistake: say how to send it."""
+        if isinstance(data, dict) and "plan" not in data and "v1" in data and isinstance(data.get("steps"), list):
+            raise ValueError('the body is {"plan": <the plan>, "steps": <extra steps>}: send the plan under '
+                             '"plan", not as the body itself')
+        return data
+
+
+class StepVerdictPublic(BaseModel):
+    """One replayed step against the reduced model's prediction (``gaitlib.mujoco.StepVerdict``)."""
+
+    index: int
+    role: str = Field(description="initial_orbit, transition or final_orbit")
+    completed: bool = Field(description="the swing foot touched down (after phase 0.5)")
+    duration: Num = Field(description="touch-down to touch-down [s]")
+    duration_predicted: Num = Field(description="[s]")
+    effort: Num = Field(description="integral of u^T u [N^2 m^2 s]")
+    effort_predicted: Num
+    z2_plus: Num = Field(description="hip speed just after the impact starting the step [m/s]")
+    z2_plus_predicted: Num
+    z2_minus: Num = Field(description="hip speed just before touch-down [m/s]")
+    z2_minus_predicted: Num
+    max_stance_pitch: Num = Field(description="largest |pitch| of the stance foot [rad]")
+    stance_slip: Num = Field(description="largest horizontal travel of the stance sole after the impact [m]")
+    early_swing_contact: bool = Field(description="the swing foot touched the floor before phase 0.5")
+    touchdown_phase: Num = Field(description="the phase (16) at touch-down (1 on the model)")
+    max_friction_ratio: Num = Field(description="largest |Fx| / Fy on the stance foot (<= mu)")
+    max_zmp_ratio: Num = Field(description="largest distance of the centre of pressure from the sole's middle, "
+                                           "over half the foot length (at 1 the foot rotates)")
+
+
+class VerdictTolerancesPublic(BaseModel):
+    """What a replay must achieve to pass (``gaitlib.mujoco.VerdictTolerances``)."""
+
+    effort: float
+    duration: float
+    z2_plus: float
+    pitch: float = Field(description="[rad]")
+    slip: float = Field(description="[m]")
+    min_normal_force_fraction: float
+    zmp_edge: float
+
+
+class VerdictPublic(BaseModel):
+    """What a closed-loop MuJoCo replay of a plan says (``gaitlib.mujoco.Verdict.to_dict()``; ``Verdict.from_dict``
+    reads it back). A replay that falls is a verdict with ``fell`` true, not an error."""
+
+    passed: bool = Field(description="walked every step within the tolerances")
+    summary: str = Field(description="one line: passed, or the failures, with the headline numbers")
+    failures: list[str] = Field(description="every reason it did not pass")
+    fell: bool
+    reason: str = Field(description="why the replay stopped early (empty if it walked every step)")
+    steps_requested: int = Field(description="the plan's N + 2 steps and the extra final-orbit steps")
+    steps_completed: int
+    simulated_time: float = Field(description="[s] of motion")
+    wall_time: float = Field(description="[s] of computation")
+    mu: float = Field(description="friction coefficient of the floor")
+    max_effort_error: Num = Field(description="largest |effort / predicted - 1| over the completed steps")
+    max_duration_error: Num
+    max_z2_plus_error: Num
+    max_stance_pitch: Num = Field(description="[rad]")
+    max_slip: Num = Field(description="[m]")
+    max_friction_ratio: Num
+    max_zmp_ratio: Num
+    early_swing_contacts: int
+    tolerances: VerdictTolerancesPublic
+    steps: list[StepVerdictPublic]
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "passed": True, "summary": "passed (9/9 steps, effort error <= 1.22%, pitch <= 5.57e-04 rad, friction "
+                                   "ratio <= 0.202)",
+        "failures": [], "fell": False, "reason": "", "steps_requested": 9, "steps_completed": 9,
+        "simulated_time": 7.41, "wall_time": 1.5, "mu": 0.6, "max_effort_error": 0.0122,
+        "max_duration_error": 0.004, "max_z2_plus_error": 0.01, "max_stance_pitch": 5.6e-4, "max_slip": 1e-5,
+        "max_friction_ratio": 0.202, "max_zmp_ratio": 0.6, "early_swing_contacts": 0,
+        "tolerances": {"effort": 0.05, "duration": 0.05, "z2_plus": 0.05, "pitch": 0.01, "slip": 0.001,
+                       "min_normal_force_fraction": 0.05, "zmp_edge": 0.999},
+        "steps": []}]})
