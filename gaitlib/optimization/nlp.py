@@ -202,6 +202,12 @@ def ipopt_solver(name: str, nlp: dict[str, Any], options: SolverOptions, *, resi
     dynamics) but linear convergence; see benchmarks/bench_gait.py. Without a residual the exact Hessian is used.
     """
     x, p = nlp["x"], nlp["p"]
+    if isinstance(x, ca.SX):
+        # a node's torques enter the objective and, again inside the path margins, the contact wrench: the
+        # same subgraph inlined twice. Common-subexpression elimination merges the copies (the same numbers;
+        # the exact Hessian ~1.5-1.8x cheaper, measured on (26) and the optimal transition)
+        fg = ca.cse(ca.vertcat(nlp["f"], nlp["g"]))
+        nlp = {**nlp, "f": fg[0], "g": fg[1:]}
     extra: dict[str, Any] = {}
     if options.hessian == "gauss-newton" and residual is not None:
         sym: Any = ca.MX if isinstance(x, ca.MX) else ca.SX  # x's type

@@ -63,7 +63,7 @@ from ..optimization.nlp import (
     clenshaw_curtis,
     dense_clearance,
     impact_scale,
-    ipopt_options,
+    ipopt_solver,
     knee_rows,
     path_scale,
 )
@@ -81,9 +81,6 @@ UNBOUNDED = (1e-3, 10.0)  # [m/s] the envelope that bounds nothing
 # a start that converges takes 20-110 iterations (measured on Table I rows); one that does not wanders off to
 # J2 ~ 15 and would run to SolverOptions' 500, so the starts of this problem are capped lower
 OPTIMAL_OPTIONS = SolverOptions(max_iter=200, max_cpu_time=120.0)
-# [m/s] v_d's control points are kept this far inside the envelope, so that IPOPT's tolerances (~1e-9) cannot
-# leave v_d a hair outside it (as KNEE_BACKOFF does for the knees); costs nothing measurable
-ENVELOPE_BACKOFF = 1e-6
 VD_PIECES = 8  # de Casteljau sub-curves of v_d for the envelope (certified for every t; gap ~ 1/k^2)
 
 
@@ -257,8 +254,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         add(D - mean_lo * T, 0.0, ca.inf, f"step{k}.mean_speed_lo")
         add(mean_hi * T - D, 0.0, ca.inf, f"step{k}.mean_speed_hi")
         vd_points = coeffs @ S_vd  # control points of v_d's sub-curves: bound v_d for every t, tightly
-        add(vd_points - lo, ENVELOPE_BACKOFF, ca.inf, f"step{k}.vd_lo")
-        add(hi - vd_points, ENVELOPE_BACKOFF, ca.inf, f"step{k}.vd_hi")
+        add(vd_points - lo, 0.0, ca.inf, f"step{k}.vd_lo")
+        add(hi - vd_points, 0.0, ca.inf, f"step{k}.vd_hi")
         _, psi_m, _ = pzf.reconstruct(z1m, alpha, z1p, z1m)
         dq_minus = psi_m * z2e
         ends.append((q_minus, dq_minus, D))
@@ -276,11 +273,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     z2_after = model.Jz1(q_plus) @ dq_plus
     J2 = (e_fixed + effort) / (mg * (d_fixed + distance))
     add(z2_after - z2_target, 0.0, 0.0, "final_orbit_z2")
-    # the torques of a node enter the effort and, again inside the path margins, the contact wrench: inlined
-    # twice into the SX graph. Common-subexpression elimination merges them (the Hessian's cost falls by ~1.8x)
-    fg = ca.cse(ca.vertcat(J2, cons_g.expr))
-    nlp = {"x": x, "p": p, "f": fg[0], "g": fg[1:]}
-    solver = ca.nlpsol(f"optimal_transition_{n}", "ipopt", nlp, ipopt_options(options, mu_strategy="adaptive"))
+    nlp = {"x": x, "p": p, "f": J2, "g": cons_g.expr}
+    solver = ipopt_solver(f"optimal_transition_{n}", nlp, options, mu_strategy="adaptive")
     unpack = ca.Function("unpack_optimal", [x, p], [*unpack_out, J2, z2_after])
     lbx = np.full(L.size, -np.inf)
     ubx = np.full(L.size, np.inf)
