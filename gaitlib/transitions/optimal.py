@@ -43,7 +43,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..constraints import IMPACT_MARGIN_NAMES, PATH_KIND, PATH_MARGIN_NAMES, constraint_functions
+from ..constraints import constraint_functions
 from ..dynamics.impact import R, impact_function
 from ..dynamics.model import NQ, POINT_NAMES, symbolic_model
 from ..errors import InvalidInputError
@@ -52,19 +52,17 @@ from ..hzd.bezier import BEZIER_DEGREE, subdivision_matrix
 from ..hzd.orbits import Orbit, evaluate_orbit
 from ..hzd.outputs import actual_outputs, actual_outputs_matrix
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
+from ..hzd.reduced import dz2
 from ..hzd.surface import Surface, pz_functions
 from ..limits import check_steps
 from ..optimization.gait import Q_BOX
 from ..optimization.nlp import (
     ALPHA_BOX,
-    KNEE_BACKOFF,
     BuiltNLP,
     Constraints,
     clenshaw_curtis,
     dense_clearance,
-    impact_scale,
     ipopt_solver,
-    knee_rows,
     path_scale,
 )
 from ..parameters import BipedParams
@@ -190,7 +188,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     Jya = ca.DM(actual_outputs_matrix())
     S_vd = ca.DM(subdivision_matrix(VD_PIECES, K)[:, 1:-1])  # the ends are v1, v2 or junctions
     cons_g = Constraints()
-    add = cons_g.add
+    add, add_path = cons_g.add, cons_g.add_path
     junction = [v1] + [x[L.junction(k)] for k in range(n - 1)] + [v2]
 
     q_prev, dq_prev = q_m1, dq_m1
@@ -225,20 +223,14 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         # (T1) in closed form at the nodes, the torques (17) and the path constraints
         t = T * ca.DM(nodes).T
         z1n, z2n, vdn = profile_state(t, T, coeffs, z1p, z2p, eps)
-        args = (z1n, z2n, -eps * (z2n - vdn), ca.repmat(alpha, 1, m), z1p * ones, z1m * ones)
+        args = (z1n, z2n, dz2(z2n, vdn, eps), ca.repmat(alpha, 1, m), z1p * ones, z1m * ones)
         u = pzf.torque.map(m)(*args)[0]
         effort += T * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
         path = cons.path.map(m)(*args, settings.clearance * ones)
-        for i, kind in enumerate(PATH_KIND):
-            if kind == "angle":
-                continue  # the knees: certified for every tau below
-            row = path[i, :] / scale_path[kind]
-            add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf, f"step{k}.{PATH_MARGIN_NAMES[i]}")
+        add_path(path, scale_path, f"step{k}.")
         dense = dense_clearance(cons, alpha, z1p, z1m, settings) / settings.clearance
         add(dense, 0.0, ca.inf, f"step{k}.clearance_dense")
-        knees = knee_rows(alpha, settings)
-        add(knees[0, :], KNEE_BACKOFF, ca.inf, f"step{k}.stance_knee")
-        add(knees[1, :], -ca.inf, -KNEE_BACKOFF, f"step{k}.swing_knee")
+        cons_g.add_knees(alpha, settings, f"step{k}.")
         # the step ends at the guard
         z1e, z2e, _ = profile_state(T, T, coeffs, z1p, z2p, eps)
         add(z1e - z1m, 0.0, 0.0, f"step{k}.step_end")
@@ -265,8 +257,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     for k, (q_minus, dq_minus, D) in enumerate(ends):
         D_after = ends[k + 1][2] if k + 1 < n else D_v2
         imp = cons.impact(q_minus, dq_minus, D, D_after, settings.clearance, settings.max_landing_speed, 1.0)
-        for i, name in enumerate(IMPACT_MARGIN_NAMES):
-            add(imp[i] / impact_scale(params)[i], 0.0, ca.inf, f"step{k}.{name}")
+        cons_g.add_impact(imp, params, f"step{k}.")
     # the last impact lands on O(v2, alpha(v2)): z2+ equals the orbit's (position and velocity level hold
     # by construction)
     q_plus, dq_plus, *_ = impact(q_prev, dq_prev)
