@@ -7,6 +7,7 @@ uvicorn's factory mode: ``uvicorn --factory service.app:create_app --workers 4``
 from __future__ import annotations
 
 import logging
+import multiprocessing
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -22,6 +23,7 @@ from gaitlib.library import LibraryMismatchError, OrbitLibrary
 from .config import ServiceSettings
 from .engine import PlanEngine
 from .errors import BodySizeLimit, install_error_handlers
+from .lifetime import die_with_parent
 from .routes import gaits, health, plans
 from .routes import library as library_routes
 
@@ -56,6 +58,8 @@ def load_library(settings: ServiceSettings) -> OrbitLibrary:
 def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary | None = None) -> FastAPI:
     """The service for ``settings`` (default: from the environment), serving ``library`` (default: the one at
     ``settings.library_path``, opened and verified here, so a bad library fails the start)."""
+    if multiprocessing.parent_process() is not None:  # a worker process of uvicorn's supervisor (--workers N)
+        die_with_parent()
     settings = settings or ServiceSettings()
     params, gait_settings = settings.robot_params(), settings.gait_settings()
     if library is None:

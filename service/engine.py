@@ -41,6 +41,7 @@ from gaitlib.parameters import BipedParams
 from gaitlib.settings import GaitSettings
 
 from .config import ServiceSettings
+from .lifetime import die_with_parent
 from .schemas import PlanPublic, plain
 
 __all__ = [
@@ -96,10 +97,13 @@ class PlanFailedError(Exception):
 _planner: Any = None
 
 
-def _init_worker(version_dir: str, params: dict[str, Any], settings: dict[str, Any], prebuild: bool) -> None:
-    """Open (and so verify) the library in this worker process; optionally build the (29) solver of the
-    library's N by solving one off-grid plan, so that the first request does not pay for it (~1 s)."""
+def _init_worker(version_dir: str, params: dict[str, Any], settings: dict[str, Any], prebuild: bool,
+                 parent_main_thread: bool) -> None:
+    """End with the service (:func:`service.lifetime.die_with_parent`); open (and so verify) the library in this
+    worker process; optionally build the (29) solver of the library's N by solving one off-grid plan, so that
+    the first request does not pay for it (~1 s)."""
     global _planner
+    die_with_parent(parent_main_thread=parent_main_thread)
     from gaitlib.planner import Planner
 
     lib = OrbitLibrary.open(version_dir, params=BipedParams.from_dict(params),
@@ -345,8 +349,11 @@ class PlanEngine:
             if pool is None:
                 n = self.settings.max_concurrent_solves if kind == "solver" else 1
                 prebuild = kind == "solver" and self.settings.warm_cache
+                # the processes are spawned by submit(), always from the event loop's thread: the kernel's
+                # parent-death signal (which watches that thread) is used when it is the main thread
+                main_thread = threading.current_thread() is threading.main_thread()
                 pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                                           initializer=_init_worker, initargs=(*self._init, prebuild))
+                                           initializer=_init_worker, initargs=(*self._init, prebuild, main_thread))
                 self._pools[kind] = pool
             return pool
 

@@ -144,3 +144,45 @@ def paused(server: Server, expected: int) -> Iterator[list[int]]:
                 os.kill(pid, signal.SIGCONT)
             except ProcessLookupError:
                 pass
+
+
+def _stat(pid: int) -> tuple[int, str] | None:
+    """(parent pid, state) of a process, None once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return int(fields[1]), fields[0]
+
+
+def descendants(pid: int) -> dict[int, str]:
+    """Every live process below ``pid`` (children, their children, ...): pid -> command line."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").glob("[0-9]*"):
+        stat = _stat(int(entry.name))
+        if stat is not None and stat[1] != "Z":
+            children.setdefault(stat[0], []).append(int(entry.name))
+    found, todo = {}, [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            try:
+                found[child] = (Path(f"/proc/{child}/cmdline").read_bytes().replace(b"\0", b" ").decode())
+            except OSError:
+                continue
+            todo.append(child)
+    return found
+
+
+def alive(pid: int) -> bool:
+    """The process runs (a zombie waiting to be reaped does not)."""
+    stat = _stat(pid)
+    return stat is not None and stat[1] != "Z"
+
+
+def wait_for(condition: Any, what: str, timeout: float = START_TIMEOUT) -> None:
+    """Poll ``condition()`` until it is true; fail naming ``what`` after the hang guard ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{what}: not within {timeout} s")
+        time.sleep(0.1)
