@@ -41,7 +41,8 @@ from .surrogate import N_SERIES, SURROGATE_DEGREE, surface_series, torque_and_wr
 from .zero_dynamics import ALPHA_SHAPE, Surface, pz_functions, reset_map
 
 __all__ = ["ramp_plan", "SameSurfaceProblem", "ConnectingProblem", "ConnectingSolution", "chain_plan",
-           "optimal_gait", "connection", "beta_boundary", "MAX_STEPS", "TransitionError"]
+           "optimal_gait", "connection", "beta_boundary", "MAX_STEPS", "TransitionError", "limit_built_solvers",
+           "built_solvers"]
 
 log = logging.getLogger(__name__)
 
@@ -197,6 +198,23 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     lbx = np.r_[np.full(n_free, 0.01), np.full(n, 0.05), 0.0]
     ubx = np.r_[np.full(n_free, 2.0), np.full(n, 10.0), 1.0]
     return BuiltNLP(solver, unpack, np.array(cons_g.lbg), np.array(cons_g.ubg), lbx, ubx, time.perf_counter() - t0)
+
+
+def limit_built_solvers(maxsize: int) -> None:
+    """Keep at most ``maxsize`` built (29) solvers in this process (one per N, robot, settings and solver
+    options), the least recently used evicted; dropping the current cache frees its solvers. Each solver holds
+    its CasADi expression graph and IPOPT workspace, more for a larger N (see the service's
+    ``benchmarks/bench_service_memory.py``); the default keeps 16."""
+    global _build29
+    if isinstance(maxsize, bool) or not isinstance(maxsize, int) or maxsize < 1:
+        raise InvalidInputError(f"maxsize must be an integer >= 1, got {maxsize!r}")
+    _build29 = functools.lru_cache(maxsize=maxsize)(_build29.__wrapped__)
+
+
+def built_solvers() -> functools._CacheInfo:
+    """How many (29) solvers this process holds (``currsize``), its cap (``maxsize``), and how many it built
+    (``misses``) or reused (``hits``)."""
+    return _build29.cache_info()
 
 
 class SameSurfaceProblem:
