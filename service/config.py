@@ -34,6 +34,13 @@ class ServiceSettings(BaseSettings):
         workers: uvicorn worker processes (each loads the library and keeps its own plan cache).
         max_concurrent_solves: on-demand solves running at once per worker process; beyond it 503.
         solve_timeout: seconds a request waits for a plan before 504 [s].
+        solver_cache: built (29) solvers (one per number of steps N) kept in each solver process, the least
+            recently used evicted. Each takes from about 60 MB (N = 1) to 800 MB (N = 10), measured by
+            benchmarks/bench_service_memory.py; the default keeps a solver process under about 1.7 GB for any
+            mix of N (under 0.5 GB for N <= 4).
+        build_timeout: added to ``solve_timeout`` while a solver process may still have to build the solver of
+            the request's N (it has not answered for that N since it started, or evicted it): building takes
+            0.5 s for N = 1 to about 10 s for N = 10 on an idle 2-core machine [s].
         max_body_bytes: largest request body accepted; beyond it 413.
         max_steps: largest number of transition steps a request may ask for.
         cache_size: plans kept in the per-process LRU cache.
@@ -55,6 +62,8 @@ class ServiceSettings(BaseSettings):
     workers: int = Field(default=1, ge=1, le=64)
     max_concurrent_solves: int = Field(default=2, ge=1, le=64)
     solve_timeout: float = Field(default=5.0, gt=0, le=3600)
+    solver_cache: int = Field(default=2, ge=1, le=MAX_STEPS)
+    build_timeout: float = Field(default=60.0, ge=0, le=3600)
     max_body_bytes: int = Field(default=16 * 1024, ge=64, le=16 * 1024 * 1024)
     max_steps: int = Field(default=MAX_STEPS, ge=1, le=MAX_STEPS)
     cache_size: int = Field(default=4096, ge=0, le=1_000_000)

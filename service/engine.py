@@ -25,6 +25,7 @@ import functools
 import logging
 import multiprocessing
 import os
+import signal
 import threading
 import time
 from collections import OrderedDict
@@ -53,6 +54,7 @@ __all__ = [
     "PlanFailedError",
     "solved_on_demand",
     "WARM_METHODS",
+    "WorkerInit",
 ]
 
 log = logging.getLogger("service.engine")
@@ -93,26 +95,41 @@ class PlanFailedError(Exception):
 
 
 # --------------------------------------------------------------------------------- worker-process side
-# One Planner per worker process, set by the pool's initializer (each process owns its CasADi solvers).
+# One Planner per worker process, set by the pool's initializer (each process owns its CasADi solvers), and the
+# N of the (29) solvers it holds, least recently used first (mirrors gaitlib's LRU of built solvers).
 _planner: Any = None
+_steps_built: OrderedDict[int, None] = OrderedDict()
 
 
-def _init_worker(version_dir: str, params: dict[str, Any], settings: dict[str, Any], prebuild: bool,
-                 parent_main_thread: bool) -> None:
-    """End with the service (:func:`service.lifetime.die_with_parent`); open (and so verify) the library in this
-    worker process; optionally build the (29) solver of the library's N by solving one off-grid plan, so that
-    the first request does not pay for it (~1 s)."""
+@dataclass(frozen=True)
+class WorkerInit:
+    """What a worker process needs to start (plain data: it is pickled to the spawned process)."""
+
+    version_dir: str
+    params: dict[str, Any]
+    settings: dict[str, Any]
+    solver_cache: int  # (29) solvers kept per process
+    prebuild: bool  # build the library's N solver at start-up
+    parent_main_thread: bool  # the service spawned the process from its main thread
+
+
+def _init_worker(init: WorkerInit) -> None:
+    """End with the service (:func:`service.lifetime.die_with_parent`); cap the built (29) solvers; open (and so
+    verify) the library in this worker process; optionally build the (29) solver of the library's N by solving
+    one off-grid plan, so that the first request does not pay for it (~1 s)."""
     global _planner
-    die_with_parent(parent_main_thread=parent_main_thread)
+    die_with_parent(parent_main_thread=init.parent_main_thread)
     from gaitlib.planner import Planner
+    from gaitlib.transitions import limit_built_solvers
 
-    lib = OrbitLibrary.open(version_dir, params=BipedParams.from_dict(params),
-                            settings=GaitSettings.from_dict(settings))
+    limit_built_solvers(init.solver_cache)
+    lib = OrbitLibrary.open(init.version_dir, params=BipedParams.from_dict(init.params),
+                            settings=GaitSettings.from_dict(init.settings))
     _planner = Planner(lib)
-    if prebuild:
+    if init.prebuild:
         a, b = lib.speeds[0], lib.speeds[1]
         try:
-            _planner.plan(round(0.5 * (a + b), 6), lib.spec.v_f, steps=lib.spec.steps, method="same_surface")
+            _plan_in_worker(round(0.5 * (a + b), 6), lib.spec.v_f, lib.spec.steps, "same_surface", "equal")
         except Exception:  # only a warm-up: a real request will report the same failure properly
             log.exception("pre-building the same-surface solver failed")
 
@@ -121,9 +138,33 @@ def _ping() -> int:
     return os.getpid()
 
 
-def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any]:
-    """``Planner.plan`` as plain data: ("ok", record) or (kind, message); exceptions never cross the pipe
-    (some gaitlib errors take keyword-only arguments and cannot be unpickled)."""
+def _solvers() -> dict[str, Any]:
+    """This process's built (29) solvers: count, cap, builds so far, their N (least recently used first)."""
+    from gaitlib.transitions import built_solvers
+
+    info = built_solvers()
+    return {"pid": os.getpid(), "built": info.currsize, "capacity": info.maxsize, "builds": info.misses,
+            "steps": list(_steps_built)}
+
+
+def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any, dict[str, Any]]:
+    """``Planner.plan`` as plain data: ("ok", record, solvers) or (kind, message, solvers), with
+    :func:`_solvers` after it; exceptions never cross the pipe (some gaitlib errors take keyword-only arguments
+    and cannot be unpickled)."""
+    from gaitlib.transitions import built_solvers
+
+    before = built_solvers()
+    status, payload = _plan(v1, v2, steps, method, chain)
+    after = built_solvers()
+    if after.hits + after.misses > before.hits + before.misses:  # the (29) solver of this N was used
+        _steps_built[steps] = None
+        _steps_built.move_to_end(steps)
+        while len(_steps_built) > (after.maxsize or len(_steps_built)):
+            _steps_built.popitem(last=False)
+    return status, payload, _solvers()
+
+
+def _plan(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any]:
     from gaitlib.errors import InvalidInputError
 
     try:
@@ -143,6 +184,19 @@ def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -
 
 
 # ------------------------------------------------------------------------------------ service side
+def _deaths(pool: ProcessPoolExecutor) -> str:
+    """How the pool's processes ended, e.g. 'process 123 killed by SIGKILL' (ProcessPoolExecutor keeps no
+    public record of it)."""
+    ends = []
+    for pid, p in (getattr(pool, "_processes", None) or {}).items():
+        code = p.exitcode
+        if code is not None and code < 0:
+            ends.append(f"process {pid} killed by {signal.Signals(-code).name}")
+        elif code is not None:
+            ends.append(f"process {pid} exited with status {code}")
+    return ", ".join(ends) or "a worker process ended abruptly"
+
+
 def solved_on_demand(library: OrbitLibrary, v1: float, v2: float, steps: int, method: str) -> bool:
     """Whether ``Planner.plan`` solves (or, for ramp, is asked to evaluate) off the library for this request.
 
@@ -182,6 +236,7 @@ class PlanEngine:
         self.library = library
         self.settings = settings
         self._init = (str(library.path), params.to_dict(), gait_settings.to_dict())
+        self._solvers: dict[int, dict[str, Any]] = {}  # solver pid -> its built solvers (after its last plan)
         self._cache: OrderedDict[PlanKey, CachedPlan] = OrderedDict()
         self._inflight: dict[PlanKey, asyncio.Task[CachedPlan]] = {}
         self._lock = threading.Lock()
@@ -270,7 +325,10 @@ class PlanEngine:
             task = loop.create_task(self._compute(key, on_demand))
             task.add_done_callback(functools.partial(self._finished, key, on_demand))
             self._inflight[key] = task
-        timeout = self.settings.solve_timeout if timeout is None else timeout
+        if timeout is None:
+            timeout = self.settings.solve_timeout
+            if on_demand and not self._solver_built(key[2]):  # a solver process builds the (29) solver first
+                timeout += self.settings.build_timeout
         try:
             return await asyncio.wait_for(asyncio.shield(task), timeout)
         except TimeoutError:
@@ -317,13 +375,26 @@ class PlanEngine:
         kind = "solver" if on_demand else "composer"
         pool = self._pool(kind)
         try:
-            outcome = await asyncio.wrap_future(pool.submit(_plan_in_worker, *key))
+            try:
+                future = pool.submit(_plan_in_worker, *key)
+            except (BrokenProcessPool, RuntimeError):  # a process died while idle, or the pool was replaced
+                # meanwhile: this request never ran, so it is safe to submit it to the new pool
+                pool = self._replace_pool(kind, pool)
+                future = pool.submit(_plan_in_worker, *key)
+            outcome = await asyncio.wrap_future(future)
         except (BrokenProcessPool, RuntimeError) as exc:  # RuntimeError: submit after shutdown
-            self._drop_pool(kind, pool)
-            log.error("the %s worker process failed on %s: %r", kind, key, exc)
-            raise WorkerUnavailableError(f"the {kind} worker process stopped while planning this request "
-                                         f"(logged); retry", self.settings.retry_after) from None
-        status, payload = outcome
+            if self._closed:
+                raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after) from None
+            why = _deaths(pool)
+            log.error("the %s worker process stopped while planning %s (%s): %r; replacing the pool", kind, key,
+                      why, exc)
+            self._replace_pool(kind, pool)
+            raise WorkerUnavailableError(f"the {kind} process planning this request stopped ({why}); new worker "
+                                         f"processes are being started: retry after {self.settings.retry_after} s",
+                                         self.settings.retry_after) from None
+        status, payload, solvers = outcome
+        if on_demand:
+            self._solvers[solvers["pid"]] = solvers
         if status == "invalid":
             raise InvalidInputError(payload)
         if status == "not_found":
@@ -347,21 +418,50 @@ class PlanEngine:
                 raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after)
             pool = self._pools.get(kind)
             if pool is None:
-                n = self.settings.max_concurrent_solves if kind == "solver" else 1
-                prebuild = kind == "solver" and self.settings.warm_cache
+                n = self._size(kind)
                 # the processes are spawned by submit(), always from the event loop's thread: the kernel's
                 # parent-death signal (which watches that thread) is used when it is the main thread
-                main_thread = threading.current_thread() is threading.main_thread()
+                init = WorkerInit(*self._init, solver_cache=self.settings.solver_cache,
+                                  prebuild=kind == "solver" and self.settings.warm_cache,
+                                  parent_main_thread=threading.current_thread() is threading.main_thread())
                 pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                                           initializer=_init_worker, initargs=(*self._init, prebuild, main_thread))
+                                           initializer=_init_worker, initargs=(init,))
                 self._pools[kind] = pool
             return pool
 
-    def _drop_pool(self, kind: str, pool: ProcessPoolExecutor) -> None:
+    def _size(self, kind: str) -> int:
+        return self.settings.max_concurrent_solves if kind == "solver" else 1
+
+    def _spawn(self, kind: str, pool: ProcessPoolExecutor) -> None:
+        """Start the pool's processes now (they import gaitlib and open the library) instead of on first use."""
+        self._started[kind] = [pool.submit(_ping) for _ in range(self._size(kind))]
+        for f in self._started[kind]:
+            f.add_done_callback(lambda f: f.exception())
+
+    def _replace_pool(self, kind: str, broken: ProcessPoolExecutor) -> ProcessPoolExecutor:
+        """A process of ``broken`` died (ProcessPoolExecutor then fails every task): put a new pool in its
+        place and start its processes at once, so capacity is back as soon as they have started."""
         with self._lock:
-            if self._pools.get(kind) is pool:
+            if self._pools.get(kind) is broken:
                 del self._pools[kind]
-        pool.shutdown(wait=False, cancel_futures=True)
+                if kind == "solver":
+                    self._solvers.clear()
+        broken.shutdown(wait=False, cancel_futures=True)
+        pool = self._pool(kind)
+        if not self._started.get(kind) or all(f.done() for f in self._started[kind]):
+            self._spawn(kind, pool)
+        return pool
+
+    def _solver_built(self, steps: int) -> bool:
+        """Every solver process is known to hold the (29) solver of ``steps`` (from its last answer)."""
+        pool = self._pools.get("solver")
+        pids = set((getattr(pool, "_processes", None) or {}).keys()) if pool is not None else set()
+        known = [self._solvers.get(pid) for pid in pids]
+        return len(pids) == self._size("solver") and all(k is not None and steps in k["steps"] for k in known)
+
+    def solver_processes(self) -> list[dict[str, Any]]:
+        """The built solvers of each solver process, as of its last answer (for /v1/ready)."""
+        return [self._solvers[pid] for pid in sorted(self._solvers)]
 
     def start(self) -> None:
         """Start the worker processes and the warm-up (call from inside the running event loop); after
@@ -369,11 +469,7 @@ class PlanEngine:
         with self._lock:
             self._closed = False
         for kind in ("composer", "solver"):
-            pool = self._pool(kind)
-            n = self.settings.max_concurrent_solves if kind == "solver" else 1
-            self._started[kind] = [pool.submit(_ping) for _ in range(n)]  # spawns the processes now
-            for f in self._started[kind]:
-                f.add_done_callback(lambda f: f.exception())
+            self._spawn(kind, self._pool(kind))
         if self.warm.state == "pending":
             self.warm.task = asyncio.get_running_loop().create_task(self._warm_up())
 

@@ -24,6 +24,7 @@ __all__ = [
     "HealthPublic",
     "ReadyPublic",
     "CacheStatusPublic",
+    "SolverProcessPublic",
     "MethodSupportPublic",
     "LibraryPublic",
     "GaitPublic",
@@ -128,6 +129,16 @@ class CacheStatusPublic(BaseModel):
     warm_seconds: float | None = Field(description="how long the warm-up took (null while it runs)")
 
 
+class SolverProcessPublic(BaseModel):
+    """The (29) solvers one solver process holds, as of its last answer."""
+
+    pid: int
+    built: int = Field(description="solvers held now (at most capacity)")
+    capacity: int = Field(description="the solver cache's size (GAITLIB_SOLVER_CACHE)")
+    builds: int = Field(description="solvers built since the process started (a rebuild after eviction counts)")
+    steps: list[int] = Field(description="the N of the solvers held, least recently used first")
+
+
 class ReadyPublic(BaseModel):
     """Readiness: the library is loaded and verified; plans can be answered."""
 
@@ -135,11 +146,14 @@ class ReadyPublic(BaseModel):
     library_version: str
     speeds: int = Field(description="grid speeds in the library")
     cache: CacheStatusPublic
+    solvers: list[SolverProcessPublic] = Field(
+        description="per solver process that has answered since it started: its built (29) solvers")
 
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "ready": True, "library_version": "20260101T000000000000Z-7e081b84c7fea6b4", "speeds": 16,
         "cache": {"entries": 960, "capacity": 4096, "hits": 120, "misses": 7, "warm_up": "done", "warmed": 960,
-                  "warm_total": 960, "warm_seconds": 71.2}}]})
+                  "warm_total": 960, "warm_seconds": 71.2},
+        "solvers": [{"pid": 4242, "built": 2, "capacity": 2, "builds": 3, "steps": [3, 5]}]}]})
 
 
 # ------------------------------------------------------------------------------------------------ library

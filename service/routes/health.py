@@ -7,7 +7,7 @@ from fastapi import APIRouter
 from gaitlib import __version__
 
 from ..deps import EngineDep, LibraryDep
-from ..schemas import CacheStatusPublic, HealthPublic, ReadyPublic
+from ..schemas import CacheStatusPublic, HealthPublic, ReadyPublic, SolverProcessPublic
 
 router = APIRouter(tags=["health"])
 
@@ -27,4 +27,5 @@ async def ready(library: LibraryDep, engine: EngineDep) -> ReadyPublic:
                        cache=CacheStatusPublic(entries=engine.cache_entries, capacity=engine.settings.cache_size,
                                                hits=engine.hits, misses=engine.misses,
                                                warm_up=w.state, warmed=w.done, warm_total=w.total,
-                                               warm_seconds=w.seconds))
+                                               warm_seconds=w.seconds),
+                       solvers=[SolverProcessPublic(**p) for p in engine.solver_processes()])
