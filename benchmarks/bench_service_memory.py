@@ -2,7 +2,7 @@
 
     python benchmarks/bench_service_memory.py [--library PATH] [--solver-cache K ...] [--max-steps 10]
 
-For each solver-cache size K (``GAITLIB_SOLVER_CACHE``; default: 2 and 16, i.e. the service's default and a
+For each solver-cache size K (``GAITLIB_SOLVER_CACHE``; default: 2 and 10, i.e. the service's default and a
 cache that keeps every N), one ``python -m service`` with one solver process and no warm-up is started, and
 one off-grid same-surface plan is asked for each N = 1..max_steps in turn (each builds the (29) solver of its
 N unless it is cached). After each answer the resident set size (VmRSS) of every worker process of the service
@@ -93,7 +93,7 @@ def run(library: str | None, cache: int, max_steps: int) -> list[tuple[int, floa
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--library", help="orbit library (default: the shipped one)")
-    ap.add_argument("--solver-cache", type=int, nargs="+", default=[2, 16], metavar="K")
+    ap.add_argument("--solver-cache", type=int, nargs="+", default=[2, 10], metavar="K")
     ap.add_argument("--max-steps", type=int, default=10)
     args = ap.parse_args()
     results = {k: run(args.library, k, args.max_steps) for k in args.solver_cache}

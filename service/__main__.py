@@ -3,7 +3,8 @@
 Settings come from the flags below, else from GAITLIB_* environment variables, else the defaults of
 :class:`service.config.ServiceSettings`. The library is opened and verified before the server starts; a
 missing, corrupted or mismatched library stops the start with a message on stderr and exit status 1
-(exit status 2: invalid flags or settings, a missing or unreadable --params-file/--settings-file).
+(exit status 2: invalid flags or settings, a missing or unreadable --params-file/--settings-file; exit status
+3: the address cannot be listened on, e.g. the port is in use, found before anything else is started).
 
 SIGTERM or SIGINT (Ctrl-C) shut the server down gracefully (requests in flight are answered, worker processes
 stopped) and the exit status is 0, with one worker process or several.
@@ -15,13 +16,17 @@ import argparse
 import logging
 import os
 import signal
+import socket
 import sys
+import time
 from collections.abc import Sequence
 from types import FrameType
 from typing import Any
 
-EXIT_OK, EXIT_LIBRARY, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_LIBRARY, EXIT_USAGE, EXIT_LISTEN = 0, 1, 2, 3
 PROG = "gaitlib-service"
+
+log = logging.getLogger("service")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -44,6 +49,8 @@ def _parser() -> argparse.ArgumentParser:
     a("--build-timeout", type=float, metavar="SECONDS",
       help="added to the time limit while a solver for the request's N may still be built (default 60)")
     a("--max-body-bytes", type=int, help="largest request body; beyond it 413 (default 16384)")
+    a("--request-timeout", type=float, metavar="SECONDS",
+      help="time a client has to send a request's head, then its body; beyond it 408 (default 10)")
     a("--max-steps", type=int, help="most transition steps a request may ask for (default 10)")
     a("--cache-size", type=int, help="plans kept in each worker's LRU cache (default 4096)")
     a("--no-warm-cache", dest="warm_cache", action="store_const", const=False,
@@ -53,17 +60,16 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _hint(exc: Exception) -> str:
-    from gaitlib.library import LibraryCorruptError, LibraryMismatchError
-
-    if isinstance(exc, LibraryCorruptError):
-        return "the library is damaged: rebuild it with `python -m precompute` (see README) or point " \
-               "GAITLIB_LIBRARY_PATH at a good copy"
-    if isinstance(exc, LibraryMismatchError):
-        return "the library was made for other robot parameters or problem settings than the service expects: " \
-               "rebuild it for these parameters, or pass the library's own with --params-file/--settings-file"
-    return "build one with `python -m precompute --out DIR` (see README) and pass --library DIR or set " \
-           "GAITLIB_LIBRARY_PATH"
+def _can_listen(host: str, port: int) -> str | None:
+    """None if ``host:port`` can be bound now (as uvicorn will bind it), else why not."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, port))
+        except OSError as exc:
+            return exc.strerror or str(exc)
+    return None
 
 
 def _exit_cleanly(signum: int, frame: FrameType | None) -> None:
@@ -98,27 +104,41 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: invalid settings:\n" + "\n".join(lines), file=sys.stderr)
         return EXIT_USAGE
     logging.basicConfig(level=settings.log_level.upper(), format="%(levelname)s:     %(name)s: %(message)s")
+    why = _can_listen(settings.host, settings.port)
+    if why is not None:
+        print(f"{PROG}: cannot listen on {settings.host}:{settings.port}: {why} (choose another with --port or "
+              f"GAITLIB_PORT, or stop what uses it)", file=sys.stderr)
+        return EXIT_LISTEN
 
-    from .app import create_app, load_library
+    from .app import create_app, library_hint, load_library
 
+    t0 = time.perf_counter()
+    log.info("opening and verifying the orbit library at %s (checksums, manifest, digest, parameters)",
+             settings.library_path)
     try:
         library = load_library(settings)
     except (GaitlibError, OSError, ValueError) as exc:
         print(f"{PROG}: cannot start: the orbit library at {settings.library_path} cannot be served: {exc}\n"
-              f"{PROG}: {_hint(exc)}", file=sys.stderr)
+              f"{PROG}: {library_hint(exc)}", file=sys.stderr)
         return EXIT_LIBRARY
+    log.info("library %s verified in %.1f s: %d speeds %g..%g m/s", library.path.name, time.perf_counter() - t0,
+             len(library.speeds), *library.speed_range)
 
     import uvicorn
 
+    from .protocol import TimedH11Protocol
+
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, _exit_cleanly)
+    os.environ.update(settings.to_env())  # GAITLIB_REQUEST_TIMEOUT for the protocol; the workers' settings
+    log.info("starting %d uvicorn worker process%s on http://%s:%d", settings.workers,
+             "" if settings.workers == 1 else "es", settings.host, settings.port)
     if settings.workers == 1:
         uvicorn.run(create_app(settings, library=library), host=settings.host, port=settings.port,
-                    log_level=settings.log_level)
+                    log_level=settings.log_level, http=TimedH11Protocol)
     else:  # each worker process builds its own app from the environment
-        os.environ.update(settings.to_env())
         uvicorn.run("service.app:create_app", factory=True, host=settings.host, port=settings.port,
-                    workers=settings.workers, log_level=settings.log_level)
+                    workers=settings.workers, log_level=settings.log_level, http=TimedH11Protocol)
     return EXIT_OK
 
 

@@ -16,8 +16,10 @@ from fastapi import FastAPI, Request
 from fastapi.openapi.docs import get_swagger_ui_html, get_swagger_ui_oauth2_redirect_html
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import HTMLResponse
+from pydantic import ValidationError
 
 from gaitlib import __version__
+from gaitlib.errors import GaitlibError
 from gaitlib.library import LibraryMismatchError, OrbitLibrary
 
 from .config import ServiceSettings
@@ -27,7 +29,7 @@ from .lifetime import die_with_parent
 from .routes import gaits, health, plans
 from .routes import library as library_routes
 
-__all__ = ["create_app", "load_library"]
+__all__ = ["create_app", "load_library", "library_hint"]
 
 log = logging.getLogger("service")
 
@@ -55,12 +57,50 @@ def load_library(settings: ServiceSettings) -> OrbitLibrary:
     return OrbitLibrary.open(settings.library_path, params=settings.robot_params(), settings=settings.gait_settings())
 
 
+def library_hint(exc: Exception) -> str:
+    """What to do about a library that cannot be served."""
+    from gaitlib.library import LibraryCorruptError, LibraryMismatchError
+
+    if isinstance(exc, LibraryCorruptError):
+        return "the library is damaged: rebuild it with `python -m precompute` (see README) or point " \
+               "GAITLIB_LIBRARY_PATH at a good copy"
+    if isinstance(exc, LibraryMismatchError):
+        return "the library was made for other robot parameters or problem settings than the service expects: " \
+               "rebuild it for these parameters, or pass the library's own with --params-file/--settings-file"
+    return "build one with `python -m precompute --out DIR` (see README) and pass --library DIR or set " \
+           "GAITLIB_LIBRARY_PATH"
+
+
+STARTUP_FAILURE = 3  # uvicorn's exit status of a worker that cannot start (uvicorn.config.STARTUP_FAILURE)
+
+
+def _from_environment() -> tuple[ServiceSettings, OrbitLibrary]:
+    """Settings from GAITLIB_* and the library they name, or exit with STARTUP_FAILURE saying why."""
+    try:
+        settings = ServiceSettings()
+    except ValidationError as exc:
+        log.error("invalid GAITLIB_* settings: %s", exc)
+        raise SystemExit(STARTUP_FAILURE) from None
+    try:
+        return settings, load_library(settings)
+    except (GaitlibError, OSError, ValueError) as exc:
+        log.error("cannot start: the orbit library at %s (GAITLIB_LIBRARY_PATH) cannot be served: %s; %s",
+                  settings.library_path, exc, library_hint(exc))
+        raise SystemExit(STARTUP_FAILURE) from None
+
+
 def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary | None = None) -> FastAPI:
     """The service for ``settings`` (default: from the environment), serving ``library`` (default: the one at
-    ``settings.library_path``, opened and verified here, so a bad library fails the start)."""
+    ``settings.library_path``, opened and verified here, so a bad library fails the start).
+
+    Without arguments this is the factory of ``uvicorn --factory service.app:create_app``: settings that are
+    invalid or a library that cannot be served are logged and end the process with status 3, uvicorn's
+    start-up failure, on which its supervisor (``--workers N``) stops instead of restarting the worker.
+    """
     if multiprocessing.parent_process() is not None:  # a worker process of uvicorn's supervisor (--workers N)
         die_with_parent()
-    settings = settings or ServiceSettings()
+    if settings is None:
+        settings, library = _from_environment()
     params, gait_settings = settings.robot_params(), settings.gait_settings()
     if library is None:
         library = load_library(settings)
@@ -90,7 +130,7 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
         app.include_router(router, prefix="/v1")
     _install_docs(app)
     install_error_handlers(app)
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes, timeout=settings.request_timeout)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
 

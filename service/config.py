@@ -17,6 +17,8 @@ from gaitlib.parameters import BipedParams
 from gaitlib.settings import GaitSettings
 from gaitlib.transitions import MAX_STEPS
 
+from .protocol import REQUEST_TIMEOUT
+
 __all__ = ["ServiceSettings"]
 
 
@@ -42,6 +44,9 @@ class ServiceSettings(BaseSettings):
             the request's N (it has not answered for that N since it started, or evicted it): building takes
             0.5 s for N = 1 to about 10 s for N = 10 on an idle 2-core machine [s].
         max_body_bytes: largest request body accepted; beyond it 413.
+        request_timeout: seconds a client has to send a request's head (from the connection's opening or the
+            previous response; beyond it 408 and the connection is closed, see :mod:`service.protocol`) and
+            then its body (beyond it 408) [s].
         max_steps: largest number of transition steps a request may ask for.
         cache_size: plans kept in the per-process LRU cache.
         warm_cache: compose every grid pair and method in the background at start-up (same-surface plans
@@ -65,6 +70,7 @@ class ServiceSettings(BaseSettings):
     solver_cache: int = Field(default=2, ge=1, le=MAX_STEPS)
     build_timeout: float = Field(default=60.0, ge=0, le=3600)
     max_body_bytes: int = Field(default=16 * 1024, ge=64, le=16 * 1024 * 1024)
+    request_timeout: float = Field(default=REQUEST_TIMEOUT, gt=0, le=3600)
     max_steps: int = Field(default=MAX_STEPS, ge=1, le=MAX_STEPS)
     cache_size: int = Field(default=4096, ge=0, le=1_000_000)
     warm_cache: bool = True

@@ -21,7 +21,10 @@ Which requests are on demand mirrors ``Planner.plan`` (see :func:`solved_on_dema
 from __future__ import annotations
 
 import asyncio
+import ctypes
+import ctypes.util
 import functools
+import gc
 import logging
 import multiprocessing
 import os
@@ -161,7 +164,18 @@ def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -
         _steps_built.move_to_end(steps)
         while len(_steps_built) > (after.maxsize or len(_steps_built)):
             _steps_built.popitem(last=False)
+    if after.misses > before.misses and before.currsize == before.maxsize:  # a solver was evicted
+        _release_freed_memory()
     return status, payload, _solvers()
+
+
+def _release_freed_memory() -> None:
+    """Give the memory of an evicted solver back to the system: glibc keeps freed heap pages otherwise (a
+    solver process that built N = 1..10 with two solvers kept: 2.0 GB without this, 1.6 GB with it)."""
+    try:
+        ctypes.CDLL(ctypes.util.find_library("c")).malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: nothing to do
+        pass
 
 
 def _plan(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any]:
@@ -184,11 +198,16 @@ def _plan(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[st
 
 
 # ------------------------------------------------------------------------------------ service side
-def _deaths(pool: ProcessPoolExecutor) -> str:
-    """How the pool's processes ended, e.g. 'process 123 killed by SIGKILL' (ProcessPoolExecutor keeps no
-    public record of it)."""
+def _deaths(pool: ProcessPoolExecutor, wait: float = 2.0) -> str:
+    """How the processes of a broken pool ended, e.g. 'process 123 killed by SIGKILL' (ProcessPoolExecutor
+    keeps no public record of it). The pool terminates its other processes as it breaks; their exit statuses
+    are waited for up to ``wait`` seconds (the pool's own thread may be reaping them at the same moment)."""
+    processes = dict(getattr(pool, "_processes", None) or {})
+    deadline = time.monotonic() + wait
+    while any(p.exitcode is None for p in processes.values()) and time.monotonic() < deadline:
+        time.sleep(0.05)
     ends = []
-    for pid, p in (getattr(pool, "_processes", None) or {}).items():
+    for pid, p in processes.items():
         code = p.exitcode
         if code is not None and code < 0:
             ends.append(f"process {pid} killed by {signal.Signals(-code).name}")
@@ -385,7 +404,7 @@ class PlanEngine:
         except (BrokenProcessPool, RuntimeError) as exc:  # RuntimeError: submit after shutdown
             if self._closed:
                 raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after) from None
-            why = _deaths(pool)
+            why = await asyncio.to_thread(_deaths, pool)
             log.error("the %s worker process stopped while planning %s (%s): %r; replacing the pool", kind, key,
                       why, exc)
             self._replace_pool(kind, pool)
@@ -489,6 +508,15 @@ class PlanEngine:
             await asyncio.to_thread(p.join, max(0.0, deadline - time.monotonic()))
             if p.is_alive():
                 p.terminate()
+        # the pools' queues hold multiprocessing semaphores, registered with the resource tracker until they
+        # are garbage collected: collect them now. A uvicorn worker of --workers N ends by re-raising SIGTERM,
+        # which skips the exit-time clean-up, and the tracker would then report them as leaked
+        for pool in pools:
+            await asyncio.to_thread(pool.shutdown, wait=True)
+        pools.clear()
+        processes.clear()
+        self._started.clear()
+        gc.collect()
 
     def warm_keys(self) -> list[PlanKey]:
         lib = self.library

@@ -16,6 +16,7 @@ field, the allowed values and the value given.
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 from typing import Any
@@ -187,11 +188,13 @@ def error_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
 
 
 class BodySizeLimit:
-    """Pure ASGI middleware: a request body over ``max_bytes`` is answered 413 before the app reads it."""
+    """Pure ASGI middleware: a request body over ``max_bytes`` is answered 413 before the app reads it, and one
+    that has not wholly arrived ``timeout`` seconds after its head is answered 408."""
 
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, max_bytes: int, timeout: float) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        self.timeout = timeout
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -210,18 +213,25 @@ class BodySizeLimit:
                                          "bytes accepted")
             return
         chunks, total, more = [], 0, True
-        while more:
-            message = await receive()
-            if message["type"] != "http.request":  # disconnect
-                return
-            chunk = message.get("body", b"")
-            total += len(chunk)
-            if total > self.max_bytes:
-                await self._reply(send, 413, f"request body too large: more than {self.max_bytes} bytes; at most "
-                                             f"{self.max_bytes} bytes accepted")
-                return
-            chunks.append(chunk)
-            more = message.get("more_body", False)
+        try:
+            async with asyncio.timeout(self.timeout):
+                while more:
+                    message = await receive()
+                    if message["type"] != "http.request":  # disconnect
+                        return
+                    chunk = message.get("body", b"")
+                    total += len(chunk)
+                    if total > self.max_bytes:
+                        await self._reply(send, 413, f"request body too large: more than {self.max_bytes} bytes; "
+                                                     f"at most {self.max_bytes} bytes accepted")
+                        return
+                    chunks.append(chunk)
+                    more = message.get("more_body", False)
+        except TimeoutError:
+            expected = f" of the {length} announced" if length is not None else ""
+            await self._reply(send, 408, f"the request body did not arrive within {self.timeout:g} s (GAITLIB_REQUEST_"
+                                         f"TIMEOUT): {total} bytes{expected} came")
+            return
         body, sent = b"".join(chunks), False
 
         async def replay() -> Message:

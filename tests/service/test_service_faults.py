@@ -7,11 +7,25 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
+import subprocess
+import sys
+import time
 from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import pytest
-from _service_support import HTTP_TIMEOUT, NO_LIMIT, alive, descendants, run_server, wait_for
+from _service_support import (
+    HTTP_TIMEOUT,
+    NO_LIMIT,
+    START_TIMEOUT,
+    alive,
+    descendants,
+    free_port,
+    run_server,
+    service_env,
+    wait_for,
+)
 
 KILL_GUARD = 60.0  # [s] hang guard: the children of a killed service are gone long before
 
@@ -99,3 +113,64 @@ def test_killed_solver_process_costs_one_request_and_the_next_is_answered(librar
         (new,) = _ready(server)["solvers"]
         assert new["pid"] != solver["pid"]
     assert "Traceback" not in server.output().split("replacing the pool")[0]
+
+
+# ----------------------------------------------------------------------------------- start and stop
+def test_port_in_use_is_one_clear_line_and_exit_3_before_the_start_up(library_path):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        r = subprocess.run([sys.executable, "-m", "service", "--port", str(port)], env=service_env(library_path),
+                           capture_output=True, text=True, timeout=START_TIMEOUT)
+    assert r.returncode == 3, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"cannot listen on 127.0.0.1:{port}" in lines[0] and "in use" in lines[0], r.stderr
+    assert "Traceback" not in r.stderr and "verifying" not in r.stderr  # refused before opening the library
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("workers", [1, 2])
+def test_shutdown_leaks_no_semaphore(library_path, tmp_path, workers):
+    with run_server(library_path, tmp_path, workers=workers, solve_timeout=NO_LIMIT) as server:
+        assert _same_surface(server, 0.285).status_code == 200  # the solver processes have worked
+        server.process.send_signal(signal.SIGTERM)
+        assert server.process.wait(timeout=START_TIMEOUT) == 0
+        time.sleep(1.0)  # the resource tracker reports leaks as it exits, after the service
+    assert "leaked semaphore" not in server.output() and "resource_tracker" not in server.output(), server.output()
+
+
+@pytest.mark.slow
+def test_uvicorn_factory_on_a_missing_library_stops_instead_of_restarting_workers(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "uvicorn", "--factory", "service.app:create_app", "--workers", "4",
+                        "--port", str(free_port())], env=service_env(tmp_path / "nowhere"), capture_output=True,
+                       text=True, timeout=START_TIMEOUT)
+    assert "cannot start" in r.stderr and "nowhere" in r.stderr and "precompute" in r.stderr, r.stderr[-3000:]
+    assert "failed to start, stopping the parent process" in r.stderr, r.stderr[-3000:]
+    assert r.stderr.count("cannot start") <= 4, "a worker was restarted"
+
+
+# ----------------------------------------------------------------------------------- slow clients
+def _exchange(base_url: str, data: bytes) -> bytes:
+    """Send ``data`` on a new connection and read until the server closes it (hang guard HTTP_TIMEOUT)."""
+    host, port = base_url.removeprefix("http://").split(":")
+    with socket.create_connection((host, int(port)), timeout=HTTP_TIMEOUT) as sock:
+        sock.sendall(data)
+        got = b""
+        while chunk := sock.recv(65536):
+            got += chunk
+    return got
+
+
+@pytest.mark.slow
+def test_half_sent_request_is_answered_408_and_closed(library_path, tmp_path):
+    with run_server(library_path, tmp_path, request_timeout=1, warm_cache="false") as server:
+        head = _exchange(server.base_url, b"POST /v1/plans HTTP/1.1\r\nHost: localhost\r\nContent-Ty")
+        assert head.startswith(b"HTTP/1.1 408"), head
+        body = _exchange(server.base_url, b"POST /v1/plans HTTP/1.1\r\nHost: localhost\r\nContent-Type: "
+                                          b"application/json\r\nContent-Length: 60\r\n\r\n{\"v1\": 0.28")
+        assert body.startswith(b"HTTP/1.1 408"), body
+        assert b"request body did not arrive within 1 s" in body and b"11 bytes of the 60 announced" in body
+        assert _exchange(server.base_url, b"") == b""  # a connection that sends nothing is closed too
+        r = httpx.post(f"{server.base_url}/v1/plans", json={"v1": 0.28, "v2": 0.30}, timeout=HTTP_TIMEOUT)
+        assert r.status_code == 200  # and the service goes on answering
