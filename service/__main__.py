@@ -131,8 +131,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, _exit_cleanly)
     os.environ.update(settings.to_env())  # GAITLIB_REQUEST_TIMEOUT for the protocol; the workers' settings
-    log.info("starting %d uvicorn worker process%s on http://%s:%d", settings.workers,
-             "" if settings.workers == 1 else "es", settings.host, settings.port)
+    log.info("starting uvicorn on http://%s:%d (%s)", settings.host, settings.port,
+             "in this process" if settings.workers == 1 else f"{settings.workers} worker processes")
     if settings.workers == 1:
         uvicorn.run(create_app(settings, library=library), host=settings.host, port=settings.port,
                     log_level=settings.log_level, http=TimedH11Protocol)

@@ -453,9 +453,19 @@ class PlanEngine:
 
     def _spawn(self, kind: str, pool: ProcessPoolExecutor) -> None:
         """Start the pool's processes now (they import gaitlib and open the library) instead of on first use."""
-        self._started[kind] = [pool.submit(_ping) for _ in range(self._size(kind))]
+        n, t0 = self._size(kind), time.perf_counter()
+        log.info("starting %d %s process%s", n, kind, "" if n == 1 else "es")
+        self._started[kind] = [pool.submit(_ping) for _ in range(n)]
+        left = [n]
+
+        def done(f: Future[int]) -> None:
+            if f.exception() is None:
+                left[0] -= 1
+                if left[0] == 0:
+                    log.info("the %s process%s started in %.1f s", kind, "" if n == 1 else "es",
+                             time.perf_counter() - t0)
         for f in self._started[kind]:
-            f.add_done_callback(lambda f: f.exception())
+            f.add_done_callback(done)
 
     def _replace_pool(self, kind: str, broken: ProcessPoolExecutor) -> ProcessPoolExecutor:
         """A process of ``broken`` died (ProcessPoolExecutor then fails every task): put a new pool in its
@@ -527,12 +537,17 @@ class PlanEngine:
     async def _warm_up(self) -> None:
         keys = self.warm_keys()
         self.warm.total = len(keys)
-        try:  # the composer process starts (imports, opens the library) before the clock runs
-            await asyncio.wait_for(asyncio.gather(*map(asyncio.wrap_future, self._started.get("composer", []))),
-                                   WARM_STEP_TIMEOUT)
+        # the worker processes start (import, open the library, build the solver of the library's N) before the
+        # clock runs and before the warm-up takes a core: on a 2-core machine the solver processes would
+        # otherwise start several seconds later, and the first on-demand request with them
+        started = [f for kind in ("composer", "solver") for f in self._started.get(kind, [])]
+        try:
+            await asyncio.wait_for(asyncio.gather(*map(asyncio.wrap_future, started)), WARM_STEP_TIMEOUT)
         except Exception as exc:
-            log.error("warm-up: the composer process did not start: %r", exc)
+            log.error("warm-up: the worker processes did not start: %r", exc)
         self.warm.state = "running"
+        log.info("warm-up: composing %d grid plans in the background (budget %g s)", len(keys),
+                 self.settings.warm_budget)
         t0 = time.perf_counter()
         tried = failures = refused = 0
         budget = self.settings.warm_budget

@@ -1,0 +1,79 @@
+"""Start-up of the planning service: time from ``python -m service`` to its answers, on a real process.
+
+    python benchmarks/bench_service_start.py [--library PATH] [--runs 3] [--workers 1]
+
+Per run: the time until /v1/ready answers 200, until a first on-demand same-surface plan is answered (the
+solver processes have started and built the solver of the library's N), and until the warm-up has composed
+every grid plan. Printed: each run and the medians, with the load average at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import statistics
+import subprocess
+import sys
+import time
+
+import httpx
+
+GUARD = 900.0  # [s] hang guard of each stage
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _until(what: str, t0: float, probe: object) -> float:
+    while time.monotonic() - t0 < GUARD:
+        try:
+            if probe():  # type: ignore[operator]
+                return time.monotonic() - t0
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.05)
+    raise SystemExit(f"{what}: not within {GUARD} s")
+
+
+def run(library: str | None, workers: int) -> tuple[float, float, float]:
+    port = _free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GAITLIB_")}
+    if library:
+        env["GAITLIB_LIBRARY_PATH"] = library
+    base = f"http://127.0.0.1:{port}"
+    t0 = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "service", "--port", str(port), "--workers", str(workers),
+                             "--log-level", "warning", "--solve-timeout", str(GUARD)], env=env)
+    try:
+        ready = _until("ready", t0, lambda: httpx.get(f"{base}/v1/ready", timeout=GUARD).status_code == 200)
+        v_f = httpx.get(f"{base}/v1/library", timeout=GUARD).json()["v_f"]
+        first = _until("first on-demand plan", t0, lambda: httpx.post(
+            f"{base}/v1/plans", json={"v1": 0.2855, "v2": v_f}, timeout=GUARD).status_code == 200)
+        warm = _until("warm-up", t0, lambda: httpx.get(f"{base}/v1/ready", timeout=GUARD).json()["cache"]["warm_up"]
+                      in ("done", "stopped", "failed"))
+    finally:
+        proc.terminate()
+        proc.wait(timeout=60)
+    return ready, first, warm
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--library", help="orbit library (default: the shipped one)")
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--workers", type=int, default=1)
+    args = ap.parse_args()
+    rows = [run(args.library, args.workers) for _ in range(args.runs)]
+    print(f"\n{'run':>4}  {'ready [s]':>9}  {'first on-demand plan [s]':>24}  {'warm-up done [s]':>16}")
+    for i, (r, f, w) in enumerate(rows, 1):
+        print(f"{i:>4}  {r:>9.2f}  {f:>24.2f}  {w:>16.2f}")
+    med = [statistics.median(c) for c in zip(*rows, strict=True)]
+    print(f"{'med':>4}  {med[0]:>9.2f}  {med[1]:>24.2f}  {med[2]:>16.2f}   (load {os.getloadavg()[0]:.2f})")
+
+
+if __name__ == "__main__":
+    main()
