@@ -146,6 +146,11 @@ def build_parser() -> argparse.ArgumentParser:
                         f"(default: the number of CPUs, {os.cpu_count()})")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="use the existing Dask cluster at ADDRESS (e.g. tcp://host:8786) instead of a local one")
+    p.add_argument("--rebuild", action="store_true",
+                   help="solve and publish even if the current version was made from this spec with this code "
+                        "(otherwise such a run solves nothing and adds no version)")
+    p.add_argument("--keep", type=_int_in(1, None), default=None, metavar="N",
+                   help="after the job keep only the newest N versions (never removing current; default: all)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or progress lines")
     p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, type=str.upper,
                    help="logging to stderr (default INFO)")
@@ -166,7 +171,8 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
                            **({"params": args.params} if args.params is not None else {}))
     except InvalidInputError as exc:  # the checks above should have caught it; say it in the spec's words
         p.error(str(exc))
-    return JobConfig(spec=spec, out=args.out, workers=args.workers, scheduler=args.scheduler)
+    return JobConfig(spec=spec, out=args.out, workers=args.workers, scheduler=args.scheduler,
+                     rebuild=args.rebuild, keep=args.keep)
 
 
 def _setup_logging(level: str, console: Any | None) -> None:
@@ -199,7 +205,11 @@ def _setup_logging(level: str, console: Any | None) -> None:
 def summary(result: JobResult) -> str:
     """The table printed at the end of a job."""
     lines = []
-    if result.version is not None:
+    if result.up_to_date and result.version is not None:
+        lines.append(f"orbit library {result.spec.key()} at {result.out} is up to date (current -> "
+                     f"{result.version.relative_to(result.out)}, made from this spec with this code): nothing "
+                     f"solved, no new version; --rebuild solves it again")
+    elif result.version is not None:
         lines.append(f"orbit library {result.spec.key()} published at {result.out} "
                      f"(current -> {result.version.relative_to(result.out)})")
     else:
@@ -215,6 +225,8 @@ def summary(result: JobResult) -> str:
         med = f"{statistics.median(times):.3f}" if times else "-"
         lines.append(f"{kind:<14}{c.total:>7}{c.found:>7}{c.failed:>8}{c.skipped:>9}{c.errors:>8}{c.reused:>8}"
                      f"{c.solved:>8}{med:>18}")
+    for old in result.removed:
+        lines.append(f"removed old version {old.relative_to(result.out)} (--keep)")
     lines.append(f"wall time {result.wall_time:.1f} s on {result.executor}")
     return "\n".join(lines)
 

@@ -17,6 +17,11 @@ records are still the same, so a re-solved gait can never be mixed with entries 
 When every entry is in, :func:`gaitlib.library.publish` writes a new version and switches ``current`` to
 it; then the staging directory is removed.
 
+A job whose library is already current (its ``current`` version was made from the same spec with the same
+code: the version's name ends with :meth:`LibrarySpec.key`, which hashes the spec, the schema and gaitlib's
+version and sources, and it opens and verifies) solves nothing and publishes no identical version, unless
+``rebuild`` is set. ``keep`` removes the oldest versions beyond the newest ``keep`` (never ``current``).
+
 Interrupted (SIGINT, SIGTERM; see :mod:`precompute.interrupt`), the job publishes nothing and stages nothing
 that comes back after the signal (it may have been cut short); it raises
 :class:`~precompute.interrupt.JobInterrupted`.
@@ -70,12 +75,16 @@ class JobConfig:
         out: the library directory (``current``, ``versions/``, ``staging/`` live inside).
         workers: worker processes; 1 runs serially in-process without Dask; None means ``os.cpu_count()``.
         scheduler: address of an existing Dask scheduler (then ``workers`` must be None).
+        rebuild: solve and publish even if the current version was made from this spec with this code.
+        keep: after the job, keep only the newest ``keep`` versions (the current one always); None keeps all.
     """
 
     spec: LibrarySpec
     out: Path
     workers: int | None = None
     scheduler: str | None = None
+    rebuild: bool = False
+    keep: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
@@ -84,6 +93,8 @@ class JobConfig:
         if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
                                          or self.workers < 1):
             raise InvalidInputError(f"workers must be an integer >= 1, got {self.workers!r}")
+        if self.keep is not None and (isinstance(self.keep, bool) or not isinstance(self.keep, int) or self.keep < 1):
+            raise InvalidInputError(f"keep must be an integer >= 1 (versions kept), got {self.keep!r}")
 
     @property
     def n_workers(self) -> int:
@@ -128,9 +139,12 @@ class JobResult:
     failures: list[TaskFailure]
     wall_time: float  # [s]
     version: Path | None = None  # the published version directory, None if nothing was published
+    up_to_date: bool = False  # the current version was made from this spec and code: nothing was solved
+    removed: list[Path] = field(default_factory=list)  # old versions removed (``keep``)
 
     @property
     def published(self) -> bool:
+        """A complete library of this spec is current: published by this run, or already up to date."""
         return self.version is not None
 
 
@@ -190,6 +204,39 @@ def _remove_stale_partials(out: Path) -> None:
     for p in versions.glob(".*.partial"):
         log.warning("removing %s, left by a publish that was interrupted", p)
         shutil.rmtree(p, ignore_errors=True)
+
+
+def current_version_of(out: Path, spec: LibrarySpec) -> Path | None:
+    """The current version at ``out`` if it was made from ``spec`` with this code and verifies, else None."""
+    from gaitlib.library import LibraryError, OrbitLibrary
+
+    if not (out / "current").exists():
+        return None
+    try:
+        version = OrbitLibrary.open(out).path
+    except LibraryError as exc:
+        log.warning("the current version at %s cannot be used (%s): building a new one", out, exc)
+        return None
+    return out / "versions" / version.name if version.name.endswith(f"-{spec.key()}") else None
+
+
+def prune_versions(out: Path, keep: int) -> list[Path]:
+    """Remove the oldest versions at ``out`` beyond the newest ``keep``; the current one is never removed.
+
+    A reader that still has a removed version open loses it: keep at least 2 where readers may hold the
+    previous version while a new one is published."""
+    from gaitlib.library import resolve_version
+
+    current = resolve_version(out).resolve() if (out / "current").exists() else None
+    versions = sorted(p for p in (out / "versions").iterdir() if p.is_dir() and not p.name.startswith("."))
+    removed = []
+    for old in versions[: max(0, len(versions) - keep)]:
+        if old.resolve() == current:
+            continue
+        log.info("removing old version %s (--keep %d)", old.name, keep)
+        shutil.rmtree(old)
+        removed.append(old)
+    return removed
 
 
 # ------------------------------------------------------------------------------------------- the job
@@ -346,6 +393,20 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
     spec = config.spec
     with library_lock(config.out):
         _remove_stale_partials(config.out)
+        current = None if config.rebuild else current_version_of(config.out, spec)
+        if current is not None:
+            log.info("the library at %s is up to date: its current version %s was made from this spec with this "
+                     "code; nothing to solve, no new version (--rebuild solves it again)", config.out, current.name)
+            counts = {k: KindCounts() for k in KINDS}
+            for kind, n in (("gaits", len(spec.speeds)), ("connections", len(spec.connection_pairs())),
+                            ("same_surface", len(spec.same_surface_pairs()))):
+                counts[kind].total = counts[kind].reused = n
+            result = JobResult(spec=spec, out=config.out, executor="nothing (up to date)", counts=counts,
+                               failures=[], wall_time=float("nan"), version=current, up_to_date=True)
+            if config.keep is not None:
+                result.removed = prune_versions(config.out, config.keep)
+            result.wall_time = time.perf_counter() - t0
+            return result
         staging = Staging(config.out, spec)
         executor = make_executor(workers=config.n_workers, scheduler=config.scheduler, spec=spec,
                                  interruption=interruption)
@@ -381,5 +442,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
                     staging.dir.parent.rmdir()
                 if interruption.requested:
                     log.warning("the signal came while publishing; the publish was completed: %s", result.version)
+            if config.keep is not None:
+                result.removed = prune_versions(config.out, config.keep)
     result.wall_time = time.perf_counter() - t0
     return result

@@ -6,6 +6,7 @@ field, the allowed values and the value given.
 | malformed JSON body | 400 |
 | unknown path | 404; a speed off the library's grid: 404 naming the nearest grid speeds |
 | wrong method on a path | 405 |
+| the request head or body did not arrive within ``request_timeout`` | 408 |
 | body larger than ``max_body_bytes`` | 413 |
 | a field of the wrong type, non-finite, out of range, unknown method/chain, too many steps, a plan gaitlib
   refuses (``InvalidInputError``, e.g. connecting off the grid) | 422 |

@@ -1,8 +1,12 @@
 """The precompute job (``python -m precompute``), run for real: a job killed with SIGKILL and restarted
 ends with the same library and reuses what it had staged; a job interrupted with SIGINT or SIGTERM at any
 moment publishes nothing, stages no solve the signal cut short, exits 130 / 143 and resumes; a reader never
-sees a partial library; a 2-worker LocalCluster builds the same library as the serial run; bad arguments exit 2
-naming the flag."""
+sees a partial library; a re-run of a finished job with the same spec and code solves nothing and adds no
+version (--rebuild solves it again, --keep N removes old versions); a 2-worker LocalCluster builds the same
+library as the serial run; bad arguments exit 2 naming the flag.
+
+The uninterrupted serial run is made once (the module fixture ``reference``, watched by a reader while it
+runs) and shared by the tests that compare against it."""
 
 from __future__ import annotations
 
@@ -13,6 +17,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -91,11 +96,12 @@ def open_outcome(out: Path) -> tuple[str, Any]:
     return "ok", (lib.path, lib.attrs["counts"])
 
 
-def poll_reader_during_job(out: Path, log_path: Path) -> list[tuple[str, Any]]:
+def poll_reader_during_job(out: Path, log_path: Path, *extra: str) -> list[tuple[str, Any]]:
     """Run a serial job on ``out`` and open the library at ``out`` again and again while it runs."""
     outcomes = []
     with log_path.open("w") as log:
-        proc = subprocess.Popen(job_command(out, "--workers", "1"), stdout=log, stderr=subprocess.STDOUT, text=True)
+        proc = subprocess.Popen(job_command(out, "--workers", "1", *extra), stdout=log, stderr=subprocess.STDOUT,
+                                text=True)
         deadline = time.monotonic() + JOB_TIMEOUT
         while proc.poll() is None and time.monotonic() < deadline:
             outcomes.append(open_outcome(out))
@@ -105,18 +111,26 @@ def poll_reader_during_job(out: Path, log_path: Path) -> list[tuple[str, Any]]:
     return outcomes
 
 
+@dataclass
+class ReferenceRun:
+    """The uninterrupted serial run of the small grid (one job, shared by the tests of this module)."""
+
+    out: Path
+    arrays: dict[str, dict[str, np.ndarray]]  # what it published
+    outcomes: list[tuple[str, Any]]  # what a reader opening the library again and again saw while it ran
+
+
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    """The uninterrupted serial run."""
-    out = tmp_path_factory.mktemp("reference")
-    run_job(out, "--workers", "1")
-    return library_arrays(out)
+def reference(tmp_path_factory: pytest.TempPathFactory) -> ReferenceRun:
+    out = tmp_path_factory.mktemp("reference") / "lib"
+    outcomes = poll_reader_during_job(out, out.parent / "job.log")
+    return ReferenceRun(out, library_arrays(out), outcomes)
 
 
 # ---------------------------------------------------------------------------------------- interruption
 @pytest.mark.slow
 def test_killed_job_resumes_to_the_same_library_reusing_its_staged_entries(tmp_path: Path,
-                                                                           reference: dict[str, Any]) -> None:
+                                                                           reference: ReferenceRun) -> None:
     out = tmp_path / "lib"
     log_path = tmp_path / "first.log"
     with log_path.open("w") as log:
@@ -143,7 +157,7 @@ def test_killed_job_resumes_to_the_same_library_reusing_its_staged_entries(tmp_p
     assert int(reuse.group(1)) == len(staged) - 1
     assert "ignoring damaged staged entry" in resumed.stderr
     assert re.search(r"gaits\s+3\s+3\s+0\s+0\s+0\s+3\s+0\s", resumed.stdout), resumed.stdout  # all 3 reused
-    assert_same_library(library_arrays(out), reference, RESUME_REL_TOL)
+    assert_same_library(library_arrays(out), reference.arrays, RESUME_REL_TOL)
     assert not staged_entries(out), "staging is removed once published"
 
 
@@ -162,13 +176,14 @@ def staged_statuses(out: Path) -> list[str]:
     return [json.loads(p.read_text())["record"]["status"] for p in staged_entries(out)]
 
 
-def interrupted_job(out: Path, log_path: Path, sig: signal.Signals, *, after_log: str | None = None,
+def interrupted_job(out: Path, log_path: Path, sig: signal.Signals, *extra: str, after_log: str | None = None,
                     after_entries: int | None = None, delay: float = 0.0) -> tuple[int, str]:
-    """Start a serial job on the small grid, send ``sig`` once its log shows ``after_log`` or once
-    ``after_entries`` entries are staged (then ``delay`` seconds later), and return its exit status and log."""
+    """Start a serial job on the small grid (with the arguments ``extra``), send ``sig`` once its log shows
+    ``after_log`` or once ``after_entries`` entries are staged (then ``delay`` seconds later), and return its exit
+    status and log."""
     with log_path.open("w") as log:
         proc = subprocess.Popen([sys.executable, "-m", "precompute", *SMALL_GRID_ARGS, "--out", str(out),
-                                 "--workers", "1", "--no-progress", "--log-level", "INFO"],
+                                 "--workers", "1", "--no-progress", "--log-level", "INFO", *extra],
                                 stdout=log, stderr=subprocess.STDOUT, text=True)
         deadline = time.monotonic() + JOB_TIMEOUT
         while not ((after_log is not None and after_log in log_path.read_text())
@@ -216,7 +231,7 @@ def test_signal_at_any_moment_publishes_nothing_and_the_job_resumes(tmp_path: Pa
 
     # 4. a rebuild interrupted in the middle of its first solves: the published library stays current
     versions = sorted(p.name for p in (out / "versions").iterdir())
-    rc, log = interrupted_job(out, tmp_path / "4.log", signal.SIGINT, after_log="solving every entry",
+    rc, log = interrupted_job(out, tmp_path / "4.log", signal.SIGINT, "--rebuild", after_log="solving every entry",
                               delay=SOLVING_DELAY)
     assert rc == 130, log
     assert current_target(out) == published and sorted(p.name for p in (out / "versions").iterdir()) == versions
@@ -226,10 +241,13 @@ def test_signal_at_any_moment_publishes_nothing_and_the_job_resumes(tmp_path: Pa
 
 # ---------------------------------------------------------------------------------------- readers
 @pytest.mark.slow
-def test_reader_never_sees_a_partial_library(tmp_path: Path) -> None:
-    out = tmp_path / "lib"
+def test_reader_never_sees_a_partial_library_and_a_rerun_adds_no_identical_version(reference: ReferenceRun,
+                                                                                  tmp_path: Path) -> None:
+    """A reader polling during the first build and a --rebuild sees nothing, then complete versions only; the
+    same command once more solves nothing and publishes no identical version, and --keep 1 leaves only current."""
+    out = reference.out
     # first build: nothing, then the complete library
-    first = poll_reader_during_job(out, tmp_path / "first.log")
+    first = reference.outcomes
     kinds = [k for k, _ in first]
     n_missing = kinds.index("ok")
     assert n_missing >= 1 and all(k == "missing" for k in kinds[:n_missing])
@@ -238,7 +256,7 @@ def test_reader_never_sees_a_partial_library(tmp_path: Path) -> None:
     old_version = first[-1][1][0]
 
     # rebuild: the old complete version until the switch, then the new one; never anything else
-    second = poll_reader_during_job(out, tmp_path / "second.log")
+    second = poll_reader_during_job(out, tmp_path / "second.log", "--rebuild")
     assert len(second) >= 2, "the reader polled while the job ran"
     assert all(kind == "ok" and counts == COUNTS for kind, (_, counts) in second)
     versions = [version for _, (version, _) in second]
@@ -248,13 +266,20 @@ def test_reader_never_sees_a_partial_library(tmp_path: Path) -> None:
     assert switch >= 1 and set(versions[:switch]) == {old_version} and set(versions[switch:]) == {new_version}
     assert OrbitLibrary.open(old_version).path == old_version  # the old version stays for readers holding it
 
+    # the same command again: up to date, nothing solved, no identical version added; --keep 1 removes the old
+    again = run_job(out, "--workers", "1", "--keep", "1")
+    assert "is up to date" in again.stderr and "solving" not in again.stderr, again.stderr
+    assert "nothing solved, no new version" in again.stdout, again.stdout
+    assert sorted(p.name for p in (out / "versions").iterdir()) == [new_version.name], "only the current stays"
+    assert OrbitLibrary.open(out).path == new_version
+
 
 # ---------------------------------------------------------------------------------------- cluster
 @pytest.mark.slow
-def test_local_cluster_of_two_workers_builds_the_serial_library(tmp_path: Path, reference: dict[str, Any]) -> None:
+def test_local_cluster_of_two_workers_builds_the_serial_library(tmp_path: Path, reference: ReferenceRun) -> None:
     proc = run_job(tmp_path / "lib", "--workers", "2")
     assert "Dask LocalCluster (2 worker processes x 1 thread)" in proc.stdout
-    assert_same_library(library_arrays(tmp_path / "lib"), reference, CLUSTER_REL_TOL)
+    assert_same_library(library_arrays(tmp_path / "lib"), reference.arrays, CLUSTER_REL_TOL)
 
 
 # ---------------------------------------------------------------------------------------- arguments
