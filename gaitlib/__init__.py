@@ -3,38 +3,53 @@
 The public names below are the stable API; see README.md for a tour.
 """
 
-from .controller import controller_functions
-from .errors import GaitlibError, InvalidInputError, SolverFailedError
-from .impact import ImpactResult, R, impact_map
-from .library import LibraryCorruptError, LibraryError, LibraryMismatchError, LibrarySpec, OrbitLibrary
-from .model import Biped, symbolic_model
-from .optimization import (
+from .dynamics.biped import Biped
+from .dynamics.impact import ImpactResult, R, impact_map
+from .dynamics.model import symbolic_model
+from .errors import (
+    EntryNotFoundError,
+    GaitlibError,
     GaitOptimizationError,
-    GaitProblem,
-    GaitSolution,
-    StartReport,
-    solve_gait,
-    solve_gait_global,
-    solve_gait_strict,
+    InvalidInputError,
+    LibraryCorruptError,
+    LibraryError,
+    LibraryMismatchError,
+    OrbitNotFoundError,
+    SimulationError,
+    SolverFailedError,
+    TransitionError,
 )
-from .orbits import Orbit, OrbitNotFoundError, evaluate_orbit
-from .outputs import bezier, bezier_derivative, phase
+from .gait import Gait
+from .hzd.bezier import bezier, bezier_derivative
+from .hzd.controller import controller_functions
+from .hzd.orbits import Orbit, evaluate_orbit
+from .hzd.outputs import phase
+from .hzd.profiles import SpeedProfile
+from .hzd.surface import Surface, reset_map
+from .library.format import LibrarySpec
+from .library.reader import OrbitLibrary, open_default_library
+from .limits import DEFAULT_SPEED_RANGE, MAX_STEPS, METHODS, V_F
+from .optimization.gait import GaitProblem, GaitSolution, StartReport, solve_gait, solve_gait_global, solve_gait_strict
 from .parameters import BipedParams
 from .planner import Planner, plan_transition
-from .plans import PlanStep, TransitionPlan
-from .profiles import SpeedProfile
 from .settings import GaitSettings, SolverOptions, Tolerances
-from .simulation import Simulation, StepCommand, poincare_eigenvalues, simulate, simulate_passive
-from .transitions import (
-    ConnectingProblem,
-    SameSurfaceProblem,
-    TransitionError,
-    chain_plan,
-    ramp_plan,
-)
-from .zero_dynamics import Surface, reset_map
+from .simulation.closed_loop import Simulation, StepCommand, simulate, simulate_passive
+from .simulation.poincare import poincare_eigenvalues
+from .transitions.connecting import ConnectingProblem, chain_plan
+from .transitions.plans import PlanStep, TransitionPlan
+from .transitions.ramp import ramp_plan
+from .transitions.same_surface import SameSurfaceProblem
 
 __version__ = "0.1.0"
+
+
+def validate(plan_or_gait: object, steps: int = 20, **kwargs: object) -> object:
+    """Walk a gait or a plan ``steps`` steps in MuJoCo and return its verdict (:func:`gaitlib.mujoco.validate`;
+    needs the optional extra ``gaitlib[mujoco]``)."""
+    from .mujoco import validate as _validate
+
+    return _validate(plan_or_gait, steps, **kwargs)  # type: ignore[arg-type]
+
 
 __all__ = [
     "LibraryCorruptError",
@@ -42,6 +57,8 @@ __all__ = [
     "LibraryMismatchError",
     "LibrarySpec",
     "OrbitLibrary",
+    "open_default_library",
+    "validate",
     "Planner",
     "ConnectingProblem",
     "PlanStep",
@@ -85,4 +102,12 @@ __all__ = [
     "solve_gait_global",
     "solve_gait_strict",
     "symbolic_model",
+    # added with the layout by layers
+    "DEFAULT_SPEED_RANGE",
+    "EntryNotFoundError",
+    "Gait",
+    "MAX_STEPS",
+    "METHODS",
+    "SimulationError",
+    "V_F",
 ]

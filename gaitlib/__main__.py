@@ -1,4 +1,5 @@
-"""Command line: ``python -m gaitlib fig2 --out DIR`` and ``python -m gaitlib sweep --out DIR``.
+"""Command line: ``python -m gaitlib fig2 --out DIR`` and ``python -m gaitlib sweep --out DIR``
+(and ``validate``, ``plot``, ``animate`` of a plan, :mod:`gaitlib.commands`).
 
 ``fig2`` solves (26) at every speed, evaluates the orbits on PZ_alpha(v_f) and writes DIR/fig2.png,
 DIR/fig2.csv and DIR/fig2.json (Fig. 2 of the seed); ``sweep`` solves (26) at every speed and writes
@@ -21,9 +22,10 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .errors import InvalidInputError
-from .family import FIG2_SPEEDS, V_F, fig2, solve_sweep
-from .optimization import GaitOptimizationError, GaitSolution
+from .errors import GaitOptimizationError, InvalidInputError
+from .experiments.fig2 import FIG2_SPEEDS, V_F, fig2
+from .optimization.gait import GaitSolution
+from .optimization.sweep import solve_sweep
 from .settings import SolverOptions
 
 log = logging.getLogger("gaitlib")
@@ -79,7 +81,12 @@ def _build_parser() -> argparse.ArgumentParser:
     p_table.add_argument("--out", type=Path, required=True, help="output directory (created if missing)")
     p_table.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                          help="logging to stderr (default INFO)")
+    p_table.add_argument("--optimal", action="store_true",
+                         help="also the whole transition as one NLP (method optimal): a column 'opt', minutes per row")
     p_table.set_defaults(hessian="exact")
+    from .commands import add_commands
+
+    add_commands(sub)  # validate, plot, animate
     return parser
 
 
@@ -176,15 +183,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     logging.getLogger("matplotlib").setLevel(max(logging.WARNING, logging.getLevelName(args.log_level)))
+    from .commands import COMMANDS, run_command
+
+    if args.command in COMMANDS:
+        return run_command(args)
     options = SolverOptions(hessian=args.hessian)
     try:
         args.out.mkdir(parents=True, exist_ok=True)
         if args.command == "fig2":
             return _run_fig2(args, options)
         if args.command == "table1":
-            from .table1 import main_table1
+            from .experiments.table1 import main_table1
 
-            return main_table1(args.out)
+            return main_table1(args.out, optimal=args.optimal)
         return _run_sweep(args, options)
     except InvalidInputError as exc:
         log.error("%s", exc)

@@ -21,41 +21,23 @@ import heapq
 import logging
 from typing import Any
 
-from .errors import InvalidInputError
-from .library import EntryNotFoundError
+from .errors import EntryNotFoundError, InvalidInputError
+from .library.reader import OrbitLibrary
+from .limits import CHAINS, DEFAULT_SPEED_RANGE, METHODS, SPEED_MATCH, V_F, check_speed, check_steps
 from .parameters import BipedParams
-from .plans import TransitionPlan
 from .settings import GaitSettings
-from .transitions import (
-    DEFAULT_SPEED_RANGE,
-    SameSurfaceProblem,
-    _check_steps,
-    chain_plan,
-    connection,
-    optimal_gait,
-    ramp_plan,
-    same_surface_plan,
-)
+from .transitions.connecting import ChainLink, OrbitStep, chain_plan, connection, optimal_gait
+from .transitions.optimal import Envelope, OptimalTransitionProblem
+from .transitions.plans import TransitionPlan
+from .transitions.ramp import ramp_plan
+from .transitions.same_surface import SameSurfaceProblem, same_surface_plan
 
-__all__ = ["Planner", "plan_transition", "METHODS", "CHAINS"]
+__all__ = ["Planner", "plan_transition", "METHODS", "CHAINS", "solved_on_demand", "stores_same_surface",
+           "MethodSupport", "method_support"]
 
 log = logging.getLogger(__name__)
 
-METHODS = ("ramp", "same_surface", "connecting", "best")
-CHAINS = ("equal", "best")
 N_EXACT = 3  # best-chain candidates re-run exactly
-
-
-def _speed(name: str, value: Any, lo: float, hi: float) -> float:
-    if isinstance(value, bool):
-        raise InvalidInputError(f"{name} must be a number in [{lo}, {hi}] m/s, got {value!r}")
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be a number in [{lo}, {hi}] m/s, got {value!r}") from None
-    if not (lo - 1e-9 <= x <= hi + 1e-9):  # False for NaN
-        raise InvalidInputError(f"{name} must be in [{lo}, {hi}] m/s (the speeds the surfaces support), got {value!r}")
-    return round(x, 6)
 
 
 class Planner:
@@ -73,7 +55,7 @@ class Planner:
         if library is not None:
             from pathlib import Path
 
-            from .library import LibraryMismatchError, OrbitLibrary
+            from .errors import LibraryMismatchError
 
             if isinstance(library, (str, Path)):
                 library = OrbitLibrary.open(library)
@@ -103,16 +85,21 @@ class Planner:
             return self.library.connection(a, b)
         return connection(a, b, self.params, self.settings)
 
+    def _speed(self, name: str, value: Any) -> float:
+        """A requested speed inside the planner's range (to a grid key's rounding), as a key."""
+        where = " (the speeds the surfaces support)"
+        return round(check_speed(name, value, self.speed_range, where=where, tol=SPEED_MATCH), 6)
+
     # planning
     def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float | None = None,
-             chain: str = "equal") -> TransitionPlan:
+             chain: str = "equal", envelope: tuple[float, float] | None = None) -> TransitionPlan:
         """A transition plan; see :func:`plan_transition`."""
-        lo, hi = self.speed_range
-        v1 = _speed("v1", v1, lo, hi)
-        v2 = _speed("v2", v2, lo, hi)
-        default_vf = self.library.spec.v_f if self.library is not None else 0.30
-        v_f = _speed("v_f", default_vf if v_f is None else v_f, lo, hi)
-        n = _check_steps(steps)
+        v1, v2 = self._speed("v1", v1), self._speed("v2", v2)
+        if envelope is not None and method != "optimal":
+            raise InvalidInputError(f"envelope applies to method 'optimal' only, got method {method!r}")
+        default_vf = self.library.spec.v_f if self.library is not None else V_F
+        v_f = self._speed("v_f", default_vf if v_f is None else v_f)
+        n = check_steps(steps)
         if method not in METHODS:
             raise InvalidInputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
         if chain not in CHAINS:
@@ -125,6 +112,8 @@ class Planner:
             return self._same_surface(v1, v2, n, v_f)
         if method == "connecting":
             return self._connecting(v1, v2, n, chain)
+        if method == "optimal":
+            return self._optimal(v1, v2, n, envelope)
         candidates: dict[str, TransitionPlan] = {}
         refused: list[str] = []
         for m in ("connecting", "ramp", "same_surface"):  # connecting first: it may be refused off the grid
@@ -147,11 +136,42 @@ class Planner:
 
     def _same_surface(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
         lib = self.library
-        if lib is not None and n == lib.spec.steps and v_f == lib.spec.v_f and lib.on_grid(v1) and lib.on_grid(v2) \
-                and v1 != v2:
+        if lib is not None and stores_same_surface(lib, v1, v2, n, v_f):
             profiles, status = lib.same_surface_profiles(v1, v2)
             return same_surface_plan(lib.gait(v_f), v1, v2, profiles, {"same_surface_29": status})
         return SameSurfaceProblem(self.gait(v_f), steps=n).solve(v1, v2)
+
+    def _optimal(self, v1: float, v2: float, n: int, envelope: tuple[float, float] | None) -> TransitionPlan:
+        """The whole transition optimised as one NLP (:mod:`gaitlib.transitions.optimal`), solved on demand from
+        the u3 chain (the equally spaced or least-J2 grid chain, where one exists) and from both end orbits."""
+        env = self._envelope(envelope)
+        env.check("v1", v1)
+        env.check("v2", v2)
+        lib = self.library
+        if lib is not None:
+            for name, v in (("v1", v1), ("v2", v2)):
+                if not lib.on_grid(v):
+                    a, b = lib.nearest_grid_speeds(v)
+                    raise InvalidInputError(f"optimal plans from a library need grid speeds (its optimal gaits); "
+                                            f"{name}={v} m/s is off the grid, nearest grid speeds: {a} and {b} m/s")
+        starts = []
+        if v1 != v2:
+            try:
+                starts.append(self._connecting(v1, v2, n, "equal"))
+            except InvalidInputError as exc:  # no stored chain in n steps: the end orbits still start it
+                log.info("optimal %.3f -> %.3f: no u3 start (%s)", v1, v2, exc)
+        problem = OptimalTransitionProblem(self.params, self.settings, steps=n)
+        return problem.solve(self.gait(v1), self.gait(v2), starts=starts, envelope=env)
+
+    def _envelope(self, envelope: tuple[float, float] | None) -> Envelope:
+        """The requested speed envelope, by default the planner's speed range (the library's grid range)."""
+        if envelope is None:
+            return Envelope(*self.speed_range)
+        try:
+            lo, hi = (float(x) for x in envelope)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"envelope must be two speeds [lo, hi] in m/s, got {envelope!r}") from None
+        return Envelope(lo, hi)
 
     def _connecting(self, v1: float, v2: float, n: int, chain: str) -> TransitionPlan:
         lib = self.library
@@ -176,19 +196,9 @@ class Planner:
                 f"(max jump {lib.spec.max_jump} m/s); used the least-J2 grid chain {list(plan.intermediate_speeds)}",))
         return plan
 
-    def _hop(self, a: float, b: float) -> Any:
+    def _hop(self, a: float, b: float) -> ChainLink:
         """The step from the orbit at a towards b: beta(a, b), or for a == b one step of O(a, alpha(a))."""
-        if a != b:
-            return self.connection(a, b)
-        from .profiles import SpeedProfile
-        from .transitions import ConnectingSolution
-
-        g = self.gait(a)
-        o = g.orbit
-        return ConnectingSolution(v=a, v_next=a, surface=g.surface, profile=SpeedProfile.constant(a, o.period),
-                                  J1=o.J1, z2_plus=o.z2_plus, z2_minus=o.z2_minus, status="Solve_Succeeded",
-                                  iterations=0, solve_time=0.0, tr1_residual=o.reset.invariance_residual,
-                                  violations={}, step_length=o.reset.step_length)
+        return self.connection(a, b) if a != b else OrbitStep.of(self.gait(a))
 
     def _chain(self, speeds: list[float], label: str) -> TransitionPlan:
         gaits = [self.gait(v) for v in speeds]
@@ -239,8 +249,7 @@ class Planner:
         """
         if self.library is None:
             raise InvalidInputError("chain candidates are chains of an orbit library's stored steps: pass library=...")
-        lo, hi = self.speed_range
-        v1, v2, n = _speed("v1", v1, lo, hi), _speed("v2", v2, lo, hi), _check_steps(steps)
+        v1, v2, n = self._speed("v1", v1), self._speed("v2", v2), check_steps(steps)
         links = self._links()
         layer: dict[float, list[tuple[float, tuple[float, ...]]]] = {v1: [(0.0, (v1,))]} if v1 in links else {}
         for _ in range(n):
@@ -272,14 +281,16 @@ class Planner:
 def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float | None = None,
                     library: Any = None, chain: str = "equal", params: BipedParams | None = None,
                     settings: GaitSettings | None = None,
-                    speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE) -> TransitionPlan:
+                    speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE,
+                    envelope: tuple[float, float] | None = None) -> TransitionPlan:
     """Plan a transition from O(v1) to O(v2) in ``steps`` steps.
 
     Args:
         v1, v2: initial and final speeds [m/s], inside ``speed_range`` (or the library's grid range).
         steps: N, the number of transition steps, 1..10.
-        method: "ramp" (u1), "same_surface" (u2, (29)), "connecting" (u3, chained (30)) or "best" (the least
-            J2 of the three, preferring plans whose constraints hold).
+        method: "ramp" (u1), "same_surface" (u2, (29)), "connecting" (u3, chained (30)), "best" (the least
+            J2 of those three, preferring plans whose constraints hold) or "optimal" (the whole transition as one
+            NLP, :mod:`gaitlib.transitions.optimal`; solved on demand, tens of seconds).
         v_f: the speed whose optimal surface carries "ramp" and "same_surface" [m/s] (default 0.30, or the
             library's v_f).
         library: an :class:`~gaitlib.library.OrbitLibrary` to compose from; None solves on demand.
@@ -287,10 +298,92 @@ def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same
             grid chain of least J2; needs a library). The plan's ``chain`` says which was used.
         params, settings: robot and problem (default: docs/design.md's, or the library's).
         speed_range: speeds accepted without a library [m/s].
+        envelope: for "optimal": [lo, hi] bounding each transition step's v_d and mean speed [m/s] (default
+            the planner's speed range: the library's grid range, or ``speed_range``).
 
     Returns:
         The plan. ``plan.ok`` says whether every solve converged and every constraint holds on the fine grid;
         ``plan.violations`` names what does not; ``plan.warnings`` what the user should know.
     """
     return Planner(library, params=params, settings=settings, speed_range=speed_range).plan(
-        v1, v2, steps=steps, method=method, v_f=v_f, chain=chain)
+        v1, v2, steps=steps, method=method, v_f=v_f, chain=chain, envelope=envelope)
+
+
+# ---------------------------------------------------------------------------- what the library answers
+def stores_same_surface(library: OrbitLibrary, v1: float, v2: float, steps: int, v_f: float) -> bool:
+    """Whether ``library`` holds the same-surface profiles (29) of this request: grid speeds v1 != v2 and the
+    library's own N and v_f. Anything else is solved on demand."""
+    return (steps == library.spec.steps and v_f == library.spec.v_f and library.on_grid(v1)
+            and library.on_grid(v2) and v1 != v2)
+
+
+def solved_on_demand(library: OrbitLibrary, v1: float, v2: float, steps: int, method: str,
+                     v_f: float | None = None) -> bool:
+    """Whether :meth:`Planner.plan` solves (or, for ramp, evaluates) off the library for this request.
+
+    ramp: off the grid. same_surface and best (which contains a same-surface plan): unless the library stores
+    the profiles (:func:`stores_same_surface`). connecting: never (off the grid the planner refuses).
+    optimal: always (the library does not store optimal transitions yet).
+    """
+    if method == "ramp":
+        return not (library.on_grid(v1) and library.on_grid(v2))
+    if method == "connecting":
+        return False
+    if method == "optimal":
+        return True
+    return not stores_same_surface(library, v1, v2, steps, library.spec.v_f if v_f is None else v_f)
+
+
+@dataclasses.dataclass(frozen=True)
+class MethodSupport:
+    """What one method answers from a library and what it solves on demand (GET /v1/library says it)."""
+
+    method: str
+    controller: str
+    library_speeds: tuple[float, ...]
+    library_steps: tuple[int, ...]
+    on_demand: bool
+    description: str
+    on_demand_speeds: str
+
+
+def method_support(library: OrbitLibrary, max_steps: int) -> list[MethodSupport]:
+    """Which requests each method answers from ``library`` and which it solves on demand, for requests of
+    at most ``max_steps`` steps: the policy of :class:`Planner` (and :func:`solved_on_demand`) in words."""
+    grid = tuple(library.speeds)
+    lo, hi = library.speed_range
+    n, v_f = library.spec.steps, library.spec.v_f
+    any_steps = tuple(range(1, max_steps + 1))
+    span = f"[{lo:g}, {hi:g}] m/s"
+    return [
+        MethodSupport(
+            method="ramp", controller="u1", library_speeds=grid, library_steps=any_steps, on_demand=True,
+            description=f"v_d ramps linearly from v1 to v2 over the N steps on PZ_alpha(v_f = {v_f:g})",
+            on_demand_speeds=f"v1 or v2 off the grid, anywhere in {span}: evaluated on demand"),
+        MethodSupport(
+            method="same_surface", controller="u2", library_speeds=grid, library_steps=(n,) if n <= max_steps else (),
+            on_demand=True, description=f"v_d optimised by (29) on PZ_alpha(v_f = {v_f:g}); stored for grid pairs "
+                                        f"v1 != v2 and N = {n}",
+            on_demand_speeds=f"v1 or v2 off the grid (anywhere in {span}), v1 == v2, or N != {n}: (29) solved on "
+                             "demand (about 0.1 s; the first solve of a new N builds its solver, 1-15 s)"),
+        MethodSupport(
+            method="connecting", controller="u3", library_speeds=grid, library_steps=any_steps, on_demand=False,
+            description=f"connecting surfaces (30) chained through grid speeds (stored for grid pairs at most "
+                        f"{library.spec.max_jump:g} m/s apart); chain=equal uses equally spaced intermediate "
+                        "speeds when they are on the grid and connected, otherwise the least-J2 grid chain",
+            on_demand_speeds="none: off the grid it is refused (422) with the nearest grid speeds named"),
+        MethodSupport(
+            method="best", controller="least J2 of u1, u2, u3", library_speeds=grid,
+            library_steps=(n,) if n <= max_steps else (), on_demand=True,
+            description="the least J2 of ramp, same_surface and connecting, preferring plans whose constraints hold",
+            on_demand_speeds=f"grid speeds with v1 == v2 or N != {n} (its same-surface part is solved on demand); "
+                             "off the grid it is refused (422), as connecting is"),
+        MethodSupport(
+            method="optimal", controller="the whole transition as one NLP", library_speeds=(),
+            library_steps=(), on_demand=True,
+            description="every transition step on its own surface with its own v_d, J2 (31) minimised over the whole "
+                        "transition, speeds kept in an envelope (default the library's range); started from the u3 "
+                        "chain and from both end orbits",
+            on_demand_speeds="grid speeds, any N: solved on demand (tens of seconds; the first request of an N "
+                             "builds its solver, about 30 s for N = 3); off the grid it is refused (422)"),
+    ]

@@ -1,6 +1,6 @@
 """The precompute job: solve every entry of an orbit library, stage each result, publish atomically.
 
-The job holds no math. Each entry is one call of :mod:`gaitlib.library_build` on plain data:
+The job holds no math. Each entry is one call of :mod:`gaitlib.library.build` on plain data:
 
 1. (26) at every grid speed: ``solve_gait_entry(spec, v)``;
 2. (30) for every pair of :meth:`LibrarySpec.connection_pairs` whose two gaits were found:
@@ -50,7 +50,9 @@ from pathlib import Path
 from typing import Any
 
 from gaitlib.errors import InvalidInputError
-from gaitlib.library import LibrarySpec, Staging, publish, speed_key
+from gaitlib.library.format import LibrarySpec, speed_key
+from gaitlib.library.staging import Staging
+from gaitlib.library.writer import publish
 
 from .errors import JobError, JobLockedError
 from .executors import Executor, make_executor
@@ -208,7 +210,8 @@ def _remove_stale_partials(out: Path) -> None:
 
 def current_version_of(out: Path, spec: LibrarySpec) -> Path | None:
     """The current version at ``out`` if it was made from ``spec`` with this code and verifies, else None."""
-    from gaitlib.library import LibraryError, OrbitLibrary
+    from gaitlib.errors import LibraryError
+    from gaitlib.library.reader import OrbitLibrary
 
     if not (out / "current").exists():
         return None
@@ -225,7 +228,7 @@ def prune_versions(out: Path, keep: int) -> list[Path]:
 
     A reader that still has a removed version open loses it: keep at least 2 where readers may hold the
     previous version while a new one is published."""
-    from gaitlib.library import resolve_version
+    from gaitlib.library.reader import resolve_version
 
     current = resolve_version(out).resolve() if (out / "current").exists() else None
     versions = sorted(p for p in (out / "versions").iterdir() if p.is_dir() and not p.name.startswith("."))

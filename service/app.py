@@ -19,8 +19,8 @@ from fastapi.responses import HTMLResponse
 from pydantic import ValidationError
 
 from gaitlib import __version__
-from gaitlib.errors import GaitlibError
-from gaitlib.library import LibraryMismatchError, OrbitLibrary
+from gaitlib.errors import GaitlibError, LibraryMismatchError
+from gaitlib.library.reader import OrbitLibrary
 
 from .config import ServiceSettings
 from .engine import PlanEngine
@@ -59,7 +59,7 @@ def load_library(settings: ServiceSettings) -> OrbitLibrary:
 
 def library_hint(exc: Exception) -> str:
     """What to do about a library that cannot be served."""
-    from gaitlib.library import LibraryCorruptError, LibraryMismatchError
+    from gaitlib.errors import LibraryCorruptError, LibraryMismatchError
 
     if isinstance(exc, LibraryCorruptError):
         return "the library is damaged: rebuild it with `python -m precompute` (see README) or point " \

@@ -10,12 +10,12 @@
   504, while the solve finishes in the background and its plan is cached for the retry.
 
 Why processes and not threads: gaitlib builds one CasADi/IPOPT solver per problem size and shares it
-(``gaitlib.transitions._build29`` is an lru_cache), and two same-surface solves running at once in two threads
-of one process crash it (NaNs, then a segmentation fault; measured with casadi 3.8.2). Each worker process
+(``gaitlib.transitions.same_surface._build29`` is an lru_cache), and two same-surface solves running at once in
+two threads of one process crash it (NaNs, then a segmentation fault; measured with casadi 3.8.2). Each worker process
 holds its own solver. The service process itself composes nothing, so its event loop never waits on the GIL
 of a running composition.
 
-Which requests are on demand mirrors ``Planner.plan`` (see :func:`solved_on_demand`).
+Which requests are solved on demand the planner decides (:func:`gaitlib.planner.solved_on_demand`).
 """
 
 from __future__ import annotations
@@ -39,9 +39,12 @@ from typing import Any, Literal
 
 from pydantic import ValidationError
 
-from gaitlib.errors import InvalidInputError, check_range
-from gaitlib.library import EntryNotFoundError, OrbitLibrary, speed_key
+from gaitlib.errors import EntryNotFoundError, InvalidInputError
+from gaitlib.library.format import speed_key
+from gaitlib.library.reader import OrbitLibrary
+from gaitlib.limits import check_speed, check_steps
 from gaitlib.parameters import BipedParams
+from gaitlib.planner import solved_on_demand
 from gaitlib.settings import GaitSettings
 
 from .config import ServiceSettings
@@ -55,7 +58,6 @@ __all__ = [
     "SolveTimeoutError",
     "WorkerUnavailableError",
     "PlanFailedError",
-    "solved_on_demand",
     "WARM_METHODS",
     "WorkerInit",
 ]
@@ -98,10 +100,10 @@ class PlanFailedError(Exception):
 
 
 # --------------------------------------------------------------------------------- worker-process side
-# One Planner per worker process, set by the pool's initializer (each process owns its CasADi solvers), and the
-# N of the (29) solvers it holds, least recently used first (mirrors gaitlib's LRU of built solvers).
+# One Planner per worker process, set by the pool's initializer (each process owns its CasADi solvers), and per
+# kind of solver the N of those it holds, least recently used first (mirrors gaitlib's LRU caches).
 _planner: Any = None
-_steps_built: OrderedDict[int, None] = OrderedDict()
+_steps_built: dict[str, OrderedDict[int, None]] = {}
 
 
 @dataclass(frozen=True)
@@ -111,19 +113,19 @@ class WorkerInit:
     version_dir: str
     params: dict[str, Any]
     settings: dict[str, Any]
-    solver_cache: int  # (29) solvers kept per process
+    solver_cache: int  # solvers of each kind ((29), optimal) kept per process
     prebuild: bool  # build the library's N solver at start-up
     parent_main_thread: bool  # the service spawned the process from its main thread
 
 
 def _init_worker(init: WorkerInit) -> None:
-    """End with the service (:func:`service.lifetime.die_with_parent`); cap the built (29) solvers; open (and so
+    """End with the service (:func:`service.lifetime.die_with_parent`); cap the built solvers; open (and so
     verify) the library in this worker process; optionally build the (29) solver of the library's N by solving
     one off-grid plan, so that the first request does not pay for it (~1 s)."""
     global _planner
     die_with_parent(parent_main_thread=init.parent_main_thread)
     from gaitlib.planner import Planner
-    from gaitlib.transitions import limit_built_solvers
+    from gaitlib.transitions.solvers import limit_built_solvers
 
     limit_built_solvers(init.solver_cache)
     lib = OrbitLibrary.open(init.version_dir, params=BipedParams.from_dict(init.params),
@@ -142,29 +144,37 @@ def _ping() -> int:
 
 
 def _solvers() -> dict[str, Any]:
-    """This process's built (29) solvers: count, cap, builds so far, their N (least recently used first)."""
-    from gaitlib.transitions import built_solvers
+    """This process's built solvers: count and builds so far (both kinds), the cap (per kind), and the N held
+    of each kind (least recently used first)."""
+    from gaitlib.transitions.solvers import built_solvers
 
     info = built_solvers()
-    return {"pid": os.getpid(), "built": info.currsize, "capacity": info.maxsize, "builds": info.misses,
-            "steps": list(_steps_built)}
+    return {"pid": os.getpid(), "built": sum(i.currsize for i in info.values()),
+            "capacity": info["same_surface"].maxsize, "builds": sum(i.misses for i in info.values()),
+            "steps": list(_steps_built.get("same_surface", ())),
+            "optimal_steps": list(_steps_built.get("optimal", ()))}
 
 
 def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any, dict[str, Any]]:
     """``Planner.plan`` as plain data: ("ok", record, solvers) or (kind, message, solvers), with
     :func:`_solvers` after it; exceptions never cross the pipe (some gaitlib errors take keyword-only arguments
     and cannot be unpickled)."""
-    from gaitlib.transitions import built_solvers
+    from gaitlib.transitions.solvers import built_solvers
 
     before = built_solvers()
     status, payload = _plan(v1, v2, steps, method, chain)
     after = built_solvers()
-    if after.hits + after.misses > before.hits + before.misses:  # the (29) solver of this N was used
-        _steps_built[steps] = None
-        _steps_built.move_to_end(steps)
-        while len(_steps_built) > (after.maxsize or len(_steps_built)):
-            _steps_built.popitem(last=False)
-    if after.misses > before.misses and before.currsize == before.maxsize:  # a solver was evicted
+    evicted = False
+    for kind, a in after.items():
+        b = before[kind]
+        if a.hits + a.misses > b.hits + b.misses:  # the solver of this kind and N was used
+            held = _steps_built.setdefault(kind, OrderedDict())
+            held[steps] = None
+            held.move_to_end(steps)
+            while len(held) > (a.maxsize or len(held)):
+                held.popitem(last=False)
+            evicted |= a.misses > b.misses and b.currsize == b.maxsize
+    if evicted:
         _release_freed_memory()
     return status, payload, _solvers()
 
@@ -216,20 +226,6 @@ def _deaths(pool: ProcessPoolExecutor, wait: float = 2.0) -> str:
     return ", ".join(ends) or "a worker process ended abruptly"
 
 
-def solved_on_demand(library: OrbitLibrary, v1: float, v2: float, steps: int, method: str) -> bool:
-    """Whether ``Planner.plan`` solves (or, for ramp, is asked to evaluate) off the library for this request.
-
-    ramp: off the grid. same_surface and best (which contains a same-surface plan): unless both speeds are on
-    the grid, differ, and N is the library's. connecting: never (off the grid the planner refuses).
-    """
-    grid = library.on_grid(v1) and library.on_grid(v2)
-    if method == "ramp":
-        return not grid
-    if method == "connecting":
-        return False
-    return not (grid and steps == library.spec.steps and v1 != v2)
-
-
 @dataclass(frozen=True)
 class CachedPlan:
     """A plan as the service sends it (JSON bytes) and as /v1/compare reads it."""
@@ -271,13 +267,10 @@ class PlanEngine:
     # ------------------------------------------------------------------------------------ validation
     def check_request(self, v1: float, v2: float, steps: int) -> tuple[float, float]:
         """Speeds inside the library's range, steps within the service's limit; the speeds as keys."""
-        lo, hi = self.library.speed_range
-        unit = " m/s (the library's speed range)"
-        v1 = speed_key(check_range("v1", v1, lo, hi, unit))
-        v2 = speed_key(check_range("v2", v2, lo, hi, unit))
-        n = self.settings.max_steps
-        if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= n:
-            raise InvalidInputError(f"steps must be an integer in [1, {n}] (the service's max_steps), got {steps!r}")
+        where = " (the library's speed range)"
+        v1 = speed_key(check_speed("v1", v1, self.library.speed_range, where=where))
+        v2 = speed_key(check_speed("v2", v2, self.library.speed_range, where=where))
+        check_steps(steps, self.settings.max_steps, where=" (the service's max_steps)")
         return v1, v2
 
     @staticmethod
@@ -346,7 +339,7 @@ class PlanEngine:
             self._inflight[key] = task
         if timeout is None:
             timeout = self.settings.solve_timeout
-            if on_demand and not self._solver_built(key[2]):  # a solver process builds the (29) solver first
+            if on_demand and not self._solver_built(key[2], key[3]):  # a solver process builds the solver first
                 timeout += self.settings.build_timeout
         try:
             return await asyncio.wait_for(asyncio.shield(task), timeout)
@@ -481,12 +474,14 @@ class PlanEngine:
             self._spawn(kind, pool)
         return pool
 
-    def _solver_built(self, steps: int) -> bool:
-        """Every solver process is known to hold the (29) solver of ``steps`` (from its last answer)."""
+    def _solver_built(self, steps: int, method: str) -> bool:
+        """Every solver process is known to hold the solver of ``steps`` this method needs (from its last
+        answer): the optimal transition's for ``optimal``, else (29)'s (ramp needs none, and is cheap)."""
         pool = self._pools.get("solver")
         pids = set((getattr(pool, "_processes", None) or {}).keys()) if pool is not None else set()
         known = [self._solvers.get(pid) for pid in pids]
-        return len(pids) == self._size("solver") and all(k is not None and steps in k["steps"] for k in known)
+        field = "optimal_steps" if method == "optimal" else "steps"
+        return len(pids) == self._size("solver") and all(k is not None and steps in k[field] for k in known)
 
     def solver_processes(self) -> list[dict[str, Any]]:
         """The built solvers of each solver process, as of its last answer (for /v1/ready)."""

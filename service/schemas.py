@@ -13,8 +13,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
-from gaitlib.planner import CHAINS, METHODS
-from gaitlib.transitions import MAX_STEPS
+from gaitlib.limits import CHAINS, MAX_STEPS, METHODS
 
 __all__ = [
     "Method",
@@ -39,7 +38,7 @@ __all__ = [
     "plain",
 ]
 
-Method = Literal["ramp", "same_surface", "connecting", "best"]
+Method = Literal["ramp", "same_surface", "connecting", "best", "optimal"]
 Chain = Literal["equal", "best"]
 if set(Method.__args__) != set(METHODS) or set(Chain.__args__) != set(CHAINS):  # type: ignore[attr-defined]
     raise ImportError(f"service.schemas is out of date with gaitlib.planner: METHODS={METHODS}, CHAINS={CHAINS}")
@@ -133,10 +132,12 @@ class SolverProcessPublic(BaseModel):
     """The (29) solvers one solver process holds, as of its last answer."""
 
     pid: int
-    built: int = Field(description="solvers held now (at most capacity)")
-    capacity: int = Field(description="the solver cache's size (GAITLIB_SOLVER_CACHE)")
+    built: int = Field(description="solvers held now, of both kinds (at most capacity of each)")
+    capacity: int = Field(description="the solver cache's size per kind, (29) and optimal (GAITLIB_SOLVER_CACHE)")
     builds: int = Field(description="solvers built since the process started (a rebuild after eviction counts)")
-    steps: list[int] = Field(description="the N of the solvers held, least recently used first")
+    steps: list[int] = Field(description="the N of the (29) solvers held, least recently used first")
+    optimal_steps: list[int] = Field(description="the N of the optimal-transition solvers held, least recently "
+                                                 "used first")
 
 
 class ReadyPublic(BaseModel):
@@ -147,13 +148,14 @@ class ReadyPublic(BaseModel):
     speeds: int = Field(description="grid speeds in the library")
     cache: CacheStatusPublic
     solvers: list[SolverProcessPublic] = Field(
-        description="per solver process that has answered since it started: its built (29) solvers")
+        description="per solver process that has answered since it started: its built solvers")
 
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "ready": True, "library_version": "20260101T000000000000Z-7e081b84c7fea6b4", "speeds": 16,
         "cache": {"entries": 960, "capacity": 4096, "hits": 120, "misses": 7, "warm_up": "done", "warmed": 960,
                   "warm_total": 960, "warm_seconds": 71.2},
-        "solvers": [{"pid": 4242, "built": 2, "capacity": 2, "builds": 3, "steps": [3, 5]}]}]})
+        "solvers": [{"pid": 4242, "built": 2, "capacity": 2, "builds": 3, "steps": [3, 5],
+                     "optimal_steps": []}]}]})
 
 
 # ------------------------------------------------------------------------------------------------ library
@@ -239,7 +241,9 @@ class PlanRequest(BaseModel):
     v2: RequestSpeed
     steps: RequestSteps = 3
     method: Method = Field(default="same_surface", description="ramp (u1), same_surface (u2, (29)), connecting "
-                                                                "(u3, chained (30)) or best (least J2 of the three)")
+                                                                "(u3, chained (30)), best (least J2 of those three) "
+                                                                "or optimal (the whole transition as one NLP, solved "
+                                                                "on demand: tens of seconds)")
     chain: Chain = Field(default="equal", description="connecting: equally spaced intermediate speeds (equal) "
                                                       "or the grid chain of least J2 (best)")
 
@@ -285,7 +289,7 @@ class PlanStepPublic(BaseModel):
 
 
 class PlanPublic(BaseModel):
-    """A transition plan. The keys of ``gaitlib.plans.TransitionPlan.to_dict()`` plus ``ok``, ``J2_parts``,
+    """A transition plan. The keys of ``gaitlib.transitions.plans.TransitionPlan.to_dict()`` plus ``ok``, ``J2_parts``,
     ``requested_method``, ``n_transition_steps`` and ``source``: ``TransitionPlan.from_dict`` reads it back."""
 
     v1: float

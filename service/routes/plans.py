@@ -5,9 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter
 from fastapi.responses import Response
 
-from gaitlib.errors import InvalidInputError
-from gaitlib.library import EntryNotFoundError
-from gaitlib.table1 import improvement
+from gaitlib.errors import EntryNotFoundError, InvalidInputError
+from gaitlib.transitions.plans import improvement
 
 from ..deps import EngineDep
 from ..errors import error_responses

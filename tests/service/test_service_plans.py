@@ -8,10 +8,10 @@ import pytest
 
 from gaitlib.client import GaitInfo
 from gaitlib.errors import InvalidInputError
-from gaitlib.library import OrbitLibrary, publish
+from gaitlib.library.reader import OrbitLibrary
+from gaitlib.library.writer import publish
 from gaitlib.planner import Planner
-from gaitlib.plans import TransitionPlan
-from gaitlib.table1 import improvement
+from gaitlib.transitions.plans import TransitionPlan, improvement
 
 J2_TOL = 1e-12  # the same computation in another process; JSON carries floats exactly
 ON_DEMAND_TOL = 1e-9  # an IPOPT solve in another process
@@ -36,8 +36,9 @@ def test_library_describes_grid_parameters_and_methods(client, library_path):
     assert info["settings"] == lib.settings.to_dict()
     assert info["created"] == lib.attrs["created"] and info["code_version"] == lib.attrs["code_version"]
     methods = {m["method"]: m for m in info["methods"]}
-    assert set(methods) == {"ramp", "same_surface", "connecting", "best"}
+    assert set(methods) == {"ramp", "same_surface", "connecting", "best", "optimal"}
     assert methods["connecting"]["on_demand"] is False
+    assert methods["optimal"]["on_demand"] is True and methods["optimal"]["library_steps"] == []
     assert methods["same_surface"]["library_steps"] == [lib.spec.steps]
 
 
