@@ -4,13 +4,16 @@
 
 Per run: the time until /v1/ready answers 200, until a first on-demand same-surface plan is answered (the
 solver processes have started and built the solver of the library's N), and until the warm-up has composed
-every grid plan. Printed: each run and the medians, with the load average at the end.
+every grid plan; then a solver process is killed (SIGKILL) and the next on-demand plan is timed (recovery: the
+pool replaced, its processes started, the plan solved). Printed: each run and the medians, with the load
+average at the end.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import socket
 import statistics
 import subprocess
@@ -39,7 +42,7 @@ def _until(what: str, t0: float, probe: object) -> float:
     raise SystemExit(f"{what}: not within {GUARD} s")
 
 
-def run(library: str | None, workers: int) -> tuple[float, float, float]:
+def run(library: str | None, workers: int) -> tuple[float, float, float, float]:
     port = _free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("GAITLIB_")}
     if library:
@@ -55,10 +58,14 @@ def run(library: str | None, workers: int) -> tuple[float, float, float]:
             f"{base}/v1/plans", json={"v1": 0.2855, "v2": v_f}, timeout=GUARD).status_code == 200)
         warm = _until("warm-up", t0, lambda: httpx.get(f"{base}/v1/ready", timeout=GUARD).json()["cache"]["warm_up"]
                       in ("done", "stopped", "failed"))
+        os.kill(httpx.get(f"{base}/v1/ready", timeout=GUARD).json()["solvers"][0]["pid"], signal.SIGKILL)
+        t1 = time.monotonic()
+        recovery = _until("an on-demand plan after a solver process was killed", t1, lambda: httpx.post(
+            f"{base}/v1/plans", json={"v1": 0.2865, "v2": v_f}, timeout=GUARD).status_code == 200)
     finally:
         proc.terminate()
         proc.wait(timeout=60)
-    return ready, first, warm
+    return ready, first, warm, recovery
 
 
 def main() -> None:
@@ -68,11 +75,13 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=1)
     args = ap.parse_args()
     rows = [run(args.library, args.workers) for _ in range(args.runs)]
-    print(f"\n{'run':>4}  {'ready [s]':>9}  {'first on-demand plan [s]':>24}  {'warm-up done [s]':>16}")
-    for i, (r, f, w) in enumerate(rows, 1):
-        print(f"{i:>4}  {r:>9.2f}  {f:>24.2f}  {w:>16.2f}")
+    print(f"\n{'run':>4}  {'ready [s]':>9}  {'first on-demand plan [s]':>24}  {'warm-up done [s]':>16}  "
+          f"{'recovery after SIGKILL [s]':>26}")
+    for i, (r, f, w, k) in enumerate(rows, 1):
+        print(f"{i:>4}  {r:>9.2f}  {f:>24.2f}  {w:>16.2f}  {k:>26.2f}")
     med = [statistics.median(c) for c in zip(*rows, strict=True)]
-    print(f"{'med':>4}  {med[0]:>9.2f}  {med[1]:>24.2f}  {med[2]:>16.2f}   (load {os.getloadavg()[0]:.2f})")
+    print(f"{'med':>4}  {med[0]:>9.2f}  {med[1]:>24.2f}  {med[2]:>16.2f}  {med[3]:>26.2f}   "
+          f"(load {os.getloadavg()[0]:.2f})")
 
 
 if __name__ == "__main__":

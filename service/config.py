@@ -36,8 +36,8 @@ class ServiceSettings(BaseSettings):
         workers: uvicorn worker processes (each loads the library and keeps its own plan cache).
         max_concurrent_solves: on-demand solves running at once per worker process; beyond it 503.
         solve_timeout: seconds a request waits for a plan before 504 [s].
-        solver_cache: built (29) solvers (one per number of steps N) kept in each solver process, the least
-            recently used evicted. Each takes from about 60 MB (N = 1) to 800 MB (N = 10), measured by
+        solver_cache: built solvers of each kind, (29) and the optimal transition (one per number of steps N),
+            kept in each solver process, the least recently used evicted. Each takes from about 60 MB (N = 1) to 800 MB (N = 10), measured by
             benchmarks/bench_service_memory.py; the default keeps a solver process under about 1.7 GB for any
             mix of N (under 0.5 GB for N <= 4).
         build_timeout: added to ``solve_timeout`` while a solver process may still have to build the solver of

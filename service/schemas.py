@@ -129,7 +129,7 @@ class CacheStatusPublic(BaseModel):
 
 
 class SolverProcessPublic(BaseModel):
-    """The (29) solvers one solver process holds, as of its last answer."""
+    """The solvers one solver process holds ((29) and optimal), as of its last answer."""
 
     pid: int
     built: int = Field(description="solvers held now, of both kinds (at most capacity of each)")
