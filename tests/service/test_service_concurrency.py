@@ -56,7 +56,8 @@ def test_simultaneous_on_demand_requests_get_answers_or_503(library_path, tmp_pa
 
 @pytest.mark.slow
 def test_solve_slower_than_the_time_limit_is_504_then_cached(library_path, tmp_path):
-    with run_server(library_path, tmp_path, solve_timeout=TIME_LIMIT, warm_cache="false") as server:
+    # build_timeout 0: the limit is TIME_LIMIT itself, although no solver process has built the N = 2 solver yet
+    with run_server(library_path, tmp_path, solve_timeout=TIME_LIMIT, build_timeout=0, warm_cache="false") as server:
         body = {"v1": 0.2833, "v2": 0.2999, "steps": 2}
         url = f"{server.base_url}/v1/plans"
         with paused(server, expected=3):  # both solvers and the composer: the solve cannot finish in time
