@@ -26,7 +26,7 @@ from .config import ServiceSettings
 from .engine import PlanEngine
 from .errors import BodySizeLimit, install_error_handlers
 from .lifetime import die_with_parent
-from .routes import gaits, health, plans
+from .routes import gaits, health, plans, validate
 from .routes import library as library_routes
 
 __all__ = ["create_app", "load_library", "library_hint"]
@@ -126,7 +126,7 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
     app.state.settings = settings
     app.state.library = library
     app.state.engine = engine
-    for router in (health.router, library_routes.router, gaits.router, plans.router):
+    for router in (health.router, library_routes.router, gaits.router, plans.router, validate.router):
         app.include_router(router, prefix="/v1")
     _install_docs(app)
     install_error_handlers(app)

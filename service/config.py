@@ -37,9 +37,9 @@ class ServiceSettings(BaseSettings):
         max_concurrent_solves: on-demand solves running at once per worker process; beyond it 503.
         solve_timeout: seconds a request waits for a plan before 504 [s].
         solver_cache: built solvers of each kind, (29) and the optimal transition (one per number of steps N),
-            kept in each solver process, the least recently used evicted. Each takes from about 60 MB (N = 1) to 800 MB (N = 10), measured by
-            benchmarks/bench_service_memory.py; the default keeps a solver process under about 1.7 GB for any
-            mix of N (under 0.5 GB for N <= 4).
+            kept in each solver process, the least recently used evicted. A (29) solver takes from about 60 MB
+            (N = 1) to 800 MB (N = 10), measured by benchmarks/bench_service_memory.py; with the default of 2
+            a solver process stays under about 1.6 GB for any mix of same-surface N (0.5 GB for N <= 4).
         build_timeout: added to ``solve_timeout`` while a solver process may still have to build the solver of
             the request's N (it has not answered for that N since it started, or evicted it): building takes
             0.5 s for N = 1 to about 10 s for N = 10 on an idle 2-core machine [s].
