@@ -24,6 +24,10 @@ from types import FrameType
 from typing import Any
 
 EXIT_OK, EXIT_LIBRARY, EXIT_USAGE, EXIT_LISTEN = 0, 1, 2, 3
+# [s] uvicorn's supervisor SIGKILLs and restarts a worker that does not answer its health check in this long
+# (uvicorn's default, 5 s, is reached by a worker importing CasADi on a loaded 2-core machine; a killed worker
+# cannot release its semaphores, which the resource tracker then reports as leaked)
+WORKER_HEALTHCHECK = 60
 PROG = "gaitlib-service"
 
 log = logging.getLogger("service")
@@ -139,7 +143,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     log_level=settings.log_level, http=TimedH11Protocol)
     else:  # each worker process builds its own app from the environment
         uvicorn.run("service.app:create_app", factory=True, host=settings.host, port=settings.port,
-                    workers=settings.workers, log_level=settings.log_level, http=TimedH11Protocol)
+                    workers=settings.workers, log_level=settings.log_level, http=TimedH11Protocol,
+                    timeout_worker_healthcheck=WORKER_HEALTHCHECK)
     return EXIT_OK
 
 

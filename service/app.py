@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import multiprocessing.util
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -118,6 +119,11 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
             yield
         finally:
             await engine.close()
+            if multiprocessing.parent_process() is not None:
+                # a uvicorn worker (--workers N) ends by re-raising SIGTERM, which skips multiprocessing's exit
+                # clean-up: run it now (it unregisters every semaphore still alive from the resource tracker,
+                # which would otherwise report them as leaked when the service stops)
+                multiprocessing.util._run_finalizers(0)  # type: ignore[attr-defined]  # private, not in typeshed
 
     # redirect_slashes=False: a trailing-slash redirect would put the request's Host header into Location
     # (a path with a trailing slash is a 404 that names the path without it); docs served from the package
