@@ -21,10 +21,14 @@ Which requests are solved on demand the planner decides (:func:`gaitlib.planner.
 from __future__ import annotations
 
 import asyncio
+import ctypes
+import ctypes.util
 import functools
+import gc
 import logging
 import multiprocessing
 import os
+import signal
 import threading
 import time
 from collections import OrderedDict
@@ -44,6 +48,7 @@ from gaitlib.planner import solved_on_demand
 from gaitlib.settings import GaitSettings
 
 from .config import ServiceSettings
+from .lifetime import die_with_parent
 from .schemas import PlanPublic, plain
 
 __all__ = [
@@ -54,6 +59,7 @@ __all__ = [
     "WorkerUnavailableError",
     "PlanFailedError",
     "WARM_METHODS",
+    "WorkerInit",
 ]
 
 log = logging.getLogger("service.engine")
@@ -94,23 +100,41 @@ class PlanFailedError(Exception):
 
 
 # --------------------------------------------------------------------------------- worker-process side
-# One Planner per worker process, set by the pool's initializer (each process owns its CasADi solvers).
+# One Planner per worker process, set by the pool's initializer (each process owns its CasADi solvers), and per
+# kind of solver the N of those it holds, least recently used first (mirrors gaitlib's LRU caches).
 _planner: Any = None
+_steps_built: dict[str, OrderedDict[int, None]] = {}
 
 
-def _init_worker(version_dir: str, params: dict[str, Any], settings: dict[str, Any], prebuild: bool) -> None:
-    """Open (and so verify) the library in this worker process; optionally build the (29) solver of the
-    library's N by solving one off-grid plan, so that the first request does not pay for it (~1 s)."""
+@dataclass(frozen=True)
+class WorkerInit:
+    """What a worker process needs to start (plain data: it is pickled to the spawned process)."""
+
+    version_dir: str
+    params: dict[str, Any]
+    settings: dict[str, Any]
+    solver_cache: int  # solvers of each kind ((29), optimal) kept per process
+    prebuild: bool  # build the library's N solver at start-up
+    parent_main_thread: bool  # the service spawned the process from its main thread
+
+
+def _init_worker(init: WorkerInit) -> None:
+    """End with the service (:func:`service.lifetime.die_with_parent`); cap the built solvers; open (and so
+    verify) the library in this worker process; optionally build the (29) solver of the library's N by solving
+    one off-grid plan, so that the first request does not pay for it (~1 s)."""
     global _planner
+    die_with_parent(parent_main_thread=init.parent_main_thread)
     from gaitlib.planner import Planner
+    from gaitlib.transitions.solvers import limit_built_solvers
 
-    lib = OrbitLibrary.open(version_dir, params=BipedParams.from_dict(params),
-                            settings=GaitSettings.from_dict(settings))
+    limit_built_solvers(init.solver_cache)
+    lib = OrbitLibrary.open(init.version_dir, params=BipedParams.from_dict(init.params),
+                            settings=GaitSettings.from_dict(init.settings))
     _planner = Planner(lib)
-    if prebuild:
+    if init.prebuild:
         a, b = lib.speeds[0], lib.speeds[1]
         try:
-            _planner.plan(round(0.5 * (a + b), 6), lib.spec.v_f, steps=lib.spec.steps, method="same_surface")
+            _plan_in_worker(round(0.5 * (a + b), 6), lib.spec.v_f, lib.spec.steps, "same_surface", "equal")
         except Exception:  # only a warm-up: a real request will report the same failure properly
             log.exception("pre-building the same-surface solver failed")
 
@@ -119,9 +143,52 @@ def _ping() -> int:
     return os.getpid()
 
 
-def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any]:
-    """``Planner.plan`` as plain data: ("ok", record) or (kind, message); exceptions never cross the pipe
-    (some gaitlib errors take keyword-only arguments and cannot be unpickled)."""
+def _solvers() -> dict[str, Any]:
+    """This process's built solvers: count and builds so far (both kinds), the cap (per kind), and the N held
+    of each kind (least recently used first)."""
+    from gaitlib.transitions.solvers import built_solvers
+
+    info = built_solvers()
+    return {"pid": os.getpid(), "built": sum(i.currsize for i in info.values()),
+            "capacity": info["same_surface"].maxsize, "builds": sum(i.misses for i in info.values()),
+            "steps": list(_steps_built.get("same_surface", ())),
+            "optimal_steps": list(_steps_built.get("optimal", ()))}
+
+
+def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any, dict[str, Any]]:
+    """``Planner.plan`` as plain data: ("ok", record, solvers) or (kind, message, solvers), with
+    :func:`_solvers` after it; exceptions never cross the pipe (some gaitlib errors take keyword-only arguments
+    and cannot be unpickled)."""
+    from gaitlib.transitions.solvers import built_solvers
+
+    before = built_solvers()
+    status, payload = _plan(v1, v2, steps, method, chain)
+    after = built_solvers()
+    evicted = False
+    for kind, a in after.items():
+        b = before[kind]
+        if a.hits + a.misses > b.hits + b.misses:  # the solver of this kind and N was used
+            held = _steps_built.setdefault(kind, OrderedDict())
+            held[steps] = None
+            held.move_to_end(steps)
+            while len(held) > (a.maxsize or len(held)):
+                held.popitem(last=False)
+            evicted |= a.misses > b.misses and b.currsize == b.maxsize
+    if evicted:
+        _release_freed_memory()
+    return status, payload, _solvers()
+
+
+def _release_freed_memory() -> None:
+    """Give the memory of an evicted solver back to the system: glibc keeps freed heap pages otherwise (a
+    solver process that built N = 1..10 with two solvers kept: 2.0 GB without this, 1.6 GB with it)."""
+    try:
+        ctypes.CDLL(ctypes.util.find_library("c")).malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: nothing to do
+        pass
+
+
+def _plan(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any]:
     from gaitlib.errors import InvalidInputError
 
     try:
@@ -138,6 +205,25 @@ def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -
     record.update(ok=plan.ok, n_transition_steps=plan.n_transition_steps,
                   J2_parts=[s.effort / mgd for s in plan.steps])  # (31) split by step; they sum to J2
     return "ok", record
+
+
+# ------------------------------------------------------------------------------------ service side
+def _deaths(pool: ProcessPoolExecutor, wait: float = 2.0) -> str:
+    """How the processes of a broken pool ended, e.g. 'process 123 killed by SIGKILL' (ProcessPoolExecutor
+    keeps no public record of it). The pool terminates its other processes as it breaks; their exit statuses
+    are waited for up to ``wait`` seconds (the pool's own thread may be reaping them at the same moment)."""
+    processes = dict(getattr(pool, "_processes", None) or {})
+    deadline = time.monotonic() + wait
+    while any(p.exitcode is None for p in processes.values()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    ends = []
+    for pid, p in processes.items():
+        code = p.exitcode
+        if code is not None and code < 0:
+            ends.append(f"process {pid} killed by {signal.Signals(-code).name}")
+        elif code is not None:
+            ends.append(f"process {pid} exited with status {code}")
+    return ", ".join(ends) or "a worker process ended abruptly"
 
 
 @dataclass(frozen=True)
@@ -165,6 +251,7 @@ class PlanEngine:
         self.library = library
         self.settings = settings
         self._init = (str(library.path), params.to_dict(), gait_settings.to_dict())
+        self._solvers: dict[int, dict[str, Any]] = {}  # solver pid -> its built solvers (after its last plan)
         self._cache: OrderedDict[PlanKey, CachedPlan] = OrderedDict()
         self._inflight: dict[PlanKey, asyncio.Task[CachedPlan]] = {}
         self._lock = threading.Lock()
@@ -250,7 +337,10 @@ class PlanEngine:
             task = loop.create_task(self._compute(key, on_demand))
             task.add_done_callback(functools.partial(self._finished, key, on_demand))
             self._inflight[key] = task
-        timeout = self.settings.solve_timeout if timeout is None else timeout
+        if timeout is None:
+            timeout = self.settings.solve_timeout
+            if on_demand and not self._solver_built(key[2], key[3]):  # a solver process builds the solver first
+                timeout += self.settings.build_timeout
         try:
             return await asyncio.wait_for(asyncio.shield(task), timeout)
         except TimeoutError:
@@ -297,13 +387,26 @@ class PlanEngine:
         kind = "solver" if on_demand else "composer"
         pool = self._pool(kind)
         try:
-            outcome = await asyncio.wrap_future(pool.submit(_plan_in_worker, *key))
+            try:
+                future = pool.submit(_plan_in_worker, *key)
+            except (BrokenProcessPool, RuntimeError):  # a process died while idle, or the pool was replaced
+                # meanwhile: this request never ran, so it is safe to submit it to the new pool
+                pool = self._replace_pool(kind, pool)
+                future = pool.submit(_plan_in_worker, *key)
+            outcome = await asyncio.wrap_future(future)
         except (BrokenProcessPool, RuntimeError) as exc:  # RuntimeError: submit after shutdown
-            self._drop_pool(kind, pool)
-            log.error("the %s worker process failed on %s: %r", kind, key, exc)
-            raise WorkerUnavailableError(f"the {kind} worker process stopped while planning this request "
-                                         f"(logged); retry", self.settings.retry_after) from None
-        status, payload = outcome
+            if self._closed:
+                raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after) from None
+            why = await asyncio.to_thread(_deaths, pool)
+            log.error("the %s worker process stopped while planning %s (%s): %r; replacing the pool", kind, key,
+                      why, exc)
+            self._replace_pool(kind, pool)
+            raise WorkerUnavailableError(f"the {kind} process planning this request stopped ({why}); new worker "
+                                         f"processes are being started: retry after {self.settings.retry_after} s",
+                                         self.settings.retry_after) from None
+        status, payload, solvers = outcome
+        if on_demand:
+            self._solvers[solvers["pid"]] = solvers
         if status == "invalid":
             raise InvalidInputError(payload)
         if status == "not_found":
@@ -327,18 +430,62 @@ class PlanEngine:
                 raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after)
             pool = self._pools.get(kind)
             if pool is None:
-                n = self.settings.max_concurrent_solves if kind == "solver" else 1
-                prebuild = kind == "solver" and self.settings.warm_cache
+                n = self._size(kind)
+                # the processes are spawned by submit(), always from the event loop's thread: the kernel's
+                # parent-death signal (which watches that thread) is used when it is the main thread
+                init = WorkerInit(*self._init, solver_cache=self.settings.solver_cache,
+                                  prebuild=kind == "solver" and self.settings.warm_cache,
+                                  parent_main_thread=threading.current_thread() is threading.main_thread())
                 pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                                           initializer=_init_worker, initargs=(*self._init, prebuild))
+                                           initializer=_init_worker, initargs=(init,))
                 self._pools[kind] = pool
             return pool
 
-    def _drop_pool(self, kind: str, pool: ProcessPoolExecutor) -> None:
+    def _size(self, kind: str) -> int:
+        return self.settings.max_concurrent_solves if kind == "solver" else 1
+
+    def _spawn(self, kind: str, pool: ProcessPoolExecutor) -> None:
+        """Start the pool's processes now (they import gaitlib and open the library) instead of on first use."""
+        n, t0 = self._size(kind), time.perf_counter()
+        log.info("starting %d %s process%s", n, kind, "" if n == 1 else "es")
+        self._started[kind] = [pool.submit(_ping) for _ in range(n)]
+        left = [n]
+
+        def done(f: Future[int]) -> None:
+            if f.exception() is None:
+                left[0] -= 1
+                if left[0] == 0:
+                    log.info("the %s process%s started in %.1f s", kind, "" if n == 1 else "es",
+                             time.perf_counter() - t0)
+        for f in self._started[kind]:
+            f.add_done_callback(done)
+
+    def _replace_pool(self, kind: str, broken: ProcessPoolExecutor) -> ProcessPoolExecutor:
+        """A process of ``broken`` died (ProcessPoolExecutor then fails every task): put a new pool in its
+        place and start its processes at once, so capacity is back as soon as they have started."""
         with self._lock:
-            if self._pools.get(kind) is pool:
+            if self._pools.get(kind) is broken:
                 del self._pools[kind]
-        pool.shutdown(wait=False, cancel_futures=True)
+                if kind == "solver":
+                    self._solvers.clear()
+        broken.shutdown(wait=False, cancel_futures=True)
+        pool = self._pool(kind)
+        if not self._started.get(kind) or all(f.done() for f in self._started[kind]):
+            self._spawn(kind, pool)
+        return pool
+
+    def _solver_built(self, steps: int, method: str) -> bool:
+        """Every solver process is known to hold the solver of ``steps`` this method needs (from its last
+        answer): the optimal transition's for ``optimal``, else (29)'s (ramp needs none, and is cheap)."""
+        pool = self._pools.get("solver")
+        pids = set((getattr(pool, "_processes", None) or {}).keys()) if pool is not None else set()
+        known = [self._solvers.get(pid) for pid in pids]
+        field = "optimal_steps" if method == "optimal" else "steps"
+        return len(pids) == self._size("solver") and all(k is not None and steps in k[field] for k in known)
+
+    def solver_processes(self) -> list[dict[str, Any]]:
+        """The built solvers of each solver process, as of its last answer (for /v1/ready)."""
+        return [self._solvers[pid] for pid in sorted(self._solvers)]
 
     def start(self) -> None:
         """Start the worker processes and the warm-up (call from inside the running event loop); after
@@ -346,11 +493,7 @@ class PlanEngine:
         with self._lock:
             self._closed = False
         for kind in ("composer", "solver"):
-            pool = self._pool(kind)
-            n = self.settings.max_concurrent_solves if kind == "solver" else 1
-            self._started[kind] = [pool.submit(_ping) for _ in range(n)]  # spawns the processes now
-            for f in self._started[kind]:
-                f.add_done_callback(lambda f: f.exception())
+            self._spawn(kind, self._pool(kind))
         if self.warm.state == "pending":
             self.warm.task = asyncio.get_running_loop().create_task(self._warm_up())
 
@@ -370,6 +513,15 @@ class PlanEngine:
             await asyncio.to_thread(p.join, max(0.0, deadline - time.monotonic()))
             if p.is_alive():
                 p.terminate()
+        # the pools' queues hold multiprocessing semaphores, registered with the resource tracker until they
+        # are garbage collected: collect them now. A uvicorn worker of --workers N ends by re-raising SIGTERM,
+        # which skips the exit-time clean-up, and the tracker would then report them as leaked
+        for pool in pools:
+            await asyncio.to_thread(pool.shutdown, wait=True)
+        pools.clear()
+        processes.clear()
+        self._started.clear()
+        gc.collect()
 
     def warm_keys(self) -> list[PlanKey]:
         lib = self.library
@@ -380,12 +532,17 @@ class PlanEngine:
     async def _warm_up(self) -> None:
         keys = self.warm_keys()
         self.warm.total = len(keys)
-        try:  # the composer process starts (imports, opens the library) before the clock runs
-            await asyncio.wait_for(asyncio.gather(*map(asyncio.wrap_future, self._started.get("composer", []))),
-                                   WARM_STEP_TIMEOUT)
+        # the worker processes start (import, open the library, build the solver of the library's N) before the
+        # clock runs and before the warm-up takes a core: on a 2-core machine the solver processes would
+        # otherwise start several seconds later, and the first on-demand request with them
+        started = [f for kind in ("composer", "solver") for f in self._started.get(kind, [])]
+        try:
+            await asyncio.wait_for(asyncio.gather(*map(asyncio.wrap_future, started)), WARM_STEP_TIMEOUT)
         except Exception as exc:
-            log.error("warm-up: the composer process did not start: %r", exc)
+            log.error("warm-up: the worker processes did not start: %r", exc)
         self.warm.state = "running"
+        log.info("warm-up: composing %d grid plans in the background (budget %g s)", len(keys),
+                 self.settings.warm_budget)
         t0 = time.perf_counter()
         tried = failures = refused = 0
         budget = self.settings.warm_budget

@@ -23,6 +23,7 @@ __all__ = [
     "HealthPublic",
     "ReadyPublic",
     "CacheStatusPublic",
+    "SolverProcessPublic",
     "MethodSupportPublic",
     "LibraryPublic",
     "GaitPublic",
@@ -132,6 +133,18 @@ class CacheStatusPublic(BaseModel):
     warm_seconds: float | None = Field(description="how long the warm-up took (null while it runs)")
 
 
+class SolverProcessPublic(BaseModel):
+    """The solvers one solver process holds ((29) and optimal), as of its last answer."""
+
+    pid: int
+    built: int = Field(description="solvers held now, of both kinds (at most capacity of each)")
+    capacity: int = Field(description="the solver cache's size per kind, (29) and optimal (GAITLIB_SOLVER_CACHE)")
+    builds: int = Field(description="solvers built since the process started (a rebuild after eviction counts)")
+    steps: list[int] = Field(description="the N of the (29) solvers held, least recently used first")
+    optimal_steps: list[int] = Field(description="the N of the optimal-transition solvers held, least recently "
+                                                 "used first")
+
+
 class ReadyPublic(BaseModel):
     """Readiness: the library is loaded and verified; plans can be answered."""
 
@@ -139,11 +152,15 @@ class ReadyPublic(BaseModel):
     library_version: str
     speeds: int = Field(description="grid speeds in the library")
     cache: CacheStatusPublic
+    solvers: list[SolverProcessPublic] = Field(
+        description="per solver process that has answered since it started: its built solvers")
 
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "ready": True, "library_version": "20260101T000000000000Z-7e081b84c7fea6b4", "speeds": 16,
         "cache": {"entries": 960, "capacity": 4096, "hits": 120, "misses": 7, "warm_up": "done", "warmed": 960,
-                  "warm_total": 960, "warm_seconds": 71.2}}]})
+                  "warm_total": 960, "warm_seconds": 71.2},
+        "solvers": [{"pid": 4242, "built": 2, "capacity": 2, "builds": 3, "steps": [3, 5],
+                     "optimal_steps": []}]}]})
 
 
 # ------------------------------------------------------------------------------------------------ library

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import asyncio
 import functools
+import gc
 import hashlib
 import json
 import logging
 import multiprocessing
+import threading
 import time
 from collections import OrderedDict
 from concurrent.futures import ProcessPoolExecutor
@@ -26,6 +28,7 @@ from gaitlib.transitions.plans import TransitionPlan
 
 from .config import ServiceSettings
 from .engine import SHUTDOWN_GRACE, PlanFailedError, ServiceBusyError, SolveTimeoutError, WorkerUnavailableError
+from .lifetime import die_with_parent
 
 __all__ = ["ReplayPool", "VERDICT_CACHE"]
 
@@ -34,7 +37,8 @@ log = logging.getLogger("service.validation")
 VERDICT_CACHE = 256  # verdicts kept (a retry after a 504 finds its verdict here)
 
 
-def _init_replay_worker() -> None:
+def _init_replay_worker(parent_main_thread: bool) -> None:
+    die_with_parent(parent_main_thread=parent_main_thread)  # a killed service leaves no replay process behind
     import gaitlib.mujoco  # noqa: F401  (MuJoCo and the controller's CasADi code load once per process)
 
 
@@ -126,9 +130,11 @@ class ReplayPool:
         if self._closed:
             raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after)
         if self._pool is None:
+            # spawned by submit() from the event loop's thread (see service.lifetime for why it matters)
+            main_thread = threading.current_thread() is threading.main_thread()
             self._pool = ProcessPoolExecutor(max_workers=self.settings.max_concurrent_solves,
                                              mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_init_replay_worker)
+                                             initializer=_init_replay_worker, initargs=(main_thread,))
         return self._pool
 
     async def close(self) -> None:
@@ -144,3 +150,6 @@ class ReplayPool:
             await asyncio.to_thread(p.join, max(0.0, deadline - time.monotonic()))
             if p.is_alive():
                 p.terminate()
+        await asyncio.to_thread(pool.shutdown, wait=True)  # then collect its semaphores (see PlanEngine.close)
+        del pool, processes
+        gc.collect()
