@@ -28,7 +28,7 @@ from ..settings import GaitSettings, Tolerances
 from .reduced import dz2, reduced_state, step_time
 from .surface import ResetMap, Surface, pz_functions, reset_map
 
-__all__ = ["Orbit", "evaluate_orbit", "cached_reset", "step_effort"]
+__all__ = ["Orbit", "evaluate_orbit", "gait_orbit", "cached_reset", "step_effort"]
 
 
 @functools.lru_cache(maxsize=4)
@@ -223,3 +223,8 @@ def evaluate_orbit(surface: Surface | Gait, speed: float, *, epsilon: float | No
         J1=effort / (p.total_mass * p.g * d), multiplier=float(multiplier), reset=reset,
         periodicity_residual=abs(delta * z2m - z2p), params=p, settings=settings,
     )
+
+
+def gait_orbit(gait: Gait) -> Orbit:
+    """O(gait.speed, alpha(gait)): the orbit the gait carries, evaluated if it came without one."""
+    return gait.orbit if gait.orbit is not None else evaluate_orbit(gait, gait.speed)

@@ -24,7 +24,7 @@ from ..constraints import violated
 from ..dynamics.model import symbolic_model
 from ..errors import InvalidInputError, TransitionError
 from ..gait import Gait
-from ..hzd.orbits import Orbit, evaluate_orbit
+from ..hzd.orbits import Orbit, gait_orbit
 from ..hzd.outputs import N_OUTPUTS
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
 from ..hzd.reduced import dz2
@@ -202,8 +202,8 @@ class ConnectingProblem(Problem):
     def solve(self, a: Gait, b: Gait) -> ConnectingSolution:
         """beta(a.speed, b.speed) from O(a.speed, alpha_a) onto PZ_alpha_b in one step."""
         model = symbolic_model(self.params)
-        oa = a.orbit if a.orbit is not None else evaluate_orbit(a, a.speed)
-        ob = b.orbit if b.orbit is not None else evaluate_orbit(b, b.speed)
+        oa = gait_orbit(a)
+        ob = gait_orbit(b)
         Sa, Sb = a.surface, b.surface
         p = np.array(parameters30(ca.DM(Sa.alpha), Sa.z1_plus, Sa.z1_minus, ca.DM(Sb.alpha), Sb.z1_plus, Sb.z1_minus,
                                   a.speed, b.speed, oa.z2_plus)).ravel()
@@ -263,7 +263,7 @@ class OrbitStep:
 
     @classmethod
     def of(cls, gait: Gait) -> OrbitStep:
-        return cls(gait=gait, orbit=gait.orbit if gait.orbit is not None else evaluate_orbit(gait, gait.speed))
+        return cls(gait=gait, orbit=gait_orbit(gait))
 
     @property
     def v(self) -> float:
@@ -317,8 +317,8 @@ def chain_plan(gaits: Sequence[Gait], connections: Sequence[ChainLink]) -> Trans
         raise InvalidInputError(f"a chain needs len(gaits) - 1 >= 1 connections, got {len(gaits)} gaits and "
                                 f"{len(connections)} connections")
     first, last = gaits[0], gaits[-1]
-    o1 = first.orbit if first.orbit is not None else evaluate_orbit(first, first.speed)
-    o2 = last.orbit if last.orbit is not None else evaluate_orbit(last, last.speed)
+    o1 = gait_orbit(first)
+    o2 = gait_orbit(last)
     entries = [("initial_orbit", *orbit_step(o1))] + [("transition", c.surface, c.profile) for c in connections]
     entries.append(("final_orbit", last.surface, SpeedProfile.constant(last.speed, o2.period)))
     status = {f"gait_26@{g.speed:.4f}": g.status for g in gaits}

@@ -49,7 +49,7 @@ from ..dynamics.model import NQ, POINT_NAMES, symbolic_model
 from ..errors import InvalidInputError
 from ..gait import Gait
 from ..hzd.bezier import BEZIER_DEGREE, subdivision_matrix
-from ..hzd.orbits import Orbit, evaluate_orbit
+from ..hzd.orbits import Orbit, gait_orbit
 from ..hzd.outputs import actual_outputs, actual_outputs_matrix
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
 from ..hzd.reduced import dz2
@@ -283,11 +283,6 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     return built
 
 
-def _orbit(g: Gait) -> Orbit:
-    """O(g.speed, alpha(g)): the gait's own orbit, evaluated if it did not come with one."""
-    return g.orbit if g.orbit is not None else evaluate_orbit(g, g.speed)
-
-
 class OptimalTransitionProblem:
     """The optimal N-step transition between two optimal gaits; the solver is built once per (robot,
     settings, N) and reused for every pair."""
@@ -305,7 +300,7 @@ class OptimalTransitionProblem:
         return _build(self.params, self.settings, self.options, self.steps)
 
     def parameters(self, a: Gait, b: Gait, envelope: Envelope) -> np.ndarray:
-        oa, ob = _orbit(a), _orbit(b)
+        oa, ob = gait_orbit(a), gait_orbit(b)
         ra, rb = oa.reset, ob.reset
         mean_lo, mean_hi = envelope.mean_speed_bounds(oa, ob)
         return np.r_[ra.q_minus, ra.psi_minus * oa.z2_minus, b.surface.alpha.ravel(order="F"), rb.q_minus,
@@ -351,7 +346,7 @@ class OptimalTransitionProblem:
         p = self.parameters(a, b, envelope)
         out = self.built.unpack(x, p)
         n = self.steps
-        oa, ob = _orbit(a), _orbit(b)
+        oa, ob = gait_orbit(a), gait_orbit(b)
         entries: list[tuple[str, Surface, SpeedProfile]] = [
             ("initial_orbit", a.surface, SpeedProfile.constant(a.speed, oa.period))]
         for k in range(n):
@@ -372,7 +367,7 @@ class OptimalTransitionProblem:
     def start_from_orbit(self, g: Gait) -> np.ndarray:
         """x0 that walks every transition step on O(g.speed, alpha(g)): a start that needs no other solve."""
         L, n = self.layout, self.steps
-        o = _orbit(g)
+        o = gait_orbit(g)
         x0 = np.zeros(L.size)
         for k in range(n):
             if k < n - 1:
