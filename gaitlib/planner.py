@@ -27,12 +27,12 @@ from .limits import CHAINS, DEFAULT_SPEED_RANGE, METHODS, SPEED_MATCH, V_F, chec
 from .parameters import BipedParams
 from .settings import GaitSettings
 from .transitions.connecting import ChainLink, OrbitStep, chain_plan, connection, optimal_gait
-from .transitions.optimal import Envelope, OptimalTransitionProblem
+from .transitions.optimal import Envelope, OptimalTransitionProblem, optimal_plan
 from .transitions.plans import TransitionPlan
 from .transitions.ramp import ramp_plan
 from .transitions.same_surface import SameSurfaceProblem, same_surface_plan
 
-__all__ = ["Planner", "plan_transition", "METHODS", "CHAINS", "solved_on_demand", "stores_same_surface",
+__all__ = ["Planner", "plan_transition", "METHODS", "CHAINS", "solved_on_demand", "stores_same_surface", "stores_optimal",
            "MethodSupport", "method_support"]
 
 log = logging.getLogger(__name__)
@@ -116,7 +116,10 @@ class Planner:
             return self._optimal(v1, v2, n, envelope)
         candidates: dict[str, TransitionPlan] = {}
         refused: list[str] = []
-        for m in ("connecting", "ramp", "same_surface"):  # connecting first: it may be refused off the grid
+        considered = ["connecting", "ramp", "same_surface"]  # connecting first: it may be refused off the grid
+        if self.library is not None and stores_optimal(self.library, v1, v2, n, None):
+            considered.append("optimal")  # read from the library; never solved on demand inside best
+        for m in considered:
             try:
                 candidates[m] = self.plan(v1, v2, steps=n, method=m, v_f=v_f, chain=chain)
             except InvalidInputError as exc:
@@ -142,12 +145,18 @@ class Planner:
         return SameSurfaceProblem(self.gait(v_f), steps=n).solve(v1, v2)
 
     def _optimal(self, v1: float, v2: float, n: int, envelope: tuple[float, float] | None) -> TransitionPlan:
-        """The whole transition optimised as one NLP (:mod:`gaitlib.transitions.optimal`), solved on demand from
-        the u3 chain (the equally spaced or least-J2 grid chain, where one exists) and from both end orbits."""
+        """The whole transition optimised as one NLP (:mod:`gaitlib.transitions.optimal`): read from the library
+        where it stores it (:func:`stores_optimal`), else solved on demand from the u3 chain (the equally
+        spaced or least-J2 grid chain, where one exists) and from both end orbits."""
         env = self._envelope(envelope)
         env.check("v1", v1)
         env.check("v2", v2)
         lib = self.library
+        if lib is not None and stores_optimal(lib, v1, v2, n, (env.lo, env.hi)):
+            transition, info = lib.optimal_steps(v1, v2)
+            plan = optimal_plan(self.gait(v1), self.gait(v2), transition, env, info["status"], params=self.params,
+                                settings=self.settings)
+            return dataclasses.replace(plan, chain=info["start"])
         if lib is not None:
             for name, v in (("v1", v1), ("v2", v2)):
                 if not lib.on_grid(v):
@@ -289,8 +298,9 @@ def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same
         v1, v2: initial and final speeds [m/s], inside ``speed_range`` (or the library's grid range).
         steps: N, the number of transition steps, 1..10.
         method: "ramp" (u1), "same_surface" (u2, (29)), "connecting" (u3, chained (30)), "best" (the least
-            J2 of those three, preferring plans whose constraints hold) or "optimal" (the whole transition as one
-            NLP, :mod:`gaitlib.transitions.optimal`; solved on demand, tens of seconds).
+            J2 of those three and of the optimal transition where the library stores it, preferring plans whose
+            constraints hold) or "optimal" (the whole transition as one NLP, :mod:`gaitlib.transitions.optimal`;
+            read from a library built with optimal transitions, else solved on demand, tens of seconds).
         v_f: the speed whose optimal surface carries "ramp" and "same_surface" [m/s] (default 0.30, or the
             library's v_f).
         library: an :class:`~gaitlib.library.OrbitLibrary` to compose from; None solves on demand.
@@ -317,20 +327,28 @@ def stores_same_surface(library: OrbitLibrary, v1: float, v2: float, steps: int,
             and library.on_grid(v2) and v1 != v2)
 
 
+def stores_optimal(library: OrbitLibrary, v1: float, v2: float, steps: int,
+                   envelope: tuple[float, float] | None) -> bool:
+    """Whether ``library`` holds the optimal transition of this request: a stored grid pair (the library was
+    built with optimal transitions), the library's N, and the default envelope (None or the grid's range)."""
+    return (steps == library.spec.steps and (envelope is None or tuple(envelope) == library.spec.envelope)
+            and library.has_optimal(v1, v2))
+
+
 def solved_on_demand(library: OrbitLibrary, v1: float, v2: float, steps: int, method: str,
-                     v_f: float | None = None) -> bool:
+                     v_f: float | None = None, envelope: tuple[float, float] | None = None) -> bool:
     """Whether :meth:`Planner.plan` solves (or, for ramp, evaluates) off the library for this request.
 
     ramp: off the grid. same_surface and best (which contains a same-surface plan): unless the library stores
     the profiles (:func:`stores_same_surface`). connecting: never (off the grid the planner refuses).
-    optimal: always (the library does not store optimal transitions yet).
+    optimal: unless the library stores it (:func:`stores_optimal`).
     """
     if method == "ramp":
         return not (library.on_grid(v1) and library.on_grid(v2))
     if method == "connecting":
         return False
     if method == "optimal":
-        return True
+        return not stores_optimal(library, v1, v2, steps, envelope)
     return not stores_same_surface(library, v1, v2, steps, library.spec.v_f if v_f is None else v_f)
 
 
@@ -373,17 +391,23 @@ def method_support(library: OrbitLibrary, max_steps: int) -> list[MethodSupport]
                         "speeds when they are on the grid and connected, otherwise the least-J2 grid chain",
             on_demand_speeds="none: off the grid it is refused (422) with the nearest grid speeds named"),
         MethodSupport(
-            method="best", controller="least J2 of u1, u2, u3", library_speeds=grid,
-            library_steps=(n,) if n <= max_steps else (), on_demand=True,
-            description="the least J2 of ramp, same_surface and connecting, preferring plans whose constraints hold",
+            method="best", controller="least J2 of u1, u2, u3" + (" and optimal" if library.spec.optimal else ""),
+            library_speeds=grid, library_steps=(n,) if n <= max_steps else (), on_demand=True,
+            description="the least J2 of ramp, same_surface, connecting" + (
+                " and the stored optimal transition (where stored; never solved on demand inside best)"
+                if library.spec.optimal else "") + ", preferring plans whose constraints hold",
             on_demand_speeds=f"grid speeds with v1 == v2 or N != {n} (its same-surface part is solved on demand); "
                              "off the grid it is refused (422), as connecting is"),
         MethodSupport(
-            method="optimal", controller="the whole transition as one NLP", library_speeds=(),
-            library_steps=(), on_demand=True,
+            method="optimal", controller="the whole transition as one NLP",
+            library_speeds=grid if library.spec.optimal else (),
+            library_steps=(n,) if library.spec.optimal and n <= max_steps else (), on_demand=True,
             description="every transition step on its own surface with its own v_d, J2 (31) minimised over the whole "
-                        "transition, speeds kept in an envelope (default the library's range); started from the u3 "
-                        "chain and from both end orbits",
-            on_demand_speeds="grid speeds, any N: solved on demand (tens of seconds; the first request of an N "
-                             "builds its solver, about 30 s for N = 3); off the grid it is refused (422)"),
+                        "transition, speeds kept in an envelope (default the library's range); "
+                        + (f"stored for every ordered grid pair with N = {n} and the default envelope"
+                           if library.spec.optimal else "this library stores none (built without --optimal)")
+                        + "; solved on demand from the u3 chain and from both end orbits",
+            on_demand_speeds="grid speeds, " + (f"N != {n} or another envelope" if library.spec.optimal else "any N")
+                             + ": solved on demand (tens of seconds; the first request of an N builds its solver, "
+                               "about 15-30 s for N = 3); off the grid it is refused (422)"),
     ]

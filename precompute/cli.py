@@ -137,7 +137,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--v-f", type=_speed, default=V_F, metavar="M/S",
                    help=f"the grid speed whose surface carries the same-surface profiles (29) (default {V_F:.2f})")
     p.add_argument("--steps", type=_int_in(*STEPS_LIMITS), default=3, metavar="N",
-                   help=f"N of the same-surface profiles (29), in [{STEPS_LIMITS[0]}, {STEPS_LIMITS[1]}] (default 3)")
+                   help=f"N of the same-surface profiles (29) and optimal transitions, in [{STEPS_LIMITS[0]}, "
+                        f"{STEPS_LIMITS[1]}] (default 3)")
+    p.add_argument("--optimal", action="store_true",
+                   help="also solve the optimal N-step transition for every ordered pair of grid speeds (in the "
+                        "envelope of the grid's range; tens of seconds a pair)")
     p.add_argument("--params", type=_params, default=None, metavar="FILE",
                    help="robot parameters as BipedParams JSON (default: the robot of docs/design.md)")
     p.add_argument("--workers", type=_int_in(1, None), default=None, metavar="N",
@@ -167,6 +171,7 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
         p.error(f"argument --out: must be a directory (or not exist yet), got the file {str(args.out)!r}")
     try:
         spec = LibrarySpec(speeds=args.speeds, max_jump=args.max_jump, v_f=args.v_f, steps=args.steps,
+                           optimal=args.optimal,
                            **({"params": args.params} if args.params is not None else {}))
     except InvalidInputError as exc:  # the checks above should have caught it; say it in the spec's words
         p.error(str(exc))

@@ -6,7 +6,9 @@ The job holds no math. Each entry is one call of :mod:`gaitlib.library.build` on
 2. (30) for every pair of :meth:`LibrarySpec.connection_pairs` whose two gaits were found:
    ``solve_connection_entry(spec, gait(v), gait(v'))``;
 3. (29) for every pair of :meth:`LibrarySpec.same_surface_pairs` if the gait at v_f was found:
-   ``solve_same_surface_entry(spec, gait(v_f), v1, v2)``.
+   ``solve_same_surface_entry(spec, gait(v_f), v1, v2)``;
+4. if the spec asks for them, the optimal transition for every pair of :meth:`LibrarySpec.optimal_pairs`
+   whose two gaits were found: ``solve_optimal_entry(spec, gait(v1), gait(v2))``.
 
 The phases are dependencies, not barriers: a connection is submitted as soon as its two gaits are known
 and the same-surface entries as soon as the v_f gait is, so no worker idles while a phase drains. Every
@@ -161,7 +163,7 @@ def _digest(*records: Mapping[str, Any]) -> str:
 
 
 def _ok(kind: str, record: Mapping[str, Any]) -> bool:
-    return bool(record["ok"] if kind == "same_surface" else record["found"])
+    return bool(record["ok"] if kind in ("same_surface", "optimal") else record["found"])
 
 
 def _record_key(kind: str, record: Mapping[str, Any]) -> Key:
@@ -266,6 +268,11 @@ class _Run:
         self.counts["gaits"].total = len(self.spec.speeds)
         self.counts["connections"].total = len(conn)
         self.counts["same_surface"].total = len(self.spec.same_surface_pairs())
+        self.optimal_by_speed: dict[float, list[Key]] = {v: [] for v in self.spec.speeds}
+        for a, b in self.spec.optimal_pairs():
+            self.optimal_by_speed[a].append((a, b))
+            self.optimal_by_speed[b].append((a, b))
+        self.counts["optimal"].total = len(self.spec.optimal_pairs())
 
     # a record arrived (from staging or from a task): keep it, count it, unlock what depends on it
     def accept(self, kind: str, key: Key, record: dict[str, Any], *, reused: bool) -> None:
@@ -289,15 +296,16 @@ class _Run:
 
     def _gait_known(self, v: float) -> None:
         gaits = self.records["gaits"]
-        for pair in self.conn_by_speed[v]:
-            if pair in self.handled["connections"]:
-                continue
-            a, b = (gaits.get((s,)) for s in pair)
-            failed = [s for s, r in zip(pair, (a, b), strict=True) if r is not None and not r["found"]]
-            if failed:
-                self._skip("connections", [pair], f"no gait found at {_fmt(tuple(failed))}")
-            elif a is not None and b is not None:
-                self._schedule(Task("connections", pair, (a, b), _digest(a, b)))
+        for kind, by_speed in (("optimal", self.optimal_by_speed), ("connections", self.conn_by_speed)):
+            for pair in by_speed[v]:
+                if pair in self.handled[kind]:
+                    continue
+                a, b = (gaits.get((s,)) for s in pair)
+                failed = [s for s, r in zip(pair, (a, b), strict=True) if r is not None and not r["found"]]
+                if failed:
+                    self._skip(kind, [pair], f"no gait found at {_fmt(tuple(failed))}")
+                elif a is not None and b is not None:
+                    self._schedule(Task(kind, pair, (a, b), _digest(a, b)))
         if v == self.spec.v_f:
             pairs = self.spec.same_surface_pairs()
             f = gaits[(v,)]
@@ -402,7 +410,8 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
                      "code; nothing to solve, no new version (--rebuild solves it again)", config.out, current.name)
             counts = {k: KindCounts() for k in KINDS}
             for kind, n in (("gaits", len(spec.speeds)), ("connections", len(spec.connection_pairs())),
-                            ("same_surface", len(spec.same_surface_pairs()))):
+                            ("same_surface", len(spec.same_surface_pairs())),
+                            ("optimal", len(spec.optimal_pairs()))):
                 counts[kind].total = counts[kind].reused = n
             result = JobResult(spec=spec, out=config.out, executor="nothing (up to date)", counts=counts,
                                failures=[], wall_time=float("nan"), version=current, up_to_date=True)
@@ -414,9 +423,10 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
         executor = make_executor(workers=config.n_workers, scheduler=config.scheduler, spec=spec,
                                  interruption=interruption)
         log.info("building orbit library %s at %s: %d speeds %g..%g m/s, %d connections (max jump %g m/s), "
-                 "%d same-surface pairs on v_f = %g m/s, N = %d; %s", spec.key(), config.out, len(spec.speeds),
-                 spec.speeds[0], spec.speeds[-1], len(spec.connection_pairs()), spec.max_jump,
-                 len(spec.same_surface_pairs()), spec.v_f, spec.steps, executor.description)
+                 "%d same-surface pairs on v_f = %g m/s, %d optimal transitions, N = %d; %s", spec.key(), config.out,
+                 len(spec.speeds), spec.speeds[0], spec.speeds[-1], len(spec.connection_pairs()), spec.max_jump,
+                 len(spec.same_surface_pairs()), spec.v_f, len(spec.optimal_pairs()), spec.steps,
+                 executor.description)
         try:
             with executor:
                 state = _Run(config, staging, executor, reporter, interruption)
@@ -435,7 +445,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
             with interruption.deferred():  # begun, the publish is completed (it is atomic and short)
                 try:
                     result.version = publish(config.out, spec, by_key["gaits"], by_key["connections"],
-                                             by_key["same_surface"])
+                                             by_key["same_surface"], by_key["optimal"])
                 except KeyError as exc:  # a staged record of an older layout under the same code version
                     raise JobError(f"a record lacks the field {exc} that this gaitlib writes: {staging.dir} holds "
                                    f"entries made by other code of the same version; delete it and run again"

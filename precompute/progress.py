@@ -11,7 +11,8 @@ __all__ = ["Reporter", "NullReporter", "LogReporter", "RichReporter"]
 
 log = logging.getLogger("precompute.progress")
 
-LABELS = {"gaits": "gaits (26)", "connections": "connections (30)", "same_surface": "same surface (29)"}
+LABELS = {"gaits": "gaits (26)", "connections": "connections (30)", "same_surface": "same surface (29)",
+          "optimal": "optimal transitions"}
 
 
 class Reporter(Protocol):

@@ -16,9 +16,10 @@ from gaitlib.library.staging import Staging
 
 __all__ = ["KINDS", "PRIORITY", "Key", "Task", "solve_entry", "spec_key"]
 
-KINDS: tuple[str, ...] = tuple(Staging.KINDS)  # ("gaits", "connections", "same_surface")
-# higher runs first: gaits unlock the rest, and the short (29) solves fill the tail of the schedule
-PRIORITY = {"gaits": 2, "connections": 1, "same_surface": 0}
+KINDS: tuple[str, ...] = tuple(Staging.KINDS)  # ("gaits", "connections", "same_surface", "optimal")
+# higher runs first: gaits unlock the rest, the long optimal transitions start early, and the short (29)
+# solves fill the tail of the schedule
+PRIORITY = {"gaits": 3, "optimal": 2, "connections": 1, "same_surface": 0}
 
 Key = tuple[float, ...]
 
@@ -28,8 +29,8 @@ class Task:
     """One entry to solve.
 
     Attributes:
-        kind: "gaits", "connections" or "same_surface".
-        key: (v,), (v, v') or (v1, v2) [m/s].
+        kind: "gaits", "connections", "same_surface" or "optimal".
+        key: (v,), (v, v'), (v1, v2) or (v1, v2) [m/s].
         args: the arguments of :func:`solve_entry` after the spec.
         inputs: SHA-256 of the gait records the entry is solved from (None for gaits).
     """
@@ -57,14 +58,15 @@ def solve_entry(kind: str, spec: dict[str, Any], args: tuple[Any, ...]) -> dict[
     """Solve one library entry in this process (a worker's task: plain data in, plain data out).
 
     Args:
-        kind: "gaits" (args = (speed,)), "connections" (args = (gait record at v, gait record at v')) or
-            "same_surface" (args = (gait record at v_f, v1, v2)).
+        kind: "gaits" (args = (speed,)), "connections" (args = (gait record at v, gait record at v')),
+            "same_surface" (args = (gait record at v_f, v1, v2)) or "optimal" (args = (gait record at v1, gait
+            record at v2)).
         spec: ``LibrarySpec.to_dict()``.
         args: as above.
 
     Returns:
         The entry's record (:func:`gaitlib.library.gait_record`, ``connection_record``,
-        ``same_surface_record``); a failed solve is a record too, with its solver status.
+        ``same_surface_record``, ``optimal_record``); a failed solve is a record too, with its solver status.
     """
     from gaitlib.library import build as library_build
 
@@ -75,6 +77,8 @@ def solve_entry(kind: str, spec: dict[str, Any], args: tuple[Any, ...]) -> dict[
         return library_build.solve_connection_entry(s, *args)
     if kind == "same_surface":
         return library_build.solve_same_surface_entry(s, *args)
+    if kind == "optimal":
+        return library_build.solve_optimal_entry(s, *args)
     raise ValueError(f"unknown entry kind {kind!r}; expected one of {KINDS}")
 
 

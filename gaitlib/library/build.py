@@ -1,6 +1,6 @@
-"""The three kinds of library entry as pure functions of plain data, so that any executor (a loop, a Dask
+"""The kinds of library entry as pure functions of plain data, so that any executor (a loop, a Dask
 cluster) can run them: (26) per grid speed, (30) per ordered pair within the maximum jump, (29) per ordered
-pair on PZ_alpha(v_f). Each takes and returns JSON-able records (:mod:`gaitlib.library`); failures are
+pair on PZ_alpha(v_f), and (if the spec asks) the optimal N-step transition per ordered pair. Each takes and returns JSON-able records (:mod:`gaitlib.library`); failures are
 records too, with their solver status, never exceptions that lose the entry."""
 
 from __future__ import annotations
@@ -12,10 +12,11 @@ from typing import Any
 
 from ..hzd.surface import Surface
 from ..optimization.gait import GaitSolution
-from .format import LibrarySpec, connection_record, gait_record, same_surface_record, speed_key
+from .format import LibrarySpec, connection_record, gait_record, optimal_record, same_surface_record, speed_key
 from .reader import StoredGait
 
-__all__ = ["solve_gait_entry", "solve_connection_entry", "solve_same_surface_entry", "stored_gait"]
+__all__ = ["solve_gait_entry", "solve_connection_entry", "solve_same_surface_entry", "solve_optimal_entry",
+           "stored_gait"]
 
 log = logging.getLogger(__name__)
 
@@ -72,3 +73,22 @@ def solve_same_surface_entry(spec: LibrarySpec, gait_f: dict[str, Any], v1: floa
     t0 = time.perf_counter()
     plan = problem.solve(speed_key(v1), speed_key(v2))
     return same_surface_record(plan, time.perf_counter() - t0)
+
+
+def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[str, Any]) -> dict[str, Any]:
+    """The optimal N = spec.steps transition from O(v1, alpha(v1)) to O(v2, alpha(v2)), in the envelope of the
+    grid's range, from both end orbits (:meth:`OptimalTransitionProblem.solve`; the solver is built once per
+    process). A transition that no start makes walkable is recorded with ``ok`` False and its violations."""
+    from ..transitions.optimal import Envelope, OptimalTransitionProblem, StartReport
+
+    problem = OptimalTransitionProblem(spec.params, spec.settings, steps=spec.steps)
+    problem.built  # noqa: B018 -- build (once per process) outside the timed solve
+    report: list[StartReport] = []
+    t0 = time.perf_counter()
+    plan = problem.solve(stored_gait(gait_a, spec), stored_gait(gait_b, spec), envelope=Envelope(*spec.envelope),
+                         report=report)
+    wall = time.perf_counter() - t0
+    if not plan.ok:
+        log.warning("optimal transition %s -> %s not walkable: %s %s", gait_a["speed"], gait_b["speed"],
+                    plan.status, sorted(plan.violations)[:5])
+    return optimal_record(plan, wall, sum(r.iterations for r in report))

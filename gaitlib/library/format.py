@@ -18,9 +18,10 @@ from ..limits import MAX_JUMP_RANGE, MAX_STEPS, SPEED_RANGE, V_F
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 
-__all__ = ["SCHEMA_VERSION", "LibrarySpec", "gait_record", "connection_record", "same_surface_record"]
+__all__ = ["SCHEMA_VERSION", "LibrarySpec", "gait_record", "connection_record", "same_surface_record",
+           "optimal_record"]
 FORMAT = "gaitlib-orbit-library"
-SCHEMA_VERSION = 2  # 2: per-file manifest, connections/step_length
+SCHEMA_VERSION = 3  # 2: per-file manifest, connections/step_length; 3: optimal transitions (spec.optimal)
 SPEED_DECIMALS = 6  # speeds are keys: rounded to a micrometre per second
 
 
@@ -54,13 +55,16 @@ class LibrarySpec:
         speeds: the speed grid [m/s], ascending.
         max_jump: connecting surfaces (30) are stored for ordered pairs with |v - v'| <= max_jump [m/s].
         v_f: the speed whose surface carries the same-surface profiles (29) [m/s], on the grid.
-        steps: N of the stored same-surface profiles.
+        steps: N of the stored same-surface profiles and optimal transitions.
+        optimal: whether the library stores the optimal N-step transition (:mod:`gaitlib.transitions.optimal`)
+            for every ordered pair of grid speeds, in the envelope of the grid's range (tens of seconds a pair).
     """
 
     speeds: tuple[float, ...]
     max_jump: float = 0.05
     v_f: float = V_F
     steps: int = 3
+    optimal: bool = False
     params: BipedParams = field(default_factory=BipedParams)
     settings: GaitSettings = field(default_factory=GaitSettings)
     options: SolverOptions = field(default_factory=SolverOptions)
@@ -85,6 +89,8 @@ class LibrarySpec:
         object.__setattr__(self, "v_f", speed_key(self.v_f))
         if isinstance(self.steps, bool) or not isinstance(self.steps, int) or not 1 <= self.steps <= MAX_STEPS:
             raise InvalidInputError(f"steps must be an integer in [1, {MAX_STEPS}], got {self.steps!r}")
+        if not isinstance(self.optimal, bool):
+            raise InvalidInputError(f"optimal must be true or false, got {self.optimal!r}")
 
     def connection_pairs(self) -> list[tuple[float, float]]:
         """Ordered pairs (v, v') of grid speeds, v != v', |v - v'| <= max_jump."""
@@ -95,15 +101,24 @@ class LibrarySpec:
         """All ordered pairs of distinct grid speeds."""
         return [(a, b) for a in self.speeds for b in self.speeds if a != b]
 
+    def optimal_pairs(self) -> list[tuple[float, float]]:
+        """The ordered pairs whose optimal transition is stored: all of them if ``optimal``, else none."""
+        return self.same_surface_pairs() if self.optimal else []
+
+    @property
+    def envelope(self) -> tuple[float, float]:
+        """The speed envelope of the stored optimal transitions: the grid's range [m/s]."""
+        return self.speeds[0], self.speeds[-1]
+
     def to_dict(self) -> dict[str, Any]:
         return {"speeds": list(self.speeds), "max_jump": self.max_jump, "v_f": self.v_f, "steps": self.steps,
-                "params": self.params.to_dict(), "settings": self.settings.to_dict(),
+                "optimal": self.optimal, "params": self.params.to_dict(), "settings": self.settings.to_dict(),
                 "options": self.options.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LibrarySpec:
         return cls(speeds=tuple(d["speeds"]), max_jump=d["max_jump"], v_f=d["v_f"], steps=d["steps"],
-                   params=BipedParams.from_dict(d["params"]), settings=GaitSettings.from_dict(d["settings"]),
+                   optimal=bool(d.get("optimal", False)), params=BipedParams.from_dict(d["params"]), settings=GaitSettings.from_dict(d["settings"]),
                    options=SolverOptions.from_dict(d["options"]))
 
     def key(self) -> str:
@@ -168,4 +183,21 @@ def same_surface_record(plan: Any, solve_time: float = float("nan")) -> dict[str
         "status": plan.status.get("same_surface_29", "unknown"), "J2": plan.J2,
         "final_orbit_residual": plan.final_orbit_residual, "solve_time": float(solve_time),
         "profile": [s.profile.coefficients.tolist() for s in steps], "duration": [s.profile.duration for s in steps],
+    }
+
+
+def optimal_record(plan: Any, solve_time: float = float("nan"), iterations: int = -1) -> dict[str, Any]:
+    """Plain-data record of an optimal-transition :class:`~gaitlib.transitions.plans.TransitionPlan`: the N
+    transition steps' surfaces and v_d profiles (the end orbits are the library's gaits), how it was solved
+    and how it was judged."""
+    steps = [s for s in plan.steps if s.role == "transition"]
+    return {
+        "v1": speed_key(plan.v1), "v2": speed_key(plan.v2), "ok": bool(plan.ok),
+        "status": plan.status.get("optimal_transition", "unknown"), "start": plan.chain, "J2": plan.J2,
+        "final_orbit_residual": plan.final_orbit_residual, "solve_time": float(solve_time),
+        "iterations": int(iterations), "envelope": list(plan.envelope or (float("nan"), float("nan"))),
+        "alpha": [s.surface.alpha.tolist() for s in steps], "z1_plus": [s.surface.z1_plus for s in steps],
+        "z1_minus": [s.surface.z1_minus for s in steps], "profile": [s.profile.coefficients.tolist() for s in steps],
+        "duration": [s.profile.duration for s in steps],
+        "violations": json.dumps(plan.violations, sort_keys=True, allow_nan=True),
     }

@@ -18,6 +18,9 @@ A version directory (also usable on its own, e.g. the library shipped inside the
     connections/      v, v_next, found, status, beta (k, 4, 7), z1_plus, z1_minus, profile (k, K+1),
                       duration, J1, z2_plus, z2_minus, tr1_residual, step_length, iterations, solve_time
     same_surface/     v1, v2, ok, status, profile (k, N, K+1), duration (k, N), J2, final_orbit_residual
+    optimal/          v1, v2, ok, status, start, J2, final_orbit_residual, envelope (k, 2), alpha (k, N, 4, 7),
+                      z1_plus (k, N), z1_minus (k, N), profile (k, N, K+1), duration (k, N), violations (JSON),
+                      iterations, solve_time (empty unless spec.optimal)
 
 Every array carries a crc32c checksum (a flipped byte fails the read); the reader loads and so verifies
 every chunk when it opens, and checks the digest, the schema version and, if asked, the parameters.
@@ -140,6 +143,9 @@ class OrbitLibrary:
         s = data["same_surface"]
         self._same_index = {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(zip(s["v1"], s["v2"],
                                                                                             strict=True))}
+        o = data["optimal"]
+        self._optimal_index = {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(zip(o["v1"], o["v2"],
+                                                                                               strict=True))}
 
     @classmethod
     def open(cls, path: str | Path, *, params: BipedParams | None = None,
@@ -182,7 +188,7 @@ class OrbitLibrary:
                 raise LibraryMismatchError(f"{version_dir} was made for other {name}: (wanted, stored) = {diff}")
         data: dict[str, dict[str, np.ndarray]] = {}
         try:
-            for group in ("gaits", "connections", "same_surface"):
+            for group in ("gaits", "connections", "same_surface", "optimal"):
                 grp = root[group]
                 assert isinstance(grp, zarr.Group)  # write_version's layout, which the manifest has just checked
                 data[group] = {name: np.asarray(arr[...]) for name, arr in grp.arrays()}
@@ -293,6 +299,35 @@ class OrbitLibrary:
         s = self._data["same_surface"]
         return {"v1": float(s["v1"][i]), "v2": float(s["v2"][i]), "J2": float(s["J2"][i]), "ok": bool(s["ok"][i]),
                 "status": str(s["status"][i]), "final_orbit_residual": float(s["final_orbit_residual"][i])}
+
+    def has_optimal(self, v1: float, v2: float) -> bool:
+        """Whether the optimal transition v1 -> v2 (the library's N, its envelope) is stored."""
+        return (speed_key(v1), speed_key(v2)) in self._optimal_index
+
+    def optimal_steps(self, v1: float, v2: float) -> tuple[list[tuple[Surface, Any]], dict[str, Any]]:
+        """The stored optimal transition v1 -> v2: its N transition steps as (surface, v_d profile), and what
+        the library records of it (ok, status, start, J2, envelope, violations, iterations, solve_time)."""
+        import json
+
+        from ..hzd.profiles import SpeedProfile
+        from ..hzd.surface import Surface
+
+        i = self._optimal_index.get((speed_key(v1), speed_key(v2)))
+        if i is None:
+            raise EntryNotFoundError(f"no optimal transition {v1} -> {v2} m/s in the library (stored for every ordered "
+                                     f"pair of grid speeds when it is built with optimal transitions: "
+                                     f"{'yes' if self.spec.optimal else 'no'})")
+        o = self._data["optimal"]
+        steps = [(Surface(alpha=o["alpha"][i][k], z1_plus=float(o["z1_plus"][i][k]),
+                          z1_minus=float(o["z1_minus"][i][k])),
+                  SpeedProfile(o["profile"][i][k], float(o["duration"][i][k]))) for k in range(self.spec.steps)]
+        info = {"v1": float(o["v1"][i]), "v2": float(o["v2"][i]), "ok": bool(o["ok"][i]),
+                "status": str(o["status"][i]), "start": str(o["start"][i]), "J2": float(o["J2"][i]),
+                "final_orbit_residual": float(o["final_orbit_residual"][i]),
+                "envelope": (float(o["envelope"][i][0]), float(o["envelope"][i][1])),
+                "violations": json.loads(str(o["violations"][i])), "iterations": int(o["iterations"][i]),
+                "solve_time": float(o["solve_time"][i])}
+        return steps, info
 
     def summary(self) -> dict[str, Any]:
         """Metadata for humans and the service: spec, counts, when and with what it was made."""

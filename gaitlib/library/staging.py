@@ -27,7 +27,7 @@ class Staging:
     solved again), never trusted.
     """
 
-    KINDS = ("gaits", "connections", "same_surface")
+    KINDS = ("gaits", "connections", "same_surface", "optimal")
 
     def __init__(self, root: str | Path, spec: LibrarySpec) -> None:
         self.spec = spec

@@ -29,7 +29,8 @@ def _stack(records: list[dict[str, Any]], name: str, shape: tuple[int, ...]) -> 
 
 
 def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]],
-                  connections: list[dict[str, Any]], same_surface: list[dict[str, Any]]) -> Path:
+                  connections: list[dict[str, Any]], same_surface: list[dict[str, Any]],
+                  optimal: list[dict[str, Any]] | None = None) -> Path:
     """Write one complete version as a Zarr v3 group at ``directory`` (which must not exist)."""
     import zarr
     from zarr.codecs import Crc32cCodec
@@ -86,6 +87,20 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     put(s, "profile", _stack(same_surface, "profile", (spec.steps, PROFILE_DEGREE + 1)))
     put(s, "duration", _stack(same_surface, "duration", (spec.steps,)))
 
+    optimal = optimal or []
+    o = root.create_group("optimal")
+    scalars(o, optimal, ["v1", "v2", "J2", "final_orbit_residual", "solve_time"])
+    scalars(o, optimal, ["iterations"], "i8")
+    scalars(o, optimal, ["ok"], "bool")
+    for name in ("status", "start", "violations"):
+        put(o, name, np.array([r[name] for r in optimal], dtype=object))
+    put(o, "envelope", _stack(optimal, "envelope", (2,)))
+    put(o, "alpha", _stack(optimal, "alpha", (spec.steps, *alpha_shape)))
+    put(o, "z1_plus", _stack(optimal, "z1_plus", (spec.steps,)))
+    put(o, "z1_minus", _stack(optimal, "z1_minus", (spec.steps,)))
+    put(o, "profile", _stack(optimal, "profile", (spec.steps, PROFILE_DEGREE + 1)))
+    put(o, "duration", _stack(optimal, "duration", (spec.steps,)))
+
     attrs: dict[str, Any] = {
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,
@@ -94,7 +109,8 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
         "code_version": code_version(),
         "code_hash": code_hash(),
         "spec": spec.to_dict(),
-        "counts": {"gaits": len(gaits), "connections": len(connections), "same_surface": len(same_surface)},
+        "counts": {"gaits": len(gaits), "connections": len(connections), "same_surface": len(same_surface),
+                   "optimal": len(optimal)},
     }
     attrs["digest"] = attrs_digest(attrs)
     root.attrs.update(attrs)
@@ -120,7 +136,7 @@ def _fsync_tree(directory: Path) -> None:
 
 
 def publish(root: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]], connections: list[dict[str, Any]],
-            same_surface: list[dict[str, Any]]) -> Path:
+            same_surface: list[dict[str, Any]], optimal: list[dict[str, Any]] | None = None) -> Path:
     """Write a new version under ``root/versions`` and switch ``root/current`` to it atomically.
 
     Readers that opened the previous version keep reading it (it stays on disk); readers opening after the
@@ -133,7 +149,7 @@ def publish(root: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]], co
     tmp = root / "versions" / f".{version}.partial"
     if tmp.exists():
         shutil.rmtree(tmp)
-    write_version(tmp, spec, gaits, connections, same_surface)
+    write_version(tmp, spec, gaits, connections, same_surface, optimal)
     _fsync_tree(tmp)  # the version's bytes are on disk before anything points at them
     final = root / "versions" / version
     os.replace(tmp, final)

@@ -12,9 +12,14 @@ Decision variables per transition step k (the layout of (26), step by step):
 - the step time T_k, and the v_d profile's two interior Bezier coefficients; the N - 1 junction values of
   v_d between steps (v_d is continuous at the impacts and equals v1 entering, v2 leaving, (T3)).
 
+and, lifted, the post-impact velocity dq+_k (5) entering each step k >= 2, with the impact map (4) as an
+equality: step k's constraints then depend on step k - 1 only through q+_k = R q-_{k-1}, so the second
+derivatives stay within a step (the exact Hessian ~1.4x cheaper than with dq+_k substituted, measured on
+0.15 -> 0.30; the same optima).
+
 Everything else follows, so that the generalised (TR1) holds by construction at every impact:
 
-- q+_k = R q-_{k-1} and dq+_k = Delta(q-_{k-1}) dq-_{k-1} (3)-(5), starting from O(v1, alpha(v1))'s
+- q+_k = R q-_{k-1} and dq+_k = Delta(q-_{k-1}) dq-_{k-1} (3)-(5) (the lifted equality), starting from O(v1, alpha(v1))'s
   pre-impact state; z1+_k = z1(q+_k), z2+_k = z1'(q+_k) dq+_k;
 - alpha^k_0 = ya(q+_k), alpha^k_1 = alpha^k_0 + D_k J_ya dq+_k / (M z2+_k) (position and velocity level
   of (N1)/(TR1) into surface k), alpha^k_6 = ya(q-_k), z1-_k = z1(q-_k), D_k = z1-_k - z1+_k;
@@ -69,7 +74,8 @@ from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .plans import J2_of, TransitionPlan, run_plan
 
-__all__ = ["OptimalTransitionProblem", "Envelope", "OptimalLayout", "VD_PIECES", "OPTIMAL_OPTIONS"]
+__all__ = ["OptimalTransitionProblem", "Envelope", "OptimalLayout", "VD_PIECES", "OPTIMAL_OPTIONS", "StartReport",
+           "optimal_plan"]
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +85,7 @@ UNBOUNDED = (1e-3, 10.0)  # [m/s] the envelope that bounds nothing
 # a start that converges takes 20-110 iterations (measured on Table I rows); one that does not wanders off to
 # J2 ~ 15 and would run to SolverOptions' 500, so the starts of this problem are capped lower
 OPTIMAL_OPTIONS = SolverOptions(max_iter=200, max_cpu_time=120.0)
+DQ_BOX = 50.0  # [rad/s] box of the lifted post-impact velocities (never active: walking needs a few rad/s)
 VD_PIECES = 8  # de Casteljau sub-curves of v_d for the envelope (certified for every t; gap ~ 1/k^2)
 
 
@@ -112,6 +119,37 @@ class Envelope:
         recovers towards v), so O(lo) itself walks slower than lo: a step into it may walk as slowly."""
         means = [o.surface.step_length / o.period for o in orbits]
         return min(self.lo, *means), max(self.hi, *means)
+
+
+@dataclass(frozen=True)
+class StartReport:
+    """How one start of :meth:`OptimalTransitionProblem.solve` went."""
+
+    label: str
+    status: str  # IPOPT's return status
+    iterations: int
+    wall: float  # [s]
+    J2: float
+    ok: bool  # walkable: converged and every constraint holds on the fine grid
+
+
+def optimal_plan(a: Gait, b: Gait, transition: Sequence[tuple[Surface, SpeedProfile]], envelope: Envelope,
+                 status: str, *, params: BipedParams, settings: GaitSettings) -> TransitionPlan:
+    """The optimal plan whose N transition steps are ``transition`` ((surface, v_d profile) each, from a solve
+    or from a library), between one step of O(a) and one of O(b): re-run from O(a)'s z2+ as the steps chain
+    (T1) and judged on the fine grid, independently of the NLP's nodes."""
+    oa, ob = gait_orbit(a), gait_orbit(b)
+    entries: list[tuple[str, Surface, SpeedProfile]] = [
+        ("initial_orbit", a.surface, SpeedProfile.constant(a.speed, oa.period))]
+    entries += [("transition", S, prof) for S, prof in transition]
+    entries.append(("final_orbit", b.surface, SpeedProfile.constant(b.speed, ob.period)))
+    steps, bad = run_plan(entries, oa.z2_plus, epsilon=settings.epsilon, params=params, settings=settings)
+    residual = abs(steps[-1].z2_plus - ob.z2_plus)
+    return TransitionPlan(v1=a.speed, v2=b.speed, method="optimal", steps=tuple(steps), J2=J2_of(steps, params),
+                          final_orbit_residual=residual,
+                          intermediate_speeds=tuple(s.surface.step_length / s.duration for s in steps[1:-1]),
+                          status={"optimal_transition": status}, violations=bad, params=params,
+                          envelope=(envelope.lo, envelope.hi))
 
 
 @dataclass(frozen=True)
@@ -155,8 +193,21 @@ class OptimalLayout:
         return self.profile_start + self.n * (K - 1) + k
 
     @property
-    def size(self) -> int:
+    def lifted_start(self) -> int:
         return self.profile_start + self.n * (K - 1) + (self.n - 1)
+
+    def dq_plus(self, k: int) -> slice:
+        """dq+_k, the post-impact velocity entering step k (1 <= k < n), lifted (see :func:`_build`)."""
+        b = self.lifted_start + (k - 1) * NQ
+        return slice(b, b + NQ)
+
+    @property
+    def lifted(self) -> slice:
+        return slice(self.lifted_start, self.size)
+
+    @property
+    def size(self) -> int:
+        return self.lifted_start + (self.n - 1) * NQ
 
 
 # p = [q-(v1) (5), dq-(v1) (5), alpha(v2) (28), q-(v2) (5), v1, v2, effort of both orbits, d(v1) + d(v2),
@@ -165,7 +216,8 @@ P_SIZE = 5 + 5 + 28 + 5 + 9
 
 
 @functools.lru_cache(maxsize=4)
-def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int) -> BuiltNLP:
+def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int
+           ) -> tuple[BuiltNLP, ca.Function]:
     t0 = time.perf_counter()
     model = symbolic_model(params)
     cons = constraint_functions(model)
@@ -199,9 +251,15 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     # hip travel of O(v2, alpha(v2)) on its own surface, for the slope terms of the last impact
     q_plus2 = ca.DM(R) @ q_m2
     D_v2 = model.z1(q_m2) - model.z1(q_plus2)
+    lifted_residual = []  # the impact map (4) of each step's end, against the lifted dq+ of the next step
     for k in range(n):
         last = k == n - 1
         q_plus, dq_plus, *_ = impact(q_prev, dq_prev)  # (3)-(5) from the end of the previous step
+        if k > 0:
+            # lifted: dq+_k is a variable and the impact map an equality, so that step k's constraints depend
+            # on step k - 1 only through q+_k = R q-_{k-1} (linear) and their second derivatives stay local
+            lifted_residual.append(dq_plus)
+            dq_plus = x[L.dq_plus(k)]
         z1p = model.z1(q_plus)
         z2p = model.Jz1(q_plus) @ dq_plus
         q_minus = q_m2 if last else x[L.q_minus(k)]
@@ -258,6 +316,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         D_after = ends[k + 1][2] if k + 1 < n else D_v2
         imp = cons.impact(q_minus, dq_minus, D, D_after, settings.clearance, settings.max_landing_speed, 1.0)
         cons_g.add_impact(imp, params, f"step{k}.")
+    for k, dq_impact in enumerate(lifted_residual, start=1):
+        add(dq_impact - x[L.dq_plus(k)], 0.0, 0.0, f"step{k}.lifted_impact")
     # the last impact lands on O(v2, alpha(v2)): z2+ equals the orbit's (position and velocity level hold
     # by construction)
     q_plus, dq_plus, *_ = impact(q_prev, dq_prev)
@@ -267,6 +327,9 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     nlp = {"x": x, "p": p, "f": J2, "g": cons_g.expr}
     solver = ipopt_solver(f"optimal_transition_{n}", nlp, options, mu_strategy="adaptive")
     unpack = ca.Function("unpack_optimal", [x, p], [*unpack_out, J2, z2_after])
+    # the lifted dq+ that the impact map gives at x: iterated n - 1 times from any x it makes x consistent
+    relift = ca.Function("relift_optimal", [x, p], [ca.vertcat(*lifted_residual) if lifted_residual
+                                                    else ca.SX.zeros(0, 1)])
     lbx = np.full(L.size, -np.inf)
     ubx = np.full(L.size, np.inf)
     for k in range(n):
@@ -276,11 +339,12 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         lbx[L.mid(k)], ubx[L.mid(k)] = -ALPHA_BOX, ALPHA_BOX
         lbx[L.T(k)], ubx[L.T(k)] = 0.05, 10.0
         lbx[L.profile_interior(k)], ubx[L.profile_interior(k)] = 0.01, 2.0
+    lbx[L.lifted], ubx[L.lifted] = -DQ_BOX, DQ_BOX
     lbg, ubg, blocks = np.array(cons_g.lbg), np.array(cons_g.ubg), tuple(cons_g.blocks)
     built = BuiltNLP(solver, unpack, lbg, ubg, lbx, ubx, time.perf_counter() - t0, blocks)
     log.info("built the optimal %d-step transition: %d variables, %d constraints in %.1f s", n, L.size,
              len(lbg), built.build_time)
-    return built
+    return built, relift
 
 
 class OptimalTransitionProblem:
@@ -297,7 +361,16 @@ class OptimalTransitionProblem:
 
     @property
     def built(self) -> BuiltNLP:
-        return _build(self.params, self.settings, self.options, self.steps)
+        return _build(self.params, self.settings, self.options, self.steps)[0]
+
+    def lift(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """x0 with its lifted dq+_k set to what the impact map (4) gives from the step before (step by step),
+        so that a start built from surfaces alone satisfies the lifted impact equalities."""
+        relift = _build(self.params, self.settings, self.options, self.steps)[1]
+        x = np.array(x0, dtype=float)
+        for _ in range(self.steps - 1):
+            x[self.layout.lifted] = np.array(relift(x, p)).ravel()
+        return x
 
     def parameters(self, a: Gait, b: Gait, envelope: Envelope) -> np.ndarray:
         oa, ob = gait_orbit(a), gait_orbit(b)
@@ -338,31 +411,19 @@ class OptimalTransitionProblem:
                    ) -> tuple[np.ndarray, dict[str, Any], float]:
         p = self.parameters(a, b, envelope)
         t0 = time.perf_counter()
-        res, stats = self.built(x0, p)
+        res, stats = self.built(self.lift(x0, p), p)
         return np.array(res["x"]).ravel(), stats, time.perf_counter() - t0
 
     def plan(self, a: Gait, b: Gait, x: np.ndarray, envelope: Envelope, status: str) -> TransitionPlan:
         """The plan of a solution x, re-run from O(v1, alpha(v1)) and judged on the fine grid."""
         p = self.parameters(a, b, envelope)
         out = self.built.unpack(x, p)
-        n = self.steps
-        oa, ob = gait_orbit(a), gait_orbit(b)
-        entries: list[tuple[str, Surface, SpeedProfile]] = [
-            ("initial_orbit", a.surface, SpeedProfile.constant(a.speed, oa.period))]
-        for k in range(n):
+        transition = []
+        for k in range(self.steps):
             alpha, z1p, z1m, coeffs, T = out[5 * k:5 * k + 5]
-            S = Surface(alpha=np.array(alpha), z1_plus=float(z1p), z1_minus=float(z1m))
-            entries.append(("transition", S, SpeedProfile(np.array(coeffs).ravel(), float(T))))
-        entries.append(("final_orbit", b.surface, SpeedProfile.constant(b.speed, ob.period)))
-        steps, bad = run_plan(entries, oa.z2_plus, epsilon=self.settings.epsilon, params=self.params,
-                              settings=self.settings)
-        residual = abs(steps[-1].z2_plus - ob.z2_plus)
-        return TransitionPlan(v1=a.speed, v2=b.speed, method="optimal", steps=tuple(steps),
-                              J2=J2_of(steps, self.params), final_orbit_residual=residual,
-                              intermediate_speeds=tuple(s.surface.step_length / s.duration for s in steps[1:-1]),
-                              status={"optimal_transition": status}, violations=bad, params=self.params,
-                              envelope=(envelope.lo, envelope.hi))
-
+            transition.append((Surface(alpha=np.array(alpha), z1_plus=float(z1p), z1_minus=float(z1m)),
+                               SpeedProfile(np.array(coeffs).ravel(), float(T))))
+        return optimal_plan(a, b, transition, envelope, status, params=self.params, settings=self.settings)
 
     def start_from_orbit(self, g: Gait) -> np.ndarray:
         """x0 that walks every transition step on O(g.speed, alpha(g)): a start that needs no other solve."""
@@ -381,13 +442,13 @@ class OptimalTransitionProblem:
         return np.clip(x0, self.built.lbx, self.built.ubx)
 
     def solve(self, a: Gait, b: Gait, *, starts: Sequence[TransitionPlan] = (),
-              envelope: Envelope | None = None) -> TransitionPlan:
+              envelope: Envelope | None = None, report: list[StartReport] | None = None) -> TransitionPlan:
         """The optimal transition from O(a) to O(b): the best of the solves from ``starts`` (plans with N
         transition steps, e.g. u3; their v_d is clipped into the envelope) and from both end orbits.
 
         The best is the walkable plan (IPOPT converged, every constraint holds on the fine grid) of least
         J2; if none is walkable, the least-J2 plan is returned with ``ok`` False and its violations named.
-        ``plan.status`` has one entry per start.
+        ``plan.status`` has one entry per start; ``report``, if given, receives one :class:`StartReport` each.
         """
         env = envelope or Envelope.unbounded()
         env.check("v1", a.speed)
@@ -402,6 +463,8 @@ class OptimalTransitionProblem:
             log.info("optimal %.3f -> %.3f from %s: %s in %d iterations, %.2f s, J2 = %.5f%s", a.speed, b.speed,
                      label, status, stats.get("iter_count", -1), wall, plan.J2, "" if plan.ok else " (not ok)")
             tried.append((label, plan))
+            if report is not None:
+                report.append(StartReport(label, status, int(stats.get("iter_count", -1)), wall, plan.J2, plan.ok))
         walkable = [(lab, p) for lab, p in tried if p.ok]
         label, best = min(walkable or tried, key=lambda t: t[1].J2)
         summary = ", ".join(f"{lab}: {p.status['optimal_transition']}, J2={p.J2:.5g}"
