@@ -33,7 +33,7 @@ from .transitions.ramp import ramp_plan
 from .transitions.same_surface import SameSurfaceProblem, same_surface_plan
 
 __all__ = ["Planner", "plan_transition", "METHODS", "CHAINS", "solved_on_demand", "stores_same_surface",
-           "MethodSupport", "method_support"]
+           "MethodSupport", "method_support", "library_plans", "equal_chain", "stores_equal_chain"]
 
 log = logging.getLogger(__name__)
 
@@ -175,7 +175,7 @@ class Planner:
 
     def _connecting(self, v1: float, v2: float, n: int, chain: str) -> TransitionPlan:
         lib = self.library
-        equal = [round(v1 + (v2 - v1) * k / n, 6) for k in range(n + 1)]
+        equal = equal_chain(v1, v2, n)
         if lib is None:
             if chain == "best":
                 raise InvalidInputError("chain='best' picks intermediate speeds on an orbit library's grid: "
@@ -186,8 +186,7 @@ class Planner:
                 a, b = lib.nearest_grid_speeds(v)
                 raise InvalidInputError(f"connecting plans from a library need grid speeds; {name}={v} m/s is off the "
                                         f"grid, nearest grid speeds: {a} and {b} m/s")
-        if chain == "equal" and all(lib.on_grid(v) for v in equal) and all(
-                lib.has_connection(a, b) for a, b in zip(equal[:-1], equal[1:], strict=True)):
+        if chain == "equal" and stores_equal_chain(lib, equal):
             return self._chain(equal, "equal")
         plan = self._best_chain(v1, v2, n)
         if chain == "equal":
@@ -315,6 +314,54 @@ def stores_same_surface(library: OrbitLibrary, v1: float, v2: float, steps: int,
     library's own N and v_f. Anything else is solved on demand."""
     return (steps == library.spec.steps and v_f == library.spec.v_f and library.on_grid(v1)
             and library.on_grid(v2) and v1 != v2)
+
+
+def equal_chain(v1: float, v2: float, steps: int) -> list[float]:
+    """The seed's u3 chain: v1, the N - 1 equally spaced intermediate speeds, v2 [m/s] (rounded as grid keys)."""
+    return [round(v1 + (v2 - v1) * k / steps, 6) for k in range(steps + 1)]
+
+
+def stores_equal_chain(library: OrbitLibrary, speeds: list[float]) -> bool:
+    """Whether every speed of the chain is on the grid and every hop of it is a stored connection."""
+    return all(library.on_grid(v) for v in speeds) and all(
+        library.has_connection(a, b) for a, b in zip(speeds[:-1], speeds[1:], strict=True))
+
+
+def library_plans(library: OrbitLibrary) -> list[tuple[str, float, float]]:
+    """Every plan the library answers without solving at its own N and v_f, as (method, v1, v2) requests of
+    :meth:`Planner.plan` (what ``python -m precompute --validate`` replays in MuJoCo), and its gaits:
+
+    - ("gait", v, v): the optimal orbit O(v, alpha(v)) at every grid speed whose (26) was found;
+    - ("ramp", v1, v2) and ("same_surface", v1, v2): every ordered pair of distinct grid speeds on
+      PZ_alpha(v_f) (same_surface: those whose (29) profiles are stored);
+    - ("connecting", v1, v2): the pairs joined by the seed's equally spaced chain of stored connections (the
+      plan of ``chain="equal"``). The least-J2 chains the planner falls back to elsewhere are not listed.
+    """
+    speeds, n, v_f = library.speeds, library.spec.steps, library.spec.v_f
+    found = [v for v in speeds if _gait_found(library, v)]
+    out: list[tuple[str, float, float]] = [("gait", v, v) for v in found]
+    pairs = [(a, b) for a in speeds for b in speeds if a != b and a in found and b in found]
+    if v_f in found:
+        out += [("ramp", a, b) for a, b in pairs]
+        out += [("same_surface", a, b) for a, b in pairs if _stores_profiles(library, a, b)]
+    out += [("connecting", a, b) for a, b in pairs if stores_equal_chain(library, equal_chain(a, b, n))]
+    return out
+
+
+def _gait_found(library: OrbitLibrary, v: float) -> bool:
+    try:
+        library.gait(v)
+    except EntryNotFoundError:
+        return False
+    return True
+
+
+def _stores_profiles(library: OrbitLibrary, v1: float, v2: float) -> bool:
+    try:
+        library.same_surface_profiles(v1, v2)
+    except EntryNotFoundError:
+        return False
+    return True
 
 
 def solved_on_demand(library: OrbitLibrary, v1: float, v2: float, steps: int, method: str,

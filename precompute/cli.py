@@ -1,7 +1,8 @@
 """Command line of the precompute job: ``python -m precompute --out PATH [options]``.
 
 Builds the orbit library (26) + (30) + (29) over a speed grid and publishes it atomically at PATH
-(``PATH/current``). Killed at any moment, the same command resumes from the staged entries. Exit codes:
+(``PATH/current``); with ``--validate``, every plan it answers is replayed in MuJoCo first and the verdicts are
+published with it. Killed at any moment, the same command resumes from the staged entries. Exit codes:
 0 published, 1 not published (an entry raised, the cluster failed, another job holds PATH), 2 bad
 arguments, 130 / 143 interrupted by SIGINT / SIGTERM (nothing published, the staged entries kept; a solve the
 signal cut short is not staged, see :mod:`precompute.interrupt`).
@@ -21,6 +22,7 @@ from typing import Any
 
 from gaitlib.errors import InvalidInputError
 from gaitlib.library.format import LibrarySpec, speed_key
+from gaitlib.library.validation import MAX_EXTRA_STEPS, ValidationSpec
 from gaitlib.limits import MAX_JUMP_RANGE, MAX_STEPS, SPEED_RANGE, V_F
 from gaitlib.parameters import BipedParams
 
@@ -28,7 +30,7 @@ from .errors import JobError
 from .interrupt import Interruption, JobInterrupted
 from .job import JobConfig, JobResult, run_job
 from .progress import LogReporter, NullReporter, Reporter, RichReporter
-from .tasks import KINDS
+from .tasks import KINDS, VERDICTS
 
 __all__ = ["main", "parse_speeds", "build_parser"]
 
@@ -38,6 +40,8 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2  # interrupted: 128 + the signal (130
 STEPS_LIMITS = (1, MAX_STEPS)  # N of (29), as LibrarySpec
 DEFAULT_SPEEDS = "0.15:0.30:0.01"
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+DEFAULT_EXTRA_STEPS = 4  # --validate-steps: as POST /v1/plans/validate's default
+SHOWN_FAILURES = 10  # verdicts that did not pass, listed at the end of a job
 
 
 def parse_speeds(text: str) -> tuple[float, ...]:
@@ -150,6 +154,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "(otherwise such a run solves nothing and adds no version)")
     p.add_argument("--keep", type=_int_in(1, None), default=None, metavar="N",
                    help="after the job keep only the newest N versions (never removing current; default: all)")
+    p.add_argument("--validate", action="store_true",
+                   help="after the solves, replay every plan the library answers at its N in MuJoCo (the gaits, "
+                        "ramp and same-surface plans between grid speeds, connecting plans through equally spaced "
+                        "stored chains) and publish the verdicts with the library (needs the [mujoco] extra); on "
+                        "a current library without verdicts it only replays")
+    p.add_argument("--validate-steps", type=_int_in(0, MAX_EXTRA_STEPS), default=None, metavar="K",
+                   help=f"with --validate: steps of the final orbit walked after each plan's N + 2, in [0, "
+                        f"{MAX_EXTRA_STEPS}] (default {DEFAULT_EXTRA_STEPS})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or progress lines")
     p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, type=str.upper,
                    help="logging to stderr (default INFO)")
@@ -165,13 +177,22 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
         p.error(f"argument --v-f: must be one of the grid speeds of --speeds {list(args.speeds)}, got {args.v_f:g}")
     if args.out.exists() and not args.out.is_dir():
         p.error(f"argument --out: must be a directory (or not exist yet), got the file {str(args.out)!r}")
+    if args.validate_steps is not None and not args.validate:
+        p.error(f"argument --validate-steps: only with --validate, got --validate-steps {args.validate_steps}")
+    validation = None
+    if args.validate:
+        try:
+            validation = ValidationSpec.default(DEFAULT_EXTRA_STEPS if args.validate_steps is None
+                                                else args.validate_steps)
+        except ImportError as exc:
+            p.error(f"argument --validate: needs MuJoCo, the [mujoco] extra (pip install -e '.[mujoco]'): {exc}")
     try:
         spec = LibrarySpec(speeds=args.speeds, max_jump=args.max_jump, v_f=args.v_f, steps=args.steps,
                            **({"params": args.params} if args.params is not None else {}))
     except InvalidInputError as exc:  # the checks above should have caught it; say it in the spec's words
         p.error(str(exc))
     return JobConfig(spec=spec, out=args.out, workers=args.workers, scheduler=args.scheduler,
-                     rebuild=args.rebuild, keep=args.keep)
+                     rebuild=args.rebuild, keep=args.keep, validation=validation)
 
 
 def _setup_logging(level: str, console: Any | None) -> None:
@@ -224,10 +245,35 @@ def summary(result: JobResult) -> str:
         med = f"{statistics.median(times):.3f}" if times else "-"
         lines.append(f"{kind:<14}{c.total:>7}{c.found:>7}{c.failed:>8}{c.skipped:>9}{c.errors:>8}{c.reused:>8}"
                      f"{c.solved:>8}{med:>18}")
+    if result.validation is not None and not result.up_to_date:
+        lines += _verdict_table(result)
     for old in result.removed:
         lines.append(f"removed old version {old.relative_to(result.out)} (--keep)")
     lines.append(f"wall time {result.wall_time:.1f} s on {result.executor}")
     return "\n".join(lines)
+
+
+def _verdict_table(result: JobResult) -> list[str]:
+    """The MuJoCo replays of the job (--validate): counts by method, then the first failures."""
+    extra = result.validation.extra_steps if result.validation is not None else 0
+    lines = [f"MuJoCo verdicts (each plan's N + 2 steps, then {extra} of its final orbit; a gait N + 2 + {extra})",
+             f"{'method':<14}{'plans':>7}{'passed':>8}{'failed':>8}{'raised':>8}{'reused':>8}{'replayed':>10}"
+             f"{'median replay [s]':>19}"]
+    for kind, c in result.counts.items():
+        if not kind.startswith(VERDICTS):
+            continue
+        method = kind.removeprefix(VERDICTS)
+        raised = sum(1 for r in result.verdicts if r["method"] == method and r["error"])
+        times = [t for t in c.solve_times if math.isfinite(t)]
+        med = f"{statistics.median(times):.3f}" if times else "-"
+        lines.append(f"{method:<14}{c.total:>7}{c.found:>8}{c.failed:>8}{raised:>8}{c.reused:>8}{c.solved:>10}"
+                     f"{med:>19}")
+    failed = [r for r in result.verdicts if not r["passed"]]
+    for r in failed[:SHOWN_FAILURES]:
+        lines.append(f"  not passed: {r['method']} {r['v1']:g} -> {r['v2']:g} m/s: {r['error'] or r['failures']}")
+    if len(failed) > SHOWN_FAILURES:
+        lines.append(f"  ... and {len(failed) - SHOWN_FAILURES} more (OrbitLibrary.validation_summary())")
+    return lines
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -19,7 +19,7 @@ from gaitlib.library.format import LibrarySpec
 from ._env import SINGLE_THREAD_ENV
 from .errors import JobError
 from .interrupt import Interruption
-from .tasks import PRIORITY, Task, solve_entry, spec_key
+from .tasks import Task, priority, solve_entry, spec_key
 
 __all__ = ["Outcome", "Executor", "SerialExecutor", "DaskExecutor", "make_executor"]
 
@@ -62,7 +62,7 @@ class SerialExecutor:
         self._queue.clear()
 
     def submit(self, task: Task, spec: dict[str, Any]) -> None:
-        heapq.heappush(self._queue, (-PRIORITY[task.kind], next(self._seq), task, spec))
+        heapq.heappush(self._queue, (-priority(task.kind), next(self._seq), task, spec))
 
     def pending(self) -> int:
         return len(self._queue)
@@ -140,7 +140,7 @@ class DaskExecutor:
 
     def submit(self, task: Task, spec: dict[str, Any]) -> None:
         fut = self._client.submit(solve_entry, task.kind, spec, task.args, key=f"{task.name}-{self._run_id}",
-                                  priority=PRIORITY[task.kind], pure=False)
+                                  priority=priority(task.kind), pure=False)
         self._futures[fut.key] = (fut, task)
         self._completed.add(fut)
 

@@ -17,10 +17,16 @@ records are still the same, so a re-solved gait can never be mixed with entries 
 When every entry is in, :func:`gaitlib.library.publish` writes a new version and switches ``current`` to
 it; then the staging directory is removed.
 
+With ``validation`` (``--validate``), the complete version is first written unpublished
+(``staging/<key>/candidate``), every plan it answers is replayed in MuJoCo (:mod:`precompute.validation`, one
+task per plan, staged under ``staging/<key>/verdicts/<method>/`` like the solves), and the version is then
+published with its verdicts (:func:`gaitlib.library.validation.publish_validated`). A current version of the
+same spec without verdicts (or with verdicts replayed otherwise) is validated the same way, without solving.
+
 A job whose library is already current (its ``current`` version was made from the same spec with the same
 code: the version's name ends with :meth:`LibrarySpec.key`, which hashes the spec, the schema and gaitlib's
-version and sources, and it opens and verifies) solves nothing and publishes no identical version, unless
-``rebuild`` is set. ``keep`` removes the oldest versions beyond the newest ``keep`` (never ``current``).
+version and sources, and it opens and verifies, and, if asked, holds verdicts replayed the same way) solves
+nothing and publishes no identical version, unless ``rebuild`` is set. ``keep`` removes the oldest versions beyond the newest ``keep`` (never ``current``).
 
 Interrupted (SIGINT, SIGTERM; see :mod:`precompute.interrupt`), the job publishes nothing and stages nothing
 that comes back after the signal (it may have been cut short); it raises
@@ -52,13 +58,14 @@ from typing import Any
 from gaitlib.errors import InvalidInputError
 from gaitlib.library.format import LibrarySpec, speed_key
 from gaitlib.library.staging import Staging
-from gaitlib.library.writer import publish
+from gaitlib.library.validation import ValidationSpec, publish_validated
+from gaitlib.library.writer import publish, write_version
 
 from .errors import JobError, JobLockedError
 from .executors import Executor, make_executor
 from .interrupt import Interruption
 from .progress import NullReporter, Reporter
-from .tasks import KINDS, Key, Task
+from .tasks import KINDS, VERDICTS, Key, Task
 
 __all__ = ["JobConfig", "JobResult", "KindCounts", "TaskFailure", "library_lock", "run_job"]
 
@@ -79,6 +86,8 @@ class JobConfig:
         scheduler: address of an existing Dask scheduler (then ``workers`` must be None).
         rebuild: solve and publish even if the current version was made from this spec with this code.
         keep: after the job, keep only the newest ``keep`` versions (the current one always); None keeps all.
+        validation: replay every plan the library answers in MuJoCo and publish the verdicts with it; None
+            does not.
     """
 
     spec: LibrarySpec
@@ -87,6 +96,7 @@ class JobConfig:
     scheduler: str | None = None
     rebuild: bool = False
     keep: int | None = None
+    validation: ValidationSpec | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
@@ -109,9 +119,9 @@ class KindCounts:
 
     total: int = 0  # entries the spec asks for
     reused: int = 0  # taken from staging
-    solved: int = 0  # solved by this run
-    found: int = 0  # found (gaits, connections) or ok (same-surface)
-    failed: int = 0  # solved or reused, not found / not ok (stored with their status)
+    solved: int = 0  # solved (replayed) by this run
+    found: int = 0  # found (gaits, connections), ok (same-surface) or passed (verdicts)
+    failed: int = 0  # solved or reused, not found / not ok / not passed (stored with their status)
     skipped: int = 0  # not solved because an input gait failed (not stored)
     errors: int = 0  # the task raised (not stored; the job does not publish)
     solve_times: list[float] = field(default_factory=list)  # [s] the records' solve_time
@@ -143,6 +153,8 @@ class JobResult:
     version: Path | None = None  # the published version directory, None if nothing was published
     up_to_date: bool = False  # the current version was made from this spec and code: nothing was solved
     removed: list[Path] = field(default_factory=list)  # old versions removed (``keep``)
+    validation: ValidationSpec | None = None  # how the verdicts were replayed (None: not validated)
+    verdicts: list[dict[str, Any]] = field(default_factory=list)  # the verdict records published
 
     @property
     def published(self) -> bool:
@@ -161,7 +173,15 @@ def _digest(*records: Mapping[str, Any]) -> str:
 
 
 def _ok(kind: str, record: Mapping[str, Any]) -> bool:
+    if kind.startswith(VERDICTS):
+        return bool(record["passed"])
     return bool(record["ok"] if kind == "same_surface" else record["found"])
+
+
+def _why_not_ok(kind: str, record: Mapping[str, Any]) -> str:
+    if kind.startswith(VERDICTS):
+        return f"did not pass in MuJoCo: {record.get('failures', '')}"
+    return f"not found: {record.get('status')} {record.get('reason', '')}"
 
 
 def _record_key(kind: str, record: Mapping[str, Any]) -> Key:
@@ -276,14 +296,14 @@ class _Run:
         c.solved += not reused
         c.found += ok
         c.failed += not ok
-        c.solve_times.append(float(record.get("solve_time", float("nan"))))
+        seconds = float(record.get("solve_time", record.get("wall_time", float("nan"))))
+        c.solve_times.append(seconds)
         self.reporter.advance(kind, reused=reused, ok=ok)
         what = "reused" if reused else "solved"
         if not ok:
-            log.warning("%s %s %s but not found: %s %s", kind, _fmt(key), what, record.get("status"),
-                        record.get("reason", ""))
+            log.warning("%s %s %s but %s", kind, _fmt(key), what, _why_not_ok(kind, record))
         else:
-            log.debug("%s %s %s (%.3f s)", kind, _fmt(key), what, record.get("solve_time", float("nan")))
+            log.debug("%s %s %s (%.3f s)", kind, _fmt(key), what, seconds)
         if kind == "gaits":
             self._gait_known(key[0])
 
@@ -366,12 +386,82 @@ class _Run:
                      ", ".join(f"{k} {n}" for k, n in reused.items()))
         else:
             log.info("nothing staged for this spec at %s; solving every entry", self.staging.dir)
+        self._drain()
+
+    def _drain(self) -> None:
         while self.executor.pending():
             self.collect(*self.executor.next_completed())
+
+    def reuse_current(self) -> None:
+        """The current version already holds every entry of the spec: count them as reused, solve nothing."""
+        self.counts = {**self.counts, **_current_counts(self.spec)}
+
+    def validate(self, library: Any, vspec: ValidationSpec) -> None:
+        """Replay every plan ``library`` answers in MuJoCo (:mod:`precompute.validation`), reusing staged verdicts."""
+        from .validation import VERDICT_KINDS, verdict_tasks
+
+        tasks = list(verdict_tasks(library, vspec))  # composed here, replayed by the executor
+        for kind in VERDICT_KINDS:
+            self.records[kind] = {}
+            self.handled[kind] = set()
+            self.counts[kind] = KindCounts(total=sum(t.kind == kind for t in tasks))
+        self.reporter.start({k: self.counts[k].total for k in VERDICT_KINDS})
+        log.info("validating %d plans in MuJoCo (%s; %d steps of the final orbit after each plan)", len(tasks),
+                 ", ".join(f"{k.removeprefix(VERDICTS)} {self.counts[k].total}" for k in VERDICT_KINDS),
+                 vspec.extra_steps)
+        for task in tasks:
+            self._schedule(task)
+        reused = sum(self.counts[k].reused for k in VERDICT_KINDS)
+        if reused:
+            log.info("reusing %d staged verdicts from %s", reused, self.staging.dir)
+        self._drain()
+
+    def verdicts(self) -> list[dict[str, Any]]:
+        """The verdict records, as they are published."""
+        return [_public(r) for kind, recs in self.records.items() if kind.startswith(VERDICTS)
+                for r in recs.values()]
+
+
+def _current_counts(spec: LibrarySpec) -> dict[str, KindCounts]:
+    """The counts of a job whose current version holds every entry of ``spec``: all reused."""
+    counts = {k: KindCounts() for k in KINDS}
+    for kind, n in (("gaits", len(spec.speeds)), ("connections", len(spec.connection_pairs())),
+                    ("same_surface", len(spec.same_surface_pairs()))):
+        counts[kind].total = counts[kind].reused = n
+    return counts
+
+
+def validated_with(version: Path, vspec: ValidationSpec) -> bool:
+    """Whether the version at ``version`` holds verdicts replayed as ``vspec`` says."""
+    from gaitlib.library.reader import OrbitLibrary
+
+    validation = OrbitLibrary.open(version).validation
+    return validation is not None and validation.spec == vspec
 
 
 def _fmt(key: Key) -> str:
     return " -> ".join(f"{v:g}" for v in key) + " m/s"
+
+
+def _open(version: Path, spec: LibrarySpec) -> Any:
+    from gaitlib.library.reader import OrbitLibrary
+
+    return OrbitLibrary.open(version, params=spec.params, settings=spec.settings)
+
+
+def _solved_records(state: _Run) -> list[list[dict[str, Any]]]:
+    """The solved entries of each kind (in :data:`KINDS` order, as ``publish`` takes them), sorted by key."""
+    return [[_public(state.records[k][key]) for key in sorted(state.records[k])] for k in KINDS]
+
+
+@contextlib.contextmanager
+def _layout_of_this_code(staging: Staging) -> Iterator[None]:
+    """Writing staged records: one that lacks a field is of an older layout under the same code version."""
+    try:
+        yield
+    except KeyError as exc:
+        raise JobError(f"a record lacks the field {exc} that this gaitlib writes: {staging.dir} holds entries made "
+                       f"by other code of the same version; delete it and run again") from exc
 
 
 def run_job(config: JobConfig, *, reporter: Reporter | None = None,
@@ -394,18 +484,17 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
     interruption = interruption or Interruption()
     t0 = time.perf_counter()
     spec = config.spec
+    vspec = config.validation
     with library_lock(config.out):
         _remove_stale_partials(config.out)
         current = None if config.rebuild else current_version_of(config.out, spec)
-        if current is not None:
+        if current is not None and (vspec is None or validated_with(current, vspec)):
             log.info("the library at %s is up to date: its current version %s was made from this spec with this "
-                     "code; nothing to solve, no new version (--rebuild solves it again)", config.out, current.name)
-            counts = {k: KindCounts() for k in KINDS}
-            for kind, n in (("gaits", len(spec.speeds)), ("connections", len(spec.connection_pairs())),
-                            ("same_surface", len(spec.same_surface_pairs()))):
-                counts[kind].total = counts[kind].reused = n
-            result = JobResult(spec=spec, out=config.out, executor="nothing (up to date)", counts=counts,
-                               failures=[], wall_time=float("nan"), version=current, up_to_date=True)
+                     "code%s; nothing to solve, no new version (--rebuild solves it again)", config.out,
+                     current.name, "" if vspec is None else " and holds verdicts replayed the same way")
+            result = JobResult(spec=spec, out=config.out, executor="nothing (up to date)",
+                               counts=_current_counts(spec), failures=[], wall_time=float("nan"), version=current,
+                               up_to_date=True)
             if config.keep is not None:
                 result.removed = prune_versions(config.out, config.keep)
             result.wall_time = time.perf_counter() - t0
@@ -413,33 +502,48 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
         staging = Staging(config.out, spec)
         executor = make_executor(workers=config.n_workers, scheduler=config.scheduler, spec=spec,
                                  interruption=interruption)
-        log.info("building orbit library %s at %s: %d speeds %g..%g m/s, %d connections (max jump %g m/s), "
-                 "%d same-surface pairs on v_f = %g m/s, N = %d; %s", spec.key(), config.out, len(spec.speeds),
-                 spec.speeds[0], spec.speeds[-1], len(spec.connection_pairs()), spec.max_jump,
-                 len(spec.same_surface_pairs()), spec.v_f, spec.steps, executor.description)
+        if current is None:
+            log.info("building orbit library %s at %s: %d speeds %g..%g m/s, %d connections (max jump %g m/s), "
+                     "%d same-surface pairs on v_f = %g m/s, N = %d; %s", spec.key(), config.out, len(spec.speeds),
+                     spec.speeds[0], spec.speeds[-1], len(spec.connection_pairs()), spec.max_jump,
+                     len(spec.same_surface_pairs()), spec.v_f, spec.steps, executor.description)
+        else:
+            log.info("the current version %s at %s holds every entry of this spec but no verdicts replayed this "
+                     "way: validating it (nothing to solve); %s", current.name, config.out, executor.description)
+        source = current
         try:
             with executor:
                 state = _Run(config, staging, executor, reporter, interruption)
-                state.run()
+                if current is None:
+                    state.run()
+                else:
+                    state.reuse_current()
+                if vspec is not None and not state.failures:
+                    interruption.check()
+                    if source is None:  # the complete version, unpublished: what the published one will answer
+                        source = staging.dir / "candidate"
+                        shutil.rmtree(source, ignore_errors=True)  # left by a killed run
+                        with _layout_of_this_code(staging):
+                            write_version(source, spec, *_solved_records(state))
+                    state.validate(_open(source, spec), vspec)
         finally:
             reporter.close()
         result = JobResult(spec=spec, out=config.out, executor=executor.description, counts=state.counts,
-                           failures=state.failures, wall_time=float("nan"))
+                           failures=state.failures, wall_time=float("nan"), validation=vspec)
         if state.failures:
             log.error("%d entries raised; not publishing. The %d staged entries at %s are kept: run the job again "
                       "to retry only the rest", len(state.failures), sum(len(r) for r in state.records.values()),
                       staging.dir)
         else:
             interruption.check()  # a signal after the last entry: nothing is published
-            by_key = {k: [_public(state.records[k][key]) for key in sorted(state.records[k])] for k in KINDS}
             with interruption.deferred():  # begun, the publish is completed (it is atomic and short)
-                try:
-                    result.version = publish(config.out, spec, by_key["gaits"], by_key["connections"],
-                                             by_key["same_surface"])
-                except KeyError as exc:  # a staged record of an older layout under the same code version
-                    raise JobError(f"a record lacks the field {exc} that this gaitlib writes: {staging.dir} holds "
-                                   f"entries made by other code of the same version; delete it and run again"
-                                   ) from exc
+                if vspec is None:
+                    with _layout_of_this_code(staging):
+                        result.version = publish(config.out, spec, *_solved_records(state))
+                else:
+                    assert source is not None  # written above
+                    result.verdicts = state.verdicts()
+                    result.version = publish_validated(config.out, spec, source, vspec, result.verdicts)
                 staging.remove()
                 with contextlib.suppress(OSError):  # staging/ itself, if no other spec has entries there
                     staging.dir.parent.rmdir()

@@ -11,13 +11,21 @@ __all__ = ["Reporter", "NullReporter", "LogReporter", "RichReporter"]
 
 log = logging.getLogger("precompute.progress")
 
-LABELS = {"gaits": "gaits (26)", "connections": "connections (30)", "same_surface": "same surface (29)"}
+LABELS = {"gaits": "gaits (26)", "connections": "connections (30)", "same_surface": "same surface (29)",
+          "verdicts/gait": "MuJoCo: gaits", "verdicts/ramp": "MuJoCo: ramp", "verdicts/same_surface": "MuJoCo: u2",
+          "verdicts/connecting": "MuJoCo: u3"}
+
+
+def _not_ok(kind: str) -> str:
+    """What an entry that is not ok is: a solve not found, a replay that did not pass."""
+    return "not passed" if kind.startswith("verdicts/") else "not found"
 
 
 class Reporter(Protocol):
     """Receives the job's progress events."""
 
-    def start(self, totals: Mapping[str, int]) -> None: ...
+    def start(self, totals: Mapping[str, int]) -> None:
+        """A phase begins (the solves, then with --validate the replays) with these entries to do."""
 
     def advance(self, kind: str, *, reused: bool, ok: bool) -> None: ...
 
@@ -59,7 +67,7 @@ class LogReporter:
         self._t0 = self._last = time.perf_counter()
 
     def _line(self) -> str:
-        parts = [f"{k} {self.done[k]}/{self.totals[k]}" + (f" ({self.not_ok[k]} not found)" if self.not_ok[k] else "")
+        parts = [f"{k} {self.done[k]}/{self.totals[k]}" + (f" ({self.not_ok[k]} {_not_ok(k)})" if self.not_ok[k] else "")
                  for k in self.totals]
         return f"progress: {', '.join(parts)}; {time.perf_counter() - self._t0:.0f} s"
 
@@ -111,7 +119,7 @@ class RichReporter:
 
     def _note(self, kind: str) -> str:
         bits = [f"{self.reused[kind]} reused"] if self.reused[kind] else []
-        bits += [f"{self.not_ok[kind]} not found"] if self.not_ok[kind] else []
+        bits += [f"{self.not_ok[kind]} {_not_ok(kind)}"] if self.not_ok[kind] else []
         return ", ".join(bits)
 
     def advance(self, kind: str, *, reused: bool, ok: bool) -> None:

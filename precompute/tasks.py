@@ -14,11 +14,12 @@ from typing import Any
 from gaitlib.library.format import LibrarySpec
 from gaitlib.library.staging import Staging
 
-__all__ = ["KINDS", "PRIORITY", "Key", "Task", "solve_entry", "spec_key"]
+__all__ = ["KINDS", "PRIORITY", "VERDICTS", "Key", "Task", "priority", "solve_entry", "spec_key"]
 
 KINDS: tuple[str, ...] = tuple(Staging.KINDS)  # ("gaits", "connections", "same_surface")
 # higher runs first: gaits unlock the rest, and the short (29) solves fill the tail of the schedule
 PRIORITY = {"gaits": 2, "connections": 1, "same_surface": 0}
+VERDICTS = "verdicts/"  # the kind of a MuJoCo replay task: this prefix and the method (precompute.validation)
 
 Key = tuple[float, ...]
 
@@ -44,6 +45,11 @@ class Task:
         return f"{self.kind}-" + "-".join(f"{v:.6f}" for v in self.key)
 
 
+def priority(kind: str) -> int:
+    """Higher runs first (replays come after every solve: they need the complete library)."""
+    return PRIORITY.get(kind, 0)
+
+
 @functools.lru_cache(maxsize=4)
 def _spec_from_json(text: str) -> LibrarySpec:
     return LibrarySpec.from_dict(json.loads(text))
@@ -57,14 +63,16 @@ def solve_entry(kind: str, spec: dict[str, Any], args: tuple[Any, ...]) -> dict[
     """Solve one library entry in this process (a worker's task: plain data in, plain data out).
 
     Args:
-        kind: "gaits" (args = (speed,)), "connections" (args = (gait record at v, gait record at v')) or
-            "same_surface" (args = (gait record at v_f, v1, v2)).
+        kind: "gaits" (args = (speed,)), "connections" (args = (gait record at v, gait record at v')),
+            "same_surface" (args = (gait record at v_f, v1, v2)) or "verdicts/<method>" (args = (v1, v2, the
+            plan as plain data, steps, error): a MuJoCo replay, :func:`gaitlib.library.validation.validate_entry`).
         spec: ``LibrarySpec.to_dict()``.
         args: as above.
 
     Returns:
         The entry's record (:func:`gaitlib.library.gait_record`, ``connection_record``,
-        ``same_surface_record``); a failed solve is a record too, with its solver status.
+        ``same_surface_record``, ``validation.verdict_record``); a failed solve is a record too, with its solver
+        status, and so is a replay that falls or raises.
     """
     from gaitlib.library import build as library_build
 
@@ -75,6 +83,10 @@ def solve_entry(kind: str, spec: dict[str, Any], args: tuple[Any, ...]) -> dict[
         return library_build.solve_connection_entry(s, *args)
     if kind == "same_surface":
         return library_build.solve_same_surface_entry(s, *args)
+    if kind.startswith(VERDICTS):
+        from gaitlib.library.validation import validate_entry
+
+        return validate_entry(s, kind.removeprefix(VERDICTS), *args)
     raise ValueError(f"unknown entry kind {kind!r}; expected one of {KINDS}")
 
 

@@ -18,6 +18,7 @@ A version directory (also usable on its own, e.g. the library shipped inside the
     connections/      v, v_next, found, status, beta (k, 4, 7), z1_plus, z1_minus, profile (k, K+1),
                       duration, J1, z2_plus, z2_minus, tr1_residual, step_length, iterations, solve_time
     same_surface/     v1, v2, ok, status, profile (k, N, K+1), duration (k, N), J2, final_orbit_residual
+    validation/       optional: one MuJoCo verdict per plan the library answers (gaitlib.library.validation)
 
 Every array carries a crc32c checksum (a flipped byte fails the read); the reader loads and so verifies
 every chunk when it opens, and checks the digest, the schema version and, if asked, the parameters.
@@ -37,6 +38,8 @@ from ..errors import EntryNotFoundError, LibraryCorruptError, LibraryError, Libr
 from ..parameters import BipedParams
 from ..settings import GaitSettings
 from .format import FORMAT, SCHEMA_VERSION, LibrarySpec, attrs_digest, file_manifest, speed_key
+from .validation import GROUP as VALIDATION_GROUP
+from .validation import StoredVerdict, ValidationTable
 
 if TYPE_CHECKING:
     from ..hzd.orbits import Orbit
@@ -71,6 +74,14 @@ def resolve_version(path: str | Path) -> Path:
 
 
 # ----------------------------------------------------------------------------------------------- reading
+def _read_validation(root: Any) -> ValidationTable | None:
+    """The version's verdicts (every chunk read, so crc-checked), or None if it has none."""
+    if VALIDATION_GROUP not in root:
+        return None
+    grp = root[VALIDATION_GROUP]
+    return ValidationTable({name: np.asarray(arr[...]) for name, arr in grp.arrays()}, dict(grp.attrs))
+
+
 @dataclass(frozen=True)
 class StoredGait:
     """An optimal surface as stored: a :class:`~gaitlib.gait.Gait`, as is the solver's GaitSolution, so it
@@ -126,7 +137,7 @@ class OrbitLibrary:
     """
 
     def __init__(self, version_dir: Path, attrs: dict[str, Any], data: dict[str, dict[str, np.ndarray]],
-                 margin_names: list[str]) -> None:
+                 margin_names: list[str], *, validation: ValidationTable | None = None) -> None:
         self.path = version_dir
         self.attrs = attrs
         self.spec = LibrarySpec.from_dict(attrs["spec"])
@@ -140,6 +151,7 @@ class OrbitLibrary:
         s = data["same_surface"]
         self._same_index = {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(zip(s["v1"], s["v2"],
                                                                                             strict=True))}
+        self.validation = validation  # the verdicts in MuJoCo, if the job stored them
 
     @classmethod
     def open(cls, path: str | Path, *, params: BipedParams | None = None,
@@ -188,6 +200,7 @@ class OrbitLibrary:
                 data[group] = {name: np.asarray(arr[...]) for name, arr in grp.arrays()}
             gait_attrs: dict[str, Any] = dict(root["gaits"].attrs)
             margin_names = list(gait_attrs.get("margin_names", []))
+            validation = _read_validation(root)
         except ValueError as exc:
             raise LibraryCorruptError(f"{version_dir} is corrupted: {exc}") from exc
         except KeyError as exc:
@@ -197,7 +210,7 @@ class OrbitLibrary:
             got = len(next(iter(data[group].values()), []))
             if got != n:
                 raise LibraryCorruptError(f"{version_dir}: {group} holds {got} entries, its metadata says {n}")
-        return cls(version_dir, attrs, data, margin_names)
+        return cls(version_dir, attrs, data, margin_names, validation=validation)
 
     # grid and metadata
     @property
@@ -293,6 +306,24 @@ class OrbitLibrary:
         s = self._data["same_surface"]
         return {"v1": float(s["v1"][i]), "v2": float(s["v2"][i]), "J2": float(s["J2"][i]), "ok": bool(s["ok"][i]),
                 "status": str(s["status"][i]), "final_orbit_residual": float(s["final_orbit_residual"][i])}
+
+    # verdicts in MuJoCo (python -m precompute --validate; gaitlib.library.validation)
+    def verdict(self, v1: float, v2: float, method: str) -> StoredVerdict:
+        """The stored MuJoCo verdict of the library's ``method`` plan v1 -> v2 at its N (method "gait": the orbit
+        at v1 == v2); EntryNotFoundError if the library holds no verdicts or none of that plan."""
+        if self.validation is None:
+            raise EntryNotFoundError(f"the library at {self.path} holds no verdicts: it was built without "
+                                     "--validate (python -m precompute --validate adds them)")
+        return self.validation.verdict(v1, v2, method)
+
+    def stored_verdict(self, plan: Any) -> StoredVerdict | None:
+        """The stored verdict of exactly this plan (a plan the library answers, as it answers it), else None."""
+        return self.validation.for_plan(plan) if self.validation is not None else None
+
+    def validation_summary(self) -> dict[str, Any] | None:
+        """How many plans were validated in MuJoCo and passed (by method, and the failures briefly); None if
+        the library holds no verdicts."""
+        return self.validation.summary() if self.validation is not None else None
 
     def summary(self) -> dict[str, Any]:
         """Metadata for humans and the service: spec, counts, when and with what it was made."""

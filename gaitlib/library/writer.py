@@ -16,12 +16,26 @@ import numpy as np
 from ..errors import LibraryError
 from .format import FORMAT, SCHEMA_VERSION, LibrarySpec, attrs_digest, code_hash, code_version, file_manifest
 
-__all__ = ["write_version", "publish"]
+__all__ = ["write_version", "publish", "put_array", "partial_version", "install_version"]
 
 log = logging.getLogger(__name__)
 
 
 # ----------------------------------------------------------------------------------------------- writing
+def put_array(group: Any, name: str, data: Any) -> None:
+    """One array of a version, with its crc32c checksum (strings as Zarr's variable-length strings)."""
+    from zarr.codecs import Crc32cCodec
+
+    data = np.asarray(data)
+    crc = [Crc32cCodec()]
+    if data.dtype.kind in "OUS":
+        arr = group.create_array(name, shape=data.shape, dtype="string", compressors=crc)
+        if data.size:
+            arr[...] = data.astype(object)
+    else:
+        group.create_array(name, data=data, compressors=crc)
+
+
 def _stack(records: list[dict[str, Any]], name: str, shape: tuple[int, ...]) -> np.ndarray:
     if not records:
         return np.zeros((0, *shape))
@@ -32,7 +46,6 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
                   connections: list[dict[str, Any]], same_surface: list[dict[str, Any]]) -> Path:
     """Write one complete version as a Zarr v3 group at ``directory`` (which must not exist)."""
     import zarr
-    from zarr.codecs import Crc32cCodec
 
     from ..hzd.bezier import BEZIER_DEGREE
     from ..hzd.outputs import N_OUTPUTS
@@ -42,17 +55,8 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     if directory.exists():
         raise LibraryError(f"refusing to overwrite {directory}")
     root = zarr.open_group(str(directory), mode="w-")
-    crc = [Crc32cCodec()]
     alpha_shape = (N_OUTPUTS, BEZIER_DEGREE + 1)
-
-    def put(group: Any, name: str, data: Any) -> None:
-        data = np.asarray(data)
-        if data.dtype.kind in "OUS":
-            arr = group.create_array(name, shape=data.shape, dtype="string", compressors=crc)
-            if data.size:
-                arr[...] = data.astype(object)
-        else:
-            group.create_array(name, data=data, compressors=crc)
+    put = put_array
 
     def scalars(group: Any, records: list[dict[str, Any]], names: list[str], kind: str = "f8") -> None:
         for name in names:
@@ -126,14 +130,28 @@ def publish(root: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]], co
     Readers that opened the previous version keep reading it (it stays on disk); readers opening after the
     switch see the new one; nobody sees a partial version.
     """
+    tmp = partial_version(root, spec)
+    write_version(tmp, spec, gaits, connections, same_surface)
+    return install_version(root, tmp)
+
+
+def partial_version(root: str | Path, spec: LibrarySpec) -> Path:
+    """A new version's directory while it is written: ``root/versions/.<id>.partial`` (absent; readers never
+    look there, and a job removes such leftovers of a publish that was killed)."""
     root = Path(root)
     (root / "versions").mkdir(parents=True, exist_ok=True)
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S%fZ")
-    version = f"{stamp}-{spec.key()}"
-    tmp = root / "versions" / f".{version}.partial"
+    tmp = root / "versions" / f".{stamp}-{spec.key()}.partial"
     if tmp.exists():
         shutil.rmtree(tmp)
-    write_version(tmp, spec, gaits, connections, same_surface)
+    return tmp
+
+
+def install_version(root: str | Path, tmp: Path) -> Path:
+    """Publish the complete version written at ``tmp`` (:func:`partial_version`): sync it to disk, move it to
+    ``root/versions/<id>`` and switch ``root/current`` to it atomically."""
+    root = Path(root)
+    version = tmp.name.removeprefix(".").removesuffix(".partial")
     _fsync_tree(tmp)  # the version's bytes are on disk before anything points at them
     final = root / "versions" / version
     os.replace(tmp, final)

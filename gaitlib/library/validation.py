@@ -1,0 +1,312 @@
+"""Verdicts of a library's plans in MuJoCo: the ``validation/`` group of a version.
+
+``python -m precompute --validate`` replays every plan the library answers at its own N
+(:func:`gaitlib.planner.library_plans`: the optimal gaits themselves, ramp and same-surface plans between
+grid speeds, connecting plans through equally spaced stored chains) with :func:`gaitlib.mujoco.validate`,
+and stores one verdict record per plan in the version it publishes. This module is that group's format and
+its code path, apart from the solved entries (:mod:`.writer`, :mod:`.reader`):
+
+- :class:`ValidationSpec`: how the plans were replayed (steps of the final orbit after each plan, tolerances);
+- :func:`validate_entry`: one replay as a plain-data record, the unit of work of the job (a fall is a verdict,
+  an exception is a record carrying its error, never lost);
+- :func:`write_validation` / :func:`publish_validated`: the group added to a complete version, whose manifest
+  and digest then cover it, and that version published atomically;
+- :class:`ValidationTable` / :class:`StoredVerdict`: what :class:`~gaitlib.library.OrbitLibrary` reads back.
+
+Layout of the group (one row per validated plan; every array crc32c-checksummed like the others)::
+
+    validation/   method, v1, v2, plan_sha256, passed, fell, error, reason, failures, steps_requested,
+                  steps_completed, max_effort_error, max_duration_error, max_z2_plus_error, max_stance_pitch,
+                  max_slip, max_friction_ratio, max_zmp_ratio, early_swing_contacts, simulated_time, wall_time
+                  attrs: spec (ValidationSpec), counts (validated, passed)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import hashlib
+import logging
+import math
+import shutil
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import EntryNotFoundError, InvalidInputError
+from .format import LibrarySpec, attrs_digest, canonical_json, file_manifest, speed_key
+
+__all__ = ["GROUP", "SUBJECTS", "ValidationSpec", "StoredVerdict", "ValidationTable", "plan_digest", "gait_subject",
+           "validate_entry", "verdict_record", "write_validation", "publish_validated"]
+
+log = logging.getLogger(__name__)
+
+GROUP = "validation"
+#: What a verdict is of: one step pattern of the gait's own orbit ("gait", v1 == v2), or a plan of a method.
+SUBJECTS = ("gait", "ramp", "same_surface", "connecting")
+MAX_EXTRA_STEPS = 50  # steps of the final orbit walked after a plan (a gait walks N + 2 + this many)
+FLOAT_FIELDS = ("v1", "v2", "max_effort_error", "max_duration_error", "max_z2_plus_error", "max_stance_pitch",
+                "max_slip", "max_friction_ratio", "max_zmp_ratio", "simulated_time", "wall_time")
+INT_FIELDS = ("steps_requested", "steps_completed", "early_swing_contacts")
+BOOL_FIELDS = ("passed", "fell")
+STR_FIELDS = ("method", "plan_sha256", "error", "reason", "failures")
+FAILURE_SEPARATOR = "; "
+
+
+@dataclass(frozen=True)
+class ValidationSpec:
+    """How the library's plans are replayed.
+
+    Attributes:
+        extra_steps: steps of the final orbit walked after a plan's N + 2 (to see it land on the orbit); a gait
+            walks N + 2 + extra_steps steps of its orbit [-].
+        tolerances: what a verdict accepts (``VerdictTolerances().to_dict()`` of :mod:`gaitlib.mujoco`).
+    """
+
+    extra_steps: int = 4
+    tolerances: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        k = self.extra_steps
+        if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= MAX_EXTRA_STEPS:
+            raise InvalidInputError(f"extra_steps must be an integer in [0, {MAX_EXTRA_STEPS}], got {k!r}")
+        object.__setattr__(self, "tolerances", {str(n): float(v) for n, v in dict(self.tolerances).items()})
+
+    @classmethod
+    def default(cls, extra_steps: int = 4) -> ValidationSpec:
+        """With the verdict's default tolerances (needs MuJoCo: the ``[mujoco]`` extra)."""
+        from ..mujoco import VerdictTolerances
+
+        return cls(extra_steps=extra_steps, tolerances=VerdictTolerances().to_dict())
+
+    def steps(self, plan_steps: int) -> int:
+        """Steps replayed for a plan (or a gait) of ``plan_steps`` = N + 2 steps."""
+        return plan_steps + self.extra_steps
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"extra_steps": self.extra_steps, "tolerances": dict(self.tolerances)}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> ValidationSpec:
+        return cls(extra_steps=int(d["extra_steps"]), tolerances=d.get("tolerances", {}))
+
+
+# --------------------------------------------------------------------------------------------- records
+def plan_digest(subject: Mapping[str, Any]) -> str:
+    """SHA-256 of what a replay walks: a plan's robot and steps (``TransitionPlan.to_dict()``: surfaces, v_d
+    profiles, epsilon and predictions; not its warnings or labels), or a gait subject (:func:`gait_subject`)."""
+    walked = {"params": subject["params"], "steps": subject["steps"]} if "steps" in subject else dict(subject)
+    return hashlib.sha256(canonical_json(walked).encode()).hexdigest()
+
+
+def gait_subject(gait: Any) -> dict[str, Any]:
+    """A stored gait (:class:`~gaitlib.library.StoredGait`) as the plain record
+    :func:`gaitlib.library.build.stored_gait` reads back (what a worker replays)."""
+    return {"speed": float(gait.speed), "found": bool(gait.found), "status": str(gait.status),
+            "reason": str(gait.reason), "alpha": np.asarray(gait.alpha, dtype=float).tolist(),
+            "z1_plus": float(gait.z1_plus), "z1_minus": float(gait.z1_minus), "J1": float(gait.J1),
+            "period": float(gait.period), "z2_plus": float(gait.z2_plus), "multiplier": float(gait.multiplier),
+            "iterations": int(gait.iterations), "solve_time": float(gait.solve_time),
+            "margins": {k: float(v) for k, v in gait.margins.items()}}
+
+
+def verdict_record(method: str, v1: float, v2: float, plan_sha256: str, verdict: Any = None, *,
+                   steps_requested: int, error: str = "") -> dict[str, Any]:
+    """Plain-data record of a :class:`~gaitlib.mujoco.Verdict` (or, with ``error``, of a replay that raised)."""
+    rec: dict[str, Any] = {"method": method, "v1": speed_key(v1), "v2": speed_key(v2), "plan_sha256": plan_sha256,
+                           "error": error, "steps_requested": int(steps_requested)}
+    if verdict is None:
+        if not error:
+            raise ValueError("a verdict record needs a verdict or an error")
+        return {**rec, "passed": False, "fell": False, "reason": error, "failures": f"the replay raised: {error}",
+                "steps_completed": 0, "early_swing_contacts": 0,
+                **{k: math.nan for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
+    return {**rec, "passed": bool(verdict.passed), "fell": bool(verdict.fell), "reason": str(verdict.reason),
+            "failures": FAILURE_SEPARATOR.join(verdict.failures()), "steps_completed": int(verdict.steps_completed),
+            "early_swing_contacts": int(verdict.early_swing_contacts),
+            **{k: float(getattr(verdict, k)) for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
+
+
+def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject: Mapping[str, Any] | None,
+                   steps: int, error: str = "") -> dict[str, Any]:
+    """Replay one plan of the library in MuJoCo (:func:`gaitlib.mujoco.validate`) and return its verdict record.
+
+    Args:
+        spec: the library's spec (its robot).
+        method: one of :data:`SUBJECTS`.
+        v1, v2: the plan's speeds [m/s] (v1 == v2 for a gait).
+        subject: ``TransitionPlan.to_dict()``, or :func:`gait_subject` for a gait; None if it could not be
+            composed (then ``error`` says why, and the record carries it).
+        steps: steps to walk (at least the plan's N + 2).
+        error: why the plan could not be composed (with ``subject`` None).
+
+    Returns:
+        The record (:func:`verdict_record`). A fall is a verdict (``fell``, ``reason``); a replay that raises is
+        a record with ``error`` set and ``passed`` false, logged with its context.
+    """
+    digest = plan_digest(subject) if subject is not None else ""
+    if subject is None:
+        return verdict_record(method, v1, v2, digest, steps_requested=steps, error=error or "no plan")
+    from ..mujoco import validate  # the [mujoco] extra: an ImportError here is the job's fault, not the plan's
+
+    try:
+        if method == "gait":
+            from .build import stored_gait
+
+            target: Any = stored_gait(dict(subject), spec)
+        else:
+            from ..transitions.plans import TransitionPlan
+
+            target = TransitionPlan.from_dict(dict(subject))
+        verdict = validate(target, steps)
+    except Exception as exc:  # any fault of the replay is this plan's verdict, recorded with its error
+        log.error("the MuJoCo replay of the %s plan %s -> %s m/s (%d steps) raised: %r", method, v1, v2, steps, exc,
+                  exc_info=log.isEnabledFor(logging.DEBUG))
+        return verdict_record(method, v1, v2, digest, steps_requested=steps, error=f"{type(exc).__name__}: {exc}")
+    return verdict_record(method, v1, v2, digest, verdict, steps_requested=steps)
+
+
+# --------------------------------------------------------------------------------------------- writing
+def write_validation(directory: str | Path, vspec: ValidationSpec, records: list[dict[str, Any]]) -> None:
+    """Add the ``validation/`` group (one row per record) to the complete, unpublished version at ``directory``,
+    replacing one that is there, and re-seal the version: its manifest then covers the group's files, and the
+    metadata digest the new manifest."""
+    import zarr
+
+    from .writer import put_array
+
+    directory = Path(directory)
+    shutil.rmtree(directory / GROUP, ignore_errors=True)
+    root = zarr.open_group(str(directory), mode="r+")
+    records = sorted(records, key=lambda r: (SUBJECTS.index(r["method"]), r["v1"], r["v2"]))
+    g = root.create_group(GROUP)
+    for names, dtype in ((FLOAT_FIELDS, "f8"), (INT_FIELDS, "i8"), (BOOL_FIELDS, "bool")):
+        for name in names:
+            put_array(g, name, np.array([r[name] for r in records], dtype=dtype))
+    for name in STR_FIELDS:
+        put_array(g, name, np.array([str(r[name]) for r in records], dtype=object))
+    g.attrs.update({"spec": vspec.to_dict(),
+                    "counts": {"validated": len(records), "passed": sum(bool(r["passed"]) for r in records)}})
+    attrs = dict(root.attrs)
+    attrs.pop("digest", None)
+    attrs["manifest"] = file_manifest(directory)
+    attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    attrs["digest"] = attrs_digest(attrs)
+    root.attrs.update(attrs)
+
+
+def publish_validated(root: str | Path, spec: LibrarySpec, source: str | Path, vspec: ValidationSpec,
+                      records: list[dict[str, Any]]) -> Path:
+    """Publish a copy of the complete version ``source`` with the verdicts ``records`` as a new version of the
+    library at ``root`` (atomically, as :func:`gaitlib.library.publish`); returns the new version directory."""
+    from .writer import install_version, partial_version
+
+    tmp = partial_version(root, spec)
+    shutil.copytree(source, tmp, symlinks=True)
+    write_validation(tmp, vspec, records)
+    return install_version(root, tmp)
+
+
+# --------------------------------------------------------------------------------------------- reading
+@dataclass(frozen=True)
+class StoredVerdict:
+    """The stored verdict of one plan (the key numbers of its :class:`~gaitlib.mujoco.Verdict`).
+
+    Attributes:
+        method, v1, v2: the plan (method "gait": the orbit at v1 == v2) [m/s].
+        plan_sha256: :func:`plan_digest` of the plan replayed.
+        passed: the replay met every tolerance. fell: the robot fell. error: the replay raised ("" if not).
+        reason: why the replay stopped early (or the error). failures: every reason it did not pass.
+        steps_requested, steps_completed: steps asked for and walked.
+        max_effort_error: largest relative error of a step's effort (the integral of u^T u) [-].
+        max_duration_error, max_z2_plus_error: largest relative error of a step's duration and of the
+            post-impact hip speed [-].
+        max_stance_pitch: [rad]; max_slip: [m]; max_friction_ratio: |Fx| / Fy [-]; max_zmp_ratio: |M| / (L/2 Fy).
+        early_swing_contacts: steps with an early swing-foot contact.
+        simulated_time, wall_time: seconds of motion and of computation [s].
+    """
+
+    method: str
+    v1: float
+    v2: float
+    plan_sha256: str
+    passed: bool
+    fell: bool
+    error: str
+    reason: str
+    failures: tuple[str, ...]
+    steps_requested: int
+    steps_completed: int
+    max_effort_error: float
+    max_duration_error: float
+    max_z2_plus_error: float
+    max_stance_pitch: float
+    max_slip: float
+    max_friction_ratio: float
+    max_zmp_ratio: float
+    early_swing_contacts: int
+    simulated_time: float
+    wall_time: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**dataclasses.asdict(self), "failures": list(self.failures)}
+
+
+class ValidationTable:
+    """The ``validation/`` group of a version, read (and so crc-checked) by :meth:`OrbitLibrary.open`."""
+
+    def __init__(self, arrays: Mapping[str, np.ndarray], attrs: Mapping[str, Any]) -> None:
+        self.spec = ValidationSpec.from_dict(attrs["spec"])
+        n = len(arrays["method"])
+        self._rows = [self._row(arrays, i) for i in range(n)]
+        self._index = {(r.method, r.v1, r.v2): r for r in self._rows}
+
+    @staticmethod
+    def _row(a: Mapping[str, np.ndarray], i: int) -> StoredVerdict:
+        failures = str(a["failures"][i])
+        numbers: dict[str, Any] = {**{k: int(a[k][i]) for k in INT_FIELDS},
+                                   **{k: float(a[k][i]) for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
+        return StoredVerdict(
+            method=str(a["method"][i]), v1=speed_key(a["v1"][i]), v2=speed_key(a["v2"][i]),
+            plan_sha256=str(a["plan_sha256"][i]), passed=bool(a["passed"][i]), fell=bool(a["fell"][i]),
+            error=str(a["error"][i]), reason=str(a["reason"][i]),
+            failures=tuple(failures.split(FAILURE_SEPARATOR)) if failures else (), **numbers)
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def __iter__(self) -> Any:
+        return iter(self._rows)
+
+    def verdict(self, v1: float, v2: float, method: str) -> StoredVerdict:
+        """The stored verdict of the library's ``method`` plan v1 -> v2 (method "gait": the orbit at v1 == v2)."""
+        row = self._index.get((method, speed_key(v1), speed_key(v2)))
+        if row is None:
+            if method not in SUBJECTS:
+                raise EntryNotFoundError(f"verdicts are stored for {', '.join(SUBJECTS)}, got method {method!r}")
+            raise EntryNotFoundError(f"no stored verdict of the {method} plan {v1} -> {v2} m/s: the library "
+                                     f"validated {sum(r.method == method for r in self._rows)} {method} plans, the "
+                                     "ones it answers at its own N (gaitlib.planner.library_plans)")
+        return row
+
+    def for_plan(self, plan: Any) -> StoredVerdict | None:
+        """The stored verdict of exactly this plan (same method, speeds and :func:`plan_digest`), else None."""
+        row = self._index.get((plan.method, speed_key(plan.v1), speed_key(plan.v2)))
+        if row is None or row.plan_sha256 != plan_digest(plan.to_dict()):
+            return None
+        return row
+
+    def summary(self, max_failures: int = 20) -> dict[str, Any]:
+        """How many plans were validated and passed (in all and by method), and the first failures briefly."""
+        by_method = {m: {"validated": sum(r.method == m for r in self._rows),
+                         "passed": sum(r.method == m and r.passed for r in self._rows)} for m in SUBJECTS}
+        failed = [r for r in self._rows if not r.passed]
+        return {"validated": len(self._rows), "passed": len(self._rows) - len(failed), "failed": len(failed),
+                "errors": sum(bool(r.error) for r in self._rows), "extra_steps": self.spec.extra_steps,
+                "by_method": by_method,
+                "failures": [{"method": r.method, "v1": r.v1, "v2": r.v2,
+                              "reason": r.error or (r.failures[0] if r.failures else r.reason)}
+                             for r in failed[:max_failures]]}
