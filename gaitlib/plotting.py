@@ -7,7 +7,7 @@ curves are the plan as the model's own full-order closed loop runs it (:func:`ga
 plan's post-impact state, which stays on PZ and so reproduces the reduced prediction); a MuJoCo
 :class:`~gaitlib.mujoco.Replay` may be drawn over them.
 
-:func:`animate` writes a stick-figure animation (GIF with Pillow; MP4 where ffmpeg is installed) of the model's
+:func:`animate` writes a stick-figure animation (GIF with Pillow; MP4 with ffmpeg: imageio-ffmpeg's) of the model's
 prediction and, beside it, the MuJoCo replay. Needs matplotlib (extra ``figures`` or ``mujoco``).
 """
 
@@ -200,13 +200,32 @@ def _frames(t: np.ndarray, fps: float) -> np.ndarray:
     return np.minimum(np.searchsorted(t, grid), len(t) - 1)
 
 
+def _find_ffmpeg() -> bool:
+    """Whether matplotlib can run ffmpeg: the one on the PATH (or set in ``animation.ffmpeg_path``), else the
+    binary the imageio-ffmpeg package ships (then set as matplotlib's ``animation.ffmpeg_path``)."""
+    import matplotlib
+    from matplotlib import animation
+
+    if animation.writers.is_available("ffmpeg"):
+        return True
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return False
+    try:
+        matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError:  # the package is there without a binary for this platform
+        return False
+    return bool(animation.writers.is_available("ffmpeg"))
+
+
 def animate(plan_or_gait: Any, path: str | Path, *, steps: int | None = None, replay: Any = None,
             fps: float = 25.0, speed: float = 1.0) -> Path:
     """Write a stick-figure animation of the model's prediction and, beside it, the MuJoCo replay.
 
     Args:
         plan_or_gait: a plan or a gait.
-        path: output file; ``.gif`` (Pillow) or ``.mp4`` (needs ffmpeg on the PATH).
+        path: output file; ``.gif`` (Pillow) or ``.mp4`` (H.264; ffmpeg from the PATH or imageio-ffmpeg).
         steps: steps to show (default: a plan's N + 2, 3 of a gait's orbit).
         replay: a :class:`~gaitlib.mujoco.Replay` of the same steps; ``None`` draws the model alone.
         fps: frames per second of the file; speed: playback speed (1 = real time).
@@ -228,9 +247,10 @@ def animate(plan_or_gait: Any, path: str | Path, *, steps: int | None = None, re
     if suffix == ".gif":
         writer: Any = animation.PillowWriter(fps=round(fps))
     elif suffix == ".mp4":
-        if not animation.writers.is_available("ffmpeg"):
-            raise InvalidInputError(f"writing {out.name} needs ffmpeg on the PATH; write a .gif instead")
-        writer = animation.FFMpegWriter(fps=round(fps))
+        if not _find_ffmpeg():
+            raise InvalidInputError(f"writing {out.name} needs ffmpeg (on the PATH, or the imageio-ffmpeg package of "
+                                    "the [mujoco] extra); write a .gif instead")
+        writer = animation.FFMpegWriter(fps=round(fps), codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
     else:
         raise InvalidInputError(f"animation file must end in .gif or .mp4, got {out.name!r}")
     tr = plan_trace(plan_or_gait, steps)

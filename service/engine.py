@@ -202,8 +202,10 @@ def _plan(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[st
         return "error", f"{type(exc).__name__}: {exc}"
     record = plan.to_dict()
     mgd = plan.params.total_mass * plan.params.g * plan.distance
+    stored = _planner.library.stored_verdict(plan) if _planner.library is not None else None
     record.update(ok=plan.ok, n_transition_steps=plan.n_transition_steps,
-                  J2_parts=[s.effort / mgd for s in plan.steps])  # (31) split by step; they sum to J2
+                  J2_parts=[s.effort / mgd for s in plan.steps],  # (31) split by step; they sum to J2
+                  stored_verdict=stored.to_dict() if stored is not None else None)
     return "ok", record
 
 

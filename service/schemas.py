@@ -26,6 +26,8 @@ __all__ = [
     "SolverProcessPublic",
     "MethodSupportPublic",
     "LibraryPublic",
+    "StoredVerdictPublic",
+    "ValidationSummaryPublic",
     "GaitPublic",
     "PlanRequest",
     "CompareRequest",
@@ -176,6 +178,58 @@ class MethodSupportPublic(BaseModel):
     on_demand_speeds: str = Field(description="which requests are solved on demand, or why they are refused")
 
 
+class StoredVerdictPublic(BaseModel):
+    """The MuJoCo verdict the library stores for one of its plans (``python -m precompute --validate``;
+    ``gaitlib.library.validation.StoredVerdict``)."""
+
+    method: str = Field(description="ramp, same_surface, connecting, or gait (the orbit itself, v1 == v2)")
+    v1: float
+    v2: float
+    plan_sha256: str = Field(description="digest of the plan replayed (its robot and steps)")
+    passed: bool = Field(description="walked every step within the tolerances")
+    fell: bool
+    error: str = Field(description="the error the replay raised (empty if it did not)")
+    reason: str = Field(description="why the replay stopped early (empty if it walked every step)")
+    failures: list[str] = Field(description="every reason it did not pass")
+    steps_requested: int = Field(description="the plan's N + 2 steps and the extra final-orbit steps")
+    steps_completed: int
+    max_effort_error: Num = Field(description="largest |effort / predicted - 1| of a step (effort: integral of "
+                                              "u^T u)")
+    max_duration_error: Num
+    max_z2_plus_error: Num = Field(description="largest relative error of the post-impact hip speed")
+    max_stance_pitch: Num = Field(description="[rad]")
+    max_slip: Num = Field(description="[m]")
+    max_friction_ratio: Num = Field(description="largest |Fx| / Fy of the stance foot")
+    max_zmp_ratio: Num = Field(description="largest |M| / (L/2 Fy): 1 is the toe or the heel")
+    early_swing_contacts: int
+    simulated_time: Num = Field(description="[s] of motion")
+    wall_time: Num = Field(description="[s] of computation")
+
+
+class VerdictCountsPublic(BaseModel):
+    validated: int
+    passed: int
+
+
+class VerdictFailurePublic(BaseModel):
+    method: str
+    v1: float
+    v2: float
+    reason: str = Field(description="the first failure, or the error the replay raised")
+
+
+class ValidationSummaryPublic(BaseModel):
+    """How many of the library's plans were replayed in MuJoCo and passed."""
+
+    validated: int = Field(description="plans replayed (the gaits, and the plans the library answers at its N)")
+    passed: int
+    failed: int
+    errors: int = Field(description="replays that raised (stored with their error; counted as failed)")
+    extra_steps: int = Field(description="steps of the final orbit walked after each plan's N + 2")
+    by_method: dict[str, VerdictCountsPublic]
+    failures: list[VerdictFailurePublic] = Field(description="the first failures, briefly")
+
+
 class LibraryPublic(BaseModel):
     """The loaded orbit library: what it was made for, what it holds, what each method supports."""
 
@@ -196,6 +250,8 @@ class LibraryPublic(BaseModel):
     options: dict[str, Any] = Field(description="solver options the library was made with")
     gait_status: dict[str, str] = Field(description="solver status of (26) at every grid speed")
     methods: list[MethodSupportPublic]
+    validation: ValidationSummaryPublic | None = Field(
+        default=None, description="the library's plans replayed in MuJoCo (null: built without --validate)")
 
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "version": "20260101T000000000000Z-7e081b84c7fea6b4", "created": "2026-01-01T00:00:00+00:00",
@@ -317,6 +373,9 @@ class PlanPublic(BaseModel):
     params: dict[str, Any] = Field(description="robot parameters")
     steps: list[PlanStepPublic] = Field(description="initial orbit step, the N transition steps, final orbit step")
     source: Literal["library", "on_demand"] = Field(description="composed from the library, or solved on demand")
+    stored_verdict: StoredVerdictPublic | None = Field(
+        default=None, description="the MuJoCo verdict the library stores for exactly this plan (null: none stored; "
+                                  "POST /v1/plans/validate replays any plan)")
 
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "v1": 0.28, "v2": 0.3, "method": "same_surface", "requested_method": "same_surface", "chain": "",

@@ -104,12 +104,13 @@ def plan_digest(subject: Mapping[str, Any]) -> str:
 
 def gait_subject(gait: Any) -> dict[str, Any]:
     """A stored gait (:class:`~gaitlib.library.StoredGait`) as the plain record
-    :func:`gaitlib.library.build.stored_gait` reads back (what a worker replays)."""
+    :func:`gaitlib.library.build.stored_gait` reads back (what a worker replays), without its wall-clock solve
+    time (so that its :func:`plan_digest` is the same for the same gait however long its solve took)."""
     return {"speed": float(gait.speed), "found": bool(gait.found), "status": str(gait.status),
             "reason": str(gait.reason), "alpha": np.asarray(gait.alpha, dtype=float).tolist(),
             "z1_plus": float(gait.z1_plus), "z1_minus": float(gait.z1_minus), "J1": float(gait.J1),
             "period": float(gait.period), "z2_plus": float(gait.z2_plus), "multiplier": float(gait.multiplier),
-            "iterations": int(gait.iterations), "solve_time": float(gait.solve_time),
+            "iterations": int(gait.iterations), "solve_time": math.nan,
             "margins": {k: float(v) for k, v in gait.margins.items()}}
 
 

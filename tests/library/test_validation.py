@@ -1,0 +1,161 @@
+"""The library's MuJoCo verdicts (``validation/`` group): which plans are validated, the records of real replays,
+and their round trip through a real published Zarr version (checksummed, covered by the manifest).
+
+The version used is a copy of the shipped default library with verdicts of a few of its plans added by
+:func:`publish_validated`, the code path ``python -m precompute --validate`` publishes with (the job itself is
+run for real in tests/precompute/test_validate.py)."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from gaitlib.errors import EntryNotFoundError, LibraryCorruptError
+from gaitlib.library.reader import OrbitLibrary, default_library_path, open_default_library
+from gaitlib.library.validation import (
+    ValidationSpec,
+    gait_subject,
+    plan_digest,
+    publish_validated,
+    validate_entry,
+)
+from gaitlib.planner import Planner, equal_chain, library_plans
+
+EXTRA_STEPS = 1  # final-orbit steps after each plan: short replays, the record's fields are what is tested
+# the shipped library: 16 grid speeds 0.15..0.30 in 0.01, max jump 0.05, N = 3
+SHIPPED_COUNTS = {"gait": 16, "ramp": 240, "same_surface": 240, "connecting": 70}
+
+
+@pytest.fixture(scope="module")
+def library() -> OrbitLibrary:
+    return open_default_library()
+
+
+@pytest.fixture(scope="module")
+def validated(library: OrbitLibrary, tmp_path_factory: pytest.TempPathFactory) -> tuple[OrbitLibrary, list[dict]]:
+    """A published copy of the shipped library holding the verdicts of four real replays (every method's plan
+    0.30 -> 0.24 m/s and the gait at 0.20) and of one that raised."""
+    vspec = ValidationSpec.default(EXTRA_STEPS)
+    planner = Planner(library)
+    records = []
+    for method, v1, v2 in [("ramp", 0.30, 0.24), ("same_surface", 0.30, 0.24), ("connecting", 0.30, 0.24)]:
+        plan = planner.plan(v1, v2, steps=library.spec.steps, method=method)
+        records.append(validate_entry(library.spec, method, v1, v2, plan.to_dict(), vspec.steps(len(plan.steps))))
+    records.append(validate_entry(library.spec, "gait", 0.2, 0.2, gait_subject(library.gait(0.2)),
+                                  vspec.steps(library.spec.steps + 2)))
+    short = planner.plan(0.15, 0.30, steps=library.spec.steps, method="same_surface")
+    records.append(validate_entry(library.spec, "same_surface", 0.15, 0.30, short.to_dict(), 2))  # < N + 2 steps
+    root = tmp_path_factory.mktemp("validated")
+    publish_validated(root, library.spec, default_library_path(), vspec, records)
+    return OrbitLibrary.open(root), records
+
+
+# ------------------------------------------------------------------------------------------ what is validated
+def test_library_plans_are_the_gaits_and_the_plans_answered_at_the_library_n(library: OrbitLibrary) -> None:
+    plans = library_plans(library)
+    assert Counter(m for m, _, _ in plans) == SHIPPED_COUNTS
+    assert len(set(plans)) == len(plans)
+    connecting = {(a, b) for m, a, b in plans if m == "connecting"}
+    assert (0.30, 0.24) in connecting and (0.15, 0.30) in connecting  # equal hops of 0.02 and 0.05 m/s
+    assert (0.30, 0.25) not in connecting  # 0.2833, 0.2667 are off the grid
+    assert all(round(abs(a - b), 6) in (0.03, 0.06, 0.09, 0.12, 0.15) for a, b in connecting)
+
+
+def test_every_listed_plan_is_composed_from_the_library_as_the_planner_answers_it(library: OrbitLibrary) -> None:
+    planner = Planner(library)
+    plan = planner.plan(0.30, 0.24, steps=3, method="connecting")
+    assert plan.chain == "equal" and list(plan.intermediate_speeds) == equal_chain(0.30, 0.24, 3)[1:-1]
+    unlisted = planner.plan(0.30, 0.25, steps=3, method="connecting")  # falls back to the least-J2 chain
+    assert unlisted.chain == "best"
+
+
+# ------------------------------------------------------------------------------------------ records
+def test_a_replay_record_carries_the_verdicts_key_numbers(validated: tuple[OrbitLibrary, list[dict]]) -> None:
+    _, records = validated
+    ramp = records[0]
+    assert ramp["method"] == "ramp" and (ramp["v1"], ramp["v2"]) == (0.30, 0.24)
+    assert ramp["passed"] and not ramp["fell"] and not ramp["error"], ramp
+    assert ramp["steps_completed"] == ramp["steps_requested"] == 3 + 2 + EXTRA_STEPS
+    assert 0.0 < ramp["max_effort_error"] < 0.05 and 0.0 < ramp["max_z2_plus_error"] < 0.05
+    assert 0.0 < ramp["max_stance_pitch"] < 1e-2 and 0.0 < ramp["max_friction_ratio"] < 0.6
+    gait = records[3]
+    assert gait["method"] == "gait" and gait["steps_completed"] == 3 + 2 + EXTRA_STEPS and gait["passed"]
+
+
+def test_a_replay_that_raises_is_a_record_with_its_error(validated: tuple[OrbitLibrary, list[dict]]) -> None:
+    raised = validated[1][4]
+    assert not raised["passed"] and not raised["fell"]
+    assert raised["error"].startswith("InvalidInputError: steps must be an integer >= 5, got 2"), raised["error"]
+    assert raised["failures"] == f"the replay raised: {raised['error']}"
+    assert math.isnan(raised["max_effort_error"]) and raised["steps_completed"] == 0
+
+
+# ------------------------------------------------------------------------------------------ in the version
+def test_stored_verdicts_read_back_as_written(validated: tuple[OrbitLibrary, list[dict]]) -> None:
+    lib, records = validated
+    for r in records:
+        v = lib.verdict(r["v1"], r["v2"], r["method"])
+        for name, value in r.items():
+            got = getattr(v, name)
+            if name == "failures":
+                assert "; ".join(got) == value
+            elif isinstance(value, float) and math.isnan(value):
+                assert math.isnan(got), name
+            else:
+                assert got == value, name
+
+
+def test_summary_counts_the_validated_and_passed_and_lists_the_failures(
+        validated: tuple[OrbitLibrary, list[dict]]) -> None:
+    summary = validated[0].validation_summary()
+    assert summary is not None
+    assert (summary["validated"], summary["passed"], summary["failed"], summary["errors"]) == (5, 4, 1, 1)
+    assert summary["by_method"]["same_surface"] == {"validated": 2, "passed": 1}
+    assert summary["extra_steps"] == EXTRA_STEPS
+    assert summary["failures"] == [{"method": "same_surface", "v1": 0.15, "v2": 0.30,
+                                    "reason": validated[1][4]["error"]}]
+
+
+def test_a_served_plan_carries_the_verdict_of_exactly_that_plan(validated: tuple[OrbitLibrary, list[dict]]) -> None:
+    lib, records = validated
+    planner = Planner(lib)
+    same = planner.plan(0.30, 0.24, steps=3, method="same_surface")
+    stored = lib.stored_verdict(same)
+    assert stored is not None and stored.plan_sha256 == plan_digest(same.to_dict()) == records[1]["plan_sha256"]
+    best = planner.plan(0.30, 0.24, steps=3, method="best")  # one method's plan with more warnings
+    stored = lib.stored_verdict(best)
+    assert stored is not None and stored.method == best.method
+    assert lib.stored_verdict(planner.plan(0.30, 0.24, steps=2, method="ramp")) is None  # not the replayed plan
+    assert lib.stored_verdict(planner.plan(0.30, 0.25, steps=3, method="ramp")) is None  # not validated
+
+
+def test_verdicts_are_covered_by_the_manifest(validated: tuple[OrbitLibrary, list[dict]], tmp_path: Path) -> None:
+    import shutil
+
+    lib = validated[0]
+    copy = tmp_path / "version"
+    shutil.copytree(lib.path, copy)
+    assert OrbitLibrary.open(copy).validation is not None
+    chunk = copy / "validation" / "max_effort_error" / "c" / "0"
+    data = bytearray(chunk.read_bytes())
+    data[0] ^= 0xFF
+    chunk.write_bytes(bytes(data))
+    with pytest.raises(LibraryCorruptError, match="does not match its manifest"):
+        OrbitLibrary.open(copy)
+
+
+def test_a_library_without_verdicts_says_how_to_get_them(library: OrbitLibrary) -> None:
+    assert library.validation_summary() is None
+    with pytest.raises(EntryNotFoundError, match="built without --validate"):
+        library.verdict(0.30, 0.25, "ramp")
+
+
+def test_an_unvalidated_plan_or_method_is_named(validated: tuple[OrbitLibrary, list[dict]]) -> None:
+    lib = validated[0]
+    with pytest.raises(EntryNotFoundError, match="no stored verdict of the ramp plan 0.3 -> 0.2 m/s"):
+        lib.verdict(0.30, 0.20, "ramp")
+    with pytest.raises(EntryNotFoundError, match="got method 'optimal'"):
+        lib.verdict(0.30, 0.25, "optimal")
