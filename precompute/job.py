@@ -26,7 +26,8 @@ same spec without verdicts (or with verdicts replayed otherwise) is validated th
 A job whose library is already current (its ``current`` version was made from the same spec with the same
 code: the version's name ends with :meth:`LibrarySpec.key`, which hashes the spec, the schema and gaitlib's
 version and sources, and it opens and verifies, and, if asked, holds verdicts replayed the same way) solves
-nothing and publishes no identical version, unless ``rebuild`` is set. ``keep`` removes the oldest versions beyond the newest ``keep`` (never ``current``).
+nothing and publishes no identical version, unless ``rebuild`` is set. ``keep`` removes the oldest versions beyond
+the newest ``keep`` (never ``current``).
 
 Interrupted (SIGINT, SIGTERM; see :mod:`precompute.interrupt`), the job publishes nothing and stages nothing
 that comes back after the signal (it may have been cut short); it raises

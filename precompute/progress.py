@@ -67,8 +67,8 @@ class LogReporter:
         self._t0 = self._last = time.perf_counter()
 
     def _line(self) -> str:
-        parts = [f"{k} {self.done[k]}/{self.totals[k]}" + (f" ({self.not_ok[k]} {_not_ok(k)})" if self.not_ok[k] else "")
-                 for k in self.totals]
+        parts = [f"{k} {self.done[k]}/{self.totals[k]}"
+                 + (f" ({self.not_ok[k]} {_not_ok(k)})" if self.not_ok[k] else "") for k in self.totals]
         return f"progress: {', '.join(parts)}; {time.perf_counter() - self._t0:.0f} s"
 
     def _complete(self, kind: str) -> bool:

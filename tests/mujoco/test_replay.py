@@ -180,3 +180,27 @@ def test_cli_animate_refuses_an_unknown_format(tmp_path, caplog):
 
     assert main(["animate", "--speed", "0.25", "--out", str(tmp_path / "a.avi"), "--no-mujoco"]) == 2
     assert "must end in .gif or .mp4, got 'a.avi'" in caplog.text
+
+
+def test_cli_animate_writes_an_mp4_whose_frames_are_the_gifs(tmp_path):
+    """ffmpeg (imageio-ffmpeg's binary) writes the same animation as MP4: it decodes to the GIF's frames, each
+    frame closest to the GIF frame of the same index."""
+    import imageio_ffmpeg
+    from PIL import Image, ImageSequence
+
+    from gaitlib.__main__ import main
+
+    mp4, gif = tmp_path / "gait.mp4", tmp_path / "gait.gif"
+    for out in (mp4, gif):
+        assert main(["animate", "--speed", "0.25", "--out", str(out), "--steps", "1", "--fps", "10"]) == 0
+    reader = imageio_ffmpeg.read_frames(str(mp4))
+    meta = next(reader)
+    assert meta["codec"] == "h264"
+    width, height = meta["size"]
+    video = [np.frombuffer(f, np.uint8).reshape(height, width, 3).astype(float) for f in reader]
+    pictures = [np.asarray(f.convert("RGB"), dtype=float) for f in ImageSequence.Iterator(Image.open(gif))]
+    assert len(video) == len(pictures) >= 5 and video[0].shape == pictures[0].shape
+    distance = np.array([[np.abs(v - p).mean() for p in pictures] for v in video])  # [grey levels]
+    assert list(distance.argmin(axis=1)) == list(range(len(video)))
+    off_diagonal = distance + np.diag(np.full(len(video), np.inf))
+    assert distance.diagonal().max() < 0.5 * off_diagonal.min()  # codec loss far below the motion between frames
