@@ -51,10 +51,11 @@ import os
 import shutil
 import time
 import traceback
+from collections import Counter
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gaitlib.errors import InvalidInputError
 from gaitlib.library.format import LibrarySpec, speed_key
@@ -67,6 +68,9 @@ from .executors import Executor, make_executor
 from .interrupt import Interruption
 from .progress import NullReporter, Reporter
 from .tasks import KINDS, VERDICTS, Key, Task
+
+if TYPE_CHECKING:
+    from gaitlib.library.reader import OrbitLibrary
 
 __all__ = ["JobConfig", "JobResult", "KindCounts", "TaskFailure", "library_lock", "run_job"]
 
@@ -397,20 +401,21 @@ class _Run:
         """The current version already holds every entry of the spec: count them as reused, solve nothing."""
         self.counts = {**self.counts, **_current_counts(self.spec)}
 
-    def validate(self, library: Any, vspec: ValidationSpec) -> None:
+    def validate(self, library: OrbitLibrary, vspec: ValidationSpec) -> None:
         """Replay every plan ``library`` answers in MuJoCo (:mod:`precompute.validation`), reusing staged verdicts."""
-        from .validation import VERDICT_KINDS, verdict_tasks
+        from gaitlib.planner import library_plans
 
-        tasks = list(verdict_tasks(library, vspec))  # composed here, replayed by the executor
+        from .validation import VERDICT_KINDS, verdict_kind, verdict_tasks
+
+        totals = Counter(verdict_kind(method) for method, _, _ in library_plans(library))
         for kind in VERDICT_KINDS:
             self.records[kind] = {}
             self.handled[kind] = set()
-            self.counts[kind] = KindCounts(total=sum(t.kind == kind for t in tasks))
-        self.reporter.start({k: self.counts[k].total for k in VERDICT_KINDS})
-        log.info("validating %d plans in MuJoCo (%s; %d steps of the final orbit after each plan)", len(tasks),
-                 ", ".join(f"{k.removeprefix(VERDICTS)} {self.counts[k].total}" for k in VERDICT_KINDS),
-                 vspec.extra_steps)
-        for task in tasks:
+            self.counts[kind] = KindCounts(total=totals[kind])
+        self.reporter.start({k: totals[k] for k in VERDICT_KINDS})
+        log.info("validating %d plans in MuJoCo (%s; %d steps of the final orbit after each plan)", totals.total(),
+                 ", ".join(f"{k.removeprefix(VERDICTS)} {totals[k]}" for k in VERDICT_KINDS), vspec.extra_steps)
+        for task in verdict_tasks(library, vspec):  # composed here one by one, replayed by the executor meanwhile
             self._schedule(task)
         reused = sum(self.counts[k].reused for k in VERDICT_KINDS)
         if reused:
@@ -444,7 +449,7 @@ def _fmt(key: Key) -> str:
     return " -> ".join(f"{v:g}" for v in key) + " m/s"
 
 
-def _open(version: Path, spec: LibrarySpec) -> Any:
+def _open(version: Path, spec: LibrarySpec) -> OrbitLibrary:
     from gaitlib.library.reader import OrbitLibrary
 
     return OrbitLibrary.open(version, params=spec.params, settings=spec.settings)

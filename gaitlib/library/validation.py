@@ -29,7 +29,7 @@ import hashlib
 import logging
 import math
 import shutil
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -122,7 +122,7 @@ def verdict_record(method: str, v1: float, v2: float, plan_sha256: str, verdict:
     if verdict is None:
         if not error:
             raise ValueError("a verdict record needs a verdict or an error")
-        return {**rec, "passed": False, "fell": False, "reason": error, "failures": f"the replay raised: {error}",
+        return {**rec, "passed": False, "fell": False, "reason": error, "failures": error,
                 "steps_completed": 0, "early_swing_contacts": 0,
                 **{k: math.nan for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
     return {**rec, "passed": bool(verdict.passed), "fell": bool(verdict.fell), "reason": str(verdict.reason),
@@ -166,7 +166,8 @@ def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject
     except Exception as exc:  # any fault of the replay is this plan's verdict, recorded with its error
         log.error("the MuJoCo replay of the %s plan %s -> %s m/s (%d steps) raised: %r", method, v1, v2, steps, exc,
                   exc_info=log.isEnabledFor(logging.DEBUG))
-        return verdict_record(method, v1, v2, digest, steps_requested=steps, error=f"{type(exc).__name__}: {exc}")
+        return verdict_record(method, v1, v2, digest, steps_requested=steps,
+                              error=f"the replay raised {type(exc).__name__}: {exc}")
     return verdict_record(method, v1, v2, digest, verdict, steps_requested=steps)
 
 
@@ -279,7 +280,7 @@ class ValidationTable:
     def __len__(self) -> int:
         return len(self._rows)
 
-    def __iter__(self) -> Any:
+    def __iter__(self) -> Iterator[StoredVerdict]:
         return iter(self._rows)
 
     def verdict(self, v1: float, v2: float, method: str) -> StoredVerdict:

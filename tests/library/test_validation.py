@@ -88,8 +88,9 @@ def test_a_replay_record_carries_the_verdicts_key_numbers(validated: tuple[Orbit
 def test_a_replay_that_raises_is_a_record_with_its_error(validated: tuple[OrbitLibrary, list[dict]]) -> None:
     raised = validated[1][4]
     assert not raised["passed"] and not raised["fell"]
-    assert raised["error"].startswith("InvalidInputError: steps must be an integer >= 5, got 2"), raised["error"]
-    assert raised["failures"] == f"the replay raised: {raised['error']}"
+    assert raised["error"].startswith("the replay raised InvalidInputError: steps must be an integer >= 5, got 2"), \
+        raised["error"]
+    assert raised["failures"] == raised["reason"] == raised["error"]
     assert math.isnan(raised["max_effort_error"]) and raised["steps_completed"] == 0
 
 
