@@ -178,23 +178,20 @@ class MethodSupportPublic(BaseModel):
     on_demand_speeds: str = Field(description="which requests are solved on demand, or why they are refused")
 
 
-class StoredVerdictPublic(BaseModel):
-    """The MuJoCo verdict the library stores for one of its plans (``python -m precompute --validate``;
-    ``gaitlib.library.validation.StoredVerdict``)."""
+class VerdictFiguresPublic(BaseModel):
+    """The figures of a MuJoCo verdict, replayed now (:class:`VerdictPublic`) or stored with the library
+    (:class:`StoredVerdictPublic`)."""
 
-    method: str = Field(description="ramp, same_surface, connecting, or gait (the orbit itself, v1 == v2)")
-    v1: float
-    v2: float
-    plan_sha256: str = Field(description="digest of the plan replayed (its robot and steps)")
     passed: bool = Field(description="walked every step within the tolerances")
-    fell: bool
-    error: str = Field(description="the error the replay raised (empty if it did not)")
-    reason: str = Field(description="why the replay stopped early (empty if it walked every step)")
     failures: list[str] = Field(description="every reason it did not pass")
+    fell: bool
+    reason: str = Field(description="why the replay stopped early (empty if it walked every step)")
     steps_requested: int = Field(description="the plan's N + 2 steps and the extra final-orbit steps")
     steps_completed: int
-    max_effort_error: Num = Field(description="largest |effort / predicted - 1| of a step (effort: integral of "
-                                              "u^T u)")
+    simulated_time: Num = Field(description="[s] of motion")
+    wall_time: Num = Field(description="[s] of computation")
+    max_effort_error: Num = Field(description="largest |effort / predicted - 1| over the completed steps (effort: "
+                                              "the integral of u^T u)")
     max_duration_error: Num
     max_z2_plus_error: Num = Field(description="largest relative error of the post-impact hip speed")
     max_stance_pitch: Num = Field(description="[rad]")
@@ -202,8 +199,17 @@ class StoredVerdictPublic(BaseModel):
     max_friction_ratio: Num = Field(description="largest |Fx| / Fy of the stance foot")
     max_zmp_ratio: Num = Field(description="largest |M| / (L/2 Fy): 1 is the toe or the heel")
     early_swing_contacts: int
-    simulated_time: Num = Field(description="[s] of motion")
-    wall_time: Num = Field(description="[s] of computation")
+
+
+class StoredVerdictPublic(VerdictFiguresPublic):
+    """The MuJoCo verdict the library stores for one of its plans (``python -m precompute --validate``;
+    ``gaitlib.library.validation.StoredVerdict``)."""
+
+    method: str = Field(description="ramp, same_surface, connecting, or gait (the orbit itself, v1 == v2)")
+    v1: float
+    v2: float
+    plan_sha256: str = Field(description="digest of the plan replayed (its robot and steps)")
+    error: str = Field(description="the error the replay raised (empty if it did not)")
 
 
 class VerdictCountsPublic(BaseModel):
@@ -492,28 +498,12 @@ class VerdictTolerancesPublic(BaseModel):
     zmp_edge: float
 
 
-class VerdictPublic(BaseModel):
+class VerdictPublic(VerdictFiguresPublic):
     """What a closed-loop MuJoCo replay of a plan says (``gaitlib.mujoco.Verdict.to_dict()``; ``Verdict.from_dict``
     reads it back). A replay that falls is a verdict with ``fell`` true, not an error."""
 
-    passed: bool = Field(description="walked every step within the tolerances")
     summary: str = Field(description="one line: passed, or the failures, with the headline numbers")
-    failures: list[str] = Field(description="every reason it did not pass")
-    fell: bool
-    reason: str = Field(description="why the replay stopped early (empty if it walked every step)")
-    steps_requested: int = Field(description="the plan's N + 2 steps and the extra final-orbit steps")
-    steps_completed: int
-    simulated_time: float = Field(description="[s] of motion")
-    wall_time: float = Field(description="[s] of computation")
     mu: float = Field(description="friction coefficient of the floor")
-    max_effort_error: Num = Field(description="largest |effort / predicted - 1| over the completed steps")
-    max_duration_error: Num
-    max_z2_plus_error: Num
-    max_stance_pitch: Num = Field(description="[rad]")
-    max_slip: Num = Field(description="[m]")
-    max_friction_ratio: Num
-    max_zmp_ratio: Num
-    early_swing_contacts: int
     tolerances: VerdictTolerancesPublic
     steps: list[StepVerdictPublic]
 
