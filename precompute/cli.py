@@ -270,7 +270,7 @@ def _verdict_table(result: JobResult) -> list[str]:
                      f"{med:>19}")
     failed = [r for r in result.verdicts if not r["passed"]]
     for r in failed[:SHOWN_FAILURES]:
-        lines.append(f"  not passed: {r['method']} {r['v1']:g} -> {r['v2']:g} m/s: {r['error'] or r['failures']}")
+        lines.append(f"  not passed: {r['method']} {r['v1']:g} -> {r['v2']:g} m/s: {'; '.join(r['failures'])}")
     if len(failed) > SHOWN_FAILURES:
         lines.append(f"  ... and {len(failed) - SHOWN_FAILURES} more (OrbitLibrary.validation_summary())")
     return lines

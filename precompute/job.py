@@ -185,7 +185,7 @@ def _ok(kind: str, record: Mapping[str, Any]) -> bool:
 
 def _why_not_ok(kind: str, record: Mapping[str, Any]) -> str:
     if kind.startswith(VERDICTS):
-        return f"did not pass in MuJoCo: {record.get('failures', '')}"
+        return f"did not pass in MuJoCo: {'; '.join(record.get('failures', []))}"
     return f"not found: {record.get('status')} {record.get('reason', '')}"
 
 

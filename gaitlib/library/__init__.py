@@ -6,12 +6,14 @@ same-surface profiles (29), written by the precompute job and read back as plan 
 - :mod:`.writer`: writing a version and publishing it atomically
 - :mod:`.reader`: the verified reader (:class:`OrbitLibrary`, :class:`StoredGait`) and the shipped library
 - :mod:`.build`: the library's three kinds of entry as pure functions of plain records
+- :mod:`.validation`: the MuJoCo verdicts of the plans it answers (``validation/`` group, optional)
 """
 
 from ..errors import EntryNotFoundError, LibraryCorruptError, LibraryError, LibraryMismatchError
 from .format import SCHEMA_VERSION, LibrarySpec, connection_record, gait_record, same_surface_record
 from .reader import OrbitLibrary, StoredGait, default_library_path, open_default_library, resolve_version
 from .staging import Staging
+from .validation import StoredVerdict, ValidationSpec
 from .writer import publish, write_version
 
 __all__ = [
@@ -24,6 +26,8 @@ __all__ = [
     "OrbitLibrary",
     "Staging",
     "StoredGait",
+    "StoredVerdict",
+    "ValidationSpec",
     "connection_record",
     "default_library_path",
     "gait_record",

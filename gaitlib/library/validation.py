@@ -15,7 +15,7 @@ its code path, apart from the solved entries (:mod:`.writer`, :mod:`.reader`):
 
 Layout of the group (one row per validated plan; every array crc32c-checksummed like the others)::
 
-    validation/   method, v1, v2, plan_sha256, passed, fell, error, reason, failures, steps_requested,
+    validation/   method, v1, v2, plan_sha256, passed, fell, error, reason, failures (a JSON list), steps_requested,
                   steps_completed, max_effort_error, max_duration_error, max_z2_plus_error, max_stance_pitch,
                   max_slip, max_friction_ratio, max_zmp_ratio, early_swing_contacts, simulated_time, wall_time
                   attrs: spec (ValidationSpec), counts (validated, passed)
@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as _dt
 import hashlib
+import json
 import logging
 import math
 import shutil
@@ -52,8 +53,7 @@ FLOAT_FIELDS = ("v1", "v2", "max_effort_error", "max_duration_error", "max_z2_pl
                 "max_slip", "max_friction_ratio", "max_zmp_ratio", "simulated_time", "wall_time")
 INT_FIELDS = ("steps_requested", "steps_completed", "early_swing_contacts")
 BOOL_FIELDS = ("passed", "fell")
-STR_FIELDS = ("method", "plan_sha256", "error", "reason", "failures")
-FAILURE_SEPARATOR = "; "
+STR_FIELDS = ("method", "plan_sha256", "error", "reason")
 
 
 @dataclass(frozen=True)
@@ -122,11 +122,11 @@ def verdict_record(method: str, v1: float, v2: float, plan_sha256: str, verdict:
     if verdict is None:
         if not error:
             raise ValueError("a verdict record needs a verdict or an error")
-        return {**rec, "passed": False, "fell": False, "reason": error, "failures": error,
+        return {**rec, "passed": False, "fell": False, "reason": error, "failures": [error],
                 "steps_completed": 0, "early_swing_contacts": 0,
                 **{k: math.nan for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
     return {**rec, "passed": bool(verdict.passed), "fell": bool(verdict.fell), "reason": str(verdict.reason),
-            "failures": FAILURE_SEPARATOR.join(verdict.failures()), "steps_completed": int(verdict.steps_completed),
+            "failures": list(verdict.failures()), "steps_completed": int(verdict.steps_completed),
             "early_swing_contacts": int(verdict.early_swing_contacts),
             **{k: float(getattr(verdict, k)) for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
 
@@ -190,6 +190,7 @@ def write_validation(directory: str | Path, vspec: ValidationSpec, records: list
             put_array(g, name, np.array([r[name] for r in records], dtype=dtype))
     for name in STR_FIELDS:
         put_array(g, name, np.array([str(r[name]) for r in records], dtype=object))
+    put_array(g, "failures", np.array([json.dumps(list(r["failures"])) for r in records], dtype=object))  # JSON lists
     g.attrs.update({"spec": vspec.to_dict(),
                     "counts": {"validated": len(records), "passed": sum(bool(r["passed"]) for r in records)}})
     attrs = dict(root.attrs)
@@ -268,14 +269,13 @@ class ValidationTable:
 
     @staticmethod
     def _row(a: Mapping[str, np.ndarray], i: int) -> StoredVerdict:
-        failures = str(a["failures"][i])
         numbers: dict[str, Any] = {**{k: int(a[k][i]) for k in INT_FIELDS},
                                    **{k: float(a[k][i]) for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
         return StoredVerdict(
             method=str(a["method"][i]), v1=speed_key(a["v1"][i]), v2=speed_key(a["v2"][i]),
             plan_sha256=str(a["plan_sha256"][i]), passed=bool(a["passed"][i]), fell=bool(a["fell"][i]),
             error=str(a["error"][i]), reason=str(a["reason"][i]),
-            failures=tuple(failures.split(FAILURE_SEPARATOR)) if failures else (), **numbers)
+            failures=tuple(json.loads(str(a["failures"][i]))), **numbers)
 
     def __len__(self) -> int:
         return len(self._rows)

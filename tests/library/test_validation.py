@@ -90,7 +90,7 @@ def test_a_replay_that_raises_is_a_record_with_its_error(validated: tuple[OrbitL
     assert not raised["passed"] and not raised["fell"]
     assert raised["error"].startswith("the replay raised InvalidInputError: steps must be an integer >= 5, got 2"), \
         raised["error"]
-    assert raised["failures"] == raised["reason"] == raised["error"]
+    assert raised["failures"] == [raised["error"]] and raised["reason"] == raised["error"]
     assert math.isnan(raised["max_effort_error"]) and raised["steps_completed"] == 0
 
 
@@ -102,7 +102,7 @@ def test_stored_verdicts_read_back_as_written(validated: tuple[OrbitLibrary, lis
         for name, value in r.items():
             got = getattr(v, name)
             if name == "failures":
-                assert "; ".join(got) == value
+                assert list(got) == value
             elif isinstance(value, float) and math.isnan(value):
                 assert math.isnan(got), name
             else:
