@@ -39,7 +39,8 @@ def main() -> None:
     total = 0.0
     for method in SUBJECTS:
         requests = [(v1, v2) for m, v1, v2 in plans if m == method]
-        sample = requests[:: max(1, len(requests) // args.sample)][: args.sample]
+        picks = sorted({round(i * (len(requests) - 1) / max(1, args.sample - 1)) for i in range(args.sample)})
+        sample = [requests[i] for i in picks]  # spread over the list (a stride could keep hitting one v2)
         compose, replay, factors, passed = [], [], [], 0
         for v1, v2 in sample:
             t0 = time.perf_counter()

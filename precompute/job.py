@@ -304,7 +304,7 @@ class _Run:
         seconds = float(record.get("solve_time", record.get("wall_time", float("nan"))))
         c.solve_times.append(seconds)
         self.reporter.advance(kind, reused=reused, ok=ok)
-        what = "reused" if reused else "solved"
+        what = "reused" if reused else ("replayed" if kind.startswith(VERDICTS) else "solved")
         if not ok:
             log.warning("%s %s %s but %s", kind, _fmt(key), what, _why_not_ok(kind, record))
         else:
