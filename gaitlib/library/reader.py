@@ -21,6 +21,7 @@ A version directory (also usable on its own, e.g. the library shipped inside the
     optimal/          v1, v2, ok, status, start, J2, final_orbit_residual, envelope (k, 2), alpha (k, N, 4, 7),
                       z1_plus (k, N), z1_minus (k, N), profile (k, N, K+1), duration (k, N), violations (JSON),
                       iterations, solve_time (empty unless spec.optimal)
+    validation/       optional: one MuJoCo verdict per plan the library answers (gaitlib.library.validation)
 
 Every array carries a crc32c checksum (a flipped byte fails the read); the reader loads and so verifies
 every chunk when it opens, and checks the digest, the schema version and, if asked, the parameters.
@@ -40,6 +41,8 @@ from ..errors import EntryNotFoundError, LibraryCorruptError, LibraryError, Libr
 from ..parameters import BipedParams
 from ..settings import GaitSettings
 from .format import FORMAT, SCHEMA_VERSION, LibrarySpec, attrs_digest, file_manifest, speed_key
+from .validation import GROUP as VALIDATION_GROUP
+from .validation import StoredVerdict, ValidationTable
 
 if TYPE_CHECKING:
     from ..hzd.orbits import Orbit
@@ -74,6 +77,14 @@ def resolve_version(path: str | Path) -> Path:
 
 
 # ----------------------------------------------------------------------------------------------- reading
+def _read_validation(root: Any) -> ValidationTable | None:
+    """The version's verdicts (every chunk read, so crc-checked), or None if it has none."""
+    if VALIDATION_GROUP not in root:
+        return None
+    grp = root[VALIDATION_GROUP]
+    return ValidationTable({name: np.asarray(arr[...]) for name, arr in grp.arrays()}, dict(grp.attrs))
+
+
 @dataclass(frozen=True)
 class StoredGait:
     """An optimal surface as stored: a :class:`~gaitlib.gait.Gait`, as is the solver's GaitSolution, so it
@@ -129,7 +140,7 @@ class OrbitLibrary:
     """
 
     def __init__(self, version_dir: Path, attrs: dict[str, Any], data: dict[str, dict[str, np.ndarray]],
-                 margin_names: list[str]) -> None:
+                 margin_names: list[str], *, validation: ValidationTable | None = None) -> None:
         self.path = version_dir
         self.attrs = attrs
         self.spec = LibrarySpec.from_dict(attrs["spec"])
@@ -146,6 +157,7 @@ class OrbitLibrary:
         o = data["optimal"]
         self._optimal_index = {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(zip(o["v1"], o["v2"],
                                                                                                strict=True))}
+        self.validation = validation  # the verdicts in MuJoCo, if the job stored them
 
     @classmethod
     def open(cls, path: str | Path, *, params: BipedParams | None = None,
@@ -194,6 +206,7 @@ class OrbitLibrary:
                 data[group] = {name: np.asarray(arr[...]) for name, arr in grp.arrays()}
             gait_attrs: dict[str, Any] = dict(root["gaits"].attrs)
             margin_names = list(gait_attrs.get("margin_names", []))
+            validation = _read_validation(root)
         except ValueError as exc:
             raise LibraryCorruptError(f"{version_dir} is corrupted: {exc}") from exc
         except KeyError as exc:
@@ -203,7 +216,7 @@ class OrbitLibrary:
             got = len(next(iter(data[group].values()), []))
             if got != n:
                 raise LibraryCorruptError(f"{version_dir}: {group} holds {got} entries, its metadata says {n}")
-        return cls(version_dir, attrs, data, margin_names)
+        return cls(version_dir, attrs, data, margin_names, validation=validation)
 
     # grid and metadata
     @property
@@ -328,6 +341,23 @@ class OrbitLibrary:
                 "violations": json.loads(str(o["violations"][i])), "iterations": int(o["iterations"][i]),
                 "solve_time": float(o["solve_time"][i])}
         return steps, info
+    # verdicts in MuJoCo (python -m precompute --validate; gaitlib.library.validation)
+    def verdict(self, v1: float, v2: float, method: str) -> StoredVerdict:
+        """The stored MuJoCo verdict of the library's ``method`` plan v1 -> v2 at its N (method "gait": the orbit
+        at v1 == v2); EntryNotFoundError if the library holds no verdicts or none of that plan."""
+        if self.validation is None:
+            raise EntryNotFoundError(f"the library at {self.path} holds no verdicts: it was built without "
+                                     "--validate (python -m precompute --validate adds them)")
+        return self.validation.verdict(v1, v2, method)
+
+    def stored_verdict(self, plan: Any) -> StoredVerdict | None:
+        """The stored verdict of exactly this plan (a plan the library answers, as it answers it), else None."""
+        return self.validation.for_plan(plan) if self.validation is not None else None
+
+    def validation_summary(self) -> dict[str, Any] | None:
+        """How many plans were validated in MuJoCo and passed (by method, and the failures briefly); None if
+        the library holds no verdicts."""
+        return self.validation.summary() if self.validation is not None else None
 
     def summary(self) -> dict[str, Any]:
         """Metadata for humans and the service: spec, counts, when and with what it was made."""
