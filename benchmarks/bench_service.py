@@ -3,9 +3,10 @@ concurrent HTTP clients, latency percentiles and throughput.
 
     python benchmarks/bench_service.py [--library PATH] [--clients 8] [--seconds 5] [--on-demand 40]
 
-Scenarios, in one server run (after the start-up warm-up has composed every grid plan):
+Scenarios, in one server run:
 - health: GET /v1/health;
-- library plan: POST /v1/plans over every grid pair and method (answered from the cache);
+- library plan: POST /v1/plans over every grid pair and method (composed on the first request of each, then
+  answered from the cache; ``benchmarks/bench_compose.py`` times the composed ones alone);
 - on-demand same-surface: POST /v1/plans with a new off-grid v1 each time (a (29) solve per request), from
   as many clients as the service has solve slots.
 
@@ -75,10 +76,8 @@ def _start(library: Path, port: int, timeout: float = 600.0) -> subprocess.Popen
             raise SystemExit(f"the service exited with {proc.returncode}")
         try:
             r = httpx.get(f"http://127.0.0.1:{port}/v1/ready", timeout=2)
-            if r.status_code == 200 and r.json()["cache"]["warm_up"] in ("done", "failed", "disabled"):
-                c = r.json()["cache"]
-                print(f"service ready in {time.monotonic() - t0:.1f} s; warm-up {c['warm_up']}: {c['warmed']} plans "
-                      f"in {c['warm_seconds'] or 0:.1f} s", flush=True)
+            if r.status_code == 200:
+                print(f"service ready in {time.monotonic() - t0:.1f} s", flush=True)
                 return proc
         except httpx.HTTPError:
             pass

@@ -3,10 +3,10 @@
     python benchmarks/bench_service_memory.py [--library PATH] [--solver-cache K ...] [--max-steps 10]
 
 For each solver-cache size K (``GAITLIB_SOLVER_CACHE``; default: 2 and 10, i.e. the service's default and a
-cache that keeps every N), one ``python -m service`` with one solver process and no warm-up is started, and
+cache that keeps every N), one ``python -m service`` with one solver process is started, and
 one off-grid same-surface plan is asked for each N = 1..max_steps in turn (each builds the (29) solver of its
 N unless it is cached). After each answer the resident set size (VmRSS) of every worker process of the service
-is read from /proc; the solver process is the largest (the composer builds no solver). Then N = 1 is asked
+is read from /proc; the solver process is the largest. Then N = 1 is asked
 again (rebuilt if it was evicted). Printed: per N the first request's latency (build + solve) and the solver
 process's RSS after it, per K. One run; medians need repeated runs of this script.
 """
@@ -15,23 +15,17 @@ from __future__ import annotations
 
 import argparse
 import os
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import httpx
+from _service import free_port, wait_ready
 
 START_GUARD = 600.0  # [s] hang guard of the start-up
 REQUEST_GUARD = 600.0  # [s] hang guard of one request (a build of N = 10 takes about 10 s)
 V1_OFF_GRID = 0.285  # [m/s] off the grid of every library here: a (29) solve on demand
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _rss_mb(pid: int) -> float:
@@ -54,7 +48,7 @@ def _workers(pid: int) -> list[int]:
 
 
 def run(library: str | None, cache: int, max_steps: int) -> list[tuple[int, float, float]]:
-    port = _free_port()
+    port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("GAITLIB_")}
     env.update(GAITLIB_SOLVER_CACHE=str(cache), GAITLIB_MAX_CONCURRENT_SOLVES="1", GAITLIB_WARM_CACHE="false",
                GAITLIB_SOLVE_TIMEOUT=str(REQUEST_GUARD), GAITLIB_MAX_STEPS=str(max_steps))
@@ -65,16 +59,7 @@ def run(library: str | None, cache: int, max_steps: int) -> list[tuple[int, floa
     base = f"http://127.0.0.1:{port}"
     rows = []
     try:
-        deadline = time.monotonic() + START_GUARD
-        while True:
-            try:
-                if httpx.get(f"{base}/v1/ready", timeout=5).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise SystemExit(f"the service did not start (exit status {proc.poll()})")
-            time.sleep(0.2)
+        wait_ready(base, proc, START_GUARD)
         v2 = httpx.get(f"{base}/v1/library", timeout=5).json()["v_f"]
         for n in [*range(1, max_steps + 1), 1]:
             t0 = time.perf_counter()

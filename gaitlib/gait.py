@@ -9,6 +9,7 @@ if TYPE_CHECKING:
     from .hzd.surface import Surface
     from .parameters import BipedParams
     from .settings import GaitSettings
+    from .transitions.tables import SurfaceTable
 
 __all__ = ["Gait"]
 
@@ -26,6 +27,8 @@ class Gait(Protocol):
         found: converged and passed the fine-grid re-check.
         status: the solver's status.
         orbit: the periodic orbit O(speed, alpha), None if its evaluation failed.
+        table: the surface tabulated for composing plans (:mod:`gaitlib.transitions.tables`): a library's
+            stored gait carries one, a solver's result None (plans on it are run on the exact model).
     """
 
     @property
@@ -51,3 +54,6 @@ class Gait(Protocol):
 
     @property
     def orbit(self) -> Orbit | None: ...
+
+    @property
+    def table(self) -> SurfaceTable | None: ...

@@ -26,7 +26,15 @@ from .library.reader import OrbitLibrary
 from .limits import CHAINS, DEFAULT_SPEED_RANGE, METHODS, SPEED_MATCH, V_F, check_speed, check_steps
 from .parameters import BipedParams
 from .settings import GaitSettings
-from .transitions.connecting import ChainLink, OrbitStep, chain_plan, connection, optimal_gait
+from .transitions.connecting import (
+    ChainLink,
+    OrbitStep,
+    chain_plan,
+    chain_plans,
+    checked_chain,
+    connection,
+    optimal_gait,
+)
 from .transitions.optimal import Envelope, OptimalTransitionProblem
 from .transitions.plans import TransitionPlan
 from .transitions.ramp import ramp_plan
@@ -47,11 +55,14 @@ class Planner:
         library: the orbit library (or a path to one, opened and verified), or None to solve on demand.
         params, settings: robot and problem; with a library they must match it (default: the library's).
         speed_range: accepted speeds without a library [m/s] (with one: the library's grid range).
+        recompute: with a library, compose every plan the reference way: its stored plans re-run and every step
+            evaluated on the exact CasADi model instead of the library's tables and stored plans (the same plans
+            to round-off, 10-100 times slower; the tests compare the two).
     """
 
     def __init__(self, library: Any = None, *, params: BipedParams | None = None,
                  settings: GaitSettings | None = None,
-                 speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE) -> None:
+                 speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE, recompute: bool = False) -> None:
         if library is not None:
             from pathlib import Path
 
@@ -63,6 +74,7 @@ class Planner:
                 raise InvalidInputError(f"library must be an OrbitLibrary, a path to one, or None; "
                                         f"got {type(library).__name__}")
         self.library = library
+        self.recompute = bool(recompute)
         self._link_cache: dict[float, list[tuple[float, float]]] | None = None
         if library is not None:
             for name, given, stored in (("params", params, library.params), ("settings", settings, library.settings)):
@@ -77,12 +89,14 @@ class Planner:
     # sources
     def gait(self, v: float) -> Any:
         if self.library is not None:
-            return self.library.gait(v)
+            g = self.library.gait(v)
+            return dataclasses.replace(g, table=None) if self.recompute else g
         return optimal_gait(v, self.params, self.settings)
 
     def connection(self, a: float, b: float) -> Any:
         if self.library is not None:
-            return self.library.connection(a, b)
+            c = self.library.connection(a, b)
+            return dataclasses.replace(c, table=None) if self.recompute else c
         return connection(a, b, self.params, self.settings)
 
     def _speed(self, name: str, value: Any) -> float:
@@ -137,8 +151,10 @@ class Planner:
     def _same_surface(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
         lib = self.library
         if lib is not None and stores_same_surface(lib, v1, v2, n, v_f):
+            if not self.recompute and lib.has_stored_plan("same_surface", v1, v2):
+                return lib.stored_plan("same_surface", v1, v2)
             profiles, status = lib.same_surface_profiles(v1, v2)
-            return same_surface_plan(lib.gait(v_f), v1, v2, profiles, {"same_surface_29": status})
+            return same_surface_plan(self.gait(v_f), v1, v2, profiles, {"same_surface_29": status})
         return SameSurfaceProblem(self.gait(v_f), steps=n).solve(v1, v2)
 
     def _optimal(self, v1: float, v2: float, n: int, envelope: tuple[float, float] | None) -> TransitionPlan:
@@ -200,15 +216,20 @@ class Planner:
         """The step from the orbit at a towards b: beta(a, b), or for a == b one step of O(a, alpha(a))."""
         return self.connection(a, b) if a != b else OrbitStep.of(self.gait(a))
 
-    def _chain(self, speeds: list[float], label: str) -> TransitionPlan:
-        gaits = [self.gait(v) for v in speeds]
-        conns = [self._hop(a, b) for a, b in zip(speeds[:-1], speeds[1:], strict=True)]
-        return dataclasses.replace(chain_plan(gaits, conns), chain=label)
+    def _chain(self, speeds: list[float] | tuple[float, ...], label: str, *, check: bool = True) -> TransitionPlan:
+        gaits, conns = self._chain_parts(speeds)
+        return dataclasses.replace(chain_plan(gaits, conns, check=check), chain=label)
+
+    def _chain_parts(self, speeds: list[float] | tuple[float, ...]) -> tuple[list[Any], list[ChainLink]]:
+        """The gaits at ``speeds`` and the steps between them."""
+        return [self.gait(v) for v in speeds], [self._hop(a, b) for a, b in zip(speeds[:-1], speeds[1:], strict=True)]
 
     def _links(self) -> dict[float, list[tuple[float, float]]]:
         """Every step the library can chain, by the speed it leaves: a -> [(b, effort of the step)], with the
         stored connections beta(a, b) and, for a == b, one step of the orbit O(a, alpha(a)) itself. Computed
         once per planner (the library is read-only)."""
+        if self._link_cache is None and not self.recompute:
+            self._link_cache = self.library.step_efforts()  # the same numbers, read from the stored arrays
         if self._link_cache is None:
             lib = self.library
             mg = self.params.total_mass * self.params.g
@@ -274,8 +295,12 @@ class Planner:
                                         "not stored); use method ramp or same_surface")
             raise InvalidInputError(f"steps must be at least {fewest} for a connecting plan {v1} -> {v2} m/s: the "
                                     f"fewest stored connections that join them {where}; got {n}")
-        plans = [self._chain(list(p), "best") for _, p in done]
-        return min(plans, key=lambda pl: pl.J2)
+        # J2 does not depend on the fine-grid check: rank the candidates without it (all run at once), then
+        # check the chosen one
+        parts = [self._chain_parts(p) for _, p in done]
+        plans = chain_plans(parts, check=False)
+        k = min(range(len(plans)), key=lambda i: plans[i].J2)  # the first of least J2
+        return dataclasses.replace(checked_chain(plans[k], *parts[k]), chain="best")
 
 
 def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float | None = None,

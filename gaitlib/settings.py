@@ -39,6 +39,11 @@ class _Data:
         return cls(**data)
 
 
+#: Which tolerance of :class:`Tolerances` judges each kind of margin.
+_TOLERANCE_OF_KIND = {"force": "force", "moment": "force", "impulse": "force", "angular_impulse": "force",
+                      "angle": "angle", "height": "height", "speed": "speed"}
+
+
 @dataclasses.dataclass(frozen=True)
 class Tolerances(_Data):
     """How far below zero a constraint margin may be on the fine grid and still count as satisfied, and how
@@ -87,8 +92,7 @@ class Tolerances(_Data):
 
     def for_kind(self, kind: str) -> float:
         """The tolerance of a kind of margin (``PATH_KIND`` / ``IMPACT_KIND`` of :mod:`gaitlib.constraints`)."""
-        return {"force": self.force, "moment": self.force, "impulse": self.force, "angular_impulse": self.force,
-                "angle": self.angle, "height": self.height, "speed": self.speed}[kind]
+        return float(getattr(self, _TOLERANCE_OF_KIND[kind]))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -59,8 +59,8 @@ def _parser() -> argparse.ArgumentParser:
     a("--max-steps", type=int, help="most transition steps a request may ask for (default 10)")
     a("--cache-size", type=int, help="plans kept in each worker's LRU cache (default 4096)")
     a("--no-warm-cache", dest="warm_cache", action="store_const", const=False,
-      help="do not compose every grid plan in the background at start-up")
-    a("--warm-budget", type=float, metavar="SECONDS", help="stop the warm-up after this long (default 300)")
+      help="deprecated, no effect: library plans are composed on request in milliseconds (no warm-up)")
+    a("--warm-budget", type=float, metavar="SECONDS", help="deprecated, no effect (no warm-up)")
     a("--log-level", choices=["critical", "error", "warning", "info", "debug"], help="default info")
     return p
 
@@ -109,6 +109,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: invalid settings:\n" + "\n".join(lines), file=sys.stderr)
         return EXIT_USAGE
     logging.basicConfig(level=settings.log_level.upper(), format="%(levelname)s:     %(name)s: %(message)s")
+    for name in settings.deprecated_set():
+        flag = {"warm_cache": "--no-warm-cache", "warm_budget": "--warm-budget"}[name]
+        log.warning("%s (GAITLIB_%s) is deprecated and has no effect: there is no start-up warm-up any more, library "
+                    "plans are composed on request in milliseconds", flag, name.upper())
     why = _can_listen(settings.host, settings.port)
     if why is not None:
         print(f"{PROG}: cannot listen on {settings.host}:{settings.port}: {why} (choose another with --port or "

@@ -19,7 +19,10 @@ from gaitlib.settings import GaitSettings
 
 from .protocol import REQUEST_TIMEOUT
 
-__all__ = ["ServiceSettings"]
+__all__ = ["ServiceSettings", "DEPRECATED"]
+
+#: Settings that no longer do anything (the start-up warm-up was removed: library plans take milliseconds).
+DEPRECATED = frozenset({"warm_cache", "warm_budget"})
 
 
 class ServiceSettings(BaseSettings):
@@ -49,10 +52,9 @@ class ServiceSettings(BaseSettings):
             then its body (beyond it 408) [s].
         max_steps: largest number of transition steps a request may ask for.
         cache_size: plans kept in the per-process LRU cache.
-        warm_cache: compose every grid pair and method in the background at start-up (same-surface plans
-            first, then ramp, connecting, best).
-        warm_budget: seconds the warm-up may run; what it has not reached by then is cached when first
-            asked for [s].
+        warm_cache, warm_budget: deprecated, no effect (there is no start-up warm-up any more: library plans are
+            composed on request in milliseconds); accepted so that existing settings still start the service, with
+            a warning when set.
         retry_after: the Retry-After of a 503/504 [s].
         log_level: uvicorn's log level.
     """
@@ -73,8 +75,8 @@ class ServiceSettings(BaseSettings):
     request_timeout: float = Field(default=REQUEST_TIMEOUT, gt=0, le=3600)
     max_steps: int = Field(default=MAX_STEPS, ge=1, le=MAX_STEPS)
     cache_size: int = Field(default=4096, ge=0, le=1_000_000)
-    warm_cache: bool = True
-    warm_budget: float = Field(default=300.0, ge=0, le=86400)
+    warm_cache: bool = Field(default=True, description="deprecated, no effect")
+    warm_budget: float = Field(default=300.0, ge=0, le=86400, description="deprecated, no effect")
     retry_after: int = Field(default=1, ge=1, le=600)
     log_level: str = "info"
 
@@ -98,6 +100,10 @@ class ServiceSettings(BaseSettings):
             raise ValueError(f"cannot read the {what} from {str(path)!r}: {exc}") from None
         return path
 
+    def deprecated_set(self) -> list[str]:
+        """The deprecated settings this configuration sets explicitly (they have no effect)."""
+        return sorted(DEPRECATED & self.model_fields_set)
+
     def robot_params(self) -> BipedParams:
         """The robot parameters the library must match."""
         return BipedParams.from_file(self.params_file) if self.params_file else BipedParams()
@@ -113,6 +119,6 @@ class ServiceSettings(BaseSettings):
         """These settings as ``GAITLIB_*`` environment variables (for worker processes started by uvicorn)."""
         out = {}
         for name, value in self.model_dump().items():
-            if value is not None:
+            if value is not None and name not in DEPRECATED:
                 out[f"GAITLIB_{name.upper()}"] = str(value).lower() if isinstance(value, bool) else str(value)
         return out

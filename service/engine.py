@@ -1,19 +1,20 @@
-"""Plans for the service: a bounded LRU cache in front of two pools of worker processes.
+"""Plans for the service: a bounded LRU cache in front of the planner and of a pool of solver processes.
 
-- Plans the library answers (grid speeds) are composed by ``gaitlib.planner.Planner`` in a one-process
-  *composer* pool, and cached: plans are deterministic given the library, so a repeated request is a
-  dictionary look-up. At start-up every grid pair and method is composed in the background (warm-up).
-  At most ``COMPOSER_QUEUE`` compositions wait for it; beyond that a request is answered 503.
-- Plans solved on demand (speeds off the grid; same-surface plans with another N) run in a *solver* pool of
-  ``max_concurrent_solves`` processes. A request that finds every slot taken is answered 503 with
+- Plans the library answers (grid speeds) are composed by ``gaitlib.planner.Planner`` in the service process
+  itself, on request: composing reads the library's stored plans and runs its tabulated surfaces
+  (:mod:`gaitlib.transitions.tables`), a few milliseconds and no CasADi, so there is no queue, no time limit
+  and no warm-up (a library-answered request is never a 503 or a 504). They are cached: plans are deterministic
+  given the library, so a repeated request is a dictionary look-up.
+- Plans solved on demand (speeds off the grid; same-surface plans with another N; optimal) run in a *solver*
+  pool of ``max_concurrent_solves`` processes. A request that finds every slot taken is answered 503 with
   Retry-After at once, never queued; a request whose plan takes longer than ``solve_timeout`` is answered
   504, while the solve finishes in the background and its plan is cached for the retry.
 
-Why processes and not threads: gaitlib builds one CasADi/IPOPT solver per problem size and shares it
-(``gaitlib.transitions.same_surface._build29`` is an lru_cache), and two same-surface solves running at once in
-two threads of one process crash it (NaNs, then a segmentation fault; measured with casadi 3.8.2). Each worker process
-holds its own solver. The service process itself composes nothing, so its event loop never waits on the GIL
-of a running composition.
+Why processes and not threads for the solves: gaitlib builds one CasADi/IPOPT solver per problem size and
+shares it (``gaitlib.transitions.same_surface._build29`` is an lru_cache), and two same-surface solves running at
+once in two threads of one process crash it (NaNs, then a segmentation fault; measured with casadi 3.8.2). Each
+solver process holds its own solver, and runs at a lower scheduling priority (nice +``SOLVER_NICE``) than the
+service process, so that on a busy machine the milliseconds of a library answer are not queued behind solves.
 
 Which requests are solved on demand the planner decides (:func:`gaitlib.planner.solved_on_demand`).
 """
@@ -34,8 +35,8 @@ import time
 from collections import OrderedDict
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from dataclasses import dataclass
+from typing import Any
 
 from pydantic import ValidationError
 
@@ -58,17 +59,14 @@ __all__ = [
     "SolveTimeoutError",
     "WorkerUnavailableError",
     "PlanFailedError",
-    "WARM_METHODS",
     "WorkerInit",
 ]
 
 log = logging.getLogger("service.engine")
 
 PlanKey = tuple[float, float, int, str, str]  # v1, v2, steps, method, chain
-WARM_METHODS = ("same_surface", "ramp", "connecting", "best")
-COMPOSER_QUEUE = 32  # compositions waiting for the composer process at most; beyond it 503
-WARM_STEP_TIMEOUT = 600.0  # [s] the warm-up waits this long for one plan (it is not a request)
 SHUTDOWN_GRACE = 2.0  # [s] worker processes get this long to finish before they are terminated
+SOLVER_NICE = 10  # the solver processes' niceness above the service process's
 
 
 class ServiceBusyError(Exception):
@@ -114,16 +112,17 @@ class WorkerInit:
     params: dict[str, Any]
     settings: dict[str, Any]
     solver_cache: int  # solvers of each kind ((29), optimal) kept per process
-    prebuild: bool  # build the library's N solver at start-up
     parent_main_thread: bool  # the service spawned the process from its main thread
 
 
 def _init_worker(init: WorkerInit) -> None:
-    """End with the service (:func:`service.lifetime.die_with_parent`); cap the built solvers; open (and so
-    verify) the library in this worker process; optionally build the (29) solver of the library's N by solving
-    one off-grid plan, so that the first request does not pay for it (~1 s)."""
+    """End with the service (:func:`service.lifetime.die_with_parent`); lower this process's priority below the
+    service's (:data:`SOLVER_NICE`); cap the built solvers; open (and so verify) the library in this worker
+    process; build the (29) solver of the library's N by solving one off-grid plan, so that the first on-demand
+    request does not pay for it (1-15 s)."""
     global _planner
     die_with_parent(parent_main_thread=init.parent_main_thread)
+    os.nice(SOLVER_NICE)
     from gaitlib.planner import Planner
     from gaitlib.transitions.solvers import limit_built_solvers
 
@@ -131,12 +130,11 @@ def _init_worker(init: WorkerInit) -> None:
     lib = OrbitLibrary.open(init.version_dir, params=BipedParams.from_dict(init.params),
                             settings=GaitSettings.from_dict(init.settings))
     _planner = Planner(lib)
-    if init.prebuild:
-        a, b = lib.speeds[0], lib.speeds[1]
-        try:
-            _plan_in_worker(round(0.5 * (a + b), 6), lib.spec.v_f, lib.spec.steps, "same_surface", "equal")
-        except Exception:  # only a warm-up: a real request will report the same failure properly
-            log.exception("pre-building the same-surface solver failed")
+    a, b = lib.speeds[0], lib.speeds[1]
+    try:
+        _plan_in_worker(round(0.5 * (a + b), 6), lib.spec.v_f, lib.spec.steps, "same_surface", "equal")
+    except Exception:  # only a preparation: a real request will report the same failure properly
+        log.exception("pre-building the same-surface solver failed")
 
 
 def _ping() -> int:
@@ -162,7 +160,7 @@ def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -
     from gaitlib.transitions.solvers import built_solvers
 
     before = built_solvers()
-    status, payload = _plan(v1, v2, steps, method, chain)
+    status, payload = _plan(_planner, v1, v2, steps, method, chain)
     after = built_solvers()
     evicted = False
     for kind, a in after.items():
@@ -188,11 +186,13 @@ def _release_freed_memory() -> None:
         pass
 
 
-def _plan(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any]:
+def _plan(planner: Any, v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any]:
+    """``planner.plan`` as ("ok", the plan's record) or (kind of failure, message): the one place that turns a
+    plan into what the service sends, for library answers and on-demand solves alike."""
     from gaitlib.errors import InvalidInputError
 
     try:
-        plan = _planner.plan(v1, v2, steps=steps, method=method, chain=chain)
+        plan = planner.plan(v1, v2, steps=steps, method=method, chain=chain)
     except EntryNotFoundError as exc:
         return "not_found", str(exc.args[0]) if exc.args else str(exc)
     except (InvalidInputError, ValueError) as exc:
@@ -234,35 +234,27 @@ class CachedPlan:
     plan: PlanPublic
 
 
-@dataclass
-class WarmUp:
-    state: Literal["disabled", "pending", "running", "done", "stopped", "failed"] = "pending"
-    done: int = 0  # plans composed (and cached)
-    total: int = 0
-    seconds: float | None = None
-    task: asyncio.Task[None] | None = field(default=None, repr=False)
-
-
 class PlanEngine:
     """Answers plan requests for one loaded library (one instance per service process)."""
 
     def __init__(self, library: OrbitLibrary, settings: ServiceSettings, params: BipedParams,
                  gait_settings: GaitSettings) -> None:
+        from gaitlib.planner import Planner
+
         self.library = library
         self.settings = settings
+        self.planner = Planner(library)  # composes what the library answers, in this process
         self._init = (str(library.path), params.to_dict(), gait_settings.to_dict())
         self._solvers: dict[int, dict[str, Any]] = {}  # solver pid -> its built solvers (after its last plan)
         self._cache: OrderedDict[PlanKey, CachedPlan] = OrderedDict()
         self._inflight: dict[PlanKey, asyncio.Task[CachedPlan]] = {}
         self._lock = threading.Lock()
         self._free_slots = settings.max_concurrent_solves
-        self._queued = 0  # compositions submitted to the composer and not finished
         self._pools: dict[str, ProcessPoolExecutor] = {}
         self._started: dict[str, list[Future[int]]] = {}
         self._closed = False
-        self.hits = 0  # requests answered from the cache (the warm-up is not a request)
+        self.hits = 0  # requests answered from the cache
         self.misses = 0  # requests whose plan was composed or solved (or joined one in flight)
-        self.warm = WarmUp(state="pending" if settings.warm_cache and settings.cache_size else "disabled")
 
     # ------------------------------------------------------------------------------------ validation
     def check_request(self, v1: float, v2: float, steps: int) -> tuple[float, float]:
@@ -281,7 +273,7 @@ class PlanEngine:
     # -------------------------------------------------------------------------------------- planning
     async def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface",
                    chain: str = "equal") -> CachedPlan:
-        """The plan for one request, from the cache, the composer or the solver pool.
+        """The plan for one request, from the cache, composed from the library, or solved in the solver pool.
 
         Raises:
             InvalidInputError, EntryNotFoundError: the request cannot be planned (422 / 404).
@@ -300,11 +292,20 @@ class PlanEngine:
             # best weighs the connecting plan too, which the planner refuses off the grid: let it say so
             # before spending an on-demand slot on the other two
             try:
-                await self._get(self.key(v1, v2, steps, "connecting", chain), on_demand=False)
+                self._compose(self.key(v1, v2, steps, "connecting", chain))
             except InvalidInputError as exc:
                 raise InvalidInputError(f"method 'best' weighs the connecting plan, which is refused here: {exc}"
                                         ) from None
-        return await self._get(key, solved_on_demand(self.library, v1, v2, steps, method))
+        if not solved_on_demand(self.library, v1, v2, steps, method):
+            return self._compose(key)
+        return await self._get(key)
+
+    def _compose(self, key: PlanKey) -> CachedPlan:
+        """A plan the library answers, composed here and now (milliseconds: no pool, no time limit) and cached."""
+        hit = self._cache_get(key)
+        if hit is not None:
+            return hit
+        return self._entry(key, *_plan(self.planner, *key), on_demand=False)
 
     def _cache_get(self, key: PlanKey) -> CachedPlan | None:
         with self._lock:
@@ -326,65 +327,57 @@ class PlanEngine:
     def cache_entries(self) -> int:
         return len(self._cache)
 
-    async def _get(self, key: PlanKey, on_demand: bool, timeout: float | None = None) -> CachedPlan:
+    async def _get(self, key: PlanKey) -> CachedPlan:
+        """A plan solved on demand in the solver pool (joining a solve of the same plan in flight), within the
+        time limit (plus the build time limit while a solver process may still build the solver of its N)."""
         hit = self._cache_get(key)
         if hit is not None:
             return hit
         loop = asyncio.get_running_loop()
         task = self._inflight.get(key)
         if task is None or task.done() or task.get_loop() is not loop:
-            self._take_slot(on_demand)
-            task = loop.create_task(self._compute(key, on_demand))
-            task.add_done_callback(functools.partial(self._finished, key, on_demand))
+            self._take_slot()
+            task = loop.create_task(self._compute(key))
+            task.add_done_callback(functools.partial(self._finished, key))
             self._inflight[key] = task
-        if timeout is None:
-            timeout = self.settings.solve_timeout
-            if on_demand and not self._solver_built(key[2], key[3]):  # a solver process builds the solver first
-                timeout += self.settings.build_timeout
+        timeout = self.settings.solve_timeout
+        if not self._solver_built(key[2], key[3]):  # a solver process builds the solver first
+            timeout += self.settings.build_timeout
         try:
             return await asyncio.wait_for(asyncio.shield(task), timeout)
         except TimeoutError:
             v1, v2, steps, method, chain = key
             raise SolveTimeoutError(
-                f"the {'on-demand solve' if on_demand else 'composition'} of the {method} plan {v1} -> {v2} m/s "
-                f"in {steps} steps did not finish within {timeout:g} s; it goes on in the background and its plan "
-                f"will be cached: repeat the same request in a few seconds", self.settings.retry_after) from None
+                f"the on-demand solve of the {method} plan {v1} -> {v2} m/s in {steps} steps did not finish within "
+                f"{timeout:g} s; it goes on in the background and its plan will be cached: repeat the same request "
+                "in a few seconds", self.settings.retry_after) from None
 
-    def _take_slot(self, on_demand: bool) -> None:
-        """Reserve a solver process (on demand) or a place in the composer's queue, or raise 503."""
+    def _take_slot(self) -> None:
+        """Reserve a solver process, or raise 503."""
         with self._lock:
-            if on_demand and self._free_slots <= 0:
+            if self._free_slots <= 0:
                 n = self.settings.max_concurrent_solves
                 raise ServiceBusyError(f"all {n} on-demand solve slot{'s' if n != 1 else ''} are busy; retry after "
                                        f"{self.settings.retry_after} s, or ask for grid speeds "
                                        f"{list(self.library.speeds)}, answered from the library",
                                        self.settings.retry_after)
-            if not on_demand and self._queued >= COMPOSER_QUEUE:
-                raise ServiceBusyError(f"{COMPOSER_QUEUE} plans are already waiting to be composed; retry after "
-                                       f"{self.settings.retry_after} s", self.settings.retry_after)
-            if on_demand:
-                self._free_slots -= 1
-            else:
-                self._queued += 1
+            self._free_slots -= 1
 
-    def _give_slot(self, on_demand: bool) -> None:
+    def _give_slot(self) -> None:
         with self._lock:
-            if on_demand:
-                self._free_slots += 1
-            else:
-                self._queued -= 1
+            self._free_slots += 1
 
-    def _finished(self, key: PlanKey, on_demand: bool, task: asyncio.Task[CachedPlan]) -> None:
-        """Done-callback of a computation: free its slot (the worker process is done with it), forget it,
-        and mark its exception as seen (its requesters may all have timed out)."""
-        self._give_slot(on_demand)
+    def _finished(self, key: PlanKey, task: asyncio.Task[CachedPlan]) -> None:
+        """Done-callback of a solve: free its slot (the worker process is done with it), forget it, and mark its
+        exception as seen (its requesters may all have timed out)."""
+        self._give_slot()
         if self._inflight.get(key) is task:
             del self._inflight[key]
         if not task.cancelled():
             task.exception()
 
-    async def _compute(self, key: PlanKey, on_demand: bool) -> CachedPlan:
-        kind = "solver" if on_demand else "composer"
+    async def _compute(self, key: PlanKey) -> CachedPlan:
+        kind = "solver"
         pool = self._pool(kind)
         try:
             try:
@@ -405,8 +398,11 @@ class PlanEngine:
                                          f"processes are being started: retry after {self.settings.retry_after} s",
                                          self.settings.retry_after) from None
         status, payload, solvers = outcome
-        if on_demand:
-            self._solvers[solvers["pid"]] = solvers
+        self._solvers[solvers["pid"]] = solvers
+        return self._entry(key, status, payload, on_demand=True)
+
+    def _entry(self, key: PlanKey, status: str, payload: Any, *, on_demand: bool) -> CachedPlan:
+        """The answer to ``key`` from the planner's outcome (:func:`_plan`): the cached plan, or the error to raise."""
         if status == "invalid":
             raise InvalidInputError(payload)
         if status == "not_found":
@@ -434,7 +430,6 @@ class PlanEngine:
                 # the processes are spawned by submit(), always from the event loop's thread: the kernel's
                 # parent-death signal (which watches that thread) is used when it is the main thread
                 init = WorkerInit(*self._init, solver_cache=self.settings.solver_cache,
-                                  prebuild=kind == "solver" and self.settings.warm_cache,
                                   parent_main_thread=threading.current_thread() is threading.main_thread())
                 pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
                                            initializer=_init_worker, initargs=(init,))
@@ -442,7 +437,7 @@ class PlanEngine:
             return pool
 
     def _size(self, kind: str) -> int:
-        return self.settings.max_concurrent_solves if kind == "solver" else 1
+        return self.settings.max_concurrent_solves
 
     def _spawn(self, kind: str, pool: ProcessPoolExecutor) -> None:
         """Start the pool's processes now (they import gaitlib and open the library) instead of on first use."""
@@ -488,19 +483,14 @@ class PlanEngine:
         return [self._solvers[pid] for pid in sorted(self._solvers)]
 
     def start(self) -> None:
-        """Start the worker processes and the warm-up (call from inside the running event loop); after
-        :meth:`close`, starts them anew."""
+        """Start the solver processes (call from inside the running event loop); after :meth:`close`, starts them
+        anew. Library plans need nothing started: they are composed on request."""
         with self._lock:
             self._closed = False
-        for kind in ("composer", "solver"):
-            self._spawn(kind, self._pool(kind))
-        if self.warm.state == "pending":
-            self.warm.task = asyncio.get_running_loop().create_task(self._warm_up())
+        self._spawn("solver", self._pool("solver"))
 
     async def close(self) -> None:
-        """Stop the warm-up and the worker processes (running solves are abandoned)."""
-        if self.warm.task is not None and not self.warm.task.done():
-            self.warm.task.cancel()
+        """Stop the worker processes (running solves are abandoned)."""
         with self._lock:
             self._closed = True
             pools, self._pools = list(self._pools.values()), {}
@@ -522,60 +512,3 @@ class PlanEngine:
         processes.clear()
         self._started.clear()
         gc.collect()
-
-    def warm_keys(self) -> list[PlanKey]:
-        lib = self.library
-        pairs = [(a, b) for a in lib.speeds for b in lib.speeds if a != b]
-        keys = [self.key(a, b, lib.spec.steps, m, "equal") for m in WARM_METHODS for a, b in pairs]
-        return keys[: self.settings.cache_size]
-
-    async def _warm_up(self) -> None:
-        keys = self.warm_keys()
-        self.warm.total = len(keys)
-        # the worker processes start (import, open the library, build the solver of the library's N) before the
-        # clock runs and before the warm-up takes a core: on a 2-core machine the solver processes would
-        # otherwise start several seconds later, and the first on-demand request with them
-        started = [f for kind in ("composer", "solver") for f in self._started.get(kind, [])]
-        try:
-            await asyncio.wait_for(asyncio.gather(*map(asyncio.wrap_future, started)), WARM_STEP_TIMEOUT)
-        except Exception as exc:
-            log.error("warm-up: the worker processes did not start: %r", exc)
-        self.warm.state = "running"
-        log.info("warm-up: composing %d grid plans in the background (budget %g s)", len(keys),
-                 self.settings.warm_budget)
-        t0 = time.perf_counter()
-        tried = failures = refused = 0
-        budget = self.settings.warm_budget
-        try:
-            for key in keys:
-                if time.perf_counter() - t0 >= budget:
-                    self.warm.state = "stopped"
-                    log.warning("warm-up stopped at its budget of %g s after %d of %d plans; the rest are cached "
-                                "when first asked for", budget, tried, len(keys))
-                    break
-                tried += 1
-                try:
-                    await self._get(key, on_demand=False, timeout=WARM_STEP_TIMEOUT)
-                except (InvalidInputError, EntryNotFoundError) as exc:
-                    refused += 1
-                    log.info("warm-up: %s is not plannable: %s", key, exc)
-                    continue
-                except (SolveTimeoutError, PlanFailedError, ServiceBusyError) as exc:
-                    failures += 1
-                    log.warning("warm-up: %s failed: %s", key, exc)
-                    continue
-                except WorkerUnavailableError as exc:
-                    log.error("warm-up stopped after %d plans: %s", self.warm.done, exc)
-                    self.warm.state = "failed"
-                    return
-                self.warm.done += 1
-        except asyncio.CancelledError:
-            self.warm.state = "failed"
-            raise
-        self.warm.seconds = time.perf_counter() - t0
-        if self.warm.state != "stopped":
-            self.warm.state = "done" if failures == 0 else "failed"
-        log.log(logging.INFO if self.warm.state == "done" else logging.WARNING,
-                "warm-up composed %d of %d plans in %.1f s (%d not plannable, %d failed%s)", self.warm.done,
-                len(keys), self.warm.seconds, refused, failures,
-                f", {len(keys) - tried} not reached" if tried < len(keys) else "")

@@ -125,12 +125,6 @@ class CacheStatusPublic(BaseModel):
     capacity: int
     hits: int = Field(description="plan requests answered from the cache since the start")
     misses: int = Field(description="plan requests that were composed or solved (not in the cache) since the start")
-    warm_up: Literal["disabled", "pending", "running", "done", "stopped", "failed"] = Field(
-        description="the start-up warm-up: done (every plan tried), stopped (its budget ran out first; the rest "
-                    "are cached when first asked for), failed (a plan failed or a worker stopped)")
-    warmed: int = Field(description="plans composed and cached by the start-up warm-up so far")
-    warm_total: int = Field(description="plans the warm-up composes (every grid pair and method)")
-    warm_seconds: float | None = Field(description="how long the warm-up took (null while it runs)")
 
 
 class SolverProcessPublic(BaseModel):
@@ -157,8 +151,7 @@ class ReadyPublic(BaseModel):
 
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "ready": True, "library_version": "20260101T000000000000Z-7e081b84c7fea6b4", "speeds": 16,
-        "cache": {"entries": 960, "capacity": 4096, "hits": 120, "misses": 7, "warm_up": "done", "warmed": 960,
-                  "warm_total": 960, "warm_seconds": 71.2},
+        "cache": {"entries": 127, "capacity": 4096, "hits": 120, "misses": 127},
         "solvers": [{"pid": 4242, "built": 2, "capacity": 2, "builds": 3, "steps": [3, 5],
                      "optimal_steps": []}]}]})
 

@@ -15,19 +15,20 @@ on numpy arrays and on CasADi symbols, so the optimisers (29), (30) and the plan
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from math import comb
 from typing import Any
 
 import casadi as ca
 import numpy as np
-from numpy.polynomial import Polynomial
 
 from .._casadi import exp
 from ..errors import InvalidInputError, check_finite_positive
 from .bezier import bezier, hodograph
 
-__all__ = ["PROFILE_DEGREE", "SpeedProfile", "profile_state", "bezier_antiderivative_coefficients"]
+__all__ = ["PROFILE_DEGREE", "SpeedProfile", "ProfileClosedForm", "closed_form", "linear_coefficients", "profile_state",
+           "bezier_antiderivative_coefficients"]
 
 PROFILE_DEGREE = 3  # K: cubic Bezier per step
 
@@ -90,31 +91,94 @@ def profile_state(t: Any, T: Any, coeffs: Any, z1_plus: Any, z2_plus: Any, epsil
     return z1, z2, v_d
 
 
+@functools.lru_cache(maxsize=8)
+def _bernstein_to_power(K: int) -> tuple[tuple[float, ...], ...]:
+    """M with power coefficients (ascending in s) = M @ Bezier coefficients, for degree K:
+    M[j][k] = C(K, k) C(K - k, j - k) (-1)^(j - k) for k <= j."""
+    return tuple(tuple(comb(K, k) * comb(K - k, j - k) * (-1.0) ** (j - k) if k <= j else 0.0 for k in range(K + 1))
+                 for j in range(K + 1))
+
+
+def _exp(x: Any) -> Any:
+    """e^x of a float (math, as root finding calls it) or of a numpy array."""
+    return math.exp(x) if isinstance(x, float) else np.exp(x)
+
+
+def _horner(c: tuple[float, ...], s: Any) -> Any:
+    """sum_i c[i] s^i (ascending coefficients) for a float or a numpy array s."""
+    out = c[-1] + 0.0 * s
+    for ci in c[-2::-1]:
+        out = out * s + ci
+    return out
+
+
+@dataclass(frozen=True)
+class ProfileClosedForm:
+    """The closed form of (T1) under one Bezier v_d on [0, T] (module docstring), in the power basis of
+    s = t / T: the numeric counterpart of the symbolic path of :func:`profile_state`, with the polynomials
+    built once per profile, so that root finding on the guard z1(t) = z1- evaluates a few floats per call.
+
+    Attributes:
+        T: the profile's duration [s]. epsilon: gain of (T1) [1/s].
+        v_d, p, P: ascending power coefficients in s of v_d, of the particular solution p (p + p'/eps = v_d)
+            and of its antiderivative int_0^s p [m/s].
+        v_end: v_d at the end, exactly (the last Bezier coefficient) [m/s].
+    """
+
+    T: float
+    epsilon: float
+    v_d: tuple[float, ...]
+    p: tuple[float, ...]
+    P: tuple[float, ...]
+    v_end: float  # [m/s] v_d at t = T (the last Bezier coefficient), held after T
+
+    def z1(self, t: Any, z1_plus: float, z2_plus: float) -> Any:
+        """z1(t) [m] for 0 <= t <= T (float or numpy array)."""
+        e = _exp(-self.epsilon * t)
+        return z1_plus + self.T * _horner(self.P, t / self.T) + (z2_plus - self.p[0]) * (1 - e) / self.epsilon
+
+    def z2(self, t: Any, z2_plus: float) -> Any:
+        """z2(t) [m/s] for 0 <= t <= T (float or numpy array)."""
+        return _horner(self.p, t / self.T) + (z2_plus - self.p[0]) * _exp(-self.epsilon * t)
+
+    def speed(self, t: Any) -> Any:
+        """v_d(t) [m/s] for 0 <= t <= T."""
+        return _horner(self.v_d, t / self.T)
+
+    @functools.cached_property
+    def matrix(self) -> np.ndarray:
+        """Rows P, p, v_d of power coefficients in s (ascending), padded to the degree of P (K + 2 columns)."""
+        n = len(self.P)
+        return np.array([self.P, (*self.p, 0.0), (*self.v_d,) + (0.0,) * (n - len(self.v_d))])
+
+
 @functools.lru_cache(maxsize=1024)
-def _power_form(coeffs: tuple[float, ...], T: float, epsilon: float) -> tuple[Polynomial, Polynomial, Polynomial]:
-    """(v_d, p, P) as polynomials in s: the same formulas as the symbolic path, in the power basis."""
+def closed_form(coeffs: tuple[float, ...], T: float, epsilon: float) -> ProfileClosedForm:
+    """The :class:`ProfileClosedForm` of the profile with Bezier ``coeffs`` on [0, T] (built once per profile;
+    plain floats: a profile has K + 1 = 4 coefficients)."""
     K = len(coeffs) - 1
-    B = sum((c * comb(K, k) * Polynomial([0.0, 1.0]) ** k * Polynomial([1.0, -1.0]) ** (K - k)
-             for k, c in enumerate(coeffs)), Polynomial([0.0]))
+    B = [sum(m * c for m, c in zip(row, coeffs, strict=True)) for row in _bernstein_to_power(K)]
     k = -1.0 / (epsilon * T)
-    p = Polynomial([0.0])
-    D = B
-    for j in range(K + 1):
-        p = p + k**j * D
-        D = D.deriv()
-    P = p.integ()  # P(0) = 0
-    return B, p, P
+    p = [0.0] * (K + 1)
+    D, kj = B, 1.0
+    for _ in range(K + 1):  # p = sum_j k^j d^j B / ds^j
+        for i, d in enumerate(D):
+            p[i] += kj * d
+        D, kj = [(i + 1) * D[i + 1] for i in range(len(D) - 1)], kj * k
+    P = [0.0] + [pi / (i + 1) for i, pi in enumerate(p)]  # P(0) = 0
+    return ProfileClosedForm(T=float(T), epsilon=float(epsilon), v_d=tuple(B), p=tuple(p), P=tuple(P),
+                             v_end=float(coeffs[-1]))
+
+
+def linear_coefficients(v_start: float, v_end: float, degree: int = PROFILE_DEGREE) -> tuple[float, ...]:
+    """The Bezier coefficients of the straight line from v_start to v_end, degree-elevated to ``degree``."""
+    return tuple(v_start + (v_end - v_start) * k / degree for k in range(degree + 1))
 
 
 def _profile_state_numeric(t: np.ndarray, T: float, coeffs: np.ndarray, z1_plus: Any, z2_plus: Any,
                            epsilon: float) -> tuple[Any, Any, Any]:
-    B, p, P = _power_form(tuple(coeffs.tolist()), T, epsilon)
-    s = t / T
-    e = np.exp(-epsilon * t)
-    p0 = p.coef[0]
-    z2 = p(s) + (z2_plus - p0) * e
-    z1 = z1_plus + T * P(s) + (z2_plus - p0) * (1 - e) / epsilon
-    return z1, z2, B(s)
+    f = closed_form(tuple(coeffs.tolist()), T, epsilon)
+    return f.z1(t, z1_plus, z2_plus), f.z2(t, z2_plus), f.speed(t)
 
 
 def _bz(c: Any, s: Any) -> Any:
@@ -158,7 +222,11 @@ class SpeedProfile:
     @classmethod
     def linear(cls, v_start: float, v_end: float, duration: float, degree: int = PROFILE_DEGREE) -> SpeedProfile:
         """A straight line from v_start to v_end (degree-elevated to ``degree``)."""
-        return cls(v_start + (v_end - v_start) * np.arange(degree + 1) / degree, duration)
+        return cls(np.array(linear_coefficients(v_start, v_end, degree)), duration)
+
+    def closed_form(self, epsilon: float) -> ProfileClosedForm:
+        """The closed form of (T1) under this profile on [0, duration] (:func:`closed_form`)."""
+        return closed_form(tuple(self.coefficients.tolist()), self.duration, epsilon)
 
     @property
     def v_start(self) -> float:

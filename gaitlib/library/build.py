@@ -15,13 +15,14 @@ from ..optimization.gait import GaitSolution
 from .format import LibrarySpec, connection_record, gait_record, same_surface_record, speed_key
 from .reader import StoredGait
 
-__all__ = ["solve_gait_entry", "solve_connection_entry", "solve_same_surface_entry", "stored_gait"]
+__all__ = ["solve_gait_entry", "solve_connection_entry", "solve_same_surface_entry", "stored_gait", "gait_entry"]
 
 log = logging.getLogger(__name__)
 
 
 def stored_gait(record: dict[str, Any], spec: LibrarySpec) -> StoredGait:
-    """A gait record as the surface object the transition solvers take."""
+    """A gait record as the surface object the transition solvers take (without its table: the entries are
+    solved and judged on the exact model)."""
     import numpy as np
 
     return StoredGait(
@@ -45,22 +46,42 @@ def grid_optima(spec: LibrarySpec) -> dict[float, GaitSolution]:
 
 
 def solve_gait_entry(spec: LibrarySpec, speed: float) -> dict[str, Any]:
-    """(26) at one grid speed: the best of several starts, smooth along the grid (:func:`grid_optima`)."""
+    """(26) at one grid speed: the best of several starts, smooth along the grid (:func:`grid_optima`), with
+    its surface's table (:func:`gait_entry`)."""
     sol = grid_optima(spec)[speed_key(speed)]
     if not sol.found:
         log.warning("gait at %s m/s not found: %s", speed, sol.reason)
-    return gait_record(sol)
+    return gait_entry(spec, sol)
+
+
+def gait_entry(spec: LibrarySpec, sol: GaitSolution) -> dict[str, Any]:
+    """The library record of a solved gait: :func:`~gaitlib.library.format.gait_record`, with its surface's table
+    and the orbits on it at every grid speed (:func:`~gaitlib.transitions.tables.tabulate_surface`) if found."""
+    from ..dynamics.model import symbolic_model
+    from ..transitions.tables import tabulate_surface
+
+    record = gait_record(sol)
+    if not sol.found:
+        return record
+    table = tabulate_surface(symbolic_model(spec.params), stored_gait(record, spec).surface, spec.settings,
+                             orbit_speeds=spec.speeds)
+    return gait_record(sol, table)
 
 
 def solve_connection_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[str, Any]) -> dict[str, Any]:
-    """(30) from O(v, alpha(v)) onto PZ_alpha(v') (the solver is built once per process)."""
+    """(30) from O(v, alpha(v)) onto PZ_alpha(v') (the solver is built once per process), with the table of the
+    connecting surface if it was found."""
+    from ..dynamics.model import symbolic_model
     from ..transitions.connecting import ConnectingProblem
+    from ..transitions.tables import tabulate_surface
 
-    c = ConnectingProblem(spec.params, spec.settings, spec.options).solve(stored_gait(gait_a, spec),
-                                                                          stored_gait(gait_b, spec))
+    b = stored_gait(gait_b, spec)
+    c = ConnectingProblem(spec.params, spec.settings, spec.options).solve(stored_gait(gait_a, spec), b)
     if not c.found:
         log.warning("connection %s -> %s not found: %s %s", gait_a["speed"], gait_b["speed"], c.status, c.violations)
-    return connection_record(c)
+        return connection_record(c)
+    return connection_record(c, tabulate_surface(symbolic_model(spec.params), c.surface, spec.settings,
+                                                 lands_on=b.surface))
 
 
 def solve_same_surface_entry(spec: LibrarySpec, gait_f: dict[str, Any], v1: float, v2: float) -> dict[str, Any]:

@@ -1,5 +1,14 @@
 """The orbit library's format: its name and schema version, the spec of what a library holds
 (:class:`LibrarySpec`), the plain-data records of its three kinds of entry, and its errors.
+
+Two records are shared by several kinds of entry:
+
+- a surface's table (:meth:`~gaitlib.transitions.tables.SurfaceTable.to_record`, under ``"table"`` of a gait or a
+  connection record): what composing a plan that walks on the surface needs, so that chains and ramps are composed
+  without the CasADi model;
+- a plan's steps (:func:`plan_record`, under ``"plan"`` of an entry whose whole plan is fixed, such as a
+  same-surface (29) entry): every step's surface, v_d and predictions with the plan's J2, status and violations, so
+  that the plan is read, not run.
 """
 
 from __future__ import annotations
@@ -18,9 +27,10 @@ from ..limits import MAX_JUMP_RANGE, MAX_STEPS, SPEED_RANGE, V_F
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 
-__all__ = ["SCHEMA_VERSION", "LibrarySpec", "gait_record", "connection_record", "same_surface_record"]
+__all__ = ["SCHEMA_VERSION", "LibrarySpec", "gait_record", "connection_record", "same_surface_record", "plan_record",
+           "PLAN_STEP_FIELDS"]
 FORMAT = "gaitlib-orbit-library"
-SCHEMA_VERSION = 2  # 2: per-file manifest, connections/step_length
+SCHEMA_VERSION = 3  # 2: per-file manifest, connections/step_length; 3: surface tables, same_surface/plan
 SPEED_DECIMALS = 6  # speeds are keys: rounded to a micrometre per second
 
 
@@ -133,8 +143,9 @@ def file_manifest(directory: Path) -> dict[str, str]:
 
 
 # ----------------------------------------------------------------------------------------------- records
-def gait_record(sol: Any) -> dict[str, Any]:
-    """Plain-data record of a :class:`~gaitlib.optimization.gait.GaitSolution` (failed ones included)."""
+def gait_record(sol: Any, table: Any = None) -> dict[str, Any]:
+    """Plain-data record of a :class:`~gaitlib.optimization.gait.GaitSolution` (failed ones included) and of its
+    surface's :class:`~gaitlib.transitions.tables.SurfaceTable` (None for a failed gait)."""
     o = sol.orbit
     return {
         "speed": speed_key(sol.speed), "found": bool(sol.found), "status": sol.status, "reason": sol.reason,
@@ -145,11 +156,13 @@ def gait_record(sol: Any) -> dict[str, Any]:
         "multiplier": o.multiplier if o is not None else float("nan"),
         "margins": {k: float(v) for k, v in sol.margins.items()},
         "starts": [r.to_dict() for r in getattr(sol, "starts", ())],
+        "table": table.to_record() if table is not None else None,
     }
 
 
-def connection_record(c: Any) -> dict[str, Any]:
-    """Plain-data record of a :class:`~gaitlib.transitions.connecting.ConnectingSolution`."""
+def connection_record(c: Any, table: Any = None) -> dict[str, Any]:
+    """Plain-data record of a :class:`~gaitlib.transitions.connecting.ConnectingSolution` and of its surface's
+    :class:`~gaitlib.transitions.tables.SurfaceTable` (None if it was not found)."""
     return {
         "v": speed_key(c.v), "v_next": speed_key(c.v_next), "found": bool(c.found), "status": c.status,
         "iterations": int(c.iterations), "solve_time": float(c.solve_time), "beta": c.surface.alpha.tolist(),
@@ -157,6 +170,7 @@ def connection_record(c: Any) -> dict[str, Any]:
         "profile": c.profile.coefficients.tolist(), "duration": c.profile.duration, "J1": c.J1,
         "z2_plus": c.z2_plus, "z2_minus": c.z2_minus, "tr1_residual": c.tr1_residual,
         "step_length": c.step_length,
+        "table": table.to_record() if table is not None else None,
     }
 
 
@@ -168,4 +182,30 @@ def same_surface_record(plan: Any, solve_time: float = float("nan")) -> dict[str
         "status": plan.status.get("same_surface_29", "unknown"), "J2": plan.J2,
         "final_orbit_residual": plan.final_orbit_residual, "solve_time": float(solve_time),
         "profile": [s.profile.coefficients.tolist() for s in steps], "duration": [s.profile.duration for s in steps],
+        "plan": plan_record(plan),
     }
+
+
+#: The per-step predictions a plan record stores (the :class:`~gaitlib.transitions.plans.PlanStep` fields).
+PLAN_STEP_FIELDS = ("z2_plus", "z2_minus", "duration", "effort", "step_length")
+
+
+def plan_record(plan: Any) -> dict[str, Any]:
+    """The "plan steps" record of a :class:`~gaitlib.transitions.plans.TransitionPlan` whose steps are fixed (an
+    entry solved for one pair of grid speeds): per step its surface (alpha, z1+, z1-), its v_d (coefficients and
+    duration) and the predictions :data:`PLAN_STEP_FIELDS`, and for the plan J2, the final orbit residual and
+    ``meta`` (method, roles, status, violations, warnings, chain, intermediate speeds, envelope, v_f). The plan
+    read back (:meth:`~gaitlib.library.OrbitLibrary.stored_plan`) is the plan stored, number for number."""
+    steps = plan.steps
+    record: dict[str, Any] = {
+        "alpha": [s.surface.alpha.tolist() for s in steps], "z1_plus": [s.surface.z1_plus for s in steps],
+        "z1_minus": [s.surface.z1_minus for s in steps], "profile": [s.profile.coefficients.tolist() for s in steps],
+        "profile_duration": [s.profile.duration for s in steps],
+        "J2": plan.J2, "final_orbit_residual": plan.final_orbit_residual,
+        "meta": {"method": plan.method, "roles": [s.role for s in steps], "epsilon": [s.epsilon for s in steps],
+                 "status": dict(plan.status), "violations": dict(plan.violations), "warnings": list(plan.warnings),
+                 "chain": plan.chain, "intermediate_speeds": list(plan.intermediate_speeds),
+                 "envelope": list(plan.envelope) if plan.envelope else None, "v_f": plan.v_f},
+    }
+    record.update({name: [getattr(s, name) for s in steps] for name in PLAN_STEP_FIELDS})
+    return record

@@ -15,17 +15,29 @@ A version directory (also usable on its own, e.g. the library shipped inside the
                 canonical JSON of all other attrs
     gaits/            speed, found, status, alpha (n, 4, 7), z1_plus, z1_minus, z2_plus, z2_minus, period,
                       step_length, J1, effort, multiplier, iterations, solve_time, margins (n, m)
+      table/          the surfaces' tables (:class:`~gaitlib.transitions.tables.SurfaceTable`): series (n, 24, D+1),
+                      geometry (n, 4, D+1), impact (n, 11, 2), delta, landing, invariance, error, and the orbits
+                      O(v, alpha) at every grid speed: orbit_z2_plus, orbit_period, orbit_J1 (n, n)
     connections/      v, v_next, found, status, beta (k, 4, 7), z1_plus, z1_minus, profile (k, K+1),
                       duration, J1, z2_plus, z2_minus, tr1_residual, step_length, iterations, solve_time
+      table/          the connecting surfaces' tables (as gaits/table/, without orbits)
     same_surface/     v1, v2, ok, status, profile (k, N, K+1), duration (k, N), J2, final_orbit_residual
+      plan/           each entry's whole plan, N + 2 steps (:func:`~gaitlib.library.format.plan_record`): alpha
+                      (k, N+2, 4, 7), z1_plus, z1_minus, profile (k, N+2, K+1), profile_duration, z2_plus, z2_minus,
+                      duration, effort, step_length (k, N+2), J2, final_orbit_residual, meta (JSON)
 
 Every array carries a crc32c checksum (a flipped byte fails the read); the reader loads and so verifies
 every chunk when it opens, and checks the digest, the schema version and, if asked, the parameters.
+
+Plans are composed from what is stored, without the CasADi model: the chains of connections and orbit steps and
+the ramps run on the stored tables, and an entry that stores its plan (``same_surface``; :data:`PLAN_KINDS`) is
+read back as the plan it was.
 """
 
 from __future__ import annotations
 
 import functools
+import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,13 +48,24 @@ import numpy as np
 from ..errors import EntryNotFoundError, LibraryCorruptError, LibraryError, LibraryMismatchError
 from ..parameters import BipedParams
 from ..settings import GaitSettings
-from .format import FORMAT, SCHEMA_VERSION, LibrarySpec, attrs_digest, file_manifest, speed_key
+from .format import FORMAT, PLAN_STEP_FIELDS, SCHEMA_VERSION, LibrarySpec, attrs_digest, file_manifest, speed_key
 
 if TYPE_CHECKING:
     from ..hzd.orbits import Orbit
     from ..hzd.surface import Surface
+    from ..transitions.plans import TransitionPlan
+    from ..transitions.tables import SurfaceTable
 
-__all__ = ["resolve_version", "default_library_path", "open_default_library", "StoredGait", "OrbitLibrary"]
+__all__ = ["resolve_version", "default_library_path", "open_default_library", "StoredGait", "OrbitLibrary",
+           "PLAN_KINDS"]
+
+#: The kinds of entry that store their whole plan (a ``plan`` subgroup beside arrays ``v1``, ``v2`` that key the
+#: entries), read back by :meth:`OrbitLibrary.stored_plan`.
+PLAN_KINDS = ("same_surface",)
+#: The kinds of entry whose surfaces are tabulated (a ``table`` subgroup).
+TABLE_KINDS = ("gaits", "connections")
+#: Every kind of entry, one Zarr group each.
+GROUPS = ("gaits", "connections", "same_surface")
 
 log = logging.getLogger(__name__)
 
@@ -90,6 +113,7 @@ class StoredGait:
     margins: dict[str, float]
     params: BipedParams
     settings: GaitSettings
+    table: SurfaceTable | None = None  # the surface's stored table (None: plans on it run on the exact model)
 
     @property
     def epsilon(self) -> float:
@@ -140,6 +164,10 @@ class OrbitLibrary:
         s = data["same_surface"]
         self._same_index = {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(zip(s["v1"], s["v2"],
                                                                                             strict=True))}
+        self._plan_index = {kind: {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(
+            zip(data[kind]["v1"], data[kind]["v2"], strict=True))} for kind in PLAN_KINDS}  # keyed by (v1, v2)
+        self._gaits: dict[int, StoredGait] = {}  # read-only entries, built once when first asked for
+        self._connections: dict[int, Any] = {}
 
     @classmethod
     def open(cls, path: str | Path, *, params: BipedParams | None = None,
@@ -182,10 +210,14 @@ class OrbitLibrary:
                 raise LibraryMismatchError(f"{version_dir} was made for other {name}: (wanted, stored) = {diff}")
         data: dict[str, dict[str, np.ndarray]] = {}
         try:
-            for group in ("gaits", "connections", "same_surface"):
+            for group in GROUPS:
                 grp = root[group]
                 assert isinstance(grp, zarr.Group)  # write_version's layout, which the manifest has just checked
                 data[group] = {name: np.asarray(arr[...]) for name, arr in grp.arrays()}
+                for sub in ("table",) * (group in TABLE_KINDS) + ("plan",) * (group in PLAN_KINDS):
+                    sg = grp[sub]
+                    assert isinstance(sg, zarr.Group)
+                    data[f"{group}/{sub}"] = {name: np.asarray(arr[...]) for name, arr in sg.arrays()}
             gait_attrs: dict[str, Any] = dict(root["gaits"].attrs)
             margin_names = list(gait_attrs.get("margin_names", []))
         except ValueError as exc:
@@ -236,14 +268,35 @@ class OrbitLibrary:
         if not bool(g["found"][i]):
             raise EntryNotFoundError(f"the gait at {speed} m/s failed when the library was made: "
                                      f"{g['status'][i]} ({g['reason'][i]})")
-        return StoredGait(
-            speed=float(g["speed"][i]), found=True, status=str(g["status"][i]), reason=str(g["reason"][i]),
-            surface=Surface(alpha=g["alpha"][i], z1_plus=float(g["z1_plus"][i]), z1_minus=float(g["z1_minus"][i])),
-            J1=float(g["J1"][i]), period=float(g["period"][i]), z2_plus=float(g["z2_plus"][i]),
-            multiplier=float(g["multiplier"][i]), iterations=int(g["iterations"][i]),
-            solve_time=float(g["solve_time"][i]),
-            margins={k: float(g["margins"][i][j]) for j, k in enumerate(self._margin_names)},
-            params=self.params, settings=self.settings)
+        gait = self._gaits.get(i)
+        if gait is None:
+            surface = Surface(alpha=g["alpha"][i], z1_plus=float(g["z1_plus"][i]), z1_minus=float(g["z1_minus"][i]))
+            gait = self._gaits[i] = StoredGait(
+                speed=float(g["speed"][i]), found=True, status=str(g["status"][i]), reason=str(g["reason"][i]),
+                surface=surface, J1=float(g["J1"][i]), period=float(g["period"][i]), z2_plus=float(g["z2_plus"][i]),
+                multiplier=float(g["multiplier"][i]), iterations=int(g["iterations"][i]),
+                solve_time=float(g["solve_time"][i]),
+                margins={k: float(g["margins"][i][j]) for j, k in enumerate(self._margin_names)},
+                params=self.params, settings=self.settings, table=self._table("gaits", i, surface))
+        return gait
+
+    def _table(self, kind: str, i: int, surface: Surface) -> SurfaceTable | None:
+        """The stored table of entry ``i`` of ``kind`` ("gaits": with its orbits at the grid speeds), None if the
+        entry has none (its plans then run on the exact model)."""
+        from ..transitions.tables import SurfaceTable
+
+        t = self._data[f"{kind}/table"]
+        if not np.isfinite(t["delta"][i]):
+            return None
+        orbits = kind == "gaits"
+        return SurfaceTable(surface=surface, params=self.params, h_max=self.settings.clearance,
+                            series=t["series"][i], geometry=t["geometry"][i], delta=float(t["delta"][i]),
+                            landing=float(t["landing"][i]), impact=t["impact"][i],
+                            invariance=float(t["invariance"][i]), error=float(t["error"][i]),
+                            orbit_speeds=self.speeds if orbits else (),
+                            orbit_z2_plus=t["orbit_z2_plus"][i] if orbits else np.zeros(0),
+                            orbit_period=t["orbit_period"][i] if orbits else np.zeros(0),
+                            orbit_J1=t["orbit_J1"][i] if orbits else np.zeros(0))
 
     def gait_statuses(self) -> dict[float, str]:
         g = self._data["gaits"]
@@ -262,13 +315,17 @@ class OrbitLibrary:
         c = self._data["connections"]
         if not bool(c["found"][i]):
             raise EntryNotFoundError(f"the connecting surface {v} -> {v_next} m/s failed: {c['status'][i]}")
-        return ConnectingSolution(
-            v=float(c["v"][i]), v_next=float(c["v_next"][i]),
-            surface=Surface(alpha=c["beta"][i], z1_plus=float(c["z1_plus"][i]), z1_minus=float(c["z1_minus"][i])),
-            profile=SpeedProfile(c["profile"][i], float(c["duration"][i])), J1=float(c["J1"][i]),
-            z2_plus=float(c["z2_plus"][i]), z2_minus=float(c["z2_minus"][i]), status=str(c["status"][i]),
-            iterations=int(c["iterations"][i]), solve_time=float(c["solve_time"][i]),
-            tr1_residual=float(c["tr1_residual"][i]), violations={}, step_length=float(c["step_length"][i]))
+        link = self._connections.get(i)
+        if link is None:
+            surface = Surface(alpha=c["beta"][i], z1_plus=float(c["z1_plus"][i]), z1_minus=float(c["z1_minus"][i]))
+            link = self._connections[i] = ConnectingSolution(
+                v=float(c["v"][i]), v_next=float(c["v_next"][i]), surface=surface,
+                profile=SpeedProfile(c["profile"][i], float(c["duration"][i])), J1=float(c["J1"][i]),
+                z2_plus=float(c["z2_plus"][i]), z2_minus=float(c["z2_minus"][i]), status=str(c["status"][i]),
+                iterations=int(c["iterations"][i]), solve_time=float(c["solve_time"][i]),
+                tr1_residual=float(c["tr1_residual"][i]), violations={}, step_length=float(c["step_length"][i]),
+                table=self._table("connections", i, surface))
+        return link
 
     def has_connection(self, v: float, v_next: float) -> bool:
         i = self._conn_index.get((speed_key(v), speed_key(v_next)))
@@ -284,6 +341,75 @@ class OrbitLibrary:
         s = self._data["same_surface"]
         profiles = [SpeedProfile(s["profile"][i][k], float(s["duration"][i][k])) for k in range(self.spec.steps)]
         return profiles, str(s["status"][i])
+
+    def has_stored_plan(self, kind: str, v1: float, v2: float) -> bool:
+        """Whether the entry v1 -> v2 of ``kind`` stores its whole plan (:meth:`stored_plan`)."""
+        i = self._plan_index[kind].get((speed_key(v1), speed_key(v2))) if kind in PLAN_KINDS else None
+        return i is not None and str(self._data[f"{kind}/plan"]["meta"][i]) != "null"
+
+    def stored_plan(self, kind: str, v1: float, v2: float) -> TransitionPlan:
+        """The whole plan an entry of ``kind`` (one of :data:`PLAN_KINDS`) stores for v1 -> v2, read back as the
+        :class:`~gaitlib.transitions.plans.TransitionPlan` it was (every number as stored; nothing is run).
+
+        Raises:
+            EntryNotFoundError: no such entry, or it stores no plan.
+        """
+        from ..hzd.profiles import SpeedProfile
+        from ..hzd.surface import Surface
+        from ..transitions.plans import PlanStep, TransitionPlan
+
+        if kind not in PLAN_KINDS:
+            raise EntryNotFoundError(f"{kind} entries store no plans; those that do: {', '.join(PLAN_KINDS)}")
+        i = self._plan_index[kind].get((speed_key(v1), speed_key(v2)))
+        p = self._data[f"{kind}/plan"]
+        meta = json.loads(str(p["meta"][i])) if i is not None else None
+        if meta is None:
+            raise EntryNotFoundError(f"no stored {kind} plan {v1} -> {v2} m/s in the library")
+        steps = []
+        for k, role in enumerate(meta["roles"]):
+            surface = Surface(alpha=p["alpha"][i][k], z1_plus=float(p["z1_plus"][i][k]),
+                              z1_minus=float(p["z1_minus"][i][k]))
+            profile = SpeedProfile(p["profile"][i][k], float(p["profile_duration"][i][k]))
+            steps.append(PlanStep(role=role, surface=surface, profile=profile, epsilon=float(meta["epsilon"][k]),
+                                  **{f: float(p[f][i][k]) for f in PLAN_STEP_FIELDS}))
+        envelope = meta["envelope"]
+        return TransitionPlan(
+            v1=float(v1), v2=float(v2), method=meta["method"], steps=tuple(steps), J2=float(p["J2"][i]),
+            final_orbit_residual=float(p["final_orbit_residual"][i]),
+            intermediate_speeds=tuple(meta["intermediate_speeds"]), status=meta["status"],
+            violations=meta["violations"], warnings=tuple(meta["warnings"]), v_f=meta["v_f"], chain=meta["chain"],
+            params=self.params, envelope=(envelope[0], envelope[1]) if envelope else None)
+
+    @functools.cached_property
+    def _step_efforts(self) -> dict[float, list[tuple[float, float]]]:
+        return self._compute_step_efforts()
+
+    def step_efforts(self) -> dict[float, list[tuple[float, float]]]:
+        """Every step a chain can take from the stored entries, by the speed it leaves: a -> [(b, effort of the
+        step)], the effort J1 m g d of a found connection beta(a, b) (its stored J1 and landing step length) or,
+        for b = a, of one step of the orbit O(a, alpha(a)) (its tabulated J1 and the reset's step length), in grid
+        order; gaits that failed have no steps. Computed once per library (do not modify it)."""
+        return self._step_efforts
+
+    def _compute_step_efforts(self) -> dict[float, list[tuple[float, float]]]:
+        g, t = self._data["gaits"], self._data["gaits/table"]
+        c = self._data["connections"]
+        mg = self.params.total_mass * self.params.g
+        out: dict[float, list[tuple[float, float]]] = {}
+        for column, a in enumerate(self.speeds):  # the orbits' columns are the grid's speeds
+            i = self._gait_index[a]
+            if not bool(g["found"][i]):
+                continue
+            for b in self.speeds:
+                if a == b:
+                    J1, d = float(t["orbit_J1"][i][column]), float(t["landing"][i])
+                else:
+                    j = self._conn_index.get((a, b))
+                    if j is None or not bool(c["found"][j]):
+                        continue
+                    J1, d = float(c["J1"][j]), float(c["step_length"][j])
+                out.setdefault(a, []).append((b, J1 * mg * d))
+        return out
 
     def same_surface_entry(self, v1: float, v2: float) -> dict[str, Any]:
         """What the library records of the (29) entry v1 -> v2: J2, ok, status, final_orbit_residual."""

@@ -28,6 +28,53 @@ def _stack(records: list[dict[str, Any]], name: str, shape: tuple[int, ...]) -> 
     return np.array([np.asarray(r[name], dtype=float).reshape(shape) for r in records])
 
 
+def _stack_or_nan(records: list[dict[str, Any] | None], name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """Like :func:`_stack` over optional sub-records: NaN where an entry has none (a failed solve)."""
+    out = np.full((len(records), *shape), np.nan)
+    for i, r in enumerate(records):
+        if r is not None:
+            out[i] = np.asarray(r[name], dtype=float).reshape(shape)
+    return out
+
+
+def _put_tables(parent: Any, records: list[dict[str, Any]], n_orbits: int, put: Any) -> None:
+    """``parent/table``: the surface tables of the entries (:class:`~gaitlib.transitions.tables.SurfaceTable`),
+    NaN for an entry without one (a failed solve, or a record made without it: plans on it then run on the exact
+    model); ``n_orbits`` orbit speeds per table (0 for connections)."""
+    from ..constraints import IMPACT_MARGIN_NAMES
+    from ..transitions.surrogate import N_SERIES
+    from ..transitions.tables import GEOMETRY_MARGINS, TABLE_DEGREE
+
+    tables = [r.get("table") for r in records]
+    t = parent.create_group("table")
+    n = TABLE_DEGREE + 1
+    for name, shape in (("series", (N_SERIES, n)), ("geometry", (len(GEOMETRY_MARGINS), n)),
+                        ("impact", (len(IMPACT_MARGIN_NAMES), 2)), ("delta", ()), ("landing", ()),
+                        ("invariance", ()), ("error", ())):
+        put(t, name, _stack_or_nan(tables, name, shape))
+    if n_orbits:
+        for name in ("orbit_z2_plus", "orbit_period", "orbit_J1"):
+            put(t, name, _stack_or_nan(tables, name, (n_orbits,)))
+
+
+def _put_plans(parent: Any, records: list[dict[str, Any]], n_steps: int, put: Any) -> None:
+    """``parent/plan``: the "plan steps" records of the entries (:func:`~gaitlib.library.format.plan_record`),
+    each of ``n_steps`` steps (NaN and a null ``meta`` for an entry without a plan: it is then run, not read)."""
+    from ..hzd.bezier import BEZIER_DEGREE
+    from ..hzd.outputs import N_OUTPUTS
+    from ..hzd.profiles import PROFILE_DEGREE
+    from .format import PLAN_STEP_FIELDS, canonical_json
+
+    plans = [r.get("plan") for r in records]
+    g = parent.create_group("plan")
+    for name, shape in (("alpha", (n_steps, N_OUTPUTS, BEZIER_DEGREE + 1)), ("z1_plus", (n_steps,)),
+                        ("z1_minus", (n_steps,)), ("profile", (n_steps, PROFILE_DEGREE + 1)),
+                        ("profile_duration", (n_steps,)), *((f, (n_steps,)) for f in PLAN_STEP_FIELDS),
+                        ("J2", ()), ("final_orbit_residual", ())):
+        put(g, name, _stack_or_nan(plans, name, shape))
+    put(g, "meta", np.array([canonical_json(p["meta"]) if p is not None else "null" for p in plans], dtype=object))
+
+
 def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]],
                   connections: list[dict[str, Any]], same_surface: list[dict[str, Any]]) -> Path:
     """Write one complete version as a Zarr v3 group at ``directory`` (which must not exist)."""
@@ -69,6 +116,7 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     margin_names = sorted({k for r in gaits for k in r["margins"]})  # a failed gait may have none
     put(g, "margins", np.array([[r["margins"].get(k, np.nan) for k in margin_names] for r in gaits], dtype=float))
     g.attrs["margin_names"] = margin_names
+    _put_tables(g, gaits, len(spec.speeds), put)
 
     c = root.create_group("connections")
     scalars(c, connections, ["v", "v_next", "z1_plus", "z1_minus", "duration", "J1", "z2_plus", "z2_minus",
@@ -78,6 +126,7 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     put(c, "status", np.array([r["status"] for r in connections], dtype=object))
     put(c, "beta", _stack(connections, "beta", alpha_shape))
     put(c, "profile", _stack(connections, "profile", (PROFILE_DEGREE + 1,)))
+    _put_tables(c, connections, 0, put)
 
     s = root.create_group("same_surface")
     scalars(s, same_surface, ["v1", "v2", "J2", "final_orbit_residual", "solve_time"])
@@ -85,6 +134,7 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     put(s, "status", np.array([r["status"] for r in same_surface], dtype=object))
     put(s, "profile", _stack(same_surface, "profile", (spec.steps, PROFILE_DEGREE + 1)))
     put(s, "duration", _stack(same_surface, "duration", (spec.steps,)))
+    _put_plans(s, same_surface, spec.steps + 2, put)
 
     attrs: dict[str, Any] = {
         "format": FORMAT,

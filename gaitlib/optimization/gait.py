@@ -141,6 +141,11 @@ class GaitSolution:
     starts: tuple[StartReport, ...] = ()  # every start tried (multi-start solves), in the order tried
 
     @property
+    def table(self) -> None:
+        """A solver's gait carries no library table: plans on it are run on the exact model."""
+        return None
+
+    @property
     def n_converged(self) -> int:
         """How many of :attr:`starts` were found (1 or 0 for a single solve)."""
         return sum(s.found for s in self.starts) if self.starts else int(self.found)

@@ -9,6 +9,7 @@ beta(v, v') connects PZ_alpha(v) to PZ_alpha(v') in one step with its own v_d. (
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import math
@@ -44,9 +45,21 @@ from ..optimization.nlp import (
 from ..optimization.sweep import SWEEP_COLD_STEP_LENGTHS
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .plans import TransitionPlan, finish_plan, orbit_step, run_step, step_margins
+from .plans import (
+    ExactSurface,
+    PlanToRun,
+    StepEvaluator,
+    TransitionPlan,
+    finish_plans,
+    orbit_step,
+    plan_violations,
+    run_step,
+    step_margins,
+)
+from .tables import SurfaceTable, TabulatedOrbit, evaluator_of, orbit_on
 
 __all__ = ["OrbitStep", "ChainLink", "ConnectingProblem", "ConnectingSolution", "ConnectingLayout", "chain_plan",
+           "chain_plans", "checked_chain",
            "optimal_gait", "connection", "beta_boundary", "parameters30"]
 
 log = logging.getLogger(__name__)
@@ -186,6 +199,7 @@ class ConnectingSolution:
     tr1_residual: float
     violations: dict[str, float]
     step_length: float  # [m] where the foot lands at the end of the step (alpha(v')'s step length)
+    table: SurfaceTable | None = None  # the library's tabulated surface (None for a solver's result)
 
     @property
     def found(self) -> bool:
@@ -232,9 +246,9 @@ class ConnectingProblem(Problem):
         beta, coeffs, T, _, J1 = bl.unpack(res["x"], p)
         surface = Surface(alpha=np.array(beta), z1_plus=Sa.z1_plus, z1_minus=Sb.z1_minus)
         profile = SpeedProfile(np.array(coeffs).ravel(), float(T))
-        run = run_step(model, surface, oa.z2_plus, profile, self.settings.epsilon,
-                       quadrature=self.settings.tolerances.quadrature)
-        bad = violated(step_margins(model, surface, run, profile, self.settings.epsilon, self.settings, Sb),
+        on = ExactSurface(model, surface)
+        run = run_step(on, oa.z2_plus, profile, self.settings.epsilon, quadrature=self.settings.tolerances.quadrature)
+        bad = violated(step_margins(on, run, profile, self.settings.epsilon, self.settings, Sb),
                        self.settings.tolerances)
         into_b = reset_map(model, surface, Sb)
         tr1 = max(reset_map(model, Sa, surface).invariance_residual, into_b.invariance_residual)
@@ -259,11 +273,15 @@ class OrbitStep:
     """
 
     gait: Gait
-    orbit: Orbit
+    orbit: Orbit | TabulatedOrbit
 
     @classmethod
     def of(cls, gait: Gait) -> OrbitStep:
-        return cls(gait=gait, orbit=gait_orbit(gait))
+        return cls(gait=gait, orbit=orbit_on(gait, gait.speed))
+
+    @property
+    def table(self) -> SurfaceTable | None:
+        return self.gait.table
 
     @property
     def v(self) -> float:
@@ -287,6 +305,11 @@ class OrbitStep:
 
     @property
     def step_length(self) -> float:
+        """Where the swing sole lands (the reset's step length)."""
+        table = self.gait.table
+        if table is not None:
+            return table.step_length
+        assert isinstance(self.orbit, Orbit)  # orbit_on evaluates the orbit of a gait without a table
         return self.orbit.reset.step_length
 
     @property
@@ -306,25 +329,52 @@ def _link_status(c: ChainLink) -> tuple[str, str]:
         f"{c.status}, rejected by the fine-grid re-check: {c.violations or c.tr1_residual}"
 
 
-def chain_plan(gaits: Sequence[Gait], connections: Sequence[ChainLink]) -> TransitionPlan:
+def chain_plan(gaits: Sequence[Gait], connections: Sequence[ChainLink], *, check: bool = True) -> TransitionPlan:
     """u3: one step of O(v1, alpha(v1)), the connecting steps as they chain, one step of alpha(v2)'s orbit.
 
     ``gaits`` are the optimal surfaces at v1, the intermediate speeds and v2; ``connections[k]`` connects
     gaits[k] to gaits[k+1] (an :class:`OrbitStep` where the two speeds are the same). Each step enters with
-    the speed the previous one left it with.
+    the speed the previous one left it with. Gaits and links that carry a library's tables
+    (:mod:`gaitlib.transitions.tables`) are run on them, the others on the exact model. ``check=False`` leaves out
+    the fine-grid check (``violations`` is then empty whatever the plan: only to rank candidates by J2).
     """
-    if len(connections) != len(gaits) - 1 or not connections:
-        raise InvalidInputError(f"a chain needs len(gaits) - 1 >= 1 connections, got {len(gaits)} gaits and "
-                                f"{len(connections)} connections")
-    first, last = gaits[0], gaits[-1]
-    o1 = gait_orbit(first)
-    o2 = gait_orbit(last)
-    entries = [("initial_orbit", *orbit_step(o1))] + [("transition", c.surface, c.profile) for c in connections]
-    entries.append(("final_orbit", last.surface, SpeedProfile.constant(last.speed, o2.period)))
-    status = {f"gait_26@{g.speed:.4f}": g.status for g in gaits}
-    status.update(_link_status(c) for c in connections)
-    return finish_plan("connecting", first.speed, last.speed, entries, o1.z2_plus, o2, first.params, first.settings,
-                   status, intermediate_speeds=tuple(g.speed for g in gaits[1:-1]))
+    return chain_plans([(gaits, connections)], check=check)[0]
+
+
+def chain_plans(chains: Sequence[tuple[Sequence[Gait], Sequence[ChainLink]]], *, check: bool = True
+                ) -> list[TransitionPlan]:
+    """:func:`chain_plan` of several chains (gaits, connections) of one robot, run at once (what ranking candidate
+    chains costs)."""
+    todo = []
+    for gaits, connections in chains:
+        if len(connections) != len(gaits) - 1 or not connections:
+            raise InvalidInputError(f"a chain needs len(gaits) - 1 >= 1 connections, got {len(gaits)} gaits and "
+                                    f"{len(connections)} connections")
+        first, last = gaits[0], gaits[-1]
+        o1 = orbit_on(first, first.speed)
+        o2 = orbit_on(last, last.speed)
+        entries = [("initial_orbit", *orbit_step(o1))] + [("transition", c.surface, c.profile) for c in connections]
+        entries.append(("final_orbit", last.surface, SpeedProfile.constant(last.speed, o2.period)))
+        status = {f"gait_26@{g.speed:.4f}": g.status for g in gaits}
+        status.update(_link_status(c) for c in connections)
+        todo.append(PlanToRun("connecting", first.speed, last.speed, entries, o1.z2_plus, o2, status,
+                              _chain_evaluators(gaits, connections),
+                              {"intermediate_speeds": tuple(g.speed for g in gaits[1:-1])}))
+    return finish_plans(todo, chains[0][0][0].params, chains[0][0][0].settings, check=check)
+
+
+def _chain_evaluators(gaits: Sequence[Gait], connections: Sequence[ChainLink]) -> list[StepEvaluator]:
+    """How each step of a chain is run: the initial orbit on gaits[0], the links, the final orbit on gaits[-1]."""
+    model = symbolic_model(gaits[0].params)
+    return [evaluator_of(gaits[0], model), *(evaluator_of(c, model) for c in connections),
+            evaluator_of(gaits[-1], model)]
+
+
+def checked_chain(plan: TransitionPlan, gaits: Sequence[Gait], connections: Sequence[ChainLink]) -> TransitionPlan:
+    """A chain composed with ``check=False`` (:func:`chain_plan` of the same gaits and links) with its fine-grid check
+    done now, from its steps' predictions: the plan ``chain_plan`` with ``check`` gives."""
+    violations = plan_violations(plan.steps, settings=gaits[0].settings, evaluators=_chain_evaluators(gaits, connections))
+    return dataclasses.replace(plan, violations=violations)
 
 
 @functools.lru_cache(maxsize=64)

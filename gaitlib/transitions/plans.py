@@ -7,14 +7,21 @@ orbit, the last one step of the final orbit, and the N in between are the transi
 
 :func:`run_plan` re-runs a list of (surface, profile) steps from the initial orbit's post-impact speed:
 each step enters with the speed the previous one left it with (the reset (24) between surfaces), runs
-(T1) in closed form until z1 reaches z1-, and its effort is integrated with Gauss-Legendre quadrature.
+(T1) in closed form until z1 reaches z1-, and its effort is integrated with Gauss-Legendre quadrature. What
+each step needs of its surface (torques, margins on the fine grid, the reset) comes from a
+:class:`StepEvaluator`: the exact model (:class:`ExactSurface`, the reference) or the tabulated surfaces a
+library stores (:mod:`gaitlib.transitions.tables`), which compose a plan in milliseconds.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from scipy.optimize import brentq
@@ -26,14 +33,18 @@ from ..constraints import (
 )
 from ..dynamics.model import SymbolicModel, symbolic_model
 from ..errors import InvalidInputError
-from ..hzd.orbits import Orbit, cached_reset, gauss_legendre
-from ..hzd.profiles import SpeedProfile, profile_state
+from ..hzd.orbits import cached_reset, gauss_legendre
+from ..hzd.profiles import ProfileClosedForm, SpeedProfile
 from ..hzd.reduced import dz2, reduced_state, step_time
-from ..hzd.surface import Surface, pz_functions, reset_map
+from ..hzd.surface import ResetMap, Surface, pz_functions, reset_map
 from ..parameters import BipedParams
 from ..settings import GaitSettings
 
-__all__ = ["PlanStep", "TransitionPlan", "StepRun", "run_step", "run_plan", "orbit_step", "finish_plan", "improvement"]
+__all__ = ["PlanStep", "TransitionPlan", "StepRun", "StepEvaluator", "ExactSurface", "OrbitEntry", "Samples",
+           "EffortSamples", "step_end",
+           "profile_end",
+           "effort_samples", "grid_samples", "run_step", "step_margins", "evaluate_steps", "Entries", "run_plan",
+           "run_plans", "plan_violations", "orbit_step", "PlanToRun", "finish_plan", "finish_plans", "improvement"]
 
 
 @dataclass(frozen=True)
@@ -46,64 +57,271 @@ class StepRun:
     effort: float  # integral of u^T u
 
 
+class StepEvaluator(Protocol):
+    """What running and judging a step needs of the surface it walks on: the torques and the path margins at
+    samples of (z1, z2, dz2), and its reset. :class:`ExactSurface` evaluates the CasADi model (the reference);
+    a library's :class:`~gaitlib.transitions.tables.SurfaceTable` evaluates stored series of the same functions."""
+
+    @property
+    def surface(self) -> Surface: ...
+
+    @property
+    def delta(self) -> float:
+        """z2+ / z2- of the reset (24)."""
+        ...
+
+    @property
+    def step_length(self) -> float:
+        """Where the swing sole lands [m] (d of (31))."""
+        ...
+
+    def torque(self, z1: np.ndarray, z2: np.ndarray, dz2: np.ndarray) -> np.ndarray: ...
+
+    def path_margins(self, z1: np.ndarray, z2: np.ndarray, dz2: np.ndarray, h_max: float) -> dict[str, float]: ...
+
+    def impact_margins(self, z2_minus: float, d_before: float, d_after: float,
+                       settings: GaitSettings) -> dict[str, float]: ...
+
+    def invariance_into(self, next_surface: Surface | None) -> float: ...
+
+
+@dataclass(frozen=True)
+class ExactSurface:
+    """The reference :class:`StepEvaluator`: the CasADi model of the surface (23), its torques and margins by
+    :mod:`gaitlib.constraints`, its reset by :func:`~gaitlib.hzd.surface.reset_map`."""
+
+    model: SymbolicModel
+    surface: Surface
+
+    @property
+    def reset(self) -> ResetMap:
+        return cached_reset(self.model, self.surface)  # (24): depends on this surface only
+
+    @property
+    def delta(self) -> float:
+        return self.reset.delta
+
+    @property
+    def step_length(self) -> float:
+        return self.reset.step_length
+
+    def torque(self, z1: np.ndarray, z2: np.ndarray, dz2: np.ndarray) -> np.ndarray:
+        s = self.surface
+        fn = pz_functions(self.model).mapped("torque", len(z1))
+        return np.array(fn(z1, z2, dz2, s.alpha, s.z1_plus, s.z1_minus)[0])
+
+    def path_margins(self, z1: np.ndarray, z2: np.ndarray, dz2: np.ndarray, h_max: float) -> dict[str, float]:
+        return path_margins(self.model, self.surface, z1, z2, dz2, h_max)
+
+    def impact_margins(self, z2_minus: float, d_before: float, d_after: float,
+                       settings: GaitSettings) -> dict[str, float]:
+        return impact_margins(self.model, self.reset, z2_minus, d_before, d_after, settings)
+
+    def invariance_into(self, next_surface: Surface | None) -> float:
+        if next_surface is None or next_surface == self.surface:
+            return self.reset.invariance_residual
+        return reset_map(self.model, self.surface, next_surface).invariance_residual
+
+
 def _state(t: np.ndarray, surface: Surface, z2p: float, profile: SpeedProfile, eps: float
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(z1, z2, v_d) at times t (any, including past the profile's duration, where v_d is held)."""
-    T = profile.duration
-    t = np.asarray(t, dtype=float)
-    z1, z2, vd = profile_state(np.minimum(t, T), T, profile.coefficients, surface.z1_plus, z2p, eps)
-    z1, z2, vd = np.asarray(z1, dtype=float), np.asarray(z2, dtype=float), np.asarray(vd, dtype=float)
+    z1, z2, vd = _states(np.atleast_1d(np.asarray(t, dtype=float))[None, :], [surface], [profile], [z2p], eps)
+    return z1[0], z2[0], vd[0]
+
+
+def _states(t: np.ndarray, surfaces: Sequence[Surface], profiles: Sequence[SpeedProfile], z2_plus: Sequence[float],
+            eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(z1, z2, v_d) of k steps at once at times t (k x n, a row per step, any times: past a profile's duration
+    v_d is held and (22) runs in its constant-speed closed form): the closed form of (T1)
+    (:class:`~gaitlib.hzd.profiles.ProfileClosedForm`) with every step's polynomials stacked."""
+    forms = [p.closed_form(eps) for p in profiles]
+    T = np.array([f.T for f in forms])[:, None]
+    z1p = np.array([s.z1_plus for s in surfaces])[:, None]
+    z2p = np.asarray(z2_plus, dtype=float)[:, None]
+    C = np.stack([f.matrix for f in forms])  # k x 3 x (K + 2): P, p, v_d
     late = t > T
-    if np.any(late):
-        z1T, z2T, _ = profile_state(T, T, profile.coefficients, surface.z1_plus, z2p, eps)
-        a, b = reduced_state(t[late] - T, float(z1T), float(z2T), profile.v_end, eps)
-        z1 = np.where(late, 0.0, z1)
-        z2 = np.where(late, 0.0, z2)
-        z1[late], z2[late] = a, b
-        vd = np.where(late, profile.v_end, vd)
+    inside = np.minimum(t, T) if late.any() else t
+    s = inside / T
+    powers = np.empty((len(forms), C.shape[2], t.shape[1]))  # s^0 .. s^(K+1)
+    powers[:, 0] = 1.0
+    for j in range(1, C.shape[2]):
+        np.multiply(powers[:, j - 1], s, out=powers[:, j])
+    P, p, vd = np.matmul(C, powers).transpose(1, 0, 2)
+    e = np.exp(-eps * inside)
+    c = z2p - C[:, 1, :1]  # z2+ - p(0)
+    z1 = z1p + T * P + c * (1 - e) / eps
+    z2 = p + c * e
+    for k in np.flatnonzero(late.any(axis=1)).tolist():
+        f, row = forms[k], late[k]
+        z1T, z2T = f.z1(f.T, surfaces[k].z1_plus, z2_plus[k]), f.z2(f.T, z2_plus[k])
+        z1[k, row], z2[k, row] = reduced_state(t[k, row] - f.T, z1T, z2T, f.v_end, eps)
+        vd[k, row] = f.v_end
     return z1, z2, vd
 
 
-def run_step(model: SymbolicModel, surface: Surface, z2_plus: float, profile: SpeedProfile, epsilon: float,
-             *, quadrature: int) -> StepRun:
-    """Run (T1) on ``surface`` from (z1+, z2+) with ``profile`` until the guard z1 = z1- (closed form); the
-    effort by Gauss-Legendre with ``quadrature`` nodes per smooth piece (``Tolerances.quadrature``)."""
-    T = profile.duration
-    zm = surface.z1_minus
-    z1T, z2T, _ = profile_state(T, T, profile.coefficients, surface.z1_plus, z2_plus, epsilon)
-    if float(z1T) >= zm:
-        def gap(t: float) -> float:
-            return float(profile_state(t, T, profile.coefficients, surface.z1_plus, z2_plus, epsilon)[0]) - zm
-        t_end = float(brentq(gap, 0.0, T, xtol=1e-14, rtol=1e-14))
-    else:
-        if not float(z2T) > 0.0 or not profile.v_end > 0.0:
-            raise InvalidInputError(f"the step stalls: z2 = {float(z2T):.4g} m/s at the end of its profile")
-        t_end = T + step_time(zm - float(z1T), float(z2T), profile.v_end, epsilon)
-    pieces = [(0.0, min(t_end, T))] + ([(T, t_end)] if t_end > T else [])
-    effort = 0.0
+def _guard_time(f: ProfileClosedForm, z1_plus: float, z2_plus: float, z1_minus: float, g_end: float) -> float:
+    """The time t in (0, T] at which z1(t) = z1- under the closed form ``f`` on [0, T], given z1(0) < z1- and
+    g_end = z1(T) - z1- >= 0: Newton's method on z1 (whose derivative is z2 > 0, a simple root), kept inside the
+    bracket by bisection, to round-off: once a Newton step is below 1e-8 T, the error after it is of the order of
+    its square (about 1e-16 s here), so that step is the last (brentq to 1e-14 s is the fallback if it does not
+    settle)."""
+    T = f.T
+    if g_end == 0.0:
+        return T
+    lo, hi = 0.0, T
+    t = T * (z1_minus - z1_plus) / (g_end + z1_minus - z1_plus)  # the secant through both ends of the bracket
+    for _ in range(60):
+        g = f.z1(t, z1_plus, z2_plus) - z1_minus
+        if g == 0.0:
+            return t
+        if g > 0.0:
+            hi = t
+        else:
+            lo = t
+        z2 = f.z2(t, z2_plus)
+        nxt = t - g / z2 if z2 > 0.0 else lo - 1.0
+        if lo < nxt < hi:
+            if abs(nxt - t) <= 1e-8 * T:
+                return nxt
+        else:
+            nxt = 0.5 * (lo + hi)
+        t = nxt
+    return float(brentq(lambda x: f.z1(x, z1_plus, z2_plus) - z1_minus, 0.0, T, xtol=1e-14, rtol=1e-14))
+
+
+def step_end(surface: Surface, z2_plus: float, profile: SpeedProfile, epsilon: float) -> tuple[float, float]:
+    """When (T1) on ``surface`` from (z1+, z2+) with ``profile`` reaches the guard z1 = z1- (closed form, the root
+    to round-off), and the hip velocity z2- there: (t_end [s], z2- [m/s]). Past the profile's duration v_d is
+    held at its last value and (22) runs in its constant-speed closed form."""
+    return profile_end(surface, z2_plus, profile.closed_form(epsilon))
+
+
+def profile_end(surface: Surface, z2_plus: float, f: ProfileClosedForm) -> tuple[float, float]:
+    """:func:`step_end` under the closed form ``f`` of a profile (its v_d held at its last value past its end)."""
+    T, epsilon = f.T, f.epsilon
+    zp, zm = surface.z1_plus, surface.z1_minus
+    z1T, z2T = float(f.z1(T, zp, z2_plus)), float(f.z2(T, z2_plus))
+    if z1T >= zm:
+        t_end = _guard_time(f, zp, float(z2_plus), zm, z1T - zm)
+        return t_end, float(f.z2(t_end, z2_plus))
+    v_end = f.v_end
+    if not z2T > 0.0 or not v_end > 0.0:
+        raise InvalidInputError(f"the step stalls: z2 = {z2T:.4g} m/s at the end of its profile")
+    late = step_time(zm - z1T, z2T, v_end, epsilon)
+    return T + late, float(reduced_state(late, z1T, z2T, v_end, epsilon)[1])
+
+
+#: Samples of steps at which their surfaces are evaluated: (z1, z2, dz2) at times along them [m], [m/s], [m/s^2],
+#: each k x n (a row per step) for a batch of k steps, or 1-D for one step.
+Samples = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class EffortSamples:
+    """The Gauss-Legendre nodes of k executed steps, ``quadrature`` per smooth piece of each (the profile, then v_d
+    held if the step runs past it): a row of ``samples`` per piece, piece r of step ``owner[r]`` being
+    ``length[r]`` seconds long, so that the effort of step k is the sum over its pieces of
+    length[r] * (weights @ sum(u_r * u_r, axis=0)) (Gauss-Legendre on [0, 1])."""
+
+    samples: Samples
+    owner: tuple[int, ...]
+    length: tuple[float, ...]
+    weights: np.ndarray
+
+    def efforts(self, us: Sequence[np.ndarray], k: int) -> list[float]:
+        """The efforts of the k steps from u at every piece's nodes (5 x quadrature each)."""
+        out = [0.0] * k
+        for r, u in enumerate(us):
+            out[self.owner[r]] += self.length[r] * float(self.weights @ np.sum(u * u, axis=0))
+        return out
+
+
+def effort_samples(surfaces: Sequence[Surface], runs: Sequence[StepRun], profiles: Sequence[SpeedProfile],
+                   epsilon: float, quadrature: int) -> EffortSamples:
+    """The quadrature nodes of k executed steps (:class:`EffortSamples`)."""
     s, w = gauss_legendre(quadrature)
-    torque = pz_functions(model).mapped("torque", quadrature)
-    for a, b in pieces:
-        t = a + (b - a) * s
-        z1, z2, vd = _state(t, surface, z2_plus, profile, epsilon)
-        u = np.array(torque(z1, z2, dz2(z2, vd, epsilon), surface.alpha, surface.z1_plus, surface.z1_minus)[0])
-        effort += (b - a) * float(w @ np.sum(u * u, axis=0))
-    z2m = float(_state(np.array([t_end]), surface, z2_plus, profile, epsilon)[1][0])
-    return StepRun(duration=t_end, z2_plus=z2_plus, z2_minus=z2m, effort=effort)
+    starts, owner, length = [], [], []
+    for k, (run, profile) in enumerate(zip(runs, profiles, strict=True)):
+        T, t_end = profile.duration, run.duration
+        for a, b in [(0.0, min(t_end, T))] + ([(T, t_end)] if t_end > T else []):
+            starts.append(a)
+            owner.append(k)
+            length.append(b - a)
+    t = np.array(starts)[:, None] + np.array(length)[:, None] * s
+    z1, z2, vd = _states(t, [surfaces[k] for k in owner], [profiles[k] for k in owner],
+                         [runs[k].z2_plus for k in owner], epsilon)
+    return EffortSamples(samples=(z1, z2, dz2(z2, vd, epsilon)), owner=tuple(owner), length=tuple(length), weights=w)
 
 
-def step_margins(model: SymbolicModel, surface: Surface, run: StepRun, profile: SpeedProfile, epsilon: float,
+def grid_samples(surfaces: Sequence[Surface], runs: Sequence[StepRun], profiles: Sequence[SpeedProfile],
+                 epsilon: float, fine_grid: int) -> Samples:
+    """The fine grid of k executed steps (a row each): ``fine_grid`` equally spaced times from each step's start to
+    its impact."""
+    t = np.array([r.duration for r in runs])[:, None] * _unit_grid(fine_grid)
+    z1, z2, vd = _states(t, surfaces, profiles, [r.z2_plus for r in runs], epsilon)
+    return z1, z2, dz2(z2, vd, epsilon)
+
+
+@functools.lru_cache(maxsize=4)
+def _unit_grid(n: int) -> np.ndarray:
+    """n equally spaced points from 0 to 1 (read-only)."""
+    grid = np.linspace(0.0, 1.0, n)
+    grid.setflags(write=False)
+    return grid
+
+
+def _row(samples: Samples, k: int) -> Samples:
+    """Step k's samples out of a batch."""
+    return samples[0][k], samples[1][k], samples[2][k]
+
+
+def _step_margins(on: StepEvaluator, path: dict[str, float], run: StepRun, settings: GaitSettings,
+                  next_surface: Surface | None) -> dict[str, float]:
+    """A step's path margins on the fine grid, with its impact margins and (N1)/(TR1) residual ("invariance")."""
+    surface = on.surface
+    d_after = (next_surface or surface).step_length
+    out = path | on.impact_margins(run.z2_minus, surface.step_length, d_after, settings)
+    out["invariance"] = -on.invariance_into(next_surface)
+    return out
+
+
+def run_step(on: StepEvaluator, z2_plus: float, profile: SpeedProfile, epsilon: float, *,
+             quadrature: int) -> StepRun:
+    """Run (T1) on the surface of ``on`` from (z1+, z2+) with ``profile`` until the guard z1 = z1- (closed form,
+    :func:`step_end`); the effort by Gauss-Legendre with ``quadrature`` nodes per smooth piece
+    (``Tolerances.quadrature``), the torques from ``on``."""
+    t_end, z2m = step_end(on.surface, z2_plus, profile, epsilon)
+    run = StepRun(duration=t_end, z2_plus=z2_plus, z2_minus=z2m, effort=math.nan)
+    nodes = effort_samples([on.surface], [run], [profile], epsilon, quadrature)
+    us = [on.torque(*_row(nodes.samples, r)) for r in range(len(nodes.owner))]
+    return dataclasses.replace(run, effort=nodes.efforts(us, 1)[0])
+
+
+def step_margins(on: StepEvaluator, run: StepRun, profile: SpeedProfile, epsilon: float,
                  settings: GaitSettings, next_surface: Surface | None) -> dict[str, float]:
     """Smallest margin of every path and impact constraint of one executed step, on the fine grid, and its
     (N1)/(TR1) residual as the margin "invariance" (judge them with :func:`gaitlib.constraints.violated`)."""
-    t = np.linspace(0.0, run.duration, settings.tolerances.fine_grid)
-    z1, z2, vd = _state(t, surface, run.z2_plus, profile, epsilon)
-    out = path_margins(model, surface, z1, z2, dz2(z2, vd, epsilon), settings.clearance)
-    r = reset_map(model, surface, next_surface)
-    d_after = (next_surface or surface).step_length
-    out |= impact_margins(model, r, run.z2_minus, surface.step_length, d_after, settings)
-    out["invariance"] = -r.invariance_residual
-    return out
+    grid = _row(grid_samples([on.surface], [run], [profile], epsilon, settings.tolerances.fine_grid), 0)
+    return _step_margins(on, on.path_margins(*grid, settings.clearance), run, settings, next_surface)
+
+
+def evaluate_steps(evaluators: Sequence[StepEvaluator], efforts: EffortSamples | None, grids: Samples | None,
+                   h_max: float) -> tuple[list[float], list[dict[str, float]] | None]:
+    """Every step's effort from the torques at its quadrature nodes (if ``efforts``: :func:`effort_samples`) and
+    its path margins on its fine grid (if ``grids``: :func:`grid_samples`). Steps that are all tabulated are
+    evaluated in one batch (:func:`gaitlib.transitions.tables.evaluate_tabulated`), others one by one."""
+    from .tables import SurfaceTable, evaluate_tabulated
+
+    tables = [on for on in evaluators if isinstance(on, SurfaceTable)]
+    if len(tables) == len(evaluators):
+        rows = [tables[k] for k in efforts.owner] if efforts is not None else []
+        us, paths = evaluate_tabulated(rows, tables, efforts.samples if efforts is not None else None, grids, h_max)
+    else:
+        us = [] if efforts is None else [evaluators[k].torque(*_row(efforts.samples, r))
+                                         for r, k in enumerate(efforts.owner)]
+        paths = None if grids is None else [on.path_margins(*_row(grids, k), h_max) for k, on in enumerate(evaluators)]
+    return (efforts.efforts(us, len(evaluators)) if efforts is not None else []), paths
 
 
 @dataclass(frozen=True)
@@ -229,30 +447,88 @@ class TransitionPlan:
         return cls.from_dict(json.loads(text))
 
 
-def run_plan(steps: list[tuple[str, Surface, SpeedProfile]], z2_plus: float, *, epsilon: float,
-             params: BipedParams | None = None, settings: GaitSettings | None = None,
-             check: bool = True) -> tuple[list[PlanStep], dict[str, float]]:
+#: The steps of a plan to run: (role, surface, profile) each.
+Entries = list[tuple[str, Surface, SpeedProfile]]
+
+
+def run_plan(steps: Entries, z2_plus: float, *, epsilon: float, params: BipedParams | None = None,
+             settings: GaitSettings | None = None, check: bool = True,
+             evaluators: Sequence[StepEvaluator] | None = None) -> tuple[list[PlanStep], dict[str, float]]:
     """Run (role, surface, profile) steps from ``z2_plus`` (T1)+(24) as they chain; return the steps with
-    their predictions and the constraints violated on the fine grid (if ``check``)."""
+    their predictions and the constraints violated on the fine grid (if ``check``).
+
+    ``evaluators`` (one per step, on that step's surface) say how each step's torques, margins and reset are
+    evaluated: by default the exact model (:class:`ExactSurface`); a library passes its tabulated surfaces.
+    """
+    return run_plans([(steps, z2_plus, evaluators)], epsilon=epsilon, params=params, settings=settings,
+                     check=check)[0]
+
+
+def run_plans(plans: Sequence[tuple[Entries, float, Sequence[StepEvaluator] | None]], *, epsilon: float,
+              params: BipedParams | None = None, settings: GaitSettings | None = None, check: bool = True
+              ) -> list[tuple[list[PlanStep], dict[str, float]]]:
+    """:func:`run_plan` of several plans, (steps, z2_plus, evaluators) each: every plan's steps run as they chain,
+    then the surfaces of all their steps evaluated at once (one batch: what ranking candidate plans costs)."""
     p = params or BipedParams()
     settings = settings or GaitSettings()
-    model = symbolic_model(p)
-    out: list[PlanStep] = []
+    flat_steps: list[tuple[str, Surface, SpeedProfile]] = []
+    flat_on: list[StepEvaluator] = []
+    runs: list[StepRun] = []
+    for steps, z2_plus, evaluators in plans:
+        if evaluators is None:
+            model = symbolic_model(p)
+            evaluators = [ExactSurface(model, surface) for _, surface, _ in steps]
+        elif len(evaluators) != len(steps):
+            raise InvalidInputError(f"one evaluator per step: got {len(evaluators)} for {len(steps)} steps")
+        z2p = z2_plus  # the steps as they chain (closed form, one after the other)
+        for (_, surface, profile), on in zip(steps, evaluators, strict=True):
+            t_end, z2m = step_end(surface, z2p, profile, epsilon)
+            runs.append(StepRun(duration=t_end, z2_plus=z2p, z2_minus=z2m, effort=math.nan))
+            z2p = on.delta * z2m
+        flat_steps += steps
+        flat_on += evaluators
+    surfaces, profiles = [s for _, s, _ in flat_steps], [p for _, _, p in flat_steps]
+    nodes = effort_samples(surfaces, runs, profiles, epsilon, settings.tolerances.quadrature)
+    grids = grid_samples(surfaces, runs, profiles, epsilon, settings.tolerances.fine_grid) if check else None
+    efforts, paths = evaluate_steps(flat_on, nodes, grids, settings.clearance)
+    out = []
+    start = 0
+    for steps, _, _ in plans:
+        k = slice(start, start + len(steps))
+        start = k.stop
+        planned = [PlanStep(role=role, surface=surface, profile=profile, epsilon=epsilon, z2_plus=run.z2_plus,
+                            z2_minus=run.z2_minus, duration=run.duration, effort=effort, step_length=on.step_length)
+                   for (role, surface, profile), on, run, effort in zip(steps, flat_on[k], runs[k], efforts[k],
+                                                                         strict=True)]
+        bad = _violations(surfaces[k], flat_on[k], runs[k], paths[k], settings) if paths is not None else {}
+        out.append((planned, bad))
+    return out
+
+
+def _violations(surfaces: Sequence[Surface], evaluators: Sequence[StepEvaluator], runs: Sequence[StepRun],
+                paths: Sequence[dict[str, float]], settings: GaitSettings) -> dict[str, float]:
+    """The constraints violated by the steps, "step{k}.{name}": margin, from their path margins on the fine grid
+    and their impacts (each into the next step's surface, the last into its own)."""
     bad: dict[str, float] = {}
-    z2p = z2_plus
-    for k, (role, surface, profile) in enumerate(steps):
-        run = run_step(model, surface, z2p, profile, epsilon, quadrature=settings.tolerances.quadrature)
-        nxt = steps[k + 1][1] if k + 1 < len(steps) else None
-        if check:
-            for name, value in violated(step_margins(model, surface, run, profile, epsilon, settings, nxt),
-                                           settings.tolerances).items():
-                bad[f"step{k}.{name}"] = value
-        reset = cached_reset(model, surface)  # (24): depends on this surface only
-        out.append(PlanStep(role=role, surface=surface, profile=profile, epsilon=epsilon, z2_plus=z2p,
-                            z2_minus=run.z2_minus, duration=run.duration, effort=run.effort,
-                            step_length=reset.step_length))
-        z2p = reset.delta * run.z2_minus
-    return out, bad
+    for k, (on, run, path) in enumerate(zip(evaluators, runs, paths, strict=True)):
+        nxt = surfaces[k + 1] if k + 1 < len(surfaces) else None
+        for name, value in violated(_step_margins(on, path, run, settings, nxt), settings.tolerances).items():
+            bad[f"step{k}.{name}"] = value
+    return bad
+
+
+def plan_violations(steps: Sequence[PlanStep], *, settings: GaitSettings, evaluators: Sequence[StepEvaluator]
+                    ) -> dict[str, float]:
+    """What :func:`run_plan` with ``check`` reports of steps it ran without: the constraints the steps violate on
+    the fine grid, from their own predictions (entry speed, duration, exit speed; nothing is run again)."""
+    runs = [StepRun(duration=s.duration, z2_plus=s.z2_plus, z2_minus=s.z2_minus, effort=s.effort) for s in steps]
+    if len({s.epsilon for s in steps}) != 1:
+        raise InvalidInputError("plan_violations needs steps with one epsilon, as run_plan makes them")
+    grids = grid_samples([s.surface for s in steps], runs, [s.profile for s in steps], steps[0].epsilon,
+                         settings.tolerances.fine_grid)
+    _, paths = evaluate_steps(evaluators, None, grids, settings.clearance)
+    assert paths is not None
+    return _violations([s.surface for s in steps], evaluators, runs, paths, settings)
 
 
 def J2_of(steps: list[PlanStep], params: BipedParams) -> float:
@@ -260,18 +536,63 @@ def J2_of(steps: list[PlanStep], params: BipedParams) -> float:
     return float(sum(s.effort for s in steps) / (params.total_mass * params.g * sum(s.step_length for s in steps)))
 
 
-def orbit_step(orbit: Orbit) -> tuple[Surface, SpeedProfile]:
+class OrbitEntry(Protocol):
+    """What a plan reads of a periodic orbit O(v, alpha) it starts or ends on: an
+    :class:`~gaitlib.hzd.orbits.Orbit`, or a :class:`~gaitlib.transitions.tables.TabulatedOrbit` of a library."""
+
+    @property
+    def surface(self) -> Surface: ...
+
+    @property
+    def speed(self) -> float: ...
+
+    @property
+    def z2_plus(self) -> float: ...
+
+    @property
+    def period(self) -> float: ...
+
+
+def orbit_step(orbit: OrbitEntry) -> tuple[Surface, SpeedProfile]:
+    """One step of the orbit: its surface, and v_d held at its speed for one period."""
     return orbit.surface, SpeedProfile.constant(orbit.speed, orbit.period)
 
 
-def finish_plan(method: str, v1: float, v2: float, entries: list[tuple[str, Surface, SpeedProfile]], z2_entry: float,
-            target_orbit: Orbit, params: BipedParams, settings: GaitSettings, status: dict[str, str],
-            **kw: Any) -> TransitionPlan:
-    steps, bad = run_plan(entries, z2_entry, epsilon=settings.epsilon, params=params, settings=settings)
-    # the post-impact speed entering the final orbit step
-    residual = abs(steps[-1].z2_plus - target_orbit.z2_plus)
-    return TransitionPlan(v1=v1, v2=v2, method=method, steps=tuple(steps), J2=J2_of(steps, params),
-                          final_orbit_residual=residual, status=status, violations=bad, params=params, **kw)
+def finish_plan(method: str, v1: float, v2: float, entries: Entries, z2_entry: float, target_orbit: OrbitEntry,
+                params: BipedParams, settings: GaitSettings, status: dict[str, str], *,
+                evaluators: Sequence[StepEvaluator] | None = None, check: bool = True, **kw: Any) -> TransitionPlan:
+    """The plan of ``entries`` run from ``z2_entry`` (:func:`run_plan`), with J2 (31) and how far its last impact
+    lands from ``target_orbit``."""
+    return finish_plans([PlanToRun(method, v1, v2, entries, z2_entry, target_orbit, status, evaluators, kw)],
+                        params, settings, check=check)[0]
+
+
+@dataclass(frozen=True)
+class PlanToRun:
+    """What :func:`finish_plans` needs of one plan (the arguments of :func:`finish_plan`; ``extra`` are further
+    fields of the :class:`TransitionPlan`)."""
+
+    method: str
+    v1: float
+    v2: float
+    entries: Entries
+    z2_entry: float
+    target_orbit: OrbitEntry
+    status: dict[str, str]
+    evaluators: Sequence[StepEvaluator] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def finish_plans(plans: Sequence[PlanToRun], params: BipedParams, settings: GaitSettings, *,
+                 check: bool = True) -> list[TransitionPlan]:
+    """:func:`finish_plan` of several plans, run at once (:func:`run_plans`)."""
+    ran = run_plans([(p.entries, p.z2_entry, p.evaluators) for p in plans], epsilon=settings.epsilon, params=params,
+                    settings=settings, check=check)
+    # the final orbit residual: the post-impact speed entering the final orbit step, against the orbit's
+    return [TransitionPlan(v1=p.v1, v2=p.v2, method=p.method, steps=tuple(steps), J2=J2_of(steps, params),
+                           final_orbit_residual=abs(steps[-1].z2_plus - p.target_orbit.z2_plus), status=p.status,
+                           violations=bad, params=params, **p.extra)
+            for p, (steps, bad) in zip(plans, ran, strict=True)]
 
 
 def improvement(J_before: float, J_after: float) -> float:

@@ -8,42 +8,50 @@ from scipy.optimize import brentq
 
 from ..dynamics.model import symbolic_model
 from ..gait import Gait
-from ..hzd.orbits import evaluate_orbit
-from ..hzd.profiles import SpeedProfile
+from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, closed_form, linear_coefficients
 from ..limits import check_steps
-from .plans import TransitionPlan, finish_plan, orbit_step, run_step
+from .plans import TransitionPlan, finish_plan, orbit_step, profile_end
+from .tables import evaluator_of, orbit_on
 
 __all__ = ["ramp_plan"]
 
 
 # --------------------------------------------------------------------------------------------- u1: ramp
 def ramp_plan(surface: Gait, v1: float, v2: float, *, steps: int = 3) -> TransitionPlan:
-    """u1 of Remark 1 on ``surface`` = PZ_alpha(v_f): v_d linear from v1 to v2 over exactly ``steps`` steps."""
+    """u1 of Remark 1 on ``surface`` = PZ_alpha(v_f): v_d linear from v1 to v2 over exactly ``steps`` steps.
+
+    A gait from a library brings its table (:mod:`gaitlib.transitions.tables`): the plan is then run on it, and
+    its orbits at grid speeds read from it; otherwise everything is evaluated on the exact model.
+    """
     n = check_steps(steps)
     params, settings = surface.params, surface.settings
-    model = symbolic_model(params)
     eps = settings.epsilon
-    o1 = evaluate_orbit(surface, v1)
-    o2 = evaluate_orbit(surface, v2)
+    o1 = orbit_on(surface, v1)
+    o2 = orbit_on(surface, v2)
     S = surface.surface
-    delta = o1.reset.delta
-    def transition(T_ramp: float) -> tuple[list[SpeedProfile], float]:
-        profiles, t0, z2p = [], 0.0, o1.z2_plus
+    on = evaluator_of(surface, symbolic_model(params))
+    delta = on.delta
+
+    def transition(T_ramp: float) -> tuple[list[tuple[float, float, float]], float]:
+        """Each step's (v_d at its start, at its end, duration) and the N-th impact's time, for a ramp ending at
+        T_ramp (each step's v_d runs on along the ramp until its impact, then holds v2)."""
+        ramps, t0, z2p = [], 0.0, o1.z2_plus
         for _ in range(n):
             remaining = max(T_ramp - t0, 1e-3)
             va = v1 + (v2 - v1) * min(t0 / T_ramp, 1.0)
-            prof = SpeedProfile.linear(va, v2, remaining) if t0 < T_ramp else SpeedProfile.constant(v2, 1.0)
-            run = run_step(model, S, z2p, prof, eps, quadrature=settings.tolerances.quadrature)
-            vb = v1 + (v2 - v1) * min((t0 + run.duration) / T_ramp, 1.0)
-            profiles.append(SpeedProfile.linear(va, vb, run.duration))
-            t0 += run.duration
-            z2p = delta * run.z2_minus
-        return profiles, t0
+            line = linear_coefficients(va, v2) if t0 < T_ramp else (v2,) * (PROFILE_DEGREE + 1)
+            duration, z2m = profile_end(S, z2p, closed_form(line, remaining if t0 < T_ramp else 1.0, eps))
+            vb = v1 + (v2 - v1) * min((t0 + duration) / T_ramp, 1.0)
+            ramps.append((va, vb, duration))
+            t0 += duration
+            z2p = delta * z2m
+        return ramps, t0
 
     T_guess = n * 0.5 * (o1.period + o2.period)
     lo, hi = 0.3 * T_guess, 3.0 * T_guess
     T_ramp = float(brentq(lambda T: transition(T)[1] - T, lo, hi, xtol=1e-12, rtol=1e-12))
-    profiles, _ = transition(T_ramp)
+    profiles = [SpeedProfile.linear(va, vb, duration) for va, vb, duration in transition(T_ramp)[0]]
     entries = [("initial_orbit", *orbit_step(o1))] + [("transition", S, p) for p in profiles] + [
         ("final_orbit", S, SpeedProfile.constant(v2, o2.period))]
-    return finish_plan("ramp", v1, v2, entries, o1.z2_plus, o2, params, settings, {"ramp": "ok"}, v_f=surface.speed)
+    return finish_plan("ramp", v1, v2, entries, o1.z2_plus, o2, params, settings, {"ramp": "ok"}, v_f=surface.speed,
+                       evaluators=[on] * len(entries))

@@ -17,15 +17,16 @@ import numpy as np
 from ..constraints import PATH_KIND, PATH_MARGIN_NAMES
 from ..dynamics.model import NQ, contact_margins, symbolic_model
 from ..gait import Gait
-from ..hzd.orbits import Orbit, evaluate_orbit
+from ..hzd.orbits import evaluate_orbit
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
 from ..hzd.reduced import dz2
 from ..limits import check_steps
 from ..optimization.nlp import BuildContext, BuiltNLP, Constraints, SolveStatus, clenshaw_curtis, ipopt_solver
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .plans import TransitionPlan, finish_plan, orbit_step
+from .plans import OrbitEntry, TransitionPlan, finish_plan, orbit_step
 from .surrogate import N_SERIES, SURROGATE_DEGREE, surface_series, torque_and_wrench
+from .tables import evaluator_of, orbit_on
 
 __all__ = ["SameSurfaceProblem", "SameSurfaceLayout", "parameters29"]
 
@@ -77,15 +78,17 @@ class SameSurfaceLayout:
 
 # ------------------------------------------------------------------------------------- u2: problem (29)
 def same_surface_plan(surface: Gait, v1: float, v2: float, profiles: list[SpeedProfile], status: dict[str, str],
-                      orbits: tuple[Orbit, Orbit] | None = None) -> TransitionPlan:
+                      orbits: tuple[OrbitEntry, OrbitEntry] | None = None) -> TransitionPlan:
     """The plan O(v1, alpha) -> transition steps with ``profiles`` -> O(v2, alpha) on one surface, as it runs
-    (used for (29)'s solutions and for profiles read from a library)."""
-    o1, o2 = orbits or (evaluate_orbit(surface, v1), evaluate_orbit(surface, v2))
+    (used for (29)'s solutions and for profiles read from a library; a library's gait brings its table,
+    :mod:`gaitlib.transitions.tables`, and the plan is run on it)."""
+    o1, o2 = orbits or (orbit_on(surface, v1), orbit_on(surface, v2))
     S = surface.surface
     entries = [("initial_orbit", *orbit_step(o1))] + [("transition", S, p) for p in profiles] + [
         ("final_orbit", S, SpeedProfile.constant(v2, o2.period))]
+    on = evaluator_of(surface, symbolic_model(surface.params))
     return finish_plan("same_surface", v1, v2, entries, o1.z2_plus, o2, surface.params, surface.settings, status,
-                   v_f=surface.speed)
+                       v_f=surface.speed, evaluators=[on] * len(entries))
 
 
 def parameters29(series: Any, z1p: Any, z1m: Any, delta: Any, q_minus: Any, psi_minus: Any, v1: Any, v2: Any,

@@ -23,7 +23,7 @@ from numpy.polynomial import chebyshev as cheb
 from ..dynamics.model import SymbolicModel
 from ..hzd.surface import Surface, pz_functions
 
-__all__ = ["SURROGATE_DEGREE", "surface_series", "series_eval"]
+__all__ = ["SURROGATE_DEGREE", "N_SERIES", "surface_series", "series_eval", "chebyshev_basis", "torque_and_wrench"]
 
 SURROGATE_DEGREE = 24
 N_SERIES = 3 * (5 + 3)  # (A, B, G) for u (5) and lambda (3)
@@ -48,15 +48,29 @@ def surface_series(model: SymbolicModel, surface: Surface, degree: int = SURROGA
     return np.array([cheb.chebfit(x, values[i], degree) for i in range(values.shape[0])])
 
 
+def chebyshev_basis(tau: Any, degree: int) -> Any:
+    """T_0..T_degree at x = 2 tau - 1 for phases ``tau`` (1 x n SX, or a 1-D numpy array): (degree + 1) x n."""
+    x: Any = 2 * tau - 1
+    if isinstance(x, (ca.SX, ca.MX)):
+        T: list[Any] = [x * 0 + 1, x]
+        for _ in range(2, degree + 1):
+            T.append(2 * x * T[-1] - T[-2])
+        return ca.vertcat(*T)
+    x = np.asarray(x, dtype=float).ravel()
+    basis = np.empty((degree + 1, x.size))
+    basis[0] = 1.0
+    if degree >= 1:
+        basis[1] = x
+    x2 = 2.0 * x
+    for k in range(2, degree + 1):
+        np.multiply(x2, basis[k - 1], out=basis[k])
+        basis[k] -= basis[k - 2]
+    return basis
+
+
 def series_eval(coefficients: Any, tau: Any) -> Any:
     """Evaluate the series at phases ``tau`` (1 x n, SX or numpy): N_SERIES x n."""
-    degree = coefficients.shape[1] - 1
-    x = 2 * tau - 1
-    T = [x * 0 + 1, x]
-    for _ in range(2, degree + 1):
-        T.append(2 * x * T[-1] - T[-2])
-    basis = ca.vertcat(*T) if isinstance(x, (ca.SX, ca.MX)) else np.vstack(T)
-    return coefficients @ basis
+    return coefficients @ chebyshev_basis(tau, coefficients.shape[1] - 1)
 
 
 def torque_and_wrench(series: Any, tau: Any, z2: Any, dz2: Any) -> tuple[Any, Any]:

@@ -20,12 +20,9 @@ async def health() -> HealthPublic:
 
 @router.get("/ready", response_model=ReadyPublic, summary="Readiness")
 async def ready(library: LibraryDep, engine: EngineDep) -> ReadyPublic:
-    """The library is loaded and verified, so plans can be answered. The cache warm-up runs in the
-    background and does not affect readiness; its progress is reported here."""
-    w = engine.warm
+    """The library is loaded and verified, so plans can be answered (library plans are composed on request in
+    milliseconds: nothing is warmed up first)."""
     return ReadyPublic(ready=True, library_version=library.path.name, speeds=len(library.speeds),
                        cache=CacheStatusPublic(entries=engine.cache_entries, capacity=engine.settings.cache_size,
-                                               hits=engine.hits, misses=engine.misses,
-                                               warm_up=w.state, warmed=w.done, warm_total=w.total,
-                                               warm_seconds=w.seconds),
+                                               hits=engine.hits, misses=engine.misses),
                        solvers=[SolverProcessPublic(**p) for p in engine.solver_processes()])

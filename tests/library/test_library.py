@@ -25,12 +25,15 @@ from gaitlib.hzd.bezier import BEZIER_DEGREE
 from gaitlib.hzd.outputs import N_OUTPUTS
 from gaitlib.hzd.profiles import PROFILE_DEGREE
 from gaitlib.library.build import solve_connection_entry, solve_gait_entry, solve_same_surface_entry
-from gaitlib.library.format import SCHEMA_VERSION, LibrarySpec
+from gaitlib.constraints import IMPACT_MARGIN_NAMES
+from gaitlib.library.format import PLAN_STEP_FIELDS, SCHEMA_VERSION, LibrarySpec
 from gaitlib.library.reader import OrbitLibrary
 from gaitlib.library.staging import Staging
 from gaitlib.library.writer import publish, write_version
 from gaitlib.parameters import BipedParams
 from gaitlib.settings import GaitSettings
+from gaitlib.transitions.surrogate import N_SERIES
+from gaitlib.transitions.tables import GEOMETRY_MARGINS, TABLE_DEGREE
 
 # --- tolerances ---
 J1_REL_TOL = 1e-9  # stored J1 vs J1 of the orbit re-evaluated from the stored surface
@@ -106,6 +109,36 @@ def same_surface_records(draw: st.DrawFn, v1: float, v2: float, steps: int) -> d
 
 
 @st.composite
+def table_records(draw: st.DrawFn, n_orbits: int) -> dict[str, Any]:
+    """A made-up surface table (:meth:`gaitlib.transitions.tables.SurfaceTable.to_record`)."""
+    return {"h_max": 0.02, "series": draw(float_list((N_SERIES, TABLE_DEGREE + 1), finite)),
+            "geometry": draw(float_list((len(GEOMETRY_MARGINS), TABLE_DEGREE + 1), finite)),
+            "impact": draw(float_list((len(IMPACT_MARGIN_NAMES), 2), finite)), "delta": draw(positive),
+            "landing": draw(positive), "invariance": draw(positive), "error": draw(positive),
+            "orbit_z2_plus": draw(float_list((n_orbits,), positive)), "orbit_period": draw(float_list((n_orbits,), positive)),
+            "orbit_J1": draw(float_list((n_orbits,), positive))}
+
+
+@st.composite
+def plan_records(draw: st.DrawFn, steps: int) -> dict[str, Any]:
+    """A made-up "plan steps" record (:func:`gaitlib.library.format.plan_record`) of steps + 2 steps."""
+    n = steps + 2
+    record = {"alpha": draw(float_list((n, *ALPHA_SHAPE), finite)),
+              "z1_plus": draw(float_list((n,), st.floats(-1.0, -1e-3))),
+              "z1_minus": draw(float_list((n,), st.floats(1e-3, 1.0))),
+              "profile": draw(float_list((n, PROFILE_DEGREE + 1), finite)),
+              "profile_duration": draw(float_list((n,), positive)), "J2": draw(any_float),
+              "final_orbit_residual": draw(any_float),
+              "meta": {"method": "same_surface", "roles": ["initial_orbit"] + ["transition"] * steps + ["final_orbit"],
+                       "epsilon": [8.0] * n, "status": {"same_surface_29": draw(words)},
+                       "violations": {f"step{k}.zmp_front": draw(finite) for k in range(draw(st.integers(0, 2)))},
+                       "warnings": draw(st.lists(words, max_size=2)), "chain": "", "intermediate_speeds": [],
+                       "envelope": None, "v_f": 0.3}}
+    record.update({name: draw(float_list((n,), any_float)) for name in PLAN_STEP_FIELDS})
+    return record
+
+
+@st.composite
 def library_contents(draw: st.DrawFn) -> tuple[LibrarySpec, list[dict[str, Any]], list[dict[str, Any]],
                                                list[dict[str, Any]]]:
     speeds = tuple(sorted(draw(st.lists(st.sampled_from(GRID), min_size=2, max_size=4, unique=True))))
@@ -114,6 +147,12 @@ def library_contents(draw: st.DrawFn) -> tuple[LibrarySpec, list[dict[str, Any]]
     gaits = [draw(gait_records(v)) for v in speeds]
     connections = [draw(connection_records(a, b)) for a, b in spec.connection_pairs() if draw(st.booleans())]
     same = [draw(same_surface_records(a, b, spec.steps)) for a, b in spec.same_surface_pairs() if draw(st.booleans())]
+    for g in gaits:  # a found entry has a table, a failed one none (a record made without one has none either)
+        g["table"] = draw(table_records(len(speeds))) if g["found"] and draw(st.booleans()) else None
+    for c in connections:
+        c["table"] = draw(table_records(0)) if c["found"] and draw(st.booleans()) else None
+    for r in same:
+        r["plan"] = draw(plan_records(spec.steps)) if draw(st.booleans()) else None
     return spec, gaits, connections, same
 
 
@@ -227,12 +266,50 @@ def test_every_entry_type_round_trips_exactly(contents: Any) -> None:
             np.testing.assert_array_equal([sol.J1, sol.profile.duration, sol.tr1_residual],
                                           [c["J1"], c["duration"], c["tr1_residual"]])
     for r in same:
+        assert lib.has_stored_plan("same_surface", r["v1"], r["v2"]) == (r["plan"] is not None)
+        if r["plan"] is not None:
+            assert_plan_stored(lib.stored_plan("same_surface", r["v1"], r["v2"]), r["plan"])
         if not r["ok"]:
             continue  # stored as is (checked above); a failed plan's profiles need not be valid profiles
         profiles, status = lib.same_surface_profiles(r["v1"], r["v2"])
         assert status == r["status"]
         np.testing.assert_array_equal([p.coefficients for p in profiles], r["profile"])
         np.testing.assert_array_equal([p.duration for p in profiles], r["duration"])
+    # the tables, through the entries that carry them
+    for g in gaits:
+        if g["found"]:
+            assert_table_stored(lib.gait(g["speed"]).table, g["table"], spec.speeds)
+    for c in connections:
+        if c["found"]:
+            assert_table_stored(lib.connection(c["v"], c["v_next"]).table, c["table"], ())
+
+
+def assert_table_stored(table: Any, record: dict[str, Any] | None, orbit_speeds: tuple[float, ...]) -> None:
+    if record is None:
+        assert table is None
+        return
+    for name in ("series", "geometry", "impact", "delta", "landing", "invariance", "error"):
+        np.testing.assert_array_equal(getattr(table, name), record[name], err_msg=name)
+    if orbit_speeds:
+        assert table.orbit_speeds == orbit_speeds
+        for name in ("orbit_z2_plus", "orbit_period", "orbit_J1"):
+            np.testing.assert_array_equal(getattr(table, name), record[name], err_msg=name)
+
+
+def assert_plan_stored(plan: Any, record: dict[str, Any]) -> None:
+    """The plan read back is the record, number for number."""
+    meta = record["meta"]
+    assert [s.role for s in plan.steps] == meta["roles"] and plan.method == meta["method"]
+    assert (plan.status, plan.violations, list(plan.warnings), plan.v_f) == (
+        meta["status"], meta["violations"], meta["warnings"], meta["v_f"])
+    np.testing.assert_array_equal([plan.J2, plan.final_orbit_residual], [record["J2"], record["final_orbit_residual"]])
+    np.testing.assert_array_equal([s.surface.alpha for s in plan.steps], record["alpha"])
+    np.testing.assert_array_equal([s.surface.z1_plus for s in plan.steps], record["z1_plus"])
+    np.testing.assert_array_equal([s.surface.z1_minus for s in plan.steps], record["z1_minus"])
+    np.testing.assert_array_equal([s.profile.coefficients for s in plan.steps], record["profile"])
+    np.testing.assert_array_equal([s.profile.duration for s in plan.steps], record["profile_duration"])
+    for name in PLAN_STEP_FIELDS:
+        np.testing.assert_array_equal([getattr(s, name) for s in plan.steps], record[name], err_msg=name)
 
 
 @pytest.mark.slow

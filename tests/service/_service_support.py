@@ -29,7 +29,6 @@ GRID = (0.28, 0.29, 0.30)  # [m/s]
 MAX_JUMP = 0.01  # [m/s]
 START_TIMEOUT = 600.0  # [s] hang guard: import, library load and worker spawn (about 2 s on an idle machine)
 HTTP_TIMEOUT = 600.0  # [s] hang guard of every HTTP call of the tests
-WARM_ENDED = ("done", "stopped", "failed")  # warm-up states after which it composes nothing more
 NO_LIMIT = 3600.0  # [s] a solve_timeout no solve reaches: tests about answers, not about 504s
 
 
@@ -39,15 +38,14 @@ def build_records(spec: LibrarySpec) -> tuple[list[dict[str, Any]], list[dict[st
     The gaits are solved one after the other outward from v_f, each warm-started from its neighbour: on this
     small grid that finds the optima the precompute job's multi-start sweep finds (same J1 to 1e-6), in about a
     sixth of the time, which keeps the service tests' fast path fast. The rest is what the job does."""
-    from gaitlib.library.build import solve_connection_entry, solve_same_surface_entry
-    from gaitlib.library.format import gait_record
+    from gaitlib.library.build import gait_entry, solve_connection_entry, solve_same_surface_entry
     from gaitlib.optimization.gait import GaitProblem
 
     problem, previous, by_speed = GaitProblem(spec.params, spec.settings, spec.options), None, {}
     for v in sorted(spec.speeds, key=lambda v: abs(v - spec.v_f)):
         previous = problem.solve(v, warm_start=previous)
         assert previous.found, f"the test library's gait at {v} m/s was not found: {previous.reason}"
-        by_speed[v] = gait_record(previous)
+        by_speed[v] = gait_entry(spec, previous)
     gaits = [by_speed[v] for v in spec.speeds]
     conns = [solve_connection_entry(spec, by_speed[a], by_speed[b]) for a, b in spec.connection_pairs()]
     same = [solve_same_surface_entry(spec, by_speed[spec.v_f], a, b) for a, b in spec.same_surface_pairs()]
@@ -78,7 +76,7 @@ class Server:
 
 
 @contextmanager
-def run_server(library: Path, log_dir: Path, *, wait_warm: bool = False, **settings: Any) -> Iterator[Server]:
+def run_server(library: Path, log_dir: Path, **settings: Any) -> Iterator[Server]:
     """``python -m service`` on a free port; yields once /v1/ready answers; stops it afterwards."""
     port = free_port()
     log = log_dir / f"service-{port}.log"
@@ -93,7 +91,7 @@ def run_server(library: Path, log_dir: Path, *, wait_warm: bool = False, **setti
                 raise RuntimeError(f"the service exited with {proc.returncode}:\n{server.output()}")
             try:
                 r = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT)
-                if r.status_code == 200 and (not wait_warm or r.json()["cache"]["warm_up"] in WARM_ENDED):
+                if r.status_code == 200:
                     break
             except httpx.HTTPError:
                 pass
@@ -111,7 +109,7 @@ def run_server(library: Path, log_dir: Path, *, wait_warm: bool = False, **setti
 
 
 def worker_processes(server: Server) -> list[int]:
-    """The pids of the service's worker processes (multiprocessing children: solvers and composer; not the
+    """The pids of the service's worker processes (multiprocessing children: solvers and replays; not the
     resource tracker), read from /proc."""
     pids = []
     for stat in Path("/proc").glob("[0-9]*/stat"):

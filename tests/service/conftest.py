@@ -56,10 +56,9 @@ def planner(library_path: Path) -> Planner:
 
 @pytest.fixture(scope="session")
 def server(library_path: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    """The service with its default settings, serving the test library, its cache warmed (no time limit that a
-    slow machine could reach: the warm-up completes and no plan is a 504)."""
-    with run_server(library_path, tmp_path_factory.mktemp("logs"), wait_warm=True, solve_timeout=NO_LIMIT,
-                    warm_budget=NO_LIMIT) as s:
+    """The service with its default settings, serving the test library (no time limit that a slow machine could
+    reach: no on-demand plan is a 504)."""
+    with run_server(library_path, tmp_path_factory.mktemp("logs"), solve_timeout=NO_LIMIT) as s:
         yield s
 
 

@@ -21,14 +21,13 @@ RETRY_PERIOD = 0.5  # [s]
 
 @pytest.mark.slow
 def test_simultaneous_on_demand_requests_get_answers_or_503(library_path, tmp_path):
-    with run_server(library_path, tmp_path, max_concurrent_solves=1, warm_cache="false",
-                    solve_timeout=NO_LIMIT) as server:
+    with run_server(library_path, tmp_path, max_concurrent_solves=1, solve_timeout=NO_LIMIT) as server:
         speeds = [round(0.2805 + 0.0009 * k, 6) for k in range(N_REQUESTS)]  # all off the grid, all distinct
         assert all(round(v, 2) != v for v in speeds)
 
         async def fire() -> tuple[list[httpx.Response], list[httpx.Response]]:
             async with httpx.AsyncClient(base_url=server.base_url, timeout=HTTP_TIMEOUT) as c:
-                with paused(server, expected=2):  # the solver (one slot) and the composer
+                with paused(server, expected=1):  # the solver (one slot)
                     tasks = [asyncio.create_task(c.post("/v1/plans", json={"v1": v, "v2": 0.30})) for v in speeds]
                     early = []  # the slot is taken by one request, which cannot finish: the others are 503 now
                     for next_done in asyncio.as_completed(tasks):
@@ -57,10 +56,10 @@ def test_simultaneous_on_demand_requests_get_answers_or_503(library_path, tmp_pa
 @pytest.mark.slow
 def test_solve_slower_than_the_time_limit_is_504_then_cached(library_path, tmp_path):
     # build_timeout 0: the limit is TIME_LIMIT itself, although no solver process has built the N = 2 solver yet
-    with run_server(library_path, tmp_path, solve_timeout=TIME_LIMIT, build_timeout=0, warm_cache="false") as server:
+    with run_server(library_path, tmp_path, solve_timeout=TIME_LIMIT, build_timeout=0) as server:
         body = {"v1": 0.2833, "v2": 0.2999, "steps": 2}
         url = f"{server.base_url}/v1/plans"
-        with paused(server, expected=3):  # both solvers and the composer: the solve cannot finish in time
+        with paused(server, expected=2):  # both solvers: the solve cannot finish in time
             r = httpx.post(url, json=body, timeout=HTTP_TIMEOUT)
         assert r.status_code == 504, r.text
         assert f"{TIME_LIMIT:g} s" in r.json()["detail"] and int(r.headers["Retry-After"]) >= 1
@@ -73,3 +72,21 @@ def test_solve_slower_than_the_time_limit_is_504_then_cached(library_path, tmp_p
         assert r.json()["n_transition_steps"] == 2 and r.json()["source"] == "on_demand"
         ready = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT).json()
         assert ready["cache"]["entries"] == 1  # the one plan, solved once
+
+
+def test_library_plans_are_answered_while_every_solver_process_is_stopped(library_path, tmp_path, planner):
+    """Library plans are composed in the service process, with no time limit and no slot: with the shortest time
+    limit and every solver process stopped, every grid pair and method the library answers is a 200 from the
+    library, while an on-demand plan is a 504."""
+    with run_server(library_path, tmp_path, max_concurrent_solves=1, solve_timeout=0.001, build_timeout=0) as server:
+        lib = planner.library
+        with paused(server, expected=1), httpx.Client(base_url=server.base_url, timeout=HTTP_TIMEOUT) as c:
+            for method in ("ramp", "same_surface", "connecting", "best"):
+                for v1 in lib.speeds:
+                    for v2 in lib.speeds:
+                        if v1 == v2 and method in ("same_surface", "best"):
+                            continue  # solved on demand
+                        r = c.post("/v1/plans", json={"v1": v1, "v2": v2, "steps": 3, "method": method})
+                        assert r.status_code == 200 and r.json()["source"] == "library", (method, v1, v2, r.text)
+            r = c.post("/v1/plans", json={"v1": 0.2833, "v2": 0.30, "steps": 3, "method": "same_surface"})
+            assert r.status_code == 504, r.text

@@ -31,22 +31,22 @@ KILL_GUARD = 60.0  # [s] hang guard: the children of a killed service are gone l
 
 
 def spawned(pid: int) -> dict[int, str]:
-    """The multiprocessing children below ``pid``: uvicorn workers, solver and composer processes."""
+    """The multiprocessing children below ``pid``: uvicorn workers and solver processes."""
     return {p: cmd for p, cmd in descendants(pid).items() if "spawn_main" in cmd}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_sigkilled_service_leaves_no_process_behind(library_path, tmp_path, workers):
-    expected = 2 if workers == 1 else workers * 3  # per uvicorn worker: a composer and one solver process
-    with run_server(library_path, tmp_path, workers=workers, max_concurrent_solves=1, warm_cache="false") as server:
+    expected = 1 if workers == 1 else workers * 2  # per uvicorn worker: one solver process
+    with run_server(library_path, tmp_path, workers=workers, max_concurrent_solves=1) as server:
         master = server.process.pid
         wait_for(lambda: len(spawned(master)) >= expected, f"{expected} worker processes")
         if workers > 1:  # a worker killed and restarted by uvicorn: its new children must go with the service too
             worker = min(p for p in spawned(master) if _parent(p) == master)
             before = set(spawned(master))
             os.kill(worker, signal.SIGKILL)
-            wait_for(lambda: len(set(spawned(master)) - before) >= 3, "the restarted worker and its children")
+            wait_for(lambda: len(set(spawned(master)) - before) >= 2, "the restarted worker and its child")
         family = descendants(master)
         assert family, "the service has child processes"
         server.process.kill()
@@ -72,7 +72,7 @@ def _same_surface(server, v1: float, steps: int = 3) -> httpx.Response:
 
 @pytest.mark.slow
 def test_solver_cache_keeps_the_least_recently_used_solvers_up_to_its_size(library_path, tmp_path):
-    with run_server(library_path, tmp_path, max_concurrent_solves=1, solver_cache=2, warm_cache="false",
+    with run_server(library_path, tmp_path, max_concurrent_solves=1, solver_cache=2,
                     solve_timeout=NO_LIMIT) as server:
         seen = []
         for i, steps in enumerate((1, 2, 3, 1, 3)):  # a new v1 each time: not answered from the plan cache
@@ -87,7 +87,7 @@ def test_solver_cache_keeps_the_least_recently_used_solvers_up_to_its_size(libra
 
 @pytest.mark.slow
 def test_killed_solver_process_costs_one_request_and_the_next_is_answered(library_path, tmp_path):
-    with run_server(library_path, tmp_path, max_concurrent_solves=1, warm_cache="false",
+    with run_server(library_path, tmp_path, max_concurrent_solves=1,
                     solve_timeout=NO_LIMIT) as server:
         assert _same_surface(server, 0.281).status_code == 200
         # killed while idle: the next request is answered by a new solver process
@@ -164,7 +164,7 @@ def _exchange(base_url: str, data: bytes) -> bytes:
 
 @pytest.mark.slow
 def test_half_sent_request_is_answered_408_and_closed(library_path, tmp_path):
-    with run_server(library_path, tmp_path, request_timeout=1, warm_cache="false") as server:
+    with run_server(library_path, tmp_path, request_timeout=1) as server:
         head = _exchange(server.base_url, b"POST /v1/plans HTTP/1.1\r\nHost: localhost\r\nContent-Ty")
         assert head.startswith(b"HTTP/1.1 408"), head
         body = _exchange(server.base_url, b"POST /v1/plans HTTP/1.1\r\nHost: localhost\r\nContent-Type: "

@@ -43,8 +43,7 @@ SCALE = int(os.environ.get("GAITLIB_SERVICE_FUZZ_SCALE", "1"))  # more examples 
 @pytest.fixture(scope="module")
 def api_schema(library_path):
     # no time limit a solve reaches (a 504 is a 5xx) and N <= 3, whose solvers build in about a second
-    app = create_app(ServiceSettings(library_path=library_path, solve_timeout=NO_LIMIT, max_steps=3,
-                                     warm_cache=False))
+    app = create_app(ServiceSettings(library_path=library_path, solve_timeout=NO_LIMIT, max_steps=3))
     yield schemathesis.openapi.from_asgi("/openapi.json", app)
     from schemathesis.python.asgi import shutdown_lifespans
 

@@ -22,8 +22,7 @@ def test_health_and_ready(client, library_path):
     ready = client.ready()
     assert ready["ready"] is True
     assert ready["speeds"] == len(OrbitLibrary.open(library_path).speeds)
-    assert ready["cache"]["warm_up"] == "done"
-    assert ready["cache"]["entries"] >= ready["cache"]["warm_total"] > 0
+    assert set(ready["cache"]) == {"entries", "capacity", "hits", "misses"}  # no warm-up to report
 
 
 def test_library_describes_grid_parameters_and_methods(client, library_path):
@@ -104,6 +103,25 @@ def test_compare_lists_every_method_with_the_seed_improvements(client, planner):
     assert c["improvement_u3_percent"] == pytest.approx(improvement(J2["same_surface"], J2["connecting"]), abs=1e-9)
 
 
+def test_best_is_the_same_plan_in_process_through_the_service_and_in_compare(client, planner, library_path):
+    """One code path: ``best`` for every ordered pair of grid speeds is the in-process planner's plan on the same
+    library, through POST /v1/plans and in POST /v1/compare's best row alike."""
+    lib = OrbitLibrary.open(library_path)
+    for v1 in lib.speeds:
+        for v2 in lib.speeds:
+            if v1 == v2:
+                continue
+            want = planner.plan(v1, v2, steps=3, method="best")
+            got = client.plan(v1, v2, steps=3, method="best")
+            row = {r["method"]: r for r in client.compare(v1, v2, steps=3)["methods"]}["best"]
+            assert (got.method, got.chain, got.intermediate_speeds, got.warnings) == (
+                want.method, want.chain, want.intermediate_speeds, want.warnings), (v1, v2)
+            assert abs(got.J2 - want.J2) <= J2_TOL and [s.effort for s in got.steps] == [s.effort for s in want.steps]
+            assert (row["chosen_method"], row["chain"], tuple(row["intermediate_speeds"]), tuple(row["warnings"])) == (
+                want.method, want.chain, want.intermediate_speeds, want.warnings), (v1, v2)
+            assert abs(row["J2"] - want.J2) <= J2_TOL and row["ok"] == want.ok
+
+
 def test_compare_off_grid_marks_connecting_unavailable(client):
     c = client.compare(0.285, 0.30)
     rows = {r["method"]: r for r in c["methods"]}
@@ -113,8 +131,9 @@ def test_compare_off_grid_marks_connecting_unavailable(client):
 
 
 def test_library_plans_are_answered_from_the_cache(client):
-    """A warmed plan is a cache hit every time, with the same bytes (how fast that is, benchmarks/ measures)."""
-    first = client.plan_json(0.29, 0.28, method="connecting")  # warmed at start-up
+    """A plan composed once is a cache hit every time after, with the same bytes (how fast that is, benchmarks/
+    measures)."""
+    first = client.plan_json(0.29, 0.28, method="connecting")
     before = client.ready()["cache"]
     again = [client.plan_json(0.29, 0.28, method="connecting") for _ in range(20)]
     after = client.ready()["cache"]

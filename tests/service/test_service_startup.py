@@ -1,10 +1,9 @@
 """The service refuses to start, with a clear message and a non-zero exit, on a missing, a corrupted and a
 mismatched library (1) and on bad settings files (2); it shuts down on SIGTERM/SIGINT with exit status 0, with
-one worker process or several; its warm-up reports what it composed."""
+one worker process or several; the flags of the removed warm-up still start it, with a warning."""
 
 from __future__ import annotations
 
-import re
 import shutil
 import signal
 import subprocess
@@ -93,20 +92,19 @@ def test_unreadable_params_file_exits_2_naming_the_field(library_path, tmp_path)
     (1, signal.SIGTERM), (1, signal.SIGINT),
     pytest.param(2, signal.SIGTERM, marks=pytest.mark.slow), pytest.param(2, signal.SIGINT, marks=pytest.mark.slow)])
 def test_signal_shuts_down_cleanly_with_exit_status_0(library_path, tmp_path, workers, sig):
-    with run_server(library_path, tmp_path, workers=workers, max_concurrent_solves=1, warm_cache="false") as server:
+    with run_server(library_path, tmp_path, workers=workers, max_concurrent_solves=1) as server:
         server.process.send_signal(sig)
         rc = server.process.wait(timeout=START_TIMEOUT)
     assert rc == 0, f"exit status {rc} after {sig.name} with {workers} worker(s):\n{server.output()}"
     assert "Traceback" not in server.output()
 
 
-def test_warm_up_reports_the_plans_it_composed(library_path, tmp_path):
-    """With no budget the warm-up composes nothing: it must say so (not 'composed 24 plans', not 'done')."""
-    with run_server(library_path, tmp_path, warm_budget=0) as server:
-        ready = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT).json()["cache"]
-        while ready["warm_up"] in ("pending", "running"):
-            ready = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT).json()["cache"]
-        assert ready["warm_up"] == "stopped" and ready["warmed"] == 0 and ready["warm_total"] == 24, ready
-        line = re.search(r"warm-up composed (\d+) of (\d+) plans", server.output())
-        assert line is not None, server.output()
-        assert (int(line.group(1)), int(line.group(2))) == (ready["warmed"], ready["warm_total"])
+def test_deprecated_warm_up_settings_start_the_service_with_a_warning(library_path, tmp_path):
+    """The warm-up is gone (library plans take milliseconds): its settings are accepted, do nothing, and say so."""
+    with run_server(library_path, tmp_path, warm_cache="false", warm_budget=0) as server:
+        r = httpx.post(f"{server.base_url}/v1/plans", json={"v1": 0.30, "v2": 0.28, "method": "best"},
+                       timeout=HTTP_TIMEOUT)
+        assert r.status_code == 200 and r.json()["source"] == "library", r.text
+        out = server.output()
+    for flag in ("--no-warm-cache (GAITLIB_WARM_CACHE)", "--warm-budget (GAITLIB_WARM_BUDGET)"):
+        assert f"{flag} is deprecated and has no effect" in out, out

@@ -138,15 +138,14 @@ def test_openapi_declares_the_validation(server):
 
 @pytest.mark.slow
 def test_replays_are_bounded_503_when_busy_504_past_the_time_limit(library_path, library_plan, tmp_path):
-    with run_server(library_path, tmp_path, max_concurrent_solves=1, solve_timeout=TIME_LIMIT,
-                    warm_cache="false") as server:
+    with run_server(library_path, tmp_path, max_concurrent_solves=1, solve_timeout=TIME_LIMIT) as server:
         deadline = time.monotonic() + START_TIMEOUT
         while (r := _validate(server.base_url, {"plan": library_plan, "steps": 0})).status_code == 504:
             assert time.monotonic() < deadline, "the first replay (which starts the replay process) never ended"
             time.sleep(float(r.headers["Retry-After"]))
         assert r.status_code == 200 and r.json()["passed"], r.text  # the replay process is up
 
-        with paused(server, expected=3):  # the solver, the composer and the replay process
+        with paused(server, expected=2):  # the solver and the replay process
             slow = _validate(server.base_url, {"plan": library_plan, "steps": 1})
             assert slow.status_code == 504, slow.text
             assert "did not finish within 1 s" in slow.json()["detail"]

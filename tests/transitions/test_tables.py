@@ -1,0 +1,227 @@
+"""The library's tabulated surfaces (gaitlib.transitions.tables) against the exact model they stand for, and the
+plans composed from them (and from stored plans) against the reference path, which runs every step on the exact
+CasADi model as before the tables (``Planner(recompute=True)``).
+
+Tolerances (the same plan, to round-off: measured 5e-15 relative at most on the shipped library):
+- J2, every step's effort: relative PLAN_REL; every step's z2+, z2-, duration, step length: absolute PLAN_ABS;
+- the violations: the same constraints, their margins within MARGIN_ABS;
+- method, chain, intermediate speeds, status, warnings, ok: identical.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gaitlib.constraints import impact_margins
+from gaitlib.dynamics.model import symbolic_model
+from gaitlib.hzd.orbits import cached_reset
+from gaitlib.hzd.surface import reset_map
+from gaitlib.library.reader import open_default_library
+from gaitlib.planner import Planner
+from gaitlib.transitions.plans import ExactSurface, TransitionPlan
+from gaitlib.transitions.tables import evaluate_tabulated, tabulate_surface
+
+TABLE_REL = 1e-9  # a table against the model, relative to each row's scale (torques ~100 N m, forces ~100 N)
+PLAN_REL = 1e-12
+PLAN_ABS = 1e-12  # [m/s], [s], [m]
+MARGIN_ABS = 1e-9  # [N], [m], [rad], ...
+SAMPLE = 9  # the fast suite compares every SAMPLE-th ordered pair of grid speeds; the slow one every pair
+
+
+@pytest.fixture(scope="module")
+def library():
+    return open_default_library()
+
+
+@pytest.fixture(scope="module")
+def fast(library):
+    return Planner(library)
+
+
+@pytest.fixture(scope="module")
+def reference(library):
+    return Planner(library, recompute=True)
+
+
+def assert_same_plan(got: TransitionPlan, want: TransitionPlan, what: object = "") -> None:
+    assert (got.method, got.chain, got.intermediate_speeds, got.status, got.warnings, got.ok, got.v_f) == (
+        want.method, want.chain, want.intermediate_speeds, want.status, want.warnings, want.ok, want.v_f), what
+    assert math.isclose(got.J2, want.J2, rel_tol=PLAN_REL, abs_tol=0.0), (what, got.J2, want.J2)
+    assert abs(got.final_orbit_residual - want.final_orbit_residual) <= PLAN_ABS, what
+    assert got.violations.keys() == want.violations.keys(), (what, got.violations, want.violations)
+    for name, value in want.violations.items():
+        assert abs(got.violations[name] - value) <= MARGIN_ABS, (what, name)
+    assert len(got.steps) == len(want.steps), what
+    for a, b in zip(got.steps, want.steps, strict=True):
+        assert a.role == b.role and a.surface == b.surface and a.epsilon == b.epsilon, what
+        np.testing.assert_allclose(a.profile.coefficients, b.profile.coefficients, rtol=0, atol=PLAN_ABS)
+        assert abs(a.profile.duration - b.profile.duration) <= PLAN_ABS, what
+        for name in ("z2_plus", "z2_minus", "duration", "step_length"):
+            assert abs(getattr(a, name) - getattr(b, name)) <= PLAN_ABS, (what, name)
+        assert math.isclose(a.effort, b.effort, rel_tol=PLAN_REL), (what, a.effort, b.effort)
+
+
+def _pairs(library, method: str, every: int = 1) -> list[tuple[float, float]]:
+    distinct = method in ("same_surface", "best")  # v1 == v2 is solved on demand for these
+    pairs = [(a, b) for a in library.speeds for b in library.speeds if not (distinct and a == b)]
+    return pairs[::every]
+
+
+def _compare(fast, reference, library, method: str, steps: int, every: int) -> int:
+    compared = 0
+    for v1, v2 in _pairs(library, method, every):
+        try:
+            want = reference.plan(v1, v2, steps=steps, method=method)
+        except ValueError as exc:  # refused (no chain of stored steps in so few steps): refused alike
+            with pytest.raises(type(exc), match="steps must be at least|no chain"):
+                fast.plan(v1, v2, steps=steps, method=method)
+            continue
+        assert_same_plan(fast.plan(v1, v2, steps=steps, method=method), want, (method, steps, v1, v2))
+        compared += 1
+    return compared
+
+
+# ------------------------------------------------------------------------------------- the tables
+def test_every_stored_table_is_within_its_tolerance_of_the_model(library):
+    errors = [library.gait(v).table.error for v in library.speeds]
+    errors += [library.connection(a, b).table.error for a, b in library.spec.connection_pairs()
+               if library.has_connection(a, b)]
+    assert len(errors) == len(library.speeds) + sum(library.has_connection(*p) for p in library.spec.connection_pairs())
+    assert max(errors) < TABLE_REL, max(errors)
+
+
+@pytest.mark.parametrize("entry", [("gait", 0.15), ("gait", 0.30), ("connection", (0.30, 0.25)),
+                                   ("connection", (0.15, 0.20))])
+def test_table_reproduces_the_model_at_random_states(library, entry):
+    """Torques, path margins, impact margins, the reset and (TR1) of a stored table against the exact model, at
+    states no table node sits on (random phase, hip velocity and acceleration)."""
+    kind, key = entry
+    item = library.gait(key) if kind == "gait" else library.connection(*key)
+    lands_on = item.surface if kind == "gait" else library.gait(key[1]).surface
+    table, model = item.table, symbolic_model(library.params)
+    exact = ExactSurface(model, item.surface)
+    rng = np.random.default_rng(11)
+    s = item.surface
+    z1 = s.z1_plus + rng.uniform(0.0, 1.0, 200) * s.step_length
+    z2, dz2 = rng.uniform(0.05, 0.5, 200), rng.uniform(-1.0, 1.0, 200)
+    u_ref = exact.torque(z1, z2, dz2)
+    assert np.max(np.abs(table.torque(z1, z2, dz2) - u_ref)) <= TABLE_REL * np.max(np.abs(u_ref))
+    h = library.settings.clearance
+    ref, got = exact.path_margins(z1, z2, dz2, h), table.path_margins(z1, z2, dz2, h)
+    assert got.keys() == ref.keys()
+    for name in ref:
+        assert abs(got[name] - ref[name]) <= 1e-7 * max(1.0, abs(ref[name])), name  # [N]: ~1e-9 relative to m g
+    reset = cached_reset(model, s)
+    for z2m in rng.uniform(0.05, 0.5, 5):
+        ref_imp = impact_margins(model, reset, z2m, s.step_length, s.step_length, library.settings)
+        got_imp = table.impact_margins(z2m, s.step_length, s.step_length, library.settings)
+        assert all(abs(got_imp[k] - ref_imp[k]) <= 1e-12 * max(1.0, abs(ref_imp[k])) for k in ref_imp)
+    assert (table.delta, table.step_length) == (reset.delta, reset.step_length)
+    assert table.invariance_into(None) == reset_map(model, s, lands_on).invariance_residual
+
+
+def test_a_new_table_equals_the_stored_one(library):
+    """tabulate_surface is deterministic: the precompute job's table of a gait is the one made here."""
+    g = library.gait(0.22)
+    table = tabulate_surface(symbolic_model(library.params), g.surface, library.settings, orbit_speeds=library.speeds)
+    for name in ("series", "geometry", "impact", "delta", "landing", "invariance", "orbit_z2_plus", "orbit_period",
+                 "orbit_J1"):
+        np.testing.assert_array_equal(getattr(table, name), getattr(g.table, name), err_msg=name)
+
+
+def test_orbits_read_from_a_table_are_the_evaluated_orbits(library):
+    from gaitlib.hzd.orbits import evaluate_orbit
+
+    surface = library.gait(0.30)
+    for v in (0.15, 0.22, 0.30):
+        o, t = evaluate_orbit(surface, v), surface.table.orbit(v)
+        assert (t.z2_plus, t.period, t.J1) == (o.z2_plus, o.period, o.J1)
+    assert surface.table.orbit(0.225) is None  # not a grid speed: evaluated, not read
+
+
+def test_batched_evaluation_equals_step_by_step(library, fast):
+    """Every step of a plan evaluated at once (one basis for all phases) gives each step's own numbers."""
+    plan = fast.plan(0.30, 0.25, steps=3, method="connecting")
+    model = symbolic_model(library.params)
+    rng = np.random.default_rng(5)
+    tables = [library.gait(0.30).table, library.connection(0.30, 0.29).table, library.connection(0.29, 0.30).table,
+              library.connection(0.30, 0.25).table, library.gait(0.25).table]
+    assert [t.surface for t in tables] == [s.surface for s in plan.steps]
+    z1 = np.array([t.surface.z1_plus + rng.uniform(0, 1, 50) * t.surface.step_length for t in tables])
+    batch = (z1, rng.uniform(0.1, 0.4, z1.shape), rng.uniform(-0.5, 0.5, z1.shape))
+    h = library.settings.clearance
+    us, paths = evaluate_tabulated(tables, tables, batch, batch, h)
+    assert paths is not None
+    for k, (t, u, path) in enumerate(zip(tables, us, paths, strict=True)):
+        sample = (batch[0][k], batch[1][k], batch[2][k])
+        np.testing.assert_allclose(u, t.torque(*sample), rtol=1e-13, atol=1e-11)
+        assert path == pytest.approx(t.path_margins(*sample, h), rel=1e-13, abs=1e-11)
+        ref = ExactSurface(model, t.surface).torque(*sample)
+        assert np.max(np.abs(u - ref)) <= TABLE_REL * np.max(np.abs(ref))
+
+
+def test_a_table_refuses_another_clearance(library):
+    from gaitlib.errors import InvalidInputError
+
+    t = library.gait(0.25).table
+    z = np.array([t.surface.z1_plus, t.surface.z1_minus])
+    with pytest.raises(InvalidInputError, match="h_max"):
+        t.path_margins(z, z, z, 2 * library.settings.clearance)
+
+
+# ------------------------------------------------------------------------------ composed plans
+def test_chain_steps_and_their_efforts_are_the_reference_ones(fast, reference, library):
+    """The stored step efforts that rank the chains are the reference's, number for number, so every chain
+    search considers the same candidates in the same order."""
+    assert fast._links() == reference._links()
+    for v1, v2 in _pairs(library, "connecting", 5):
+        for n in (2, 3, 5):
+            assert fast.chain_candidates(v1, v2, n) == reference.chain_candidates(v1, v2, n)
+
+
+@pytest.mark.parametrize(("method", "steps"), [("ramp", 3), ("ramp", 1), ("same_surface", 3), ("connecting", 3),
+                                               ("connecting", 5), ("best", 3)])
+def test_fast_plans_match_the_reference_on_a_sample_of_pairs(fast, reference, library, method, steps):
+    assert _compare(fast, reference, library, method, steps, SAMPLE) > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("method", "steps"), [("ramp", 1), ("ramp", 3), ("ramp", 5), ("same_surface", 3),
+                                               ("connecting", 1), ("connecting", 2), ("connecting", 3),
+                                               ("connecting", 5), ("best", 3)])
+def test_fast_plans_match_the_reference_for_every_grid_pair(fast, reference, library, method, steps):
+    assert _compare(fast, reference, library, method, steps, 1) > 0
+
+
+@pytest.mark.slow
+def test_long_ramps_and_chains_match_the_reference(fast, reference, library):
+    for method in ("ramp", "connecting"):
+        assert _compare(fast, reference, library, method, 10, 7) > 0
+
+
+def test_stored_same_surface_plan_is_the_plan_the_precompute_job_ran(library, reference):
+    """A same-surface entry's stored plan is read back as the plan (29) gave: re-running its stored profiles on the
+    exact model gives the same plan."""
+    for v1, v2 in ((0.30, 0.25), (0.15, 0.30), (0.30, 0.15)):
+        assert library.has_stored_plan("same_surface", v1, v2)
+        assert_same_plan(library.stored_plan("same_surface", v1, v2), reference.plan(v1, v2, method="same_surface"))
+
+
+def test_fast_composition_runs_no_casadi_function(library, monkeypatch):
+    """Composing what the library answers evaluates no CasADi Function (which is what made it slow): every
+    Function call is made to fail, and every method still composes."""
+    import casadi as ca
+
+    planner = Planner(library)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a CasADi Function was called while composing a library plan")
+
+    monkeypatch.setattr(ca.Function, "__call__", refuse)
+    monkeypatch.setattr(ca.Function, "call", refuse)
+    for method in ("ramp", "same_surface", "connecting", "best"):
+        for n in ((1, 3, 10) if method in ("ramp", "connecting") else (3,)):
+            planner.plan(0.30, 0.26, steps=n, method=method)
