@@ -17,7 +17,6 @@ With a library:
 from __future__ import annotations
 
 import dataclasses
-import heapq
 import logging
 from typing import Any
 
@@ -272,13 +271,35 @@ class Planner:
             raise InvalidInputError("chain candidates are chains of an orbit library's stored steps: pass library=...")
         v1, v2, n = self._speed("v1", v1), self._speed("v2", v2), check_steps(steps)
         links = self._links()
+        into: dict[float, list[tuple[float, float]]] = {}  # b -> [(a, effort of the step a -> b)]
+        for a, out in links.items():
+            for b, effort in out:
+                into.setdefault(b, []).append((a, effort))
+        # fewest steps from each speed to v2 (breadth first, backwards): a partial chain that cannot reach v2 in the
+        # steps left is no part of any full chain
+        fewest, frontier = {v2: 0}, [v2]
+        while frontier:
+            reachable = []
+            for b in frontier:
+                for a, _ in into.get(b, ()):
+                    if a not in fewest:
+                        fewest[a] = fewest[b] + 1
+                        reachable.append(a)
+            frontier = reachable
         layer: dict[float, list[tuple[float, tuple[float, ...]]]] = {v1: [(0.0, (v1,))]} if v1 in links else {}
-        for _ in range(n):
+        for k in range(n):
+            left = n - k - 1
             reached: dict[float, list[tuple[float, tuple[float, ...]]]] = {}
-            for a, partial in layer.items():
-                for b, effort in links.get(a, ()):
-                    reached.setdefault(b, []).extend((cost + effort, path + (b,)) for cost, path in partial)
-            layer = {b: heapq.nsmallest(N_EXACT, paths) for b, paths in reached.items()}
+            for b, sources in into.items():
+                if fewest.get(b, n + 1) > left:
+                    continue
+                # every candidate ends with b: ranking them by (summed effort, speeds so far) ranks the extended
+                # chains, so b is appended to the N_EXACT kept only
+                ranked = sorted([(cost + effort, path) for a, effort in sources
+                                 for cost, path in layer.get(a, ())])[:N_EXACT]
+                if ranked:
+                    reached[b] = [(cost, path + (b,)) for cost, path in ranked]
+            layer = reached
         return layer.get(v2, [])
 
     def _best_chain(self, v1: float, v2: float, n: int) -> TransitionPlan:

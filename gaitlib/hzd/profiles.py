@@ -132,18 +132,29 @@ class ProfileClosedForm:
     P: tuple[float, ...]
     v_end: float  # [m/s] v_d at t = T (the last Bezier coefficient), held after T
 
+    def _z(self, t: Any, z1_plus: float, z2_plus: float, exp: Any) -> tuple[Any, Any]:
+        """(z1(t), z2(t)) for 0 <= t <= T: the closed form of the module docstring (floats or numpy arrays)."""
+        s = t / self.T
+        e = exp(-self.epsilon * t)
+        c = z2_plus - self.p[0]
+        return z1_plus + self.T * _horner(self.P, s) + c * (1 - e) / self.epsilon, _horner(self.p, s) + c * e
+
     def z1(self, t: Any, z1_plus: float, z2_plus: float) -> Any:
         """z1(t) [m] for 0 <= t <= T (float or numpy array)."""
-        e = _exp(-self.epsilon * t)
-        return z1_plus + self.T * _horner(self.P, t / self.T) + (z2_plus - self.p[0]) * (1 - e) / self.epsilon
+        return self._z(t, z1_plus, z2_plus, _exp)[0]
 
     def z2(self, t: Any, z2_plus: float) -> Any:
         """z2(t) [m/s] for 0 <= t <= T (float or numpy array)."""
-        return _horner(self.p, t / self.T) + (z2_plus - self.p[0]) * _exp(-self.epsilon * t)
+        return self._z(t, 0.0, z2_plus, _exp)[1]
 
     def speed(self, t: Any) -> Any:
         """v_d(t) [m/s] for 0 <= t <= T."""
         return _horner(self.v_d, t / self.T)
+
+    def ends(self, t: float, z1_plus: float, z2_plus: float) -> tuple[float, float]:
+        """(z1(t), z2(t)) [m], [m/s] at one time t in [0, T], in plain floats (what root finding on the guard
+        calls)."""
+        return self._z(t, z1_plus, z2_plus, math.exp)  # type: ignore[no-any-return]
 
     @functools.cached_property
     def matrix(self) -> np.ndarray:
@@ -157,7 +168,12 @@ def closed_form(coeffs: tuple[float, ...], T: float, epsilon: float) -> ProfileC
     """The :class:`ProfileClosedForm` of the profile with Bezier ``coeffs`` on [0, T] (built once per profile;
     plain floats: a profile has K + 1 = 4 coefficients)."""
     K = len(coeffs) - 1
-    B = [sum(m * c for m, c in zip(row, coeffs, strict=True)) for row in _bernstein_to_power(K)]
+    B = []
+    for j, row in enumerate(_bernstein_to_power(K)):  # row j has nonzero entries k <= j only
+        acc = 0.0
+        for m, c in zip(row[: j + 1], coeffs, strict=False):
+            acc += m * c
+        B.append(acc)
     k = -1.0 / (epsilon * T)
     p = [0.0] * (K + 1)
     D, kj = B, 1.0

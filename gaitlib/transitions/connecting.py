@@ -50,13 +50,14 @@ from .plans import (
     PlanToRun,
     StepEvaluator,
     TransitionPlan,
+    evaluator_of,
     finish_plans,
     orbit_step,
     plan_violations,
     run_step,
     step_margins,
 )
-from .tables import SurfaceTable, TabulatedOrbit, evaluator_of, orbit_on
+from .tables import SurfaceTable, TabulatedOrbit, orbit_on
 
 __all__ = ["OrbitStep", "ChainLink", "ConnectingProblem", "ConnectingSolution", "ConnectingLayout", "chain_plan",
            "chain_plans", "checked_chain",
@@ -365,9 +366,9 @@ def chain_plans(chains: Sequence[tuple[Sequence[Gait], Sequence[ChainLink]]], *,
 
 def _chain_evaluators(gaits: Sequence[Gait], connections: Sequence[ChainLink]) -> list[StepEvaluator]:
     """How each step of a chain is run: the initial orbit on gaits[0], the links, the final orbit on gaits[-1]."""
-    model = symbolic_model(gaits[0].params)
-    return [evaluator_of(gaits[0], model), *(evaluator_of(c, model) for c in connections),
-            evaluator_of(gaits[-1], model)]
+    params = gaits[0].params
+    return [evaluator_of(gaits[0], params), *(evaluator_of(c, params) for c in connections),
+            evaluator_of(gaits[-1], params)]
 
 
 def checked_chain(plan: TransitionPlan, gaits: Sequence[Gait], connections: Sequence[ChainLink]) -> TransitionPlan:

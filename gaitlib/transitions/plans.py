@@ -39,11 +39,12 @@ from ..hzd.reduced import dz2, reduced_state, step_time
 from ..hzd.surface import ResetMap, Surface, pz_functions, reset_map
 from ..parameters import BipedParams
 from ..settings import GaitSettings
+from .tables import SurfaceTable, evaluate_tabulated
 
 __all__ = ["PlanStep", "TransitionPlan", "StepRun", "StepEvaluator", "ExactSurface", "OrbitEntry", "Samples",
            "EffortSamples", "step_end",
            "profile_end",
-           "effort_samples", "grid_samples", "run_step", "step_margins", "evaluate_steps", "Entries", "run_plan",
+           "effort_samples", "grid_samples", "run_step", "step_margins", "evaluate_steps", "evaluator_of", "Entries", "run_plan",
            "run_plans", "plan_violations", "orbit_step", "PlanToRun", "finish_plan", "finish_plans", "improvement"]
 
 
@@ -160,26 +161,27 @@ def _states(t: np.ndarray, surfaces: Sequence[Surface], profiles: Sequence[Speed
     return z1, z2, vd
 
 
-def _guard_time(f: ProfileClosedForm, z1_plus: float, z2_plus: float, z1_minus: float, g_end: float) -> float:
+def _guard_time(f: ProfileClosedForm, z1_plus: float, z2_plus: float, z1_minus: float, g_end: float,
+                guess: float | None = None) -> float:
     """The time t in (0, T] at which z1(t) = z1- under the closed form ``f`` on [0, T], given z1(0) < z1- and
-    g_end = z1(T) - z1- >= 0: Newton's method on z1 (whose derivative is z2 > 0, a simple root), kept inside the
-    bracket by bisection, to round-off: once a Newton step is below 1e-8 T, the error after it is of the order of
-    its square (about 1e-16 s here), so that step is the last (brentq to 1e-14 s is the fallback if it does not
-    settle)."""
+    g_end = z1(T) - z1- >= 0: Newton's method on z1 (whose derivative is z2 > 0, a simple root) from ``guess``
+    (default the secant through both ends of the bracket), kept inside the bracket by bisection, to round-off:
+    once a Newton step is below 1e-8 T, the error after it is of the order of its square (about 1e-16 s here),
+    so that step is the last (brentq to 1e-14 s is the fallback if it does not settle)."""
     T = f.T
     if g_end == 0.0:
         return T
     lo, hi = 0.0, T
-    t = T * (z1_minus - z1_plus) / (g_end + z1_minus - z1_plus)  # the secant through both ends of the bracket
+    t = guess if guess is not None and 0.0 < guess < T else T * (z1_minus - z1_plus) / (g_end + z1_minus - z1_plus)
     for _ in range(60):
-        g = f.z1(t, z1_plus, z2_plus) - z1_minus
+        z1, z2 = f.ends(t, z1_plus, z2_plus)
+        g = z1 - z1_minus
         if g == 0.0:
             return t
         if g > 0.0:
             hi = t
         else:
             lo = t
-        z2 = f.z2(t, z2_plus)
         nxt = t - g / z2 if z2 > 0.0 else lo - 1.0
         if lo < nxt < hi:
             if abs(nxt - t) <= 1e-8 * T:
@@ -197,14 +199,16 @@ def step_end(surface: Surface, z2_plus: float, profile: SpeedProfile, epsilon: f
     return profile_end(surface, z2_plus, profile.closed_form(epsilon))
 
 
-def profile_end(surface: Surface, z2_plus: float, f: ProfileClosedForm) -> tuple[float, float]:
-    """:func:`step_end` under the closed form ``f`` of a profile (its v_d held at its last value past its end)."""
+def profile_end(surface: Surface, z2_plus: float, f: ProfileClosedForm, guess: float | None = None
+                ) -> tuple[float, float]:
+    """:func:`step_end` under the closed form ``f`` of a profile (its v_d held at its last value past its end);
+    ``guess``: a time near the step's end, where the root finding starts (the same root, sooner)."""
     T, epsilon = f.T, f.epsilon
-    zp, zm = surface.z1_plus, surface.z1_minus
-    z1T, z2T = float(f.z1(T, zp, z2_plus)), float(f.z2(T, z2_plus))
+    zp, zm, z2_plus = surface.z1_plus, surface.z1_minus, float(z2_plus)
+    z1T, z2T = f.ends(T, zp, z2_plus)
     if z1T >= zm:
-        t_end = _guard_time(f, zp, float(z2_plus), zm, z1T - zm)
-        return t_end, float(f.z2(t_end, z2_plus))
+        t_end = _guard_time(f, zp, z2_plus, zm, z1T - zm, guess)
+        return t_end, f.ends(t_end, zp, z2_plus)[1]
     v_end = f.v_end
     if not z2T > 0.0 or not v_end > 0.0:
         raise InvalidInputError(f"the step stalls: z2 = {z2T:.4g} m/s at the end of its profile")
@@ -311,8 +315,6 @@ def evaluate_steps(evaluators: Sequence[StepEvaluator], efforts: EffortSamples |
     """Every step's effort from the torques at its quadrature nodes (if ``efforts``: :func:`effort_samples`) and
     its path margins on its fine grid (if ``grids``: :func:`grid_samples`). Steps that are all tabulated are
     evaluated in one batch (:func:`gaitlib.transitions.tables.evaluate_tabulated`), others one by one."""
-    from .tables import SurfaceTable, evaluate_tabulated
-
     tables = [on for on in evaluators if isinstance(on, SurfaceTable)]
     if len(tables) == len(evaluators):
         rows = [tables[k] for k in efforts.owner] if efforts is not None else []
@@ -534,6 +536,22 @@ def plan_violations(steps: Sequence[PlanStep], *, settings: GaitSettings, evalua
 def J2_of(steps: list[PlanStep], params: BipedParams) -> float:
     """(31): total effort over m g d_total."""
     return float(sum(s.effort for s in steps) / (params.total_mass * params.g * sum(s.step_length for s in steps)))
+
+
+class _Tabulated(Protocol):
+    """A gait or a chain link that may carry a library's table of its surface."""
+
+    @property
+    def surface(self) -> Surface: ...
+
+    @property
+    def table(self) -> SurfaceTable | None: ...
+
+
+def evaluator_of(source: _Tabulated, params: BipedParams) -> StepEvaluator:
+    """How to run a step on ``source``'s surface: its table if it carries one (a library's), else the exact model of
+    the robot ``params`` (built only then: a library's plans never build it)."""
+    return source.table if source.table is not None else ExactSurface(symbolic_model(params), source.surface)
 
 
 class OrbitEntry(Protocol):

@@ -6,12 +6,11 @@ from __future__ import annotations
 
 from scipy.optimize import brentq
 
-from ..dynamics.model import symbolic_model
 from ..gait import Gait
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, closed_form, linear_coefficients
 from ..limits import check_steps
-from .plans import TransitionPlan, finish_plan, orbit_step, profile_end
-from .tables import evaluator_of, orbit_on
+from .plans import TransitionPlan, evaluator_of, finish_plan, orbit_step, profile_end
+from .tables import orbit_on
 
 __all__ = ["ramp_plan"]
 
@@ -29,27 +28,35 @@ def ramp_plan(surface: Gait, v1: float, v2: float, *, steps: int = 3) -> Transit
     o1 = orbit_on(surface, v1)
     o2 = orbit_on(surface, v2)
     S = surface.surface
-    on = evaluator_of(surface, symbolic_model(params))
+    on = evaluator_of(surface, params)
     delta = on.delta
+
+    durations: list[float | None] = [None] * n  # the last evaluation's step durations: where the next one starts
 
     def transition(T_ramp: float) -> tuple[list[tuple[float, float, float]], float]:
         """Each step's (v_d at its start, at its end, duration) and the N-th impact's time, for a ramp ending at
         T_ramp (each step's v_d runs on along the ramp until its impact, then holds v2)."""
         ramps, t0, z2p = [], 0.0, o1.z2_plus
-        for _ in range(n):
+        for k in range(n):
             remaining = max(T_ramp - t0, 1e-3)
             va = v1 + (v2 - v1) * min(t0 / T_ramp, 1.0)
             line = linear_coefficients(va, v2) if t0 < T_ramp else (v2,) * (PROFILE_DEGREE + 1)
-            duration, z2m = profile_end(S, z2p, closed_form(line, remaining if t0 < T_ramp else 1.0, eps))
+            duration, z2m = profile_end(S, z2p, closed_form(line, remaining if t0 < T_ramp else 1.0, eps),
+                                        durations[k])
+            durations[k] = duration
             vb = v1 + (v2 - v1) * min((t0 + duration) / T_ramp, 1.0)
             ramps.append((va, vb, duration))
             t0 += duration
             z2p = delta * z2m
         return ramps, t0
 
+    # the ramp's end is near N times the orbits' mean period: bracket it within 10% of that first (the same root
+    # as in the wide bracket, in fewer evaluations), else within [0.3, 3] times it
     T_guess = n * 0.5 * (o1.period + o2.period)
-    lo, hi = 0.3 * T_guess, 3.0 * T_guess
-    T_ramp = float(brentq(lambda T: transition(T)[1] - T, lo, hi, xtol=1e-12, rtol=1e-12))
+    gap = {T: transition(T)[1] - T for T in (0.9 * T_guess, 1.1 * T_guess)}
+    lo, hi = (0.9 * T_guess, 1.1 * T_guess) if gap[0.9 * T_guess] * gap[1.1 * T_guess] < 0 else (0.3 * T_guess,
+                                                                                                  3.0 * T_guess)
+    T_ramp = float(brentq(lambda T: gap[T] if T in gap else transition(T)[1] - T, lo, hi, xtol=1e-12, rtol=1e-12))
     profiles = [SpeedProfile.linear(va, vb, duration) for va, vb, duration in transition(T_ramp)[0]]
     entries = [("initial_orbit", *orbit_step(o1))] + [("transition", S, p) for p in profiles] + [
         ("final_orbit", S, SpeedProfile.constant(v2, o2.period))]

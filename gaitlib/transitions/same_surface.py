@@ -24,9 +24,9 @@ from ..limits import check_steps
 from ..optimization.nlp import BuildContext, BuiltNLP, Constraints, SolveStatus, clenshaw_curtis, ipopt_solver
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .plans import OrbitEntry, TransitionPlan, finish_plan, orbit_step
+from .plans import OrbitEntry, TransitionPlan, evaluator_of, finish_plan, orbit_step
 from .surrogate import N_SERIES, SURROGATE_DEGREE, surface_series, torque_and_wrench
-from .tables import evaluator_of, orbit_on
+from .tables import orbit_on
 
 __all__ = ["SameSurfaceProblem", "SameSurfaceLayout", "parameters29"]
 
@@ -86,7 +86,7 @@ def same_surface_plan(surface: Gait, v1: float, v2: float, profiles: list[SpeedP
     S = surface.surface
     entries = [("initial_orbit", *orbit_step(o1))] + [("transition", S, p) for p in profiles] + [
         ("final_orbit", S, SpeedProfile.constant(v2, o2.period))]
-    on = evaluator_of(surface, symbolic_model(surface.params))
+    on = evaluator_of(surface, surface.params)
     return finish_plan("same_surface", v1, v2, entries, o1.z2_plus, o2, surface.params, surface.settings, status,
                        v_f=surface.speed, evaluators=[on] * len(entries))
 

@@ -43,10 +43,10 @@ from .surrogate import N_SERIES, chebyshev_basis, surface_series
 
 if TYPE_CHECKING:
     from ..gait import Gait
-    from .plans import Samples, StepEvaluator
+    from .plans import Samples
 
-__all__ = ["TABLE_DEGREE", "GEOMETRY_MARGINS", "SurfaceTable", "TabulatedOrbit", "tabulate_surface", "evaluator_of",
-           "orbit_on", "evaluate_tabulated"]
+__all__ = ["TABLE_DEGREE", "GEOMETRY_MARGINS", "SurfaceTable", "TabulatedOrbit", "tabulate_surface", "orbit_on",
+           "evaluate_tabulated"]
 
 TABLE_DEGREE = 48  # Chebyshev degree of the tabulated phase functions (error ~1e-10 at 0.15 m/s, see module doc)
 #: The path margins that depend on the phase alone, in the order of the rows of :attr:`SurfaceTable.geometry`.
@@ -255,23 +255,6 @@ def tabulate_surface(model: SymbolicModel, surface: Surface, settings: GaitSetti
                          error=0.0, orbit_speeds=tuple(float(v) for v in orbit_speeds), orbit_z2_plus=z2p,
                          orbit_period=period, orbit_J1=J1)
     return dataclasses.replace(table, error=_table_error(model, table, settings.clearance))
-
-
-class _Tabulated(Protocol):
-    """A gait or a chain link that may carry a library's table of its surface."""
-
-    @property
-    def surface(self) -> Surface: ...
-
-    @property
-    def table(self) -> SurfaceTable | None: ...
-
-
-def evaluator_of(source: _Tabulated, model: SymbolicModel) -> StepEvaluator:
-    """How to run a step on ``source``'s surface: its table if it carries one (a library's), else the exact model."""
-    from .plans import ExactSurface
-
-    return source.table if source.table is not None else ExactSurface(model, source.surface)
 
 
 def orbit_on(gait: Gait, speed: float) -> Orbit | TabulatedOrbit:
