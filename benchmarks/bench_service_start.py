@@ -5,7 +5,7 @@
 Per run: the time until /v1/ready answers 200; then, at once, the very first library plan (best 0.30 -> 0.25 at
 the library's N, composed for that request: nothing is warmed up) and 15 more distinct library plans, timed as the
 client sees them (target: the first < 50 ms, also with ``--workers 4``); the time until a first on-demand
-same-surface plan is answered (the solver processes have started and built the solver of the library's N); then a
+same-surface plan is answered (it starts a solver process, which builds the solver of the library's N); then a
 solver process is killed (SIGKILL) and the next on-demand plan is timed (recovery: the pool replaced, its
 processes started, the plan solved). Printed: each run and the medians, with the load average at the end.
 """
@@ -77,7 +77,12 @@ def run(library: str | None, workers: int) -> tuple[float, float, float, float, 
         v_f = httpx.get(f"{base}/v1/library", timeout=GUARD).json()["v_f"]
         first = _until("first on-demand plan", t0, lambda: httpx.post(
             f"{base}/v1/plans", json={"v1": 0.2855, "v2": v_f}, timeout=GUARD).status_code == 200)
-        os.kill(httpx.get(f"{base}/v1/ready", timeout=GUARD).json()["solvers"][0]["pid"], signal.SIGKILL)
+        # with several uvicorn workers, /v1/ready is answered by any of them: ask until one whose solver processes
+        # have answered (the one that solved the plan above) says which they are
+        solvers: list[dict[str, int]] = []
+        while not solvers:
+            solvers = httpx.get(f"{base}/v1/ready", timeout=GUARD).json()["solvers"]
+        os.kill(solvers[0]["pid"], signal.SIGKILL)
         t1 = time.monotonic()
         recovery = _until("an on-demand plan after a solver process was killed", t1, lambda: httpx.post(
             f"{base}/v1/plans", json={"v1": 0.2865, "v2": v_f}, timeout=GUARD).status_code == 200)

@@ -6,7 +6,7 @@
   and no warm-up (a library-answered request is never a 503 or a 504). They are cached: plans are deterministic
   given the library, so a repeated request is a dictionary look-up.
 - Plans solved on demand (speeds off the grid; same-surface plans with another N; optimal) run in a *solver*
-  pool of ``max_concurrent_solves`` processes. A request that finds every slot taken is answered 503 with
+  pool of ``max_concurrent_solves`` processes, started by the first such request. A request that finds every slot taken is answered 503 with
   Retry-After at once, never queued; a request whose plan takes longer than ``solve_timeout`` is answered
   504, while the solve finishes in the background and its plan is cached for the retry.
 
@@ -66,7 +66,7 @@ log = logging.getLogger("service.engine")
 
 PlanKey = tuple[float, float, int, str, str]  # v1, v2, steps, method, chain
 SHUTDOWN_GRACE = 2.0  # [s] worker processes get this long to finish before they are terminated
-SOLVER_NICE = 10  # the solver processes' niceness above the service process's
+SOLVER_NICE = 19  # the solver processes' niceness above the service process's (the lowest priority)
 
 
 class ServiceBusyError(Exception):
@@ -483,11 +483,14 @@ class PlanEngine:
         return [self._solvers[pid] for pid in sorted(self._solvers)]
 
     def start(self) -> None:
-        """Start the solver processes (call from inside the running event loop); after :meth:`close`, starts them
-        anew. Library plans need nothing started: they are composed on request."""
+        """Open for requests (call from inside the running event loop; after :meth:`close`, opens again). Nothing
+        is started: library plans are composed on request, and the solver processes start with the first
+        on-demand solve (each imports gaitlib, opens the library and builds the (29) solver of the library's N,
+        seconds of CPU that would otherwise slow down every answer of a freshly started service, most of all with
+        several uvicorn workers on a small machine; the first on-demand request's time limit includes the build,
+        ``build_timeout``)."""
         with self._lock:
             self._closed = False
-        self._spawn("solver", self._pool("solver"))
 
     async def close(self) -> None:
         """Stop the worker processes (running solves are abandoned)."""

@@ -24,6 +24,9 @@ def test_simultaneous_on_demand_requests_get_answers_or_503(library_path, tmp_pa
     with run_server(library_path, tmp_path, max_concurrent_solves=1, solve_timeout=NO_LIMIT) as server:
         speeds = [round(0.2805 + 0.0009 * k, 6) for k in range(N_REQUESTS)]  # all off the grid, all distinct
         assert all(round(v, 2) != v for v in speeds)
+        # the solver process starts with the first on-demand solve
+        assert httpx.post(f"{server.base_url}/v1/plans", json={"v1": 0.2804, "v2": 0.30},
+                          timeout=HTTP_TIMEOUT).status_code == 200
 
         async def fire() -> tuple[list[httpx.Response], list[httpx.Response]]:
             async with httpx.AsyncClient(base_url=server.base_url, timeout=HTTP_TIMEOUT) as c:
@@ -59,6 +62,8 @@ def test_solve_slower_than_the_time_limit_is_504_then_cached(library_path, tmp_p
     with run_server(library_path, tmp_path, solve_timeout=TIME_LIMIT, build_timeout=0) as server:
         body = {"v1": 0.2833, "v2": 0.2999, "steps": 2}
         url = f"{server.base_url}/v1/plans"
+        _start_both_solver_processes(server.base_url)
+        entries = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT).json()["cache"]["entries"]
         with paused(server, expected=2):  # both solvers: the solve cannot finish in time
             r = httpx.post(url, json=body, timeout=HTTP_TIMEOUT)
         assert r.status_code == 504, r.text
@@ -71,15 +76,34 @@ def test_solve_slower_than_the_time_limit_is_504_then_cached(library_path, tmp_p
         assert r.status_code == 200, r.text
         assert r.json()["n_transition_steps"] == 2 and r.json()["source"] == "on_demand"
         ready = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT).json()
-        assert ready["cache"]["entries"] == 1  # the one plan, solved once
+        assert ready["cache"]["entries"] == entries + 1  # the one plan, solved once
+
+
+def _start_both_solver_processes(base_url: str) -> None:
+    """Two on-demand solves at once, retried until both are answered: the two solver processes have started (they
+    start with the on-demand solves that need them)."""
+    async def both() -> None:
+        async with httpx.AsyncClient(base_url=base_url, timeout=HTTP_TIMEOUT) as c:
+            async def solved(v1: float) -> None:
+                deadline = time.monotonic() + HTTP_TIMEOUT
+                while (await c.post("/v1/plans", json={"v1": v1, "v2": 0.30})).status_code != 200:
+                    assert time.monotonic() < deadline, "an on-demand solve never finished"
+                    await asyncio.sleep(RETRY_PERIOD)
+            await asyncio.gather(solved(0.2811), solved(0.2822))
+    asyncio.run(both())
 
 
 def test_library_plans_are_answered_while_every_solver_process_is_stopped(library_path, tmp_path, planner):
     """Library plans are composed in the service process, with no time limit and no slot: with the shortest time
-    limit and every solver process stopped, every grid pair and method the library answers is a 200 from the
+    limit and the solver process stopped, every grid pair and method the library answers is a 200 from the
     library, while an on-demand plan is a 504."""
     with run_server(library_path, tmp_path, max_concurrent_solves=1, solve_timeout=0.001, build_timeout=0) as server:
         lib = planner.library
+        url = f"{server.base_url}/v1/plans"
+        deadline = time.monotonic() + HTTP_TIMEOUT  # an on-demand solve (its 504 at once, then the cached plan)
+        while httpx.post(url, json={"v1": 0.2806, "v2": 0.30}, timeout=HTTP_TIMEOUT).status_code != 200:
+            assert time.monotonic() < deadline, "the on-demand solve never finished"
+            time.sleep(RETRY_PERIOD)
         with paused(server, expected=1), httpx.Client(base_url=server.base_url, timeout=HTTP_TIMEOUT) as c:
             for method in ("ramp", "same_surface", "connecting", "best"):
                 for v1 in lib.speeds:

@@ -38,15 +38,24 @@ def spawned(pid: int) -> dict[int, str]:
 @pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_sigkilled_service_leaves_no_process_behind(library_path, tmp_path, workers):
-    expected = 1 if workers == 1 else workers * 2  # per uvicorn worker: one solver process
-    with run_server(library_path, tmp_path, workers=workers, max_concurrent_solves=1) as server:
+    # the uvicorn workers (several) and the solver process of the one that solves the first on-demand plan (solver
+    # processes start with the first on-demand solve)
+    expected = 1 if workers == 1 else workers + 1
+    with run_server(library_path, tmp_path, workers=workers, max_concurrent_solves=1, solve_timeout=NO_LIMIT) as server:
         master = server.process.pid
+        assert _same_surface(server, 0.281).status_code == 200
         wait_for(lambda: len(spawned(master)) >= expected, f"{expected} worker processes")
         if workers > 1:  # a worker killed and restarted by uvicorn: its new children must go with the service too
             worker = min(p for p in spawned(master) if _parent(p) == master)
             before = set(spawned(master))
             os.kill(worker, signal.SIGKILL)
-            wait_for(lambda: len(set(spawned(master)) - before) >= 2, "the restarted worker and its child")
+            wait_for(lambda: len(set(spawned(master)) - before) >= 1, "the restarted worker")
+            (new,) = set(spawned(master)) - before
+            for i in range(40):  # on-demand plans until one reaches the new worker and starts its solver process
+                if any(_parent(p) == new for p in spawned(master)):
+                    break
+                assert _same_surface(server, round(0.2815 + 0.0001 * i, 6)).status_code == 200
+            assert any(_parent(p) == new for p in spawned(master)), "no on-demand plan reached the new worker"
         family = descendants(master)
         assert family, "the service has child processes"
         server.process.kill()

@@ -145,7 +145,7 @@ def test_replays_are_bounded_503_when_busy_504_past_the_time_limit(library_path,
             time.sleep(float(r.headers["Retry-After"]))
         assert r.status_code == 200 and r.json()["passed"], r.text  # the replay process is up
 
-        with paused(server, expected=2):  # the solver and the replay process
+        with paused(server, expected=1):  # the replay process (no solver process: no on-demand plan was asked for)
             slow = _validate(server.base_url, {"plan": library_plan, "steps": 1})
             assert slow.status_code == 504, slow.text
             assert "did not finish within 1 s" in slow.json()["detail"]
