@@ -1,8 +1,11 @@
 """The planner: composes transition plans from an orbit library (no solving for grid speeds) or, without
 one, from solves made on demand and cached per process. :func:`plan_transition` is its one entry point.
 
-With a library:
-- "ramp" works for any speeds in the library's range (the orbits on PZ_alpha(v_f) are evaluated, not solved);
+With a library (plans it answers are composed in milliseconds, without the CasADi model: read where it stores
+them whole, otherwise run on its tabulated surfaces, :mod:`gaitlib.transitions.tables`; ``recompute=True`` runs
+every step on the exact model instead, the reference the tests compare with):
+- "ramp" works for any speeds in the library's range (the orbits on PZ_alpha(v_f) are evaluated, not solved); it is
+  read for grid pairs with the library's N and v_f, run on the tables for other grid speeds, N or v_f;
 - "same_surface" is read from the library for grid speeds with the library's N and v_f, and solved on demand
   ((29), ~0.1 s) otherwise;
 - "connecting" needs grid speeds: off the grid it is refused with the nearest grid speeds named. Its
@@ -120,7 +123,7 @@ class Planner:
         if self.library is not None and method in ("ramp", "same_surface") and not self.library.on_grid(v_f):
             raise InvalidInputError(f"v_f must be a grid speed of the library {list(self.library.speeds)}, got {v_f}")
         if method == "ramp":
-            return ramp_plan(self.gait(v_f), v1, v2, steps=n)
+            return self._ramp(v1, v2, n, v_f)
         if method == "same_surface":
             return self._same_surface(v1, v2, n, v_f)
         if method == "connecting":
@@ -146,6 +149,15 @@ class Planner:
             warning += "; no candidate satisfies every constraint"
         best = candidates[chosen]
         return dataclasses.replace(best, warnings=best.warnings + tuple(refused) + (warning,))
+
+    def _ramp(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
+        """u1: read if the library stores it (grid pairs of its N and v_f), else run on the library's tables (or
+        evaluated on the exact model without a library, or with ``recompute``)."""
+        lib = self.library
+        if (lib is not None and not self.recompute and stores_same_surface(lib, v1, v2, n, v_f)
+                and lib.has_stored_plan("ramp", v1, v2)):
+            return lib.stored_plan("ramp", v1, v2)
+        return ramp_plan(self.gait(v_f), v1, v2, steps=n)
 
     def _same_surface(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
         lib = self.library

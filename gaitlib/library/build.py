@@ -85,11 +85,15 @@ def solve_connection_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: di
 
 
 def solve_same_surface_entry(spec: LibrarySpec, gait_f: dict[str, Any], v1: float, v2: float) -> dict[str, Any]:
-    """(29) from O(v1, alpha(v_f)) to O(v2, alpha(v_f)) in spec.steps steps."""
+    """(29) from O(v1, alpha(v_f)) to O(v2, alpha(v_f)) in spec.steps steps, and the ramp u1 of the same pair on the
+    same surface (evaluated, a few tens of milliseconds), both plans run on the exact model."""
+    from ..transitions.ramp import ramp_plan
     from ..transitions.same_surface import SameSurfaceProblem
 
-    problem = SameSurfaceProblem(stored_gait(gait_f, spec), steps=spec.steps, options=spec.options)
+    surface = stored_gait(gait_f, spec)
+    problem = SameSurfaceProblem(surface, steps=spec.steps, options=spec.options)
     problem.built  # noqa: B018 -- build (once per process) outside the timed solve
     t0 = time.perf_counter()
     plan = problem.solve(speed_key(v1), speed_key(v2))
-    return same_surface_record(plan, time.perf_counter() - t0)
+    solve_time = time.perf_counter() - t0
+    return same_surface_record(plan, solve_time, ramp_plan(surface, speed_key(v1), speed_key(v2), steps=spec.steps))

@@ -6,9 +6,9 @@ Two records are shared by several kinds of entry:
 - a surface's table (:meth:`~gaitlib.transitions.tables.SurfaceTable.to_record`, under ``"table"`` of a gait or a
   connection record): what composing a plan that walks on the surface needs, so that chains and ramps are composed
   without the CasADi model;
-- a plan's steps (:func:`plan_record`, under ``"plan"`` of an entry whose whole plan is fixed, such as a
-  same-surface (29) entry): every step's surface, v_d and predictions with the plan's J2, status and violations, so
-  that the plan is read, not run.
+- a plan's steps (:func:`plan_record`): every step's surface, v_d and predictions with the plan's J2, status and
+  violations, stored for the plans that are fixed once the pair of grid speeds is (:data:`STORED_PLANS`), so that
+  they are read, not run.
 """
 
 from __future__ import annotations
@@ -28,10 +28,14 @@ from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 
 __all__ = ["SCHEMA_VERSION", "LibrarySpec", "gait_record", "connection_record", "same_surface_record", "plan_record",
-           "PLAN_STEP_FIELDS"]
+           "PLAN_STEP_FIELDS", "STORED_PLANS"]
 FORMAT = "gaitlib-orbit-library"
 SCHEMA_VERSION = 3  # 2: per-file manifest, connections/step_length; 3: surface tables, same_surface/plan
 SPEED_DECIMALS = 6  # speeds are keys: rounded to a micrometre per second
+#: The whole plans a library stores, by the planner's method: (the group of entries keyed by (v1, v2) that holds
+#: them, the subgroup and record field of their :func:`plan_record`). Both are fixed once the pair is: u2's (29)
+#: solution and u1's ramp, on PZ_alpha(v_f) with the library's N, for every ordered pair of distinct grid speeds.
+STORED_PLANS = {"same_surface": ("same_surface", "plan"), "ramp": ("same_surface", "ramp")}
 
 
 def speed_key(v: float) -> float:
@@ -174,15 +178,16 @@ def connection_record(c: Any, table: Any = None) -> dict[str, Any]:
     }
 
 
-def same_surface_record(plan: Any, solve_time: float = float("nan")) -> dict[str, Any]:
-    """Plain-data record of a same-surface (29) :class:`~gaitlib.transitions.plans.TransitionPlan`."""
+def same_surface_record(plan: Any, solve_time: float = float("nan"), ramp: Any = None) -> dict[str, Any]:
+    """Plain-data record of a same-surface (29) :class:`~gaitlib.transitions.plans.TransitionPlan`, with the plan
+    records of it and of ``ramp``, the ramp u1 of the same pair on the same surface in as many steps."""
     steps = [s for s in plan.steps if s.role == "transition"]
     return {
         "v1": speed_key(plan.v1), "v2": speed_key(plan.v2), "ok": bool(plan.ok),
         "status": plan.status.get("same_surface_29", "unknown"), "J2": plan.J2,
         "final_orbit_residual": plan.final_orbit_residual, "solve_time": float(solve_time),
         "profile": [s.profile.coefficients.tolist() for s in steps], "duration": [s.profile.duration for s in steps],
-        "plan": plan_record(plan),
+        "plan": plan_record(plan), "ramp": plan_record(ramp) if ramp is not None else None,
     }
 
 

@@ -25,13 +25,15 @@ A version directory (also usable on its own, e.g. the library shipped inside the
       plan/           each entry's whole plan, N + 2 steps (:func:`~gaitlib.library.format.plan_record`): alpha
                       (k, N+2, 4, 7), z1_plus, z1_minus, profile (k, N+2, K+1), profile_duration, z2_plus, z2_minus,
                       duration, effort, step_length (k, N+2), J2, final_orbit_residual, meta (JSON)
+      ramp/           the ramp u1 of the same pair on the same surface in N steps, likewise
 
 Every array carries a crc32c checksum (a flipped byte fails the read); the reader loads and so verifies
 every chunk when it opens, and checks the digest, the schema version and, if asked, the parameters.
 
 Plans are composed from what is stored, without the CasADi model: the chains of connections and orbit steps and
-the ramps run on the stored tables, and an entry that stores its plan (``same_surface``; :data:`PLAN_KINDS`) is
-read back as the plan it was.
+the ramps of other N or v_f run on the stored tables, and the plans stored whole
+(:data:`~gaitlib.library.format.STORED_PLANS`: the same-surface plan and the ramp of every pair of the library's
+N and v_f) are read back as the plans they were.
 """
 
 from __future__ import annotations
@@ -48,7 +50,16 @@ import numpy as np
 from ..errors import EntryNotFoundError, LibraryCorruptError, LibraryError, LibraryMismatchError
 from ..parameters import BipedParams
 from ..settings import GaitSettings
-from .format import FORMAT, PLAN_STEP_FIELDS, SCHEMA_VERSION, LibrarySpec, attrs_digest, file_manifest, speed_key
+from .format import (
+    FORMAT,
+    PLAN_STEP_FIELDS,
+    SCHEMA_VERSION,
+    STORED_PLANS,
+    LibrarySpec,
+    attrs_digest,
+    file_manifest,
+    speed_key,
+)
 
 if TYPE_CHECKING:
     from ..hzd.orbits import Orbit
@@ -56,12 +67,8 @@ if TYPE_CHECKING:
     from ..transitions.plans import TransitionPlan
     from ..transitions.tables import SurfaceTable
 
-__all__ = ["resolve_version", "default_library_path", "open_default_library", "StoredGait", "OrbitLibrary",
-           "PLAN_KINDS"]
+__all__ = ["resolve_version", "default_library_path", "open_default_library", "StoredGait", "OrbitLibrary"]
 
-#: The kinds of entry that store their whole plan (a ``plan`` subgroup beside arrays ``v1``, ``v2`` that key the
-#: entries), read back by :meth:`OrbitLibrary.stored_plan`.
-PLAN_KINDS = ("same_surface",)
 #: The kinds of entry whose surfaces are tabulated (a ``table`` subgroup).
 TABLE_KINDS = ("gaits", "connections")
 #: Every kind of entry, one Zarr group each.
@@ -164,8 +171,8 @@ class OrbitLibrary:
         s = data["same_surface"]
         self._same_index = {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(zip(s["v1"], s["v2"],
                                                                                             strict=True))}
-        self._plan_index = {kind: {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(
-            zip(data[kind]["v1"], data[kind]["v2"], strict=True))} for kind in PLAN_KINDS}  # keyed by (v1, v2)
+        self._pair_index = {group: {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(
+            zip(data[group]["v1"], data[group]["v2"], strict=True))} for group, _ in STORED_PLANS.values()}
         self._gaits: dict[int, StoredGait] = {}  # read-only entries, built once when first asked for
         self._connections: dict[int, Any] = {}
 
@@ -214,7 +221,8 @@ class OrbitLibrary:
                 grp = root[group]
                 assert isinstance(grp, zarr.Group)  # write_version's layout, which the manifest has just checked
                 data[group] = {name: np.asarray(arr[...]) for name, arr in grp.arrays()}
-                for sub in ("table",) * (group in TABLE_KINDS) + ("plan",) * (group in PLAN_KINDS):
+                subgroups = ["table"] * (group in TABLE_KINDS) + [s for g, s in STORED_PLANS.values() if g == group]
+                for sub in subgroups:
                     sg = grp[sub]
                     assert isinstance(sg, zarr.Group)
                     data[f"{group}/{sub}"] = {name: np.asarray(arr[...]) for name, arr in sg.arrays()}
@@ -342,29 +350,37 @@ class OrbitLibrary:
         profiles = [SpeedProfile(s["profile"][i][k], float(s["duration"][i][k])) for k in range(self.spec.steps)]
         return profiles, str(s["status"][i])
 
-    def has_stored_plan(self, kind: str, v1: float, v2: float) -> bool:
-        """Whether the entry v1 -> v2 of ``kind`` stores its whole plan (:meth:`stored_plan`)."""
-        i = self._plan_index[kind].get((speed_key(v1), speed_key(v2))) if kind in PLAN_KINDS else None
-        return i is not None and str(self._data[f"{kind}/plan"]["meta"][i]) != "null"
+    def has_stored_plan(self, method: str, v1: float, v2: float) -> bool:
+        """Whether the library stores the whole ``method`` plan v1 -> v2 (:meth:`stored_plan`)."""
+        where = self._stored(method, v1, v2)
+        return where is not None and str(self._data[where[0]]["meta"][where[1]]) != "null"
 
-    def stored_plan(self, kind: str, v1: float, v2: float) -> TransitionPlan:
-        """The whole plan an entry of ``kind`` (one of :data:`PLAN_KINDS`) stores for v1 -> v2, read back as the
-        :class:`~gaitlib.transitions.plans.TransitionPlan` it was (every number as stored; nothing is run).
+    def _stored(self, method: str, v1: float, v2: float) -> tuple[str, int] | None:
+        """Where the stored ``method`` plan v1 -> v2 is: (its arrays' group, entry), None if no entry holds one."""
+        if method not in STORED_PLANS:
+            return None
+        group, sub = STORED_PLANS[method]
+        i = self._pair_index[group].get((speed_key(v1), speed_key(v2)))
+        return None if i is None else (f"{group}/{sub}", i)
+
+    def stored_plan(self, method: str, v1: float, v2: float) -> TransitionPlan:
+        """The whole ``method`` plan v1 -> v2 the library stores (:data:`~gaitlib.library.format.STORED_PLANS`), read
+        back as the :class:`~gaitlib.transitions.plans.TransitionPlan` it was (every number as stored; nothing is
+        run).
 
         Raises:
-            EntryNotFoundError: no such entry, or it stores no plan.
+            EntryNotFoundError: no such plan stored.
         """
         from ..hzd.profiles import SpeedProfile
         from ..hzd.surface import Surface
         from ..transitions.plans import PlanStep, TransitionPlan
 
-        if kind not in PLAN_KINDS:
-            raise EntryNotFoundError(f"{kind} entries store no plans; those that do: {', '.join(PLAN_KINDS)}")
-        i = self._plan_index[kind].get((speed_key(v1), speed_key(v2)))
-        p = self._data[f"{kind}/plan"]
-        meta = json.loads(str(p["meta"][i])) if i is not None else None
-        if meta is None:
-            raise EntryNotFoundError(f"no stored {kind} plan {v1} -> {v2} m/s in the library")
+        where = self._stored(method, v1, v2) if self.has_stored_plan(method, v1, v2) else None
+        if where is None:
+            raise EntryNotFoundError(f"no stored {method} plan {v1} -> {v2} m/s in the library (stored: "
+                                     f"{', '.join(STORED_PLANS)} plans of pairs of distinct grid speeds)")
+        p, i = self._data[where[0]], where[1]
+        meta = json.loads(str(p["meta"][i]))
         steps = []
         for k, role in enumerate(meta["roles"]):
             surface = Surface(alpha=p["alpha"][i][k], z1_plus=float(p["z1_plus"][i][k]),

@@ -14,7 +14,16 @@ from typing import Any
 import numpy as np
 
 from ..errors import LibraryError
-from .format import FORMAT, SCHEMA_VERSION, LibrarySpec, attrs_digest, code_hash, code_version, file_manifest
+from .format import (
+    FORMAT,
+    SCHEMA_VERSION,
+    STORED_PLANS,
+    LibrarySpec,
+    attrs_digest,
+    code_hash,
+    code_version,
+    file_manifest,
+)
 
 __all__ = ["write_version", "publish"]
 
@@ -57,16 +66,17 @@ def _put_tables(parent: Any, records: list[dict[str, Any]], n_orbits: int, put: 
             put(t, name, _stack_or_nan(tables, name, (n_orbits,)))
 
 
-def _put_plans(parent: Any, records: list[dict[str, Any]], n_steps: int, put: Any) -> None:
-    """``parent/plan``: the "plan steps" records of the entries (:func:`~gaitlib.library.format.plan_record`),
-    each of ``n_steps`` steps (NaN and a null ``meta`` for an entry without a plan: it is then run, not read)."""
+def _put_plans(parent: Any, records: list[dict[str, Any]], n_steps: int, put: Any, name: str) -> None:
+    """``parent/name``: the "plan steps" records ``record[name]`` of the entries
+    (:func:`~gaitlib.library.format.plan_record`), each of ``n_steps`` steps (NaN and a null ``meta`` for an entry
+    without one: that plan is then run, not read)."""
     from ..hzd.bezier import BEZIER_DEGREE
     from ..hzd.outputs import N_OUTPUTS
     from ..hzd.profiles import PROFILE_DEGREE
     from .format import PLAN_STEP_FIELDS, canonical_json
 
-    plans = [r.get("plan") for r in records]
-    g = parent.create_group("plan")
+    plans = [r.get(name) for r in records]
+    g = parent.create_group(name)
     for name, shape in (("alpha", (n_steps, N_OUTPUTS, BEZIER_DEGREE + 1)), ("z1_plus", (n_steps,)),
                         ("z1_minus", (n_steps,)), ("profile", (n_steps, PROFILE_DEGREE + 1)),
                         ("profile_duration", (n_steps,)), *((f, (n_steps,)) for f in PLAN_STEP_FIELDS),
@@ -134,7 +144,9 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     put(s, "status", np.array([r["status"] for r in same_surface], dtype=object))
     put(s, "profile", _stack(same_surface, "profile", (spec.steps, PROFILE_DEGREE + 1)))
     put(s, "duration", _stack(same_surface, "duration", (spec.steps,)))
-    _put_plans(s, same_surface, spec.steps + 2, put)
+    for group, sub in STORED_PLANS.values():
+        if group == "same_surface":
+            _put_plans(s, same_surface, spec.steps + 2, put, sub)
 
     attrs: dict[str, Any] = {
         "format": FORMAT,

@@ -153,6 +153,7 @@ def library_contents(draw: st.DrawFn) -> tuple[LibrarySpec, list[dict[str, Any]]
         c["table"] = draw(table_records(0)) if c["found"] and draw(st.booleans()) else None
     for r in same:
         r["plan"] = draw(plan_records(spec.steps)) if draw(st.booleans()) else None
+        r["ramp"] = draw(plan_records(spec.steps)) if draw(st.booleans()) else None
     return spec, gaits, connections, same
 
 
@@ -266,9 +267,13 @@ def test_every_entry_type_round_trips_exactly(contents: Any) -> None:
             np.testing.assert_array_equal([sol.J1, sol.profile.duration, sol.tr1_residual],
                                           [c["J1"], c["duration"], c["tr1_residual"]])
     for r in same:
-        assert lib.has_stored_plan("same_surface", r["v1"], r["v2"]) == (r["plan"] is not None)
-        if r["plan"] is not None:
-            assert_plan_stored(lib.stored_plan("same_surface", r["v1"], r["v2"]), r["plan"])
+        for method, field in (("same_surface", "plan"), ("ramp", "ramp")):
+            assert lib.has_stored_plan(method, r["v1"], r["v2"]) == (r[field] is not None)
+            if r[field] is not None:
+                assert_plan_stored(lib.stored_plan(method, r["v1"], r["v2"]), r[field])
+            else:
+                with pytest.raises(EntryNotFoundError, match=f"no stored {method} plan"):
+                    lib.stored_plan(method, r["v1"], r["v2"])
         if not r["ok"]:
             continue  # stored as is (checked above); a failed plan's profiles need not be valid profiles
         profiles, status = lib.same_surface_profiles(r["v1"], r["v2"])

@@ -202,12 +202,14 @@ def test_long_ramps_and_chains_match_the_reference(fast, reference, library):
         assert _compare(fast, reference, library, method, 10, 7) > 0
 
 
-def test_stored_same_surface_plan_is_the_plan_the_precompute_job_ran(library, reference):
-    """A same-surface entry's stored plan is read back as the plan (29) gave: re-running its stored profiles on the
-    exact model gives the same plan."""
+def test_stored_plans_are_the_plans_the_precompute_job_ran(library, reference):
+    """A same-surface entry's stored plans are read back as the plans it ran: re-running (29)'s stored profiles, and
+    the ramp of the same pair, on the exact model gives the same plans."""
     for v1, v2 in ((0.30, 0.25), (0.15, 0.30), (0.30, 0.15)):
-        assert library.has_stored_plan("same_surface", v1, v2)
-        assert_same_plan(library.stored_plan("same_surface", v1, v2), reference.plan(v1, v2, method="same_surface"))
+        for method in ("same_surface", "ramp"):
+            assert library.has_stored_plan(method, v1, v2)
+            assert_same_plan(library.stored_plan(method, v1, v2), reference.plan(v1, v2, method=method))
+    assert not library.has_stored_plan("ramp", 0.25, 0.25)  # v1 == v2: run on the tables
 
 
 def test_fast_composition_runs_no_casadi_function(library, monkeypatch):
