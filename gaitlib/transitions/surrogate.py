@@ -1,4 +1,4 @@
-"""Fast evaluation of torques and contact wrench on a fixed surface, for problem (29).
+"""Fast evaluation of torques and contact wrench on a fixed surface, for problem (29) and the library's tables.
 
 On PZ_alpha the state is (q, dq, ddq) = (phi(z1), psi(z1) z2, psi'(z1) z2^2 + psi(z1) dz2) (23), and the
 inverse dynamics and the contact wrench are affine in ddq and quadratic in dq, so
@@ -6,9 +6,11 @@ inverse dynamics and the contact wrench are affine in ddq and quadratic in dq, s
     u = A_u(tau) dz2 + B_u(tau) z2^2 + G_u(tau),   lambda = A_l(tau) dz2 + B_l(tau) z2^2 + G_l(tau)
 
 exactly, with coefficient functions of the phase alone. For a fixed surface they are smooth in tau and are
-interpolated here by Chebyshev series of degree 32 (error ~3e-11 N m on the default robot, against
-torques of ~200 N m). The optimiser of (29) uses the series at its nodes; every plan is then re-evaluated
-with the exact model (:mod:`gaitlib.transitions.plans`), so the surrogate shapes the optimum but never judges it.
+interpolated here by Chebyshev series. The optimiser of (29) uses degree :data:`SURROGATE_DEGREE` = 24 at its
+nodes (measured on the shipped gaits: B_u within 1.3e-4 N m s^2/m^2 on PZ_alpha(0.30), 2.4e-3 on PZ_alpha(0.15),
+i.e. torques within about 1e-5 N m, against torques of ~100 N m); every plan is then re-evaluated with the exact
+model (:mod:`gaitlib.transitions.plans`), so the surrogate shapes the optimum but never judges it. The library's
+tables (:mod:`gaitlib.transitions.tables`) use degree 48, within 3e-13 of the model, and do judge.
 """
 
 from __future__ import annotations

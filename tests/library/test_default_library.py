@@ -90,3 +90,20 @@ def test_shipped_same_surface_entries_are_walkable_only_where_both_orbits_are(li
             ok_pairs += 1
     assert library.same_surface_entry(0.30, 0.25)["ok"] and library.same_surface_entry(0.25, 0.30)["ok"]
     assert ok_pairs >= 1
+
+
+def test_every_shipped_entry_carries_what_composing_needs(library):
+    """Schema 3: every gait and found connection has its surface's table, every same-surface pair its stored plan
+    and ramp, so that no plan the library answers runs the CasADi model (tests/transitions/test_tables.py checks
+    the numbers)."""
+    from gaitlib.transitions.tables import TABLE_DEGREE
+
+    tables = [library.gait(v).table for v in library.speeds] + [
+        library.connection(a, b).table for a, b in library.spec.connection_pairs() if library.has_connection(a, b)]
+    assert all(t is not None and t.series.shape[1] == TABLE_DEGREE + 1 for t in tables)
+    assert max(t.error for t in tables) < 1e-9
+    assert all(library.gait(v).table.orbit(u) is not None for v in library.speeds for u in library.speeds)
+    for v1, v2 in library.spec.same_surface_pairs():
+        for method in ("same_surface", "ramp"):
+            assert library.has_stored_plan(method, v1, v2), (method, v1, v2)
+            assert library.stored_plan(method, v1, v2).n_transition_steps == library.spec.steps
