@@ -5,8 +5,9 @@ concurrent HTTP clients, latency percentiles and throughput.
 
 Scenarios, in one server run:
 - health: GET /v1/health;
-- library plan: POST /v1/plans over every grid pair and method (composed on the first request of each, then
-  answered from the cache; ``benchmarks/bench_compose.py`` times the composed ones alone);
+- library plan, composed: POST /v1/plans once for every grid pair and method, one client (each composed for its
+  request: a cache miss);
+- library plan: the same plans cycled by concurrent clients (answered from the cache);
 - on-demand same-surface: POST /v1/plans with a new off-grid v1 each time (a (29) solve per request), from
   as many clients as the service has solve slots.
 
@@ -204,6 +205,17 @@ def main(argv: list[str] | None = None) -> int:
             return "POST", "/v1/plans", {"v1": a, "v2": b, "method": m}
 
         asyncio.run(_load(base, max(levels), 1.0, health, args.client == "raw"))  # warm the connections
+        # every library plan once, one client: each composed for its request (a cache miss); then cached
+        lat, err = [], 0
+        t0 = time.perf_counter()
+        with httpx.Client(base_url=base, timeout=60) as c:
+            for i in range(len(plans)):
+                _, path, body = plan(i)
+                t = time.perf_counter()
+                ok = c.post(path, json=body).status_code == 200
+                lat.append(time.perf_counter() - t)
+                err += not ok
+        rows[("library plan, composed", 1)] = _row("library plan, composed", 1, lat, err, time.perf_counter() - t0)
         for n in levels:
             for name, make in (("health", health), ("library plan", plan)):
                 lat, err, wall = asyncio.run(_load(base, n, args.seconds, make, args.client == "raw"))

@@ -66,7 +66,7 @@ log = logging.getLogger("service.engine")
 
 PlanKey = tuple[float, float, int, str, str]  # v1, v2, steps, method, chain
 SHUTDOWN_GRACE = 2.0  # [s] worker processes get this long to finish before they are terminated
-SOLVER_NICE = 19  # the solver processes' niceness above the service process's (the lowest priority)
+SOLVER_NICE = 10  # the solver processes' niceness above the service process's
 
 
 class ServiceBusyError(Exception):
