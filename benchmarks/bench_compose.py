@@ -122,7 +122,8 @@ def main() -> None:
             if n != n_lib:
                 continue
             p50, p95, _ = _stats(_time_plans(lib, method, n, recompute=True))
-            print(f"{method:>13} {n:>3} p50 {1e3 * p50:9.2f} ms  p95 {1e3 * p95:9.2f} ms  ({p50 / fast:.0f}x the fast path)")
+            print(f"{method:>13} {n:>3} p50 {1e3 * p50:9.2f} ms  p95 {1e3 * p95:9.2f} ms  "
+                  f"({p50 / fast:.0f}x the fast path)")
     if not args.no_service:
         miss, hit = _service(lib.path, lib)
         for what, ts in (("composed (cache miss)", miss), ("cached (hit)", hit)):

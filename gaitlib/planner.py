@@ -416,8 +416,8 @@ def method_support(library: OrbitLibrary, max_steps: int) -> list[MethodSupport]
     return [
         MethodSupport(
             method="ramp", controller="u1", library_speeds=grid, library_steps=any_steps, on_demand=True,
-            description=f"v_d ramps linearly from v1 to v2 over the N steps on PZ_alpha(v_f = {v_f:g}); stored for grid "
-                        f"pairs v1 != v2 and N = {n}, run on the library's tables for other grid speeds and N",
+            description=f"v_d ramps linearly from v1 to v2 over the N steps on PZ_alpha(v_f = {v_f:g}); stored for "
+                        f"grid pairs v1 != v2 and N = {n}, run on the library's tables for other grid speeds and N",
             on_demand_speeds=f"v1 or v2 off the grid, anywhere in {span}: evaluated on demand"),
         MethodSupport(
             method="same_surface", controller="u2", library_speeds=grid, library_steps=(n,) if n <= max_steps else (),

@@ -6,9 +6,10 @@
   and no warm-up (a library-answered request is never a 503 or a 504). They are cached: plans are deterministic
   given the library, so a repeated request is a dictionary look-up.
 - Plans solved on demand (speeds off the grid; same-surface plans with another N; optimal) run in a *solver*
-  pool of ``max_concurrent_solves`` processes, started by the first such request. A request that finds every slot taken is answered 503 with
-  Retry-After at once, never queued; a request whose plan takes longer than ``solve_timeout`` is answered
-  504, while the solve finishes in the background and its plan is cached for the retry.
+  pool of ``max_concurrent_solves`` processes, started by the first such request. A request that finds every
+  slot taken is answered 503 with Retry-After at once, never queued; a request whose plan takes longer than
+  ``solve_timeout`` is answered 504, while the solve finishes in the background and its plan is cached for the
+  retry.
 
 Why processes and not threads for the solves: gaitlib builds one CasADi/IPOPT solver per problem size and
 shares it (``gaitlib.transitions.same_surface._build29`` is an lru_cache), and two same-surface solves running at

@@ -374,7 +374,8 @@ def _chain_evaluators(gaits: Sequence[Gait], connections: Sequence[ChainLink]) -
 def checked_chain(plan: TransitionPlan, gaits: Sequence[Gait], connections: Sequence[ChainLink]) -> TransitionPlan:
     """A chain composed with ``check=False`` (:func:`chain_plan` of the same gaits and links) with its fine-grid check
     done now, from its steps' predictions: the plan ``chain_plan`` with ``check`` gives."""
-    violations = plan_violations(plan.steps, settings=gaits[0].settings, evaluators=_chain_evaluators(gaits, connections))
+    evaluators = _chain_evaluators(gaits, connections)
+    violations = plan_violations(plan.steps, settings=gaits[0].settings, evaluators=evaluators)
     return dataclasses.replace(plan, violations=violations)
 
 

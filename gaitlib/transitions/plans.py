@@ -41,11 +41,10 @@ from ..parameters import BipedParams
 from ..settings import GaitSettings
 from .tables import SurfaceTable, evaluate_tabulated
 
-__all__ = ["PlanStep", "TransitionPlan", "StepRun", "StepEvaluator", "ExactSurface", "OrbitEntry", "Samples",
-           "EffortSamples", "step_end",
-           "profile_end",
-           "effort_samples", "grid_samples", "run_step", "step_margins", "evaluate_steps", "evaluator_of", "Entries", "run_plan",
-           "run_plans", "plan_violations", "orbit_step", "PlanToRun", "finish_plan", "finish_plans", "improvement"]
+__all__ = ["PlanStep", "TransitionPlan", "StepRun", "StepEvaluator", "ExactSurface", "evaluator_of", "OrbitEntry",
+           "Samples", "EffortSamples", "step_end", "profile_end", "effort_samples", "grid_samples", "run_step",
+           "step_margins", "evaluate_steps", "Entries", "run_plan", "run_plans", "plan_violations", "orbit_step",
+           "PlanToRun", "finish_plan", "finish_plans", "improvement"]
 
 
 @dataclass(frozen=True)
@@ -122,13 +121,6 @@ class ExactSurface:
         if next_surface is None or next_surface == self.surface:
             return self.reset.invariance_residual
         return reset_map(self.model, self.surface, next_surface).invariance_residual
-
-
-def _state(t: np.ndarray, surface: Surface, z2p: float, profile: SpeedProfile, eps: float
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(z1, z2, v_d) at times t (any, including past the profile's duration, where v_d is held)."""
-    z1, z2, vd = _states(np.atleast_1d(np.asarray(t, dtype=float))[None, :], [surface], [profile], [z2p], eps)
-    return z1[0], z2[0], vd[0]
 
 
 def _states(t: np.ndarray, surfaces: Sequence[Surface], profiles: Sequence[SpeedProfile], z2_plus: Sequence[float],

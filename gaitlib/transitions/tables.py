@@ -27,7 +27,7 @@ import dataclasses
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.polynomial import chebyshev as cheb
@@ -168,15 +168,16 @@ class SurfaceTable:
     # ------------------------------------------------------------------------------------- plain data
     def to_record(self) -> dict[str, Any]:
         """The table as JSON-able data (the surface itself is stored beside it by the library)."""
-        return {"h_max": self.h_max, "series": self.series.tolist(), "geometry": self.geometry.tolist(), "delta": self.delta,
-                "landing": self.landing, "impact": self.impact.tolist(), "invariance": self.invariance,
-                "error": self.error, "orbit_z2_plus": self.orbit_z2_plus.tolist(),
+        return {"h_max": self.h_max, "series": self.series.tolist(), "geometry": self.geometry.tolist(),
+                "delta": self.delta, "landing": self.landing, "impact": self.impact.tolist(),
+                "invariance": self.invariance, "error": self.error, "orbit_z2_plus": self.orbit_z2_plus.tolist(),
                 "orbit_period": self.orbit_period.tolist(), "orbit_J1": self.orbit_J1.tolist()}
 
     @classmethod
     def from_record(cls, record: dict[str, Any], surface: Surface, params: BipedParams,
                     orbit_speeds: Sequence[float] = ()) -> SurfaceTable:
-        return cls(surface=surface, params=params, h_max=float(record["h_max"]), series=np.asarray(record["series"], dtype=float),
+        return cls(surface=surface, params=params, h_max=float(record["h_max"]),
+                   series=np.asarray(record["series"], dtype=float),
                    geometry=np.asarray(record["geometry"], dtype=float), delta=float(record["delta"]),
                    landing=float(record["landing"]), impact=np.asarray(record["impact"], dtype=float),
                    invariance=float(record["invariance"]), error=float(record["error"]),
@@ -250,10 +251,10 @@ def tabulate_surface(model: SymbolicModel, surface: Surface, settings: GaitSetti
             continue
         z2p[i], period[i], J1[i] = o.z2_plus, o.period, o.J1
     assert series.shape[0] == N_SERIES
-    table = SurfaceTable(surface=surface, params=model.params, h_max=settings.clearance, series=series, geometry=geometry,
-                         delta=reset.delta, landing=reset.step_length, impact=impact, invariance=invariance,
-                         error=0.0, orbit_speeds=tuple(float(v) for v in orbit_speeds), orbit_z2_plus=z2p,
-                         orbit_period=period, orbit_J1=J1)
+    table = SurfaceTable(surface=surface, params=model.params, h_max=settings.clearance, series=series,
+                         geometry=geometry, delta=reset.delta, landing=reset.step_length, impact=impact,
+                         invariance=invariance, error=0.0, orbit_speeds=tuple(float(v) for v in orbit_speeds),
+                         orbit_z2_plus=z2p, orbit_period=period, orbit_J1=J1)
     return dataclasses.replace(table, error=_table_error(model, table, settings.clearance))
 
 

@@ -20,12 +20,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from gaitlib.constraints import IMPACT_MARGIN_NAMES
 from gaitlib.errors import EntryNotFoundError, LibraryCorruptError, LibraryError, LibraryMismatchError
 from gaitlib.hzd.bezier import BEZIER_DEGREE
 from gaitlib.hzd.outputs import N_OUTPUTS
 from gaitlib.hzd.profiles import PROFILE_DEGREE
 from gaitlib.library.build import solve_connection_entry, solve_gait_entry, solve_same_surface_entry
-from gaitlib.constraints import IMPACT_MARGIN_NAMES
 from gaitlib.library.format import PLAN_STEP_FIELDS, SCHEMA_VERSION, LibrarySpec
 from gaitlib.library.reader import OrbitLibrary
 from gaitlib.library.staging import Staging
@@ -115,7 +115,8 @@ def table_records(draw: st.DrawFn, n_orbits: int) -> dict[str, Any]:
             "geometry": draw(float_list((len(GEOMETRY_MARGINS), TABLE_DEGREE + 1), finite)),
             "impact": draw(float_list((len(IMPACT_MARGIN_NAMES), 2), finite)), "delta": draw(positive),
             "landing": draw(positive), "invariance": draw(positive), "error": draw(positive),
-            "orbit_z2_plus": draw(float_list((n_orbits,), positive)), "orbit_period": draw(float_list((n_orbits,), positive)),
+            "orbit_z2_plus": draw(float_list((n_orbits,), positive)),
+            "orbit_period": draw(float_list((n_orbits,), positive)),
             "orbit_J1": draw(float_list((n_orbits,), positive))}
 
 
