@@ -11,9 +11,10 @@ one of three kinds of function (:mod:`gaitlib.transitions.surrogate` shows why t
   fine-grid judge uses the plain physical conditions, ``slope_weight = 0``), next to the reset (24) z2+ = delta z2-,
   the landing step length and the (N1)/(TR1) residual into the surface the step lands on.
 
-A :class:`SurfaceTable` holds the phase functions as Chebyshev series of degree :data:`TABLE_DEGREE` (measured
-error below 1e-9 N m in the torques and 1e-9 N in the contact margins on the default library, against torques of
-~100 N m; :attr:`SurfaceTable.error` records it per surface), the impact margins as (c, s) with m = c + s z2-, and
+A :class:`SurfaceTable` holds the phase functions as Chebyshev series of degree :data:`TABLE_DEGREE` (within 4e-13
+of the model, relative to each row's scale, on every surface of the shipped library; :attr:`SurfaceTable.error`
+records it per surface), the impact margins as
+(c, s) with m = c + s z2-, and
 for a gait's own surface the orbits O(v, alpha) at the library's grid speeds (z2+, period, J1, as
 :func:`~gaitlib.hzd.orbits.evaluate_orbit` gives them). :func:`tabulate_surface` builds one from the model (the
 precompute job stores them in the library); :class:`SurfaceTable` is a
@@ -36,6 +37,7 @@ from ..constraints import IMPACT_MARGIN_NAMES, PATH_MARGIN_NAMES, constraint_fun
 from ..dynamics.model import SymbolicModel, contact_margins
 from ..errors import InvalidInputError
 from ..hzd.orbits import Orbit, cached_reset, evaluate_orbit, gait_orbit
+from ..hzd.outputs import phase
 from ..hzd.surface import Surface, reset_map
 from ..parameters import BipedParams
 from ..settings import GaitSettings
@@ -48,7 +50,7 @@ if TYPE_CHECKING:
 __all__ = ["TABLE_DEGREE", "GEOMETRY_MARGINS", "SurfaceTable", "TabulatedOrbit", "tabulate_surface", "orbit_on",
            "evaluate_tabulated"]
 
-TABLE_DEGREE = 48  # Chebyshev degree of the tabulated phase functions (error ~1e-10 at 0.15 m/s, see module doc)
+TABLE_DEGREE = 48  # Chebyshev degree of the tabulated phase functions (see the module docstring)
 #: The path margins that depend on the phase alone, in the order of the rows of :attr:`SurfaceTable.geometry`.
 GEOMETRY_MARGINS = PATH_MARGIN_NAMES[5:]
 N_CONTACT = len(PATH_MARGIN_NAMES) - len(GEOMETRY_MARGINS)  # contact margins (D3)-(D5): from lambda
@@ -106,7 +108,7 @@ class SurfaceTable:
     # ------------------------------------------------------------------------------------- evaluation
     def _phase(self, z1: np.ndarray) -> np.ndarray:
         s = self.surface
-        return (np.asarray(z1, dtype=float) - s.z1_plus) / (s.z1_minus - s.z1_plus)  # (16)
+        return np.asarray(phase(np.asarray(z1, dtype=float), s.z1_plus, s.z1_minus))  # (16)
 
     @functools.cached_property
     def _rows(self) -> dict[int, np.ndarray]:
@@ -224,7 +226,7 @@ def _table_error(model: SymbolicModel, table: SurfaceTable, h_max: float) -> flo
 def tabulate_surface(model: SymbolicModel, surface: Surface, settings: GaitSettings, *,
                      lands_on: Surface | None = None, orbit_speeds: Sequence[float] = (),
                      degree: int = TABLE_DEGREE) -> SurfaceTable:
-    """The :class:`SurfaceTable` of ``surface`` (exact model, a few milliseconds).
+    """The :class:`SurfaceTable` of ``surface`` from the exact model (about 10 ms, and 5 ms per orbit).
 
     Args:
         lands_on: the surface the step lands on (default ``surface`` itself: a gait).
@@ -283,16 +285,12 @@ def evaluate_tabulated(effort_tables: Sequence[SurfaceTable], grid_tables: Seque
     if any(t.params != params or t.series.shape[1] != degree + 1 for t in tables):
         raise InvalidInputError("a batch of tables needs one robot and one series degree")
     blocks = [(ts, x) for ts, x in ((effort_tables, efforts), (grid_tables, grids)) if x is not None]
-    bases = []
-    for ts, x in blocks:
-        z1p = np.array([t.surface.z1_plus for t in ts])[:, None]
-        d = np.array([t.surface.z1_minus - t.surface.z1_plus for t in ts])[:, None]
-        bases.append((x[0] - z1p) / d)  # the phase (16), a row per step (or piece)
-    tau = np.concatenate([b.ravel() for b in bases])
-    flat = chebyshev_basis(tau, degree)
-    ends = np.cumsum([0] + [b.size for b in bases])
-    basis = [flat[:, a:e].reshape(degree + 1, *b.shape).transpose(1, 0, 2)
-             for a, e, b in zip(ends[:-1], ends[1:], bases, strict=True)]
+    phases = [phase(x[0], np.array([t.surface.z1_plus for t in ts])[:, None],
+                    np.array([t.surface.z1_minus for t in ts])[:, None]) for ts, x in blocks]  # (16), a row each
+    flat = chebyshev_basis(np.concatenate([tau.ravel() for tau in phases]), degree)
+    ends = np.cumsum([0] + [tau.size for tau in phases])
+    basis = [flat[:, a:e].reshape(degree + 1, *tau.shape).transpose(1, 0, 2)
+             for a, e, tau in zip(ends[:-1], ends[1:], phases, strict=True)]
 
     def affine(ts: Sequence[SurfaceTable], rows: np.ndarray, B: np.ndarray, z2: np.ndarray,
                dz2: np.ndarray) -> np.ndarray:
