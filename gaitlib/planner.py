@@ -1,8 +1,11 @@
 """The planner: composes transition plans from an orbit library (no solving for grid speeds) or, without
 one, from solves made on demand and cached per process. :func:`plan_transition` is its one entry point.
 
-With a library:
-- "ramp" works for any speeds in the library's range (the orbits on PZ_alpha(v_f) are evaluated, not solved);
+With a library (plans it answers are composed in milliseconds, without the CasADi model: read where it stores
+them whole, otherwise run on its tabulated surfaces, :mod:`gaitlib.transitions.tables`; ``recompute=True`` runs
+every step on the exact model instead, the reference the tests compare with):
+- "ramp" works for any speeds in the library's range (the orbits on PZ_alpha(v_f) are evaluated, not solved); it is
+  read for grid pairs with the library's N and v_f, run on the tables for other grid speeds, N or v_f;
 - "same_surface" is read from the library for grid speeds with the library's N and v_f, and solved on demand
   ((29), ~0.1 s) otherwise;
 - "connecting" needs grid speeds: off the grid it is refused with the nearest grid speeds named. Its
@@ -17,7 +20,6 @@ With a library:
 from __future__ import annotations
 
 import dataclasses
-import heapq
 import logging
 from typing import Any
 
@@ -26,7 +28,15 @@ from .library.reader import OrbitLibrary
 from .limits import CHAINS, DEFAULT_SPEED_RANGE, METHODS, SPEED_MATCH, V_F, check_speed, check_steps
 from .parameters import BipedParams
 from .settings import GaitSettings
-from .transitions.connecting import ChainLink, OrbitStep, chain_plan, connection, optimal_gait
+from .transitions.connecting import (
+    ChainLink,
+    OrbitStep,
+    chain_plan,
+    chain_plans,
+    checked_chain,
+    connection,
+    optimal_gait,
+)
 from .transitions.optimal import Envelope, OptimalTransitionProblem, optimal_plan
 from .transitions.plans import TransitionPlan
 from .transitions.ramp import ramp_plan
@@ -47,11 +57,14 @@ class Planner:
         library: the orbit library (or a path to one, opened and verified), or None to solve on demand.
         params, settings: robot and problem; with a library they must match it (default: the library's).
         speed_range: accepted speeds without a library [m/s] (with one: the library's grid range).
+        recompute: with a library, compose every plan the reference way: its stored plans re-run and every step
+            evaluated on the exact CasADi model instead of the library's tables and stored plans (the same plans
+            to round-off, 10-100 times slower; the tests compare the two).
     """
 
     def __init__(self, library: Any = None, *, params: BipedParams | None = None,
                  settings: GaitSettings | None = None,
-                 speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE) -> None:
+                 speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE, recompute: bool = False) -> None:
         if library is not None:
             from pathlib import Path
 
@@ -63,6 +76,7 @@ class Planner:
                 raise InvalidInputError(f"library must be an OrbitLibrary, a path to one, or None; "
                                         f"got {type(library).__name__}")
         self.library = library
+        self.recompute = bool(recompute)
         self._link_cache: dict[float, list[tuple[float, float]]] | None = None
         if library is not None:
             for name, given, stored in (("params", params, library.params), ("settings", settings, library.settings)):
@@ -77,12 +91,14 @@ class Planner:
     # sources
     def gait(self, v: float) -> Any:
         if self.library is not None:
-            return self.library.gait(v)
+            g = self.library.gait(v)
+            return dataclasses.replace(g, table=None) if self.recompute else g
         return optimal_gait(v, self.params, self.settings)
 
     def connection(self, a: float, b: float) -> Any:
         if self.library is not None:
-            return self.library.connection(a, b)
+            c = self.library.connection(a, b)
+            return dataclasses.replace(c, table=None) if self.recompute else c
         return connection(a, b, self.params, self.settings)
 
     def _speed(self, name: str, value: Any) -> float:
@@ -107,7 +123,7 @@ class Planner:
         if self.library is not None and method in ("ramp", "same_surface") and not self.library.on_grid(v_f):
             raise InvalidInputError(f"v_f must be a grid speed of the library {list(self.library.speeds)}, got {v_f}")
         if method == "ramp":
-            return ramp_plan(self.gait(v_f), v1, v2, steps=n)
+            return self._ramp(v1, v2, n, v_f)
         if method == "same_surface":
             return self._same_surface(v1, v2, n, v_f)
         if method == "connecting":
@@ -137,11 +153,22 @@ class Planner:
         best = candidates[chosen]
         return dataclasses.replace(best, warnings=best.warnings + tuple(refused) + (warning,))
 
+    def _ramp(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
+        """u1: read if the library stores it (grid pairs of its N and v_f), else run on the library's tables (or
+        evaluated on the exact model without a library, or with ``recompute``)."""
+        lib = self.library
+        if (lib is not None and not self.recompute and stores_same_surface(lib, v1, v2, n, v_f)
+                and lib.has_stored_plan("ramp", v1, v2)):
+            return lib.stored_plan("ramp", v1, v2)
+        return ramp_plan(self.gait(v_f), v1, v2, steps=n)
+
     def _same_surface(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
         lib = self.library
         if lib is not None and stores_same_surface(lib, v1, v2, n, v_f):
+            if not self.recompute and lib.has_stored_plan("same_surface", v1, v2):
+                return lib.stored_plan("same_surface", v1, v2)
             profiles, status = lib.same_surface_profiles(v1, v2)
-            return same_surface_plan(lib.gait(v_f), v1, v2, profiles, {"same_surface_29": status})
+            return same_surface_plan(self.gait(v_f), v1, v2, profiles, {"same_surface_29": status})
         return SameSurfaceProblem(self.gait(v_f), steps=n).solve(v1, v2)
 
     def _optimal(self, v1: float, v2: float, n: int, envelope: tuple[float, float] | None) -> TransitionPlan:
@@ -208,15 +235,20 @@ class Planner:
         """The step from the orbit at a towards b: beta(a, b), or for a == b one step of O(a, alpha(a))."""
         return self.connection(a, b) if a != b else OrbitStep.of(self.gait(a))
 
-    def _chain(self, speeds: list[float], label: str) -> TransitionPlan:
-        gaits = [self.gait(v) for v in speeds]
-        conns = [self._hop(a, b) for a, b in zip(speeds[:-1], speeds[1:], strict=True)]
-        return dataclasses.replace(chain_plan(gaits, conns), chain=label)
+    def _chain(self, speeds: list[float] | tuple[float, ...], label: str, *, check: bool = True) -> TransitionPlan:
+        gaits, conns = self._chain_parts(speeds)
+        return dataclasses.replace(chain_plan(gaits, conns, check=check), chain=label)
+
+    def _chain_parts(self, speeds: list[float] | tuple[float, ...]) -> tuple[list[Any], list[ChainLink]]:
+        """The gaits at ``speeds`` and the steps between them."""
+        return [self.gait(v) for v in speeds], [self._hop(a, b) for a, b in zip(speeds[:-1], speeds[1:], strict=True)]
 
     def _links(self) -> dict[float, list[tuple[float, float]]]:
         """Every step the library can chain, by the speed it leaves: a -> [(b, effort of the step)], with the
         stored connections beta(a, b) and, for a == b, one step of the orbit O(a, alpha(a)) itself. Computed
         once per planner (the library is read-only)."""
+        if self._link_cache is None and not self.recompute:
+            self._link_cache = self.library.step_efforts()  # the same numbers, read from the stored arrays
         if self._link_cache is None:
             lib = self.library
             mg = self.params.total_mass * self.params.g
@@ -259,13 +291,35 @@ class Planner:
             raise InvalidInputError("chain candidates are chains of an orbit library's stored steps: pass library=...")
         v1, v2, n = self._speed("v1", v1), self._speed("v2", v2), check_steps(steps)
         links = self._links()
+        into: dict[float, list[tuple[float, float]]] = {}  # b -> [(a, effort of the step a -> b)]
+        for a, out in links.items():
+            for b, effort in out:
+                into.setdefault(b, []).append((a, effort))
+        # fewest steps from each speed to v2 (breadth first, backwards): a partial chain that cannot reach v2 in the
+        # steps left is no part of any full chain
+        fewest, frontier = {v2: 0}, [v2]
+        while frontier:
+            reachable = []
+            for b in frontier:
+                for a, _ in into.get(b, ()):
+                    if a not in fewest:
+                        fewest[a] = fewest[b] + 1
+                        reachable.append(a)
+            frontier = reachable
         layer: dict[float, list[tuple[float, tuple[float, ...]]]] = {v1: [(0.0, (v1,))]} if v1 in links else {}
-        for _ in range(n):
+        for k in range(n):
+            left = n - k - 1
             reached: dict[float, list[tuple[float, tuple[float, ...]]]] = {}
-            for a, partial in layer.items():
-                for b, effort in links.get(a, ()):
-                    reached.setdefault(b, []).extend((cost + effort, path + (b,)) for cost, path in partial)
-            layer = {b: heapq.nsmallest(N_EXACT, paths) for b, paths in reached.items()}
+            for b, sources in into.items():
+                if fewest.get(b, n + 1) > left:
+                    continue
+                # every candidate ends with b: ranking them by (summed effort, speeds so far) ranks the extended
+                # chains, so b is appended to the N_EXACT kept only
+                ranked = sorted([(cost + effort, path) for a, effort in sources
+                                 for cost, path in layer.get(a, ())])[:N_EXACT]
+                if ranked:
+                    reached[b] = [(cost, path + (b,)) for cost, path in ranked]
+            layer = reached
         return layer.get(v2, [])
 
     def _best_chain(self, v1: float, v2: float, n: int) -> TransitionPlan:
@@ -282,8 +336,12 @@ class Planner:
                                         "not stored); use method ramp or same_surface")
             raise InvalidInputError(f"steps must be at least {fewest} for a connecting plan {v1} -> {v2} m/s: the "
                                     f"fewest stored connections that join them {where}; got {n}")
-        plans = [self._chain(list(p), "best") for _, p in done]
-        return min(plans, key=lambda pl: pl.J2)
+        # J2 does not depend on the fine-grid check: rank the candidates without it (all run at once), then
+        # check the chosen one
+        parts = [self._chain_parts(p) for _, p in done]
+        plans = chain_plans(parts, check=False)
+        k = min(range(len(plans)), key=lambda i: plans[i].J2)  # the first of least J2
+        return dataclasses.replace(checked_chain(plans[k], *parts[k]), chain="best")
 
 
 def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float | None = None,
@@ -423,7 +481,8 @@ def method_support(library: OrbitLibrary, max_steps: int) -> list[MethodSupport]
     return [
         MethodSupport(
             method="ramp", controller="u1", library_speeds=grid, library_steps=any_steps, on_demand=True,
-            description=f"v_d ramps linearly from v1 to v2 over the N steps on PZ_alpha(v_f = {v_f:g})",
+            description=f"v_d ramps linearly from v1 to v2 over the N steps on PZ_alpha(v_f = {v_f:g}); stored for "
+                        f"grid pairs v1 != v2 and N = {n}, run on the library's tables for other grid speeds and N",
             on_demand_speeds=f"v1 or v2 off the grid, anywhere in {span}: evaluated on demand"),
         MethodSupport(
             method="same_surface", controller="u2", library_speeds=grid, library_steps=(n,) if n <= max_steps else (),

@@ -16,13 +16,14 @@ from .format import LibrarySpec, connection_record, gait_record, optimal_record,
 from .reader import StoredGait
 
 __all__ = ["solve_gait_entry", "solve_connection_entry", "solve_same_surface_entry", "solve_optimal_entry",
-           "stored_gait"]
+           "stored_gait", "gait_entry"]
 
 log = logging.getLogger(__name__)
 
 
 def stored_gait(record: dict[str, Any], spec: LibrarySpec) -> StoredGait:
-    """A gait record as the surface object the transition solvers take."""
+    """A gait record as the surface object the transition solvers take (without its table: the entries are
+    solved and judged on the exact model)."""
     import numpy as np
 
     return StoredGait(
@@ -46,33 +47,57 @@ def grid_optima(spec: LibrarySpec) -> dict[float, GaitSolution]:
 
 
 def solve_gait_entry(spec: LibrarySpec, speed: float) -> dict[str, Any]:
-    """(26) at one grid speed: the best of several starts, smooth along the grid (:func:`grid_optima`)."""
+    """(26) at one grid speed: the best of several starts, smooth along the grid (:func:`grid_optima`), with
+    its surface's table (:func:`gait_entry`)."""
     sol = grid_optima(spec)[speed_key(speed)]
     if not sol.found:
         log.warning("gait at %s m/s not found: %s", speed, sol.reason)
-    return gait_record(sol)
+    return gait_entry(spec, sol)
+
+
+def gait_entry(spec: LibrarySpec, sol: GaitSolution) -> dict[str, Any]:
+    """The library record of a solved gait: :func:`~gaitlib.library.format.gait_record`, with its surface's table
+    and the orbits on it at every grid speed (:func:`~gaitlib.transitions.tables.tabulate_surface`) if found."""
+    from ..dynamics.model import symbolic_model
+    from ..transitions.tables import tabulate_surface
+
+    record = gait_record(sol)
+    if not sol.found:
+        return record
+    table = tabulate_surface(symbolic_model(spec.params), stored_gait(record, spec).surface, spec.settings,
+                             orbit_speeds=spec.speeds)
+    return gait_record(sol, table)
 
 
 def solve_connection_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[str, Any]) -> dict[str, Any]:
-    """(30) from O(v, alpha(v)) onto PZ_alpha(v') (the solver is built once per process)."""
+    """(30) from O(v, alpha(v)) onto PZ_alpha(v') (the solver is built once per process), with the table of the
+    connecting surface if it was found."""
+    from ..dynamics.model import symbolic_model
     from ..transitions.connecting import ConnectingProblem
+    from ..transitions.tables import tabulate_surface
 
-    c = ConnectingProblem(spec.params, spec.settings, spec.options).solve(stored_gait(gait_a, spec),
-                                                                          stored_gait(gait_b, spec))
+    b = stored_gait(gait_b, spec)
+    c = ConnectingProblem(spec.params, spec.settings, spec.options).solve(stored_gait(gait_a, spec), b)
     if not c.found:
         log.warning("connection %s -> %s not found: %s %s", gait_a["speed"], gait_b["speed"], c.status, c.violations)
-    return connection_record(c)
+        return connection_record(c)
+    return connection_record(c, tabulate_surface(symbolic_model(spec.params), c.surface, spec.settings,
+                                                 lands_on=b.surface))
 
 
 def solve_same_surface_entry(spec: LibrarySpec, gait_f: dict[str, Any], v1: float, v2: float) -> dict[str, Any]:
-    """(29) from O(v1, alpha(v_f)) to O(v2, alpha(v_f)) in spec.steps steps."""
+    """(29) from O(v1, alpha(v_f)) to O(v2, alpha(v_f)) in spec.steps steps, and the ramp u1 of the same pair on the
+    same surface (evaluated, a few tens of milliseconds), both plans run on the exact model."""
+    from ..transitions.ramp import ramp_plan
     from ..transitions.same_surface import SameSurfaceProblem
 
-    problem = SameSurfaceProblem(stored_gait(gait_f, spec), steps=spec.steps, options=spec.options)
+    surface = stored_gait(gait_f, spec)
+    problem = SameSurfaceProblem(surface, steps=spec.steps, options=spec.options)
     problem.built  # noqa: B018 -- build (once per process) outside the timed solve
     t0 = time.perf_counter()
     plan = problem.solve(speed_key(v1), speed_key(v2))
-    return same_surface_record(plan, time.perf_counter() - t0)
+    solve_time = time.perf_counter() - t0
+    return same_surface_record(plan, solve_time, ramp_plan(surface, speed_key(v1), speed_key(v2), steps=spec.steps))
 
 
 def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[str, Any]) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""Fast evaluation of torques and contact wrench on a fixed surface, for problem (29).
+"""Fast evaluation of torques and contact wrench on a fixed surface, for problem (29) and the library's tables.
 
 On PZ_alpha the state is (q, dq, ddq) = (phi(z1), psi(z1) z2, psi'(z1) z2^2 + psi(z1) dz2) (23), and the
 inverse dynamics and the contact wrench are affine in ddq and quadratic in dq, so
@@ -6,9 +6,11 @@ inverse dynamics and the contact wrench are affine in ddq and quadratic in dq, s
     u = A_u(tau) dz2 + B_u(tau) z2^2 + G_u(tau),   lambda = A_l(tau) dz2 + B_l(tau) z2^2 + G_l(tau)
 
 exactly, with coefficient functions of the phase alone. For a fixed surface they are smooth in tau and are
-interpolated here by Chebyshev series of degree 32 (error ~3e-11 N m on the default robot, against
-torques of ~200 N m). The optimiser of (29) uses the series at its nodes; every plan is then re-evaluated
-with the exact model (:mod:`gaitlib.transitions.plans`), so the surrogate shapes the optimum but never judges it.
+interpolated here by Chebyshev series. The optimiser of (29) uses degree :data:`SURROGATE_DEGREE` = 24 at its
+nodes (measured on the shipped gaits: B_u within 1.3e-4 N m s^2/m^2 on PZ_alpha(0.30), 2.4e-3 on PZ_alpha(0.15),
+i.e. torques within about 1e-5 N m, against torques of ~100 N m); every plan is then re-evaluated with the exact
+model (:mod:`gaitlib.transitions.plans`), so the surrogate shapes the optimum but never judges it. The library's
+tables (:mod:`gaitlib.transitions.tables`) use degree 48, within 3e-13 of the model, and do judge.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from numpy.polynomial import chebyshev as cheb
 from ..dynamics.model import SymbolicModel
 from ..hzd.surface import Surface, pz_functions
 
-__all__ = ["SURROGATE_DEGREE", "surface_series", "series_eval"]
+__all__ = ["SURROGATE_DEGREE", "N_SERIES", "surface_series", "series_eval", "chebyshev_basis", "torque_and_wrench"]
 
 SURROGATE_DEGREE = 24
 N_SERIES = 3 * (5 + 3)  # (A, B, G) for u (5) and lambda (3)
@@ -48,15 +50,29 @@ def surface_series(model: SymbolicModel, surface: Surface, degree: int = SURROGA
     return np.array([cheb.chebfit(x, values[i], degree) for i in range(values.shape[0])])
 
 
+def chebyshev_basis(tau: Any, degree: int) -> Any:
+    """T_0..T_degree at x = 2 tau - 1 for phases ``tau`` (1 x n SX, or a 1-D numpy array): (degree + 1) x n."""
+    x: Any = 2 * tau - 1
+    if isinstance(x, (ca.SX, ca.MX)):
+        T: list[Any] = [x * 0 + 1, x]
+        for _ in range(2, degree + 1):
+            T.append(2 * x * T[-1] - T[-2])
+        return ca.vertcat(*T)
+    x = np.asarray(x, dtype=float).ravel()
+    basis = np.empty((degree + 1, x.size))
+    basis[0] = 1.0
+    if degree >= 1:
+        basis[1] = x
+    x2 = 2.0 * x
+    for k in range(2, degree + 1):
+        np.multiply(x2, basis[k - 1], out=basis[k])
+        basis[k] -= basis[k - 2]
+    return basis
+
+
 def series_eval(coefficients: Any, tau: Any) -> Any:
     """Evaluate the series at phases ``tau`` (1 x n, SX or numpy): N_SERIES x n."""
-    degree = coefficients.shape[1] - 1
-    x = 2 * tau - 1
-    T = [x * 0 + 1, x]
-    for _ in range(2, degree + 1):
-        T.append(2 * x * T[-1] - T[-2])
-    basis = ca.vertcat(*T) if isinstance(x, (ca.SX, ca.MX)) else np.vstack(T)
-    return coefficients @ basis
+    return coefficients @ chebyshev_basis(tau, coefficients.shape[1] - 1)
 
 
 def torque_and_wrench(series: Any, tau: Any, z2: Any, dz2: Any) -> tuple[Any, Any]:

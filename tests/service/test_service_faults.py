@@ -31,22 +31,31 @@ KILL_GUARD = 60.0  # [s] hang guard: the children of a killed service are gone l
 
 
 def spawned(pid: int) -> dict[int, str]:
-    """The multiprocessing children below ``pid``: uvicorn workers, solver and composer processes."""
+    """The multiprocessing children below ``pid``: uvicorn workers and solver processes."""
     return {p: cmd for p, cmd in descendants(pid).items() if "spawn_main" in cmd}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 def test_sigkilled_service_leaves_no_process_behind(library_path, tmp_path, workers):
-    expected = 2 if workers == 1 else workers * 3  # per uvicorn worker: a composer and one solver process
-    with run_server(library_path, tmp_path, workers=workers, max_concurrent_solves=1, warm_cache="false") as server:
+    # the uvicorn workers (several) and the solver process of the one that solves the first on-demand plan (solver
+    # processes start with the first on-demand solve)
+    expected = 1 if workers == 1 else workers + 1
+    with run_server(library_path, tmp_path, workers=workers, max_concurrent_solves=1, solve_timeout=NO_LIMIT) as server:
         master = server.process.pid
+        assert _same_surface(server, 0.281).status_code == 200
         wait_for(lambda: len(spawned(master)) >= expected, f"{expected} worker processes")
         if workers > 1:  # a worker killed and restarted by uvicorn: its new children must go with the service too
             worker = min(p for p in spawned(master) if _parent(p) == master)
             before = set(spawned(master))
             os.kill(worker, signal.SIGKILL)
-            wait_for(lambda: len(set(spawned(master)) - before) >= 3, "the restarted worker and its children")
+            wait_for(lambda: len(set(spawned(master)) - before) >= 1, "the restarted worker")
+            (new,) = set(spawned(master)) - before
+            for i in range(40):  # on-demand plans until one reaches the new worker and starts its solver process
+                if any(_parent(p) == new for p in spawned(master)):
+                    break
+                assert _same_surface(server, round(0.2815 + 0.0001 * i, 6)).status_code == 200
+            assert any(_parent(p) == new for p in spawned(master)), "no on-demand plan reached the new worker"
         family = descendants(master)
         assert family, "the service has child processes"
         server.process.kill()
@@ -72,7 +81,7 @@ def _same_surface(server, v1: float, steps: int = 3) -> httpx.Response:
 
 @pytest.mark.slow
 def test_solver_cache_keeps_the_least_recently_used_solvers_up_to_its_size(library_path, tmp_path):
-    with run_server(library_path, tmp_path, max_concurrent_solves=1, solver_cache=2, warm_cache="false",
+    with run_server(library_path, tmp_path, max_concurrent_solves=1, solver_cache=2,
                     solve_timeout=NO_LIMIT) as server:
         seen = []
         for i, steps in enumerate((1, 2, 3, 1, 3)):  # a new v1 each time: not answered from the plan cache
@@ -87,7 +96,7 @@ def test_solver_cache_keeps_the_least_recently_used_solvers_up_to_its_size(libra
 
 @pytest.mark.slow
 def test_killed_solver_process_costs_one_request_and_the_next_is_answered(library_path, tmp_path):
-    with run_server(library_path, tmp_path, max_concurrent_solves=1, warm_cache="false",
+    with run_server(library_path, tmp_path, max_concurrent_solves=1,
                     solve_timeout=NO_LIMIT) as server:
         assert _same_surface(server, 0.281).status_code == 200
         # killed while idle: the next request is answered by a new solver process
@@ -164,7 +173,7 @@ def _exchange(base_url: str, data: bytes) -> bytes:
 
 @pytest.mark.slow
 def test_half_sent_request_is_answered_408_and_closed(library_path, tmp_path):
-    with run_server(library_path, tmp_path, request_timeout=1, warm_cache="false") as server:
+    with run_server(library_path, tmp_path, request_timeout=1) as server:
         head = _exchange(server.base_url, b"POST /v1/plans HTTP/1.1\r\nHost: localhost\r\nContent-Ty")
         assert head.startswith(b"HTTP/1.1 408"), head
         body = _exchange(server.base_url, b"POST /v1/plans HTTP/1.1\r\nHost: localhost\r\nContent-Type: "
