@@ -203,7 +203,7 @@ def _plan(planner: Any, v1: float, v2: float, steps: int, method: str, chain: st
         return "error", f"{type(exc).__name__}: {exc}"
     record = plan.to_dict()
     mgd = plan.params.total_mass * plan.params.g * plan.distance
-    stored = _planner.library.stored_verdict(plan) if _planner.library is not None else None
+    stored = planner.library.stored_verdict(plan) if planner.library is not None else None
     record.update(ok=plan.ok, n_transition_steps=plan.n_transition_steps,
                   J2_parts=[s.effort / mgd for s in plan.steps],  # (31) split by step; they sum to J2
                   stored_verdict=stored.to_dict() if stored is not None else None)

@@ -39,7 +39,8 @@ def test_shipped_library_covers_the_default_grid(library):
     assert (spec.max_jump, spec.v_f, spec.steps) == (0.05, 0.30, 3)
     counts = library.attrs["counts"]
     assert counts == {"gaits": 16, "connections": len(spec.connection_pairs()),
-                      "same_surface": len(spec.same_surface_pairs())}
+                      "same_surface": len(spec.same_surface_pairs()), "optimal": len(spec.optimal_pairs())}
+    assert not spec.optimal  # the shipped library is built without optimal transitions (README)
 
 
 def test_every_shipped_gait_was_found(library):
