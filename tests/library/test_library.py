@@ -237,7 +237,8 @@ def test_every_entry_type_round_trips_exactly(contents: Any) -> None:
         lib = OrbitLibrary.open(directory, params=BipedParams(), settings=GaitSettings())
         stored = stored_arrays(directory)
     assert lib.spec == spec
-    assert lib.attrs["counts"] == {"gaits": len(gaits), "connections": len(connections), "same_surface": len(same)}
+    assert lib.attrs["counts"] == {"gaits": len(gaits), "connections": len(connections), "same_surface": len(same),
+                                   "optimal": 0}
     # every field of every record, as stored
     assert_records_stored(stored["gaits"], gaits, GAIT_FIELDS)
     np.testing.assert_array_equal(stored["gaits"]["margins"], [[g["margins"][k] for k in MARGIN_NAMES] for g in gaits])
@@ -351,7 +352,7 @@ def test_empty_entry_groups_round_trip(tmp_path: Path) -> None:
     assert spec.connection_pairs() == []
     made_up_library(tmp_path / "v", spec)
     lib = OrbitLibrary.open(tmp_path / "v")
-    assert lib.attrs["counts"] == {"gaits": 2, "connections": 0, "same_surface": 0}
+    assert lib.attrs["counts"] == {"gaits": 2, "connections": 0, "same_surface": 0, "optimal": 0}
     assert not lib.has_connection(0.2, 0.3)
     with pytest.raises(EntryNotFoundError, match="no same-surface profile"):
         lib.same_surface_profiles(0.2, 0.3)

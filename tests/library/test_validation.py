@@ -148,15 +148,37 @@ def test_verdicts_are_covered_by_the_manifest(validated: tuple[OrbitLibrary, lis
         OrbitLibrary.open(copy)
 
 
-def test_a_library_without_verdicts_says_how_to_get_them(library: OrbitLibrary) -> None:
-    assert library.validation_summary() is None
+def unvalidated_copy(library: OrbitLibrary, directory: Path) -> OrbitLibrary:
+    """A copy of ``library``'s version without its ``validation/`` group, re-sealed (manifest and digest)."""
+    import shutil
+
+    import zarr
+
+    from gaitlib.library.format import attrs_digest, file_manifest
+
+    shutil.copytree(library.path, directory)
+    shutil.rmtree(directory / "validation", ignore_errors=True)
+    root = zarr.open_group(str(directory), mode="r+")
+    attrs = dict(root.attrs)
+    attrs.pop("digest", None)
+    attrs["manifest"] = file_manifest(directory)
+    attrs["digest"] = attrs_digest(attrs)
+    root.attrs.update(attrs)
+    return OrbitLibrary.open(directory)
+
+
+def test_a_library_without_verdicts_says_how_to_get_them(library: OrbitLibrary, tmp_path: Path) -> None:
+    bare = unvalidated_copy(library, tmp_path / "bare")
+    assert bare.validation_summary() is None
     with pytest.raises(EntryNotFoundError, match="built without --validate"):
-        library.verdict(0.30, 0.25, "ramp")
+        bare.verdict(0.30, 0.25, "ramp")
 
 
 def test_an_unvalidated_plan_or_method_is_named(validated: tuple[OrbitLibrary, list[dict]]) -> None:
     lib = validated[0]
     with pytest.raises(EntryNotFoundError, match="no stored verdict of the ramp plan 0.3 -> 0.2 m/s"):
         lib.verdict(0.30, 0.20, "ramp")
-    with pytest.raises(EntryNotFoundError, match="got method 'optimal'"):
-        lib.verdict(0.30, 0.25, "optimal")
+    with pytest.raises(EntryNotFoundError, match="got method 'best'"):
+        lib.verdict(0.30, 0.25, "best")
+    with pytest.raises(EntryNotFoundError, match="no stored verdict of the optimal plan 0.3 -> 0.25 m/s"):
+        lib.verdict(0.30, 0.25, "optimal")  # the library stores no optimal transitions, so none was replayed
