@@ -31,6 +31,7 @@ START_TIMEOUT = 600.0  # [s] hang guard: import, library load and worker spawn (
 HTTP_TIMEOUT = 600.0  # [s] hang guard of every HTTP call of the tests
 WARM_ENDED = ("done", "stopped", "failed")  # warm-up states after which it composes nothing more
 NO_LIMIT = 3600.0  # [s] a solve_timeout no solve reaches: tests about answers, not about 504s
+PORT_ATTEMPTS = 5  # starts of a service whose free port another process took before it listened
 
 
 def build_records(spec: LibrarySpec) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]]]:
@@ -79,35 +80,66 @@ class Server:
 
 @contextmanager
 def run_server(library: Path, log_dir: Path, *, wait_warm: bool = False, **settings: Any) -> Iterator[Server]:
-    """``python -m service`` on a free port; yields once /v1/ready answers; stops it afterwards."""
+    """``python -m service`` on a free port; yields once /v1/ready answers; stops it afterwards.
+
+    The port is free when chosen, but another process (e.g. a service another xdist worker starts, or a client's
+    connection) may take it before the service listens: the service then exits saying the address is in use,
+    and is started again on another port."""
+    for _ in range(PORT_ATTEMPTS):
+        server = _start(library, log_dir, settings)
+        try:
+            listening = _wait_ready(server, wait_warm)
+        except BaseException:
+            _stop(server.process)
+            raise
+        if listening:
+            break
+    else:
+        raise RuntimeError(f"the service found its port taken {PORT_ATTEMPTS} times:\n{server.output()}")
+    try:
+        yield server
+    finally:
+        _stop(server.process)
+
+
+def _start(library: Path, log_dir: Path, settings: dict[str, Any]) -> Server:
     port = free_port()
     log = log_dir / f"service-{port}.log"
     with open(log, "wb") as out:
         proc = subprocess.Popen([sys.executable, "-m", "service", "--port", str(port), "--log-level", "warning"],
                                 env=service_env(library, **settings), stdout=out, stderr=subprocess.STDOUT)
-    server = Server(f"http://127.0.0.1:{port}", proc, log)
-    try:
-        deadline = time.monotonic() + START_TIMEOUT
-        while True:
-            if proc.poll() is not None:
-                raise RuntimeError(f"the service exited with {proc.returncode}:\n{server.output()}")
-            try:
-                r = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT)
-                if r.status_code == 200 and (not wait_warm or r.json()["cache"]["warm_up"] in WARM_ENDED):
-                    break
-            except httpx.HTTPError:
-                pass
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"the service did not become ready in {START_TIMEOUT} s:\n{server.output()}")
-            time.sleep(0.2)
-        yield server
-    finally:
-        proc.terminate()
+    return Server(f"http://127.0.0.1:{port}", proc, log)
+
+
+def _wait_ready(server: Server, wait_warm: bool) -> bool:
+    """Poll /v1/ready until it answers (and the warm-up has ended if ``wait_warm``): True; False if the service
+    exited because its port was taken meanwhile; any other exit, or no answer within START_TIMEOUT, raises."""
+    proc = server.process
+    deadline = time.monotonic() + START_TIMEOUT
+    while True:
+        if proc.poll() is not None:
+            output = server.output()
+            if proc.returncode != 0 and "in use" in output.lower():  # 3: its check, or uvicorn failing to bind
+                return False
+            raise RuntimeError(f"the service exited with {proc.returncode}:\n{output}")
         try:
-            proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
+            r = httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT)
+            if r.status_code == 200 and (not wait_warm or r.json()["cache"]["warm_up"] in WARM_ENDED):
+                return True
+        except httpx.HTTPError:
+            pass
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"the service did not become ready in {START_TIMEOUT} s:\n{server.output()}")
+        time.sleep(0.2)
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> None:
+    proc.terminate()
+    try:
+        proc.wait(timeout=15)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=5)
 
 
 def worker_processes(server: Server) -> list[int]:
