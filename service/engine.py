@@ -14,8 +14,7 @@
 Why processes and not threads for the solves: gaitlib builds one CasADi/IPOPT solver per problem size and
 shares it (``gaitlib.transitions.same_surface._build29`` is an lru_cache), and two same-surface solves running at
 once in two threads of one process crash it (NaNs, then a segmentation fault; measured with casadi 3.8.2). Each
-solver process holds its own solver, and runs at a lower scheduling priority (nice +``SOLVER_NICE``) than the
-service process, so that on a busy machine the milliseconds of a library answer are not queued behind solves.
+solver process holds its own solver.
 
 Which requests are solved on demand the planner decides (:func:`gaitlib.planner.solved_on_demand`).
 """
@@ -67,7 +66,6 @@ log = logging.getLogger("service.engine")
 
 PlanKey = tuple[float, float, int, str, str]  # v1, v2, steps, method, chain
 SHUTDOWN_GRACE = 2.0  # [s] worker processes get this long to finish before they are terminated
-SOLVER_NICE = 10  # the solver processes' niceness above the service process's
 
 
 class ServiceBusyError(Exception):
@@ -117,13 +115,12 @@ class WorkerInit:
 
 
 def _init_worker(init: WorkerInit) -> None:
-    """End with the service (:func:`service.lifetime.die_with_parent`); lower this process's priority below the
-    service's (:data:`SOLVER_NICE`); cap the built solvers; open (and so verify) the library in this worker
-    process; build the (29) solver of the library's N by solving one off-grid plan, so that the first on-demand
-    request does not pay for it (1-15 s)."""
+    """End with the service (:func:`service.lifetime.die_with_parent`); cap the built solvers; open (and so
+    verify) the library in this worker process. The process is started by the on-demand request that needs it,
+    which then builds the solver of its own N (nothing is built in advance: that would cost the same wait for a
+    request of the library's N, and a second solver for any other)."""
     global _planner
     die_with_parent(parent_main_thread=init.parent_main_thread)
-    os.nice(SOLVER_NICE)
     from gaitlib.planner import Planner
     from gaitlib.transitions.solvers import limit_built_solvers
 
@@ -131,11 +128,6 @@ def _init_worker(init: WorkerInit) -> None:
     lib = OrbitLibrary.open(init.version_dir, params=BipedParams.from_dict(init.params),
                             settings=GaitSettings.from_dict(init.settings))
     _planner = Planner(lib)
-    a, b = lib.speeds[0], lib.speeds[1]
-    try:
-        _plan_in_worker(round(0.5 * (a + b), 6), lib.spec.v_f, lib.spec.steps, "same_surface", "equal")
-    except Exception:  # only a preparation: a real request will report the same failure properly
-        log.exception("pre-building the same-surface solver failed")
 
 
 def _ping() -> int:
@@ -486,9 +478,9 @@ class PlanEngine:
     def start(self) -> None:
         """Open for requests (call from inside the running event loop; after :meth:`close`, opens again). Nothing
         is started: library plans are composed on request, and the solver processes start with the first
-        on-demand solve (each imports gaitlib, opens the library and builds the (29) solver of the library's N,
-        seconds of CPU that would otherwise slow down every answer of a freshly started service, most of all with
-        several uvicorn workers on a small machine; the first on-demand request's time limit includes the build,
+        on-demand solves (each imports gaitlib, opens the library and builds the solver of its request's N, seconds
+        of CPU that would otherwise slow down every answer of a freshly started service, most of all with several
+        uvicorn workers on a small machine; the first on-demand request's time limit includes the build,
         ``build_timeout``)."""
         with self._lock:
             self._closed = False
