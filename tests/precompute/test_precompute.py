@@ -34,7 +34,7 @@ from precompute.job import library_lock
 # --- the small grid: 3 gaits, 4 connections (max jump 0.01 m/s), 6 same-surface pairs on v_f = 0.30 ---
 SPEEDS = (0.28, 0.29, 0.30)  # [m/s]
 GRID_ARGS = ["--speeds", "0.28,0.29,0.30", "--max-jump", "0.01", "--v-f", "0.30", "--steps", "3"]
-COUNTS = {"gaits": 3, "connections": 4, "same_surface": 6}
+COUNTS = {"gaits": 3, "connections": 4, "same_surface": 6, "optimal": 0}  # built without --optimal
 N_ENTRIES = sum(COUNTS.values())
 
 # --- tolerances and timing (the time limits guard against hangs; nothing asserts how fast a job is) ---
@@ -227,7 +227,7 @@ def test_signal_at_any_moment_publishes_nothing_and_the_job_resumes(tmp_path: Pa
     published = current_target(out)
     assert published is not None
     lib = OrbitLibrary.open(out)
-    assert lib.attrs["counts"] == {"gaits": 2, "connections": 2, "same_surface": 2}
+    assert lib.attrs["counts"] == {"gaits": 2, "connections": 2, "same_surface": 2, "optimal": 0}
     assert not INTERRUPTED_STATUSES & set(lib.gait_statuses().values())
 
     # 4. a rebuild interrupted in the middle of its first solves: the published library stays current

@@ -27,7 +27,7 @@ from gaitlib.planner import Planner, library_plans
 
 GRID_ARGS = ["--speeds", "0.28,0.29,0.30", "--max-jump", "0.01", "--v-f", "0.30", "--steps", "2"]
 VALIDATE_ARGS = ["--validate", "--validate-steps", "1"]
-VERDICT_COUNTS = {"gait": 3, "ramp": 6, "same_surface": 6, "connecting": 2}
+VERDICT_COUNTS = {"gait": 3, "ramp": 6, "same_surface": 6, "connecting": 2, "optimal": 0}  # no optimal transitions stored, none replayed
 SOLVED_GROUPS = ("gaits", "connections", "same_surface")
 JOB_TIMEOUT = 1800.0  # [s] hang guard of one job (about a minute on an idle 2-core machine)
 POLL = 0.02  # [s]
