@@ -139,7 +139,7 @@ def test_killed_validation_resumes_without_replaying_what_it_staged(
     resumed = run_job(out, "--workers", "1", *VALIDATE_ARGS)
     assert f"reusing {staged} staged verdicts" in resumed.stderr, resumed.stderr
     verdict_table = resumed.stdout[resumed.stdout.index("MuJoCo verdicts"):]
-    rows = re.findall(r"^(gait|ramp|same_surface|connecting)\s+(\d+)\s+\d+\s+\d+\s+\d+\s+(\d+)\s+(\d+)\s",
+    rows = re.findall(r"^(gait|ramp|same_surface|connecting|optimal)\s+(\d+)\s+\d+\s+\d+\s+\d+\s+(\d+)\s+(\d+)\s",
                       verdict_table, re.MULTILINE)
     assert len(rows) == len(VERDICT_COUNTS), resumed.stdout
     assert sum(int(reused) for _, _, reused, _ in rows) == staged, resumed.stdout
