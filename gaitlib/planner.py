@@ -14,7 +14,10 @@ every step on the exact model instead, the reference the tests compare with):
   latter directly. A hop may also stay on an orbit for a step (a -> a: one step of O(a, alpha(a))).
   Candidates are ranked by the stored per-step costs (an exact shortest-path recursion over (speed, steps
   taken): every chain of stored steps is considered) and the best few are re-run as they chain, so the J2
-  returned is the chained one, not a sum of stored numbers.
+  returned is the chained one, not a sum of stored numbers;
+- "optimal" is read from a library built with optimal transitions for grid pairs with its N and envelope (a
+  library written before those plans were stored whole re-runs the entry's stored steps), and solved on demand
+  (tens of seconds) otherwise.
 """
 
 from __future__ import annotations
@@ -172,14 +175,21 @@ class Planner:
         return SameSurfaceProblem(self.gait(v_f), steps=n).solve(v1, v2)
 
     def _optimal(self, v1: float, v2: float, n: int, envelope: tuple[float, float] | None) -> TransitionPlan:
-        """The whole transition optimised as one NLP (:mod:`gaitlib.transitions.optimal`): read from the library
-        where it stores it (:func:`stores_optimal`), else solved on demand from the u3 chain (the equally
-        spaced or least-J2 grid chain, where one exists) and from both end orbits."""
+        """The whole transition optimised as one NLP (:mod:`gaitlib.transitions.optimal`): from the library where
+        it stores it (:func:`stores_optimal`), else solved on demand from the u3 chain (the equally spaced or
+        least-J2 grid chain, where one exists) and from both end orbits.
+
+        From the library the plan is read whole (:meth:`~gaitlib.library.OrbitLibrary.stored_plan`, ~0.1 ms). With
+        ``recompute``, or from a library written before optimal plans were stored whole (its optimal entries hold
+        the transition steps only: :data:`~gaitlib.library.format.LATER_PLANS`), the stored steps are re-run between
+        the end orbits on the exact model and judged on the fine grid (tens of ms): the same plan to round-off."""
         env = self._envelope(envelope)
         env.check("v1", v1)
         env.check("v2", v2)
         lib = self.library
         if lib is not None and stores_optimal(lib, v1, v2, n, (env.lo, env.hi)):
+            if not self.recompute and lib.has_stored_plan("optimal", v1, v2):
+                return lib.stored_plan("optimal", v1, v2)
             transition, info = lib.optimal_steps(v1, v2)
             plan = optimal_plan(self.gait(v1), self.gait(v2), transition, env, info["status"], params=self.params,
                                 settings=self.settings)

@@ -1,11 +1,13 @@
-"""Shared fixtures: the 16-speed sweep of (26) is solved once per test session.
+"""Shared fixtures: the 16-speed sweep of (26) is solved once per test session, and so is the two-speed library
+with optimal transitions (a real precompute job) that the library and service tests read.
 
 Three rules keep the suite independent of the machine's speed, give it a fast path and run it on two cores:
 
 - hypothesis has no deadline and no too-slow health check (on a loaded machine either fails tests that are
   right); the number of examples is what each test says;
-- a test that needs the 16-speed sweep (16 solves of (26), 20 s on an idle machine, minutes on a busy one) is
-  marked ``slow``, so ``pytest -m "not slow"`` skips it; ``pytest`` runs everything;
+- a test that needs the 16-speed sweep (16 solves of (26), 20 s on an idle machine, minutes on a busy one) or the
+  library with optimal transitions (a real job, minutes) is marked ``slow``, so ``pytest -m "not slow"`` skips it;
+  ``pytest`` runs everything;
 - the suite runs on pytest-xdist workers (``addopts`` in pyproject.toml: ``-n 2 --dist loadgroup``). Tests that
   share a module- or session-scoped fixture of this test tree are put in one ``xdist_group``
   (:func:`shared_setup_groups`), so each such fixture is computed once, on one worker, as in a serial run;
@@ -26,6 +28,7 @@ from hypothesis import HealthCheck, settings
 
 from gaitlib import GaitSolution
 from gaitlib.experiments.fig2 import FIG2_SPEEDS
+from gaitlib.library.format import LibrarySpec
 from gaitlib.optimization.sweep import solve_sweep
 from precompute._env import SINGLE_THREAD_ENV
 
@@ -45,7 +48,7 @@ def pytest_configure(config: pytest.Config) -> None:
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
-        if "sweep_solutions" in getattr(item, "fixturenames", ()):
+        if {"sweep_solutions", "optimal_library_path"} & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
     for item, group in shared_setup_groups(items).items():
         item.add_marker(pytest.mark.xdist_group(group))
@@ -98,3 +101,20 @@ def shared_setup_groups(items: list[pytest.Item]) -> dict[pytest.Item, str]:
 def sweep_solutions() -> list[GaitSolution]:
     """(26) at the 16 speeds 0.15..0.30 m/s (default robot and settings), sorted by speed."""
     return solve_sweep(FIG2_SPEEDS)
+
+
+#: The library of :func:`optimal_library_path`: two grid speeds, N = 3, every ordered pair's optimal transition.
+OPTIMAL_LIBRARY_SPEC = LibrarySpec(speeds=(0.29, 0.30), max_jump=0.01, v_f=0.30, steps=3, optimal=True)
+
+
+@pytest.fixture(scope="session")
+def optimal_library_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A library with optimal transitions (:data:`OPTIMAL_LIBRARY_SPEC`) built by the real precompute job, serially
+    (real IPOPT: 2-3 minutes on an idle machine), once per session. Tests using it are slow."""
+    from precompute.job import JobConfig, run_job
+
+    out = tmp_path_factory.mktemp("optimal") / "lib"
+    result = run_job(JobConfig(spec=OPTIMAL_LIBRARY_SPEC, out=out, workers=1))
+    assert result.published, result.failures
+    assert result.counts["optimal"].total == len(OPTIMAL_LIBRARY_SPEC.optimal_pairs())
+    return out

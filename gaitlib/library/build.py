@@ -5,6 +5,7 @@ records too, with their solver status, never exceptions that lose the entry."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import time
@@ -103,7 +104,12 @@ def solve_same_surface_entry(spec: LibrarySpec, gait_f: dict[str, Any], v1: floa
 def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[str, Any]) -> dict[str, Any]:
     """The optimal N = spec.steps transition from O(v1, alpha(v1)) to O(v2, alpha(v2)), in the envelope of the
     grid's range, from both end orbits (:meth:`OptimalTransitionProblem.solve`; the solver is built once per
-    process). A transition that no start makes walkable is recorded with ``ok`` False and its violations."""
+    process). A transition that no start makes walkable is recorded with ``ok`` False and its violations.
+
+    The record's plan is the solve's plan as the library answers it: without the warning in which the solve
+    accounts for its starts (the last of its warnings; the record keeps the kept start, the status, the iterations
+    and the wall time), which is the plan its stored steps re-run to (:func:`~gaitlib.transitions.optimal.optimal_plan`,
+    the path of ``Planner(recompute=True)`` and of libraries without stored optimal plans)."""
     from ..transitions.optimal import Envelope, OptimalTransitionProblem, StartReport
 
     problem = OptimalTransitionProblem(spec.params, spec.settings, steps=spec.steps)
@@ -116,4 +122,5 @@ def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[
     if not plan.ok:
         log.warning("optimal transition %s -> %s not walkable: %s %s", gait_a["speed"], gait_b["speed"],
                     plan.status, sorted(plan.violations)[:5])
-    return optimal_record(plan, wall, sum(r.iterations for r in report))
+    answered = dataclasses.replace(plan, warnings=plan.warnings[:-1])
+    return optimal_record(answered, wall, sum(r.iterations for r in report))

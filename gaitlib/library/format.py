@@ -28,15 +28,22 @@ from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 
 __all__ = ["SCHEMA_VERSION", "LibrarySpec", "gait_record", "connection_record", "same_surface_record", "plan_record",
-           "optimal_record", "PLAN_STEP_FIELDS", "STORED_PLANS"]
+           "optimal_record", "PLAN_STEP_FIELDS", "STORED_PLANS", "LATER_PLANS"]
 FORMAT = "gaitlib-orbit-library"
 SCHEMA_VERSION = 3  # 2: per-file manifest, connections/step_length; 3: surface tables, same_surface/plan,
 # optimal transitions (spec.optimal)
 SPEED_DECIMALS = 6  # speeds are keys: rounded to a micrometre per second
 #: The whole plans a library stores, by the planner's method: (the group of entries keyed by (v1, v2) that holds
-#: them, the subgroup and record field of their :func:`plan_record`). Both are fixed once the pair is: u2's (29)
-#: solution and u1's ramp, on PZ_alpha(v_f) with the library's N, for every ordered pair of distinct grid speeds.
-STORED_PLANS = {"same_surface": ("same_surface", "plan"), "ramp": ("same_surface", "ramp")}
+#: them, the subgroup and record field of their :func:`plan_record`). All are fixed once the pair is: u2's (29)
+#: solution and u1's ramp, on PZ_alpha(v_f) with the library's N, for every ordered pair of distinct grid speeds,
+#: and the optimal transition's plan with the library's N and envelope (a library built with ``spec.optimal``).
+STORED_PLANS = {"same_surface": ("same_surface", "plan"), "ramp": ("same_surface", "ramp"),
+                "optimal": ("optimal", "plan")}
+#: The methods whose stored plans a schema-3 library may lack because its writer predates them: ``optimal/plan``
+#: is written since optimal plans are stored whole, and the libraries written before (the shipped one among them)
+#: have an ``optimal/`` group without it. The reader opens such a library and the planner re-runs its entries'
+#: stored steps instead (the same plan to round-off, tens of milliseconds instead of a read); no schema bump.
+LATER_PLANS = frozenset({"optimal"})
 
 
 def speed_key(v: float) -> float:
@@ -207,9 +214,10 @@ def same_surface_record(plan: Any, solve_time: float = float("nan"), ramp: Any =
 
 
 def optimal_record(plan: Any, solve_time: float = float("nan"), iterations: int = -1) -> dict[str, Any]:
-    """Plain-data record of an optimal-transition :class:`~gaitlib.transitions.plans.TransitionPlan`: the N
-    transition steps' surfaces and v_d profiles (the end orbits are the library's gaits), how it was solved
-    and how it was judged."""
+    """Plain-data record of an optimal-transition :class:`~gaitlib.transitions.plans.TransitionPlan` as the library
+    answers it (:func:`~gaitlib.library.build.solve_optimal_entry`): the N transition steps' surfaces and v_d
+    profiles (the end orbits are the library's gaits), how it was solved and how it was judged, and under
+    ``"plan"`` the whole plan (:func:`plan_record`, N + 2 steps), read back instead of re-running the steps."""
     steps = [s for s in plan.steps if s.role == "transition"]
     return {
         "v1": speed_key(plan.v1), "v2": speed_key(plan.v2), "ok": bool(plan.ok),
@@ -220,7 +228,10 @@ def optimal_record(plan: Any, solve_time: float = float("nan"), iterations: int 
         "z1_minus": [s.surface.z1_minus for s in steps], "profile": [s.profile.coefficients.tolist() for s in steps],
         "duration": [s.profile.duration for s in steps],
         "violations": json.dumps(plan.violations, sort_keys=True, allow_nan=True),
+        "plan": plan_record(plan),
     }
+
+
 #: The per-step predictions a plan record stores (the :class:`~gaitlib.transitions.plans.PlanStep` fields).
 PLAN_STEP_FIELDS = ("z2_plus", "z2_minus", "duration", "effort", "step_length")
 

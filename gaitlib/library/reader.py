@@ -29,6 +29,8 @@ A version directory (also usable on its own, e.g. the library shipped inside the
     optimal/          v1, v2, ok, status, start, J2, final_orbit_residual, envelope (k, 2), alpha (k, N, 4, 7),
                       z1_plus (k, N), z1_minus (k, N), profile (k, N, K+1), duration (k, N), violations (JSON),
                       iterations, solve_time (empty unless spec.optimal)
+      plan/           each entry's whole plan, N + 2 steps, as same_surface/plan/ (absent in libraries written
+                      before optimal plans were stored whole: :data:`~gaitlib.library.format.LATER_PLANS`)
     validation/       optional: one MuJoCo verdict per plan the library answers (gaitlib.library.validation)
 
 Every array carries a crc32c checksum (a flipped byte fails the read); the reader loads and so verifies
@@ -37,7 +39,9 @@ every chunk when it opens, and checks the digest, the schema version and, if ask
 Plans are composed from what is stored, without the CasADi model: the chains of connections and orbit steps and
 the ramps of other N or v_f run on the stored tables, and the plans stored whole
 (:data:`~gaitlib.library.format.STORED_PLANS`: the same-surface plan and the ramp of every pair of the library's
-N and v_f) are read back as the plans they were.
+N and v_f, and the optimal transition of every pair of its N and envelope) are read back as the plans they were.
+A library whose optimal group predates its stored plans is read too; the planner re-runs its optimal entries'
+stored steps (:data:`~gaitlib.library.format.LATER_PLANS`).
 """
 
 from __future__ import annotations
@@ -56,6 +60,7 @@ from ..parameters import BipedParams
 from ..settings import GaitSettings
 from .format import (
     FORMAT,
+    LATER_PLANS,
     PLAN_STEP_FIELDS,
     SCHEMA_VERSION,
     STORED_PLANS,
@@ -240,7 +245,12 @@ class OrbitLibrary:
                 assert isinstance(grp, zarr.Group)  # write_version's layout, which the manifest has just checked
                 data[group] = {name: np.asarray(arr[...]) for name, arr in grp.arrays()}
                 subgroups = ["table"] * (group in TABLE_KINDS) + [s for g, s in STORED_PLANS.values() if g == group]
+                later = {s for m, (g, s) in STORED_PLANS.items() if g == group and m in LATER_PLANS}
                 for sub in subgroups:
+                    if sub in later and sub not in grp:  # its writer predates them (the manifest lists none)
+                        log.info("%s has no %s/%s: written before those plans were stored; they are re-run",
+                                 version_dir, group, sub)
+                        continue
                     sg = grp[sub]
                     assert isinstance(sg, zarr.Group)
                     data[f"{group}/{sub}"] = {name: np.asarray(arr[...]) for name, arr in sg.arrays()}
@@ -370,7 +380,9 @@ class OrbitLibrary:
         return profiles, str(s["status"][i])
 
     def has_stored_plan(self, method: str, v1: float, v2: float) -> bool:
-        """Whether the library stores the whole ``method`` plan v1 -> v2 (:meth:`stored_plan`)."""
+        """Whether the library stores the whole ``method`` plan v1 -> v2 (:meth:`stored_plan`): False for an entry
+        without one, and for a library written before that method's plans were stored
+        (:data:`~gaitlib.library.format.LATER_PLANS`)."""
         where = self._stored(method, v1, v2)
         return where is not None and str(self._data[where[0]]["meta"][where[1]]) != "null"
 
@@ -380,7 +392,7 @@ class OrbitLibrary:
             return None
         group, sub = STORED_PLANS[method]
         i = self._pair_index[group].get((speed_key(v1), speed_key(v2)))
-        return None if i is None else (f"{group}/{sub}", i)
+        return None if i is None or f"{group}/{sub}" not in self._data else (f"{group}/{sub}", i)
 
     def stored_plan(self, method: str, v1: float, v2: float) -> TransitionPlan:
         """The whole ``method`` plan v1 -> v2 the library stores (:data:`~gaitlib.library.format.STORED_PLANS`), read
@@ -397,7 +409,8 @@ class OrbitLibrary:
         where = self._stored(method, v1, v2) if self.has_stored_plan(method, v1, v2) else None
         if where is None:
             raise EntryNotFoundError(f"no stored {method} plan {v1} -> {v2} m/s in the library (stored: "
-                                     f"{', '.join(STORED_PLANS)} plans of pairs of distinct grid speeds)")
+                                     f"{', '.join(STORED_PLANS)} plans of pairs of distinct grid speeds; optimal "
+                                     "ones in libraries built with optimal transitions)")
         p, i = self._data[where[0]], where[1]
         meta = json.loads(str(p["meta"][i]))
         steps = []

@@ -91,11 +91,11 @@ def _put_plans(parent: Any, records: list[dict[str, Any]], n_steps: int, put: An
 
     plans = [r.get(name) for r in records]
     g = parent.create_group(name)
-    for name, shape in (("alpha", (n_steps, N_OUTPUTS, BEZIER_DEGREE + 1)), ("z1_plus", (n_steps,)),
-                        ("z1_minus", (n_steps,)), ("profile", (n_steps, PROFILE_DEGREE + 1)),
-                        ("profile_duration", (n_steps,)), *((f, (n_steps,)) for f in PLAN_STEP_FIELDS),
-                        ("J2", ()), ("final_orbit_residual", ())):
-        put(g, name, _stack_or_nan(plans, name, shape))
+    for field, shape in (("alpha", (n_steps, N_OUTPUTS, BEZIER_DEGREE + 1)), ("z1_plus", (n_steps,)),
+                         ("z1_minus", (n_steps,)), ("profile", (n_steps, PROFILE_DEGREE + 1)),
+                         ("profile_duration", (n_steps,)), *((f, (n_steps,)) for f in PLAN_STEP_FIELDS),
+                         ("J2", ()), ("final_orbit_residual", ())):
+        put(g, field, _stack_or_nan(plans, field, shape))
     put(g, "meta", np.array([canonical_json(p["meta"]) if p is not None else "null" for p in plans], dtype=object))
 
 
@@ -149,9 +149,6 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     put(s, "status", np.array([r["status"] for r in same_surface], dtype=object))
     put(s, "profile", _stack(same_surface, "profile", (spec.steps, PROFILE_DEGREE + 1)))
     put(s, "duration", _stack(same_surface, "duration", (spec.steps,)))
-    for group, sub in STORED_PLANS.values():
-        if group == "same_surface":
-            _put_plans(s, same_surface, spec.steps + 2, put, sub)
 
     optimal = optimal or []
     o = root.create_group("optimal")
@@ -166,6 +163,10 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     put(o, "z1_minus", _stack(optimal, "z1_minus", (spec.steps,)))
     put(o, "profile", _stack(optimal, "profile", (spec.steps, PROFILE_DEGREE + 1)))
     put(o, "duration", _stack(optimal, "duration", (spec.steps,)))
+    entries = {"same_surface": (s, same_surface), "optimal": (o, optimal)}
+    for group, sub in STORED_PLANS.values():  # the whole plans, N + 2 steps each (initial and final orbit steps)
+        parent, records = entries[group]
+        _put_plans(parent, records, spec.steps + 2, put, sub)
 
     attrs: dict[str, Any] = {
         "format": FORMAT,

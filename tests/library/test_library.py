@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 import zarr
+from _libraries import drop_group
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -45,6 +46,8 @@ GAIT_FIELDS = ["speed", "found", "status", "reason", "alpha", "z1_plus", "z1_min
 CONNECTION_FIELDS = ["v", "v_next", "found", "status", "beta", "z1_plus", "z1_minus", "profile", "duration", "J1",
                      "z2_plus", "z2_minus", "tr1_residual", "step_length", "iterations", "solve_time"]
 SAME_SURFACE_FIELDS = ["v1", "v2", "ok", "status", "profile", "duration", "J2", "final_orbit_residual", "solve_time"]
+OPTIMAL_FIELDS = ["v1", "v2", "ok", "status", "start", "J2", "final_orbit_residual", "solve_time", "iterations",
+                  "envelope", "alpha", "z1_plus", "z1_minus", "profile", "duration", "violations"]
 GRID = [0.15, 0.16, 0.2, 0.25, 0.28, 0.29, 0.3]  # [m/s] speeds the made-up libraries pick from
 SMALL_SPEEDS = (0.28, 0.29, 0.30)  # [m/s] the grid of the real solves
 
@@ -121,30 +124,55 @@ def table_records(draw: st.DrawFn, n_orbits: int) -> dict[str, Any]:
 
 
 @st.composite
-def plan_records(draw: st.DrawFn, steps: int) -> dict[str, Any]:
-    """A made-up "plan steps" record (:func:`gaitlib.library.format.plan_record`) of steps + 2 steps."""
+def plan_records(draw: st.DrawFn, steps: int, method: str = "same_surface") -> dict[str, Any]:
+    """A made-up "plan steps" record (:func:`gaitlib.library.format.plan_record`) of steps + 2 steps: a same-surface
+    plan or ramp on v_f (no chain, no envelope), or an optimal transition (its kept start, intermediate speeds and
+    envelope, no v_f)."""
     n = steps + 2
+    if method == "optimal":
+        lo = draw(st.floats(0.05, 0.3))
+        plan_meta = {"status": {"optimal_transition": draw(words)}, "chain": draw(words),
+                     "intermediate_speeds": draw(float_list((steps,), positive)),
+                     "envelope": [lo, lo + draw(st.floats(1e-3, 1.0))], "v_f": None}
+    else:
+        plan_meta = {"status": {"same_surface_29": draw(words)}, "chain": "", "intermediate_speeds": [],
+                     "envelope": None, "v_f": 0.3}
     record = {"alpha": draw(float_list((n, *ALPHA_SHAPE), finite)),
               "z1_plus": draw(float_list((n,), st.floats(-1.0, -1e-3))),
               "z1_minus": draw(float_list((n,), st.floats(1e-3, 1.0))),
               "profile": draw(float_list((n, PROFILE_DEGREE + 1), finite)),
               "profile_duration": draw(float_list((n,), positive)), "J2": draw(any_float),
               "final_orbit_residual": draw(any_float),
-              "meta": {"method": "same_surface", "roles": ["initial_orbit"] + ["transition"] * steps + ["final_orbit"],
-                       "epsilon": [8.0] * n, "status": {"same_surface_29": draw(words)},
+              "meta": {"method": method, "roles": ["initial_orbit"] + ["transition"] * steps + ["final_orbit"],
+                       "epsilon": [8.0] * n,
                        "violations": {f"step{k}.zmp_front": draw(finite) for k in range(draw(st.integers(0, 2)))},
-                       "warnings": draw(st.lists(words, max_size=2)), "chain": "", "intermediate_speeds": [],
-                       "envelope": None, "v_f": 0.3}}
+                       "warnings": draw(st.lists(words, max_size=2)), **plan_meta}}
     record.update({name: draw(float_list((n,), any_float)) for name in PLAN_STEP_FIELDS})
     return record
 
 
 @st.composite
+def optimal_records(draw: st.DrawFn, v1: float, v2: float, steps: int) -> dict[str, Any]:
+    """A made-up optimal transition (:func:`gaitlib.library.format.optimal_record`), with or without its whole plan
+    (a record without one stands for a library written before optimal plans were stored whole)."""
+    rec = {name: draw(any_float) for name in ("J2", "final_orbit_residual", "solve_time")}
+    rec.update(v1=v1, v2=v2, ok=draw(st.booleans()), status=draw(words), start=draw(words), iterations=draw(iterations),
+               envelope=draw(float_list((2,))), alpha=draw(float_list((steps, *ALPHA_SHAPE), finite)),
+               z1_plus=draw(float_list((steps,), st.floats(-1.0, -1e-3))),
+               z1_minus=draw(float_list((steps,), st.floats(1e-3, 1.0))),
+               profile=draw(float_list((steps, PROFILE_DEGREE + 1), finite)),
+               duration=draw(float_list((steps,), positive)),
+               violations=json.dumps({f"step{k}.knee": draw(finite) for k in range(draw(st.integers(0, 2)))}),
+               plan=draw(plan_records(steps, "optimal")) if draw(st.booleans()) else None)
+    return rec
+
+
+@st.composite
 def library_contents(draw: st.DrawFn) -> tuple[LibrarySpec, list[dict[str, Any]], list[dict[str, Any]],
-                                               list[dict[str, Any]]]:
+                                               list[dict[str, Any]], list[dict[str, Any]]]:
     speeds = tuple(sorted(draw(st.lists(st.sampled_from(GRID), min_size=2, max_size=4, unique=True))))
     spec = LibrarySpec(speeds, max_jump=draw(st.sampled_from([0.005, 0.01, 0.05, 0.2])),
-                       v_f=draw(st.sampled_from(speeds)), steps=draw(st.integers(1, 3)))
+                       v_f=draw(st.sampled_from(speeds)), steps=draw(st.integers(1, 3)), optimal=draw(st.booleans()))
     gaits = [draw(gait_records(v)) for v in speeds]
     connections = [draw(connection_records(a, b)) for a, b in spec.connection_pairs() if draw(st.booleans())]
     same = [draw(same_surface_records(a, b, spec.steps)) for a, b in spec.same_surface_pairs() if draw(st.booleans())]
@@ -155,14 +183,15 @@ def library_contents(draw: st.DrawFn) -> tuple[LibrarySpec, list[dict[str, Any]]
     for r in same:
         r["plan"] = draw(plan_records(spec.steps)) if draw(st.booleans()) else None
         r["ramp"] = draw(plan_records(spec.steps)) if draw(st.booleans()) else None
-    return spec, gaits, connections, same
+    optimal = [draw(optimal_records(a, b, spec.steps)) for a, b in spec.optimal_pairs() if draw(st.booleans())]
+    return spec, gaits, connections, same, optimal
 
 
 def stored_arrays(version_dir: Path) -> dict[str, dict[str, np.ndarray]]:
     """Every array of a version, read with zarr itself (not through the library's reader)."""
     root = zarr.open_group(str(version_dir), mode="r")
     return {group: {name: np.asarray(arr[...]) for name, arr in root[group].arrays()}
-            for group in ("gaits", "connections", "same_surface")}
+            for group in ("gaits", "connections", "same_surface", "optimal")}
 
 
 def assert_records_stored(stored: dict[str, np.ndarray], records: list[dict[str, Any]], fields: list[str]) -> None:
@@ -231,14 +260,14 @@ def version_copy(tmp_path: Path) -> Path:
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(contents=library_contents())
 def test_every_entry_type_round_trips_exactly(contents: Any) -> None:
-    spec, gaits, connections, same = contents
+    spec, gaits, connections, same, optimal = contents
     with tempfile.TemporaryDirectory() as tmp:
-        directory = write_version(Path(tmp) / "v", spec, gaits, connections, same)
+        directory = write_version(Path(tmp) / "v", spec, gaits, connections, same, optimal)
         lib = OrbitLibrary.open(directory, params=BipedParams(), settings=GaitSettings())
         stored = stored_arrays(directory)
     assert lib.spec == spec
     assert lib.attrs["counts"] == {"gaits": len(gaits), "connections": len(connections), "same_surface": len(same),
-                                   "optimal": 0}
+                                   "optimal": len(optimal)}
     # every field of every record, as stored
     assert_records_stored(stored["gaits"], gaits, GAIT_FIELDS)
     np.testing.assert_array_equal(stored["gaits"]["margins"], [[g["margins"][k] for k in MARGIN_NAMES] for g in gaits])
@@ -246,6 +275,8 @@ def test_every_entry_type_round_trips_exactly(contents: Any) -> None:
         assert_records_stored(stored["connections"], connections, CONNECTION_FIELDS)
     if same:
         assert_records_stored(stored["same_surface"], same, SAME_SURFACE_FIELDS)
+    if optimal:
+        assert_records_stored(stored["optimal"], optimal, OPTIMAL_FIELDS)
     # and through the reader's API
     assert lib.gait_statuses() == {g["speed"]: g["status"] for g in gaits}
     for g in gaits:
@@ -282,6 +313,19 @@ def test_every_entry_type_round_trips_exactly(contents: Any) -> None:
         assert status == r["status"]
         np.testing.assert_array_equal([p.coefficients for p in profiles], r["profile"])
         np.testing.assert_array_equal([p.duration for p in profiles], r["duration"])
+    for r in optimal:
+        assert lib.has_optimal(r["v1"], r["v2"])
+        assert lib.has_stored_plan("optimal", r["v1"], r["v2"]) == (r["plan"] is not None)
+        if r["plan"] is not None:
+            assert_plan_stored(lib.stored_plan("optimal", r["v1"], r["v2"]), r["plan"])
+        else:
+            with pytest.raises(EntryNotFoundError, match="no stored optimal plan"):
+                lib.stored_plan("optimal", r["v1"], r["v2"])
+        transition, info = lib.optimal_steps(r["v1"], r["v2"])
+        np.testing.assert_array_equal([S.alpha for S, _ in transition], r["alpha"])
+        np.testing.assert_array_equal([prof.coefficients for _, prof in transition], r["profile"])
+        assert (info["status"], info["start"], info["violations"]) == (r["status"], r["start"],
+                                                                       json.loads(r["violations"]))
     # the tables, through the entries that carry them
     for g in gaits:
         if g["found"]:
@@ -309,6 +353,9 @@ def assert_plan_stored(plan: Any, record: dict[str, Any]) -> None:
     assert [s.role for s in plan.steps] == meta["roles"] and plan.method == meta["method"]
     assert (plan.status, plan.violations, list(plan.warnings), plan.v_f) == (
         meta["status"], meta["violations"], meta["warnings"], meta["v_f"])
+    assert (plan.chain, list(plan.intermediate_speeds), [s.epsilon for s in plan.steps]) == (
+        meta["chain"], meta["intermediate_speeds"], meta["epsilon"])
+    assert (list(plan.envelope) if plan.envelope is not None else None) == meta["envelope"]
     np.testing.assert_array_equal([plan.J2, plan.final_orbit_residual], [record["J2"], record["final_orbit_residual"]])
     np.testing.assert_array_equal([s.surface.alpha for s in plan.steps], record["alpha"])
     np.testing.assert_array_equal([s.surface.z1_plus for s in plan.steps], record["z1_plus"])
@@ -378,6 +425,30 @@ def test_missing_chunk_is_refused_as_corrupt(version_copy: Path) -> None:
     with pytest.raises(LibraryCorruptError, match="missing") as err:
         OrbitLibrary.open(version_copy)
     assert chunks[0].relative_to(version_copy).as_posix() in str(err.value)
+
+
+def test_version_without_stored_optimal_plans_opens_and_stores_none(version_copy: Path) -> None:
+    """A version whose writer predates the stored optimal plans (no ``optimal/plan`` group, none in its manifest)
+    is read: its optimal plans, if any, are re-run by the planner (tests/library/test_optimal_entries.py)."""
+    drop_group(version_copy, "optimal/plan", reseal=True)
+    lib = OrbitLibrary.open(version_copy)
+    assert not lib.has_stored_plan("optimal", *SMALL_SPEEDS[:2])
+    assert lib.attrs["counts"]["optimal"] == 0
+
+
+def test_stored_plan_group_missing_from_its_manifest_is_refused_as_corrupt(version_copy: Path) -> None:
+    """A version whose manifest lists ``optimal/plan`` and that lacks it is damaged, not old."""
+    drop_group(version_copy, "optimal/plan", reseal=False)
+    with pytest.raises(LibraryCorruptError, match=r"missing \['optimal/plan/"):
+        OrbitLibrary.open(version_copy)
+
+
+def test_version_without_same_surface_plans_is_refused_as_incomplete(version_copy: Path) -> None:
+    """Only the optimal plans were added to schema 3 later: a version without its same-surface plans is refused
+    even with a manifest that agrees."""
+    drop_group(version_copy, "same_surface/plan", reseal=True)
+    with pytest.raises(LibraryCorruptError, match="is incomplete: missing"):
+        OrbitLibrary.open(version_copy)
 
 
 def test_tampered_array_metadata_is_refused_as_corrupt(version_copy: Path) -> None:

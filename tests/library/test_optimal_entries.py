@@ -1,39 +1,51 @@
 """Optimal transitions stored in the library (``LibrarySpec.optimal``, ``python -m precompute --optimal``).
 
-A real job (serial, real IPOPT) builds a two-speed library with its optimal transitions; the planner then
-answers method "optimal" from it without solving, ``best`` weighs the stored optimal plan, and the policy
-functions say what is stored and what is solved on demand.
+A real job (serial, real IPOPT: the session fixture ``optimal_library_path``) builds a two-speed library with its
+optimal transitions. The planner answers method "optimal" from it by reading the stored plan, which is the plan the
+stored steps re-run to on the exact model (``Planner(recompute=True)``); ``best`` weighs it; a library written
+before optimal plans were stored whole is read, and its optimal plans are re-run; the policy functions say what is
+stored and what is solved on demand.
 """
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _libraries import drop_group
+from _plans import assert_same_plan
 
 from gaitlib.errors import EntryNotFoundError, InvalidInputError
 from gaitlib.hzd.orbits import gait_orbit
 from gaitlib.library.format import LibrarySpec
 from gaitlib.library.reader import OrbitLibrary
-from gaitlib.planner import Planner, method_support, solved_on_demand, stores_optimal
+from gaitlib.planner import Planner, library_plans, method_support, solved_on_demand, stores_optimal
 from gaitlib.transitions.optimal import Envelope
-from precompute.job import JobConfig, run_job
 
 SPEEDS = (0.29, 0.30)
 N = 3
 RECOMPOSE_REL_TOL = 1e-12  # the stored steps re-run give the stored J2 (the same arithmetic)
 MEAN_SPEED_TOL = 1e-6  # [m/s] IPOPT's constraint tolerance on D_k - v T_k >= 0, over T_k ~ 0.5 s
+METHODS = ("ramp", "same_surface", "connecting", "optimal")  # what best weighs in this library
 
 
 @pytest.fixture(scope="module")
-def library(tmp_path_factory: pytest.TempPathFactory) -> OrbitLibrary:
-    out: Path = tmp_path_factory.mktemp("optimal") / "lib"
-    spec = LibrarySpec(speeds=SPEEDS, max_jump=0.01, v_f=0.30, steps=N, optimal=True)
-    result = run_job(JobConfig(spec=spec, out=out, workers=1))
-    assert result.published, result.failures
-    assert result.counts["optimal"].total == 2
-    return OrbitLibrary.open(out)
+def library(optimal_library_path: Path) -> OrbitLibrary:
+    lib = OrbitLibrary.open(optimal_library_path)
+    assert (lib.speeds, lib.spec.steps, lib.spec.optimal) == (SPEEDS, N, True)
+    return lib
+
+
+@pytest.fixture(scope="module")
+def written_before(library: OrbitLibrary, tmp_path_factory: pytest.TempPathFactory) -> OrbitLibrary:
+    """The same library as the writer before optimal plans were stored whole wrote it: its optimal entries hold
+    their transition steps, and the version has no ``optimal/plan`` group (nor manifest entries for one)."""
+    old = tmp_path_factory.mktemp("written_before") / "version"
+    shutil.copytree(library.path, old)
+    drop_group(old, "optimal/plan", reseal=True)
+    return OrbitLibrary.open(old)
 
 
 def test_spec_optimal_must_be_a_bool_and_round_trips() -> None:
@@ -48,6 +60,7 @@ def test_spec_optimal_must_be_a_bool_and_round_trips() -> None:
 
 @pytest.mark.slow
 def test_every_ordered_pair_is_stored_walkable_and_recomposes_to_its_stored_J2(library: OrbitLibrary) -> None:
+    reference = Planner(library, recompute=True)  # the stored steps re-run on the exact model
     for v1, v2 in library.spec.optimal_pairs():
         transition, info = library.optimal_steps(v1, v2)
         assert len(transition) == N
@@ -56,7 +69,7 @@ def test_every_ordered_pair_is_stored_walkable_and_recomposes_to_its_stored_J2(l
         assert info["envelope"] == (0.29, 0.30)
         assert info["violations"] == {}
         assert info["iterations"] > 0
-        plan = Planner(library).plan(v1, v2, steps=N, method="optimal")
+        plan = reference.plan(v1, v2, steps=N, method="optimal")
         assert plan.ok
         assert plan.J2 == pytest.approx(info["J2"], rel=RECOMPOSE_REL_TOL)
         assert plan.envelope == (0.29, 0.30)
@@ -74,6 +87,59 @@ def test_every_ordered_pair_is_stored_walkable_and_recomposes_to_its_stored_J2(l
 
 
 @pytest.mark.slow
+def test_stored_optimal_plan_is_the_plan_its_steps_re_run_to(library: OrbitLibrary) -> None:
+    """The precompute job stores the plan its solve produced; re-running the entry's stored steps between the end
+    orbits on the exact model gives that plan (J2 and efforts within 1e-12 relative, z2+, z2-, durations within
+    1e-12, the same violations, status, chain and ok)."""
+    reference = Planner(library, recompute=True)
+    for v1, v2 in library.spec.optimal_pairs():
+        assert library.has_stored_plan("optimal", v1, v2)
+        stored = library.stored_plan("optimal", v1, v2)
+        _, info = library.optimal_steps(v1, v2)
+        assert (stored.method, stored.n_transition_steps, stored.envelope) == ("optimal", N, library.spec.envelope)
+        assert (stored.J2, stored.ok, stored.chain, stored.status) == (
+            info["J2"], info["ok"], info["start"], {"optimal_transition": info["status"]})
+        assert_same_plan(stored, reference.plan(v1, v2, steps=N, method="optimal"), (v1, v2))
+
+
+@pytest.mark.slow
+def test_optimal_and_best_plans_are_read_without_running_the_model(library: OrbitLibrary,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """The planner answers "optimal" with the stored plan and composes "best" (which weighs it) without evaluating a
+    CasADi Function: every Function call is made to fail."""
+    import casadi as ca
+
+    planner = Planner(library)
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a CasADi Function was called while composing a library plan")
+
+    monkeypatch.setattr(ca.Function, "__call__", refuse)
+    monkeypatch.setattr(ca.Function, "call", refuse)
+    for v1, v2 in library.spec.optimal_pairs():
+        assert_same_plan(planner.plan(v1, v2, steps=N, method="optimal"), library.stored_plan("optimal", v1, v2))
+        assert "optimal: J2=" in planner.plan(v1, v2, steps=N, method="best").warnings[-1]
+
+
+@pytest.mark.slow
+def test_a_library_written_before_optimal_plans_were_stored_whole_re_runs_them(
+        library: OrbitLibrary, written_before: OrbitLibrary) -> None:
+    """Such a library opens (no schema error: the missing group is a later addition, not damage), says it stores
+    no optimal plans whole, and its planner re-runs the stored steps: the same optimal and best plans as the
+    library that stores them."""
+    old, new = Planner(written_before), Planner(library)
+    assert library_plans(written_before) == library_plans(library)
+    for v1, v2 in library.spec.optimal_pairs():
+        assert written_before.has_optimal(v1, v2) and stores_optimal(written_before, v1, v2, N, None)
+        assert not written_before.has_stored_plan("optimal", v1, v2)
+        with pytest.raises(EntryNotFoundError, match=f"no stored optimal plan {v1} -> {v2} m/s"):
+            written_before.stored_plan("optimal", v1, v2)
+        for method in ("optimal", "best"):
+            assert_same_plan(old.plan(v1, v2, steps=N, method=method), new.plan(v1, v2, steps=N, method=method),
+                             (method, v1, v2))
+
+
+@pytest.mark.slow
 def test_policy_says_what_is_stored_and_what_is_solved_on_demand(library: OrbitLibrary) -> None:
     assert stores_optimal(library, 0.29, 0.30, N, None)
     assert stores_optimal(library, 0.29, 0.30, N, (0.29, 0.30))
@@ -82,6 +148,7 @@ def test_policy_says_what_is_stored_and_what_is_solved_on_demand(library: OrbitL
     assert not stores_optimal(library, 0.29, 0.29, N, None)  # v1 == v2 is not stored
     assert not solved_on_demand(library, 0.29, 0.30, N, "optimal")
     assert solved_on_demand(library, 0.29, 0.30, N + 1, "optimal")
+    assert not library.has_stored_plan("optimal", 0.29, 0.29)
     support = {m.method: m for m in method_support(library, 10)}
     assert support["optimal"].library_speeds == SPEEDS
     assert support["optimal"].library_steps == (N,)
@@ -95,8 +162,7 @@ def test_best_weighs_the_stored_optimal_plan(library: OrbitLibrary) -> None:
     planner = Planner(library)
     for v1, v2 in library.spec.optimal_pairs():
         best = planner.plan(v1, v2, steps=N, method="best")
-        candidates = {m: planner.plan(v1, v2, steps=N, method=m)
-                      for m in ("ramp", "same_surface", "connecting", "optimal")}
+        candidates = {m: planner.plan(v1, v2, steps=N, method=m) for m in METHODS}
         walkable = {m: p for m, p in candidates.items() if p.ok}
         chosen = min(walkable, key=lambda m: walkable[m].J2)
         assert best.method == chosen

@@ -1,19 +1,14 @@
 """The library's tabulated surfaces (gaitlib.transitions.tables) against the exact model they stand for, and the
 plans composed from them (and from stored plans) against the reference path, which runs every step on the exact
-CasADi model as before the tables (``Planner(recompute=True)``).
-
-Tolerances (the same plan, to round-off: measured 5e-15 relative at most on the shipped library):
-- J2, every step's effort: relative PLAN_REL; every step's z2+, z2-, duration, step length: absolute PLAN_ABS;
-- the violations: the same constraints, their margins within MARGIN_ABS;
-- method, chain, intermediate speeds, status, warnings, ok: identical.
+CasADi model as before the tables (``Planner(recompute=True)``), compared by ``_plans.assert_same_plan`` (its
+tolerances: the same plan to round-off).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
+from _plans import assert_same_plan
 
 from gaitlib.constraints import impact_margins
 from gaitlib.dynamics.model import symbolic_model
@@ -21,13 +16,10 @@ from gaitlib.hzd.orbits import cached_reset
 from gaitlib.hzd.surface import reset_map
 from gaitlib.library.reader import open_default_library
 from gaitlib.planner import Planner
-from gaitlib.transitions.plans import ExactSurface, TransitionPlan
+from gaitlib.transitions.plans import ExactSurface
 from gaitlib.transitions.tables import evaluate_tabulated, tabulate_surface
 
 TABLE_REL = 1e-9  # a table against the model, relative to each row's scale (torques ~100 N m, forces ~100 N)
-PLAN_REL = 1e-12
-PLAN_ABS = 1e-12  # [m/s], [s], [m]
-MARGIN_ABS = 1e-9  # [N], [m], [rad], ...
 SAMPLE = 9  # the fast suite compares every SAMPLE-th ordered pair of grid speeds; the slow one every pair
 
 
@@ -44,24 +36,6 @@ def fast(library):
 @pytest.fixture(scope="module")
 def reference(library):
     return Planner(library, recompute=True)
-
-
-def assert_same_plan(got: TransitionPlan, want: TransitionPlan, what: object = "") -> None:
-    assert (got.method, got.chain, got.intermediate_speeds, got.status, got.warnings, got.ok, got.v_f) == (
-        want.method, want.chain, want.intermediate_speeds, want.status, want.warnings, want.ok, want.v_f), what
-    assert math.isclose(got.J2, want.J2, rel_tol=PLAN_REL, abs_tol=0.0), (what, got.J2, want.J2)
-    assert abs(got.final_orbit_residual - want.final_orbit_residual) <= PLAN_ABS, what
-    assert got.violations.keys() == want.violations.keys(), (what, got.violations, want.violations)
-    for name, value in want.violations.items():
-        assert abs(got.violations[name] - value) <= MARGIN_ABS, (what, name)
-    assert len(got.steps) == len(want.steps), what
-    for a, b in zip(got.steps, want.steps, strict=True):
-        assert a.role == b.role and a.surface == b.surface and a.epsilon == b.epsilon, what
-        np.testing.assert_allclose(a.profile.coefficients, b.profile.coefficients, rtol=0, atol=PLAN_ABS)
-        assert abs(a.profile.duration - b.profile.duration) <= PLAN_ABS, what
-        for name in ("z2_plus", "z2_minus", "duration", "step_length"):
-            assert abs(getattr(a, name) - getattr(b, name)) <= PLAN_ABS, (what, name)
-        assert math.isclose(a.effort, b.effort, rel_tol=PLAN_REL), (what, a.effort, b.effort)
 
 
 def _pairs(library, method: str, every: int = 1) -> list[tuple[float, float]]:
