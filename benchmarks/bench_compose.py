@@ -1,14 +1,15 @@
 """Composition of library plans: in process, cold, and through the service end to end.
 
-    python benchmarks/bench_compose.py [--library PATH] [--steps 3,1,5,10] [--reference] [--no-service]
+    python benchmarks/bench_compose.py [--library PATH] [--steps 3,1,5,10] [--repeat R] [--reference] [--no-service]
 
-In process: for every method the library answers (ramp, same_surface, connecting, best) and every ordered pair of
-grid speeds, one plan composed by a fresh ``Planner`` on the opened library (no plan cache: nothing composed
-before is reused), timed by itself; printed per method and N: p50, p95 and max. ramp and connecting are timed for
-every N of ``--steps``, same_surface and best for the library's N (other N are solved on demand). ``--reference``
-also times the reference path (``Planner(recompute=True)``: the exact CasADi model, as before the tables) on the
-library's N, and prints the ratio. The first plan of a fresh process (one-off costs included) is timed in a
-subprocess.
+In process: for every method the library answers (ramp, same_surface, connecting, best, and optimal in a library
+built with optimal transitions) and every ordered pair of grid speeds, one plan composed by a fresh ``Planner`` on
+the opened library (no plan cache: nothing composed before is reused), timed by itself, ``--repeat`` times (default
+once; more for a small library); printed per method and N: p50, p95 and max. ramp and connecting are timed for
+every N of ``--steps``, same_surface, best and optimal for the library's N (other N are solved on demand).
+``--reference`` also times the reference path (``Planner(recompute=True)``: the exact CasADi model, as before the
+tables; for optimal, the stored steps re-run, as before its plans were stored) on the library's N, and prints the
+ratio. The first plan of a fresh process (one-off costs included) is timed in a subprocess.
 
 Service: a real ``python -m service`` (one uvicorn worker); every grid pair and method of the library's N is asked
 once (each a cache miss: composed for that request) and then once more (a cache hit); p50 and p95 of each, as the
@@ -38,14 +39,20 @@ METHODS = ("ramp", "same_surface", "connecting", "best")
 GUARD = 300.0  # [s] hang guard of the service's start
 
 
+def _methods(lib: OrbitLibrary) -> tuple[str, ...]:
+    """The methods the library answers at its N: the four, and optimal if it stores optimal transitions."""
+    return METHODS + (("optimal",) if lib.spec.optimal else ())
+
+
 def _pairs(lib: OrbitLibrary, method: str) -> list[tuple[float, float]]:
-    distinct = method in ("same_surface", "best")  # v1 == v2 is solved on demand for these
+    distinct = method in ("same_surface", "best", "optimal")  # v1 == v2 is solved on demand for these
     return [(a, b) for a in lib.speeds for b in lib.speeds if not (distinct and a == b)]
 
 
-def _time_plans(lib: OrbitLibrary, method: str, steps: int, *, recompute: bool = False) -> list[float]:
+def _time_plans(lib: OrbitLibrary, method: str, steps: int, *, recompute: bool = False,
+                repeat: int = 1) -> list[float]:
     out = []
-    for a, b in _pairs(lib, method):
+    for a, b in _pairs(lib, method) * repeat:
         planner = Planner(lib, recompute=recompute)
         t0 = time.perf_counter()
         try:
@@ -61,10 +68,16 @@ def _stats(ts: list[float]) -> tuple[float, float, float]:
     return statistics.median(ts), ts[min(len(ts) - 1, int(0.95 * len(ts)))], ts[-1]
 
 
-def _first_plan_in_a_fresh_process(path: Path) -> float:
+def _first_pair(lib: OrbitLibrary) -> tuple[float, float]:
+    """The pair of the fresh process's first plan: the fastest speed to the one five grid steps below (0.30 -> 0.25
+    m/s on the shipped grid), or to the slowest of a smaller grid."""
+    return lib.speeds[-1], lib.speeds[max(0, len(lib.speeds) - 6)]
+
+
+def _first_plan_in_a_fresh_process(path: Path, pair: tuple[float, float]) -> float:
     code = ("import time; from gaitlib.library.reader import OrbitLibrary; from gaitlib.planner import Planner; "
-            f"lib = OrbitLibrary.open({str(path)!r}); p = Planner(lib); v = lib.speeds; t = time.perf_counter(); "
-            "p.plan(v[-1], v[-6], method='best'); print(time.perf_counter() - t)")
+            f"lib = OrbitLibrary.open({str(path)!r}); p = Planner(lib); t = time.perf_counter(); "
+            f"p.plan({pair[0]!r}, {pair[1]!r}, method='best'); print(time.perf_counter() - t)")
     return float(subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout)
 
 
@@ -75,7 +88,8 @@ def _service(path: Path, lib: OrbitLibrary) -> tuple[list[float], list[float]]:
     base = f"http://127.0.0.1:{port}"
     try:
         wait_ready(base, proc, GUARD)
-        bodies = [{"v1": a, "v2": b, "steps": lib.spec.steps, "method": m} for m in METHODS for a, b in _pairs(lib, m)]
+        bodies = [{"v1": a, "v2": b, "steps": lib.spec.steps, "method": m} for m in _methods(lib)
+                  for a, b in _pairs(lib, m)]
         with httpx.Client(base_url=base, timeout=GUARD) as client:
             client.get("/v1/health")  # open the connection
             timings = []
@@ -98,6 +112,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--library", type=Path, default=default_library_path())
     ap.add_argument("--steps", default=None, help="N to time ramp and connecting at (default: the library's, 1, 5, 10)")
+    ap.add_argument("--repeat", type=int, default=1, help="time every pair this many times (default 1)")
     ap.add_argument("--reference", action="store_true", help="also time the reference path (recompute=True)")
     ap.add_argument("--no-service", action="store_true")
     args = ap.parse_args()
@@ -105,13 +120,14 @@ def main() -> None:
     n_lib = lib.spec.steps
     steps = [int(s) for s in args.steps.split(",")] if args.steps else sorted({n_lib, 1, 5, 10})
     print(f"library {lib.path} ({len(lib.speeds)} speeds, N = {n_lib}); load {os.getloadavg()[0]:.2f} at the start")
-    print(f"first plan (best {lib.speeds[-1]} -> {lib.speeds[-6]}) of a fresh process: "
-          f"{1e3 * _first_plan_in_a_fresh_process(lib.path):.2f} ms")
+    pair = _first_pair(lib)
+    print(f"first plan (best {pair[0]} -> {pair[1]}) of a fresh process: "
+          f"{1e3 * _first_plan_in_a_fresh_process(lib.path, pair):.2f} ms")
     print(f"\n{'method':>13} {'N':>3} {'plans':>6} {'p50 [ms]':>9} {'p95 [ms]':>9} {'max [ms]':>9}  target p50 <= 5 ms")
     rows = []
-    for method in METHODS:
+    for method in _methods(lib):
         for n in (steps if method in ("ramp", "connecting") else [n_lib]):
-            ts = _time_plans(lib, method, n)
+            ts = _time_plans(lib, method, n, repeat=args.repeat)
             p50, p95, worst = _stats(ts)
             rows.append((method, n, p50))
             print(f"{method:>13} {n:>3} {len(ts):>6} {1e3 * p50:>9.2f} {1e3 * p95:>9.2f} {1e3 * worst:>9.2f}  "
@@ -121,7 +137,7 @@ def main() -> None:
         for method, n, fast in rows:
             if n != n_lib:
                 continue
-            p50, p95, _ = _stats(_time_plans(lib, method, n, recompute=True))
+            p50, p95, _ = _stats(_time_plans(lib, method, n, recompute=True, repeat=args.repeat))
             print(f"{method:>13} {n:>3} p50 {1e3 * p50:9.2f} ms  p95 {1e3 * p95:9.2f} ms  "
                   f"({p50 / fast:.0f}x the fast path)")
     if not args.no_service:
