@@ -2,8 +2,8 @@
 ends with the same library and reuses what it had staged; a job interrupted with SIGINT or SIGTERM at any
 moment publishes nothing, stages no solve the signal cut short, exits 130 / 143 and resumes; a reader never
 sees a partial library; a re-run of a finished job with the same spec and code solves nothing and adds no
-version (--rebuild solves it again, --keep N removes old versions); a 2-worker LocalCluster builds the same
-library as the serial run; bad arguments exit 2 naming the flag.
+version (--rebuild solves it again, --keep N removes old versions); bad arguments exit 2 naming the flag. (That a
+2-worker LocalCluster builds the serial run's library, solves and verdicts alike, is tested in test_validate.py.)
 
 The uninterrupted serial run is made once (the module fixture ``reference``, watched by a reader while it
 runs) and shared by the tests that compare against it."""
@@ -39,7 +39,6 @@ N_ENTRIES = sum(COUNTS.values())
 
 # --- tolerances and timing (the time limits guard against hangs; nothing asserts how fast a job is) ---
 RESUME_REL_TOL = 1e-9  # restarted vs uninterrupted serial run (same process kind: expected exact)
-CLUSTER_REL_TOL = 1e-8  # LocalCluster workers vs the serial run (both single-threaded BLAS: expected exact)
 ROUNDOFF_ATOL = 1e-12  # for entries that are zero up to round-off (e.g. alpha_0 of a relabelled output)
 JOB_TIMEOUT = 1800.0  # [s] hang guard of one job on the small grid (about 20 s on an idle 2-core machine)
 POLL = 0.02  # [s] staging / reader polling period
@@ -273,14 +272,6 @@ def test_reader_never_sees_a_partial_library_and_a_rerun_adds_no_identical_versi
     assert "nothing solved, no new version" in again.stdout, again.stdout
     assert sorted(p.name for p in (out / "versions").iterdir()) == [new_version.name], "only the current stays"
     assert OrbitLibrary.open(out).path == new_version
-
-
-# ---------------------------------------------------------------------------------------- cluster
-@pytest.mark.slow
-def test_local_cluster_of_two_workers_builds_the_serial_library(tmp_path: Path, reference: ReferenceRun) -> None:
-    proc = run_job(tmp_path / "lib", "--workers", "2")
-    assert "Dask LocalCluster (2 worker processes x 1 thread)" in proc.stdout
-    assert_same_library(library_arrays(tmp_path / "lib"), reference.arrays, CLUSTER_REL_TOL)
 
 
 # ---------------------------------------------------------------------------------------- arguments
