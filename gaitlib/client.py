@@ -149,15 +149,21 @@ class GaitClient:
         """GET /v1/gaits/{speed}: the stored optimal gait at a grid speed [m/s]."""
         return GaitInfo.from_dict(self._request("GET", f"/v1/gaits/{float(speed)!r}"))
 
-    def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface",
-             chain: str = "equal") -> TransitionPlan:
-        """POST /v1/plans: the transition plan from O(v1) to O(v2) [m/s] in ``steps`` steps."""
-        return TransitionPlan.from_dict(self.plan_json(v1, v2, steps=steps, method=method, chain=chain))
+    def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", chain: str = "equal",
+             envelope: tuple[float, float] | None = None) -> TransitionPlan:
+        """POST /v1/plans: the transition plan from O(v1) to O(v2) [m/s] in ``steps`` steps.
 
-    def plan_json(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface",
-                  chain: str = "equal") -> dict[str, Any]:
+        ``envelope``: for method "optimal", the speed envelope [lo, hi] [m/s] (default: the library's speed
+        range); the plan's ``envelope`` says which was used."""
+        return TransitionPlan.from_dict(self.plan_json(v1, v2, steps=steps, method=method, chain=chain,
+                                                       envelope=envelope))
+
+    def plan_json(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", chain: str = "equal",
+                  envelope: tuple[float, float] | None = None) -> dict[str, Any]:
         """POST /v1/plans as the server's JSON (with its extras: ok, J2_parts, source, ...); nulls become NaN."""
-        body = {"v1": v1, "v2": v2, "steps": steps, "method": method, "chain": chain}
+        body: dict[str, Any] = {"v1": v1, "v2": v2, "steps": steps, "method": method, "chain": chain}
+        if envelope is not None:  # sent only when given: the default is the server's (the library's range)
+            body["envelope"] = list(envelope)
         return _nulls_to_nan(self._request("POST", "/v1/plans", json=body))
 
     def compare(self, v1: float, v2: float, steps: int = 3) -> dict[str, Any]:

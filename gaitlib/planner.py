@@ -114,8 +114,7 @@ class Planner:
              chain: str = "equal", envelope: tuple[float, float] | None = None) -> TransitionPlan:
         """A transition plan; see :func:`plan_transition`."""
         v1, v2 = self._speed("v1", v1), self._speed("v2", v2)
-        if envelope is not None and method != "optimal":
-            raise InvalidInputError(f"envelope applies to method 'optimal' only, got method {method!r}")
+        env = self.request_envelope(method, envelope, v1, v2)
         default_vf = self.library.spec.v_f if self.library is not None else V_F
         v_f = self._speed("v_f", default_vf if v_f is None else v_f)
         n = check_steps(steps)
@@ -132,7 +131,8 @@ class Planner:
         if method == "connecting":
             return self._connecting(v1, v2, n, chain)
         if method == "optimal":
-            return self._optimal(v1, v2, n, envelope)
+            assert env is not None
+            return self._optimal(v1, v2, n, env)
         candidates: dict[str, TransitionPlan] = {}
         refused: list[str] = []
         considered = ["connecting", "ramp", "same_surface"]  # connecting first: it may be refused off the grid
@@ -174,7 +174,7 @@ class Planner:
             return same_surface_plan(self.gait(v_f), v1, v2, profiles, {"same_surface_29": status})
         return SameSurfaceProblem(self.gait(v_f), steps=n).solve(v1, v2)
 
-    def _optimal(self, v1: float, v2: float, n: int, envelope: tuple[float, float] | None) -> TransitionPlan:
+    def _optimal(self, v1: float, v2: float, n: int, env: Envelope) -> TransitionPlan:
         """The whole transition optimised as one NLP (:mod:`gaitlib.transitions.optimal`): from the library where
         it stores it (:func:`stores_optimal`), else solved on demand from the u3 chain (the equally spaced or
         least-J2 grid chain, where one exists) and from both end orbits.
@@ -183,9 +183,6 @@ class Planner:
         ``recompute``, or from a library written before optimal plans were stored whole (its optimal entries hold
         the transition steps only: :data:`~gaitlib.library.format.LATER_PLANS`), the stored steps are re-run between
         the end orbits on the exact model and judged on the fine grid (tens of ms): the same plan to round-off."""
-        env = self._envelope(envelope)
-        env.check("v1", v1)
-        env.check("v2", v2)
         lib = self.library
         if lib is not None and stores_optimal(lib, v1, v2, n, (env.lo, env.hi)):
             if not self.recompute and lib.has_stored_plan("optimal", v1, v2):
@@ -209,15 +206,29 @@ class Planner:
         problem = OptimalTransitionProblem(self.params, self.settings, steps=n)
         return problem.solve(self.gait(v1), self.gait(v2), starts=starts, envelope=env)
 
-    def _envelope(self, envelope: tuple[float, float] | None) -> Envelope:
-        """The requested speed envelope, by default the planner's speed range (the library's grid range)."""
+    def request_envelope(self, method: str, envelope: Any, v1: float, v2: float) -> Envelope | None:
+        """The speed envelope a request plans in: for "optimal" the one given, by default the planner's speed
+        range (the library's grid range), holding both speeds; None for every other method, which takes none.
+
+        Raises:
+            InvalidInputError: an envelope for another method, one that is not two speeds 0 < lo < hi, or one
+                that does not hold v1 and v2.
+        """
+        if method != "optimal":
+            if envelope is not None:
+                raise InvalidInputError(f"envelope applies to method 'optimal' only, got method {method!r}")
+            return None
         if envelope is None:
-            return Envelope(*self.speed_range)
-        try:
-            lo, hi = (float(x) for x in envelope)
-        except (TypeError, ValueError):
-            raise InvalidInputError(f"envelope must be two speeds [lo, hi] in m/s, got {envelope!r}") from None
-        return Envelope(lo, hi)
+            env = Envelope(*self.speed_range)
+        else:
+            try:
+                lo, hi = (float(x) for x in envelope)
+            except (TypeError, ValueError):
+                raise InvalidInputError(f"envelope must be two speeds [lo, hi] in m/s, got {envelope!r}") from None
+            env = Envelope(lo, hi)
+        env.check("v1", v1)
+        env.check("v2", v2)
+        return env
 
     def _connecting(self, v1: float, v2: float, n: int, chain: str) -> TransitionPlan:
         lib = self.library

@@ -38,6 +38,9 @@ DESCRIPTION = """\
 Speed-transition plans for the planar biped of gaitlib (Partial Hybrid Zero Dynamics), composed from a
 precomputed orbit library. Grid speeds are answered from the library; ramp and same-surface plans off the grid
 are solved on demand (bounded: 503/504 with Retry-After); connecting plans need grid speeds (422 otherwise).
+Optimal plans (the whole transition as one NLP) take a speed envelope, by default the library's speed range; a
+library built with optimal transitions answers its grid pairs at its N in that envelope, and every other
+optimal request is solved on demand.
 Errors are JSON `{"detail": ..., "errors": [{"field", "message", "input"}]}`. Read-only.
 """
 
@@ -45,7 +48,8 @@ TAGS = [
     {"name": "health", "description": "Liveness and readiness"},
     {"name": "library", "description": "The loaded orbit library"},
     {"name": "gaits", "description": "Stored optimal gaits (26)"},
-    {"name": "plans", "description": "Transition plans: ramp (u1), same_surface (u2), connecting (u3), best"},
+    {"name": "plans", "description": "Transition plans: ramp (u1), same_surface (u2), connecting (u3), best, "
+                                     "optimal"},
 ]
 
 

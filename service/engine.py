@@ -5,7 +5,8 @@
   (:mod:`gaitlib.transitions.tables`), a few milliseconds and no CasADi, so there is no queue, no time limit
   and no warm-up (a library-answered request is never a 503 or a 504). They are cached: plans are deterministic
   given the library, so a repeated request is a dictionary look-up.
-- Plans solved on demand (speeds off the grid; same-surface plans with another N; optimal) run in a *solver*
+- Plans solved on demand (speeds off the grid; same-surface plans with another N; optimal plans the library does
+  not store, e.g. in another speed envelope than its own) run in a *solver*
   pool of ``max_concurrent_solves`` processes, started by the first such request. A request that finds every
   slot taken is answered 503 with Retry-After at once, never queued; a request whose plan takes longer than
   ``solve_timeout`` is answered 504, while the solve finishes in the background and its plan is cached for the
@@ -64,7 +65,8 @@ __all__ = [
 
 log = logging.getLogger("service.engine")
 
-PlanKey = tuple[float, float, int, str, str]  # v1, v2, steps, method, chain
+# v1, v2, steps, method, chain, envelope (optimal: the [lo, hi] planned in, the default resolved; others: None)
+PlanKey = tuple[float, float, int, str, str, tuple[float, float] | None]
 SHUTDOWN_GRACE = 2.0  # [s] worker processes get this long to finish before they are terminated
 
 
@@ -146,14 +148,15 @@ def _solvers() -> dict[str, Any]:
             "optimal_steps": list(_steps_built.get("optimal", ()))}
 
 
-def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any, dict[str, Any]]:
+def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str,
+                    envelope: tuple[float, float] | None) -> tuple[str, Any, dict[str, Any]]:
     """``Planner.plan`` as plain data: ("ok", record, solvers) or (kind, message, solvers), with
     :func:`_solvers` after it; exceptions never cross the pipe (some gaitlib errors take keyword-only arguments
     and cannot be unpickled)."""
     from gaitlib.transitions.solvers import built_solvers
 
     before = built_solvers()
-    status, payload = _plan(_planner, v1, v2, steps, method, chain)
+    status, payload = _plan(_planner, v1, v2, steps, method, chain, envelope)
     after = built_solvers()
     evicted = False
     for kind, a in after.items():
@@ -179,19 +182,21 @@ def _release_freed_memory() -> None:
         pass
 
 
-def _plan(planner: Any, v1: float, v2: float, steps: int, method: str, chain: str) -> tuple[str, Any]:
+def _plan(planner: Any, v1: float, v2: float, steps: int, method: str, chain: str,
+          envelope: tuple[float, float] | None) -> tuple[str, Any]:
     """``planner.plan`` as ("ok", the plan's record) or (kind of failure, message): the one place that turns a
     plan into what the service sends, for library answers and on-demand solves alike."""
     from gaitlib.errors import InvalidInputError
 
     try:
-        plan = planner.plan(v1, v2, steps=steps, method=method, chain=chain)
+        plan = planner.plan(v1, v2, steps=steps, method=method, chain=chain, envelope=envelope)
     except EntryNotFoundError as exc:
         return "not_found", str(exc.args[0]) if exc.args else str(exc)
     except (InvalidInputError, ValueError) as exc:
         return "invalid", str(exc)
     except Exception as exc:
-        log.exception("planning %s -> %s m/s, steps=%s, method=%s, chain=%s failed", v1, v2, steps, method, chain)
+        log.exception("planning %s -> %s m/s, steps=%s, method=%s, chain=%s, envelope=%s failed", v1, v2, steps,
+                      method, chain, envelope)
         return "error", f"{type(exc).__name__}: {exc}"
     record = plan.to_dict()
     mgd = plan.params.total_mass * plan.params.g * plan.distance
@@ -260,15 +265,32 @@ class PlanEngine:
         check_steps(steps, self.settings.max_steps, where=" (the service's max_steps)")
         return v1, v2
 
+    def request_envelope(self, method: str, envelope: list[float] | tuple[float, float] | None, v1: float,
+                         v2: float) -> tuple[float, float] | None:
+        """The speed envelope the request plans in, by the planner's rule (``Planner.request_envelope``): for
+        optimal the one given or the library's speed range, holding v1 and v2; None for the other methods.
+
+        Raises:
+            InvalidInputError: an envelope with another method, or one that does not hold v1 and v2 (422).
+        """
+        env = self.planner.request_envelope(method, envelope, v1, v2)
+        return None if env is None else (env.lo, env.hi)
+
     @staticmethod
-    def key(v1: float, v2: float, steps: int, method: str, chain: str) -> PlanKey:
-        # chain only matters to plans that chain connecting surfaces
-        return speed_key(v1), speed_key(v2), steps, method, chain if method in ("connecting", "best") else "equal"
+    def key(v1: float, v2: float, steps: int, method: str, chain: str,
+            envelope: tuple[float, float] | None = None) -> PlanKey:
+        # chain only matters to plans that chain connecting surfaces, the envelope only to optimal ones (where the
+        # default is resolved first: a request naming the library's own range is the same plan as one naming none)
+        return (speed_key(v1), speed_key(v2), steps, method, chain if method in ("connecting", "best") else "equal",
+                envelope if method == "optimal" else None)
 
     # -------------------------------------------------------------------------------------- planning
     async def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface",
-                   chain: str = "equal") -> CachedPlan:
+                   chain: str = "equal", envelope: list[float] | tuple[float, float] | None = None) -> CachedPlan:
         """The plan for one request, from the cache, composed from the library, or solved in the solver pool.
+
+        ``envelope`` ([lo, hi] m/s, method optimal only; default the library's speed range): an optimal plan the
+        library stores is read from it in the library's own envelope only, and solved on demand in any other.
 
         Raises:
             InvalidInputError, EntryNotFoundError: the request cannot be planned (422 / 404).
@@ -276,7 +298,8 @@ class PlanEngine:
             WorkerUnavailableError: a worker process died (503). PlanFailedError: a gaitlib fault (500).
         """
         v1, v2 = self.check_request(v1, v2, steps)
-        key = self.key(v1, v2, steps, method, chain)
+        env = self.request_envelope(method, envelope, v1, v2)
+        key = self.key(v1, v2, steps, method, chain, env)
         hit = self._cache_get(key)
         if hit is not None:
             self.hits += 1
@@ -291,7 +314,7 @@ class PlanEngine:
             except InvalidInputError as exc:
                 raise InvalidInputError(f"method 'best' weighs the connecting plan, which is refused here: {exc}"
                                         ) from None
-        if not solved_on_demand(self.library, v1, v2, steps, method):
+        if not solved_on_demand(self.library, v1, v2, steps, method, envelope=env):
             return self._compose(key)
         return await self._get(key)
 
@@ -341,11 +364,12 @@ class PlanEngine:
         try:
             return await asyncio.wait_for(asyncio.shield(task), timeout)
         except TimeoutError:
-            v1, v2, steps, method, chain = key
+            v1, v2, steps, method, chain, env = key
+            inside = f" in the envelope [{env[0]:g}, {env[1]:g}] m/s" if env is not None else ""
             raise SolveTimeoutError(
-                f"the on-demand solve of the {method} plan {v1} -> {v2} m/s in {steps} steps did not finish within "
-                f"{timeout:g} s; it goes on in the background and its plan will be cached: repeat the same request "
-                "in a few seconds", self.settings.retry_after) from None
+                f"the on-demand solve of the {method} plan {v1} -> {v2} m/s in {steps} steps{inside} did not finish "
+                f"within {timeout:g} s; it goes on in the background and its plan will be cached: repeat the same "
+                "request in a few seconds", self.settings.retry_after) from None
 
     def _take_slot(self) -> None:
         """Reserve a solver process, or raise 503."""

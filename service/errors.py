@@ -34,14 +34,14 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from gaitlib.errors import EntryNotFoundError, InvalidInputError
 
 from .engine import PlanFailedError, ServiceBusyError, SolveTimeoutError, WorkerUnavailableError
-from .schemas import MAX_VALIDATE_STEPS, ErrorPublic, FieldErrorPublic
+from .schemas import ENVELOPE_RULE, MAX_VALIDATE_STEPS, ErrorPublic, FieldErrorPublic
 
 __all__ = ["install_error_handlers", "BodySizeLimit", "error_responses", "allowed_values"]
 
 log = logging.getLogger("service.errors")
 
 MAX_INPUT_REPR = 80
-KNOWN_FIELDS = ("v1", "v2", "steps", "method", "chain", "speed", "v_f", "plan")
+KNOWN_FIELDS = ("v1", "v2", "steps", "method", "chain", "envelope", "speed", "v_f", "plan")
 
 
 def _error(status: int, detail: str, errors: list[FieldErrorPublic] | None = None,
@@ -63,6 +63,7 @@ def allowed_values(app: FastAPI) -> dict[str, str]:
     speed = f"a finite number in [{lo:g}, {hi:g}] m/s (the library's speed range)"
     return {"v1": speed, "v2": speed, "steps": f"an integer in [1, {app.state.settings.max_steps}]",
             "method": "one of " + ", ".join(METHODS), "chain": "one of " + ", ".join(CHAINS),
+            "envelope": f"{ENVELOPE_RULE} (default: the library's speed range [{lo:g}, {hi:g}] m/s)",
             "speed": "a finite number [m/s]", "body": "a JSON object"}
 
 
@@ -93,11 +94,12 @@ async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
         parts = loc[1:] if loc and loc[0] in ("body", "path", "query", "header") else loc
         field = ".".join(parts) or "body"
         message = str(e.get("msg", "invalid"))
-        if field in allowed:
-            message += f"; allowed: {allowed[field]}"
+        whole = parts[0] if parts else field  # envelope.0: the first speed of the envelope
+        if whole in allowed and e.get("type") != "extra_forbidden":
+            message += f"; allowed: {allowed[whole]}"
         if e.get("type") == "extra_forbidden":
             fields = ("v1", "v2", "steps") if request.url.path.endswith("/compare") else ("plan", "steps") if (
-                validating) else ("v1", "v2", "steps", "method", "chain")
+                validating) else ("v1", "v2", "steps", "method", "chain", "envelope")
             message += "; allowed fields: " + ", ".join(fields)
         out.append(FieldErrorPublic(field=field, message=message,
                                     input=None if e.get("type") == "missing" else _short(e.get("input"))))

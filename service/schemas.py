@@ -11,9 +11,10 @@ import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
 
 from gaitlib.limits import CHAINS, MAX_STEPS, METHODS
+from gaitlib.transitions.optimal import Envelope
 
 __all__ = [
     "Method",
@@ -42,6 +43,7 @@ __all__ = [
     "VerdictTolerancesPublic",
     "VerdictPublic",
     "MAX_VALIDATE_STEPS",
+    "ENVELOPE_RULE",
     "plain",
 ]
 
@@ -65,6 +67,10 @@ def _integral(value: Any) -> Any:
         return int(value)
     return value
 
+
+EnvelopeSpeed = Annotated[float, Field(gt=0, allow_inf_nan=False, description="[m/s], finite and > 0")]
+RequestEnvelope = Annotated[list[EnvelopeSpeed], Field(min_length=2, max_length=2)]
+ENVELOPE_RULE = "two finite speeds [lo, hi] with 0 < lo < hi m/s, holding v1 and v2, with method optimal only"
 
 RequestSteps = Annotated[int, BeforeValidator(_integral),
                          Field(ge=1, le=MAX_STEPS, description="N, the number of transition steps (at most the "
@@ -295,21 +301,41 @@ class PlanRequest(BaseModel):
     """A transition from O(v1) to O(v2) in ``steps`` steps with one method."""
 
     model_config = ConfigDict(**_STRICT, json_schema_extra={"examples": [
-        {"v1": 0.28, "v2": 0.30, "steps": 3, "method": "same_surface", "chain": "equal"}]})
+        {"v1": 0.28, "v2": 0.30, "steps": 3, "method": "same_surface", "chain": "equal"},
+        {"v1": 0.28, "v2": 0.30, "steps": 3, "method": "optimal", "envelope": [0.25, 0.35]}]})
 
     v1: RequestSpeed
     v2: RequestSpeed
     steps: RequestSteps = 3
     method: Method = Field(default="same_surface", description="ramp (u1), same_surface (u2, (29)), connecting "
-                                                                "(u3, chained (30)), best (least J2 of those three) "
-                                                                "or optimal (the whole transition as one NLP, solved "
-                                                                "on demand: tens of seconds)")
+                                                                "(u3, chained (30)), best (least J2 of those three "
+                                                                "and of the optimal plan where the library stores it, "
+                                                                "in the library's envelope) or optimal (the whole "
+                                                                "transition as one NLP: read from a library built "
+                                                                "with optimal transitions for its N and envelope, "
+                                                                "else solved on demand, tens of seconds)")
     chain: Chain = Field(default="equal", description="connecting: equally spaced intermediate speeds (equal) "
                                                       "or the grid chain of least J2 (best)")
+    envelope: RequestEnvelope | None = Field(
+        default=None, description="method optimal only: [lo, hi] [m/s] bounding each transition step's v_d and "
+                                  "mean speed; 0 < lo < hi, holding v1 and v2, and may be narrower or wider than "
+                                  "the library's range. Default (null): the library's speed range (GET "
+                                  "/v1/library: speed_range), the envelope of its stored optimal plans; any "
+                                  "other envelope is solved on demand. The plan's envelope says which was used")
+
+    @field_validator("envelope")
+    @classmethod
+    def _envelope_is_an_interval(cls, value: list[float] | None) -> list[float] | None:
+        """lo < hi (gaitlib's :class:`~gaitlib.transitions.optimal.Envelope` judges it, with its message)."""
+        if value is not None:
+            Envelope(*value)
+        return value
 
 
 class CompareRequest(BaseModel):
-    """The same transition planned with every method."""
+    """The same transition planned with every method but optimal. Its best weighs the optimal plan where the
+    library stores it, in the library's own envelope (the default of POST /v1/plans); a comparison takes no
+    envelope (POST /v1/plans with method optimal does)."""
 
     model_config = ConfigDict(**_STRICT, json_schema_extra={"examples": [{"v1": 0.28, "v2": 0.30, "steps": 3}]})
 
@@ -358,6 +384,9 @@ class PlanPublic(BaseModel):
     requested_method: Method
     chain: str = Field(description="connecting plans: the chain used (equal or best); empty otherwise")
     v_f: float | None = Field(description="the speed whose surface carries ramp / same-surface plans [m/s]")
+    envelope: Annotated[list[float], Field(min_length=2, max_length=2)] | None = Field(
+        default=None, description="optimal plans: the speed envelope [lo, hi] [m/s] the plan kept to (the "
+                                  "request's, or the library's speed range by default); null for other methods")
     J2: Num = Field(description="the predicted index (31)")
     J2_parts: list[Num] = Field(description="each step's share of J2: effort_k / (m g d_total); they sum to J2")
     ok: bool = Field(description="every solve converged and every constraint holds on the fine grid")
@@ -378,7 +407,8 @@ class PlanPublic(BaseModel):
 
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "v1": 0.28, "v2": 0.3, "method": "same_surface", "requested_method": "same_surface", "chain": "",
-        "v_f": 0.3, "J2": 1.1548, "J2_parts": [0.2, 0.25, 0.25, 0.25, 0.2048], "ok": True, "violations": {},
+        "v_f": 0.3, "envelope": None, "J2": 1.1548, "J2_parts": [0.2, 0.25, 0.25, 0.25, 0.2048], "ok": True,
+        "violations": {},
         "warnings": [], "status": {"same_surface_29": "Solve_Succeeded"}, "final_orbit_residual": 1e-12,
         "intermediate_speeds": [], "n_transition_steps": 3, "distance": 1.0, "duration": 3.5,
         "params": {"name": "default"},

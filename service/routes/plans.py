@@ -26,8 +26,12 @@ async def create_plan(body: PlanRequest, engine: EngineDep) -> Response:
 
     Grid speeds are answered from the library (cached); ramp and same_surface off the grid are solved on
     demand (bounded in time and concurrency: 503/504 with Retry-After); connecting off the grid is refused (422).
+    optimal takes an ``envelope`` [lo, hi] (default: the library's speed range; another method given one is a
+    422): a library built with optimal transitions answers its grid pairs at its N in its own envelope, and every
+    other optimal request is solved on demand. The plan's ``envelope`` says which envelope was used.
     """
-    entry = await engine.plan(body.v1, body.v2, steps=body.steps, method=body.method, chain=body.chain)
+    entry = await engine.plan(body.v1, body.v2, steps=body.steps, method=body.method, chain=body.chain,
+                              envelope=body.envelope)
     return Response(content=entry.body, media_type="application/json")
 
 
@@ -35,7 +39,8 @@ async def create_plan(body: PlanRequest, engine: EngineDep) -> Response:
 async def compare(body: CompareRequest, engine: EngineDep) -> ComparePublic:
     """ramp (u1), same_surface (u2), connecting (u3) and best for one transition, with the seed's improvement
     percentages 100 (J2(u1) - J2(u2)) / J2(u1) and 100 (J2(u2) - J2(u3)) / J2(u2). A method that cannot plan
-    it (connecting off the grid) is listed as unavailable with the reason."""
+    it (connecting off the grid) is listed as unavailable with the reason. best weighs the optimal plan where
+    the library stores it, in the library's envelope (the default): a comparison takes no envelope."""
     engine.check_request(body.v1, body.v2, body.steps)
     rows: list[MethodComparisonPublic] = []
     J2: dict[str, float | None] = {}

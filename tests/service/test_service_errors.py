@@ -188,5 +188,46 @@ def test_openapi_declares_errors_and_examples(server):
     assert "Retry-After" in responses["503"]["headers"]
     schemas = spec["components"]["schemas"]
     assert schemas["PlanRequest"]["properties"]["v1"]["minimum"] == 0.28
+    envelope = next(s for s in schemas["PlanRequest"]["properties"]["envelope"]["anyOf"] if s["type"] == "array")
+    assert (envelope["minItems"], envelope["maxItems"], envelope["items"]["exclusiveMinimum"]) == (2, 2, 0)
+    assert {"array", "null"} == {s["type"] for s in schemas["PlanPublic"]["properties"]["envelope"]["anyOf"]}
+    assert "envelope" in schemas["CompareRequest"]["description"]  # it says which envelope its best weighs
     for name in ("PlanRequest", "PlanPublic", "ComparePublic", "LibraryPublic", "GaitPublic", "ErrorPublic"):
         assert schemas[name].get("examples"), name
+
+
+@pytest.mark.parametrize(("envelope", "field", "shown"), [
+    ("[0.30, 0.28]", "envelope", "[0.3, 0.28]"), ("[0.28, 0.28]", "envelope", "[0.28, 0.28]"),
+    ("[0, 0.30]", "envelope.0", "0"), ("[-0.1, 0.30]", "envelope.0", "-0.1"), ("[0.28, Infinity]", "envelope.1", "inf"),
+    ("[NaN, 0.30]", "envelope.0", "nan"), ("[0.28]", "envelope", "[0.28]"), ("[0.2, 0.3, 0.4]", "envelope", "[0.2"),
+    ('"0.28-0.30"', "envelope", "'0.28-0.30'"), ('[0.28, "0.30"]', "envelope.1", "'0.30'"),
+])
+def test_envelope_that_is_not_two_finite_positive_increasing_speeds_is_422(server, envelope, field, shown):
+    r = _post(server, "/v1/plans", f'{{"v1": 0.28, "v2": 0.30, "method": "optimal", "envelope": {envelope}}}')
+    assert r.status_code == 422, r.text
+    detail = _detail(r)
+    assert [e["field"] for e in r.json()["errors"]] == [field], r.json()
+    assert "0 < lo < hi" in detail and shown in detail, detail
+
+
+def test_envelope_that_does_not_hold_both_speeds_is_422_naming_speed_envelope_and_value(client):
+    with pytest.raises(GaitServiceInputError) as exc:
+        client.plan(0.28, 0.30, method="optimal", envelope=(0.25, 0.29))
+    assert exc.value.status_code == 422
+    assert exc.value.message == "v2 = 0.3 m/s is outside the speed envelope [0.25, 0.29] m/s"
+
+
+@pytest.mark.parametrize("method", ["ramp", "same_surface", "connecting", "best"])
+def test_envelope_with_another_method_than_optimal_is_422_naming_it(client, method):
+    """As in process (``Planner.plan`` raises the same message): the envelope bounds the optimal NLP only."""
+    with pytest.raises(GaitServiceInputError) as exc:
+        client.plan(0.28, 0.30, method=method, envelope=(0.28, 0.30))
+    assert exc.value.status_code == 422
+    assert exc.value.message == f"envelope applies to method 'optimal' only, got method '{method}'"
+    assert [e["field"] for e in exc.value.errors] == ["envelope"]
+
+
+def test_compare_takes_no_envelope(server):
+    r = _post(server, "/v1/compare", '{"v1": 0.28, "v2": 0.30, "envelope": [0.25, 0.35]}')
+    assert r.status_code == 422, r.text
+    assert r.json()["errors"][0]["field"] == "envelope" and "allowed fields: v1, v2, steps" in _detail(r)

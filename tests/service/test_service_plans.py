@@ -70,6 +70,7 @@ def test_library_plan_equals_in_process_planner(client, planner, method):
 def test_plan_response_has_controller_parameters_and_J2_parts(client):
     d = client.plan_json(0.30, 0.28, method="same_surface")
     assert d["source"] == "library" and d["requested_method"] == "same_surface"
+    assert d["envelope"] is None  # only optimal plans keep to a speed envelope
     assert len(d["steps"]) == 5 and d["n_transition_steps"] == 3
     step = d["steps"][1]
     assert step["role"] == "transition"

@@ -142,6 +142,16 @@ def test_envelope_is_refused_for_other_methods(planner):
         planner.plan(0.15, 0.30, steps=N, method="ramp", envelope=(0.15, 0.30))
 
 
+def test_request_envelope_defaults_to_the_planners_range_for_optimal_only(planner):
+    """The rule the service applies before it plans (or spends an on-demand slot): the default resolved, so the
+    library's own envelope named or not is one request."""
+    assert planner.request_envelope("optimal", None, 0.15, 0.30) == Envelope(*ENVELOPE)
+    assert planner.request_envelope("optimal", [0.1, 0.4], 0.15, 0.30) == Envelope(0.1, 0.4)
+    assert planner.request_envelope("best", None, 0.15, 0.30) is None
+    with pytest.raises(InvalidInputError, match=r"envelope must be two speeds \[lo, hi\] in m/s, got \[0.1\]"):
+        planner.request_envelope("optimal", [0.1], 0.15, 0.30)
+
+
 def test_optimal_from_a_library_refuses_speeds_off_its_grid(planner):
     with pytest.raises(InvalidInputError, match=r"v1=0.155 m/s is off the grid, nearest grid speeds: 0.15 and 0.16"):
         planner.plan(0.155, 0.30, steps=N, method="optimal")
