@@ -55,21 +55,30 @@ class Constraints:
     def expr(self) -> Any:
         return ca.vertcat(*self.g)
 
-    def add_path(self, path: Any, scale: Mapping[str, float], prefix: str = "") -> None:
+    def add_path(self, path: Any, scale: Mapping[str, float], prefix: str = "", zmp_inset: float = 0.0) -> None:
         """The path margins at the NLP's nodes (rows in :data:`PATH_KIND` order), >= 0, each row divided by its
         kind's scale (:func:`path_scale`). The knee-angle rows are left out (:meth:`add_knees` bounds the knees
-        for every tau); the height rows drop both ends, which are on the ground by construction."""
+        for every tau); the height rows drop both ends, which are on the ground by construction. The two ZMP
+        rows (D5) are imposed ``zmp_inset`` [m] inside the sole's ends: L/2 Fy -+ Mz >= zmp_inset Fy
+        (:attr:`BuildContext.zmp_inset`)."""
         for i, kind in enumerate(PATH_KIND):
             if kind == "angle":
                 continue
-            row = path[i, :] / scale[kind]
+            row = path[i, :]
+            if PATH_MARGIN_NAMES[i] in ("zmp_front", "zmp_back"):
+                row = row - zmp_inset * path[PATH_MARGIN_NAMES.index("normal_force"), :]
+            row = row / scale[kind]
             self.add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf, prefix + PATH_MARGIN_NAMES[i])
 
-    def add_impact(self, margins: Any, params: BipedParams, prefix: str = "") -> None:
-        """The physical-impact margins (rows in :data:`IMPACT_KIND` order), >= 0, scaled by :func:`impact_scale`."""
+    def add_impact(self, margins: Any, params: BipedParams, prefix: str = "", zmp_inset: float = 0.0) -> None:
+        """The physical-impact margins (rows in :data:`IMPACT_KIND` order), >= 0, scaled by :func:`impact_scale`;
+        the impulse's centre of pressure ``zmp_inset`` [m] inside the sole's ends, like the ZMP in :meth:`add_path`."""
         scale = impact_scale(params)
         for i, name in enumerate(IMPACT_MARGIN_NAMES):
-            self.add(margins[i] / scale[i], 0.0, ca.inf, prefix + name)
+            row = margins[i]
+            if name in ("impulse_cop_front", "impulse_cop_back"):
+                row = row - zmp_inset * margins[IMPACT_MARGIN_NAMES.index("impulse_normal")]
+            self.add(row / scale[i], 0.0, ca.inf, prefix + name)
 
     def add_knees(self, alpha: Any, settings: GaitSettings, prefix: str = "") -> None:
         """Stance knee >= 0 and swing knee <= 0 for every tau (:func:`knee_rows`), :data:`KNEE_BACKOFF` inside."""
@@ -158,6 +167,12 @@ class BuildContext:
     def mg(self) -> float:
         """m g [N], the normalisation of J1 (25) and J2 (31)."""
         return self.params.total_mass * self.params.g
+
+    @property
+    def zmp_inset(self) -> float:
+        """[m] how far inside the sole's ends the optimisers keep the ZMP (D5) and the impulse's centre of
+        pressure: ``settings.zmp_margin`` of the half-sole L/2 (the fine-grid judge checks the sole's ends)."""
+        return self.settings.zmp_margin * 0.5 * self.params.foot_length
 
     @property
     def scale_path(self) -> dict[str, float]:

@@ -48,7 +48,6 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..constraints import constraint_functions
 from ..dynamics.impact import R, impact_function
 from ..dynamics.model import NQ, POINT_NAMES, symbolic_model
 from ..errors import InvalidInputError
@@ -63,12 +62,12 @@ from ..limits import check_steps
 from ..optimization.gait import Q_BOX
 from ..optimization.nlp import (
     ALPHA_BOX,
+    BuildContext,
     BuiltNLP,
     Constraints,
     clenshaw_curtis,
     dense_clearance,
     ipopt_solver,
-    path_scale,
 )
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
@@ -218,13 +217,9 @@ P_SIZE = 5 + 5 + 28 + 5 + 9
 @functools.lru_cache(maxsize=4)
 def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int
            ) -> tuple[BuiltNLP, ca.Function]:
-    t0 = time.perf_counter()
-    model = symbolic_model(params)
-    cons = constraint_functions(model)
-    pzf = pz_functions(model)
+    ctx = BuildContext.start(params, settings)
+    t0, model, cons, pzf, eps, mg = ctx.t0, ctx.model, ctx.cons, ctx.pzf, ctx.eps, ctx.mg
     impact = impact_function(model)
-    eps = settings.epsilon
-    mg = params.total_mass * params.g
     L = OptimalLayout(n)
     x = ca.SX.sym("x", L.size)
     p = ca.SX.sym("p", P_SIZE)
@@ -236,7 +231,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     nodes, weights = clenshaw_curtis(settings.n_nodes)
     m = settings.n_nodes
     ones = ca.DM.ones(1, m)
-    scale_path = path_scale(params, settings)
+    scale_path = ctx.scale_path
     Jya = ca.DM(actual_outputs_matrix())
     S_vd = ca.DM(subdivision_matrix(VD_PIECES, K)[:, 1:-1])  # the ends are v1, v2 or junctions
     cons_g = Constraints()
@@ -285,7 +280,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         u = pzf.torque.map(m)(*args)[0]
         effort += T * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
         path = cons.path.map(m)(*args, settings.clearance * ones)
-        add_path(path, scale_path, f"step{k}.")
+        add_path(path, scale_path, f"step{k}.", zmp_inset=ctx.zmp_inset)
         dense = dense_clearance(cons, alpha, z1p, z1m, settings) / settings.clearance
         add(dense, 0.0, ca.inf, f"step{k}.clearance_dense")
         cons_g.add_knees(alpha, settings, f"step{k}.")
@@ -315,7 +310,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     for k, (q_minus, dq_minus, D) in enumerate(ends):
         D_after = ends[k + 1][2] if k + 1 < n else D_v2
         imp = cons.impact(q_minus, dq_minus, D, D_after, settings.clearance, settings.max_landing_speed, 1.0)
-        cons_g.add_impact(imp, params, f"step{k}.")
+        cons_g.add_impact(imp, params, f"step{k}.", zmp_inset=ctx.zmp_inset)
     for k, dq_impact in enumerate(lifted_residual, start=1):
         add(dq_impact - x[L.dq_plus(k)], 0.0, 0.0, f"step{k}.lifted_impact")
     # the last impact lands on O(v2, alpha(v2)): z2+ equals the orbit's (position and velocity level hold
