@@ -112,10 +112,6 @@ class GaitSettings(_Data):
         knee_resolution: sub-curves (``"subdivision"``) or phases (``"points"``) of the knee bound.
         n_clearance: equally spaced interior phases at which the optimisers also impose the swing-foot
             clearance (it depends on the configuration only, so these points are cheap).
-        zmp_margin: the fraction of the half-sole L/2 by which the optimisers keep the ZMP (D5) and the impact
-            impulse's centre of pressure inside the sole's ends [-]; the fine-grid judge checks the ends
-            themselves. The (26) gaits never come near (ZMP at most 0.72 L/2); a transition optimum can sit on
-            the bound, where a physics engine sees the foot start to tip.
         tolerances: how far below zero a margin may be on the fine grid (:class:`Tolerances`).
     """
 
@@ -127,7 +123,6 @@ class GaitSettings(_Data):
     knee_bound: str = "subdivision"
     knee_resolution: int = 16
     n_clearance: int = 100
-    zmp_margin: float = 0.0
     tolerances: Tolerances = Tolerances()
 
     def __post_init__(self) -> None:
@@ -142,10 +137,6 @@ class GaitSettings(_Data):
             raise InvalidInputError(f"GaitSettings.knee_bound must be one of {KNEE_BOUNDS}, got {self.knee_bound!r}")
         if self.n_nodes < 5:
             raise InvalidInputError(f"GaitSettings.n_nodes must be >= 5, got {self.n_nodes}")
-        m = self.zmp_margin
-        if isinstance(m, bool) or not isinstance(m, (int, float)) or not (math.isfinite(m) and 0.0 <= m < 1.0):
-            raise InvalidInputError(f"GaitSettings.zmp_margin must be a number in [0, 1), got {m!r}")
-        object.__setattr__(self, "zmp_margin", float(m))
 
 
 @dataclasses.dataclass(frozen=True)

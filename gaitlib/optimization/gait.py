@@ -289,7 +289,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     cons_g.add_knees(alpha, settings)
     # physical impact
     cons_g.add_impact(cons.impact(s["q_minus"], s["dq_minus"], d, d, settings.clearance,
-                                  settings.max_landing_speed, 1.0), params, zmp_inset=ctx.zmp_inset)
+                                  settings.max_landing_speed, 1.0), params)
     # path constraints and J1 at the nodes
     t_nodes = T * ca.DM(nodes)
     z1_n, z2_n = reduced_state(t_nodes, z1p, z2p, v, eps)
@@ -298,7 +298,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     ones = ca.DM.ones(1, n)
     args = (z1_n.T, z2_n.T, dz2_n.T, ca.repmat(alpha, 1, n), z1p * ones, z1m * ones)
     u_n = pzf.torque.map(n)(*args)[0]
-    cons_g.add_path(cons.path.map(n)(*args, settings.clearance * ones), ctx.scale_path, zmp_inset=ctx.zmp_inset)
+    cons_g.add_path(cons.path.map(n)(*args, settings.clearance * ones), ctx.scale_path)
     # swing-foot clearance also on a dense grid of phases (kinematics only): between the time nodes the
     # optimum otherwise dips under h(tau) where the foot comes down
     dense = dense_clearance(cons, alpha, z1p, z1m, settings) / settings.clearance

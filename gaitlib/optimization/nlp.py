@@ -59,13 +59,13 @@ class Constraints:
         """The path margins at the NLP's nodes (rows in :data:`PATH_KIND` order), >= 0, each row divided by its
         kind's scale (:func:`path_scale`). The knee-angle rows are left out (:meth:`add_knees` bounds the knees
         for every tau); the height rows drop both ends, which are on the ground by construction. The two ZMP
-        rows (D5) are imposed ``zmp_inset`` [m] inside the sole's ends: L/2 Fy -+ Mz >= zmp_inset Fy
-        (:attr:`BuildContext.zmp_inset`)."""
+        rows (D5) are imposed ``zmp_inset`` [m] inside the sole's ends: L/2 Fy -+ Mz >= zmp_inset Fy (the
+        optimal transition's safety margin, :data:`gaitlib.transitions.optimal.ZMP_MARGIN`)."""
         for i, kind in enumerate(PATH_KIND):
             if kind == "angle":
                 continue
             row = path[i, :]
-            if PATH_MARGIN_NAMES[i] in ("zmp_front", "zmp_back"):
+            if zmp_inset and PATH_MARGIN_NAMES[i] in ("zmp_front", "zmp_back"):
                 row = row - zmp_inset * path[PATH_MARGIN_NAMES.index("normal_force"), :]
             row = row / scale[kind]
             self.add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf, prefix + PATH_MARGIN_NAMES[i])
@@ -76,7 +76,7 @@ class Constraints:
         scale = impact_scale(params)
         for i, name in enumerate(IMPACT_MARGIN_NAMES):
             row = margins[i]
-            if name in ("impulse_cop_front", "impulse_cop_back"):
+            if zmp_inset and name in ("impulse_cop_front", "impulse_cop_back"):
                 row = row - zmp_inset * margins[IMPACT_MARGIN_NAMES.index("impulse_normal")]
             self.add(row / scale[i], 0.0, ca.inf, prefix + name)
 
@@ -167,12 +167,6 @@ class BuildContext:
     def mg(self) -> float:
         """m g [N], the normalisation of J1 (25) and J2 (31)."""
         return self.params.total_mass * self.params.g
-
-    @property
-    def zmp_inset(self) -> float:
-        """[m] how far inside the sole's ends the optimisers keep the ZMP (D5) and the impulse's centre of
-        pressure: ``settings.zmp_margin`` of the half-sole L/2 (the fine-grid judge checks the sole's ends)."""
-        return self.settings.zmp_margin * 0.5 * self.params.foot_length
 
     @property
     def scale_path(self) -> dict[str, float]:

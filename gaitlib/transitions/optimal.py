@@ -28,7 +28,12 @@ Everything else follows, so that the generalised (TR1) holds by construction at 
 
 Each step runs (T1) in closed form with its profile; the step ends where z1(T_k) = z1-_k. Every
 constraint of the default problem (docs/design.md section 4) is imposed on every step as in (26), with
-the same margin Functions, knee bounds certified by subdivision and the dense clearance. An optional
+the same margin Functions, knee bounds certified by subdivision and the dense clearance, and one safety
+margin beyond it: the ZMP (D5) and the impulse's centre of pressure are kept :data:`ZMP_MARGIN` of the
+half-sole inside the sole's ends. The optimum otherwise puts the ZMP exactly on the toe or the heel, where
+MuJoCo sees the foot start to tip (3 of 4 Table I plans failed its verdict); the judge on the fine grid checks
+the ends themselves. (26) never comes near (its ZMP stays within 0.72 L/2), and (29)/(30) keep the seed's
+bound. An optional
 speed envelope [lo, hi] bounds each step's mean hip speed D_k / T_k and its v_d coefficients (which
 bound v_d through the Bezier hull). The plan is then re-run and re-judged on the fine grid by
 :func:`gaitlib.plans.run_plan`, independently of the NLP's nodes.
@@ -73,7 +78,8 @@ from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .plans import J2_of, TransitionPlan, run_plan
 
-__all__ = ["OptimalTransitionProblem", "Envelope", "OptimalLayout", "VD_PIECES", "OPTIMAL_OPTIONS", "StartReport",
+__all__ = ["OptimalTransitionProblem", "Envelope", "OptimalLayout", "VD_PIECES", "ZMP_MARGIN", "OPTIMAL_OPTIONS",
+           "StartReport",
            "optimal_plan"]
 
 log = logging.getLogger(__name__)
@@ -86,6 +92,11 @@ UNBOUNDED = (1e-3, 10.0)  # [m/s] the envelope that bounds nothing
 OPTIMAL_OPTIONS = SolverOptions(max_iter=200, max_cpu_time=120.0)
 DQ_BOX = 50.0  # [rad/s] box of the lifted post-impact velocities (never active: walking needs a few rad/s)
 VD_PIECES = 8  # de Casteljau sub-curves of v_d for the envelope (certified for every t; gap ~ 1/k^2)
+#: The fraction of the half-sole L/2 by which the transition keeps its ZMP and impulse centre of pressure inside
+#: the sole's ends [-]. Measured on four Table I rows (MuJoCo, 20 steps): with 0 three fail the verdict (CoP at
+#: the edge, or the effort 6.5% off); with 0.05 and with 0.1 the same J2 (+0.0-4.7%) and one fails, 0.30 -> 0.15,
+#: whose CoP reaches the edge in MuJoCo's impact transient, which the impulsive impact model does not see.
+ZMP_MARGIN = 0.1
 
 
 @dataclass(frozen=True)
@@ -215,11 +226,12 @@ P_SIZE = 5 + 5 + 28 + 5 + 9
 
 
 @functools.lru_cache(maxsize=4)
-def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int
+def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float
            ) -> tuple[BuiltNLP, ca.Function]:
     ctx = BuildContext.start(params, settings)
     t0, model, cons, pzf, eps, mg = ctx.t0, ctx.model, ctx.cons, ctx.pzf, ctx.eps, ctx.mg
     impact = impact_function(model)
+    zmp_inset = zmp_margin * 0.5 * params.foot_length  # [m] how far inside the toe and the heel
     L = OptimalLayout(n)
     x = ca.SX.sym("x", L.size)
     p = ca.SX.sym("p", P_SIZE)
@@ -280,7 +292,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         u = pzf.torque.map(m)(*args)[0]
         effort += T * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
         path = cons.path.map(m)(*args, settings.clearance * ones)
-        add_path(path, scale_path, f"step{k}.", zmp_inset=ctx.zmp_inset)
+        add_path(path, scale_path, f"step{k}.", zmp_inset=zmp_inset)
         dense = dense_clearance(cons, alpha, z1p, z1m, settings) / settings.clearance
         add(dense, 0.0, ca.inf, f"step{k}.clearance_dense")
         cons_g.add_knees(alpha, settings, f"step{k}.")
@@ -310,7 +322,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     for k, (q_minus, dq_minus, D) in enumerate(ends):
         D_after = ends[k + 1][2] if k + 1 < n else D_v2
         imp = cons.impact(q_minus, dq_minus, D, D_after, settings.clearance, settings.max_landing_speed, 1.0)
-        cons_g.add_impact(imp, params, f"step{k}.", zmp_inset=ctx.zmp_inset)
+        cons_g.add_impact(imp, params, f"step{k}.", zmp_inset=zmp_inset)
     for k, dq_impact in enumerate(lifted_residual, start=1):
         add(dq_impact - x[L.dq_plus(k)], 0.0, 0.0, f"step{k}.lifted_impact")
     # the last impact lands on O(v2, alpha(v2)): z2+ equals the orbit's (position and velocity level hold
@@ -347,21 +359,25 @@ class OptimalTransitionProblem:
     settings, N) and reused for every pair."""
 
     def __init__(self, params: BipedParams | None = None, settings: GaitSettings | None = None,
-                 options: SolverOptions | None = None, *, steps: int = 3) -> None:
+                 options: SolverOptions | None = None, *, steps: int = 3,
+                 zmp_margin: float = ZMP_MARGIN) -> None:
         self.params = params or BipedParams()
         self.settings = settings or GaitSettings()
         self.options = options or OPTIMAL_OPTIONS
         self.steps = check_steps(steps)
+        if isinstance(zmp_margin, bool) or not isinstance(zmp_margin, (int, float)) or not 0.0 <= zmp_margin < 1.0:
+            raise InvalidInputError(f"zmp_margin must be a fraction of the half-sole in [0, 1), got {zmp_margin!r}")
+        self.zmp_margin = float(zmp_margin)
         self.layout = OptimalLayout(self.steps)
 
     @property
     def built(self) -> BuiltNLP:
-        return _build(self.params, self.settings, self.options, self.steps)[0]
+        return _build(self.params, self.settings, self.options, self.steps, self.zmp_margin)[0]
 
     def lift(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
         """x0 with its lifted dq+_k set to what the impact map (4) gives from the step before (step by step),
         so that a start built from surfaces alone satisfies the lifted impact equalities."""
-        relift = _build(self.params, self.settings, self.options, self.steps)[1]
+        relift = _build(self.params, self.settings, self.options, self.steps, self.zmp_margin)[1]
         x = np.array(x0, dtype=float)
         for _ in range(self.steps - 1):
             x[self.layout.lifted] = np.array(relift(x, p)).ravel()

@@ -143,14 +143,11 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
         residuals.append(ca.vec(u * ca.repmat(ca.sqrt(Ts[k] * ca.DM(weights).T), NQ, 1)))
         contact = contact_margins(params, lam)
         for i in contact_rows:
-            row = contact[i, :]
-            if PATH_MARGIN_NAMES[i] in ("zmp_front", "zmp_back"):  # the ZMP ctx.zmp_inset inside the sole's ends
-                row = row - ctx.zmp_inset * contact[PATH_MARGIN_NAMES.index("normal_force"), :]
-            add(row / scale_path[PATH_KIND[i]] + sigma, 0.0, ca.inf, f"step{k}.{PATH_MARGIN_NAMES[i]}")
+            add(contact[i, :] / scale_path[PATH_KIND[i]] + sigma, 0.0, ca.inf, f"step{k}.{PATH_MARGIN_NAMES[i]}")
         z1e, z2e, _ = profile_state(Ts[k], Ts[k], rows[k], z1p, z2p, eps)
         add(z1e - z1m, 0.0, 0.0, f"step{k}.step_end")  # the step ends at the guard
         cons_g.add_impact(cons.impact(q_minus, psi_minus * z2e, d, d, settings.clearance,
-                                      settings.max_landing_speed, 1.0), params, f"step{k}.", zmp_inset=ctx.zmp_inset)
+                                      settings.max_landing_speed, 1.0), params, f"step{k}.")
         z2p = delta * z2e  # reset (24)
     add(z2p - z2_target, 0.0, 0.0, "final_orbit_z2")  # (T4): the last impact lands exactly on O(v2, alpha)
     J2 = (e_fixed + effort) / (mg * (n + 2) * d)

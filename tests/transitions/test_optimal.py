@@ -12,10 +12,12 @@ import pytest
 
 from gaitlib import BipedParams, GaitSettings, InvalidInputError, StepCommand, evaluate_orbit, simulate
 from gaitlib.dynamics.model import symbolic_model
-from gaitlib.hzd.surface import reset_map
+from gaitlib.hzd.profiles import profile_state
+from gaitlib.hzd.reduced import dz2
+from gaitlib.hzd.surface import pz_functions, reset_map
 from gaitlib.library import open_default_library
 from gaitlib.planner import Planner
-from gaitlib.transitions.optimal import Envelope, OptimalLayout
+from gaitlib.transitions.optimal import ZMP_MARGIN, Envelope, OptimalLayout, OptimalTransitionProblem
 from gaitlib.transitions.plans import TransitionPlan
 
 N = 3
@@ -29,6 +31,9 @@ TR1_TOL = 1e-8  # (TR1) at every impact: by construction at position level, thro
 ENVELOPE_TOL = GaitSettings().tolerances.speed
 J2_REL_TOL = 5e-3  # simulated J2 vs the plan's (as for u3 in test_transitions)
 IMPACT_TIME_TOL = 1e-6  # [s]
+# the ZMP between the NLP's 41 nodes may pass the inset bound by a little (the fine-grid judge checks the sole's
+# ends); measured at most ... of L/2 on these rows
+ZMP_BETWEEN_NODES = 0.01
 
 
 @pytest.fixture(scope="module")
@@ -94,6 +99,40 @@ def test_optimal_transition_keeps_v_d_inside_its_envelope_and_continuous(plans, 
     ends = [plan.steps[0].profile.v_end] + [x for s in transition for x in (s.profile.v_start, s.profile.v_end)]
     ends.append(plan.steps[-1].profile.v_start)
     np.testing.assert_allclose(ends[0::2], ends[1::2], atol=1e-12)  # v_d continuous at every impact (T3)
+
+
+def zmp_ratios(plan: TransitionPlan, n: int = 2001) -> list[float]:
+    """max |Mz| / (L/2 Fy) of every transition step, sampled at n times of its run."""
+    p, st = BipedParams(), GaitSettings()
+    torque = pz_functions(symbolic_model(p)).mapped("torque", n)
+    out = []
+    for s in plan.steps:
+        if s.role != "transition":
+            continue
+        t = np.linspace(0.0, s.duration, n)
+        z1, z2, vd = profile_state(t, s.profile.duration, s.profile.coefficients, s.surface.z1_plus, s.z2_plus,
+                                   st.epsilon)
+        lam = np.array(torque(z1, z2, dz2(z2, vd, st.epsilon), s.surface.alpha, s.surface.z1_plus,
+                              s.surface.z1_minus)[1])
+        out.append(float(np.max(np.abs(lam[2]) / (0.5 * p.foot_length * lam[1]))))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
+def test_optimal_transition_keeps_its_zmp_margin_inside_the_sole(plans, v1, v2):
+    """The ZMP of every transition step stays ZMP_MARGIN of the half-sole inside the toe and the heel (imposed at
+    the NLP's nodes; between them within ZMP_BETWEEN_NODES)."""
+    ratios = zmp_ratios(plans[(v1, v2)]["optimal"])
+    assert len(ratios) == N
+    assert max(ratios) <= 1.0 - ZMP_MARGIN + ZMP_BETWEEN_NODES, ratios
+
+
+def test_zmp_margin_must_be_a_fraction_of_the_half_sole():
+    for bad in (-0.1, 1.0, float("nan"), True):
+        with pytest.raises(InvalidInputError, match=f"zmp_margin must be a fraction of the half-sole in \\[0, 1\\), "
+                                                    f"got {bad!r}"):
+            OptimalTransitionProblem(zmp_margin=bad)
 
 
 @pytest.mark.slow
