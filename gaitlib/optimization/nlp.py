@@ -55,21 +55,30 @@ class Constraints:
     def expr(self) -> Any:
         return ca.vertcat(*self.g)
 
-    def add_path(self, path: Any, scale: Mapping[str, float], prefix: str = "") -> None:
+    def add_path(self, path: Any, scale: Mapping[str, float], prefix: str = "", zmp_inset: float = 0.0) -> None:
         """The path margins at the NLP's nodes (rows in :data:`PATH_KIND` order), >= 0, each row divided by its
         kind's scale (:func:`path_scale`). The knee-angle rows are left out (:meth:`add_knees` bounds the knees
-        for every tau); the height rows drop both ends, which are on the ground by construction."""
+        for every tau); the height rows drop both ends, which are on the ground by construction. The two ZMP
+        rows (D5) are imposed ``zmp_inset`` [m] inside the sole's ends: L/2 Fy -+ Mz >= zmp_inset Fy (the
+        optimal transition's safety margin, :data:`gaitlib.transitions.optimal.ZMP_MARGIN`)."""
         for i, kind in enumerate(PATH_KIND):
             if kind == "angle":
                 continue
-            row = path[i, :] / scale[kind]
+            row = path[i, :]
+            if zmp_inset and PATH_MARGIN_NAMES[i] in ("zmp_front", "zmp_back"):
+                row = row - zmp_inset * path[PATH_MARGIN_NAMES.index("normal_force"), :]
+            row = row / scale[kind]
             self.add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf, prefix + PATH_MARGIN_NAMES[i])
 
-    def add_impact(self, margins: Any, params: BipedParams, prefix: str = "") -> None:
-        """The physical-impact margins (rows in :data:`IMPACT_KIND` order), >= 0, scaled by :func:`impact_scale`."""
+    def add_impact(self, margins: Any, params: BipedParams, prefix: str = "", zmp_inset: float = 0.0) -> None:
+        """The physical-impact margins (rows in :data:`IMPACT_KIND` order), >= 0, scaled by :func:`impact_scale`;
+        the impulse's centre of pressure ``zmp_inset`` [m] inside the sole's ends, like the ZMP in :meth:`add_path`."""
         scale = impact_scale(params)
         for i, name in enumerate(IMPACT_MARGIN_NAMES):
-            self.add(margins[i] / scale[i], 0.0, ca.inf, prefix + name)
+            row = margins[i]
+            if zmp_inset and name in ("impulse_cop_front", "impulse_cop_back"):
+                row = row - zmp_inset * margins[IMPACT_MARGIN_NAMES.index("impulse_normal")]
+            self.add(row / scale[i], 0.0, ca.inf, prefix + name)
 
     def add_knees(self, alpha: Any, settings: GaitSettings, prefix: str = "") -> None:
         """Stance knee >= 0 and swing knee <= 0 for every tau (:func:`knee_rows`), :data:`KNEE_BACKOFF` inside."""
