@@ -1,16 +1,18 @@
 """Benchmark of the gait optimisation (26) and of the orbit evaluation, exact Hessian vs Gauss-Newton.
 
-Measures, for each ``SolverOptions.hessian``:
+Measures, for each variant of the solver (``SolverOptions.hessian``, and ``+jit``: the MX graph evaluated as
+compiled C, :mod:`gaitlib.optimization.compiled`):
 
-- the one-off build time of the CasADi/IPOPT solver, in a fresh subprocess (no caches warm);
+- the one-off build time of the CasADi/IPOPT solver, in a fresh subprocess (for ``+jit`` the compiled library is
+  in the cache by then: the one-off compile is timed separately, in this process);
 - per speed, a cold solve (from the built-in initial guess) and a solve warm-started from the cold
   solution of the neighbour towards v_f = 0.30 m/s: wall time and IPOPT iterations, and their medians;
 - the wall time of a whole sweep (:func:`gaitlib.optimization.sweep.solve_sweep`, the chain the library uses);
 
 and, once, the median time of :func:`gaitlib.evaluate_orbit` (the reduced J1 of one orbit) over 200 calls.
 
-Run: ``.venv/bin/python benchmarks/bench_gait.py [--speeds 0.15:0.30:0.01] [--hessians exact,gauss-newton]
-[--plain]``. The table is plain text unless rich is installed and stdout is a terminal.
+Run: ``.venv/bin/python benchmarks/bench_gait.py [--speeds 0.15:0.30:0.01]
+[--variants exact,gauss-newton,exact+jit] [--plain]``. The table is plain text unless rich is installed and stdout is a terminal.
 """
 
 from __future__ import annotations
@@ -39,23 +41,32 @@ import json, sys, time
 t0 = time.perf_counter()
 import gaitlib
 t1 = time.perf_counter()
-problem = gaitlib.GaitProblem(options=gaitlib.SolverOptions(hessian=sys.argv[1]))
+problem = gaitlib.GaitProblem(options=gaitlib.SolverOptions(**json.loads(sys.argv[1])))
 build = problem.build_time
 print(json.dumps({"import": t1 - t0, "build": build, "total": time.perf_counter() - t0}))
 """
 
 
-def build_in_subprocess(hessian: str) -> dict[str, float]:
+def options_of(variant: str) -> SolverOptions:
+    """``"exact"``, ``"gauss-newton"``, ``"exact+jit"``, ...: the Hessian, and ``+jit`` for compiled C."""
+    hessian, _, jit = variant.partition("+")
+    if jit not in ("", "jit"):
+        raise SystemExit(f"bench_gait: variant {variant!r} must be HESSIAN or HESSIAN+jit")
+    return SolverOptions(hessian=hessian, graph="mx", jit=True) if jit else SolverOptions(hessian=hessian)
+
+
+def build_in_subprocess(options: SolverOptions) -> dict[str, float]:
     """Import and build times [s] in a fresh interpreter."""
-    out = subprocess.run([sys.executable, "-c", _BUILD_SCRIPT, hessian], capture_output=True, text=True,
-                         check=True)
+    out = subprocess.run([sys.executable, "-c", _BUILD_SCRIPT, json.dumps(options.to_dict())], capture_output=True,
+                         text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 @dataclass
 class OptionResult:
-    hessian: str
+    hessian: str  # the variant's name
     build: dict[str, float]
+    compile_time: float = float("nan")  # [s] building in this process, compiling if the cache had not the library
     cold: dict[float, GaitSolution] = field(default_factory=dict)
     warm: dict[float, GaitSolution] = field(default_factory=dict)
     sweep_time: float = float("nan")
@@ -66,11 +77,12 @@ class OptionResult:
         return statistics.median(getattr(s, attr) for s in sols) if sols else float("nan")
 
 
-def bench_option(hessian: str, speeds: np.ndarray) -> OptionResult:
-    res = OptionResult(hessian=hessian, build=build_in_subprocess(hessian))
-    options = SolverOptions(hessian=hessian)
+def bench_option(variant: str, speeds: np.ndarray) -> OptionResult:
+    options = options_of(variant)
+    t0 = time.perf_counter()
     problem = GaitProblem(options=options)
-    _ = problem.built  # build here too, outside the timings
+    _ = problem.built  # build here first (and compile, for +jit), outside the timings
+    res = OptionResult(hessian=variant, build=build_in_subprocess(options), compile_time=time.perf_counter() - t0)
     for v in speeds:
         res.cold[float(v)] = problem.solve(float(v))
     i0 = int(np.argmin(np.abs(speeds - V_F)))
@@ -128,6 +140,7 @@ def tables(results: list[OptionResult], speeds: np.ndarray, eval_ms: float) -> t
         ["build, fresh process [s]"] + [f"{r.build['build']:.2f} ({_verdict(r.build['build'], TARGETS['build'])})"
                                         for r in results] + [f"<= {TARGETS['build']:g}"],
         ["import gaitlib [s]"] + [f"{r.build['import']:.2f}" for r in results] + [""],
+        ["first build in this process [s] (+jit: compile)"] + [f"{r.compile_time:.1f}" for r in results] + [""],
         ["cold solve, median [s]"] + [f"{r.median('cold', 'solve_time'):.2f} "
                                       f"({_verdict(r.median('cold', 'solve_time'), TARGETS['cold'])})"
                                       for r in results] + [f"<= {TARGETS['cold']:g}"],
@@ -144,8 +157,8 @@ def tables(results: list[OptionResult], speeds: np.ndarray, eval_ms: float) -> t
          f"{eval_ms:.3f} ({_verdict(eval_ms, TARGETS['evaluate_orbit'])})"]
         + [""] * (len(results) - 1) + [f"<= {TARGETS['evaluate_orbit']:g}"],
     ]
-    if len(results) > 1:
-        a, b = results[0], results[1]
+    a = results[0]
+    for b in results[1:]:
         rel = max(abs(b.cold[v].J1 - a.cold[v].J1) / a.cold[v].J1 for v in a.cold)
         srows.append([f"max |J1 {b.hessian} - J1 {a.hessian}| / J1 (cold)", f"{rel:.1e}"] + [""] * len(results))
     return head, rows, shead, srows
@@ -183,12 +196,13 @@ def print_tables(head, rows, shead, srows, plain: bool) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--speeds", type=parse_speeds, default=FIG2_SPEEDS, help="START:STOP:STEP or a list")
-    parser.add_argument("--hessians", default="exact,gauss-newton", help="comma list of SolverOptions.hessian")
+    parser.add_argument("--variants", "--hessians", default="exact,gauss-newton",
+                        help="comma list of SolverOptions.hessian, each optionally +jit (e.g. exact,exact+jit)")
     parser.add_argument("--plain", action="store_true", help="plain-text table even if rich is installed")
     args = parser.parse_args(argv)
     speeds = np.sort(np.asarray(args.speeds, dtype=float))
     t0 = time.perf_counter()
-    results = [bench_option(h, speeds) for h in args.hessians.split(",")]
+    results = [bench_option(h, speeds) for h in args.variants.split(",")]
     ref = results[0].cold[float(speeds[int(np.argmin(np.abs(speeds - V_F)))])]
     eval_ms = bench_evaluate_orbit(ref)
     print(f"gait optimisation (26) benchmark: {len(speeds)} speeds {speeds[0]:g}..{speeds[-1]:g} m/s, "

@@ -147,7 +147,13 @@ class SolverOptions(_Data):
         hessian: ``"exact"`` (second derivatives of the whole NLP, quadratic convergence) or
             ``"gauss-newton"`` (2 Jr^T Jr of the least-squares objective J1 = r^T r: cheaper iterations,
             more of them).
-        graph: ``"sx"`` (expanded scalar graph: slower to build, faster to evaluate) or ``"mx"``.
+        graph: ``"sx"`` (expanded scalar graph: slower to build, faster to evaluate) or ``"mx"``, for the gait
+            problem (26) and the optimal transition; (29) and (30) are always built as SX graphs.
+        jit: evaluate the NLP's functions and derivatives as compiled C (:mod:`gaitlib.optimization.compiled`):
+            needs ``graph="mx"`` and a C compiler; compiled once per machine and problem (2-7 min for (26)),
+            cached on disk, then loaded in milliseconds; each IPOPT iteration of (26) about 2x faster than the
+            SX graph in CasADi's virtual machine, the same optimum. Applies to (26): the SX problems (29),
+            (30) ignore it, and the MX graph of the optimal transition compiled is no faster than its SX graph.
     """
 
     tol: float = 1e-8
@@ -158,6 +164,7 @@ class SolverOptions(_Data):
     print_level: int = 0
     hessian: str = "exact"
     graph: str = "sx"
+    jit: bool = False
 
     def __post_init__(self) -> None:
         _validate(self, ("tol", "constr_viol_tol", "max_iter", "max_cpu_time"), ints=("max_iter",))
@@ -169,5 +176,10 @@ class SolverOptions(_Data):
             raise InvalidInputError(f"SolverOptions.hessian must be 'exact' or 'gauss-newton', got {self.hessian!r}")
         if self.graph not in ("sx", "mx"):
             raise InvalidInputError(f"SolverOptions.graph must be 'sx' or 'mx', got {self.graph!r}")
+        if not isinstance(self.jit, bool):
+            raise InvalidInputError(f"SolverOptions.jit must be true or false, got {self.jit!r}")
+        if self.jit and self.graph != "mx":
+            raise InvalidInputError("SolverOptions.jit compiles the MX graph of the NLP: set graph='mx' "
+                                    f"(got graph={self.graph!r})")
         if not (isinstance(self.print_level, int) and 0 <= self.print_level <= 12):
             raise InvalidInputError(f"SolverOptions.print_level must be an int in [0, 12], got {self.print_level!r}")

@@ -25,6 +25,7 @@ from gaitlib.library.format import LibrarySpec, speed_key
 from gaitlib.library.validation import MAX_EXTRA_STEPS, ValidationSpec
 from gaitlib.limits import MAX_JUMP_RANGE, MAX_STEPS, SPEED_RANGE, V_F
 from gaitlib.parameters import BipedParams
+from gaitlib.settings import SolverOptions
 
 from .errors import JobError
 from .interrupt import Interruption, JobInterrupted
@@ -146,6 +147,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--optimal", action="store_true",
                    help="also solve the optimal N-step transition for every ordered pair of grid speeds (in the "
                         "envelope of the grid's range; tens of seconds a pair)")
+    p.add_argument("--jit", action="store_true",
+                   help="solve the gaits (26) on compiled C derivatives (SolverOptions(graph='mx', jit=True)): "
+                        "about 2x faster per IPOPT iteration, after a one-off compile of 2-7 min per machine that "
+                        "is cached (needs gcc or $CC); recorded in the library's spec")
     p.add_argument("--params", type=_params, default=None, metavar="FILE",
                    help="robot parameters as BipedParams JSON (default: the robot of docs/design.md)")
     p.add_argument("--workers", type=_int_in(1, None), default=None, metavar="N",
@@ -193,7 +198,8 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
     try:
         spec = LibrarySpec(speeds=args.speeds, max_jump=args.max_jump, v_f=args.v_f, steps=args.steps,
                            optimal=args.optimal,
-                           **({"params": args.params} if args.params is not None else {}))
+                           **({"params": args.params} if args.params is not None else {}),
+                           **({"options": SolverOptions(graph="mx", jit=True)} if args.jit else {}))
     except InvalidInputError as exc:  # the checks above should have caught it; say it in the spec's words
         p.error(str(exc))
     return JobConfig(spec=spec, out=args.out, workers=args.workers, scheduler=args.scheduler,

@@ -27,6 +27,7 @@ from ..hzd.bezier import BEZIER_DEGREE, bernstein, subdivision_matrix
 from ..hzd.surface import PZFunctions, pz_functions
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
+from .compiled import compiled_nlpsol
 
 __all__ = ["Constraints", "BuiltNLP", "BuildContext", "SolveStatus", "ipopt_options", "ipopt_solver", "path_scale",
            "impact_scale", "clenshaw_curtis"]
@@ -218,6 +219,8 @@ def ipopt_solver(name: str, nlp: dict[str, Any], options: SolverOptions, *, resi
             H = H / residual_scale
         extra["hess_lag"] = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(H)],
                                         ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    if options.jit and isinstance(x, ca.MX):  # problems built as SX graphs ((29), (30)) run in the VM
+        return compiled_nlpsol(name, nlp, ipopt_options(options, **ipopt), extra)
     return ca.nlpsol(name, "ipopt", nlp, {**extra, **ipopt_options(options, **ipopt)})
 
 

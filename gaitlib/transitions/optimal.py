@@ -226,8 +226,9 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     eps = settings.epsilon
     mg = params.total_mass * params.g
     L = OptimalLayout(n)
-    x = ca.SX.sym("x", L.size)
-    p = ca.SX.sym("p", P_SIZE)
+    sym: Any = ca.MX if options.graph == "mx" else ca.SX  # see gaitlib.optimization.gait._build
+    x = sym.sym("x", L.size)
+    p = sym.sym("p", P_SIZE)
     q_m1, dq_m1 = p[0:5], p[5:10]
     alpha_v2 = ca.reshape(p[10:38], 4, 7)
     q_m2 = p[38:43]
@@ -329,7 +330,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     unpack = ca.Function("unpack_optimal", [x, p], [*unpack_out, J2, z2_after])
     # the lifted dq+ that the impact map gives at x: iterated n - 1 times from any x it makes x consistent
     relift = ca.Function("relift_optimal", [x, p], [ca.vertcat(*lifted_residual) if lifted_residual
-                                                    else ca.SX.zeros(0, 1)])
+                                                    else sym.zeros(0, 1)])
     lbx = np.full(L.size, -np.inf)
     ubx = np.full(L.size, np.inf)
     for k in range(n):

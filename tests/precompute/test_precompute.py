@@ -346,3 +346,15 @@ def test_speed_grid_syntax_includes_the_stop_and_rounds_to_micrometres_per_secon
     assert all(v == round(v, 6) for v in grid)
     assert parse_speeds("0.28, 0.29,0.3") == (0.28, 0.29, 0.30)
     assert parse_speeds("0.2:0.2000025:0.000001") == (0.2, 0.200001, 0.200002)
+
+
+def test_jit_flag_records_compiled_solver_options_in_the_spec(tmp_path: Path) -> None:
+    from precompute.cli import _config, build_parser
+
+    parser = build_parser()
+    plain = _config(parser, parser.parse_args([*GRID_ARGS, "--out", str(tmp_path)]))
+    jit = _config(parser, parser.parse_args([*GRID_ARGS, "--out", str(tmp_path), "--jit"]))
+    assert not plain.spec.options.jit and plain.spec.options.graph == "sx"
+    assert jit.spec.options.jit and jit.spec.options.graph == "mx"
+    assert jit.spec.key() != plain.spec.key()  # another spec: a --jit run does not reuse a plain run's version
+    assert jit.spec.options == type(jit.spec).from_dict(jit.spec.to_dict()).options  # stored with the library
