@@ -152,8 +152,9 @@ class SolverOptions(_Data):
         jit: evaluate the NLP's functions and derivatives as compiled C (:mod:`gaitlib.optimization.compiled`):
             needs ``graph="mx"`` and a C compiler; compiled once per machine and problem (2-7 min for (26)),
             cached on disk, then loaded in milliseconds; each IPOPT iteration of (26) about 2x faster than the
-            SX graph in CasADi's virtual machine, the same optimum. Applies to (26): the SX problems (29),
-            (30) ignore it, and the MX graph of the optimal transition compiled is no faster than its SX graph.
+            SX graph in CasADi's virtual machine, the same optimum. Made for (26): the SX problems (29), (30)
+            ignore it; the optimal transition's MX graph compiles too (86 MB of C for N = 3), but its Hessian
+            in MX takes 11x its SX time (674 vs 61 ms in the VM), so the compiled form is not expected to gain.
     """
 
     tol: float = 1e-8
