@@ -159,8 +159,10 @@ def tables(results: list[OptionResult], speeds: np.ndarray, eval_ms: float) -> t
     ]
     a = results[0]
     for b in results[1:]:
-        rel = max(abs(b.cold[v].J1 - a.cold[v].J1) / a.cold[v].J1 for v in a.cold)
-        srows.append([f"max |J1 {b.hessian} - J1 {a.hessian}| / J1 (cold)", f"{rel:.1e}"] + [""] * len(results))
+        both = [v for v in a.cold if a.cold[v].found and b.cold[v].found]
+        rel = max((abs(b.cold[v].J1 - a.cold[v].J1) / a.cold[v].J1 for v in both), default=float("nan"))
+        srows.append([f"max |J1 {b.hessian} - J1 {a.hessian}| / J1 (cold, both found)", f"{rel:.1e}"]
+                     + [""] * len(results))
     return head, rows, shead, srows
 
 
