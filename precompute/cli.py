@@ -196,10 +196,13 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
         except ImportError as exc:
             p.error(f"argument --validate: needs MuJoCo, the [mujoco] extra (pip install -e '.[mujoco]'): {exc}")
     try:
+        chosen: dict[str, Any] = {}
+        if args.params is not None:
+            chosen["params"] = args.params
+        if args.jit:
+            chosen["options"] = SolverOptions(graph="mx", jit=True)
         spec = LibrarySpec(speeds=args.speeds, max_jump=args.max_jump, v_f=args.v_f, steps=args.steps,
-                           optimal=args.optimal,
-                           **({"params": args.params} if args.params is not None else {}),
-                           **({"options": SolverOptions(graph="mx", jit=True)} if args.jit else {}))
+                           optimal=args.optimal, **chosen)
     except InvalidInputError as exc:  # the checks above should have caught it; say it in the spec's words
         p.error(str(exc))
     return JobConfig(spec=spec, out=args.out, workers=args.workers, scheduler=args.scheduler,

@@ -70,7 +70,7 @@ def nlp_key(name: str, nlp: dict[str, Any], extra: dict[str, Any]) -> str:
     custom Hessian if any, CasADi's version, the compiler and its flags."""
     graph = ca.Function("key", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
     h = hashlib.sha256()
-    for part in (name, ca.__version__, c_compiler(), " ".join(COMPILE_FLAGS), graph.serialize()):
+    for part in (name, ca.CasadiMeta.version(), c_compiler(), " ".join(COMPILE_FLAGS), graph.serialize()):
         h.update(part.encode())
         h.update(b"\0")
     if "hess_lag" in extra:
@@ -103,8 +103,8 @@ def _compile(solver: ca.Function, name: str, target: Path) -> None:
         partial = Path(tmp) / target.name
         run = subprocess.run([cc, *COMPILE_FLAGS, str(source), "-o", str(partial)], capture_output=True, text=True)
         if run.returncode != 0:
-            raise SolverFailedError(f"compiling {name} with {cc} failed (exit {run.returncode}): "
-                                    f"{run.stderr.strip()[-2000:]}")
+            raise SolverFailedError(f"compiling {name} with {cc} failed: {run.stderr.strip()[-2000:]}",
+                                    status=f"compiler exit {run.returncode}")
         os.replace(partial, target)
         log.info("compiled %s in %.1f s", name, time.perf_counter() - t0)
 

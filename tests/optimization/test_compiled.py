@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from gaitlib import InvalidInputError, SolverOptions
+from gaitlib import InvalidInputError, SolverFailedError, SolverOptions
 from gaitlib.optimization.compiled import CACHE_ENV, cache_dir, compiled_nlpsol, nlp_key
 from gaitlib.optimization.nlp import ipopt_options, ipopt_solver
 
@@ -89,3 +89,10 @@ def test_a_missing_compiler_is_named(cache: Path, monkeypatch: pytest.MonkeyPatc
     monkeypatch.setenv("CC", "no-such-cc")
     with pytest.raises(InvalidInputError, match="'no-such-cc'.*install gcc or set jit=False"):
         compiled_nlpsol("rosen", rosenbrock(), OPTS, {})
+
+
+def test_a_failing_compiler_is_reported_with_its_exit_status(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CC", "false")  # a compiler that exits 1
+    with pytest.raises(SolverFailedError, match="compiling rosen with .*false failed.*compiler exit 1"):
+        compiled_nlpsol("rosen", rosenbrock(), OPTS, {})
+    assert not list(cache.glob("*.so")) and not [p for p in cache.iterdir() if p.name.startswith(".")]
