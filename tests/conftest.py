@@ -8,7 +8,7 @@ Three rules keep the suite independent of the machine's speed, give it a fast pa
   marked ``slow``, so ``pytest -m "not slow"`` skips it; ``pytest`` runs everything;
 - the suite runs on pytest-xdist workers (``addopts`` in pyproject.toml: ``-n 2 --dist loadgroup``). Tests that
   share a module- or session-scoped fixture of this test tree are put in one ``xdist_group``
-  (:func:`shared_setup_groups`), so each such fixture is computed once, on one worker, as in a serial run;
+  (``tests/_xdist_groups.py``), so each such fixture is computed once, on one worker, as in a serial run;
   every other test goes to whichever worker is free. Each worker (and every job or service a test starts)
   uses one BLAS/OpenMP thread, as the precompute job does: two workers on two cores, not four threads each.
   ``pytest -n 0`` runs the suite serially in one process.
@@ -16,12 +16,10 @@ Three rules keep the suite independent of the machine's speed, give it a fast pa
 
 from __future__ import annotations
 
-import inspect
 import os
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
+from _xdist_groups import shared_setup_groups
 from hypothesis import HealthCheck, settings
 
 from gaitlib import GaitSolution
@@ -29,11 +27,10 @@ from gaitlib.experiments.fig2 import FIG2_SPEEDS
 from gaitlib.optimization.sweep import solve_sweep
 from precompute._env import SINGLE_THREAD_ENV
 
+pytest_plugins = ["pytester"]  # tests/test_xdist_groups.py collects a made-up test tree
+
 settings.register_profile("gaitlib", deadline=None, suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("gaitlib")
-
-TESTS = Path(__file__).parent
-SHARED_SCOPES = ("session", "package", "module", "class")  # fixture scopes that outlive one test, widest first
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -49,49 +46,6 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.slow)
     for item, group in shared_setup_groups(items).items():
         item.add_marker(pytest.mark.xdist_group(group))
-
-
-def _shared_fixtures(item: pytest.Item) -> Iterator[tuple[int, str]]:
-    """The fixtures of this test tree that ``item`` uses (directly or through other fixtures) and that live longer
-    than one test, as (rank of the scope in SHARED_SCOPES, ``"<where defined>::<name>"``)."""
-    info = getattr(item, "_fixtureinfo", None)
-    if info is None:  # not a python test function (e.g. a doctest)
-        return
-    for name in item.fixturenames:  # type: ignore[attr-defined]
-        defs = info.name2fixturedefs.get(name)
-        if not defs:
-            continue
-        fixturedef = defs[-1]  # the definition in force for this test (the closest override)
-        if fixturedef.scope not in SHARED_SCOPES:
-            continue
-        try:
-            source = Path(inspect.getfile(fixturedef.func)).resolve()
-        except TypeError:  # not defined by a Python function
-            continue
-        if source.is_relative_to(TESTS.resolve()):
-            yield SHARED_SCOPES.index(fixturedef.scope), f"{fixturedef.baseid}::{name}"
-
-
-def shared_setup_groups(items: list[pytest.Item]) -> dict[pytest.Item, str]:
-    """An xdist group for every test that uses a shared fixture: two tests that share one (through any chain of
-    tests and fixtures) get the same group, named after its widest-scoped fixture (the first in sorted order of
-    those). Tests that use none are not in the map (xdist schedules each on its own)."""
-    parent: dict[tuple[int, str], tuple[int, str]] = {}
-
-    def root(key: tuple[int, str]) -> tuple[int, str]:
-        while parent.setdefault(key, key) != key:
-            parent[key] = parent[parent[key]]
-            key = parent[key]
-        return key
-
-    used = {item: list(_shared_fixtures(item)) for item in items}
-    for keys in used.values():
-        for key in keys:
-            parent[root(key)] = root(keys[0])
-    names: dict[tuple[int, str], str] = {}
-    for key in sorted(parent):
-        names.setdefault(root(key), key[1])
-    return {item: names[root(keys[0])] for item, keys in used.items() if keys}
 
 
 @pytest.fixture(scope="session")

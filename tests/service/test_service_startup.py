@@ -1,12 +1,14 @@
 """The service refuses to start, with a clear message and a non-zero exit, on a missing, a corrupted and a
 mismatched library (1) and on bad settings files (2); it shuts down on SIGTERM/SIGINT with exit status 0, with
-one worker process or several; its warm-up reports what it composed."""
+one worker process or several; its warm-up reports what it composed; a test's service whose free port was taken
+before it listened is started again on another."""
 
 from __future__ import annotations
 
 import re
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -110,3 +112,20 @@ def test_warm_up_reports_the_plans_it_composed(library_path, tmp_path):
         line = re.search(r"warm-up composed (\d+) of (\d+) plans", server.output())
         assert line is not None, server.output()
         assert (int(line.group(1)), int(line.group(2))) == (ready["warmed"], ready["warm_total"])
+
+
+def test_a_service_whose_port_was_taken_is_started_again_on_another(library_path, tmp_path, monkeypatch):
+    """The test helper's answer to a port taken between choosing it and listening (as a service another xdist
+    worker starts could): the service exits 3 at once and run_server starts it again on a free port."""
+    import _service_support
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))  # bound, not listening: the service cannot bind it, a connection is refused
+        port = taken.getsockname()[1]
+        ports = iter([port, _service_support.free_port()])
+        monkeypatch.setattr(_service_support, "free_port", lambda: next(ports))
+        with run_server(library_path, tmp_path, warm_cache="false") as server:
+            assert server.base_url != f"http://127.0.0.1:{port}"
+            assert httpx.get(f"{server.base_url}/v1/health", timeout=HTTP_TIMEOUT).status_code == 200
+    refused = (tmp_path / f"service-{port}.log").read_text()
+    assert f"cannot listen on 127.0.0.1:{port}" in refused and "in use" in refused, refused
