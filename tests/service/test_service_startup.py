@@ -1,11 +1,13 @@
 """The service refuses to start, with a clear message and a non-zero exit, on a missing, a corrupted and a
 mismatched library (1) and on bad settings files (2); it shuts down on SIGTERM/SIGINT with exit status 0, with
-one worker process or several; the flags of the removed warm-up still start it, with a warning."""
+one worker process or several; the flags of the removed warm-up still start it, with a warning; a test's service
+whose free port was taken before it listened is started again on another."""
 
 from __future__ import annotations
 
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -108,3 +110,20 @@ def test_deprecated_warm_up_settings_start_the_service_with_a_warning(library_pa
         out = server.output()
     for flag in ("--no-warm-cache (GAITLIB_WARM_CACHE)", "--warm-budget (GAITLIB_WARM_BUDGET)"):
         assert f"{flag} is deprecated and has no effect" in out, out
+
+
+def test_a_service_whose_port_was_taken_is_started_again_on_another(library_path, tmp_path, monkeypatch):
+    """The test helper's answer to a port taken between choosing it and listening (as a service another xdist
+    worker starts could): the service exits 3 at once and run_server starts it again on a free port."""
+    import _service_support
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))  # bound, not listening: the service cannot bind it, a connection is refused
+        port = taken.getsockname()[1]
+        ports = iter([port, _service_support.free_port()])
+        monkeypatch.setattr(_service_support, "free_port", lambda: next(ports))
+        with run_server(library_path, tmp_path) as server:
+            assert server.base_url != f"http://127.0.0.1:{port}"
+            assert httpx.get(f"{server.base_url}/v1/health", timeout=HTTP_TIMEOUT).status_code == 200
+    refused = (tmp_path / f"service-{port}.log").read_text()
+    assert f"cannot listen on 127.0.0.1:{port}" in refused and "in use" in refused, refused
