@@ -31,8 +31,8 @@ TR1_TOL = 1e-8  # (TR1) at every impact: by construction at position level, thro
 ENVELOPE_TOL = GaitSettings().tolerances.speed
 J2_REL_TOL = 5e-3  # simulated J2 vs the plan's (as for u3 in test_transitions)
 IMPACT_TIME_TOL = 1e-6  # [s]
-# the ZMP between the NLP's 41 nodes may pass the inset bound by a little (the fine-grid judge checks the sole's
-# ends); measured at most ... of L/2 on these rows
+# the ZMP between the NLP's 41 nodes may pass the bound imposed at them by a little (the fine-grid judge allows
+# GaitSettings().tolerances.moment on the moment rows); a ratio this far past it is a constraint broken between nodes
 ZMP_BETWEEN_NODES = 0.01
 
 
@@ -121,8 +121,8 @@ def zmp_ratios(plan: TransitionPlan, n: int = 2001) -> list[float]:
 @pytest.mark.slow
 @pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
 def test_optimal_transition_keeps_its_zmp_margin_inside_the_sole(plans, v1, v2):
-    """The ZMP of every transition step stays ZMP_MARGIN of the half-sole inside the toe and the heel (imposed at
-    the NLP's nodes; between them within ZMP_BETWEEN_NODES)."""
+    """The ZMP of every transition step, sampled at 2001 times, stays ZMP_MARGIN of the half-sole inside the toe and
+    the heel (imposed at the NLP's nodes; between them within ZMP_BETWEEN_NODES)."""
     ratios = zmp_ratios(plans[(v1, v2)]["optimal"])
     assert len(ratios) == N
     assert max(ratios) <= 1.0 - ZMP_MARGIN + ZMP_BETWEEN_NODES, ratios
