@@ -16,7 +16,6 @@ The cache lives in ``$GAITLIB_CACHE`` (default ``$XDG_CACHE_HOME/gaitlib`` or ``
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import logging
 import os
@@ -80,7 +79,10 @@ def nlp_key(name: str, nlp: dict[str, Any], extra: dict[str, Any]) -> str:
 
 @contextmanager
 def _locked(path: Path) -> Iterator[None]:
-    """An exclusive advisory lock on ``path`` (created if missing), held for the block."""
+    """An exclusive advisory lock on ``path`` (created if missing), held for the block (POSIX: imported here so
+    that gaitlib imports where fcntl does not exist)."""
+    import fcntl
+
     with open(path, "a") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
         try:
