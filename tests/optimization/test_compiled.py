@@ -96,3 +96,38 @@ def test_a_failing_compiler_is_reported_with_its_exit_status(cache: Path, monkey
     with pytest.raises(SolverFailedError, match="compiling rosen with .*false failed.*compiler exit 1"):
         compiled_nlpsol("rosen", rosenbrock(), OPTS, {})
     assert not list(cache.glob("*.so")) and not [p for p in cache.iterdir() if p.name.startswith(".")]
+
+
+_WORKER = """
+import logging, sys
+import casadi as ca
+sys.path.insert(0, sys.argv[1])
+from test_compiled import OPTS, rosenbrock, solve
+from gaitlib.optimization.compiled import compiled_nlpsol
+logging.basicConfig(level=logging.INFO, stream=sys.stdout)
+print("x0 =", solve(compiled_nlpsol("rosen", rosenbrock(), OPTS, {}))[0])
+"""
+
+
+def test_concurrent_processes_compile_the_library_once(cache: Path, tmp_path: Path) -> None:
+    """Two processes that need the same library while another holds its lock: both wait, one compiles, the other
+    loads what it wrote."""
+    import subprocess
+    import sys
+
+    from gaitlib.optimization.compiled import _locked
+
+    cache.mkdir(parents=True)
+    target = cache / f"rosen-{nlp_key('rosen', rosenbrock(), {})[:24]}.so"
+    here = str(Path(__file__).parent)
+    with _locked(target.with_suffix(".lock")):
+        procs = [subprocess.Popen([sys.executable, "-c", _WORKER, here], stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True) for _ in range(2)]
+        for p in procs:  # both wait on the lock (or are still starting): neither can finish, none has compiled
+            with pytest.raises(subprocess.TimeoutExpired):
+                p.wait(timeout=3.0)
+        assert not target.exists()
+    outs = [p.communicate(timeout=300)[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs), outs
+    assert sum(o.count("compiling rosen") for o in outs) == 1, outs
+    assert all("x0 = " in o for o in outs) and target.exists()
