@@ -64,7 +64,7 @@ def build_in_subprocess(options: SolverOptions) -> dict[str, float]:
 
 @dataclass
 class OptionResult:
-    hessian: str  # the variant's name
+    variant: str  # "exact", "gauss-newton", "exact+jit", ...
     build: dict[str, float]
     compile_time: float = float("nan")  # [s] building in this process, compiling if the cache had not the library
     cold: dict[float, GaitSolution] = field(default_factory=dict)
@@ -82,7 +82,7 @@ def bench_option(variant: str, speeds: np.ndarray) -> OptionResult:
     t0 = time.perf_counter()
     problem = GaitProblem(options=options)
     _ = problem.built  # build here first (and compile, for +jit), outside the timings
-    res = OptionResult(hessian=variant, build=build_in_subprocess(options), compile_time=time.perf_counter() - t0)
+    res = OptionResult(variant=variant, build=build_in_subprocess(options), compile_time=time.perf_counter() - t0)
     for v in speeds:
         res.cold[float(v)] = problem.solve(float(v))
     i0 = int(np.argmin(np.abs(speeds - V_F)))
@@ -125,7 +125,7 @@ def tables(results: list[OptionResult], speeds: np.ndarray, eval_ms: float) -> t
                                                                                       list[str], list[list[str]]]:
     head = ["v [m/s]"]
     for r in results:
-        head += [f"{r.hessian} cold", f"{r.hessian} warm", f"{r.hessian} J1 (cold)", "warm-cold"]
+        head += [f"{r.variant} cold", f"{r.variant} warm", f"{r.variant} J1 (cold)", "warm-cold"]
     rows = []
     for v in speeds:
         v = float(v)
@@ -135,7 +135,7 @@ def tables(results: list[OptionResult], speeds: np.ndarray, eval_ms: float) -> t
             diff = f"{(w.J1 - c.J1) / c.J1:+.1e}" if w is not None else "-"
             row += [_cell(c), _cell(w), f"{c.J1:.6f}", diff]
         rows.append(row)
-    shead = ["metric"] + [r.hessian for r in results] + ["target"]
+    shead = ["metric"] + [r.variant for r in results] + ["target"]
     srows = [
         ["build, fresh process [s]"] + [f"{r.build['build']:.2f} ({_verdict(r.build['build'], TARGETS['build'])})"
                                         for r in results] + [f"<= {TARGETS['build']:g}"],
@@ -161,7 +161,7 @@ def tables(results: list[OptionResult], speeds: np.ndarray, eval_ms: float) -> t
     for b in results[1:]:
         both = [v for v in a.cold if a.cold[v].found and b.cold[v].found]
         rel = max((abs(b.cold[v].J1 - a.cold[v].J1) / a.cold[v].J1 for v in both), default=float("nan"))
-        srows.append([f"max |J1 {b.hessian} - J1 {a.hessian}| / J1 (cold, both found)", f"{rel:.1e}"]
+        srows.append([f"max |J1 {b.variant} - J1 {a.variant}| / J1 (cold, both found)", f"{rel:.1e}"]
                      + [""] * len(results))
     return head, rows, shead, srows
 

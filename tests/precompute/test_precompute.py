@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pytest
 import zarr
+from _jobs import signal_job_when
 
 from gaitlib.errors import LibraryError
 from gaitlib.library.reader import OrbitLibrary
@@ -132,17 +133,9 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> ReferenceRun:
 def test_killed_job_resumes_to_the_same_library_reusing_its_staged_entries(tmp_path: Path,
                                                                            reference: ReferenceRun) -> None:
     out = tmp_path / "lib"
-    log_path = tmp_path / "first.log"
-    with log_path.open("w") as log:
-        proc = subprocess.Popen(job_command(out, "--workers", "1"), stdout=log, stderr=subprocess.STDOUT, text=True)
-        deadline = time.monotonic() + JOB_TIMEOUT
-        while len(staged_entries(out)) < KILL_AFTER_ENTRIES:
-            assert proc.poll() is None, f"the job ended before it was killed:\n{log_path.read_text()}"
-            assert time.monotonic() < deadline, "no entry staged in time"
-            time.sleep(POLL)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=30)
-    assert proc.returncode == -signal.SIGKILL
+    rc = signal_job_when(job_command(out, "--workers", "1"), tmp_path / "first.log", signal.SIGKILL,
+                         lambda: len(staged_entries(out)) >= KILL_AFTER_ENTRIES, "entries staged", JOB_TIMEOUT)
+    assert rc == -signal.SIGKILL
     staged = staged_entries(out)
     assert KILL_AFTER_ENTRIES <= len(staged) < N_ENTRIES
     with pytest.raises(LibraryError):
@@ -181,19 +174,12 @@ def interrupted_job(out: Path, log_path: Path, sig: signal.Signals, *extra: str,
     """Start a serial job on the small grid (with the arguments ``extra``), send ``sig`` once its log shows
     ``after_log`` or once ``after_entries`` entries are staged (then ``delay`` seconds later), and return its exit
     status and log."""
-    with log_path.open("w") as log:
-        proc = subprocess.Popen([sys.executable, "-m", "precompute", *SMALL_GRID_ARGS, "--out", str(out),
-                                 "--workers", "1", "--no-progress", "--log-level", "INFO", *extra],
-                                stdout=log, stderr=subprocess.STDOUT, text=True)
-        deadline = time.monotonic() + JOB_TIMEOUT
-        while not ((after_log is not None and after_log in log_path.read_text())
-                   or (after_entries is not None and len(staged_entries(out)) >= after_entries)):
-            assert proc.poll() is None, f"the job ended before the signal:\n{log_path.read_text()}"
-            assert time.monotonic() < deadline, "the job never got there"
-            time.sleep(POLL)
-        time.sleep(delay)
-        proc.send_signal(sig)
-        rc = proc.wait(timeout=JOB_TIMEOUT)
+    command = [sys.executable, "-m", "precompute", *SMALL_GRID_ARGS, "--out", str(out), "--workers", "1",
+               "--no-progress", "--log-level", "INFO", *extra]
+    rc = signal_job_when(command, log_path, sig,
+                         lambda: (after_log is not None and after_log in log_path.read_text())
+                         or (after_entries is not None and len(staged_entries(out)) >= after_entries),
+                         "the job never got there", JOB_TIMEOUT, delay)
     return rc, log_path.read_text()
 
 

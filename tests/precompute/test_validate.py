@@ -13,13 +13,13 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import zarr
+from _jobs import signal_job_when
 
 from gaitlib.library.reader import OrbitLibrary
 from gaitlib.library.validation import plan_digest
@@ -30,7 +30,6 @@ VALIDATE_ARGS = ["--validate", "--validate-steps", "1"]
 VERDICT_COUNTS = {"gait": 3, "ramp": 6, "same_surface": 6, "connecting": 2, "optimal": 0}  # no optimal transitions stored, none replayed
 SOLVED_GROUPS = ("gaits", "connections", "same_surface")
 JOB_TIMEOUT = 1800.0  # [s] hang guard of one job (about a minute on an idle 2-core machine)
-POLL = 0.02  # [s]
 KILL_AFTER_VERDICTS = 5  # SIGKILL the replaying job once this many verdicts are staged
 CLUSTER_REL_TOL = 1e-8  # Dask workers vs the serial run (both single-threaded BLAS)
 NOT_COMPARED = {"solve_time", "wall_time"}  # wall-clock, not results
@@ -121,17 +120,10 @@ def test_killed_validation_resumes_without_replaying_what_it_staged(
         plain_library: Path, validated_library: tuple[Path, str, str], tmp_path: Path) -> None:
     out = tmp_path / "lib"
     shutil.copytree(plain_library, out, symlinks=True)
-    log_path = tmp_path / "killed.log"
-    with log_path.open("w") as log:
-        proc = subprocess.Popen(job_command(out, "--workers", "1", *VALIDATE_ARGS), stdout=log,
-                                stderr=subprocess.STDOUT, text=True)
-        deadline = time.monotonic() + JOB_TIMEOUT
-        while len(staged_verdicts(out)) < KILL_AFTER_VERDICTS:
-            assert proc.poll() is None, f"the job ended before it was killed:\n{log_path.read_text()}"
-            assert time.monotonic() < deadline, "no verdict staged in time"
-            time.sleep(POLL)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=30)
+    rc = signal_job_when(job_command(out, "--workers", "1", *VALIDATE_ARGS), tmp_path / "killed.log",
+                         signal.SIGKILL, lambda: len(staged_verdicts(out)) >= KILL_AFTER_VERDICTS, "verdicts staged",
+                         JOB_TIMEOUT)
+    assert rc == -signal.SIGKILL
     staged = len(staged_verdicts(out))
     assert KILL_AFTER_VERDICTS <= staged < sum(VERDICT_COUNTS.values())
     assert OrbitLibrary.open(out).validation is None  # still the version without verdicts
