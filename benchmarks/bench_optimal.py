@@ -52,7 +52,7 @@ def main() -> None:
         a, b = planner.gait(v1), planner.gait(v2)
         u2 = planner.plan(v1, v2, steps=N, method="same_surface")
         u3 = planner.plan(v1, v2, steps=N, method="connecting")
-        starts = [("u3 chain", prob.start_from_plan(u3, env)), ("orbit v1", prob.start_from_orbit(a)),
+        starts = [("u3 chain", prob.start_from_plan(u3)), ("orbit v1", prob.start_from_orbit(a)),
                   ("orbit v2", prob.start_from_orbit(b))]
         t_row = time.perf_counter()
         best = None

@@ -389,10 +389,15 @@ class OptimalTransitionProblem:
                      a.speed, b.speed, oa.effort + ob.effort, oa.step_length + ob.step_length, envelope.lo,
                      envelope.hi, ob.z2_plus, mean_lo, mean_hi]
 
-    def start_from_plan(self, plan: TransitionPlan, envelope: Envelope | None = None) -> np.ndarray:
+    def start_from_plan(self, plan: TransitionPlan) -> np.ndarray:
         """x0 from the transition steps of any plan with N steps (e.g. the u3 chain): its surfaces' interior
-        columns and pre-impact configurations, its step times and its profiles (clipped into ``envelope``:
-        a (30) link's v_d may leave it)."""
+        columns and pre-impact configurations, its step times and its profiles as they are.
+
+        A (30) link's v_d may leave the envelope (e.g. dip to 0.139 m/s in 0.30 -> 0.21 with [0.15, 0.30]); the
+        start is not clipped into it: clipping the profile's coefficients breaks the steps' walking (its ZMP
+        leaves the sole by up to 6.7 scaled units on that row, against 0.011 for the envelope left alone), and
+        IPOPT then spent most of its iterations regaining feasibility or hit its limit (2 of 3 Table I rows
+        measured)."""
         L, n = self.layout, self.steps
         steps = [s for s in plan.steps if s.role == "transition"]
         if len(steps) != n:
@@ -410,10 +415,6 @@ class OptimalTransitionProblem:
                 x0[L.mid(k)] = S.alpha[:, 2:5].ravel(order="F")
             x0[L.T(k)] = s.duration
             x0[L.profile_interior(k)] = s.profile.coefficients[1:K]
-            if envelope is not None:
-                x0[L.profile_interior(k)] = np.clip(x0[L.profile_interior(k)], envelope.lo, envelope.hi)
-                if k < n - 1:
-                    x0[L.junction(k)] = np.clip(x0[L.junction(k)], envelope.lo, envelope.hi)
         return np.clip(x0, self.built.lbx, self.built.ubx)
 
     def solve_from(self, a: Gait, b: Gait, x0: np.ndarray, envelope: Envelope
@@ -453,7 +454,7 @@ class OptimalTransitionProblem:
     def solve(self, a: Gait, b: Gait, *, starts: Sequence[TransitionPlan] = (),
               envelope: Envelope | None = None, report: list[StartReport] | None = None) -> TransitionPlan:
         """The optimal transition from O(a) to O(b): the best of the solves from ``starts`` (plans with N
-        transition steps, e.g. u3; their v_d is clipped into the envelope) and from both end orbits.
+        transition steps, e.g. u3, as they are) and from both end orbits.
 
         The best is the walkable plan (IPOPT converged, every constraint holds on the fine grid) of least
         J2; if none is walkable, the least-J2 plan is returned with ``ok`` False and its violations named.
@@ -462,7 +463,7 @@ class OptimalTransitionProblem:
         env = envelope or Envelope.unbounded()
         env.check("v1", a.speed)
         env.check("v2", b.speed)
-        x0s = [(f"{p.method}{'/' + p.chain if p.chain else ''}", self.start_from_plan(p, env)) for p in starts]
+        x0s = [(f"{p.method}{'/' + p.chain if p.chain else ''}", self.start_from_plan(p)) for p in starts]
         x0s += [("orbit_v1", self.start_from_orbit(a)), ("orbit_v2", self.start_from_orbit(b))]
         tried: list[tuple[str, TransitionPlan]] = []
         for label, x0 in x0s:

@@ -50,6 +50,31 @@ def plans(planner: Planner) -> dict[tuple[float, float], dict[str, TransitionPla
     return out
 
 
+# the envelope's own rows: a (30) link's v_d may leave [lo, hi] (the u3 chain was not designed in it)
+ENVELOPE_BLOCKS = ("vd_lo", "vd_hi", "mean_speed_lo", "mean_speed_hi")
+# [scaled] every other row at the u3 start: observed <= 4.1e-3 (0.15 -> 0.30: the touch-down and lift-off rows of the
+# impacts, whose slope terms (30) evaluates on its own surfaces), <= 1e-6 on 0.30 -> 0.21; the start clipped into
+# the envelope broke the ZMP rows by up to 6.7
+U3_START_VIOLATION = 1e-2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
+def test_the_u3_chain_starts_the_nlp_nearly_feasible(plans, planner, v1, v2):
+    """The u3 chain is a feasible point of the NLP but for the envelope (and the ~1e-3 miss of O(v2)'s z2 that a
+    chain designed on the orbits' z2 can have): its start is used as it is, v_d not clipped into the envelope."""
+    problem = OptimalTransitionProblem(planner.params, planner.settings, steps=N)
+    a, b = planner.gait(v1), planner.gait(v2)
+    p = problem.parameters(a, b, Envelope(*ENVELOPE))
+    x0 = problem.lift(problem.start_from_plan(plans[(v1, v2)]["connecting"]), p)
+    built = problem.built
+    g = np.array(built.solver.get_function("nlp_g")(x0, p)).ravel()
+    violation = np.maximum(built.lbg - g, 0.0) + np.maximum(g - built.ubg, 0.0)
+    worst = {name: float(violation[i:j].max()) for name, i, j in built.blocks
+             if j > i and not name.endswith(ENVELOPE_BLOCKS) and name != "final_orbit_z2"}
+    assert max(worst.values()) <= U3_START_VIOLATION, sorted(worst.items(), key=lambda kv: -kv[1])[:5]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
 def test_optimal_transition_never_costs_more_than_the_connecting_chain(plans, v1, v2):
