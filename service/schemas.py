@@ -507,6 +507,9 @@ class StepVerdictPublic(BaseModel):
     max_friction_ratio: Num = Field(description="largest |Fx| / Fy on the stance foot (<= mu)")
     max_zmp_ratio: Num = Field(description="largest distance of the centre of pressure from the sole's middle, "
                                            "over half the foot length (at 1 the foot rotates)")
+    landing_zmp_ratio: Num = Field(description="the same ratio while the landing settles (the replay's impact window, "
+                                               "20 ms): reported, not judged; null in verdicts stored before it "
+                                               "was measured")
 
 
 class VerdictTolerancesPublic(BaseModel):

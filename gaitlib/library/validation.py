@@ -40,7 +40,8 @@ import numpy as np
 from ..errors import EntryNotFoundError, InvalidInputError
 from .format import LibrarySpec, attrs_digest, canonical_json, file_manifest, speed_key
 
-__all__ = ["GROUP", "SUBJECTS", "ValidationSpec", "StoredVerdict", "ValidationTable", "plan_digest", "gait_subject",
+__all__ = ["GROUP", "SUBJECTS", "LEGACY_IMPACT_WINDOW", "MAX_IMPACT_WINDOW",
+           "ValidationSpec", "StoredVerdict", "ValidationTable", "plan_digest", "gait_subject",
            "validate_entry", "verdict_record", "write_validation", "publish_validated"]
 
 log = logging.getLogger(__name__)
@@ -49,6 +50,8 @@ GROUP = "validation"
 #: What a verdict is of: one step pattern of the gait's own orbit ("gait", v1 == v2), or a plan of a method.
 SUBJECTS = ("gait", "ramp", "same_surface", "connecting", "optimal")
 MAX_EXTRA_STEPS = 50  # steps of the final orbit walked after a plan (a gait walks N + 2 + this many)
+MAX_IMPACT_WINDOW = 0.2  # [s] a landing window longer than this would hide the early stance phase
+LEGACY_IMPACT_WINDOW = 0.01  # [s] the window of verdicts stored before the spec recorded it
 FLOAT_FIELDS = ("v1", "v2", "max_effort_error", "max_duration_error", "max_z2_plus_error", "max_stance_pitch",
                 "max_slip", "max_friction_ratio", "max_zmp_ratio", "simulated_time", "wall_time")
 INT_FIELDS = ("steps_requested", "steps_completed", "early_swing_contacts")
@@ -64,16 +67,24 @@ class ValidationSpec:
         extra_steps: steps of the final orbit walked after a plan's N + 2 (to see it land on the orbit); a gait
             walks N + 2 + extra_steps steps of its orbit [-].
         tolerances: what a verdict accepts (``VerdictTolerances().to_dict()`` of :mod:`gaitlib.mujoco`).
+        impact_window: the replay's ``ReplayOptions.impact_window`` [s] (:data:`gaitlib.mujoco.IMPACT_WINDOW`;
+            a library validated before it was recorded was replayed with 10 ms, :data:`LEGACY_IMPACT_WINDOW`).
     """
 
     extra_steps: int = 4
     tolerances: Mapping[str, float] = field(default_factory=dict)
+    impact_window: float = 0.02  # == gaitlib.mujoco.IMPACT_WINDOW (tested), without importing MuJoCo here
 
     def __post_init__(self) -> None:
         k = self.extra_steps
         if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= MAX_EXTRA_STEPS:
             raise InvalidInputError(f"extra_steps must be an integer in [0, {MAX_EXTRA_STEPS}], got {k!r}")
         object.__setattr__(self, "tolerances", {str(n): float(v) for n, v in dict(self.tolerances).items()})
+        w = self.impact_window
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0.0 <= w <= MAX_IMPACT_WINDOW:
+            raise InvalidInputError(f"impact_window must be a number of seconds in [0, {MAX_IMPACT_WINDOW:g}], "
+                                    f"got {w!r}")
+        object.__setattr__(self, "impact_window", float(w))
 
     @classmethod
     def default(cls, extra_steps: int = 4) -> ValidationSpec:
@@ -87,11 +98,13 @@ class ValidationSpec:
         return plan_steps + self.extra_steps
 
     def to_dict(self) -> dict[str, Any]:
-        return {"extra_steps": self.extra_steps, "tolerances": dict(self.tolerances)}
+        return {"extra_steps": self.extra_steps, "tolerances": dict(self.tolerances),
+                "impact_window": self.impact_window}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ValidationSpec:
-        return cls(extra_steps=int(d["extra_steps"]), tolerances=d.get("tolerances", {}))
+        return cls(extra_steps=int(d["extra_steps"]), tolerances=d.get("tolerances", {}),
+                   impact_window=float(d.get("impact_window", LEGACY_IMPACT_WINDOW)))
 
 
 # --------------------------------------------------------------------------------------------- records
@@ -132,7 +145,7 @@ def verdict_record(method: str, v1: float, v2: float, plan_sha256: str, verdict:
 
 
 def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject: Mapping[str, Any] | None,
-                   steps: int, error: str = "") -> dict[str, Any]:
+                   steps: int, error: str = "", impact_window: float | None = None) -> dict[str, Any]:
     """Replay one plan of the library in MuJoCo (:func:`gaitlib.mujoco.validate`) and return its verdict record.
 
     Args:
@@ -143,6 +156,8 @@ def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject
             composed (then ``error`` says why, and the record carries it).
         steps: steps to walk (at least the plan's N + 2).
         error: why the plan could not be composed (with ``subject`` None).
+        impact_window: the replay's landing window [s] (:attr:`ValidationSpec.impact_window`; None: the
+            replay's default).
 
     Returns:
         The record (:func:`verdict_record`). A fall is a verdict (``fell``, ``reason``); a replay that raises is
@@ -151,7 +166,7 @@ def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject
     digest = plan_digest(subject) if subject is not None else ""
     if subject is None:
         return verdict_record(method, v1, v2, digest, steps_requested=steps, error=error or "no plan")
-    from ..mujoco import validate  # the [mujoco] extra: an ImportError here is the job's fault, not the plan's
+    from ..mujoco import ReplayOptions, validate  # the [mujoco] extra: an ImportError here is the job's fault
 
     try:
         if method == "gait":
@@ -162,7 +177,8 @@ def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject
             from ..transitions.plans import TransitionPlan
 
             target = TransitionPlan.from_dict(dict(subject))
-        verdict = validate(target, steps)
+        options = ReplayOptions() if impact_window is None else ReplayOptions(impact_window=impact_window)
+        verdict = validate(target, steps, options=options)
     except Exception as exc:  # any fault of the replay is this plan's verdict, recorded with its error
         log.error("the MuJoCo replay of the %s plan %s -> %s m/s (%d steps) raised: %r", method, v1, v2, steps, exc,
                   exc_info=log.isEnabledFor(logging.DEBUG))

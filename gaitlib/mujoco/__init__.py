@@ -7,10 +7,11 @@
 
 from ..runs import StepPrediction, predictions_of
 from .mjcf import MjcfOptions, build_model, mjcf_xml, reroot
-from .replay import Replay, ReplayOptions, replay, validate
+from .replay import IMPACT_WINDOW, Replay, ReplayOptions, replay, validate
 from .verdict import StepVerdict, Verdict, VerdictTolerances
 
 __all__ = [
+    "IMPACT_WINDOW",
     "MjcfOptions",
     "Replay",
     "ReplayOptions",

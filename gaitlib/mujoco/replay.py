@@ -37,10 +37,18 @@ from ..runs import StepPrediction, predictions_of
 from .mjcf import SITE_NAMES, MjcfOptions, build_model, reroot
 from .verdict import StepVerdict, Verdict, VerdictTolerances
 
-__all__ = ["ReplayOptions", "StepPrediction", "Replay", "replay", "predictions_of", "validate"]
+__all__ = ["IMPACT_WINDOW", "ReplayOptions", "StepPrediction", "Replay", "replay", "predictions_of", "validate"]
 
 log = logging.getLogger(__name__)
 
+#: How long a landing lasts on the MJCF's floor [s] (:attr:`ReplayOptions.impact_window`). Measured on the
+#: default library's plans (README, "Validation in MuJoCo"): after a touch-down the normal force peaks, then
+#: undershoots its settled value by up to 15% (about 89 N against 104 N, with mg = 100 N) while the ankle
+#: moment holds the model's value, so the centre of pressure sits at the heel for a few milliseconds; it
+#: has left the edge by 13 ms after every one of 144 touch-downs measured (stance pitch <= 3e-4 rad), and stays
+#: within 0.93 of the half sole from 20 ms on. 20 ms covers the transient with margin and keeps the
+#: back-extrapolated post-impact speed closest to the prediction (it drifts up with a longer window).
+IMPACT_WINDOW = 0.02
 #: A touch-down is a swing-foot contact once the phase (16) is past this (as the model's guard (8)).
 GUARD_PHASE = 0.5
 #: Swing-foot contacts at phases in (EARLY_CONTACT_FROM, GUARD_PHASE] are early swing contacts (scuffing);
@@ -56,8 +64,12 @@ class ReplayOptions:
         mjcf: MuJoCo time step and contact (:class:`~.mjcf.MjcfOptions`).
         control_period: the controller runs every this many MuJoCo steps (zero-order hold) [-].
         start_depth: the stance foot starts this far inside the floor [m].
-        impact_window: time after a touch-down during which the impact is under way [s]; the post-impact
-            speed is measured at its end, and the stance-foot slip and friction ratio after it.
+        impact_window: time after a touch-down during which the landing is under way [s]: the post-impact
+            speed is measured at its end, and the stance-foot slip, friction ratio and centre of pressure are
+            judged after it (inside it the largest centre-of-pressure ratio is reported as
+            ``landing_zmp_ratio``, not judged; the stance-foot pitch is judged throughout). The model's impact
+            (4) is instantaneous; MuJoCo's compliant floor takes a while to settle after it (see
+            :data:`IMPACT_WINDOW`).
         max_step_time: a step without touch-down after this long ends the replay [s].
         fall_hip_height: the robot has fallen when the hip is below this fraction of the leg length [-].
         fall_pitch: the robot has fallen when the stance foot has rotated by more than this [rad].
@@ -67,7 +79,7 @@ class ReplayOptions:
     mjcf: MjcfOptions = MjcfOptions()
     control_period: int = 2
     start_depth: float = 1e-6
-    impact_window: float = 0.01
+    impact_window: float = IMPACT_WINDOW
     max_step_time: float = 5.0
     fall_hip_height: float = 0.6
     fall_pitch: float = 0.3
@@ -185,6 +197,7 @@ class _StepLog:
     lifted: bool = False
     max_friction_ratio: float = 0.0
     max_zmp_ratio: float = 0.0
+    landing_zmp_ratio: float = 0.0  # inside the impact window: reported, not judged
     touchdown_phase: float = math.nan
 
 
@@ -270,12 +283,15 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
                 lg.max_pitch = pitch
             # the box sole touches the plane when a bottom corner is below it (MuJoCo's box-plane contact)
             swing_contact = toe_z[0] < 0.0 or heel_z[0] < 0.0
-            if window_done and not swing_contact:
-                lg.slip = max(lg.slip, abs(float(qpos[0]) - lg.sole_x0))
+            if not swing_contact:
                 Fx, Fy, Mz = float(lam[0]), float(lam[1]), float(lam[2])
-                if Fy > min_normal:
-                    lg.max_friction_ratio = max(lg.max_friction_ratio, abs(Fx) / Fy)
-                    lg.max_zmp_ratio = max(lg.max_zmp_ratio, abs(Mz) / (half * Fy))
+                if window_done:
+                    lg.slip = max(lg.slip, abs(float(qpos[0]) - lg.sole_x0))
+                    if Fy > min_normal:
+                        lg.max_friction_ratio = max(lg.max_friction_ratio, abs(Fx) / Fy)
+                        lg.max_zmp_ratio = max(lg.max_zmp_ratio, abs(Mz) / (half * Fy))
+                elif Fy > min_normal:
+                    lg.landing_zmp_ratio = max(lg.landing_zmp_ratio, abs(Mz) / (half * Fy))
             if not swing_contact:
                 lg.lifted = True
             elif lg.lifted and tau > GUARD_PHASE:
@@ -307,7 +323,8 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
             effort_predicted=pred.effort, z2_plus=lg.z2_plus, z2_plus_predicted=pred.z2_plus,
             z2_minus=lg.z2_minus, z2_minus_predicted=pred.z2_minus, max_stance_pitch=lg.max_pitch,
             stance_slip=lg.slip, early_swing_contact=lg.early_contact, touchdown_phase=lg.touchdown_phase,
-            max_friction_ratio=lg.max_friction_ratio, max_zmp_ratio=lg.max_zmp_ratio)
+            max_friction_ratio=lg.max_friction_ratio, max_zmp_ratio=lg.max_zmp_ratio,
+            landing_zmp_ratio=lg.landing_zmp_ratio)
             for k, (pred, lg, end) in enumerate(zip(preds, logs, ends, strict=False))))
     log.info("MuJoCo replay: %.2f s of motion in %.2f s wall; %s", t, wall, verdict.summary())
     a = rec.arrays()

@@ -74,6 +74,9 @@ class StepVerdict:
         max_friction_ratio: largest |Fx| / Fy on the stance foot after the impact window [-] (<= mu, (D4)).
         max_zmp_ratio: largest |moment| / (L/2 Fy), the centre of pressure's distance from the sole mid-point
             over half the foot length, after the impact window [-] (<= 1, (D5); at 1 the foot rotates).
+        landing_zmp_ratio: the same ratio inside the impact window, while the landing settles [-]: reported,
+            not judged (the rigid impact (4) predicts no centre of pressure there; NaN in verdicts stored
+            before it was measured).
     """
 
     index: int
@@ -93,6 +96,7 @@ class StepVerdict:
     touchdown_phase: float
     max_friction_ratio: float
     max_zmp_ratio: float
+    landing_zmp_ratio: float = math.nan
 
     @property
     def effort_error(self) -> float:
@@ -179,6 +183,11 @@ class Verdict:
     @property
     def max_zmp_ratio(self) -> float:
         return self._max("max_zmp_ratio", self.steps)
+
+    @property
+    def max_landing_zmp_ratio(self) -> float:
+        """Inside the impact windows (reported, not judged; see :attr:`StepVerdict.landing_zmp_ratio`)."""
+        return self._max("landing_zmp_ratio", self.steps)
 
     @property
     def early_swing_contacts(self) -> int:

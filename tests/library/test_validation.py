@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from gaitlib.errors import EntryNotFoundError, LibraryCorruptError
+from gaitlib.errors import EntryNotFoundError, InvalidInputError, LibraryCorruptError
 from gaitlib.library.reader import OrbitLibrary, default_library_path, open_default_library
 from gaitlib.library.validation import (
     ValidationSpec,
@@ -182,3 +182,17 @@ def test_an_unvalidated_plan_or_method_is_named(validated: tuple[OrbitLibrary, l
         lib.verdict(0.30, 0.25, "best")
     with pytest.raises(EntryNotFoundError, match="no stored verdict of the optimal plan 0.3 -> 0.25 m/s"):
         lib.verdict(0.30, 0.25, "optimal")  # the library stores no optimal transitions, so none was replayed
+
+
+def test_the_spec_records_the_replays_landing_window() -> None:
+    from gaitlib.library.validation import LEGACY_IMPACT_WINDOW
+    from gaitlib.mujoco import IMPACT_WINDOW
+
+    assert ValidationSpec().impact_window == IMPACT_WINDOW == ValidationSpec.default().impact_window
+    assert ValidationSpec.from_dict(ValidationSpec(impact_window=0.03).to_dict()).impact_window == 0.03
+    # a library validated before the window was recorded was replayed with 10 ms: it is not the default's spec
+    old = ValidationSpec.from_dict({"extra_steps": 4, "tolerances": ValidationSpec.default().tolerances})
+    assert old.impact_window == LEGACY_IMPACT_WINDOW and old != ValidationSpec.default()
+    for bad in (-0.01, 1.0, math.nan, True):
+        with pytest.raises(InvalidInputError, match=r"impact_window must be a number of seconds in \[0, 0.2\]"):
+            ValidationSpec(impact_window=bad)

@@ -81,6 +81,30 @@ def test_plan_flagged_for_the_zmp_falls_by_foot_rotation_in_mujoco(library):
     assert verdict.steps[1].max_zmp_ratio > verdict.tolerances.zmp_edge  # centre of pressure at the toe
 
 
+def test_the_landing_transient_is_reported_not_judged(library):
+    """A plan onto O(0.15, alpha(0.30)): just after each touch-down MuJoCo's normal force undershoots while the
+    ankle moment holds, so the centre of pressure sits at the heel for a few ms (the rigid impact (4) predicts
+    nothing there). The verdict reports it and judges the stance phase after the landing window; a 10 ms
+    window ends inside the transient and fails the plan on it."""
+    plan = Planner(library).plan(0.30, 0.15, method="ramp")
+    verdict = validate(plan, steps=len(plan.steps) + 2)
+    assert verdict.passed, verdict.failures()
+    assert verdict.max_landing_zmp_ratio > verdict.tolerances.zmp_edge  # at the heel while it lands
+    assert verdict.max_zmp_ratio < 0.95  # never near it in single support
+    assert verdict.max_stance_pitch < 1e-3  # and the foot never rotates, landing included
+    short = validate(plan, steps=len(plan.steps) + 2, options=ReplayOptions(impact_window=0.01))
+    assert any("centre of pressure" in f for f in short.failures())
+
+
+def test_a_verdict_stored_before_the_landing_ratio_reads_it_as_nan(library):
+    verdict = validate(library.gait(0.30), steps=2)
+    d = verdict.to_dict()
+    for s in d["steps"]:
+        del s["landing_zmp_ratio"]
+    again = Verdict.from_dict(d)
+    assert math.isnan(again.max_landing_zmp_ratio) and again.passed == verdict.passed
+
+
 # -------------------------------------------------------------------------------------- verdict and input
 def test_verdict_round_trips_through_json(library):
     verdict = validate(library.gait(0.30), steps=2)
@@ -111,7 +135,7 @@ def test_plan_replay_needs_at_least_its_own_steps(library):
 
 
 @pytest.mark.parametrize(("field", "value"), [("control_period", 0), ("max_step_time", -1.0),
-                                              ("start_depth", math.nan)])
+                                              ("start_depth", math.nan), ("impact_window", -0.01)])
 def test_bad_replay_options_name_the_field(field, value):
     with pytest.raises(InvalidInputError, match=f"ReplayOptions.{field}"):
         ReplayOptions(**{field: value})
