@@ -5,26 +5,35 @@ sees a partial library; a re-run of a finished job with the same spec and code s
 version (--rebuild solves it again, --keep N removes old versions); bad arguments exit 2 naming the flag. (That a
 2-worker LocalCluster builds the serial run's library, solves and verdicts alike, is tested in test_validate.py.)
 
-The uninterrupted serial run is made once (the module fixture ``reference``, watched by a reader while it
-runs) and shared by the tests that compare against it."""
+The uninterrupted serial run of the small grid is made once (the package fixture ``reference`` of conftest.py,
+watched by a reader while it runs) and shared with test_validate.py, whose library it also is."""
 
 from __future__ import annotations
 
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
-import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
-import numpy as np
 import pytest
-import zarr
-from _jobs import signal_job_when
+from _jobs import (
+    COUNTS,
+    GRID_ARGS,
+    JOB_TIMEOUT,
+    N_ENTRIES,
+    ReferenceRun,
+    assert_same_library,
+    job_command,
+    library_arrays,
+    poll_reader_during_job,
+    run_job,
+    signal_job_when,
+    staged_entries,
+)
 
 from gaitlib.errors import LibraryError
 from gaitlib.library.reader import OrbitLibrary
@@ -32,100 +41,9 @@ from precompute import main
 from precompute.interrupt import INTERRUPTED_STATUSES
 from precompute.job import library_lock
 
-# --- the small grid: 3 gaits, 4 connections (max jump 0.01 m/s), 6 same-surface pairs on v_f = 0.30 ---
-SPEEDS = (0.28, 0.29, 0.30)  # [m/s]
-GRID_ARGS = ["--speeds", "0.28,0.29,0.30", "--max-jump", "0.01", "--v-f", "0.30", "--steps", "3"]
-COUNTS = {"gaits": 3, "connections": 4, "same_surface": 6, "optimal": 0}  # built without --optimal
-N_ENTRIES = sum(COUNTS.values())
-
-# --- tolerances and timing (the time limits guard against hangs; nothing asserts how fast a job is) ---
+# --- timing (the time limits guard against hangs; nothing asserts how fast a job is) ---
 RESUME_REL_TOL = 1e-9  # restarted vs uninterrupted serial run (same process kind: expected exact)
-ROUNDOFF_ATOL = 1e-12  # for entries that are zero up to round-off (e.g. alpha_0 of a relabelled output)
-JOB_TIMEOUT = 1800.0  # [s] hang guard of one job on the small grid (about 20 s on an idle 2-core machine)
-POLL = 0.02  # [s] staging / reader polling period
 KILL_AFTER_ENTRIES = 4  # SIGKILL once this many entries are staged: all gaits and a connection
-NOT_COMPARED = {"solve_time"}  # wall-clock, not a result
-
-
-def job_command(out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "precompute", *GRID_ARGS, "--out", str(out), "--log-level", "INFO", *extra]
-
-
-def run_job(out: Path, *extra: str) -> subprocess.CompletedProcess[str]:
-    proc = subprocess.run(job_command(out, *extra), capture_output=True, text=True, timeout=JOB_TIMEOUT)
-    assert proc.returncode == 0, proc.stderr[-4000:]
-    return proc
-
-
-def staged_entries(out: Path) -> list[Path]:
-    """Staged entry files (a file being written is a hidden temporary, not counted)."""
-    return [p for p in out.glob("staging/*/*/*.json") if not p.name.startswith(".")]
-
-
-def library_arrays(out: Path) -> dict[str, dict[str, np.ndarray]]:
-    """Every stored array of the published version (after the reader has verified it), read with zarr."""
-    version = OrbitLibrary.open(out).path
-    root = zarr.open_group(str(version), mode="r")
-    return {group: {name: np.asarray(arr[...]) for name, arr in root[group].arrays() if name not in NOT_COMPARED}
-            for group in COUNTS}
-
-
-def assert_same_library(got: dict[str, Any], want: dict[str, Any], rel: float, atol: float = ROUNDOFF_ATOL) -> None:
-    assert got.keys() == want.keys()
-    for group in want:
-        assert got[group].keys() == want[group].keys(), group
-        for name, w in want[group].items():
-            g = got[group][name]
-            if w.dtype.kind == "f":
-                np.testing.assert_allclose(g, w, rtol=rel, atol=atol, equal_nan=True, err_msg=f"{group}/{name}")
-            else:
-                np.testing.assert_array_equal(g, w, err_msg=f"{group}/{name}")
-
-
-def open_outcome(out: Path) -> tuple[str, Any]:
-    """("missing", None) before the first publish, ("ok", (version, counts)) for a complete library."""
-    try:
-        lib = OrbitLibrary.open(out)
-    except LibraryError as exc:
-        assert type(exc) is LibraryError, f"a reader saw a damaged library: {exc!r}"
-        return "missing", None
-    for v in SPEEDS:
-        lib.gait(v)  # every entry readable, not just counted
-    for v, v_next in zip(SPEEDS, SPEEDS[1:], strict=False):
-        lib.connection(v, v_next)
-        lib.connection(v_next, v)
-    return "ok", (lib.path, lib.attrs["counts"])
-
-
-def poll_reader_during_job(out: Path, log_path: Path, *extra: str) -> list[tuple[str, Any]]:
-    """Run a serial job on ``out`` and open the library at ``out`` again and again while it runs."""
-    outcomes = []
-    with log_path.open("w") as log:
-        proc = subprocess.Popen(job_command(out, "--workers", "1", *extra), stdout=log, stderr=subprocess.STDOUT,
-                                text=True)
-        deadline = time.monotonic() + JOB_TIMEOUT
-        while proc.poll() is None and time.monotonic() < deadline:
-            outcomes.append(open_outcome(out))
-            time.sleep(POLL)
-        assert proc.wait(timeout=JOB_TIMEOUT) == 0, log_path.read_text()
-    outcomes.append(open_outcome(out))
-    return outcomes
-
-
-@dataclass
-class ReferenceRun:
-    """The uninterrupted serial run of the small grid (one job, shared by the tests of this module)."""
-
-    out: Path
-    arrays: dict[str, dict[str, np.ndarray]]  # what it published
-    outcomes: list[tuple[str, Any]]  # what a reader opening the library again and again saw while it ran
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory: pytest.TempPathFactory) -> ReferenceRun:
-    out = tmp_path_factory.mktemp("reference") / "lib"
-    outcomes = poll_reader_during_job(out, out.parent / "job.log")
-    return ReferenceRun(out, library_arrays(out), outcomes)
 
 
 # ---------------------------------------------------------------------------------------- interruption
@@ -230,8 +148,10 @@ def test_signal_at_any_moment_publishes_nothing_and_the_job_resumes(tmp_path: Pa
 def test_reader_never_sees_a_partial_library_and_a_rerun_adds_no_identical_version(reference: ReferenceRun,
                                                                                   tmp_path: Path) -> None:
     """A reader polling during the first build and a --rebuild sees nothing, then complete versions only; the
-    same command once more solves nothing and publishes no identical version, and --keep 1 leaves only current."""
-    out = reference.out
+    same command once more solves nothing and publishes no identical version, and --keep 1 leaves only current.
+    (The rebuild runs on a copy of the reference library, which the other tests read.)"""
+    out = tmp_path / "lib"
+    shutil.copytree(reference.out, out, symlinks=True)
     # first build: nothing, then the complete library
     first = reference.outcomes
     kinds = [k for k, _ in first]
@@ -239,7 +159,8 @@ def test_reader_never_sees_a_partial_library_and_a_rerun_adds_no_identical_versi
     assert n_missing >= 1 and all(k == "missing" for k in kinds[:n_missing])
     assert all(k == "ok" for k in kinds[n_missing:]), "once published, a library stays readable"
     assert all(counts == COUNTS for _, (_, counts) in first[n_missing:])
-    old_version = first[-1][1][0]
+    old_version = out / "versions" / first[-1][1][0].name  # the same version, in the copy
+    assert OrbitLibrary.open(out).path == old_version
 
     # rebuild: the old complete version until the switch, then the new one; never anything else
     second = poll_reader_during_job(out, tmp_path / "second.log", "--rebuild")

@@ -19,15 +19,15 @@ from typing import Any
 import numpy as np
 import pytest
 import zarr
-from _jobs import signal_job_when
+from _jobs import GRID_ARGS, ReferenceRun, signal_job_when
 
 from gaitlib.library.reader import OrbitLibrary
 from gaitlib.library.validation import plan_digest
 from gaitlib.planner import Planner, library_plans
 
-GRID_ARGS = ["--speeds", "0.28,0.29,0.30", "--max-jump", "0.01", "--v-f", "0.30", "--steps", "2"]
 VALIDATE_ARGS = ["--validate", "--validate-steps", "1"]
-VERDICT_COUNTS = {"gait": 3, "ramp": 6, "same_surface": 6, "connecting": 2, "optimal": 0}  # no optimal transitions stored, none replayed
+# no optimal transitions stored, none replayed
+VERDICT_COUNTS = {"gait": 3, "ramp": 6, "same_surface": 6, "connecting": 2, "optimal": 0}
 SOLVED_GROUPS = ("gaits", "connections", "same_surface")
 JOB_TIMEOUT = 1800.0  # [s] hang guard of one job (about a minute on an idle 2-core machine)
 KILL_AFTER_VERDICTS = 5  # SIGKILL the replaying job once this many verdicts are staged
@@ -68,11 +68,9 @@ def staged_verdicts(out: Path) -> list[Path]:
 
 
 @pytest.fixture(scope="module")
-def plain_library(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The tiny grid built without --validate (serially)."""
-    out = tmp_path_factory.mktemp("plain") / "lib"
-    run_job(out, "--workers", "1")
-    return out
+def plain_library(reference: ReferenceRun) -> Path:
+    """The tiny grid built without --validate (serially): the package's reference run (conftest.py), read-only."""
+    return reference.out
 
 
 @pytest.fixture(scope="module")
