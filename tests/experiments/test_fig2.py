@@ -19,7 +19,7 @@ from gaitlib.optimization.sweep import solve_sweep
 
 OPTIMUM_REL_TOL = 1e-9  # O(v, alpha(v)) is a local optimum: the fixed surface may not beat it by more
 AT_V_F_REL_TOL = 1e-8  # at v_f the two curves are the same orbit
-CLI_SPEEDS = "0.28:0.30:0.01"
+CLI_SPEEDS = "0.29:0.30:0.01"  # two speeds: the command line is tested, the sweep elsewhere
 
 
 def _at(solutions: list[GaitSolution], speed: float) -> GaitSolution:
@@ -263,7 +263,7 @@ def test_fig2_command_writes_figure_table_and_json(tmp_path, capsys: pytest.Capt
     for name in ("fig2.png", "fig2.csv", "fig2.json"):
         assert (tmp_path / name).stat().st_size > 0, name
     result = FamilyResult.from_json(tmp_path / "fig2.json")
-    assert result.speeds.tolist() == [0.28, 0.29, 0.30]
+    assert result.speeds.tolist() == [0.29, 0.30]
     assert FamilyResult.from_dict(json.loads(json.dumps(result.to_dict()))) == result
     out = capsys.readouterr().out
     assert "J1 own" in out and "0.290" in out
