@@ -24,9 +24,11 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 from typing import Any
 
 from .errors import EntryNotFoundError, InvalidInputError
+from .library.format import speed_key
 from .library.reader import OrbitLibrary
 from .limits import CHAINS, DEFAULT_SPEED_RANGE, METHODS, SPEED_MATCH, V_F, check_speed, check_steps
 from .parameters import BipedParams
@@ -225,6 +227,8 @@ class Planner:
                 lo, hi = (float(x) for x in envelope)
             except (TypeError, ValueError):
                 raise InvalidInputError(f"envelope must be two speeds [lo, hi] in m/s, got {envelope!r}") from None
+            if math.isfinite(lo) and math.isfinite(hi):  # speeds are keys: a micrometre per second, as the grid's
+                lo, hi = speed_key(lo), speed_key(hi)
             env = Envelope(lo, hi)
         env.check("v1", v1)
         env.check("v2", v2)
@@ -408,8 +412,10 @@ def stores_same_surface(library: OrbitLibrary, v1: float, v2: float, steps: int,
 def stores_optimal(library: OrbitLibrary, v1: float, v2: float, steps: int,
                    envelope: tuple[float, float] | None) -> bool:
     """Whether ``library`` holds the optimal transition of this request: a stored grid pair (the library was
-    built with optimal transitions), the library's N, and the default envelope (None or the grid's range)."""
-    return (steps == library.spec.steps and (envelope is None or tuple(envelope) == library.spec.envelope)
+    built with optimal transitions), the library's N, and the default envelope (None or the grid's range, to a
+    micrometre per second)."""
+    return (steps == library.spec.steps
+            and (envelope is None or tuple(speed_key(v) for v in envelope) == tuple(library.spec.envelope))
             and library.has_optimal(v1, v2))
 def equal_chain(v1: float, v2: float, steps: int) -> list[float]:
     """The seed's u3 chain: v1, the N - 1 equally spaced intermediate speeds, v2 [m/s] (rounded as grid keys)."""

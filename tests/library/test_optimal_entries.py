@@ -144,6 +144,9 @@ def test_policy_says_what_is_stored_and_what_is_solved_on_demand(library: OrbitL
     assert stores_optimal(library, 0.29, 0.30, N, None)
     assert stores_optimal(library, 0.29, 0.30, N, (0.29, 0.30))
     assert not stores_optimal(library, 0.29, 0.30, N, (0.28, 0.30))  # another envelope: solved on demand
+    # the same envelope written another way (0.1 + 0.19 is 0.29000000000000004): a micrometre per second, as grid keys
+    assert stores_optimal(library, 0.29, 0.30, N, (0.1 + 0.19, 0.30))
+    assert Planner(library).request_envelope("optimal", [0.1 + 0.19, 0.3], 0.29, 0.30) == Envelope(0.29, 0.30)
     assert not stores_optimal(library, 0.29, 0.30, N + 1, None)  # another N: solved on demand
     assert not stores_optimal(library, 0.29, 0.29, N, None)  # v1 == v2 is not stored
     assert not solved_on_demand(library, 0.29, 0.30, N, "optimal")
