@@ -10,7 +10,10 @@ Measures, in one process, with the shipped default library's gaits and u3 chains
 
 Target (issue 9): median <= 3 s per pair with the solver built once.
 
-Run: ``.venv/bin/python benchmarks/bench_optimal.py [--rows all|3] [--envelope 0.15 0.30]``.
+With ``--validate`` each row's kept plan is also walked in MuJoCo (its N + 2 steps and 4 of the final orbit) and
+the verdict printed.
+
+Run: ``.venv/bin/python benchmarks/bench_optimal.py [--rows all|3] [--envelope 0.15 0.30] [--validate]``.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", choices=["all", "3"], default="3", help="all 12 Table I rows, or the 3 of the tests")
     ap.add_argument("--envelope", type=float, nargs=2, default=(0.15, 0.30), metavar=("LO", "HI"))
+    ap.add_argument("--validate", action="store_true", help="walk each row's kept plan in MuJoCo")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     rows = TABLE1_ROWS if args.rows == "all" else THREE_ROWS
@@ -48,6 +52,7 @@ def main() -> None:
     print(f"{'row':>12} {'start':>18} {'status':>28} {'iter':>5} {'wall [s]':>9} {'J2':>8} {'ok':>4}")
     per_start, per_row, iters = [], [], []
     summary = []
+    kept = []
     for v1, v2 in rows:
         a, b = planner.gait(v1), planner.gait(v2)
         u2 = planner.plan(v1, v2, steps=N, method="same_surface")
@@ -71,6 +76,7 @@ def main() -> None:
         row_wall = time.perf_counter() - t_row
         per_row.append(row_wall)
         summary.append((v1, v2, u2.J2, u3.J2, best.J2 if best else float("nan"), row_wall))
+        kept.append(best)
     print()
     print(f"{'row':>12} {'J2(u2)':>8} {'J2(u3)':>8} {'J2(opt)':>8} {'vs u2':>7} {'vs u3':>7} {'row wall [s]':>13}")
     for v1, v2, j2, j3, jo, w in summary:
@@ -81,6 +87,16 @@ def main() -> None:
     print(f"median wall time of a converged start: {med:.2f} s at {statistics.median(iters) if iters else 0} "
           f"iterations (target {TARGET:.0f} s per pair: {'met' if med <= TARGET else 'missed'})")
     print(f"median wall time per row (all three starts): {statistics.median(per_row):.1f} s")
+    if args.validate:
+        from gaitlib.mujoco import validate
+
+        print()
+        for (v1, v2, *_), plan in zip(summary, kept, strict=True):
+            if plan is None:
+                continue
+            verdict = validate(plan, steps=len(plan.steps) + 4)
+            print(f"{v1:5.2f}->{v2:5.2f} MuJoCo: {verdict.summary()}; landing centre-of-pressure ratio <= "
+                  f"{verdict.max_landing_zmp_ratio:.3f}, after the landing <= {verdict.max_zmp_ratio:.3f}")
 
 
 if __name__ == "__main__":
