@@ -153,8 +153,9 @@ class SolverOptions(_Data):
             needs ``graph="mx"`` and a C compiler; compiled once per machine and problem (2-7 min for (26)),
             cached on disk, then loaded in milliseconds; each IPOPT iteration of (26) about 2x faster than the
             SX graph in CasADi's virtual machine, the same optimum. Made for (26): the SX problems (29), (30)
-            ignore it; the optimal transition's MX graph compiles too (86 MB of C for N = 3), but its Hessian
-            in MX takes 11x its SX time (674 vs 61 ms in the VM), so the compiled form is not expected to gain.
+            ignore it. The optimal transition's MX graph compiles too (86 MB of C for N = 3: 14 min here, once),
+            but gains only 1.3x per iteration over its SX graph (Hessian 44 vs 64 ms; same iterations, same
+            optima), so it stays on SX by default.
     """
 
     tol: float = 1e-8

@@ -100,8 +100,8 @@ def _compile(solver: ca.Function, name: str, target: Path) -> None:
         for fn in (solver.oracle(), *(solver.get_function(n) for n in solver.get_function())):
             cg.add(fn)  # the oracle "nlp" and the derivatives IPOPT calls (nlp_grad_f, nlp_jac_g, nlp_hess_l, ...)
         source = Path(cg.generate(tmp + os.sep))
-        log.info("compiling %s (%.1f MB of C, about 2 min once per machine) into %s", name,
-                 source.stat().st_size / 1e6, target.parent)
+        log.info("compiling %s (%.1f MB of C, once per machine: minutes; 23 MB took 2 min, 86 MB 14 min on 2 idle "
+                 "cores) into %s", name, source.stat().st_size / 1e6, target.parent)
         partial = Path(tmp) / target.name
         run = subprocess.run([cc, *COMPILE_FLAGS, str(source), "-o", str(partial)], capture_output=True, text=True)
         if run.returncode != 0:
