@@ -417,9 +417,11 @@ def stores_optimal(library: OrbitLibrary, v1: float, v2: float, steps: int,
     return (steps == library.spec.steps
             and (envelope is None or tuple(speed_key(v) for v in envelope) == tuple(library.spec.envelope))
             and library.has_optimal(v1, v2))
+
+
 def equal_chain(v1: float, v2: float, steps: int) -> list[float]:
     """The seed's u3 chain: v1, the N - 1 equally spaced intermediate speeds, v2 [m/s] (rounded as grid keys)."""
-    return [round(v1 + (v2 - v1) * k / steps, 6) for k in range(steps + 1)]
+    return [speed_key(v1 + (v2 - v1) * k / steps) for k in range(steps + 1)]
 
 
 def stores_equal_chain(library: OrbitLibrary, speeds: list[float]) -> bool:

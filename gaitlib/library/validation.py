@@ -89,9 +89,9 @@ class ValidationSpec:
     @classmethod
     def default(cls, extra_steps: int = 4) -> ValidationSpec:
         """With the verdict's default tolerances (needs MuJoCo: the ``[mujoco]`` extra)."""
-        from ..mujoco import VerdictTolerances
+        from ..mujoco import IMPACT_WINDOW, VerdictTolerances
 
-        return cls(extra_steps=extra_steps, tolerances=VerdictTolerances().to_dict())
+        return cls(extra_steps=extra_steps, tolerances=VerdictTolerances().to_dict(), impact_window=IMPACT_WINDOW)
 
     def steps(self, plan_steps: int) -> int:
         """Steps replayed for a plan (or a gait) of ``plan_steps`` = N + 2 steps."""

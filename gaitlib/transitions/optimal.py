@@ -19,8 +19,8 @@ derivatives stay within a step (the exact Hessian ~1.4x cheaper than with dq+_k 
 
 Everything else follows, so that the generalised (TR1) holds by construction at every impact:
 
-- q+_k = R q-_{k-1} and dq+_k = Delta(q-_{k-1}) dq-_{k-1} (3)-(5) (the lifted equality), starting from O(v1, alpha(v1))'s
-  pre-impact state; z1+_k = z1(q+_k), z2+_k = z1'(q+_k) dq+_k;
+- q+_k = R q-_{k-1} and dq+_k = Delta(q-_{k-1}) dq-_{k-1} (3)-(5) (the lifted equality), starting from
+  O(v1, alpha(v1))'s pre-impact state; z1+_k = z1(q+_k), z2+_k = z1'(q+_k) dq+_k;
 - alpha^k_0 = ya(q+_k), alpha^k_1 = alpha^k_0 + D_k J_ya dq+_k / (M z2+_k) (position and velocity level
   of (N1)/(TR1) into surface k), alpha^k_6 = ya(q-_k), z1-_k = z1(q-_k), D_k = z1-_k - z1+_k;
 - on the last step, alpha^N_5 copies the end direction of alpha(v2) rescaled to D_N, so that the impact

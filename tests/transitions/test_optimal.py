@@ -25,7 +25,9 @@ ROWS = ((0.15, 0.30), (0.30, 0.15), (0.30, 0.21))
 ROW_IDS = [f"{a:.2f}->{b:.2f}" for a, b in ROWS]
 ENVELOPE = (0.15, 0.30)  # [m/s] the default library's range: the planner's default envelope
 FINAL_ORBIT_TOL = 1e-8  # [m/s] z2+ after the last impact vs O(v2, alpha(v2)) (an equality of the NLP)
-TR1_TOL = 1e-8  # (TR1) at every impact: by construction at position level, through the lifted impact equality (IPOPT tolerance 1e-9) at velocity level
+# (TR1) at every impact: by construction at position level, through the lifted impact equality (IPOPT tolerance
+# 1e-9) at velocity level
+TR1_TOL = 1e-8
 # [m/s] v_d sampled on a fine grid against the envelope: certified by subdivision up to IPOPT's constraint tolerance
 # (observed 1.8e-9 below 0.15 at 0.30 -> 0.15); the project's fine-grid tolerance of speed bounds
 ENVELOPE_TOL = GaitSettings().tolerances.speed
