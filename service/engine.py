@@ -27,6 +27,7 @@ import ctypes
 import ctypes.util
 import functools
 import gc
+import itertools
 import logging
 import multiprocessing
 import os
@@ -103,6 +104,35 @@ class PlanFailedError(Exception):
 # kind of solver the N of those it holds, least recently used first (mirrors gaitlib's LRU caches).
 _planner: Any = None
 _steps_built: dict[str, OrderedDict[int, None]] = {}
+_start_ring: Any = None  # the service's StartLog ring, shared with this process
+
+
+class StartLog:
+    """Which submitted tasks a worker process has begun: a ring of ``SIZE`` slots in shared memory, written by
+    the worker as a task starts (:func:`_mark_started`), read by the service when the pool breaks.
+
+    ProcessPoolExecutor fails every pending task with BrokenProcessPool when one of its processes dies, including
+    a task that no process had taken yet, e.g. one submitted a moment after an idle process was killed and before
+    the pool noticed. Such a task never ran, so it is safe to submit it again; a task that had started may be the
+    one that killed its process, and is answered 503 instead of being run again. A token is looked up in slot
+    ``token % SIZE``; it could only be overwritten if ``SIZE`` other tasks started while it was in flight."""
+
+    SIZE = 4096
+
+    def __init__(self) -> None:
+        self.ring = multiprocessing.get_context("spawn").RawArray(ctypes.c_int64, self.SIZE)
+        self._tokens = itertools.count(1)
+
+    def token(self) -> int:
+        return next(self._tokens)
+
+    def started(self, token: int) -> bool:
+        return bool(self.ring[token % self.SIZE] == token)
+
+
+def _mark_started(token: int) -> None:
+    if _start_ring is not None:
+        _start_ring[token % StartLog.SIZE] = token
 
 
 @dataclass(frozen=True)
@@ -116,13 +146,14 @@ class WorkerInit:
     parent_main_thread: bool  # the service spawned the process from its main thread
 
 
-def _init_worker(init: WorkerInit) -> None:
+def _init_worker(init: WorkerInit, start_ring: Any = None) -> None:
     """End with the service (:func:`service.lifetime.die_with_parent`); cap the built solvers; open (and so
     verify) the library in this worker process. The process is started by the on-demand request that needs it,
     which then builds the solver of its own N (nothing is built in advance: that would cost the same wait for a
     request of the library's N, and a second solver for any other)."""
-    global _planner
+    global _planner, _start_ring
     die_with_parent(parent_main_thread=init.parent_main_thread)
+    _start_ring = start_ring
     from gaitlib.planner import Planner
     from gaitlib.transitions.solvers import limit_built_solvers
 
@@ -148,13 +179,14 @@ def _solvers() -> dict[str, Any]:
             "optimal_steps": list(_steps_built.get("optimal", ()))}
 
 
-def _plan_in_worker(v1: float, v2: float, steps: int, method: str, chain: str,
+def _plan_in_worker(token: int, v1: float, v2: float, steps: int, method: str, chain: str,
                     envelope: tuple[float, float] | None) -> tuple[str, Any, dict[str, Any]]:
     """``Planner.plan`` as plain data: ("ok", record, solvers) or (kind, message, solvers), with
     :func:`_solvers` after it; exceptions never cross the pipe (some gaitlib errors take keyword-only arguments
-    and cannot be unpickled)."""
+    and cannot be unpickled). ``token`` is marked started first (:class:`StartLog`)."""
     from gaitlib.transitions.solvers import built_solvers
 
+    _mark_started(token)
     before = built_solvers()
     status, payload = _plan(_planner, v1, v2, steps, method, chain, envelope)
     after = built_solvers()
@@ -252,6 +284,7 @@ class PlanEngine:
         self._free_slots = settings.max_concurrent_solves
         self._pools: dict[str, ProcessPoolExecutor] = {}
         self._started: dict[str, list[Future[int]]] = {}
+        self._starts = StartLog()  # which submitted plans a solver process has begun
         self._closed = False
         self.hits = 0  # requests answered from the cache
         self.misses = 0  # requests whose plan was composed or solved (or joined one in flight)
@@ -398,15 +431,22 @@ class PlanEngine:
     async def _compute(self, key: PlanKey) -> CachedPlan:
         kind = "solver"
         pool = self._pool(kind)
+        token = self._starts.token()
         try:
             try:
-                future = pool.submit(_plan_in_worker, *key)
-            except (BrokenProcessPool, RuntimeError):  # a process died while idle, or the pool was replaced
-                # meanwhile: this request never ran, so it is safe to submit it to the new pool
+                future = pool.submit(_plan_in_worker, token, *key)
+                outcome = await asyncio.wrap_future(future)
+            except (BrokenProcessPool, RuntimeError):  # RuntimeError: submit after shutdown
+                if self._closed or self._starts.started(token):
+                    raise
+                # a process died while idle, or the pool was replaced meanwhile, and the pool failed this
+                # request before any process took it: it never ran, so it is safe to run it in a new pool (once)
+                log.warning("a %s process stopped before planning %s; planning it in a new pool", kind, key)
                 pool = self._replace_pool(kind, pool)
-                future = pool.submit(_plan_in_worker, *key)
-            outcome = await asyncio.wrap_future(future)
-        except (BrokenProcessPool, RuntimeError) as exc:  # RuntimeError: submit after shutdown
+                token = self._starts.token()
+                future = pool.submit(_plan_in_worker, token, *key)
+                outcome = await asyncio.wrap_future(future)
+        except (BrokenProcessPool, RuntimeError) as exc:
             if self._closed:
                 raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after) from None
             why = await asyncio.to_thread(_deaths, pool)
@@ -451,7 +491,7 @@ class PlanEngine:
                 init = WorkerInit(*self._init, solver_cache=self.settings.solver_cache,
                                   parent_main_thread=threading.current_thread() is threading.main_thread())
                 pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                                           initializer=_init_worker, initargs=(init,))
+                                           initializer=_init_worker, initargs=(init, self._starts.ring))
                 self._pools[kind] = pool
             return pool
 

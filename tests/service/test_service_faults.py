@@ -94,6 +94,28 @@ def test_solver_cache_keeps_the_least_recently_used_solvers_up_to_its_size(libra
                         (2, 4, [1, 3])]  # N = 3 still held: no build
 
 
+def _cpu_seconds(pid: int) -> float:
+    """User plus system CPU time of a process so far."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _submitted_to_stopped_solver(server, v1: float) -> tuple[int, httpx.Response]:
+    """Stop the idle solver process, send a plan request, kill the process once the request is in the pool:
+    the pool breaks before any process has taken the request (the race of a request sent just after an idle
+    process died). Returns the killed pid and the answer."""
+    (solver,) = _ready(server)["solvers"]
+    misses = _ready(server)["cache"]["misses"]
+    os.kill(solver["pid"], signal.SIGSTOP)
+    with ThreadPoolExecutor(1) as pool:
+        pending = pool.submit(_same_surface, server, v1)
+        wait_for(lambda: _ready(server)["cache"]["misses"] > misses, "the request reached the service")
+        _ready(server)  # one more turn of the event loop: the plan has been submitted to the stopped process
+        os.kill(solver["pid"], signal.SIGKILL)
+        return solver["pid"], pending.result(timeout=HTTP_TIMEOUT)
+
+
 @pytest.mark.slow
 def test_killed_solver_process_costs_one_request_and_the_next_is_answered(library_path, tmp_path):
     with run_server(library_path, tmp_path, max_concurrent_solves=1,
@@ -104,14 +126,20 @@ def test_killed_solver_process_costs_one_request_and_the_next_is_answered(librar
         os.kill(solver["pid"], signal.SIGKILL)
         r = _same_surface(server, 0.282)
         assert r.status_code == 200, r.text
-        # killed in the middle of a solve: that request is a 503 that says so, the next one is answered
+        # the pool broke before a process took the request (CI saw this race as a 503): it never ran, so it is
+        # planned in the new pool and answered
+        killed, r = _submitted_to_stopped_solver(server, 0.2825)
+        assert r.status_code == 200, r.text
+        assert r.json()["source"] == "on_demand"
+        (new,) = _ready(server)["solvers"]
+        assert new["pid"] != killed
+        # killed in the middle of a solve (a new N: the process builds its solver, seconds of CPU): that
+        # request is a 503 that says so, the next one is answered
         (solver,) = _ready(server)["solvers"]
-        misses = _ready(server)["cache"]["misses"]
-        os.kill(solver["pid"], signal.SIGSTOP)
+        cpu = _cpu_seconds(solver["pid"])
         with ThreadPoolExecutor(1) as pool:
-            pending = pool.submit(_same_surface, server, 0.283)
-            wait_for(lambda: _ready(server)["cache"]["misses"] > misses, "the request reached the service")
-            _ready(server)  # one more turn of the event loop: the plan has been submitted to the stopped process
+            pending = pool.submit(_same_surface, server, 0.283, 4)
+            wait_for(lambda: _cpu_seconds(solver["pid"]) > cpu + 0.5, "the solver process at work on the plan")
             os.kill(solver["pid"], signal.SIGKILL)
             r = pending.result(timeout=HTTP_TIMEOUT)
         assert r.status_code == 503 and "Retry-After" in r.headers, r.text
