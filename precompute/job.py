@@ -294,9 +294,18 @@ class _Run:
         self.counts["connections"].total = len(conn)
         self.counts["same_surface"].total = len(self.spec.same_surface_pairs())
         self.optimal_by_speed: dict[float, list[Key]] = {v: [] for v in self.spec.speeds}
+        # continuation: each optimal pair but those of neighbouring speeds is solved from the optimum of the pair
+        # next to it (LibrarySpec.optimal_near), once that one is done
+        self.optimal_near: dict[Key, Key | None] = {}
+        self.optimal_after: dict[Key, list[Key]] = {}
+        self.optimal_running: set[Key] = set()  # submitted, no record yet
         for a, b in self.spec.optimal_pairs():
             self.optimal_by_speed[a].append((a, b))
             self.optimal_by_speed[b].append((a, b))
+            near = self.spec.optimal_near((a, b))
+            self.optimal_near[(a, b)] = near
+            if near is not None:
+                self.optimal_after.setdefault(near, []).append((a, b))
         self.counts["optimal"].total = len(self.spec.optimal_pairs())
 
     # a record arrived (from staging or from a task): keep it, count it, unlock what depends on it
@@ -318,6 +327,8 @@ class _Run:
             log.debug("%s %s %s (%.3f s)", kind, _fmt(key), what, seconds)
         if kind == "gaits":
             self._gait_known(key[0])
+        elif kind == "optimal":
+            self._optimal_done(key)
 
     def _gait_known(self, v: float) -> None:
         gaits = self.records["gaits"]
@@ -330,7 +341,10 @@ class _Run:
                 if failed:
                     self._skip(kind, [pair], f"no gait found at {_fmt(tuple(failed))}")
                 elif a is not None and b is not None:
-                    self._schedule(Task(kind, pair, (a, b), _digest(a, b)))
+                    if kind == "optimal":
+                        self._schedule_optimal(pair)
+                    else:
+                        self._schedule(Task(kind, pair, (a, b), _digest(a, b)))
         if v == self.spec.v_f:
             pairs = self.spec.same_surface_pairs()
             f = gaits[(v,)]
@@ -341,6 +355,34 @@ class _Run:
             for v1, v2 in pairs:
                 self._schedule(Task("same_surface", (v1, v2), (f, v1, v2), inputs))
 
+    def _schedule_optimal(self, pair: Key) -> None:
+        """Submit (or reuse) the optimal transition of ``pair`` once its gaits are known and the pair it continues
+        from is settled: solved, skipped or failed. Its start is that pair's record if walkable, else none (the
+        end orbits)."""
+        if pair in self.handled["optimal"]:
+            return
+        gaits = self.records["gaits"]
+        a, b = (gaits.get((s,)) for s in pair)
+        if a is None or b is None:
+            return
+        near_key = self.optimal_near.get(pair)
+        near = None
+        if near_key is not None:
+            if near_key not in self.handled["optimal"] or near_key in self.optimal_running:
+                return  # not settled yet: this pair is scheduled when it is
+            record = self.records["optimal"].get(near_key)
+            near = record if record is not None and record["ok"] else None
+        if near is None:
+            self._schedule(Task("optimal", pair, (a, b), _digest(a, b)))
+        else:
+            self._schedule(Task("optimal", pair, (a, b, near), _digest(a, b, near)))
+
+    def _optimal_done(self, key: Key) -> None:
+        """The optimal pair ``key`` is settled (solved, reused, skipped or failed): its successors may start."""
+        self.optimal_running.discard(key)
+        for pair in self.optimal_after.get(key, ()):
+            self._schedule_optimal(pair)
+
     def _skip(self, kind: str, keys: Sequence[Key], why: str) -> None:
         keys = [k for k in keys if k not in self.handled[kind]]
         if not keys:
@@ -350,6 +392,9 @@ class _Run:
         self.reporter.skip(kind, len(keys))
         log.warning("skipping %d %s entr%s (%s): %s", len(keys), kind, "y" if len(keys) == 1 else "ies", why,
                     ", ".join(_fmt(k) for k in keys[:6]) + (", ..." if len(keys) > 6 else ""))
+        if kind == "optimal":
+            for key in keys:
+                self._optimal_done(key)
 
     def _schedule(self, task: Task) -> None:
         """Reuse the staged record if it is valid for these inputs, else submit the task."""
@@ -364,6 +409,8 @@ class _Run:
             else:
                 self.accept(task.kind, task.key, staged, reused=True)
                 return
+        if task.kind == "optimal":
+            self.optimal_running.add(task.key)
         self.executor.submit(task, self.spec_dict)
 
     def collect(self, task: Task, record: dict[str, Any] | None, error: BaseException | None) -> None:
@@ -380,6 +427,8 @@ class _Run:
             self.failures.append(TaskFailure(task.kind, task.key, message))
             log.error("%s %s raised instead of returning a record: %s", task.kind, _fmt(task.key), message,
                       exc_info=error if log.isEnabledFor(logging.DEBUG) else None)
+            if task.kind == "optimal":
+                self._optimal_done(task.key)
             return
         record = _plain(record)
         if _record_key(task.kind, record) != task.key:

@@ -1,7 +1,8 @@
 """The kinds of library entry as pure functions of plain data, so that any executor (a loop, a Dask
 cluster) can run them: (26) per grid speed, (30) per ordered pair within the maximum jump, (29) per ordered
-pair on PZ_alpha(v_f), and (if the spec asks) the optimal N-step transition per ordered pair. Each takes and returns JSON-able records (:mod:`gaitlib.library`); failures are
-records too, with their solver status, never exceptions that lose the entry."""
+pair on PZ_alpha(v_f), and (if the spec asks) the optimal N-step transition per ordered pair. Each takes and
+returns JSON-able records (:mod:`gaitlib.library`); failures are records too, with their solver status, never
+exceptions that lose the entry."""
 
 from __future__ import annotations
 
@@ -11,13 +12,14 @@ import logging
 import time
 from typing import Any
 
+from ..hzd.profiles import SpeedProfile
 from ..hzd.surface import Surface
 from ..optimization.gait import GaitSolution
 from .format import LibrarySpec, connection_record, gait_record, optimal_record, same_surface_record, speed_key
 from .reader import StoredGait
 
 __all__ = ["solve_gait_entry", "solve_connection_entry", "solve_same_surface_entry", "solve_optimal_entry",
-           "stored_gait", "gait_entry"]
+           "optimal_transition_steps", "stored_gait", "gait_entry"]
 
 log = logging.getLogger(__name__)
 
@@ -101,10 +103,24 @@ def solve_same_surface_entry(spec: LibrarySpec, gait_f: dict[str, Any], v1: floa
     return same_surface_record(plan, solve_time, ramp_plan(surface, speed_key(v1), speed_key(v2), steps=spec.steps))
 
 
-def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[str, Any]) -> dict[str, Any]:
+def optimal_transition_steps(record: dict[str, Any]) -> list[tuple[Surface, SpeedProfile, float]]:
+    """The N transition steps of an optimal record (:func:`~gaitlib.library.format.optimal_record`) as
+    (surface, v_d profile, step time) each."""
+    import numpy as np
+
+    return [(Surface(alpha=np.asarray(al), z1_plus=zp, z1_minus=zm), SpeedProfile(np.asarray(c), T), T)
+            for al, zp, zm, c, T in zip(record["alpha"], record["z1_plus"], record["z1_minus"], record["profile"],
+                                        record["duration"], strict=True)]
+
+
+def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[str, Any],
+                        near: dict[str, Any] | None = None) -> dict[str, Any]:
     """The optimal N = spec.steps transition from O(v1, alpha(v1)) to O(v2, alpha(v2)), in the envelope of the
-    grid's range, from both end orbits (:meth:`OptimalTransitionProblem.solve`; the solver is built once per
-    process). A transition that no start makes walkable is recorded with ``ok`` False and its violations.
+    grid's range (the solver is built once per process). Without ``near``, from both end orbits
+    (:meth:`OptimalTransitionProblem.solve`); with ``near``, the walkable optimal record of a neighbouring pair
+    (v1 -> the grid speed next to v2 towards v1), by continuation from its transition steps
+    (:meth:`OptimalTransitionProblem.solve_near`, which falls back to both end orbits if that start does not end
+    walkable). A transition that no start makes walkable is recorded with ``ok`` False and its violations.
 
     The record's plan is the solve's plan as the library answers it: without the warning in which the solve
     accounts for its starts (the last of its warnings; the record keeps the kept start, the status, the iterations
@@ -114,10 +130,17 @@ def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[
 
     problem = OptimalTransitionProblem(spec.params, spec.settings, steps=spec.steps)
     problem.built  # noqa: B018 -- build (once per process) outside the timed solve
+    if near is not None:
+        problem.built_warm  # noqa: B018
     report: list[StartReport] = []
+    a, b, envelope = stored_gait(gait_a, spec), stored_gait(gait_b, spec), Envelope(*spec.envelope)
     t0 = time.perf_counter()
-    plan = problem.solve(stored_gait(gait_a, spec), stored_gait(gait_b, spec), envelope=Envelope(*spec.envelope),
-                         report=report)
+    if near is None:
+        plan = problem.solve(a, b, envelope=envelope, report=report)
+    else:
+        label = f"near {near['v1']:g}->{near['v2']:g}"
+        plan = problem.solve_near(a, b, optimal_transition_steps(near), label=label, envelope=envelope,
+                                  report=report)
     wall = time.perf_counter() - t0
     if not plan.ok:
         log.warning("optimal transition %s -> %s not walkable: %s %s", gait_a["speed"], gait_b["speed"],

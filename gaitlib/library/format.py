@@ -126,6 +126,16 @@ class LibrarySpec:
         """The ordered pairs whose optimal transition is stored: all of them if ``optimal``, else none."""
         return self.same_surface_pairs() if self.optimal else []
 
+    def optimal_near(self, pair: tuple[float, float]) -> tuple[float, float] | None:
+        """The ordered pair whose optimal transition starts the solve of ``pair``'s (continuation,
+        :func:`~gaitlib.library.build.solve_optimal_entry`): v1 -> the grid speed next to v2 towards v1, or None
+        for neighbouring speeds (solved from the end orbits)."""
+        v1, v2 = pair
+        i, j = self.speeds.index(v1), self.speeds.index(v2)
+        if abs(j - i) <= 1:
+            return None
+        return v1, self.speeds[j - 1 if j > i else j + 1]
+
     @property
     def envelope(self) -> tuple[float, float]:
         """The speed envelope of the stored optimal transitions: the grid's range [m/s]."""
@@ -139,8 +149,8 @@ class LibrarySpec:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> LibrarySpec:
         return cls(speeds=tuple(d["speeds"]), max_jump=d["max_jump"], v_f=d["v_f"], steps=d["steps"],
-                   optimal=bool(d.get("optimal", False)), params=BipedParams.from_dict(d["params"]), settings=GaitSettings.from_dict(d["settings"]),
-                   options=SolverOptions.from_dict(d["options"]))
+                   optimal=bool(d.get("optimal", False)), params=BipedParams.from_dict(d["params"]),
+                   settings=GaitSettings.from_dict(d["settings"]), options=SolverOptions.from_dict(d["options"]))
 
     def key(self) -> str:
         """A short content hash: staging of one spec never mixes with another's."""

@@ -94,6 +94,13 @@ VD_PIECES = 8  # de Casteljau sub-curves of v_d for the envelope (certified for 
 #: (their ZMP stays within 0.72 L/2 in the model), and the MuJoCo verdicts those plans fail are not the ZMP bound
 #: (README, "The optimal transition").
 ZMP_MARGIN = 0.0
+#: IPOPT settings of a start next to the optimum (:meth:`OptimalTransitionProblem.solve_near`: continuation from
+#: the optimum of a neighbouring pair): a small first barrier parameter and bound push keep the start's active
+#: set instead of pushing it into the interior. From the optimum of 0.15 -> v2 - 0.01 every pair 0.15 -> 0.16..0.30
+#: converged to the J2 of three default starts or below, in a median of 80 iterations instead of about 110 per start;
+#: from the u3 chain or the end orbits these settings stop in dearer optima (README, "The optimal transition").
+WARM_IPOPT: dict[str, Any] = {"mu_init": 1e-4, "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+                              "warm_start_mult_bound_push": 1e-6, "bound_push": 1e-6, "bound_frac": 1e-6}
 
 
 @dataclass(frozen=True)
@@ -223,8 +230,8 @@ P_SIZE = 5 + 5 + 28 + 5 + 9
 
 
 @functools.lru_cache(maxsize=4)
-def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float
-           ) -> tuple[BuiltNLP, ca.Function]:
+def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float,
+           warm: bool = False) -> tuple[BuiltNLP, ca.Function]:
     ctx = BuildContext.start(params, settings)
     t0, model, cons, pzf, eps, mg = ctx.t0, ctx.model, ctx.cons, ctx.pzf, ctx.eps, ctx.mg
     impact = impact_function(model)
@@ -330,7 +337,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     J2 = (e_fixed + effort) / (mg * (d_fixed + distance))
     add(z2_after - z2_target, 0.0, 0.0, "final_orbit_z2")
     nlp = {"x": x, "p": p, "f": J2, "g": cons_g.expr}
-    solver = ipopt_solver(f"optimal_transition_{n}", nlp, options, mu_strategy="adaptive")
+    solver = ipopt_solver(f"optimal_transition_{n}{'_warm' if warm else ''}", nlp, options, mu_strategy="adaptive",
+                          **(WARM_IPOPT if warm else {}))
     unpack = ca.Function("unpack_optimal", [x, p], [*unpack_out, J2, z2_after])
     # the lifted dq+ that the impact map gives at x: iterated n - 1 times from any x it makes x consistent
     relift = ca.Function("relift_optimal", [x, p], [ca.vertcat(*lifted_residual) if lifted_residual
@@ -347,8 +355,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     lbx[L.lifted], ubx[L.lifted] = -DQ_BOX, DQ_BOX
     lbg, ubg, blocks = np.array(cons_g.lbg), np.array(cons_g.ubg), tuple(cons_g.blocks)
     built = BuiltNLP(solver, unpack, lbg, ubg, lbx, ubx, time.perf_counter() - t0, blocks)
-    log.info("built the optimal %d-step transition: %d variables, %d constraints in %.1f s", n, L.size,
-             len(lbg), built.build_time)
+    log.info("built the optimal %d-step transition%s: %d variables, %d constraints in %.1f s", n,
+             " (warm-start settings)" if warm else "", L.size, len(lbg), built.build_time)
     return built, relift
 
 
@@ -371,6 +379,11 @@ class OptimalTransitionProblem:
     @property
     def built(self) -> BuiltNLP:
         return _build(self.params, self.settings, self.options, self.steps, self.zmp_margin)[0]
+
+    @property
+    def built_warm(self) -> BuiltNLP:
+        """The same NLP with IPOPT's warm-start settings :data:`WARM_IPOPT` (a second solver instance)."""
+        return _build(self.params, self.settings, self.options, self.steps, self.zmp_margin, True)[0]
 
     def lift(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
         """x0 with its lifted dq+_k set to what the impact map (4) gives from the step before (step by step),
@@ -398,30 +411,37 @@ class OptimalTransitionProblem:
         leaves the sole by up to 6.7 scaled units on that row, against 0.011 for the envelope left alone), and
         IPOPT then spent most of its iterations regaining feasibility or hit its limit (2 of 3 Table I rows
         measured)."""
-        L, n = self.layout, self.steps
         steps = [s for s in plan.steps if s.role == "transition"]
-        if len(steps) != n:
-            raise InvalidInputError(f"the start plan has {len(steps)} transition steps, the problem {n}")
+        if len(steps) != self.steps:
+            raise InvalidInputError(f"the start plan has {len(steps)} transition steps, the problem {self.steps}")
+        return self.start_from_steps([(s.surface, s.profile, s.duration) for s in steps])
+
+    def start_from_steps(self, transition: Sequence[tuple[Surface, SpeedProfile, float]]) -> np.ndarray:
+        """x0 from N transition steps given as (surface, v_d profile, step time) each (:meth:`start_from_plan`)."""
+        L, n = self.layout, self.steps
+        if len(transition) != n:
+            raise InvalidInputError(f"the start has {len(transition)} transition steps, the problem {n}")
         fns = pz_functions(symbolic_model(self.params))
         x0 = np.zeros(L.size)
-        for k, s in enumerate(steps):
-            S = s.surface
+        for k, (S, profile, T) in enumerate(transition):
             if k < n - 1:
                 q, _, _ = fns.reconstruct(S.z1_minus, S.alpha, S.z1_plus, S.z1_minus)
                 x0[L.q_minus(k)] = np.array(q).ravel()
                 x0[L.mid(k)] = S.alpha[:, 2:6].ravel(order="F")
-                x0[L.junction(k)] = s.profile.coefficients[-1]
+                x0[L.junction(k)] = profile.coefficients[-1]
             else:
                 x0[L.mid(k)] = S.alpha[:, 2:5].ravel(order="F")
-            x0[L.T(k)] = s.duration
-            x0[L.profile_interior(k)] = s.profile.coefficients[1:K]
+            x0[L.T(k)] = T
+            x0[L.profile_interior(k)] = profile.coefficients[1:K]
         return np.clip(x0, self.built.lbx, self.built.ubx)
 
-    def solve_from(self, a: Gait, b: Gait, x0: np.ndarray, envelope: Envelope
+    def solve_from(self, a: Gait, b: Gait, x0: np.ndarray, envelope: Envelope, *, warm: bool = False
                    ) -> tuple[np.ndarray, dict[str, Any], float]:
+        """IPOPT from x0 (lifted first): the solution, IPOPT's statistics and the wall time; ``warm`` solves with
+        :data:`WARM_IPOPT`."""
         p = self.parameters(a, b, envelope)
         t0 = time.perf_counter()
-        res, stats = self.built(self.lift(x0, p), p)
+        res, stats = (self.built_warm if warm else self.built)(self.lift(x0, p), p)
         return np.array(res["x"]).ravel(), stats, time.perf_counter() - t0
 
     def plan(self, a: Gait, b: Gait, x: np.ndarray, envelope: Envelope, status: str) -> TransitionPlan:
@@ -465,16 +485,43 @@ class OptimalTransitionProblem:
         env.check("v2", b.speed)
         x0s = [(f"{p.method}{'/' + p.chain if p.chain else ''}", self.start_from_plan(p)) for p in starts]
         x0s += [("orbit_v1", self.start_from_orbit(a)), ("orbit_v2", self.start_from_orbit(b))]
-        tried: list[tuple[str, TransitionPlan]] = []
-        for label, x0 in x0s:
-            x, stats, wall = self.solve_from(a, b, x0, env)
-            status = str(stats.get("return_status", "unknown"))
-            plan = self.plan(a, b, x, env, status)
-            log.info("optimal %.3f -> %.3f from %s: %s in %d iterations, %.2f s, J2 = %.5f%s", a.speed, b.speed,
-                     label, status, stats.get("iter_count", -1), wall, plan.J2, "" if plan.ok else " (not ok)")
-            tried.append((label, plan))
-            if report is not None:
-                report.append(StartReport(label, status, int(stats.get("iter_count", -1)), wall, plan.J2, plan.ok))
+        return self._best([self._attempt(a, b, label, x0, env, report) for label, x0 in x0s])
+
+    def solve_near(self, a: Gait, b: Gait, near: Sequence[tuple[Surface, SpeedProfile, float]], *,
+                   label: str = "near", envelope: Envelope | None = None,
+                   report: list[StartReport] | None = None) -> TransitionPlan:
+        """Continuation: the optimal transition from O(a) to O(b) solved from ``near``, N transition steps
+        (surface, v_d profile, step time) next to its optimum, e.g. the optimum of a neighbouring pair of
+        speeds, with IPOPT's warm-start settings :data:`WARM_IPOPT`. If that start does not end walkable, the
+        two end orbits are solved from as in :meth:`solve`, and the best of the three is kept.
+
+        Measured on 0.15 -> 0.16..0.30, each pair from the optimum of the one 0.01 m/s closer to v1: every
+        pair walkable, J2 equal to the best of the u3 and end-orbit starts or up to 0.04% below, in a median
+        of 80 iterations (one start) against about 110 for each of the three starts of :meth:`solve`."""
+        env = envelope or Envelope.unbounded()
+        env.check("v1", a.speed)
+        env.check("v2", b.speed)
+        tried = [self._attempt(a, b, label, self.start_from_steps(near), env, report, warm=True)]
+        if not tried[0][1].ok:
+            tried += [self._attempt(a, b, lab, x0, env, report)
+                      for lab, x0 in (("orbit_v1", self.start_from_orbit(a)), ("orbit_v2", self.start_from_orbit(b)))]
+        return self._best(tried)
+
+    def _attempt(self, a: Gait, b: Gait, label: str, x0: np.ndarray, env: Envelope,
+                 report: list[StartReport] | None, *, warm: bool = False) -> tuple[str, TransitionPlan]:
+        """One start: solve, re-run and judge; logged and reported."""
+        x, stats, wall = self.solve_from(a, b, x0, env, warm=warm)
+        status = str(stats.get("return_status", "unknown"))
+        plan = self.plan(a, b, x, env, status)
+        log.info("optimal %.3f -> %.3f from %s: %s in %d iterations, %.2f s, J2 = %.5f%s", a.speed, b.speed,
+                 label, status, stats.get("iter_count", -1), wall, plan.J2, "" if plan.ok else " (not ok)")
+        if report is not None:
+            report.append(StartReport(label, status, int(stats.get("iter_count", -1)), wall, plan.J2, plan.ok))
+        return label, plan
+
+    @staticmethod
+    def _best(tried: list[tuple[str, TransitionPlan]]) -> TransitionPlan:
+        """The walkable plan of least J2 (else the least-J2 plan), its warnings accounting for every start."""
         walkable = [(lab, p) for lab, p in tried if p.ok]
         label, best = min(walkable or tried, key=lambda t: t[1].J2)
         summary = ", ".join(f"{lab}: {p.status['optimal_transition']}, J2={p.J2:.5g}"

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -19,15 +20,19 @@ from _plans import assert_same_plan
 
 from gaitlib.errors import EntryNotFoundError, InvalidInputError
 from gaitlib.hzd.orbits import gait_orbit
-from gaitlib.library.format import LibrarySpec
+from gaitlib.hzd.profiles import SpeedProfile
+from gaitlib.library.build import optimal_transition_steps, solve_optimal_entry
+from gaitlib.library.format import LibrarySpec, optimal_record
 from gaitlib.library.reader import OrbitLibrary
 from gaitlib.planner import Planner, library_plans, method_support, solved_on_demand, stores_optimal
-from gaitlib.transitions.optimal import Envelope
+from gaitlib.transitions.optimal import Envelope, OptimalTransitionProblem, StartReport
 
 SPEEDS = (0.29, 0.30)
 N = 3
 RECOMPOSE_REL_TOL = 1e-12  # the stored steps re-run give the stored J2 (the same arithmetic)
 MEAN_SPEED_TOL = 1e-6  # [m/s] IPOPT's constraint tolerance on D_k - v T_k >= 0, over T_k ~ 0.5 s
+WARM_FROM_OPTIMUM_ITERATIONS = 30  # IPOPT from the optimum itself with WARM_IPOPT (measured: see the test)
+SAME_OPTIMUM_REL_TOL = 1e-6  # J2 of a solve that starts at the optimum, against that optimum (IPOPT tol 1e-8)
 METHODS = ("ramp", "same_surface", "connecting", "optimal")  # what best weighs in this library
 
 
@@ -56,6 +61,22 @@ def test_spec_optimal_must_be_a_bool_and_round_trips() -> None:
     assert spec.optimal_pairs() == [(0.29, 0.30), (0.30, 0.29)]
     assert LibrarySpec(speeds=SPEEDS, v_f=0.30).optimal_pairs() == []
     assert spec.envelope == (0.29, 0.30)
+
+
+def test_each_optimal_pair_continues_from_the_pair_next_to_it_towards_v1() -> None:
+    spec = LibrarySpec(speeds=(0.15, 0.16, 0.17, 0.18), v_f=0.18, optimal=True)
+    near = {pair: spec.optimal_near(pair) for pair in spec.optimal_pairs()}
+    assert near[(0.15, 0.16)] is None and near[(0.17, 0.16)] is None  # neighbours: from the end orbits
+    assert near[(0.15, 0.18)] == (0.15, 0.17) and near[(0.15, 0.17)] == (0.15, 0.16)
+    assert near[(0.18, 0.15)] == (0.18, 0.16) and near[(0.17, 0.15)] == (0.17, 0.16)
+    assert near[(0.16, 0.18)] == (0.16, 0.17)
+    # every chain of continuations ends at a pair of neighbouring speeds
+    for pair in near:
+        seen = 0
+        while near[pair] is not None:
+            pair, seen = near[pair], seen + 1  # type: ignore[assignment]
+            assert seen < len(spec.speeds)
+        assert abs(spec.speeds.index(pair[0]) - spec.speeds.index(pair[1])) == 1
 
 
 @pytest.mark.slow
@@ -171,3 +192,62 @@ def test_best_weighs_the_stored_optimal_plan(library: OrbitLibrary) -> None:
         assert best.method == chosen
         assert best.J2 == pytest.approx(walkable[chosen].J2, rel=1e-12)
         assert "optimal: J2=" in best.warnings[-1]
+
+
+# ------------------------------------------------------------------ continuation (LibrarySpec.optimal_near)
+def _record(library: OrbitLibrary, v1: float, v2: float) -> dict[str, Any]:
+    """The stored optimal entry v1 -> v2 as the record the job passes to the entry it continues into."""
+    return optimal_record(library.stored_plan("optimal", v1, v2))
+
+
+@pytest.mark.slow
+def test_an_entry_continued_from_its_own_optimum_is_that_optimum_from_one_start(library: OrbitLibrary) -> None:
+    """solve_optimal_entry with ``near`` solves from the near record's steps with the warm-start settings: from
+    the optimum itself, one start, a handful of iterations, the same J2."""
+    v1, v2 = SPEEDS
+    near = _record(library, v1, v2)
+    transition = optimal_transition_steps(near)
+    stored, _ = library.optimal_steps(v1, v2)
+    for (S, prof, T), (S_ref, prof_ref) in zip(transition, stored, strict=True):
+        np.testing.assert_array_equal(S.alpha, S_ref.alpha)
+        np.testing.assert_array_equal(prof.coefficients, prof_ref.coefficients)
+        assert T == prof_ref.duration
+    record = solve_optimal_entry(library.spec, _gait_record(library, v1), _gait_record(library, v2), near=near)
+    assert record["ok"], record["violations"]
+    assert record["start"] == f"near {v1:g}->{v2:g}"
+    assert 0 < record["iterations"] <= WARM_FROM_OPTIMUM_ITERATIONS
+    assert record["J2"] == pytest.approx(near["J2"], rel=SAME_OPTIMUM_REL_TOL)
+
+
+@pytest.mark.slow
+def test_a_near_start_that_does_not_walk_falls_back_to_both_end_orbits(library: OrbitLibrary) -> None:
+    """A near start whose v_d is the lower bound of the box everywhere (the walker stalls): it does not end walkable,
+    so both end orbits are solved from too and the best walkable plan is kept."""
+    v1, v2 = SPEEDS
+    a, b = library.gait(v1), library.gait(v2)
+    stalled = [(S, SpeedProfile(np.full_like(prof.coefficients, 0.01), T), T)
+               for S, prof, T in optimal_transition_steps(_record(library, v1, v2))]
+    report: list[StartReport] = []
+    plan = OptimalTransitionProblem(library.params, library.settings, steps=N).solve_near(
+        a, b, stalled, envelope=Envelope(*library.spec.envelope), report=report)
+    assert [r.label for r in report] == ["near", "orbit_v1", "orbit_v2"]
+    assert not report[0].ok
+    assert plan.ok and plan.chain in ("orbit_v1", "orbit_v2")
+    assert plan.J2 == pytest.approx(min(r.J2 for r in report if r.ok))
+    assert "starts near:" in plan.warnings[-1]
+
+
+def test_a_near_start_with_another_number_of_steps_is_refused(library: OrbitLibrary) -> None:
+    steps = optimal_transition_steps(_record(library, *SPEEDS))
+    problem = OptimalTransitionProblem(library.params, library.settings, steps=N)
+    with pytest.raises(InvalidInputError, match="the start has 2 transition steps, the problem 3"):
+        problem.start_from_steps(steps[:2])
+
+
+def _gait_record(library: OrbitLibrary, v: float) -> dict[str, Any]:
+    """The stored gait at v as the record a job's optimal task takes (the fields :func:`stored_gait` reads)."""
+    g = library.gait(v)
+    return {"speed": g.speed, "found": g.found, "status": g.status, "reason": g.reason, "alpha": g.alpha.tolist(),
+            "z1_plus": g.z1_plus, "z1_minus": g.z1_minus, "J1": g.J1, "period": g.period, "z2_plus": g.z2_plus,
+            "multiplier": g.multiplier, "iterations": g.iterations, "solve_time": g.solve_time,
+            "margins": dict(g.margins)}
