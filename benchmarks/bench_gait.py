@@ -12,7 +12,8 @@ compiled C, :mod:`gaitlib.optimization.compiled`):
 and, once, the median time of :func:`gaitlib.evaluate_orbit` (the reduced J1 of one orbit) over 200 calls.
 
 Run: ``.venv/bin/python benchmarks/bench_gait.py [--speeds 0.15:0.30:0.01]
-[--variants exact,gauss-newton,exact+jit] [--plain]``. The table is plain text unless rich is installed and stdout is a terminal.
+[--variants exact,gauss-newton,exact+jit] [--plain]``. The table is plain text unless rich is installed and
+stdout is a terminal.
 """
 
 from __future__ import annotations

@@ -13,7 +13,14 @@ Target (issue 9): median <= 3 s per pair with the solver built once.
 With ``--validate`` each row's kept plan is also walked in MuJoCo (its N + 2 steps and 4 of the final orbit) and
 the verdict printed.
 
-Run: ``.venv/bin/python benchmarks/bench_optimal.py [--rows all|3] [--envelope 0.15 0.30] [--validate]``.
+With ``--library PATH`` nothing is solved: the optimal entries of a library built with ``python -m precompute
+--optimal`` are summarised from their records (how each pair was solved: continued from its neighbour's optimum,
+or from the end orbits for neighbouring speeds and for fallbacks; IPOPT iterations and wall time of the solve),
+with the medians per kind of start, the job's build time if its log is given (``--log``), and the Table I rows
+read from that library beside u2 and u3.
+
+Run: ``.venv/bin/python benchmarks/bench_optimal.py [--rows all|3] [--envelope 0.15 0.30] [--validate]``, or
+``.venv/bin/python benchmarks/bench_optimal.py --library PATH``.
 """
 
 from __future__ import annotations
@@ -38,8 +45,12 @@ def main() -> None:
     ap.add_argument("--rows", choices=["all", "3"], default="3", help="all 12 Table I rows, or the 3 of the tests")
     ap.add_argument("--envelope", type=float, nargs=2, default=(0.15, 0.30), metavar=("LO", "HI"))
     ap.add_argument("--validate", action="store_true", help="walk each row's kept plan in MuJoCo")
+    ap.add_argument("--library", help="summarise the optimal entries of this library instead of solving")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
+    if args.library:
+        summarise_library(args.library)
+        return
     rows = TABLE1_ROWS if args.rows == "all" else THREE_ROWS
     env = Envelope(*args.envelope)
     planner = Planner(open_default_library())
@@ -97,6 +108,59 @@ def main() -> None:
             verdict = validate(plan, steps=len(plan.steps) + 4)
             print(f"{v1:5.2f}->{v2:5.2f} MuJoCo: {verdict.summary()}; landing centre-of-pressure ratio <= "
                   f"{verdict.max_landing_zmp_ratio:.3f}, after the landing <= {verdict.max_zmp_ratio:.3f}")
+
+
+def summarise_library(path: str) -> None:
+    """Per optimal entry: how it was solved, iterations and wall time; medians by start; Table I rows."""
+    from gaitlib.library.reader import OrbitLibrary
+
+    lib = OrbitLibrary.open(path)
+    if not lib.spec.optimal:
+        raise SystemExit(f"{path}: the library stores no optimal transitions (built without --optimal)")
+    planner = Planner(lib)
+    by_start: dict[str, list[tuple[float, int]]] = {"continued": [], "continued, then end orbits": [],
+                                                    "end orbits (neighbours)": []}
+    walls, failed = [], []
+    for v1, v2 in lib.spec.optimal_pairs():
+        _, info = lib.optimal_steps(v1, v2)
+        near = lib.spec.optimal_near((v1, v2))
+        if near is None:
+            kind = "end orbits (neighbours)"
+        elif info["start"].startswith("near"):
+            kind = "continued"
+        else:
+            kind = "continued, then end orbits"
+        by_start[kind].append((info["solve_time"], info["iterations"]))
+        walls.append(info["solve_time"])
+        if not info["ok"]:
+            failed.append((v1, v2, info["status"]))
+    n = len(walls)
+    print(f"{path}: {len(lib.speeds)} speeds, N = {lib.spec.steps}, envelope {lib.spec.envelope}, {n} optimal "
+          f"entries, {n - len(failed)} walkable")
+    print()
+    print(f"{'how the pair was solved':>28} {'pairs':>6} {'median wall [s]':>16} {'median iterations':>18} "
+          f"{'total wall [s]':>15}")
+    for kind, rows in by_start.items():
+        if rows:
+            print(f"{kind:>28} {len(rows):6d} {statistics.median(w for w, _ in rows):16.2f} "
+                  f"{statistics.median(i for _, i in rows):18.0f} {sum(w for w, _ in rows):15.0f}")
+    med = statistics.median(walls)
+    print(f"{'all':>28} {n:6d} {med:16.2f} {'':>18} {sum(walls):15.0f}")
+    print(f"median per pair: {med:.2f} s (target {TARGET:.0f} s: {'met' if med <= TARGET else 'missed'})")
+    for v1, v2, status in failed:
+        print(f"not walkable: {v1:.2f} -> {v2:.2f} ({status})")
+    print()
+    print(f"{'row':>12} {'J2(u2)':>8} {'J2(u3)':>8} {'J2(opt)':>8} {'vs u2':>7} {'vs u3':>7} {'kept start':>18} "
+          f"{'iter':>5} {'wall [s]':>9}")
+    for v1, v2 in TABLE1_ROWS:
+        if not (lib.on_grid(v1) and lib.on_grid(v2)):
+            continue
+        _, info = lib.optimal_steps(v1, v2)
+        j2 = planner.plan(v1, v2, steps=lib.spec.steps, method="same_surface").J2
+        j3 = planner.plan(v1, v2, steps=lib.spec.steps, method="connecting").J2
+        jo = info["J2"]
+        print(f"{v1:5.2f}->{v2:5.2f} {j2:8.4f} {j3:8.4f} {jo:8.4f} {100 * (jo - j2) / j2:6.1f}% "
+              f"{100 * (jo - j3) / j3:6.1f}% {info['start']:>18} {info['iterations']:5d} {info['solve_time']:9.2f}")
 
 
 if __name__ == "__main__":
