@@ -116,11 +116,12 @@ def optimal_transition_steps(record: dict[str, Any]) -> list[tuple[Surface, Spee
 def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[str, Any],
                         near: dict[str, Any] | None = None) -> dict[str, Any]:
     """The optimal N = spec.steps transition from O(v1, alpha(v1)) to O(v2, alpha(v2)), in the envelope of the
-    grid's range (the solver is built once per process). Without ``near``, from both end orbits
-    (:meth:`OptimalTransitionProblem.solve`); with ``near``, the walkable optimal record of a neighbouring pair
-    (v1 -> the grid speed next to v2 towards v1), by continuation from its transition steps
-    (:meth:`OptimalTransitionProblem.solve_near`, which falls back to both end orbits if that start does not end
-    walkable). A transition that no start makes walkable is recorded with ``ok`` False and its violations.
+    grid's range (the solvers are built once per process). Without ``near``, from both end orbits
+    (:meth:`OptimalTransitionProblem.solve_from_orbits`); with ``near``, the walkable optimal record of a
+    neighbouring pair (v1 -> the grid speed next to v2 towards v1), by continuation from its transition steps
+    (:meth:`OptimalTransitionProblem.solve_near`, which falls back to the default settings, then to both end
+    orbits, if that start does not end walkable). A transition that no start makes walkable is recorded with
+    ``ok`` False and its violations.
 
     The record's plan is the solve's plan as the library answers it: without the warning in which the solve
     accounts for its starts (the last of its warnings; the record keeps the kept start, the status, the iterations
@@ -129,14 +130,13 @@ def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[
     from ..transitions.optimal import Envelope, OptimalTransitionProblem, StartReport
 
     problem = OptimalTransitionProblem(spec.params, spec.settings, steps=spec.steps)
-    problem.built  # noqa: B018 -- build (once per process) outside the timed solve
-    if near is not None:
-        problem.built_warm  # noqa: B018
+    problem.built  # noqa: B018 -- build both solvers (once per process) outside the timed solve
+    problem.built_warm  # noqa: B018
     report: list[StartReport] = []
     a, b, envelope = stored_gait(gait_a, spec), stored_gait(gait_b, spec), Envelope(*spec.envelope)
     t0 = time.perf_counter()
     if near is None:
-        plan = problem.solve(a, b, envelope=envelope, report=report)
+        plan = problem.solve_from_orbits(a, b, envelope=envelope, report=report)
     else:
         label = f"near {near['v1']:g}->{near['v2']:g}"
         plan = problem.solve_near(a, b, optimal_transition_steps(near), label=label, envelope=envelope,

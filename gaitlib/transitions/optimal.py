@@ -480,9 +480,7 @@ class OptimalTransitionProblem:
         J2; if none is walkable, the least-J2 plan is returned with ``ok`` False and its violations named.
         ``plan.status`` has one entry per start; ``report``, if given, receives one :class:`StartReport` each.
         """
-        env = envelope or Envelope.unbounded()
-        env.check("v1", a.speed)
-        env.check("v2", b.speed)
+        env = self._envelope(a, b, envelope)
         x0s = [(f"{p.method}{'/' + p.chain if p.chain else ''}", self.start_from_plan(p)) for p in starts]
         x0s += [("orbit_v1", self.start_from_orbit(a)), ("orbit_v2", self.start_from_orbit(b))]
         return self._best([self._attempt(a, b, label, x0, env, report) for label, x0 in x0s])
@@ -492,19 +490,51 @@ class OptimalTransitionProblem:
                    report: list[StartReport] | None = None) -> TransitionPlan:
         """Continuation: the optimal transition from O(a) to O(b) solved from ``near``, N transition steps
         (surface, v_d profile, step time) next to its optimum, e.g. the optimum of a neighbouring pair of
-        speeds, with IPOPT's warm-start settings :data:`WARM_IPOPT`. If that start does not end walkable, the
-        two end orbits are solved from as in :meth:`solve`, and the best of the three is kept.
+        speeds: with IPOPT's warm-start settings :data:`WARM_IPOPT`; if that does not end walkable, from the same
+        start with the default settings; if that does not either, from both end orbits as in :meth:`solve`.
+        The best walkable plan of the starts tried is kept.
 
-        Measured on 0.15 -> 0.16..0.30, each pair from the optimum of the one 0.01 m/s closer to v1: every
-        pair walkable, J2 equal to the best of the u3 and end-orbit starts or up to 0.04% below, in a median
-        of 80 iterations (one start) against about 110 for each of the three starts of :meth:`solve`."""
+        Measured on the default grid (240 pairs, each from the optimum of the pair 0.01 m/s closer to v1): the
+        warm start ended walkable in 185 of 210 pairs (median 46 iterations, 5.6 s), at the J2 of three default
+        starts or up to 0.04% below; the default settings from the same start then in 15 of the remaining 17
+        measured (60-182 iterations), at the J2 the end orbits gave or up to 2.4% below."""
+        env = self._envelope(a, b, envelope)
+        x0 = self.start_from_steps(near)
+        return self._first_walkable(a, b, env, report, [
+            [(label, x0, True)],
+            [(f"{label} (default settings)", x0, False)],
+            [("orbit_v1", self.start_from_orbit(a), False), ("orbit_v2", self.start_from_orbit(b), False)]])
+
+    def solve_from_orbits(self, a: Gait, b: Gait, *, envelope: Envelope | None = None,
+                          report: list[StartReport] | None = None) -> TransitionPlan:
+        """The optimal transition from both end orbits with IPOPT's warm-start settings :data:`WARM_IPOPT`; if
+        neither ends walkable, from both with the default settings (:meth:`solve`'s starts). The best walkable
+        plan of the starts tried is kept.
+
+        Measured on the 30 pairs of neighbouring speeds of the default grid: 26 of the 27 warm starts measured
+        ended walkable, in 52-157 iterations (about 5-18 s), at the J2 of the default starts or up to 2.2%
+        below; the default settings took 146-338 iterations for both starts together."""
+        env = self._envelope(a, b, envelope)
+        o1, o2 = self.start_from_orbit(a), self.start_from_orbit(b)
+        return self._first_walkable(a, b, env, report, [
+            [("orbit_v1 (warm)", o1, True), ("orbit_v2 (warm)", o2, True)],
+            [("orbit_v1", o1, False), ("orbit_v2", o2, False)]])
+
+    @staticmethod
+    def _envelope(a: Gait, b: Gait, envelope: Envelope | None) -> Envelope:
         env = envelope or Envelope.unbounded()
         env.check("v1", a.speed)
         env.check("v2", b.speed)
-        tried = [self._attempt(a, b, label, self.start_from_steps(near), env, report, warm=True)]
-        if not tried[0][1].ok:
-            tried += [self._attempt(a, b, lab, x0, env, report)
-                      for lab, x0 in (("orbit_v1", self.start_from_orbit(a)), ("orbit_v2", self.start_from_orbit(b)))]
+        return env
+
+    def _first_walkable(self, a: Gait, b: Gait, env: Envelope, report: list[StartReport] | None,
+                        stages: list[list[tuple[str, np.ndarray, bool]]]) -> TransitionPlan:
+        """Run the stages of (label, x0, warm) starts in order until one has given a walkable plan; the best."""
+        tried: list[tuple[str, TransitionPlan]] = []
+        for stage in stages:
+            tried += [self._attempt(a, b, label, x0, env, report, warm=warm) for label, x0, warm in stage]
+            if any(p.ok for _, p in tried):
+                break
         return self._best(tried)
 
     def _attempt(self, a: Gait, b: Gait, label: str, x0: np.ndarray, env: Envelope,

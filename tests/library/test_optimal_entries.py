@@ -220,9 +220,11 @@ def test_an_entry_continued_from_its_own_optimum_is_that_optimum_from_one_start(
 
 
 @pytest.mark.slow
-def test_a_near_start_that_does_not_walk_falls_back_to_both_end_orbits(library: OrbitLibrary) -> None:
-    """A near start whose v_d is the lower bound of the box everywhere (the walker stalls): it does not end walkable,
-    so both end orbits are solved from too and the best walkable plan is kept."""
+def test_a_near_start_that_the_warm_start_settings_do_not_walk_is_solved_again_with_the_default_ones(
+        library: OrbitLibrary) -> None:
+    """A near start whose v_d is the lower bound of the box everywhere (the walker stalls): with the warm-start
+    settings IPOPT does not get it walkable (measured), with the default settings from the same start it does, so
+    the end orbits are not needed (the next stage, run by the same loop when this one fails too)."""
     v1, v2 = SPEEDS
     a, b = library.gait(v1), library.gait(v2)
     stalled = [(S, SpeedProfile(np.full_like(prof.coefficients, 0.01), T), T)
@@ -230,11 +232,27 @@ def test_a_near_start_that_does_not_walk_falls_back_to_both_end_orbits(library: 
     report: list[StartReport] = []
     plan = OptimalTransitionProblem(library.params, library.settings, steps=N).solve_near(
         a, b, stalled, envelope=Envelope(*library.spec.envelope), report=report)
-    assert [r.label for r in report] == ["near", "orbit_v1", "orbit_v2"]
-    assert not report[0].ok
-    assert plan.ok and plan.chain in ("orbit_v1", "orbit_v2")
-    assert plan.J2 == pytest.approx(min(r.J2 for r in report if r.ok))
+    assert [r.label for r in report] == ["near", "near (default settings)"]
+    assert not report[0].ok and report[1].ok
+    assert plan.ok and plan.chain == "near (default settings)"
+    assert plan.J2 == pytest.approx(library.optimal_steps(v1, v2)[1]["J2"], rel=SAME_OPTIMUM_REL_TOL)
     assert "starts near:" in plan.warnings[-1]
+
+
+@pytest.mark.slow
+def test_neighbouring_speeds_are_solved_from_both_end_orbits_with_warm_start_settings(library: OrbitLibrary) -> None:
+    """The job's entries of neighbouring grid speeds (no pair to continue from): both end orbits with the
+    warm-start settings, which end walkable here, so the default settings are not tried; the result is the
+    optimum the job stored (from the same starts), to IPOPT's tolerance."""
+    v1, v2 = SPEEDS
+    report: list[StartReport] = []
+    plan = OptimalTransitionProblem(library.params, library.settings, steps=N).solve_from_orbits(
+        library.gait(v1), library.gait(v2), envelope=Envelope(*library.spec.envelope), report=report)
+    assert [r.label for r in report] == ["orbit_v1 (warm)", "orbit_v2 (warm)"]
+    assert plan.ok and plan.chain in ("orbit_v1 (warm)", "orbit_v2 (warm)")
+    _, info = library.optimal_steps(v1, v2)
+    assert info["start"] == plan.chain
+    assert plan.J2 == pytest.approx(info["J2"], rel=SAME_OPTIMUM_REL_TOL)
 
 
 def test_a_near_start_with_another_number_of_steps_is_refused(library: OrbitLibrary) -> None:
