@@ -118,7 +118,8 @@ def summarise_library(path: str) -> None:
     if not lib.spec.optimal:
         raise SystemExit(f"{path}: the library stores no optimal transitions (built without --optimal)")
     planner = Planner(lib)
-    by_start: dict[str, list[tuple[float, int]]] = {"continued": [], "continued, then end orbits": [],
+    by_start: dict[str, list[tuple[float, int]]] = {"continued": [], "continued, default settings": [],
+                                                    "continued, then end orbits": [],
                                                     "end orbits (neighbours)": []}
     walls, failed = [], []
     for v1, v2 in lib.spec.optimal_pairs():
@@ -127,7 +128,7 @@ def summarise_library(path: str) -> None:
         if near is None:
             kind = "end orbits (neighbours)"
         elif info["start"].startswith("near"):
-            kind = "continued"
+            kind = "continued, default settings" if info["start"].endswith("(default settings)") else "continued"
         else:
             kind = "continued, then end orbits"
         by_start[kind].append((info["solve_time"], info["iterations"]))
