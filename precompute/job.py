@@ -8,7 +8,9 @@ The job holds no math. Each entry is one call of :mod:`gaitlib.library.build` on
 3. (29) for every pair of :meth:`LibrarySpec.same_surface_pairs` if the gait at v_f was found:
    ``solve_same_surface_entry(spec, gait(v_f), v1, v2)``;
 4. if the spec asks for them, the optimal transition for every pair of :meth:`LibrarySpec.optimal_pairs`
-   whose two gaits were found: ``solve_optimal_entry(spec, gait(v1), gait(v2))``.
+   whose two gaits were found: ``solve_optimal_entry(spec, gait(v1), gait(v2), near)``, where ``near`` is the
+   walkable record of the pair it continues from (:meth:`LibrarySpec.optimal_near`), submitted once that pair is
+   settled (None for neighbouring speeds, or if that pair was skipped, failed or is not walkable).
 
 The phases are dependencies, not barriers: a connection is submitted as soon as its two gaits are known
 and the same-surface entries as soon as the v_f gait is, so no worker idles while a phase drains. Every
