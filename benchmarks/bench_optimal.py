@@ -118,7 +118,8 @@ def summarise_library(path: str) -> None:
     if not lib.spec.optimal:
         raise SystemExit(f"{path}: the library stores no optimal transitions (built without --optimal)")
     planner = Planner(lib)
-    by_start: dict[str, list[tuple[float, int]]] = {"continued": [], "continued, default settings": [],
+    by_start: dict[str, list[tuple[float, int]]] = {"continued, secant predictor": [], "continued": [],
+                                                    "continued, default settings": [],
                                                     "continued, then end orbits": [],
                                                     "end orbits (neighbours)": []}
     walls, failed = [], []
@@ -128,7 +129,8 @@ def summarise_library(path: str) -> None:
         if near is None:
             kind = "end orbits (neighbours)"
         elif info["start"].startswith("near"):
-            kind = "continued, default settings" if info["start"].endswith("(default settings)") else "continued"
+            kind = ("continued, default settings" if info["start"].endswith("(default settings)")
+                    else "continued, secant predictor" if info["start"].endswith("(secant)") else "continued")
         else:
             kind = "continued, then end orbits"
         by_start[kind].append((info["solve_time"], info["iterations"]))

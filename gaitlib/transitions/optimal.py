@@ -486,24 +486,35 @@ class OptimalTransitionProblem:
         return self._best([self._attempt(a, b, label, x0, env, report) for label, x0 in x0s])
 
     def solve_near(self, a: Gait, b: Gait, near: Sequence[tuple[Surface, SpeedProfile, float]], *,
-                   label: str = "near", envelope: Envelope | None = None,
-                   report: list[StartReport] | None = None) -> TransitionPlan:
+                   before: Sequence[tuple[Surface, SpeedProfile, float]] | None = None, label: str = "near",
+                   envelope: Envelope | None = None, report: list[StartReport] | None = None) -> TransitionPlan:
         """Continuation: the optimal transition from O(a) to O(b) solved from ``near``, N transition steps
         (surface, v_d profile, step time) next to its optimum, e.g. the optimum of a neighbouring pair of
-        speeds: with IPOPT's warm-start settings :data:`WARM_IPOPT`; if that does not end walkable, from the same
-        start with the default settings; if that does not either, from both end orbits as in :meth:`solve`.
+        speeds. With ``before``, the optimum one grid step further back on the same line of pairs (near's own
+        near, at the same spacing), the first start is the secant predictor 2 x(near) - x(before): the line
+        through the last two optima, one step on. The stages, each run only if none before it ended walkable:
+
+        1. the predictor (or ``near`` without ``before``) with IPOPT's warm-start settings :data:`WARM_IPOPT`;
+        2. with ``before``: ``near`` itself with the warm-start settings;
+        3. ``near`` with the default settings;
+        4. both end orbits, as in :meth:`solve`.
+
         The best walkable plan of the starts tried is kept.
 
-        Measured on the default grid (240 pairs, each from the optimum of the pair 0.01 m/s closer to v1): the
-        warm start ended walkable in 185 of 210 pairs (median 46 iterations, 5.6 s), at the J2 of three default
-        starts or up to 0.04% below; the default settings from the same start then in 15 of the remaining 17
-        measured (60-182 iterations), at the J2 the end orbits gave or up to 2.4% below."""
+        Measured on 10 pairs of the default grid drawn at random (speeds at least 0.03 m/s apart), each from the
+        optima of the two pairs 0.01 and 0.02 m/s closer to v1: from ``near`` alone 7 ended walkable (22-180
+        iterations), 3 hit the 200-iteration cap; from the predictor all 10 ended walkable in 24-163 iterations
+        (578 against 1,167 in all), at the J2 of the library's stored optima or below (0.19 -> 0.15: 1.3653
+        against 1.4242) except 0.29 -> 0.15 (1.1982 against 1.1817)."""
         env = self._envelope(a, b, envelope)
-        x0 = self.start_from_steps(near)
-        return self._first_walkable(a, b, env, report, [
-            [(label, x0, True)],
-            [(f"{label} (default settings)", x0, False)],
-            [("orbit_v1", self.start_from_orbit(a), False), ("orbit_v2", self.start_from_orbit(b), False)]])
+        x_near = self.start_from_steps(near)
+        stages: list[list[tuple[str, np.ndarray, bool]]] = []
+        if before is not None:
+            predictor = np.clip(2.0 * x_near - self.start_from_steps(before), self.built.lbx, self.built.ubx)
+            stages.append([(f"{label} (secant)", predictor, True)])
+        stages += [[(label, x_near, True)], [(f"{label} (default settings)", x_near, False)],
+                   [("orbit_v1", self.start_from_orbit(a), False), ("orbit_v2", self.start_from_orbit(b), False)]]
+        return self._first_walkable(a, b, env, report, stages)
 
     def solve_from_orbits(self, a: Gait, b: Gait, *, envelope: Envelope | None = None,
                           report: list[StartReport] | None = None) -> TransitionPlan:
