@@ -148,15 +148,34 @@ class Planner:
                     raise
                 refused.append(f"connecting not possible: {exc}")
         feasible = {m: c for m, c in candidates.items() if c.ok}
-        pool = feasible or candidates
+        # a plan whose stored MuJoCo verdict failed is chosen only if every walkable candidate's failed too
+        failed_replay = self._failed_replays(candidates)
+        replayed = {m: c for m, c in feasible.items() if m not in failed_replay}
+        pool = replayed or feasible or candidates
         chosen = min(pool, key=lambda m: pool[m].J2)
         summary = ", ".join(f"{m}: J2={c.J2:.5g}{'' if c.ok else ' (constraints violated)'}"
+                            f"{' (failed in MuJoCo: ' + failed_replay[m] + ')' if m in failed_replay else ''}"
                             for m, c in candidates.items())
         warning = f"best of {summary}: chose {chosen}"
         if not feasible:
             warning += "; no candidate satisfies every constraint"
+        elif not replayed:
+            warning += "; every walkable candidate failed its MuJoCo replay"
         best = candidates[chosen]
         return dataclasses.replace(best, warnings=best.warnings + tuple(refused) + (warning,))
+
+    def _failed_replays(self, candidates: dict[str, TransitionPlan]) -> dict[str, str]:
+        """The candidates whose stored MuJoCo verdict (a library built with ``--validate``) failed, with why; a
+        plan with no stored verdict (not validated, or solved on demand) is not among them."""
+        lib = self.library
+        if lib is None or lib.validation is None:
+            return {}
+        out = {}
+        for m, c in candidates.items():
+            verdict = lib.stored_verdict(c)
+            if verdict is not None and not verdict.passed:
+                out[m] = "; ".join(verdict.failures) or verdict.reason or "did not pass"
+        return out
 
     def _ramp(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
         """u1: read if the library stores it (grid pairs of its N and v_f), else run on the library's tables (or

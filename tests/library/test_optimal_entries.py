@@ -220,6 +220,30 @@ def test_an_entry_continued_from_its_own_optimum_is_that_optimum_from_one_start(
 
 
 @pytest.mark.slow
+def test_the_secant_predictor_extrapolates_the_last_two_optima_and_starts_the_entry(library: OrbitLibrary) -> None:
+    """With ``before`` (near's own near), the first start is 2 x(near) - x(before): the line through the two
+    optima one step on. Here before is a copy of near shifted in every v_d coefficient, so the predictor is near
+    shifted the other way; with before = near it is near itself, and the entry is that optimum, labelled secant."""
+    v1, v2 = SPEEDS
+    near = _record(library, v1, v2)
+    problem = OptimalTransitionProblem(library.params, library.settings, steps=N)
+    steps = optimal_transition_steps(near)
+    shifted = [(S, SpeedProfile(prof.coefficients + 0.01, T), T) for S, prof, T in steps]
+    x_near, x_shift = problem.start_from_steps(steps), problem.start_from_steps(shifted)
+    predictor = problem.start_secant(steps, shifted)
+    np.testing.assert_allclose(predictor, np.clip(2 * x_near - x_shift, problem.built.lbx, problem.built.ubx))
+    moved = np.flatnonzero(predictor != x_near)
+    assert moved.size and np.allclose((x_near - predictor)[moved], 0.01)  # v_d coefficients only, by -0.01
+    np.testing.assert_array_equal(problem.start_secant(steps, steps), x_near)
+    record = solve_optimal_entry(library.spec, _gait_record(library, v1), _gait_record(library, v2), near=near,
+                                 before=near)
+    assert record["ok"], record["violations"]
+    assert record["start"] == f"near {v1:g}->{v2:g} (secant)"
+    assert 0 < record["iterations"] <= WARM_FROM_OPTIMUM_ITERATIONS
+    assert record["J2"] == pytest.approx(near["J2"], rel=SAME_OPTIMUM_REL_TOL)
+
+
+@pytest.mark.slow
 def test_a_near_start_that_the_warm_start_settings_do_not_walk_is_solved_again_with_the_default_ones(
         library: OrbitLibrary) -> None:
     """A near start whose v_d is the lower bound of the box everywhere (the walker stalls): with the warm-start

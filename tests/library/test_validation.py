@@ -196,3 +196,24 @@ def test_the_spec_records_the_replays_landing_window() -> None:
     for bad in (-0.01, 1.0, math.nan, True):
         with pytest.raises(InvalidInputError, match=r"impact_window must be a number of seconds in \[0, 0.2\]"):
             ValidationSpec(impact_window=bad)
+
+
+def test_best_passes_over_a_candidate_whose_stored_replay_failed(library: OrbitLibrary,
+                                                                 tmp_path: Path) -> None:
+    """``best`` is the least J2 of the walkable candidates whose stored MuJoCo verdict did not fail. In a copy of
+    the shipped library whose only verdict is a failed one of the plan ``best`` chooses for 0.15 -> 0.30 (a
+    replay too short for the plan, which raises), the next cheapest is chosen and the warning names the failure."""
+    plain = Planner(library).plan(0.15, 0.30, steps=3, method="best")
+    assert plain.ok
+    failed = validate_entry(library.spec, plain.method, 0.15, 0.30, plain.to_dict(), 2)
+    assert not failed["passed"] and failed["error"]
+    publish_validated(tmp_path / "lib", library.spec, default_library_path(), ValidationSpec.default(EXTRA_STEPS),
+                      [failed])
+    planner = Planner(OrbitLibrary.open(tmp_path / "lib"))
+    best = planner.plan(0.15, 0.30, steps=3, method="best")
+    others = [planner.plan(0.15, 0.30, steps=3, method=m) for m in ("ramp", "same_surface", "connecting")
+              if m != plain.method]
+    assert best.ok and best.method != plain.method
+    assert best.J2 == min(p.J2 for p in others if p.ok) > plain.J2
+    assert f"{plain.method}: J2={plain.J2:.5g} (failed in MuJoCo: {failed['error']})" in best.warnings[-1]
+    assert best.warnings[-1].endswith(f"chose {best.method}")
