@@ -40,7 +40,7 @@ def test_shipped_library_covers_the_default_grid(library):
     counts = library.attrs["counts"]
     assert counts == {"gaits": 16, "connections": len(spec.connection_pairs()),
                       "same_surface": len(spec.same_surface_pairs()), "optimal": len(spec.optimal_pairs())}
-    assert not spec.optimal  # the shipped library is built without optimal transitions (README)
+    assert spec.optimal  # every ordered pair's optimal transition is stored (README, "The optimal transition")
 
 
 def test_every_shipped_gait_was_found(library):

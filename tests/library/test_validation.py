@@ -26,7 +26,7 @@ from gaitlib.planner import Planner, equal_chain, library_plans
 
 EXTRA_STEPS = 1  # final-orbit steps after each plan: short replays, the record's fields are what is tested
 # the shipped library: 16 grid speeds 0.15..0.30 in 0.01, max jump 0.05, N = 3
-SHIPPED_COUNTS = {"gait": 16, "ramp": 240, "same_surface": 240, "connecting": 70}
+SHIPPED_COUNTS = {"gait": 16, "ramp": 240, "same_surface": 240, "connecting": 70, "optimal": 240}
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +36,7 @@ def library() -> OrbitLibrary:
 
 @pytest.fixture(scope="module")
 def validated(library: OrbitLibrary, tmp_path_factory: pytest.TempPathFactory) -> tuple[OrbitLibrary, list[dict]]:
-    """A published copy of the shipped library holding the verdicts of four real replays (every method's plan
+    """A published copy of the shipped library holding the verdicts of five real replays (every method's plan
     0.30 -> 0.24 m/s and the gait at 0.20) and of one that raised."""
     vspec = ValidationSpec.default(EXTRA_STEPS)
     planner = Planner(library)
@@ -48,6 +48,9 @@ def validated(library: OrbitLibrary, tmp_path_factory: pytest.TempPathFactory) -
                                   vspec.steps(library.spec.steps + 2)))
     short = planner.plan(0.15, 0.30, steps=library.spec.steps, method="same_surface")
     records.append(validate_entry(library.spec, "same_surface", 0.15, 0.30, short.to_dict(), 2))  # < N + 2 steps
+    optimal = planner.plan(0.30, 0.24, steps=library.spec.steps, method="optimal")  # what best answers there
+    records.append(validate_entry(library.spec, "optimal", 0.30, 0.24, optimal.to_dict(),
+                                  vspec.steps(len(optimal.steps))))
     root = tmp_path_factory.mktemp("validated")
     publish_validated(root, library.spec, default_library_path(), vspec, records)
     return OrbitLibrary.open(root), records
@@ -113,7 +116,7 @@ def test_summary_counts_the_validated_and_passed_and_lists_the_failures(
         validated: tuple[OrbitLibrary, list[dict]]) -> None:
     summary = validated[0].validation_summary()
     assert summary is not None
-    assert (summary["validated"], summary["passed"], summary["failed"], summary["errors"]) == (5, 4, 1, 1)
+    assert (summary["validated"], summary["passed"], summary["failed"], summary["errors"]) == (6, 5, 1, 1)
     assert summary["by_method"]["same_surface"] == {"validated": 2, "passed": 1}
     assert summary["extra_steps"] == EXTRA_STEPS
     assert summary["failures"] == [{"method": "same_surface", "v1": 0.15, "v2": 0.30,
@@ -181,7 +184,7 @@ def test_an_unvalidated_plan_or_method_is_named(validated: tuple[OrbitLibrary, l
     with pytest.raises(EntryNotFoundError, match="got method 'best'"):
         lib.verdict(0.30, 0.25, "best")
     with pytest.raises(EntryNotFoundError, match="no stored verdict of the optimal plan 0.3 -> 0.25 m/s"):
-        lib.verdict(0.30, 0.25, "optimal")  # the library stores no optimal transitions, so none was replayed
+        lib.verdict(0.30, 0.25, "optimal")  # the copy holds the verdicts of a few plans only, not this one
 
 
 def test_the_spec_records_the_replays_landing_window() -> None:

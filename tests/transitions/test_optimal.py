@@ -1,8 +1,8 @@
 """The optimal N-step transition (method "optimal"): one NLP over the whole transition.
 
-Solved on demand from the shipped default library's gaits, once per row in a module fixture, on three Table I rows
-(0.15 -> 0.30, 0.30 -> 0.15, 0.30 -> 0.21: the rows an independent prototype of this problem was measured on).
-Each solve tries three starts (the u3 chain and both end orbits), so the fixture takes a few minutes: slow.
+Solved from the shipped default library's gaits, once per row in a module fixture, on three Table I rows
+(0.15 -> 0.30, 0.30 -> 0.15, 0.30 -> 0.21: the rows an independent prototype of this problem was measured on),
+from the u3 chain (IPOPT, tens of seconds per row: slow).
 """
 
 from __future__ import annotations
@@ -45,10 +45,18 @@ def planner() -> Planner:
 
 @pytest.fixture(scope="module")
 def plans(planner: Planner) -> dict[tuple[float, float], dict[str, TransitionPlan]]:
+    """u2 and u3 from the library, and the optimal transition solved from the u3 chain alone (the start that makes
+    it never dearer than u3; the planner's on-demand solve adds both end orbits and keeps the best, and the shipped
+    library stores the optimum found by continuation: tests/library/test_default_library.py)."""
     out = {}
+    problem = OptimalTransitionProblem(planner.params, planner.settings, steps=N)
+    env = Envelope(*ENVELOPE)
     for v1, v2 in ROWS:
-        out[(v1, v2)] = {m: planner.plan(v1, v2, steps=N, method=m)
-                         for m in ("same_surface", "connecting", "optimal")}
+        row = {m: planner.plan(v1, v2, steps=N, method=m) for m in ("same_surface", "connecting")}
+        a, b = planner.gait(v1), planner.gait(v2)
+        x, stats, _ = problem.solve_from(a, b, problem.start_from_plan(row["connecting"]), env)
+        row["optimal"] = problem.plan(a, b, x, env, str(stats["return_status"]))
+        out[(v1, v2)] = row
     return out
 
 
