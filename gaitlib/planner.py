@@ -148,34 +148,39 @@ class Planner:
                     raise
                 refused.append(f"connecting not possible: {exc}")
         feasible = {m: c for m, c in candidates.items() if c.ok}
-        # a plan whose stored MuJoCo verdict failed is chosen only if every walkable candidate's failed too
-        failed_replay = self._failed_replays(candidates)
-        replayed = {m: c for m, c in feasible.items() if m not in failed_replay}
-        pool = replayed or feasible or candidates
-        chosen = min(pool, key=lambda m: pool[m].J2)
+        # a plan whose stored MuJoCo verdict failed is chosen only if every walkable candidate's failed too; the
+        # verdicts are looked up cheapest first, until one did not fail
+        failed_replay: dict[str, str] = {}
+        replayed = None
+        for m in sorted(feasible, key=lambda m: feasible[m].J2):
+            why = self._failed_replay(feasible[m])
+            if why is None:
+                replayed = m
+                break
+            failed_replay[m] = why
+        pool = feasible or candidates
+        chosen = replayed or min(pool, key=lambda m: pool[m].J2)
         summary = ", ".join(f"{m}: J2={c.J2:.5g}{'' if c.ok else ' (constraints violated)'}"
                             f"{' (failed in MuJoCo: ' + failed_replay[m] + ')' if m in failed_replay else ''}"
                             for m, c in candidates.items())
         warning = f"best of {summary}: chose {chosen}"
         if not feasible:
             warning += "; no candidate satisfies every constraint"
-        elif not replayed:
+        elif replayed is None:
             warning += "; every walkable candidate failed its MuJoCo replay"
         best = candidates[chosen]
         return dataclasses.replace(best, warnings=best.warnings + tuple(refused) + (warning,))
 
-    def _failed_replays(self, candidates: dict[str, TransitionPlan]) -> dict[str, str]:
-        """The candidates whose stored MuJoCo verdict (a library built with ``--validate``) failed, with why; a
-        plan with no stored verdict (not validated, or solved on demand) is not among them."""
+    def _failed_replay(self, plan: TransitionPlan) -> str | None:
+        """Why ``plan``'s stored MuJoCo verdict (a library built with ``--validate``) failed, or None if it passed
+        or there is none (not validated, or solved on demand)."""
         lib = self.library
         if lib is None or lib.validation is None:
-            return {}
-        out = {}
-        for m, c in candidates.items():
-            verdict = lib.stored_verdict(c)
-            if verdict is not None and not verdict.passed:
-                out[m] = "; ".join(verdict.failures) or verdict.reason or "did not pass"
-        return out
+            return None
+        verdict = lib.stored_verdict(plan)
+        if verdict is None or verdict.passed:
+            return None
+        return "; ".join(verdict.failures) or verdict.reason or "did not pass"
 
     def _ramp(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
         """u1: read if the library stores it (grid pairs of its N and v_f), else run on the library's tables (or
