@@ -19,8 +19,12 @@ or from the end orbits for neighbouring speeds and for fallbacks; IPOPT iteratio
 with the medians per kind of start, the job's build time if its log is given (``--log``), and the Table I rows
 read from that library beside u2 and u3.
 
+With ``--continuation`` (and ``--library PATH``, default the shipped library) each Table I row is solved again as the
+build solves it: from the stored optima of the pairs before it (the secant predictor first), both solvers built once,
+each row timed by itself against its stored J2.
+
 Run: ``.venv/bin/python benchmarks/bench_optimal.py [--rows all|3] [--envelope 0.15 0.30] [--validate]``, or
-``.venv/bin/python benchmarks/bench_optimal.py --library PATH``.
+``.venv/bin/python benchmarks/bench_optimal.py --library PATH [--continuation]``.
 """
 
 from __future__ import annotations
@@ -46,8 +50,14 @@ def main() -> None:
     ap.add_argument("--envelope", type=float, nargs=2, default=(0.15, 0.30), metavar=("LO", "HI"))
     ap.add_argument("--validate", action="store_true", help="walk each row's kept plan in MuJoCo")
     ap.add_argument("--library", help="summarise the optimal entries of this library instead of solving")
+    ap.add_argument("--continuation", action="store_true",
+                    help="with --library (default: the shipped one): solve each Table I row again as the build does, "
+                         "from the stored optima of the pairs before it (the secant stage), solver built once")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
+    if args.continuation:
+        continuation(args.library)
+        return
     if args.library:
         summarise_library(args.library)
         return
@@ -164,6 +174,48 @@ def summarise_library(path: str) -> None:
         jo = info["J2"]
         print(f"{v1:5.2f}->{v2:5.2f} {j2:8.4f} {j3:8.4f} {jo:8.4f} {100 * (jo - j2) / j2:6.1f}% "
               f"{100 * (jo - j3) / j3:6.1f}% {info['start']:>18} {info['iterations']:5d} {info['solve_time']:9.2f}")
+
+
+def continuation(path: str | None) -> None:
+    """Each Table I row solved as the library build solves it (``solve_near`` from the stored optimum of the pair
+    before it, and of the one before that for the secant predictor), timed by itself with the solvers built
+    once: the per-pair solve time of the build on a quiet machine, against the stored J2."""
+    from gaitlib.library.build import optimal_transition_steps
+    from gaitlib.library.format import optimal_record
+    from gaitlib.library.reader import OrbitLibrary
+    from gaitlib.transitions.optimal import StartReport
+
+    lib = OrbitLibrary.open(path) if path else open_default_library()
+    spec = lib.spec
+    prob = OptimalTransitionProblem(lib.params, lib.settings, steps=spec.steps)
+    t0 = time.perf_counter()
+    prob.built  # noqa: B018
+    prob.built_warm  # noqa: B018
+    print(f"build of both N = {spec.steps} solvers (default and warm-start settings): {time.perf_counter() - t0:.1f} s")
+    env = Envelope(*spec.envelope)
+    print(f"{'row':>12} {'kept start':>28} {'starts':>6} {'iter':>5} {'wall [s]':>9} {'J2':>8} {'stored J2':>10} {'ok':>4}")
+    walls, iters = [], []
+    for v1, v2 in TABLE1_ROWS:
+        near = spec.optimal_near((v1, v2))
+        if near is None:
+            continue
+        before = spec.optimal_near(near)
+        steps = [optimal_transition_steps(optimal_record(lib.stored_plan("optimal", *k))) if k else None
+                 for k in (near, before)]
+        report: list[StartReport] = []
+        t1 = time.perf_counter()
+        plan = prob.solve_near(lib.gait(v1), lib.gait(v2), steps[0], before=steps[1], label=f"near {near[1]:g}",
+                               envelope=env, report=report)
+        wall = time.perf_counter() - t1
+        it = sum(r.iterations for r in report)
+        walls.append(wall)
+        iters.append(it)
+        _, info = lib.optimal_steps(v1, v2)
+        print(f"{v1:5.2f}->{v2:5.2f} {plan.chain:>28} {len(report):6d} {it:5d} {wall:9.2f} {plan.J2:8.4f} "
+              f"{info['J2']:10.4f} {'yes' if plan.ok else 'no':>4}")
+    med = statistics.median(walls)
+    print(f"median per row: {med:.2f} s, {statistics.median(iters):.0f} iterations (target {TARGET:.0f} s: "
+          f"{'met' if med <= TARGET else 'missed'})")
 
 
 if __name__ == "__main__":
