@@ -447,7 +447,8 @@ class ComparePublic(BaseModel):
     v1: float
     v2: float
     steps: int
-    methods: list[MethodComparisonPublic] = Field(description="ramp (u1), same_surface (u2), connecting (u3), best")
+    methods: list[MethodComparisonPublic] = Field(
+        description="ramp (u1), same_surface (u2), connecting (u3), optimal (where the library stores it), best")
     improvement_u2_percent: Num = Field(description="100 (J2(u1) - J2(u2)) / J2(u1)")
     improvement_u3_percent: Num = Field(description="100 (J2(u2) - J2(u3)) / J2(u2)")
 

@@ -6,6 +6,7 @@ from fastapi import APIRouter
 from fastapi.responses import Response
 
 from gaitlib.errors import EntryNotFoundError, InvalidInputError
+from gaitlib.planner import stores_optimal
 from gaitlib.transitions.plans import improvement
 
 from ..deps import EngineDep
@@ -15,7 +16,7 @@ from ..schemas import ComparePublic, CompareRequest, Method, MethodComparisonPub
 router = APIRouter(tags=["plans"])
 
 PLAN_ERRORS = error_responses(400, 404, 413, 422, 503, 504)
-COMPARED: tuple[Method, ...] = ("ramp", "same_surface", "connecting", "best")
+COMPARED: tuple[Method, ...] = ("ramp", "same_surface", "connecting", "optimal", "best")
 
 
 @router.post("/plans", response_model=PlanPublic, responses=PLAN_ERRORS, summary="Plan a speed transition")
@@ -37,14 +38,23 @@ async def create_plan(body: PlanRequest, engine: EngineDep) -> Response:
 
 @router.post("/compare", response_model=ComparePublic, responses=PLAN_ERRORS, summary="Compare every method")
 async def compare(body: CompareRequest, engine: EngineDep) -> ComparePublic:
-    """ramp (u1), same_surface (u2), connecting (u3) and best for one transition, with the seed's improvement
-    percentages 100 (J2(u1) - J2(u2)) / J2(u1) and 100 (J2(u2) - J2(u3)) / J2(u2). A method that cannot plan
-    it (connecting off the grid) is listed as unavailable with the reason. best weighs the optimal plan where
-    the library stores it, in the library's envelope (the default): a comparison takes no envelope."""
-    engine.check_request(body.v1, body.v2, body.steps)
+    """ramp (u1), same_surface (u2), connecting (u3), optimal and best for one transition, with the seed's
+    improvement percentages 100 (J2(u1) - J2(u2)) / J2(u1) and 100 (J2(u2) - J2(u3)) / J2(u2). A method that
+    cannot plan it (connecting off the grid) is listed as unavailable with the reason. optimal is read where the
+    library stores it (its grid pairs at its N, in its envelope) and never solved on demand inside a comparison
+    (POST /v1/plans does that); best weighs it where stored. A comparison takes no envelope."""
+    v1, v2 = engine.check_request(body.v1, body.v2, body.steps)
     rows: list[MethodComparisonPublic] = []
     J2: dict[str, float | None] = {}
+    lib = engine.planner.library
     for method in COMPARED:  # one after the other: an on-demand slot is enough for all of them
+        if method == "optimal" and (lib is None or not stores_optimal(lib, v1, v2, body.steps, None)):
+            stored = f"at N = {lib.spec.steps}" if lib is not None and lib.spec.optimal else "(built without --optimal)"
+            rows.append(MethodComparisonPublic(method=method, available=False, reason=(
+                f"the library stores optimal transitions only between grid speeds {stored}; a comparison does not "
+                f"solve one on demand: POST /v1/plans with method optimal does")))
+            J2[method] = None
+            continue
         try:
             p = (await engine.plan(body.v1, body.v2, steps=body.steps, method=method)).plan
         except (InvalidInputError, EntryNotFoundError) as exc:

@@ -41,6 +41,12 @@ def test_service_answers_optimal_and_best_from_the_stored_plans(optimal_library_
                 assert (body["source"], body["requested_method"]) == ("library", method)
                 assert body["envelope"] == (list(lib.spec.envelope) if body["method"] == "optimal" else None)
                 assert_same_plan(TransitionPlan.from_dict(body), want, (method, v1, v2))
+        for v1, v2 in lib.spec.optimal_pairs():  # compare lists the stored optimal plan beside the others
+            rows = {r["method"]: r for r in client.post("/v1/compare", json={"v1": v1, "v2": v2, "steps": n}).json()[
+                "methods"]}
+            stored = lib.stored_plan("optimal", v1, v2)
+            assert rows["optimal"]["available"] and rows["optimal"]["source"] == "library"
+            assert (rows["optimal"]["J2"], rows["optimal"]["ok"]) == (stored.J2, stored.ok)
         ready = client.get("/v1/ready").json()
         assert ready["solvers"] == []  # no solver process answered anything: nothing was solved on demand
 

@@ -96,7 +96,10 @@ def test_off_grid_same_surface_and_ramp_are_solved_on_demand(client, planner):
 def test_compare_lists_every_method_with_the_seed_improvements(client, planner):
     c = client.compare(0.28, 0.30, steps=3)
     rows = {r["method"]: r for r in c["methods"]}
-    assert set(rows) == {"ramp", "same_surface", "connecting", "best"}
+    assert [r["method"] for r in c["methods"]] == ["ramp", "same_surface", "connecting", "optimal", "best"]
+    # the test library stores no optimal transitions, and a comparison solves none on demand
+    assert not rows["optimal"]["available"] and "built without --optimal" in rows["optimal"]["reason"]
+    assert "POST /v1/plans with method optimal" in rows["optimal"]["reason"]
     J2 = {m: planner.plan(0.28, 0.30, method=m).J2 for m in ("ramp", "same_surface", "connecting")}
     for m, value in J2.items():
         assert rows[m]["available"] and abs(rows[m]["J2"] - value) <= J2_TOL
