@@ -12,6 +12,7 @@ import pytest
 from gaitlib import BipedParams, GaitSettings, evaluate_orbit
 from gaitlib.library.format import SCHEMA_VERSION
 from gaitlib.library.reader import default_library_path, open_default_library
+from gaitlib.planner import Planner
 from gaitlib.transitions.connecting import ConnectingProblem
 from gaitlib.transitions.same_surface import SameSurfaceProblem
 
@@ -108,3 +109,41 @@ def test_every_shipped_entry_carries_what_composing_needs(library):
         for method in ("same_surface", "ramp"):
             assert library.has_stored_plan(method, v1, v2), (method, v1, v2)
             assert library.stored_plan(method, v1, v2).n_transition_steps == library.spec.steps
+
+
+FINAL_ORBIT_TOL = 1e-8  # [m/s] z2+ after the last impact vs O(v2): an equality of the optimal NLP
+
+
+def test_every_shipped_optimal_transition_is_walkable_and_was_replayed(library):
+    """The shipped library stores the optimal transition of every ordered grid pair, each walkable in the model
+    (converged, every constraint on the fine grid), on O(v2) at the end, in the grid's envelope, with the MuJoCo
+    verdict of exactly that plan."""
+    spec = library.spec
+    assert len(spec.optimal_pairs()) == 240
+    for v1, v2 in spec.optimal_pairs():
+        _, info = library.optimal_steps(v1, v2)
+        assert info["ok"] and not info["violations"] and info["envelope"] == spec.envelope, (v1, v2, info["status"])
+        plan = library.stored_plan("optimal", v1, v2)
+        assert plan.ok and plan.J2 == info["J2"] and plan.final_orbit_residual <= FINAL_ORBIT_TOL, (v1, v2)
+        assert library.stored_verdict(plan) is not None, (v1, v2)
+
+
+def test_best_answers_a_plan_that_failed_its_replay_only_if_every_walkable_candidate_did(library):
+    """Over every grid pair: best is walkable, and a plan whose stored verdict failed only when every walkable
+    candidate's did. The plans without a verdict are all least-J2 grid chains (connecting, chain "best"): the
+    validation replays the equally spaced chains the library answers for "connecting", not those (README)."""
+    planner = Planner(library)
+    chosen = set()
+    for v1 in library.speeds:
+        for v2 in library.speeds:
+            if v1 == v2:
+                continue
+            best = planner.plan(v1, v2, steps=library.spec.steps, method="best")
+            chosen.add(best.method)
+            verdict = library.stored_verdict(best)
+            assert best.ok, (v1, v2)
+            if verdict is None:
+                assert (best.method, best.chain) == ("connecting", "best"), (v1, v2)
+            elif not verdict.passed:
+                assert best.warnings[-1].endswith("every walkable candidate failed its MuJoCo replay"), (v1, v2)
+    assert "optimal" in chosen
