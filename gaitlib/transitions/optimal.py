@@ -439,8 +439,10 @@ class OptimalTransitionProblem:
                      before: Sequence[tuple[Surface, SpeedProfile, float]]) -> np.ndarray:
         """x0 = 2 x(near) - x(before) (in the box): the secant predictor of a continuation along equally spaced
         pairs, ``before`` being one step further back than ``near`` (:meth:`solve_near`)."""
-        return np.clip(2.0 * self.start_from_steps(near) - self.start_from_steps(before), self.built.lbx,
-                       self.built.ubx)
+        return self._secant(self.start_from_steps(near), self.start_from_steps(before))
+
+    def _secant(self, x_near: np.ndarray, x_before: np.ndarray) -> np.ndarray:
+        return np.clip(2.0 * x_near - x_before, self.built.lbx, self.built.ubx)
 
     def solve_from(self, a: Gait, b: Gait, x0: np.ndarray, envelope: Envelope, *, warm: bool = False
                    ) -> tuple[np.ndarray, dict[str, Any], float]:
@@ -517,7 +519,7 @@ class OptimalTransitionProblem:
         x_near = self.start_from_steps(near)
         stages: list[list[tuple[str, np.ndarray, bool]]] = []
         if before is not None:
-            stages.append([(f"{label} (secant)", self.start_secant(near, before), True)])
+            stages.append([(f"{label} (secant)", self._secant(x_near, self.start_from_steps(before)), True)])
         stages += [[(label, x_near, True)], [(f"{label} (default settings)", x_near, False)],
                    [("orbit_v1", self.start_from_orbit(a), False), ("orbit_v2", self.start_from_orbit(b), False)]]
         return self._first_walkable(a, b, env, report, stages)
