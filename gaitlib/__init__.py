@@ -3,6 +3,7 @@
 The public names below are the stable API; see README.md for a tour.
 """
 
+from . import _blas
 from .dynamics.biped import Biped
 from .dynamics.impact import ImpactResult, R, impact_map
 from .dynamics.model import symbolic_model
@@ -41,6 +42,14 @@ from .transitions.ramp import ramp_plan
 from .transitions.same_surface import SameSurfaceProblem
 
 __version__ = "0.1.0"
+
+try:  # one BLAS thread for IPOPT in every process (see gaitlib._blas for the measurements)
+    _blas.set_solver_blas_threads()
+except InvalidInputError as _error:
+    import warnings
+
+    warnings.warn(f"{_error}; using one thread", RuntimeWarning, stacklevel=2)
+    _blas.set_solver_blas_threads(1)
 
 
 def validate(plan_or_gait: object, steps: int = 20, **kwargs: object) -> object:
