@@ -20,8 +20,8 @@ with the medians per kind of start, the job's build time if its log is given (``
 read from that library beside u2 and u3.
 
 With ``--continuation`` (and ``--library PATH``, default the shipped library) each Table I row is solved again as the
-build solves it: from the stored optima of the pairs before it (the secant predictor first), both solvers built once,
-each row timed by itself against its stored J2.
+build solves it: from the stored optima of the pairs before it (the quadratic or secant predictor first), both
+solvers built once, each row timed by itself against its stored J2.
 
 Run: ``.venv/bin/python benchmarks/bench_optimal.py [--rows all|3] [--envelope 0.15 0.30] [--validate]``, or
 ``.venv/bin/python benchmarks/bench_optimal.py --library PATH [--continuation]``.
@@ -52,7 +52,7 @@ def main() -> None:
     ap.add_argument("--library", help="summarise the optimal entries of this library instead of solving")
     ap.add_argument("--continuation", action="store_true",
                     help="with --library (default: the shipped one): solve each Table I row again as the build does, "
-                         "from the stored optima of the pairs before it (the secant stage), solver built once")
+                         "from the stored optima of the pairs before it (the predictor stages), solver built once")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     if args.continuation:
@@ -128,7 +128,8 @@ def summarise_library(path: str) -> None:
     if not lib.spec.optimal:
         raise SystemExit(f"{path}: the library stores no optimal transitions (built without --optimal)")
     planner = Planner(lib)
-    by_start: dict[str, list[tuple[float, int]]] = {"continued, secant predictor": [], "continued": [],
+    by_start: dict[str, list[tuple[float, int]]] = {"continued, quadratic predictor": [],
+                                                    "continued, secant predictor": [], "continued": [],
                                                     "continued, default settings": [],
                                                     "continued, then end orbits": [],
                                                     "end orbits (neighbours)": []}
@@ -140,7 +141,8 @@ def summarise_library(path: str) -> None:
             kind = "end orbits (neighbours)"
         elif info["start"].startswith("near"):
             kind = ("continued, default settings" if info["start"].endswith("(default settings)")
-                    else "continued, secant predictor" if info["start"].endswith("(secant)") else "continued")
+                    else "continued, secant predictor" if info["start"].endswith("(secant)")
+                    else "continued, quadratic predictor" if info["start"].endswith("(quadratic)") else "continued")
         else:
             kind = "continued, then end orbits"
         by_start[kind].append((info["solve_time"], info["iterations"]))
@@ -178,8 +180,8 @@ def summarise_library(path: str) -> None:
 
 def continuation(path: str | None) -> None:
     """Each Table I row solved as the library build solves it (``solve_near`` from the stored optimum of the pair
-    before it, and of the one before that for the secant predictor), timed by itself with the solvers built
-    once: the per-pair solve time of the build on a quiet machine, against the stored J2."""
+    before it, and of the two before that for the secant and quadratic predictors), timed by itself with the
+    solvers built once: the per-pair solve time of the build on a quiet machine, against the stored J2."""
     from gaitlib.library.build import optimal_transition_steps
     from gaitlib.library.format import optimal_record
     from gaitlib.library.reader import OrbitLibrary
@@ -200,12 +202,13 @@ def continuation(path: str | None) -> None:
         if near is None:
             continue
         before = spec.optimal_near(near)
+        before2 = spec.optimal_near(before) if before else None
         steps = [optimal_transition_steps(optimal_record(lib.stored_plan("optimal", *k))) if k else None
-                 for k in (near, before)]
+                 for k in (near, before, before2)]
         report: list[StartReport] = []
         t1 = time.perf_counter()
-        plan = prob.solve_near(lib.gait(v1), lib.gait(v2), steps[0], before=steps[1], label=f"near {near[1]:g}",
-                               envelope=env, report=report)
+        plan = prob.solve_near(lib.gait(v1), lib.gait(v2), steps[0], before=steps[1], before2=steps[2],
+                               label=f"near {near[1]:g}", envelope=env, report=report)
         wall = time.perf_counter() - t1
         it = sum(r.iterations for r in report)
         walls.append(wall)

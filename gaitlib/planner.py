@@ -205,6 +205,12 @@ class Planner:
         it stores it (:func:`stores_optimal`), else solved on demand from the u3 chain (the equally spaced or
         least-J2 grid chain, where one exists) and from both end orbits.
 
+        A grid pair the library stores at its N, asked in another envelope, continues from the stored optimum first
+        (:meth:`~gaitlib.transitions.optimal.OptimalTransitionProblem.solve_near` without its orbit stage: a few
+        seconds). That plan is answered if it is walkable and no dearer than the u3 chain; otherwise the u3 chain
+        and both end orbits are solved too and the least-J2 walkable plan of all is answered, so the answer is
+        never dearer than the u3 start.
+
         From the library the plan is read whole (:meth:`~gaitlib.library.OrbitLibrary.stored_plan`, ~0.1 ms). With
         ``recompute``, or from a library written before optimal plans were stored whole (its optimal entries hold
         the transition steps only: :data:`~gaitlib.library.format.LATER_PLANS`), the stored steps are re-run between
@@ -230,7 +236,19 @@ class Planner:
             except InvalidInputError as exc:  # no stored chain in n steps: the end orbits still start it
                 log.info("optimal %.3f -> %.3f: no u3 start (%s)", v1, v2, exc)
         problem = OptimalTransitionProblem(self.params, self.settings, steps=n)
-        return problem.solve(self.gait(v1), self.gait(v2), starts=starts, envelope=env)
+        a, b = self.gait(v1), self.gait(v2)
+        if lib is not None and n == lib.spec.steps and lib.has_optimal(v1, v2):
+            # another envelope than the library's: continue from the pair's stored optimum (seconds); it stands if
+            # it is walkable and no dearer than the u3 chain, else the u3 chain and both end orbits start it too
+            stored, _ = lib.optimal_steps(v1, v2)
+            near = problem.solve_near(a, b, [(S, prof, prof.duration) for S, prof in stored], label="stored optimum",
+                                      envelope=env, orbits=False)
+            u3 = starts[0] if starts and starts[0].ok else None
+            if near.ok and (u3 is None or near.J2 <= u3.J2):
+                return near
+            tried = (near, problem.solve(a, b, starts=starts, envelope=env))
+            return min([p for p in tried if p.ok] or tried, key=lambda p: p.J2)
+        return problem.solve(a, b, starts=starts, envelope=env)
 
     def request_envelope(self, method: str, envelope: Any, v1: float, v2: float) -> Envelope | None:
         """The speed envelope a request plans in: for "optimal" the one given, by default the planner's speed

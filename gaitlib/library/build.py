@@ -114,16 +114,17 @@ def optimal_transition_steps(record: dict[str, Any]) -> list[tuple[Surface, Spee
 
 
 def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[str, Any],
-                        near: dict[str, Any] | None = None, before: dict[str, Any] | None = None
-                        ) -> dict[str, Any]:
+                        near: dict[str, Any] | None = None, before: dict[str, Any] | None = None,
+                        before2: dict[str, Any] | None = None) -> dict[str, Any]:
     """The optimal N = spec.steps transition from O(v1, alpha(v1)) to O(v2, alpha(v2)), in the envelope of the
     grid's range (the solvers are built once per process). Without ``near``, from both end orbits
     (:meth:`OptimalTransitionProblem.solve_from_orbits`); with ``near``, the walkable optimal record of a
     neighbouring pair (v1 -> the grid speed next to v2 towards v1), by continuation from its transition steps
     (:meth:`OptimalTransitionProblem.solve_near`, which falls back to the default settings, then to both end
     orbits, if that start does not end walkable). ``before``, the walkable record of near's own near pair, makes
-    the first start the secant predictor through the two (used only with ``near``). A transition that no start
-    makes walkable is recorded with ``ok`` False and its violations.
+    the first start the secant predictor through the two (used only with ``near``); ``before2``, the walkable
+    record of before's own near pair, makes it the quadratic predictor through the three (used only with
+    ``before``). A transition that no start makes walkable is recorded with ``ok`` False and its violations.
 
     The record's plan is the solve's plan as the library answers it: without the warning in which the solve
     accounts for its starts (the last of its warnings; the record keeps the kept start, the status, the iterations
@@ -142,7 +143,8 @@ def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[
     else:
         label = f"near {near['v1']:g}->{near['v2']:g}"
         plan = problem.solve_near(a, b, optimal_transition_steps(near), label=label, envelope=envelope,
-                                  before=None if before is None else optimal_transition_steps(before), report=report)
+                                  before=None if before is None else optimal_transition_steps(before),
+                                  before2=None if before2 is None else optimal_transition_steps(before2), report=report)
     wall = time.perf_counter() - t0
     if not plan.ok:
         log.warning("optimal transition %s -> %s not walkable: %s %s", gait_a["speed"], gait_b["speed"],

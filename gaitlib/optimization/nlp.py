@@ -5,6 +5,7 @@ the Clenshaw-Curtis rule."""
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Mapping
@@ -29,8 +30,8 @@ from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .compiled import compiled_nlpsol
 
-__all__ = ["Constraints", "BuiltNLP", "BuildContext", "SolveStatus", "ipopt_options", "ipopt_solver", "path_scale",
-           "impact_scale", "clenshaw_curtis"]
+__all__ = ["Constraints", "BuiltNLP", "BuildContext", "SolveStatus", "ipopt_options", "ipopt_solver", "ipopt_variant",
+           "path_scale", "impact_scale", "clenshaw_curtis"]
 
 
 @dataclass
@@ -231,6 +232,21 @@ def ipopt_solver(name: str, nlp: dict[str, Any], options: SolverOptions, *, resi
     if options.jit and isinstance(x, ca.MX):  # problems built as SX graphs ((29), (30)) run in the VM
         return compiled_nlpsol(name, nlp, ipopt_options(options, **ipopt), extra)
     return ca.nlpsol(name, "ipopt", nlp, {**extra, **ipopt_options(options, **ipopt)})
+
+
+def ipopt_variant(name: str, built: BuiltNLP, options: SolverOptions, **ipopt: Any) -> BuiltNLP:
+    """The NLP of ``built`` with other IPOPT options: a second IPOPT instance on the same problem Function and the
+    same derivative Functions (gradient, constraint Jacobian, Hessian of the Lagrangian), so that nothing is
+    differentiated again. Building the N = 3 optimal transition's warm-start solver this way takes about 1 s
+    instead of 18 s, and it solves bit for bit as one built from scratch (measured: the same 52 iterations, the
+    same x). The variant shares ``built``'s lock: the two instances call the same Functions, so they never run at
+    once."""
+    solver = built.solver
+    derivatives = {"hess_lag": solver.get_function("nlp_hess_l"), "jac_g": solver.get_function("nlp_jac_g"),
+                   "grad_f": solver.get_function("nlp_grad_f")}
+    t0 = time.perf_counter()
+    variant = ca.nlpsol(name, "ipopt", solver.oracle(), {**derivatives, **ipopt_options(options, **ipopt)})
+    return dataclasses.replace(built, solver=variant, build_time=time.perf_counter() - t0, lock=built.lock)
 
 
 def path_scale(params: BipedParams, settings: GaitSettings) -> dict[str, float]:

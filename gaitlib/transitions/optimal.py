@@ -70,6 +70,7 @@ from ..optimization.nlp import (
     clenshaw_curtis,
     dense_clearance,
     ipopt_solver,
+    ipopt_variant,
 )
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
@@ -232,6 +233,13 @@ P_SIZE = 5 + 5 + 28 + 5 + 9
 @functools.lru_cache(maxsize=4)
 def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float,
            warm: bool = False) -> tuple[BuiltNLP, ca.Function]:
+    if warm and not options.jit:
+        # the same NLP and derivatives as the default solver, other IPOPT options: ~1 s instead of a rebuild
+        built, relift = _build(params, settings, options, n, zmp_margin)
+        variant = ipopt_variant(f"optimal_transition_{n}_warm", built, options, mu_strategy="adaptive", **WARM_IPOPT)
+        log.info("built the optimal %d-step transition (warm-start settings) on its derivatives in %.1f s", n,
+                 variant.build_time)
+        return variant, relift
     ctx = BuildContext.start(params, settings)
     t0, model, cons, pzf, eps, mg = ctx.t0, ctx.model, ctx.cons, ctx.pzf, ctx.eps, ctx.mg
     impact = impact_function(model)
@@ -444,6 +452,17 @@ class OptimalTransitionProblem:
     def _secant(self, x_near: np.ndarray, x_before: np.ndarray) -> np.ndarray:
         return np.clip(2.0 * x_near - x_before, self.built.lbx, self.built.ubx)
 
+    def start_quadratic(self, near: Sequence[tuple[Surface, SpeedProfile, float]],
+                        before: Sequence[tuple[Surface, SpeedProfile, float]],
+                        before2: Sequence[tuple[Surface, SpeedProfile, float]]) -> np.ndarray:
+        """x0 = 3 x(near) - 3 x(before) + x(before2) (in the box): the quadratic predictor through the last three
+        optima of a continuation along equally spaced pairs, each one step further back (:meth:`solve_near`)."""
+        return self._quadratic(self.start_from_steps(near), self.start_from_steps(before),
+                               self.start_from_steps(before2))
+
+    def _quadratic(self, x_near: np.ndarray, x_before: np.ndarray, x_before2: np.ndarray) -> np.ndarray:
+        return np.clip(3.0 * x_near - 3.0 * x_before + x_before2, self.built.lbx, self.built.ubx)
+
     def solve_from(self, a: Gait, b: Gait, x0: np.ndarray, envelope: Envelope, *, warm: bool = False
                    ) -> tuple[np.ndarray, dict[str, Any], float]:
         """IPOPT from x0 (lifted first): the solution, IPOPT's statistics and the wall time; ``warm`` solves with
@@ -495,20 +514,32 @@ class OptimalTransitionProblem:
         return self._best([self._attempt(a, b, label, x0, env, report) for label, x0 in x0s])
 
     def solve_near(self, a: Gait, b: Gait, near: Sequence[tuple[Surface, SpeedProfile, float]], *,
-                   before: Sequence[tuple[Surface, SpeedProfile, float]] | None = None, label: str = "near",
-                   envelope: Envelope | None = None, report: list[StartReport] | None = None) -> TransitionPlan:
+                   before: Sequence[tuple[Surface, SpeedProfile, float]] | None = None,
+                   before2: Sequence[tuple[Surface, SpeedProfile, float]] | None = None, label: str = "near",
+                   envelope: Envelope | None = None, report: list[StartReport] | None = None,
+                   orbits: bool = True) -> TransitionPlan:
         """Continuation: the optimal transition from O(a) to O(b) solved from ``near``, N transition steps
         (surface, v_d profile, step time) next to its optimum, e.g. the optimum of a neighbouring pair of
         speeds. With ``before``, the optimum one grid step further back on the same line of pairs (near's own
         near, at the same spacing), the first start is the secant predictor 2 x(near) - x(before): the line
-        through the last two optima, one step on. The stages, each run only if none before it ended walkable:
+        through the last two optima, one step on. With ``before2`` too (before's own near), the first start is the
+        quadratic predictor 3 x(near) - 3 x(before) + x(before2) through the last three. The stages, each run
+        only if none before it ended walkable, all but the last two with IPOPT's warm-start settings
+        :data:`WARM_IPOPT`:
 
-        1. the predictor (or ``near`` without ``before``) with IPOPT's warm-start settings :data:`WARM_IPOPT`;
-        2. with ``before``: ``near`` itself with the warm-start settings;
-        3. ``near`` with the default settings;
-        4. both end orbits, as in :meth:`solve`.
+        1. with ``before2``: the quadratic predictor;
+        2. with ``before``: the secant predictor;
+        3. ``near`` itself;
+        4. ``near`` with the default settings;
+        5. both end orbits, as in :meth:`solve` (not with ``orbits=False``: the caller has its own fallback).
 
         The best walkable plan of the starts tried is kept.
+
+        Measured on 10 other random pairs (speeds at least 0.04 m/s apart, from the shipped library's optima of
+        the three pairs 0.01-0.03 m/s closer to v1, one BLAS thread, on an idle machine): the quadratic predictor
+        took a median of 24.5 iterations and 2.7 s (21-59 iterations), the secant predictor 32.5 and 3.6 s
+        (22-50); each ended walkable at the stored J2 (to 1e-5). The quadratic start was the faster one in 6 of
+        the 10 pairs.
 
         Measured on 10 pairs of the default grid drawn at random (speeds at least 0.03 m/s apart), each from the
         optima of the two pairs 0.01 and 0.02 m/s closer to v1: from ``near`` alone 7 ended walkable (22-180
@@ -519,9 +550,14 @@ class OptimalTransitionProblem:
         x_near = self.start_from_steps(near)
         stages: list[list[tuple[str, np.ndarray, bool]]] = []
         if before is not None:
-            stages.append([(f"{label} (secant)", self._secant(x_near, self.start_from_steps(before)), True)])
-        stages += [[(label, x_near, True)], [(f"{label} (default settings)", x_near, False)],
-                   [("orbit_v1", self.start_from_orbit(a), False), ("orbit_v2", self.start_from_orbit(b), False)]]
+            x_before = self.start_from_steps(before)
+            if before2 is not None:
+                x_quadratic = self._quadratic(x_near, x_before, self.start_from_steps(before2))
+                stages.append([(f"{label} (quadratic)", x_quadratic, True)])
+            stages.append([(f"{label} (secant)", self._secant(x_near, x_before), True)])
+        stages += [[(label, x_near, True)], [(f"{label} (default settings)", x_near, False)]]
+        if orbits:
+            stages.append([("orbit_v1", self.start_from_orbit(a), False), ("orbit_v2", self.start_from_orbit(b), False)])
         return self._first_walkable(a, b, env, report, stages)
 
     def solve_from_orbits(self, a: Gait, b: Gait, *, envelope: Envelope | None = None,

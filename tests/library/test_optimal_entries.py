@@ -21,6 +21,7 @@ from _plans import assert_same_plan
 from gaitlib.errors import EntryNotFoundError, InvalidInputError
 from gaitlib.hzd.orbits import gait_orbit
 from gaitlib.hzd.profiles import SpeedProfile
+from gaitlib.hzd.surface import Surface
 from gaitlib.library.build import optimal_transition_steps, solve_optimal_entry
 from gaitlib.library.format import LibrarySpec, optimal_record
 from gaitlib.library.reader import OrbitLibrary
@@ -239,6 +240,37 @@ def test_the_secant_predictor_extrapolates_the_last_two_optima_and_starts_the_en
                                  before=near)
     assert record["ok"], record["violations"]
     assert record["start"] == f"near {v1:g}->{v2:g} (secant)"
+    assert 0 < record["iterations"] <= WARM_FROM_OPTIMUM_ITERATIONS
+    assert record["J2"] == pytest.approx(near["J2"], rel=SAME_OPTIMUM_REL_TOL)
+
+
+@pytest.mark.slow
+def test_the_quadratic_predictor_extrapolates_the_last_three_optima_and_starts_the_entry(
+        library: OrbitLibrary) -> None:
+    """With ``before2`` too (before's own near), the first start is 3 x(near) - 3 x(before) + x(before2): the
+    parabola through the three optima one step on. With before and before2 shifted by 0.01 and 0.02 in every v_d
+    coefficient (on a line) it is the secant's point; with shifts 0.02 and 0.03 it moves the v_d coefficients
+    alone, by -0.03; with all three the same optimum it is near itself, and the entry is that optimum, labelled
+    quadratic."""
+    v1, v2 = SPEEDS
+    near = _record(library, v1, v2)
+    problem = OptimalTransitionProblem(library.params, library.settings, steps=N)
+    steps = optimal_transition_steps(near)
+
+    def shifted(by: float) -> list[tuple[Surface, SpeedProfile, float]]:
+        return [(S, SpeedProfile(prof.coefficients + by, T), T) for S, prof, T in steps]
+
+    x_near = problem.start_from_steps(steps)
+    np.testing.assert_allclose(problem.start_quadratic(steps, shifted(0.01), shifted(0.02)),
+                               problem.start_secant(steps, shifted(0.01)), rtol=0, atol=1e-12)
+    parabola = problem.start_quadratic(steps, shifted(0.02), shifted(0.03))
+    moved = np.flatnonzero(np.abs(parabola - x_near) > 1e-12)
+    assert moved.size and np.allclose((x_near - parabola)[moved], 0.03)  # -3 (0.02) + 0.03: v_d only, by -0.03
+    np.testing.assert_array_equal(problem.start_quadratic(steps, steps, steps), x_near)
+    record = solve_optimal_entry(library.spec, _gait_record(library, v1), _gait_record(library, v2), near=near,
+                                 before=near, before2=near)
+    assert record["ok"], record["violations"]
+    assert record["start"] == f"near {v1:g}->{v2:g} (quadratic)"
     assert 0 < record["iterations"] <= WARM_FROM_OPTIMUM_ITERATIONS
     assert record["J2"] == pytest.approx(near["J2"], rel=SAME_OPTIMUM_REL_TOL)
 

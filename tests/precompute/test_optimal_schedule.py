@@ -3,8 +3,9 @@
 No solve runs here: the tasks go to an executor that only records them, and the test hands the job the records a
 solve would return (fields the scheduler reads: the key, ``ok``/``found``). What is checked is the dependency
 logic of :class:`precompute.job._Run`: a pair is submitted once the pair it continues from is settled, with that
-pair's record as ``near`` if walkable, and with near's own near as ``before`` (the secant predictor's second
-point) if that one is walkable too.
+pair's record as ``near`` if walkable, with near's own near as ``before`` (the secant predictor's second
+point) if that one is walkable too, and with before's own near as ``before2`` (the quadratic predictor's third
+point) if that one is walkable as well.
 """
 
 from __future__ import annotations
@@ -47,15 +48,19 @@ def _optimal(v1: float, v2: float, ok: bool = True) -> dict[str, Any]:
     return {"v1": v1, "v2": v2, "ok": ok, "solve_time": 1.0}
 
 
-@pytest.fixture()
-def run(tmp_path: Path) -> tuple[_Run, RecordingExecutor]:
-    spec = LibrarySpec(speeds=SPEEDS, v_f=0.18, optimal=True)
+def _job(tmp_path: Path, speeds: tuple[float, ...]) -> tuple[_Run, RecordingExecutor]:
+    spec = LibrarySpec(speeds=speeds, v_f=speeds[-1], optimal=True)
     executor = RecordingExecutor()
     state = _Run(JobConfig(spec=spec, out=tmp_path / "lib"), Staging(tmp_path / "lib", spec), executor,  # type: ignore[arg-type]
                  NullReporter(), Interruption())
-    for v in SPEEDS:
+    for v in speeds:
         state.accept("gaits", (v,), _gait(v), reused=False)
     return state, executor
+
+
+@pytest.fixture()
+def run(tmp_path: Path) -> tuple[_Run, RecordingExecutor]:
+    return _job(tmp_path, SPEEDS)
 
 
 def test_neighbouring_pairs_start_at_once_and_the_others_wait_for_the_pair_they_continue_from(
@@ -97,3 +102,22 @@ def test_the_task_inputs_include_every_record_it_starts_from(run: tuple[_Run, Re
     a, b, near, before = task.args
     assert task.inputs == _digest(a, b, near, before)
     assert task.inputs not in (_digest(a, b, near), _digest(a, b))
+
+
+def test_a_pair_four_apart_continues_from_the_quadratic_predictor_through_three_records(tmp_path: Path) -> None:
+    state, executor = _job(tmp_path, (0.15, 0.16, 0.17, 0.18, 0.19))
+    for v2 in (0.16, 0.17, 0.18):
+        state.accept("optimal", (0.15, v2), _optimal(0.15, v2), reused=False)
+    task = next(t for t in executor.tasks if t.kind == "optimal" and t.key == (0.15, 0.19))
+    a, b, *chain = task.args
+    assert chain == [_optimal(0.15, 0.18), _optimal(0.15, 0.17), _optimal(0.15, 0.16)]  # near, before, before2
+    assert task.inputs == _digest(a, b, *chain)
+
+
+def test_a_non_walkable_before2_leaves_the_secant_predictor(tmp_path: Path) -> None:
+    state, executor = _job(tmp_path, (0.15, 0.16, 0.17, 0.18, 0.19))
+    state.accept("optimal", (0.19, 0.18), _optimal(0.19, 0.18, ok=False), reused=False)
+    for v2 in (0.17, 0.16):
+        state.accept("optimal", (0.19, v2), _optimal(0.19, v2), reused=False)
+    args = executor.optimal()[(0.19, 0.15)]
+    assert args[2:] == (_optimal(0.19, 0.16), _optimal(0.19, 0.17))  # near, before; (0.19, 0.18) not walkable
