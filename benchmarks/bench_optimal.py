@@ -20,11 +20,12 @@ with the medians per kind of start, the job's build time if its log is given (``
 read from that library beside u2 and u3.
 
 With ``--continuation`` (and ``--library PATH``, default the shipped library) each Table I row is solved again as the
-build solves it: from the stored optima of the pairs before it (the quadratic or secant predictor first), both
-solvers built once, each row timed by itself against its stored J2.
+build solves it: from the stored optima of the pairs before it (the secant predictor first; ``--quadratic``: the
+quadratic predictor first, which the build does not use), both solvers built once, each row timed by itself against
+its stored J2.
 
 Run: ``.venv/bin/python benchmarks/bench_optimal.py [--rows all|3] [--envelope 0.15 0.30] [--validate]``, or
-``.venv/bin/python benchmarks/bench_optimal.py --library PATH [--continuation]``.
+``.venv/bin/python benchmarks/bench_optimal.py --library PATH [--continuation [--quadratic]]``.
 """
 
 from __future__ import annotations
@@ -53,10 +54,13 @@ def main() -> None:
     ap.add_argument("--continuation", action="store_true",
                     help="with --library (default: the shipped one): solve each Table I row again as the build does, "
                          "from the stored optima of the pairs before it (the predictor stages), solver built once")
+    ap.add_argument("--quadratic", action="store_true",
+                    help="with --continuation: start from the quadratic predictor (three stored optima), which the "
+                         "build does not use")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     if args.continuation:
-        continuation(args.library)
+        continuation(args.library, quadratic=args.quadratic)
         return
     if args.library:
         summarise_library(args.library)
@@ -178,10 +182,11 @@ def summarise_library(path: str) -> None:
               f"{100 * (jo - j3) / j3:6.1f}% {info['start']:>18} {info['iterations']:5d} {info['solve_time']:9.2f}")
 
 
-def continuation(path: str | None) -> None:
+def continuation(path: str | None, quadratic: bool = False) -> None:
     """Each Table I row solved as the library build solves it (``solve_near`` from the stored optimum of the pair
-    before it, and of the two before that for the secant and quadratic predictors), timed by itself with the
-    solvers built once: the per-pair solve time of the build on a quiet machine, against the stored J2."""
+    before it, and of the one before that for the secant predictor), timed by itself with the solvers built once:
+    the per-pair solve time of the build on a quiet machine, against the stored J2. With ``quadratic`` the first
+    start is the quadratic predictor through three stored optima (``before2``), which the build does not use."""
     from gaitlib.library.build import optimal_transition_steps
     from gaitlib.library.format import optimal_record
     from gaitlib.library.reader import OrbitLibrary
@@ -202,7 +207,7 @@ def continuation(path: str | None) -> None:
         if near is None:
             continue
         before = spec.optimal_near(near)
-        before2 = spec.optimal_near(before) if before else None
+        before2 = spec.optimal_near(before) if before and quadratic else None
         steps = [optimal_transition_steps(optimal_record(lib.stored_plan("optimal", *k))) if k else None
                  for k in (near, before, before2)]
         report: list[StartReport] = []

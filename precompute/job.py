@@ -8,11 +8,10 @@ The job holds no math. Each entry is one call of :mod:`gaitlib.library.build` on
 3. (29) for every pair of :meth:`LibrarySpec.same_surface_pairs` if the gait at v_f was found:
    ``solve_same_surface_entry(spec, gait(v_f), v1, v2)``;
 4. if the spec asks for them, the optimal transition for every pair of :meth:`LibrarySpec.optimal_pairs`
-   whose two gaits were found: ``solve_optimal_entry(spec, gait(v1), gait(v2), near, before, before2)``, where ``near`` is
+   whose two gaits were found: ``solve_optimal_entry(spec, gait(v1), gait(v2), near, before)``, where ``near`` is
    the walkable record of the pair it continues from (:meth:`LibrarySpec.optimal_near`), submitted once that pair
    is settled (None for neighbouring speeds, or if that pair was skipped, failed or is not walkable), and
-   ``before`` is the walkable record of near's own near pair (the secant predictor's second point), if any, and
-   ``before2`` that of before's own near pair (the quadratic predictor's third point), if any.
+   ``before`` is the walkable record of near's own near pair (the secant predictor's second point), if any.
 
 The phases are dependencies, not barriers: a connection is submitted as soon as its two gaits are known
 and the same-surface entries as soon as the v_f gait is, so no worker idles while a phase drains. Every
@@ -370,13 +369,15 @@ class _Run:
         if a is None or b is None:
             return
         near_key = self.optimal_near.get(pair)
-        # the walkable records of the pairs this one continues from, nearest first (near, before, before2), as
-        # long as each is walkable: near's own near was settled before near was scheduled, and so on back
+        # the walkable records of the pairs this one continues from, nearest first (near, then before for the
+        # secant predictor), as long as each is walkable: near's own near was settled before near was scheduled.
+        # Not before2 (the quadratic predictor): in a build of the default grid its pairs four or more apart took
+        # a median of 45 iterations against 33 with the secant (8,988 against 8,980 in all)
         chain: list[dict[str, Any]] = []
         key = near_key
         if key is not None and (key not in self.handled["optimal"] or key in self.optimal_running):
             return  # not settled yet: this pair is scheduled when it is
-        while key is not None and len(chain) < 3:
+        while key is not None and len(chain) < 2:
             record = self._walkable_optimal(key)
             if record is None:
                 break

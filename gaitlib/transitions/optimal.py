@@ -535,11 +535,11 @@ class OptimalTransitionProblem:
 
         The best walkable plan of the starts tried is kept.
 
-        Measured on 10 other random pairs (speeds at least 0.04 m/s apart, from the shipped library's optima of
-        the three pairs 0.01-0.03 m/s closer to v1, one BLAS thread, on an idle machine): the quadratic predictor
-        took a median of 24.5 iterations and 2.7 s (21-59 iterations), the secant predictor 32.5 and 3.6 s
-        (22-50); each ended walkable at the stored J2 (to 1e-5). The quadratic start was the faster one in 6 of
-        the 10 pairs.
+        The quadratic predictor is an option, not the job's: started from the shipped library's optima (10 random
+        pairs at least 0.04 m/s apart) it took a median of 24.5 iterations against 32.5 for the secant, but in a
+        build of the default grid that continued from its own quadratic-predicted optima, the pairs four or more
+        apart took a median of 45 iterations against 33 (8,988 against 8,980 in all), and 16 of the 240 optima
+        moved to other local optima: 6 cheaper (by up to 3.2%), 10 dearer (by up to 2.6%). The precompute job passes no ``before2``.
 
         Measured on 10 pairs of the default grid drawn at random (speeds at least 0.03 m/s apart), each from the
         optima of the two pairs 0.01 and 0.02 m/s closer to v1: from ``near`` alone 7 ended walkable (22-180

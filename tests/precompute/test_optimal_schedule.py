@@ -3,9 +3,8 @@
 No solve runs here: the tasks go to an executor that only records them, and the test hands the job the records a
 solve would return (fields the scheduler reads: the key, ``ok``/``found``). What is checked is the dependency
 logic of :class:`precompute.job._Run`: a pair is submitted once the pair it continues from is settled, with that
-pair's record as ``near`` if walkable, with near's own near as ``before`` (the secant predictor's second
-point) if that one is walkable too, and with before's own near as ``before2`` (the quadratic predictor's third
-point) if that one is walkable as well.
+pair's record as ``near`` if walkable, and with near's own near as ``before`` (the secant predictor's second
+point) if that one is walkable too.
 """
 
 from __future__ import annotations
@@ -104,20 +103,14 @@ def test_the_task_inputs_include_every_record_it_starts_from(run: tuple[_Run, Re
     assert task.inputs not in (_digest(a, b, near), _digest(a, b))
 
 
-def test_a_pair_four_apart_continues_from_the_quadratic_predictor_through_three_records(tmp_path: Path) -> None:
+
+def test_a_pair_four_apart_continues_from_the_secant_predictor_not_the_quadratic(tmp_path: Path) -> None:
+    """The job gives no pair a third record (before2): in a build of the default grid the quadratic predictor took
+    more iterations per pair than the secant (precompute/job.py)."""
     state, executor = _job(tmp_path, (0.15, 0.16, 0.17, 0.18, 0.19))
     for v2 in (0.16, 0.17, 0.18):
         state.accept("optimal", (0.15, v2), _optimal(0.15, v2), reused=False)
     task = next(t for t in executor.tasks if t.kind == "optimal" and t.key == (0.15, 0.19))
     a, b, *chain = task.args
-    assert chain == [_optimal(0.15, 0.18), _optimal(0.15, 0.17), _optimal(0.15, 0.16)]  # near, before, before2
+    assert chain == [_optimal(0.15, 0.18), _optimal(0.15, 0.17)]  # near, before
     assert task.inputs == _digest(a, b, *chain)
-
-
-def test_a_non_walkable_before2_leaves_the_secant_predictor(tmp_path: Path) -> None:
-    state, executor = _job(tmp_path, (0.15, 0.16, 0.17, 0.18, 0.19))
-    state.accept("optimal", (0.19, 0.18), _optimal(0.19, 0.18, ok=False), reused=False)
-    for v2 in (0.17, 0.16):
-        state.accept("optimal", (0.19, v2), _optimal(0.19, v2), reused=False)
-    args = executor.optimal()[(0.19, 0.15)]
-    assert args[2:] == (_optimal(0.19, 0.16), _optimal(0.19, 0.17))  # near, before; (0.19, 0.18) not walkable
