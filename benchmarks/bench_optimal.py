@@ -200,7 +200,8 @@ def continuation(path: str | None, quadratic: bool = False) -> None:
     prob.built_warm  # noqa: B018
     print(f"build of both N = {spec.steps} solvers (default and warm-start settings): {time.perf_counter() - t0:.1f} s")
     env = Envelope(*spec.envelope)
-    print(f"{'row':>12} {'kept start':>28} {'starts':>6} {'iter':>5} {'wall [s]':>9} {'J2':>8} {'stored J2':>10} {'ok':>4}")
+    print(f"{'row':>12} {'kept start':>28} {'starts':>6} {'iter':>5} {'wall [s]':>9} {'J2':>8} {'stored J2':>10} "
+          f"{'ok':>4}")
     walls, iters = [], []
     for v1, v2 in TABLE1_ROWS:
         near = spec.optimal_near((v1, v2))

@@ -4,7 +4,7 @@ CasADi's wheels link IPOPT and MUMPS against their own OpenBLAS (``libcasadi-tp-
 thread per core. On the KKT systems of this project (a few thousand rows) the extra threads buy almost nothing
 and spin between calls: measured on the N = 3 optimal transition (0.30 -> 0.21 from O(0.30), 52 iterations, on
 this project's 2-core machine), a solve took 4.9-5.0 s of wall time and 9.8-10.2 s of CPU time with the default
-two threads (4.0 s of it system time, the waiting threads yielding), against 5.1-5.5 s of wall and CPU time with
+two threads (4.0 s of it system time, the waiting threads yielding), against 4.7-5.5 s of wall and CPU time with
 one. Two such solves side by side (the precompute job's workers, the test suite's two workers, the service's
 solver processes) took 6.4-8.2 s each with two threads and 5.6-6.1 s with one. One thread also makes every
 process sum in the same order, so the service, the tests and the precompute job (which sets

@@ -423,7 +423,8 @@ def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same
         steps: N, the number of transition steps, 1..10.
         method: "ramp" (u1), "same_surface" (u2, (29)), "connecting" (u3, chained (30)), "best" (the least
             J2 of those three and of the optimal transition where the library stores it, preferring plans whose
-            constraints hold and, among those, plans whose stored MuJoCo verdict did not fail) or "optimal" (the whole transition as one NLP, :mod:`gaitlib.transitions.optimal`;
+            constraints hold and, among those, plans whose stored MuJoCo verdict did not fail) or "optimal" (the
+            whole transition as one NLP, :mod:`gaitlib.transitions.optimal`;
             read from a library built with optimal transitions, else solved on demand, tens of seconds).
         v_f: the speed whose optimal surface carries "ramp" and "same_surface" [m/s] (default 0.30, or the
             library's v_f).

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -17,8 +18,6 @@ PROBE = "import gaitlib, gaitlib._blas as b; print(b.solver_blas_threads())"
 
 
 def _probe(env_value: str) -> subprocess.CompletedProcess[str]:
-    import os
-
     env = {**os.environ, _blas.BLAS_THREADS_ENV: env_value}
     return subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, env=env, timeout=300)
 

@@ -124,7 +124,9 @@ def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[
     orbits, if that start does not end walkable). ``before``, the walkable record of near's own near pair, makes
     the first start the secant predictor through the two (used only with ``near``); ``before2``, the walkable
     record of before's own near pair, makes it the quadratic predictor through the three (used only with
-    ``before``; the job does not pass it: see :meth:`~gaitlib.transitions.optimal.OptimalTransitionProblem.solve_near`). A transition that no start makes walkable is recorded with ``ok`` False and its violations.
+    ``before``; the job does not pass it: see
+    :meth:`~gaitlib.transitions.optimal.OptimalTransitionProblem.solve_near`). A transition that no start makes
+    walkable is recorded with ``ok`` False and its violations.
 
     The record's plan is the solve's plan as the library answers it: without the warning in which the solve
     accounts for its starts (the last of its warnings; the record keeps the kept start, the status, the iterations

@@ -539,7 +539,8 @@ class OptimalTransitionProblem:
         pairs at least 0.04 m/s apart) it took a median of 24.5 iterations against 32.5 for the secant, but in a
         build of the default grid that continued from its own quadratic-predicted optima, the pairs four or more
         apart took a median of 45 iterations against 33 (8,988 against 8,980 in all), and 16 of the 240 optima
-        moved to other local optima: 6 cheaper (by up to 3.2%), 10 dearer (by up to 2.6%). The precompute job passes no ``before2``.
+        moved to other local optima: 6 cheaper (by up to 3.2%), 10 dearer (by up to 2.6%). The precompute job
+        passes no ``before2``.
 
         Measured on 10 pairs of the default grid drawn at random (speeds at least 0.03 m/s apart), each from the
         optima of the two pairs 0.01 and 0.02 m/s closer to v1: from ``near`` alone 7 ended walkable (22-180
@@ -557,7 +558,8 @@ class OptimalTransitionProblem:
             stages.append([(f"{label} (secant)", self._secant(x_near, x_before), True)])
         stages += [[(label, x_near, True)], [(f"{label} (default settings)", x_near, False)]]
         if orbits:
-            stages.append([("orbit_v1", self.start_from_orbit(a), False), ("orbit_v2", self.start_from_orbit(b), False)])
+            stages.append([("orbit_v1", self.start_from_orbit(a), False),
+                           ("orbit_v2", self.start_from_orbit(b), False)])
         return self._first_walkable(a, b, env, report, stages)
 
     def solve_from_orbits(self, a: Gait, b: Gait, *, envelope: Envelope | None = None,

@@ -12,13 +12,15 @@ import dataclasses
 
 import pytest
 
+from gaitlib.hzd.orbits import gait_orbit
 from gaitlib.library.reader import open_default_library
 from gaitlib.planner import Planner
-from gaitlib.transitions.optimal import OptimalTransitionProblem
+from gaitlib.transitions.optimal import Envelope, OptimalTransitionProblem
 from gaitlib.transitions.plans import TransitionPlan
 
 V1, V2, N = 0.20, 0.26, 3
 OTHER = (0.18, 0.28)  # [m/s] an envelope inside the library's [0.15, 0.30]: not stored, solved on demand
+MEAN_SPEED_TOL = 1e-6  # [m/s] IPOPT's constraint tolerance on the mean-speed rows D_k - v T_k, over T_k ~ 0.5 s
 
 
 @pytest.fixture(scope="module")
@@ -111,6 +113,8 @@ def test_a_real_continuation_in_another_envelope_is_walkable_inside_it_and_no_de
     assert got.ok, got.violations
     assert got.chain == "stored optimum" and got.envelope == OTHER
     assert got.J2 <= u3.J2
-    assert all(OTHER[0] - 1e-6 <= v <= OTHER[1] + 1e-6 for v in got.intermediate_speeds), got.intermediate_speeds
+    lo, hi = Envelope(*OTHER).mean_speed_bounds(gait_orbit(planner.gait(V1)), gait_orbit(planner.gait(V2)))
+    assert all(lo - MEAN_SPEED_TOL <= v <= hi + MEAN_SPEED_TOL for v in got.intermediate_speeds), (
+        lo, hi, got.intermediate_speeds)
     # the narrower envelope costs at least what the library's optimum in its wider one costs
     assert got.J2 >= planner.library.stored_plan("optimal", V1, V2).J2 * (1 - 1e-6)
