@@ -480,8 +480,9 @@ def library_plans(library: OrbitLibrary) -> list[tuple[str, float, float]]:
     - ("gait", v, v): the optimal orbit O(v, alpha(v)) at every grid speed whose (26) was found;
     - ("ramp", v1, v2) and ("same_surface", v1, v2): every ordered pair of distinct grid speeds on
       PZ_alpha(v_f) (same_surface: those whose (29) profiles are stored);
-    - ("connecting", v1, v2): the pairs joined by the seed's equally spaced chain of stored connections (the
-      plan of ``chain="equal"``). The least-J2 chains the planner falls back to elsewhere are not listed;
+    - ("connecting", v1, v2): every ordered pair joined by a chain of N stored steps, as ``connecting`` answers
+      it (and ``best`` considers it): the seed's equally spaced chain where it is stored (``chain="equal"``),
+      else the least-J2 grid chain (``chain="best"``);
     - ("optimal", v1, v2): every stored optimal transition (a library built with optimal transitions).
     """
     speeds, n, v_f = library.speeds, library.spec.steps, library.spec.v_f
@@ -491,7 +492,9 @@ def library_plans(library: OrbitLibrary) -> list[tuple[str, float, float]]:
     if v_f in found:
         out += [("ramp", a, b) for a, b in pairs]
         out += [("same_surface", a, b) for a, b in pairs if _stores_profiles(library, a, b)]
-    out += [("connecting", a, b) for a, b in pairs if stores_equal_chain(library, equal_chain(a, b, n))]
+    planner = Planner(library)
+    out += [("connecting", a, b) for a, b in pairs
+            if stores_equal_chain(library, equal_chain(a, b, n)) or planner.chain_candidates(a, b, n)]
     out += [("optimal", a, b) for a, b in pairs if library.has_optimal(a, b)]
     return out
 

@@ -204,10 +204,11 @@ class StoredVerdictPublic(VerdictFiguresPublic):
     """The MuJoCo verdict the library stores for one of its plans (``python -m precompute --validate``;
     ``gaitlib.library.validation.StoredVerdict``)."""
 
-    method: str = Field(description="ramp, same_surface, connecting, or gait (the orbit itself, v1 == v2)")
+    method: str = Field(description="ramp, same_surface, connecting, optimal, or gait (the orbit itself, v1 == v2)")
     v1: float
     v2: float
-    plan_sha256: str = Field(description="digest of the plan replayed (its robot and steps)")
+    plan_sha256: str = Field(description="SHA-256 of the plan replayed: its robot and each step's role, surface, "
+                             "v_d profile and epsilon (the replay's inputs, as the library stores them)")
     error: str = Field(description="the error the replay raised (empty if it did not)")
 
 
@@ -231,6 +232,9 @@ class ValidationSummaryPublic(BaseModel):
     failed: int
     errors: int = Field(description="replays that raised (stored with their error; counted as failed)")
     extra_steps: int = Field(description="steps of the final orbit walked after each plan's N + 2")
+    digest: str = Field(description="how a verdict names its plan (plan_sha256): replay_inputs (the robot and each "
+                        "step's role, surface, v_d profile, epsilon) or plan (legacy: the whole plan with its "
+                        "predictions)")
     by_method: dict[str, VerdictCountsPublic]
     failures: list[VerdictFailurePublic] = Field(description="the first failures, briefly")
 

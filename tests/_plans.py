@@ -3,7 +3,8 @@
 Tolerances (the same plan, to round-off: measured 5e-15 relative at most on the shipped library):
 - J2, every step's effort: relative PLAN_REL; every step's z2+, z2-, duration, step length: absolute PLAN_ABS;
 - the violations: the same constraints, their margins within MARGIN_ABS;
-- method, chain, intermediate speeds, status, warnings, ok, v_f: identical; every step's surface identical.
+- intermediate speeds: absolute PLAN_ABS (an optimal plan's are its steps' mean speeds, computed as it runs);
+- method, chain, status, warnings, ok, v_f: identical; every step's surface identical.
 """
 
 from __future__ import annotations
@@ -20,8 +21,11 @@ MARGIN_ABS = 1e-9  # [N], [m], [rad], ...
 
 
 def assert_same_plan(got: TransitionPlan, want: TransitionPlan, what: object = "") -> None:
-    assert (got.method, got.chain, got.intermediate_speeds, got.status, got.warnings, got.ok, got.v_f) == (
-        want.method, want.chain, want.intermediate_speeds, want.status, want.warnings, want.ok, want.v_f), what
+    assert (got.method, got.chain, got.status, got.warnings, got.ok, got.v_f) == (
+        want.method, want.chain, want.status, want.warnings, want.ok, want.v_f), what
+    assert len(got.intermediate_speeds) == len(want.intermediate_speeds), what
+    pairs = zip(got.intermediate_speeds, want.intermediate_speeds, strict=True)
+    assert all(abs(a - b) <= PLAN_ABS for a, b in pairs), (what, got.intermediate_speeds, want.intermediate_speeds)
     assert math.isclose(got.J2, want.J2, rel_tol=PLAN_REL, abs_tol=0.0), (what, got.J2, want.J2)
     assert abs(got.final_orbit_residual - want.final_orbit_residual) <= PLAN_ABS, what
     assert got.violations.keys() == want.violations.keys(), (what, got.violations, want.violations)

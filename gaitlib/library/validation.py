@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import EntryNotFoundError, InvalidInputError
 from .format import LibrarySpec, attrs_digest, canonical_json, file_manifest, speed_key
 
-__all__ = ["GROUP", "SUBJECTS", "LEGACY_IMPACT_WINDOW", "MAX_IMPACT_WINDOW",
+__all__ = ["GROUP", "SUBJECTS", "LEGACY_IMPACT_WINDOW", "MAX_IMPACT_WINDOW", "DIGESTS", "LEGACY_DIGEST",
            "ValidationSpec", "StoredVerdict", "ValidationTable", "plan_digest", "gait_subject",
            "validate_entry", "verdict_record", "write_validation", "publish_validated"]
 
@@ -52,6 +52,16 @@ SUBJECTS = ("gait", "ramp", "same_surface", "connecting", "optimal")
 MAX_EXTRA_STEPS = 50  # steps of the final orbit walked after a plan (a gait walks N + 2 + this many)
 MAX_IMPACT_WINDOW = 0.2  # [s] a landing window longer than this would hide the early stance phase
 LEGACY_IMPACT_WINDOW = 0.01  # [s] the window of verdicts stored before the spec recorded it
+#: How a verdict names the plan it replayed (:attr:`ValidationSpec.digest`, :func:`plan_digest`):
+#:
+#: - ``"replay_inputs"``: what the replay is given, which a library stores bit for bit: the robot, and each step's
+#:   role, surface, v_d profile and epsilon (a constant profile by its speed alone: its duration changes nothing);
+#: - ``"plan"``: the whole ``TransitionPlan.to_dict()`` with its predictions (step durations, z2, efforts), as
+#:   verdicts were named before. The predictions are recomputed when a plan is composed, and another machine
+#:   rounds them differently in the last bit (numpy's exp and log take other SIMD paths): on an AMD EPYC the
+#:   shipped library's 70 connecting plans, validated on another machine, matched 24 of their 70 digests.
+DIGESTS = ("replay_inputs", "plan")
+LEGACY_DIGEST = "plan"  # verdicts stored before the spec recorded its digest
 FLOAT_FIELDS = ("v1", "v2", "max_effort_error", "max_duration_error", "max_z2_plus_error", "max_stance_pitch",
                 "max_slip", "max_friction_ratio", "max_zmp_ratio", "simulated_time", "wall_time")
 INT_FIELDS = ("steps_requested", "steps_completed", "early_swing_contacts")
@@ -69,11 +79,14 @@ class ValidationSpec:
         tolerances: what a verdict accepts (``VerdictTolerances().to_dict()`` of :mod:`gaitlib.mujoco`).
         impact_window: the replay's ``ReplayOptions.impact_window`` [s] (:data:`gaitlib.mujoco.IMPACT_WINDOW`;
             a library validated before it was recorded was replayed with 10 ms, :data:`LEGACY_IMPACT_WINDOW`).
+        digest: how each verdict names its plan, one of :data:`DIGESTS` (a library validated before it was
+            recorded: :data:`LEGACY_DIGEST`).
     """
 
     extra_steps: int = 4
     tolerances: Mapping[str, float] = field(default_factory=dict)
     impact_window: float = 0.02  # == gaitlib.mujoco.IMPACT_WINDOW (tested), without importing MuJoCo here
+    digest: str = "replay_inputs"
 
     def __post_init__(self) -> None:
         k = self.extra_steps
@@ -85,6 +98,8 @@ class ValidationSpec:
             raise InvalidInputError(f"impact_window must be a number of seconds in [0, {MAX_IMPACT_WINDOW:g}], "
                                     f"got {w!r}")
         object.__setattr__(self, "impact_window", float(w))
+        if self.digest not in DIGESTS:
+            raise InvalidInputError(f"digest must be one of {', '.join(DIGESTS)}, got {self.digest!r}")
 
     @classmethod
     def default(cls, extra_steps: int = 4) -> ValidationSpec:
@@ -99,20 +114,38 @@ class ValidationSpec:
 
     def to_dict(self) -> dict[str, Any]:
         return {"extra_steps": self.extra_steps, "tolerances": dict(self.tolerances),
-                "impact_window": self.impact_window}
+                "impact_window": self.impact_window, "digest": self.digest}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ValidationSpec:
         return cls(extra_steps=int(d["extra_steps"]), tolerances=d.get("tolerances", {}),
-                   impact_window=float(d.get("impact_window", LEGACY_IMPACT_WINDOW)))
+                   impact_window=float(d.get("impact_window", LEGACY_IMPACT_WINDOW)),
+                   digest=str(d.get("digest", LEGACY_DIGEST)))
 
 
 # --------------------------------------------------------------------------------------------- records
-def plan_digest(subject: Mapping[str, Any]) -> str:
-    """SHA-256 of what a replay walks: a plan's robot and steps (``TransitionPlan.to_dict()``: surfaces, v_d
-    profiles, epsilon and predictions; not its warnings or labels), or a gait subject (:func:`gait_subject`)."""
-    walked = {"params": subject["params"], "steps": subject["steps"]} if "steps" in subject else dict(subject)
+def plan_digest(subject: Mapping[str, Any], kind: str = "replay_inputs") -> str:
+    """SHA-256 of what a replay walks, named as ``kind`` says (:data:`DIGESTS`): of a plan
+    (``TransitionPlan.to_dict()``), its robot and its steps' inputs (``"replay_inputs"``) or its whole steps with
+    their predictions (``"plan"``); of a gait subject (:func:`gait_subject`, stored values only), all of it."""
+    if kind not in DIGESTS:
+        raise InvalidInputError(f"digest must be one of {', '.join(DIGESTS)}, got {kind!r}")
+    if "steps" not in subject:
+        walked: dict[str, Any] = dict(subject)
+    elif kind == "plan":
+        walked = {"params": subject["params"], "steps": subject["steps"]}
+    else:
+        walked = {"params": subject["params"], "steps": [_step_inputs(s) for s in subject["steps"]]}
     return hashlib.sha256(canonical_json(walked).encode()).hexdigest()
+
+
+def _step_inputs(step: Mapping[str, Any]) -> dict[str, Any]:
+    """What a replay is given of one step (:data:`DIGESTS`, ``"replay_inputs"``)."""
+    profile = step["profile"]
+    c = profile["coefficients"]
+    if all(v == c[0] for v in c):  # v_d held constant: the same v_d(t) whatever its duration
+        profile = {"kind": profile["kind"], "coefficients": c}
+    return {"role": step["role"], "surface": step["surface"], "profile": profile, "epsilon": step["epsilon"]}
 
 
 def gait_subject(gait: Any) -> dict[str, Any]:
@@ -145,7 +178,8 @@ def verdict_record(method: str, v1: float, v2: float, plan_sha256: str, verdict:
 
 
 def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject: Mapping[str, Any] | None,
-                   steps: int, error: str = "", impact_window: float | None = None) -> dict[str, Any]:
+                   steps: int, error: str = "", impact_window: float | None = None,
+                   digest: str = "replay_inputs") -> dict[str, Any]:
     """Replay one plan of the library in MuJoCo (:func:`gaitlib.mujoco.validate`) and return its verdict record.
 
     Args:
@@ -158,14 +192,15 @@ def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject
         error: why the plan could not be composed (with ``subject`` None).
         impact_window: the replay's landing window [s] (:attr:`ValidationSpec.impact_window`; None: the
             replay's default).
+        digest: how the record names the plan (:attr:`ValidationSpec.digest`, :func:`plan_digest`).
 
     Returns:
         The record (:func:`verdict_record`). A fall is a verdict (``fell``, ``reason``); a replay that raises is
         a record with ``error`` set and ``passed`` false, logged with its context.
     """
-    digest = plan_digest(subject) if subject is not None else ""
+    sha = plan_digest(subject, digest) if subject is not None else ""
     if subject is None:
-        return verdict_record(method, v1, v2, digest, steps_requested=steps, error=error or "no plan")
+        return verdict_record(method, v1, v2, sha, steps_requested=steps, error=error or "no plan")
     from ..mujoco import ReplayOptions, validate  # the [mujoco] extra: an ImportError here is the job's fault
 
     try:
@@ -182,9 +217,9 @@ def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject
     except Exception as exc:  # any fault of the replay is this plan's verdict, recorded with its error
         log.error("the MuJoCo replay of the %s plan %s -> %s m/s (%d steps) raised: %r", method, v1, v2, steps, exc,
                   exc_info=log.isEnabledFor(logging.DEBUG))
-        return verdict_record(method, v1, v2, digest, steps_requested=steps,
+        return verdict_record(method, v1, v2, sha, steps_requested=steps,
                               error=f"the replay raised {type(exc).__name__}: {exc}")
-    return verdict_record(method, v1, v2, digest, verdict, steps_requested=steps)
+    return verdict_record(method, v1, v2, sha, verdict, steps_requested=steps)
 
 
 # --------------------------------------------------------------------------------------------- writing
@@ -311,9 +346,10 @@ class ValidationTable:
         return row
 
     def for_plan(self, plan: Any) -> StoredVerdict | None:
-        """The stored verdict of exactly this plan (same method, speeds and :func:`plan_digest`), else None."""
+        """The stored verdict of exactly this plan (same method, speeds and :func:`plan_digest`, of the table's
+        :attr:`ValidationSpec.digest`), else None."""
         row = self._index.get((plan.method, speed_key(plan.v1), speed_key(plan.v2)))
-        if row is None or row.plan_sha256 != plan_digest(plan.to_dict()):
+        if row is None or row.plan_sha256 != plan_digest(plan.to_dict(), self.spec.digest):
             return None
         return row
 
@@ -324,6 +360,7 @@ class ValidationTable:
         failed = [r for r in self._rows if not r.passed]
         return {"validated": len(self._rows), "passed": len(self._rows) - len(failed), "failed": len(failed),
                 "errors": sum(bool(r.error) for r in self._rows), "extra_steps": self.spec.extra_steps,
+                "digest": self.spec.digest,
                 "by_method": by_method,
                 "failures": [{"method": r.method, "v1": r.v1, "v2": r.v2,
                               "reason": r.error or (r.failures[0] if r.failures else r.reason)}

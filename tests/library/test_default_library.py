@@ -130,8 +130,8 @@ def test_every_shipped_optimal_transition_is_walkable_and_was_replayed(library):
 
 def test_best_answers_a_plan_that_failed_its_replay_only_if_every_walkable_candidate_did(library):
     """Over every grid pair: best is walkable, and a plan whose stored verdict failed only when every walkable
-    candidate's did. The plans without a verdict are all least-J2 grid chains (connecting, chain "best"): the
-    validation replays the equally spaced chains the library answers for "connecting", not those (README)."""
+    candidate's did, and every plan it answers carries its stored verdict (the validation replays every plan the
+    library answers at its N, the least-J2 grid chains that "connecting" falls back to among them)."""
     planner = Planner(library)
     chosen = set()
     for v1 in library.speeds:
@@ -142,8 +142,7 @@ def test_best_answers_a_plan_that_failed_its_replay_only_if_every_walkable_candi
             chosen.add(best.method)
             verdict = library.stored_verdict(best)
             assert best.ok, (v1, v2)
-            if verdict is None:
-                assert (best.method, best.chain) == ("connecting", "best"), (v1, v2)
-            elif not verdict.passed:
+            assert verdict is not None, (v1, v2, best.method, best.chain)
+            if not verdict.passed:
                 assert best.warnings[-1].endswith("every walkable candidate failed its MuJoCo replay"), (v1, v2)
     assert "optimal" in chosen

@@ -7,6 +7,7 @@ run for real in tests/precompute/test_validate.py)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from pathlib import Path
@@ -26,7 +27,7 @@ from gaitlib.planner import Planner, equal_chain, library_plans
 
 EXTRA_STEPS = 1  # final-orbit steps after each plan: short replays, the record's fields are what is tested
 # the shipped library: 16 grid speeds 0.15..0.30 in 0.01, max jump 0.05, N = 3
-SHIPPED_COUNTS = {"gait": 16, "ramp": 240, "same_surface": 240, "connecting": 70, "optimal": 240}
+SHIPPED_COUNTS = {"gait": 16, "ramp": 240, "same_surface": 240, "connecting": 240, "optimal": 240}
 
 
 @pytest.fixture(scope="module")
@@ -61,10 +62,15 @@ def test_library_plans_are_the_gaits_and_the_plans_answered_at_the_library_n(lib
     plans = library_plans(library)
     assert Counter(m for m, _, _ in plans) == SHIPPED_COUNTS
     assert len(set(plans)) == len(plans)
-    connecting = {(a, b) for m, a, b in plans if m == "connecting"}
-    assert (0.30, 0.24) in connecting and (0.15, 0.30) in connecting  # equal hops of 0.02 and 0.05 m/s
-    assert (0.30, 0.25) not in connecting  # 0.2833, 0.2667 are off the grid
-    assert all(round(abs(a - b), 6) in (0.03, 0.06, 0.09, 0.12, 0.15) for a, b in connecting)
+    # every ordered pair has a connecting plan at N = 3 (three hops of up to 0.05 m/s span the grid), answered
+    # through the equally spaced chain where it is stored, else through the least-J2 grid chain
+    planner = Planner(library)
+    chains = {(a, b): planner.plan(a, b, steps=3, method="connecting").chain for m, a, b in plans if m == "connecting"}
+    equal = {pair for pair, chain in chains.items() if chain == "equal"}
+    assert len(chains) == 240 and len(equal) == 70 and set(chains.values()) == {"equal", "best"}
+    assert (0.30, 0.24) in equal and (0.15, 0.30) in equal  # equal hops of 0.02 and 0.05 m/s
+    assert chains[(0.30, 0.25)] == "best"  # 0.2833, 0.2667 are off the grid
+    assert all(round(abs(a - b), 6) in (0.03, 0.06, 0.09, 0.12, 0.15) for a, b in equal)
 
 
 def test_every_listed_plan_is_composed_from_the_library_as_the_planner_answers_it(library: OrbitLibrary) -> None:
@@ -199,6 +205,79 @@ def test_the_spec_records_the_replays_landing_window() -> None:
     for bad in (-0.01, 1.0, math.nan, True):
         with pytest.raises(InvalidInputError, match=r"impact_window must be a number of seconds in \[0, 0.2\]"):
             ValidationSpec(impact_window=bad)
+
+
+def test_a_verdict_names_its_plan_by_the_replays_inputs_not_by_its_predictions(library: OrbitLibrary) -> None:
+    """The default digest ("replay_inputs") covers what the replay is given (robot, each step's role, surface,
+    v_d profile, epsilon): the predictions, which another machine rounds differently in the last bit when it
+    composes the plan, and the duration of a constant profile (the same v_d(t)) do not change it; one ulp of a
+    surface or of a varying profile does. The legacy digest ("plan") covers the predictions too."""
+    import numpy as np
+
+    plan = Planner(library).plan(0.30, 0.24, steps=3, method="connecting").to_dict()
+    base = {kind: plan_digest(plan, kind) for kind in ("replay_inputs", "plan")}
+
+    def changed(edit) -> dict[str, bool]:
+        import copy
+
+        other = copy.deepcopy(plan)
+        edit(other)
+        return {kind: plan_digest(other, kind) != base[kind] for kind in base}
+
+    def ulp(value: float) -> float:
+        return float(np.nextafter(value, np.inf))
+
+    orbit, transition = plan["steps"][0], plan["steps"][1]
+    assert len(set(orbit["profile"]["coefficients"])) == 1 and len(set(transition["profile"]["coefficients"])) > 1
+
+    def prediction(d):
+        d["steps"][1]["z2_plus"] = ulp(d["steps"][1]["z2_plus"])
+        d["steps"][2]["effort"] = ulp(d["steps"][2]["effort"])
+        d["J2"] = ulp(d["J2"])
+
+    def orbit_duration(d):
+        d["steps"][0]["profile"]["duration"] = ulp(d["steps"][0]["profile"]["duration"])
+
+    def surface(d):
+        d["steps"][1]["surface"]["alpha"][2][3] = ulp(d["steps"][1]["surface"]["alpha"][2][3])
+
+    def profile(d):
+        d["steps"][1]["profile"]["coefficients"][2] = ulp(d["steps"][1]["profile"]["coefficients"][2])
+
+    def varying_duration(d):
+        d["steps"][1]["profile"]["duration"] = ulp(d["steps"][1]["profile"]["duration"])
+
+    assert changed(prediction) == {"replay_inputs": False, "plan": True}
+    assert changed(orbit_duration) == {"replay_inputs": False, "plan": True}
+    for edit in (surface, profile, varying_duration):
+        assert changed(edit) == {"replay_inputs": True, "plan": True}, edit.__name__
+    with pytest.raises(InvalidInputError, match="digest must be one of replay_inputs, plan, got 'sha1'"):
+        plan_digest(plan, "sha1")
+
+
+def test_the_spec_records_how_verdicts_name_their_plans() -> None:
+    from gaitlib.library.validation import LEGACY_DIGEST
+
+    assert ValidationSpec().digest == "replay_inputs" == ValidationSpec.default().digest
+    assert ValidationSpec.from_dict(ValidationSpec(digest="plan").to_dict()).digest == "plan"
+    # a library validated before the digest was recorded named its plans with the whole plan dict
+    old = ValidationSpec.from_dict({"extra_steps": 4, "tolerances": {}, "impact_window": 0.02})
+    assert old.digest == LEGACY_DIGEST == "plan"
+    with pytest.raises(InvalidInputError, match="digest must be one of replay_inputs, plan, got 'md5'"):
+        ValidationSpec(digest="md5")
+
+
+def test_a_legacy_table_looks_its_plans_up_by_the_legacy_digest(library: OrbitLibrary, tmp_path: Path) -> None:
+    """Verdicts stored with the legacy digest are found by it (on the machine that composed them), not by the
+    new one."""
+    plan = Planner(library).plan(0.30, 0.24, steps=3, method="ramp")
+    record = validate_entry(library.spec, "ramp", 0.30, 0.24, plan.to_dict(), 2, digest="plan")  # raises: short
+    assert record["plan_sha256"] == plan_digest(plan.to_dict(), "plan") != plan_digest(plan.to_dict())
+    publish_validated(tmp_path / "lib", library.spec, default_library_path(),
+                      dataclasses.replace(ValidationSpec.default(EXTRA_STEPS), digest="plan"), [record])
+    legacy = OrbitLibrary.open(tmp_path / "lib")
+    stored = legacy.stored_verdict(Planner(legacy).plan(0.30, 0.24, steps=3, method="ramp"))
+    assert stored is not None and stored.plan_sha256 == record["plan_sha256"]
 
 
 def test_best_passes_over_a_candidate_whose_stored_replay_failed(library: OrbitLibrary,

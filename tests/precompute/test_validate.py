@@ -27,7 +27,7 @@ from gaitlib.planner import Planner, library_plans
 
 VALIDATE_ARGS = ["--validate", "--validate-steps", "1"]
 # no optimal transitions stored, none replayed
-VERDICT_COUNTS = {"gait": 3, "ramp": 6, "same_surface": 6, "connecting": 2, "optimal": 0}
+VERDICT_COUNTS = {"gait": 3, "ramp": 6, "same_surface": 6, "connecting": 6, "optimal": 0}
 SOLVED_GROUPS = ("gaits", "connections", "same_surface")
 JOB_TIMEOUT = 1800.0  # [s] hang guard of one job (about a minute on an idle 2-core machine)
 KILL_AFTER_VERDICTS = 5  # SIGKILL the replaying job once this many verdicts are staged
@@ -96,7 +96,7 @@ def test_validate_replays_every_plan_the_library_answers_and_publishes_the_verdi
     summary = lib.validation_summary()
     assert summary is not None
     assert {m: c["validated"] for m, c in summary["by_method"].items()} == VERDICT_COUNTS
-    assert re.search(r"connecting\s+2\s+\d+\s+\d+\s+0\s+0\s+2\s", stdout), stdout  # the job's table
+    assert re.search(r"connecting\s+6\s+\d+\s+\d+\s+0\s+0\s+6\s", stdout), stdout  # the job's table
     planner = Planner(lib)
     for method, v1, v2 in library_plans(lib):
         v = lib.verdict(v1, v2, method)
@@ -144,7 +144,7 @@ def test_solves_and_replays_on_a_two_worker_cluster_give_the_serial_library(
     out = tmp_path / "lib"
     proc = run_job(out, "--workers", "2", *VALIDATE_ARGS)
     assert "Dask LocalCluster (2 worker processes x 1 thread)" in proc.stdout
-    assert "validating 17 plans in MuJoCo" in proc.stderr, proc.stderr
+    assert f"validating {sum(VERDICT_COUNTS.values())} plans in MuJoCo" in proc.stderr, proc.stderr
     assert_same(groups(out, SOLVED_GROUPS), groups(plain_library, SOLVED_GROUPS), CLUSTER_REL_TOL)
     assert_same(groups(out, ("validation",)), groups(validated_library[0], ("validation",)), CLUSTER_REL_TOL)
     assert not (out / "staging").exists()  # the unpublished candidate version went with the staging

@@ -56,8 +56,12 @@ def test_library_says_how_many_plans_were_validated_and_passed(validated_server:
     info = httpx.get(f"{validated_server.base_url}/v1/library", timeout=HTTP_TIMEOUT).json()
     summary = OrbitLibrary.open(validated_path).validation_summary()
     assert summary is not None and info["validation"] == plain(summary)
-    assert info["validation"]["validated"] == 15 and info["validation"]["by_method"]["ramp"]["validated"] == 6
-    assert info["validation"]["passed"] + info["validation"]["failed"] == 15
+    # 3 gaits, 6 ramp, 6 same-surface plans, and 6 connecting plans: at N = 3 no equally spaced chain of this grid is
+    # stored (0.2867, 0.2933 are off it), each pair is answered through its least-J2 grid chain, and replayed
+    assert info["validation"]["validated"] == 21 and info["validation"]["by_method"]["ramp"]["validated"] == 6
+    assert info["validation"]["by_method"]["connecting"]["validated"] == 6
+    assert info["validation"]["passed"] + info["validation"]["failed"] == 21
+    assert info["validation"]["digest"] == "replay_inputs"
 
 
 @pytest.mark.slow

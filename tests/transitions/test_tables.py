@@ -20,6 +20,17 @@ from gaitlib.transitions.plans import ExactSurface
 from gaitlib.transitions.tables import evaluate_tabulated, tabulate_surface
 
 TABLE_REL = 1e-9  # a table against the model, relative to each row's scale (torques ~100 N m, forces ~100 N)
+# A stored number against the same number computed here, by the same code: bit for bit on the machine that built the
+# library, to rounding on another (numpy's exp, sin, cos take other SIMD paths on other CPUs). Measured on an AMD
+# EPYC against the shipped library: at most 1.3e-15 relative to a row's scale (tables), 8.6e-16 (delta, efforts).
+ROUNDING_REL = 1e-13
+RESIDUAL_ABS = 1e-13  # a residual that is itself rounding (the invariance of (N1), ~1e-13..1e-11): 2.1e-14 measured
+
+
+def same_to_rounding(got, want, rel: float = ROUNDING_REL) -> bool:
+    """got == want to rounding: |got - want| within ``rel`` of want's scale (its largest entry for an array)."""
+    got, want = np.asarray(got, dtype=float), np.asarray(want, dtype=float)
+    return got.shape == want.shape and bool(np.all(np.abs(got - want) <= rel * max(np.max(np.abs(want)), 1e-300)))
 SAMPLE = 9  # the fast suite compares every SAMPLE-th ordered pair of grid speeds; the slow one every pair
 
 
@@ -93,17 +104,27 @@ def test_table_reproduces_the_model_at_random_states(library, entry):
         ref_imp = impact_margins(model, reset, z2m, s.step_length, s.step_length, library.settings)
         got_imp = table.impact_margins(z2m, s.step_length, s.step_length, library.settings)
         assert all(abs(got_imp[k] - ref_imp[k]) <= 1e-12 * max(1.0, abs(ref_imp[k])) for k in ref_imp)
-    assert (table.delta, table.step_length) == (reset.delta, reset.step_length)
-    assert table.invariance_into(None) == reset_map(model, s, lands_on).invariance_residual
+    assert same_to_rounding(table.delta, reset.delta) and same_to_rounding(table.step_length, reset.step_length)
+    assert abs(table.invariance_into(None) - reset_map(model, s, lands_on).invariance_residual) <= RESIDUAL_ABS
 
 
 def test_a_new_table_equals_the_stored_one(library):
-    """tabulate_surface is deterministic: the precompute job's table of a gait is the one made here."""
+    """tabulate_surface is deterministic (twice here: bit for bit), and the precompute job's table of a gait is the
+    one made here (to rounding: the library may have been built on another machine)."""
     g = library.gait(0.22)
-    table = tabulate_surface(symbolic_model(library.params), g.surface, library.settings, orbit_speeds=library.speeds)
+    model = symbolic_model(library.params)
+    table = tabulate_surface(model, g.surface, library.settings, orbit_speeds=library.speeds)
+    again = tabulate_surface(model, g.surface, library.settings, orbit_speeds=library.speeds)
     for name in ("series", "geometry", "impact", "delta", "landing", "invariance", "orbit_z2_plus", "orbit_period",
                  "orbit_J1"):
-        np.testing.assert_array_equal(getattr(table, name), getattr(g.table, name), err_msg=name)
+        np.testing.assert_array_equal(getattr(again, name), getattr(table, name), err_msg=name)
+        got, stored = getattr(table, name), getattr(g.table, name)
+        if name == "invariance":
+            assert abs(got - stored) <= RESIDUAL_ABS, name
+        elif np.ndim(stored) == 2:  # one row per quantity: each row within rounding of its own scale
+            assert all(same_to_rounding(a, b) for a, b in zip(got, stored, strict=True)), name
+        else:
+            assert same_to_rounding(got, stored), name
 
 
 def test_orbits_read_from_a_table_are_the_evaluated_orbits(library):
@@ -112,7 +133,7 @@ def test_orbits_read_from_a_table_are_the_evaluated_orbits(library):
     surface = library.gait(0.30)
     for v in (0.15, 0.22, 0.30):
         o, t = evaluate_orbit(surface, v), surface.table.orbit(v)
-        assert (t.z2_plus, t.period, t.J1) == (o.z2_plus, o.period, o.J1)
+        assert same_to_rounding([t.z2_plus, t.period, t.J1], [o.z2_plus, o.period, o.J1])
     assert surface.table.orbit(0.225) is None  # not a grid speed: evaluated, not read
 
 
@@ -148,12 +169,18 @@ def test_a_table_refuses_another_clearance(library):
 
 # ------------------------------------------------------------------------------ composed plans
 def test_chain_steps_and_their_efforts_are_the_reference_ones(fast, reference, library):
-    """The stored step efforts that rank the chains are the reference's, number for number, so every chain
-    search considers the same candidates in the same order."""
-    assert fast._links() == reference._links()
+    """The stored step efforts that rank the chains are the reference's (to rounding), so every chain search
+    considers the same candidates in the same order."""
+    got, want = fast._links(), reference._links()
+    assert got.keys() == want.keys()
+    for a in want:
+        assert [b for b, _ in got[a]] == [b for b, _ in want[a]], a
+        assert same_to_rounding([e for _, e in got[a]], [e for _, e in want[a]]), a
     for v1, v2 in _pairs(library, "connecting", 5):
         for n in (2, 3, 5):
-            assert fast.chain_candidates(v1, v2, n) == reference.chain_candidates(v1, v2, n)
+            mine, theirs = fast.chain_candidates(v1, v2, n), reference.chain_candidates(v1, v2, n)
+            assert [c for _, c in mine] == [c for _, c in theirs], (v1, v2, n)
+            assert all(same_to_rounding(e, f) for (e, _), (f, _) in zip(mine, theirs, strict=True)), (v1, v2, n)
 
 
 @pytest.mark.parametrize(("method", "steps"), [("ramp", 3), ("ramp", 1), ("same_surface", 3), ("connecting", 3),

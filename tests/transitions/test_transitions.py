@@ -1,8 +1,12 @@
 """Transitions between walking speeds (seed sections IV-V, Table I): u1 ramp, u2 (29), u3 chained (30).
 
-Every plan is computed once, by :func:`gaitlib.experiments.table1.table1` in a module fixture (the 12 rows of Table I,
-three controllers each: ~80 s cold on two cores). The expensive full-order simulations run on two
-representative rows, 0.30 -> 0.25 and 0.15 -> 0.20, for each controller.
+Every plan is computed from scratch (no library: (26) at every speed a plan walks, (29), the (30) links) once, by
+:func:`gaitlib.experiments.table1.table1` in a module fixture, on four of the 12 rows of Table I (``ROWS``), three
+controllers each. The full-order simulations run on two of them, 0.30 -> 0.25 and 0.15 -> 0.20, for each
+controller; the other two, 0.15 -> 0.30 and 0.30 -> 0.15, are rows where u3 beats u2, the first two rows where it
+does not, so both outcomes of the seed's ordering are pinned. The 12 rows cost 24 solves of (26) and 36 of (30)
+(5.5 min of the suite on this 2-core machine); these four share their end speeds and 0.20, 0.25: 8 gaits, 12
+links. The whole table is ``python -m gaitlib table1`` (the README's numbers).
 
 The seed's orderings J2(u2) < J2(u1) and J2(u3) < J2(u2) are asserted per row; where this robot's physics
 disagrees, the assertion is a strict xfail carrying the measured numbers (docs/design.md section 5: the orderings
@@ -51,12 +55,13 @@ CONTACT_MATCH_TOL = 1e-2  # [N], [N m] a violation the plan reports is reproduce
 CLEARANCE_TOL = 1e-4  # [m] the fine-grid height tolerance of gaitlib.settings.Tolerances
 RECORD_DT = 0.002  # [s] simulation sampling (~350-700 samples per step)
 
-ROW_IDS = [f"{a:.2f}->{b:.2f}" for a, b in TABLE1_ROWS]
 CONTROLLERS = ("u1", "u2", "u3")
 SIMULATED_ROWS = ((0.30, 0.25), (0.15, 0.20))
+ROWS = (*SIMULATED_ROWS, (0.15, 0.30), (0.30, 0.15))  # the rows of Table I computed here (module docstring)
+ROW_IDS = [f"{a:.2f}->{b:.2f}" for a, b in ROWS]
 
 # Rows where J2(u3) >= J2(u2) was measured on this robot (7 of 12; see README "Table I on this robot" for the
-# numbers, which the failing assertion also prints). The reason is physics, stated below.
+# numbers, which the failing assertion also prints; two of them are in ROWS). The reason is physics, stated below.
 MEASURED_U3_U2 = {(0.15, 0.20), (0.15, 0.22), (0.30, 0.25), (0.30, 0.23), (0.30, 0.21), (0.30, 0.19), (0.30, 0.17)}
 U3_U2_REASON = (
     "physics of this robot, not a bug: J1 falls steeply with speed, and (29)'s ends-only conditions let it run "
@@ -72,8 +77,8 @@ def _xfail_u3(row: tuple[float, float]) -> pytest.MarkDecorator:
 # --------------------------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
 def table() -> Table1Result:
-    """Table I: the three plans of each of the 12 rows (default robot and settings, v_f = 0.30, N = 3)."""
-    result = table1(v_f=V_F, steps=N)
+    """Table I: the three plans of each of ``ROWS`` (default robot and settings, v_f = 0.30, N = 3)."""
+    result = table1(v_f=V_F, steps=N, rows=ROWS)
     assert result.complete, [r.errors for r in result.rows if r.errors]
     return result
 
@@ -117,7 +122,7 @@ SIM_CASES = [pytest.param(a, b, u, id=f"{a:.2f}->{b:.2f}-{u}") for a, b in SIMUL
 
 # ----------------------------------------------------------------------------------- u2 ends on the orbit
 @pytest.mark.slow
-@pytest.mark.parametrize(("v1", "v2"), TABLE1_ROWS, ids=ROW_IDS)
+@pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
 def test_optimal_profile_ends_exactly_on_final_orbit_of_v_f_surface(table, v1, v2):
     plan = _row(table, v1, v2).plans["u2"]
     gait = optimal_gait(V_F, BipedParams(), GaitSettings())
@@ -128,7 +133,7 @@ def test_optimal_profile_ends_exactly_on_final_orbit_of_v_f_surface(table, v1, v
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("v1", "v2"), TABLE1_ROWS, ids=ROW_IDS)
+@pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
 def test_ramp_reports_its_finite_distance_from_final_orbit(table, v1, v2):
     plan = _row(table, v1, v2).plans["u1"]
     target = evaluate_orbit(optimal_gait(V_F, BipedParams(), GaitSettings()), v2)
@@ -143,7 +148,7 @@ def test_ramp_reports_its_finite_distance_from_final_orbit(table, v1, v2):
 CONNECTION_NOT_FOUND: dict[tuple[float, float], str] = {}
 CONNECTION_CASES = [pytest.param(a, b, id=i, marks=pytest.mark.xfail(strict=True, reason=CONNECTION_NOT_FOUND[(a, b)])
                                  if (a, b) in CONNECTION_NOT_FOUND else ())
-                    for (a, b), i in zip(TABLE1_ROWS, ROW_IDS, strict=True)]
+                    for (a, b), i in zip(ROWS, ROW_IDS, strict=True)]
 
 
 @pytest.mark.slow
@@ -164,7 +169,7 @@ def test_every_connecting_surface_used_satisfies_tr1_and_fine_grid_constraints(t
 # ------------------------------------------------------------------------------------ (T3) continuity
 @pytest.mark.slow
 @pytest.mark.parametrize("u", CONTROLLERS)
-@pytest.mark.parametrize(("v1", "v2"), TABLE1_ROWS, ids=ROW_IDS)
+@pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
 def test_speed_profile_is_continuous_at_impacts(table, v1, v2, u):
     plan = _row(table, v1, v2).plans[u]
     transition = [s.profile for s in plan.steps if s.role == "transition"]
@@ -254,7 +259,7 @@ def test_full_order_simulation_lands_at_the_plan_step_lengths(simulated, v1, v2,
 
 # ----------------------------------------------------------------------------------- Table I orderings
 @pytest.mark.slow
-@pytest.mark.parametrize(("v1", "v2"), TABLE1_ROWS, ids=ROW_IDS)
+@pytest.mark.parametrize(("v1", "v2"), ROWS, ids=ROW_IDS)
 def test_optimal_profile_costs_less_than_ramp(table, v1, v2):
     row = _row(table, v1, v2)
     assert row.J2("u2") < row.J2("u1")
@@ -262,7 +267,7 @@ def test_optimal_profile_costs_less_than_ramp(table, v1, v2):
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("v1", "v2"), [pytest.param(a, b, id=i, marks=_xfail_u3((a, b)) if (a, b) in MEASURED_U3_U2
-                                                     else ()) for (a, b), i in zip(TABLE1_ROWS, ROW_IDS, strict=True)])
+                                                     else ()) for (a, b), i in zip(ROWS, ROW_IDS, strict=True)])
 def test_connecting_chain_costs_less_than_optimal_profile(table, v1, v2):
     row = _row(table, v1, v2)
     assert row.J2("u3") < row.J2("u2"), f"J2(u3) = {row.J2('u3'):.5f}, J2(u2) = {row.J2('u2'):.5f}"
@@ -277,6 +282,11 @@ def test_table1_improvements_follow_the_seed_definition(table):
         assert r.ok("u2") == r.plans["u2"].ok
 
 
+def test_the_rows_computed_here_are_rows_of_table1():
+    assert set(ROWS) <= set(TABLE1_ROWS) and MEASURED_U3_U2 <= set(TABLE1_ROWS)
+    assert {r for r in ROWS if r in MEASURED_U3_U2} == set(SIMULATED_ROWS)  # both outcomes of the ordering pinned
+
+
 def test_seed_table1_percentages_match_its_own_J2_columns():
     """The copied seed rows are self-consistent (the percentages follow from the printed J2 to print rounding)."""
     assert len(SEED_TABLE1) == 12
@@ -289,8 +299,9 @@ def test_seed_table1_percentages_match_its_own_J2_columns():
 def test_table1_outputs_round_trip_and_render(table, tmp_path):
     md = table.to_markdown()
     rows = [line for line in md.splitlines() if re.match(r"^\| \d\.\d\d -> \d\.\d\d \|", line)]
-    assert len(rows) == len(TABLE1_ROWS)
-    for line, seed in zip(rows, SEED_TABLE1, strict=True):
+    assert len(rows) == len(ROWS)
+    seeds = {(r.v1, r.v2): r for r in SEED_TABLE1}
+    for line, seed in zip(rows, [seeds[row] for row in ROWS], strict=True):
         assert f"{seed.v1:.2f} -> {seed.v2:.2f}" in line and f"{seed.J2_u3:.4f}" in line  # the seed's numbers beside
     path = table.to_json(tmp_path / "table1.json")
     data = json.loads(path.read_text())
