@@ -271,9 +271,10 @@ def test_fig2_command_writes_figure_table_and_json(tmp_path, capsys: pytest.Capt
 
 @pytest.mark.slow
 def test_sweep_command_writes_each_summary(tmp_path) -> None:
-    assert main(["sweep", "--out", str(tmp_path), "--speeds", "0.29,0.30", "--no-progress"]) == 0
+    """One speed (its two cold starts): what the command writes is tested here, the sweep itself elsewhere."""
+    assert main(["sweep", "--out", str(tmp_path), "--speeds", "0.30", "--no-progress"]) == 0
     data = json.loads((tmp_path / "sweep.json").read_text())
-    assert [s["speed"] for s in data["solutions"]] == [0.29, 0.30]
+    assert [s["speed"] for s in data["solutions"]] == [0.30]
     assert all(s["found"] and s["status"] == "Solve_Succeeded" for s in data["solutions"])
     assert {"J1", "iterations", "solve_time", "surface", "violations"} <= set(data["solutions"][0])
     assert data["settings"]["min_step_length"] == 0.2
