@@ -58,7 +58,7 @@ LEGACY_IMPACT_WINDOW = 0.01  # [s] the window of verdicts stored before the spec
 #:   role, surface, v_d profile and epsilon (a constant profile by its speed alone: its duration changes nothing);
 #: - ``"plan"``: the whole ``TransitionPlan.to_dict()`` with its predictions (step durations, z2, efforts), as
 #:   verdicts were named before. The predictions are recomputed when a plan is composed, and another machine
-#:   rounds them differently in the last bit (numpy's exp and log take other SIMD paths): on an AMD EPYC the
+#:   rounds them differently in the last bit (numpy picks its SIMD code by CPU): on an AMD EPYC the
 #:   shipped library's 70 connecting plans, validated on another machine, matched 24 of their 70 digests.
 DIGESTS = ("replay_inputs", "plan")
 LEGACY_DIGEST = "plan"  # verdicts stored before the spec recorded its digest

@@ -21,7 +21,7 @@ from gaitlib.transitions.tables import evaluate_tabulated, tabulate_surface
 
 TABLE_REL = 1e-9  # a table against the model, relative to each row's scale (torques ~100 N m, forces ~100 N)
 # A stored number against the same number computed here, by the same code: bit for bit on the machine that built the
-# library, to rounding on another (numpy's exp, sin, cos take other SIMD paths on other CPUs). Measured on an AMD
+# library, to rounding on another (numpy picks its SIMD code for exp, sin, cos by CPU). Measured on an AMD
 # EPYC against the shipped library: at most 1.3e-15 relative to a row's scale (tables), 8.6e-16 (delta, efforts).
 ROUNDING_REL = 1e-13
 RESIDUAL_ABS = 1e-13  # a residual that is itself rounding (the invariance of (N1), ~1e-13..1e-11): 2.1e-14 measured
