@@ -492,9 +492,8 @@ def library_plans(library: OrbitLibrary) -> list[tuple[str, float, float]]:
     if v_f in found:
         out += [("ramp", a, b) for a, b in pairs]
         out += [("same_surface", a, b) for a, b in pairs if _stores_profiles(library, a, b)]
-    planner = Planner(library)
-    out += [("connecting", a, b) for a, b in pairs
-            if stores_equal_chain(library, equal_chain(a, b, n)) or planner.chain_candidates(a, b, n)]
+    planner = Planner(library)  # an equally spaced chain of stored steps is one of the candidates too
+    out += [("connecting", a, b) for a, b in pairs if planner.chain_candidates(a, b, n)]
     out += [("optimal", a, b) for a, b in pairs if library.has_optimal(a, b)]
     return out
 

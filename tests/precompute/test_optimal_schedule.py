@@ -103,7 +103,6 @@ def test_the_task_inputs_include_every_record_it_starts_from(run: tuple[_Run, Re
     assert task.inputs not in (_digest(a, b, near), _digest(a, b))
 
 
-
 def test_a_pair_four_apart_continues_from_the_secant_predictor_not_the_quadratic(tmp_path: Path) -> None:
     """The job gives no pair a third record (before2): in a build of the default grid the quadratic predictor took
     more iterations per pair than the secant (precompute/job.py)."""
