@@ -32,7 +32,7 @@ import casadi as ca
 
 from ..errors import InvalidInputError, SolverFailedError
 
-__all__ = ["CACHE_ENV", "COMPILE_FLAGS", "cache_dir", "c_compiler", "compiled_nlpsol", "nlp_key"]
+__all__ = ["CACHE_ENV", "COMPILE_FLAGS", "cache_dir", "c_compiler", "compiled_function", "compiled_nlpsol", "nlp_key"]
 
 log = logging.getLogger(__name__)
 
@@ -136,3 +136,42 @@ def compiled_nlpsol(name: str, nlp: dict[str, Any], opts: dict[str, Any], extra:
             if not target.exists():  # another process may have compiled it while this one waited
                 _compile(ca.nlpsol(name, "ipopt", nlp, {**extra, **opts}), name, target)
     return ca.nlpsol(name, "ipopt", str(target), opts)
+
+
+def compiled_function(fn: ca.Function) -> ca.Function:
+    """``fn`` (one SX Function) as compiled C, loaded with ``ca.external``: compiled once per machine and cached
+    like :func:`compiled_nlpsol`, keyed by the serialised Function, CasADi's version, the compiler and its flags.
+    Used for the node Functions of :mod:`gaitlib.optimization.structured` (their Hessians evaluate about 10x
+    faster compiled than in CasADi's virtual machine, to the same bits on the node Functions measured).
+
+    Raises:
+        InvalidInputError: no C compiler is installed.
+        SolverFailedError: the compiler failed.
+    """
+    cc = c_compiler()
+    h = hashlib.sha256()
+    for part in (fn.name(), ca.CasadiMeta.version(), cc, " ".join(COMPILE_FLAGS), fn.serialize()):
+        h.update(part.encode())
+        h.update(b"\0")
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / f"{fn.name()}-{h.hexdigest()[:24]}.so"
+    if not target.exists():
+        with _locked(target.with_suffix(".lock")):
+            if not target.exists():
+                with tempfile.TemporaryDirectory(dir=folder, prefix=f".{fn.name()}-") as tmp:
+                    t0 = time.perf_counter()
+                    cg = ca.CodeGenerator(f"{fn.name()}.c")
+                    cg.add(fn)
+                    source = Path(cg.generate(tmp + os.sep))
+                    partial = Path(tmp) / target.name
+                    run = subprocess.run([cc, *COMPILE_FLAGS, str(source), "-o", str(partial)], capture_output=True,
+                                         text=True)
+                    if run.returncode != 0:
+                        raise SolverFailedError(f"compiling {fn.name()} with {cc} failed: "
+                                                f"{run.stderr.strip()[-2000:]}",
+                                                status=f"compiler exit {run.returncode}")
+                    os.replace(partial, target)
+                    log.info("compiled %s (%.1f MB of C) in %.1f s into %s", fn.name(), source.stat().st_size / 1e6,
+                             time.perf_counter() - t0, folder)
+    return ca.external(fn.name(), str(target))

@@ -46,10 +46,11 @@ from .nlp import (
     Constraints,
     Problem,
     SolveStatus,
+    clearance_phases,
     clenshaw_curtis,
-    dense_clearance,
     ipopt_solver,
 )
+from .structured import NodeGraph
 
 __all__ = ["GaitProblem", "GaitSolution", "StartReport", "solve_gait", "solve_gait_global", "solve_gait_strict",
            "COLD_STEP_LENGTHS", "N_PERTURBED"]
@@ -298,18 +299,28 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     ones = ca.DM.ones(1, n)
     args = (z1_n.T, z2_n.T, dz2_n.T, ca.repmat(alpha, 1, n), z1p * ones, z1m * ones)
     u_n = pzf.torque.map(n)(*args)[0]
-    cons_g.add_path(cons.path.map(n)(*args, settings.clearance * ones), ctx.scale_path)
+    # the node Functions enter as symbols of their outputs (the structured Hessian's chain rule)
+    graph = NodeGraph(sym)
+    dynamics_nodes, clearance_nodes = ctx.nodes
+    shared = ca.vertcat(ca.vec(alpha), z1p, z1m)
+    o = graph.evaluate(dynamics_nodes, ca.vertcat(z1_n.T, z2_n.T, dz2_n.T), shared)
+    cons_g.add_path(o[1:, :], ctx.scale_path)
     # swing-foot clearance also on a dense grid of phases (kinematics only): between the time nodes the
     # optimum otherwise dips under h(tau) where the foot comes down
-    dense = dense_clearance(cons, alpha, z1p, z1m, settings) / settings.clearance
+    dense = graph.evaluate(clearance_nodes, ca.DM(clearance_phases(settings)).T, shared) / settings.clearance
     add(dense[0, :], 0.0, ca.inf, "toe_clearance_dense")
     add(dense[1, :], 0.0, ca.inf, "heel_clearance_dense")
-    # J1 = r^T r with r_k = sqrt(w_k T / (m g d)) u_k: a least-squares objective
+    # J1 = r^T r with r_k = sqrt(w_k T / (m g d)) u_k: a least-squares objective (the Gauss-Newton Hessian's r);
+    # the same J1 on the node outputs |u_k|^2 for the exact Hessian
     r = ca.vec(u_n * ca.repmat(ca.sqrt(ca.DM(weights).T * T / (ctx.mg * d)), NQ, 1))
     J1 = ca.dot(r, r)
-
-    nlp = {"x": x, "p": v, "f": J1, "g": cons_g.expr}
-    solver = ipopt_solver("gait_26", nlp, options, residual=r, mu_strategy="adaptive")
+    J1_nodes = ca.dot(ca.DM(weights) * T / (ctx.mg * d), o[0, :].T)
+    (g_plain,) = graph.substitute([cons_g.expr])
+    hess = (graph.hessian("gait_26", x, v, J1_nodes, cons_g.expr) if sym is ca.SX and options.hessian == "exact"
+            and not options.jit else None)
+    nlp = {"x": x, "p": v, "f": J1, "g": g_plain}
+    solver = ipopt_solver("gait_26", nlp, options, residual=r, hessian=hess.function if hess else None,
+                          mu_strategy="adaptive")
     unpack = ca.Function("unpack", [x, v], [alpha, z1p, z1m, T, z2p, s["z2m"], J1],
                          ["x", "v"], ["alpha", "z1p", "z1m", "T", "z2p", "z2m", "J1"])
     lbx = np.full(N_X, -Q_BOX)  # joint angles of q-: a box that only keeps IPOPT in the physical range
@@ -317,7 +328,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     lbx[LAYOUT.alpha_mid], ubx[LAYOUT.alpha_mid] = -ALPHA_BOX, ALPHA_BOX
     lbx[LAYOUT.T], ubx[LAYOUT.T] = 0.05, 10.0
     lbx[LAYOUT.z2_plus], ubx[LAYOUT.z2_plus] = 1e-3, 5.0
-    built = ctx.finish(solver, unpack, cons_g, lbx, ubx)
+    built = dataclasses.replace(ctx.finish(solver, unpack, cons_g, lbx, ubx), keep=(hess,))
     log.info("built gait problem (26): %d variables, %d constraints in %.2f s", N_X, len(cons_g), built.build_time)
     return built
 

@@ -6,6 +6,7 @@ the Clenshaw-Curtis rule."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import threading
 import time
 from collections.abc import Mapping
@@ -29,9 +30,10 @@ from ..hzd.surface import PZFunctions, pz_functions
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .compiled import compiled_nlpsol
+from .structured import NodeGroup
 
 __all__ = ["Constraints", "BuiltNLP", "BuildContext", "SolveStatus", "ipopt_options", "ipopt_solver", "ipopt_variant",
-           "path_scale", "impact_scale", "clenshaw_curtis"]
+           "path_scale", "impact_scale", "clenshaw_curtis", "clearance_phases", "node_groups"]
 
 
 @dataclass
@@ -103,6 +105,8 @@ class BuiltNLP:
     blocks: tuple[tuple[str, int, int], ...] = ()  # named row ranges of g (Constraints.blocks)
     # one IPOPT instance is not safe to call from two threads at once (NaNs, then a crash): serialise calls
     lock: threading.Lock = field(default_factory=threading.Lock, compare=False, repr=False)
+    # Python objects the solver calls back into (a structured Hessian's Callback): alive as long as the solver
+    keep: tuple[Any, ...] = field(default=(), compare=False, repr=False)
 
     def __call__(self, x0: np.ndarray, p: Any) -> tuple[dict[str, Any], dict[str, Any]]:
         """Solve from ``x0`` with parameters ``p``; returns (result, IPOPT statistics). Thread-safe."""
@@ -174,6 +178,11 @@ class BuildContext:
     def scale_path(self) -> dict[str, float]:
         return path_scale(self.params, self.settings)
 
+    @property
+    def nodes(self) -> tuple[NodeGroup, NodeGroup]:
+        """The node groups of the structured Hessian (:func:`node_groups`): dynamics, clearance."""
+        return node_groups(self.model, self.settings.clearance)
+
     def finish(self, solver: ca.Function, unpack: ca.Function, cons_g: Constraints, lbx: np.ndarray,
                ubx: np.ndarray) -> BuiltNLP:
         """The built solver, with the bounds of ``cons_g`` and the time since :meth:`start`."""
@@ -204,8 +213,11 @@ def ipopt_options(options: SolverOptions, **ipopt: Any) -> dict[str, Any]:
 
 
 def ipopt_solver(name: str, nlp: dict[str, Any], options: SolverOptions, *, residual: Any = None,
-                 residual_scale: Any = None, **ipopt: Any) -> ca.Function:
+                 residual_scale: Any = None, hessian: ca.Function | None = None, **ipopt: Any) -> ca.Function:
     """IPOPT on ``nlp`` (keys x, p, f, g) with :func:`ipopt_options`.
+
+    ``hessian``, if given, is the exact Hessian of the Lagrangian as nlpsol's ``hess_lag`` (e.g. a structured one,
+    :mod:`gaitlib.optimization.structured`), used with ``options.hessian == "exact"`` instead of CasADi's own.
 
     With ``options.hessian == "gauss-newton"`` and the residual r of an objective f = |r|^2 / residual_scale
     (plus terms linear in x), IPOPT is given the Gauss-Newton Hessian of the Lagrangian 2 lam_f Jr^T Jr /
@@ -220,6 +232,8 @@ def ipopt_solver(name: str, nlp: dict[str, Any], options: SolverOptions, *, resi
         fg = ca.cse(ca.vertcat(nlp["f"], nlp["g"]))
         nlp = {**nlp, "f": fg[0], "g": fg[1:]}
     extra: dict[str, Any] = {}
+    if options.hessian == "exact" and hessian is not None:
+        extra["hess_lag"] = hessian
     if options.hessian == "gauss-newton" and residual is not None:
         sym: Any = ca.MX if isinstance(x, ca.MX) else ca.SX  # x's type
         lam_f, lam_g = sym.sym("lam_f"), sym.sym("lam_g", nlp["g"].numel())
@@ -316,10 +330,38 @@ def knee_rows(alpha: Any, settings: GaitSettings) -> Any:
     return ca.vertcat(alpha[1, :] @ S, alpha[3, :] @ S)
 
 
+@functools.lru_cache(maxsize=16)
+def node_groups(model: SymbolicModel, clearance: float) -> tuple[NodeGroup, NodeGroup]:
+    """The two kinds of node of the optimisers, for :mod:`gaitlib.optimization.structured`:
+
+    - ``dynamics``: z = (z1, z2, dz2, vec(alpha), z1+, z1-) (33) -> (|u|^2, the path margins of
+      :data:`PATH_MARGIN_NAMES`) (10), at the time nodes;
+    - ``clearance``: z = (tau, vec(alpha), z1+, z1-) (31) -> (toe, heel) clearance margins, at the dense phases.
+
+    ``clearance`` [m] is the swing foot's bump height h_max of both.
+    """
+    cons, fns = constraint_functions(model), pz_functions(model)
+    z = ca.SX.sym("z", 3 + 28 + 2)
+    alpha = ca.reshape(z[3:31], 4, 7)
+    args = (z[0], z[1], z[2], alpha, z[31], z[32])
+    u = fns.torque(*args)[0]
+    dynamics = ca.Function("dynamics_node", [z], [ca.vertcat(ca.sum1(u * u), cons.path(*args, clearance))],
+                           {"cse": True})
+    zc = ca.SX.sym("z", 1 + 28 + 2)
+    margins = cons.clearance(zc[0], ca.reshape(zc[1:29], 4, 7), zc[29], zc[30], clearance)
+    clear = ca.Function("clearance_node", [zc], [margins], {"cse": True})
+    return NodeGroup("dynamics", dynamics, dv=3), NodeGroup("clearance", clear, dv=1)
+
+
+def clearance_phases(settings: GaitSettings) -> np.ndarray:
+    """The ``settings.n_clearance`` equally spaced interior phases of the dense swing-foot clearance."""
+    return np.linspace(0.0, 1.0, settings.n_clearance + 2)[1:-1]
+
+
 def dense_clearance(cons: Any, alpha: Any, z1p: Any, z1m: Any, settings: GaitSettings) -> Any:
-    """Toe and heel clearance margins at ``settings.n_clearance`` equally spaced interior phases."""
+    """Toe and heel clearance margins at the phases of :func:`clearance_phases`."""
     n = settings.n_clearance
-    tau = np.linspace(0.0, 1.0, n + 2)[1:-1]
+    tau = clearance_phases(settings)
     ones = ca.DM.ones(1, n)
     return cons.clearance.map(n)(ca.DM(tau).T, ca.repmat(alpha, 1, n), z1p * ones, z1m * ones,
                                  settings.clearance * ones)

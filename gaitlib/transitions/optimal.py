@@ -67,11 +67,12 @@ from ..optimization.nlp import (
     BuildContext,
     BuiltNLP,
     Constraints,
+    clearance_phases,
     clenshaw_curtis,
-    dense_clearance,
     ipopt_solver,
     ipopt_variant,
 )
+from ..optimization.structured import NodeGraph
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .plans import J2_of, TransitionPlan, run_plan
@@ -254,8 +255,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     v1, v2, e_fixed, d_fixed, lo, hi, z2_target, mean_lo, mean_hi = (p[43 + i] for i in range(9))
 
     nodes, weights = clenshaw_curtis(settings.n_nodes)
-    m = settings.n_nodes
-    ones = ca.DM.ones(1, m)
+    graph = NodeGraph(sym)
+    dynamics_nodes, clearance_nodes = ctx.nodes
     scale_path = ctx.scale_path
     Jya = ca.DM(actual_outputs_matrix())
     S_vd = ca.DM(subdivision_matrix(VD_PIECES, K)[:, 1:-1])  # the ends are v1, v2 or junctions
@@ -301,12 +302,12 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         # (T1) in closed form at the nodes, the torques (17) and the path constraints
         t = T * ca.DM(nodes).T
         z1n, z2n, vdn = profile_state(t, T, coeffs, z1p, z2p, eps)
-        args = (z1n, z2n, dz2(z2n, vdn, eps), ca.repmat(alpha, 1, m), z1p * ones, z1m * ones)
-        u = pzf.torque.map(m)(*args)[0]
-        effort += T * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
-        path = cons.path.map(m)(*args, settings.clearance * ones)
-        add_path(path, scale_path, f"step{k}.", zmp_inset=zmp_inset)
-        dense = dense_clearance(cons, alpha, z1p, z1m, settings) / settings.clearance
+        # the node Functions enter as symbols of their outputs (the structured Hessian's chain rule)
+        shared = ca.vertcat(ca.vec(alpha), z1p, z1m)
+        o = graph.evaluate(dynamics_nodes, ca.vertcat(z1n, z2n, dz2(z2n, vdn, eps)), shared)
+        effort += T * ca.dot(ca.DM(weights), o[0, :].T)
+        add_path(o[1:, :], scale_path, f"step{k}.", zmp_inset=zmp_inset)
+        dense = graph.evaluate(clearance_nodes, ca.DM(clearance_phases(settings)).T, shared) / settings.clearance
         add(dense, 0.0, ca.inf, f"step{k}.clearance_dense")
         cons_g.add_knees(alpha, settings, f"step{k}.")
         # the step ends at the guard
@@ -344,10 +345,16 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     z2_after = model.Jz1(q_plus) @ dq_plus
     J2 = (e_fixed + effort) / (mg * (d_fixed + distance))
     add(z2_after - z2_target, 0.0, 0.0, "final_orbit_z2")
-    nlp = {"x": x, "p": p, "f": J2, "g": cons_g.expr}
-    solver = ipopt_solver(f"optimal_transition_{n}{'_warm' if warm else ''}", nlp, options, mu_strategy="adaptive",
+    name = f"optimal_transition_{n}{'_warm' if warm else ''}"
+    J2_plain, g_plain = graph.substitute([J2, cons_g.expr])
+    # the exact Hessian by the chain rule through the nodes (~10x cheaper than CasADi's own on this NLP);
+    # the MX graph (for jit) and the Gauss-Newton option keep CasADi's
+    hess = (graph.hessian(name, x, p, J2, cons_g.expr) if sym is ca.SX and options.hessian == "exact"
+            and not options.jit else None)
+    nlp = {"x": x, "p": p, "f": J2_plain, "g": g_plain}
+    solver = ipopt_solver(name, nlp, options, mu_strategy="adaptive", hessian=hess.function if hess else None,
                           **(WARM_IPOPT if warm else {}))
-    unpack = ca.Function("unpack_optimal", [x, p], [*unpack_out, J2, z2_after])
+    unpack = ca.Function("unpack_optimal", [x, p], [*unpack_out, J2_plain, z2_after])
     # the lifted dq+ that the impact map gives at x: iterated n - 1 times from any x it makes x consistent
     relift = ca.Function("relift_optimal", [x, p], [ca.vertcat(*lifted_residual) if lifted_residual
                                                     else sym.zeros(0, 1)])
@@ -362,7 +369,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         lbx[L.profile_interior(k)], ubx[L.profile_interior(k)] = 0.01, 2.0
     lbx[L.lifted], ubx[L.lifted] = -DQ_BOX, DQ_BOX
     lbg, ubg, blocks = np.array(cons_g.lbg), np.array(cons_g.ubg), tuple(cons_g.blocks)
-    built = BuiltNLP(solver, unpack, lbg, ubg, lbx, ubx, time.perf_counter() - t0, blocks)
+    built = BuiltNLP(solver, unpack, lbg, ubg, lbx, ubx, time.perf_counter() - t0, blocks, keep=(hess,))
     log.info("built the optimal %d-step transition%s: %d variables, %d constraints in %.1f s", n,
              " (warm-start settings)" if warm else "", L.size, len(lbg), built.build_time)
     return built, relift

@@ -7,6 +7,7 @@ from the u3 chain (IPOPT, tens of seconds per row: slow).
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -229,3 +230,32 @@ def test_request_envelope_defaults_to_the_planners_range_for_optimal_only(planne
 def test_optimal_from_a_library_refuses_speeds_off_its_grid(planner):
     with pytest.raises(InvalidInputError, match=r"v1=0.155 m/s is off the grid, nearest grid speeds: 0.15 and 0.16"):
         planner.plan(0.155, 0.30, steps=N, method="optimal")
+
+
+HESSIAN_REL = 1e-12  # of the largest entry: the chain rule and CasADi's symbolic Hessian agree to rounding (~1e-15)
+
+
+@pytest.mark.slow
+def test_optimal_transition_hessian_equals_casadis_symbolic_hessian(planner):
+    """The solver's Hessian of the Lagrangian (the chain rule through the node Functions,
+    gaitlib.optimization.structured) against CasADi's Hessian of the same NLP (f, g as IPOPT sees them), at the
+    orbit start and at a point off it, with multipliers drawn at random; N = 2, so one impact joins two transition
+    steps (the lifted dq+)."""
+    problem = OptimalTransitionProblem(planner.params, planner.settings, steps=2)
+    built = problem.built
+    a, b = planner.library.gait(0.20), planner.library.gait(0.25)
+    p = problem.parameters(a, b, Envelope(*ENVELOPE))
+    oracle = built.solver.oracle()
+    xs, ps = ca.SX.sym("x", built.lbx.size), ca.SX.sym("p", p.size)
+    f, g = oracle(xs, ps)[:2]
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
+    reference = ca.Function("reference", [xs, ps, lam_f, lam_g],
+                            [ca.densify(ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), xs)[0]))])
+    hessian = built.solver.get_function("nlp_hess_l")
+    rng = np.random.default_rng(3)
+    x_orbit = problem.lift(problem.start_from_orbit(a), p)
+    for x in (x_orbit, problem.lift(x_orbit + 0.01 * rng.normal(size=x_orbit.size), p)):
+        lf, lg = rng.uniform(0.5, 2.0), rng.normal(size=g.numel())
+        want = np.array(reference(x, p, lf, lg))
+        got = np.array(ca.densify(hessian(x, p, lf, lg)))
+        assert np.abs(got - want).max() <= HESSIAN_REL * np.abs(want).max()
