@@ -23,7 +23,7 @@ import shutil
 import subprocess
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -138,9 +138,11 @@ def compiled_nlpsol(name: str, nlp: dict[str, Any], opts: dict[str, Any], extra:
     return ca.nlpsol(name, "ipopt", str(target), opts)
 
 
-def compiled_function(fn: ca.Function) -> ca.Function:
-    """``fn`` (one SX Function) as compiled C, loaded with ``ca.external``: compiled once per machine and cached
-    like :func:`compiled_nlpsol`, keyed by the serialised Function, CasADi's version, the compiler and its flags.
+def compiled_function(name: str, key: str, make: Callable[[], ca.Function]) -> ca.Function:
+    """The Function ``make()`` as compiled C, loaded with ``ca.external``: compiled once per machine and cached like
+    :func:`compiled_nlpsol`. ``key`` must name everything the Function depends on (e.g. the serialised Function it
+    is derived from and the code deriving it); with CasADi's version, the compiler and its flags it keys the cache,
+    so that a cached library is loaded without calling ``make`` (building a large derived Function takes seconds).
     Used for the node Functions of :mod:`gaitlib.optimization.structured` (their Hessians evaluate about 10x
     faster compiled than in CasADi's virtual machine, to the same bits on the node Functions measured).
 
@@ -150,28 +152,30 @@ def compiled_function(fn: ca.Function) -> ca.Function:
     """
     cc = c_compiler()
     h = hashlib.sha256()
-    for part in (fn.name(), ca.CasadiMeta.version(), cc, " ".join(COMPILE_FLAGS), fn.serialize()):
+    for part in (name, ca.CasadiMeta.version(), cc, " ".join(COMPILE_FLAGS), key):
         h.update(part.encode())
         h.update(b"\0")
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
-    target = folder / f"{fn.name()}-{h.hexdigest()[:24]}.so"
+    target = folder / f"{name}-{h.hexdigest()[:24]}.so"
     if not target.exists():
         with _locked(target.with_suffix(".lock")):
             if not target.exists():
-                with tempfile.TemporaryDirectory(dir=folder, prefix=f".{fn.name()}-") as tmp:
+                fn = make()
+                if fn.name() != name:
+                    raise InvalidInputError(f"compiled_function: make() built {fn.name()!r}, expected {name!r}")
+                with tempfile.TemporaryDirectory(dir=folder, prefix=f".{name}-") as tmp:
                     t0 = time.perf_counter()
-                    cg = ca.CodeGenerator(f"{fn.name()}.c")
+                    cg = ca.CodeGenerator(f"{name}.c")
                     cg.add(fn)
                     source = Path(cg.generate(tmp + os.sep))
                     partial = Path(tmp) / target.name
                     run = subprocess.run([cc, *COMPILE_FLAGS, str(source), "-o", str(partial)], capture_output=True,
                                          text=True)
                     if run.returncode != 0:
-                        raise SolverFailedError(f"compiling {fn.name()} with {cc} failed: "
-                                                f"{run.stderr.strip()[-2000:]}",
+                        raise SolverFailedError(f"compiling {name} with {cc} failed: {run.stderr.strip()[-2000:]}",
                                                 status=f"compiler exit {run.returncode}")
                     os.replace(partial, target)
-                    log.info("compiled %s (%.1f MB of C) in %.1f s into %s", fn.name(), source.stat().st_size / 1e6,
+                    log.info("compiled %s (%.1f MB of C) in %.1f s into %s", name, source.stat().st_size / 1e6,
                              time.perf_counter() - t0, folder)
-    return ca.external(fn.name(), str(target))
+    return ca.external(name, str(target))

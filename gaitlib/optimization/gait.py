@@ -316,11 +316,12 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     J1 = ca.dot(r, r)
     J1_nodes = ca.dot(ca.DM(weights) * T / (ctx.mg * d), o[0, :].T)
     (g_plain,) = graph.substitute([cons_g.expr])
-    hess = (graph.hessian("gait_26", x, v, J1_nodes, cons_g.expr) if sym is ca.SX and options.hessian == "exact"
-            and not options.jit else None)
+    structured = sym is ca.SX and not options.jit  # the MX graph (for jit) keeps CasADi's derivatives
+    hess = graph.hessian("gait_26", x, v, J1_nodes, cons_g.expr) if structured and options.hessian == "exact" else None
+    jac = graph.jacobian("gait_26", x, v, cons_g.expr) if structured else None
     nlp = {"x": x, "p": v, "f": J1, "g": g_plain}
     solver = ipopt_solver("gait_26", nlp, options, residual=r, hessian=hess.function if hess else None,
-                          mu_strategy="adaptive")
+                          jacobian=jac.function if jac else None, mu_strategy="adaptive")
     unpack = ca.Function("unpack", [x, v], [alpha, z1p, z1m, T, z2p, s["z2m"], J1],
                          ["x", "v"], ["alpha", "z1p", "z1m", "T", "z2p", "z2m", "J1"])
     lbx = np.full(N_X, -Q_BOX)  # joint angles of q-: a box that only keeps IPOPT in the physical range
@@ -328,7 +329,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     lbx[LAYOUT.alpha_mid], ubx[LAYOUT.alpha_mid] = -ALPHA_BOX, ALPHA_BOX
     lbx[LAYOUT.T], ubx[LAYOUT.T] = 0.05, 10.0
     lbx[LAYOUT.z2_plus], ubx[LAYOUT.z2_plus] = 1e-3, 5.0
-    built = dataclasses.replace(ctx.finish(solver, unpack, cons_g, lbx, ubx), keep=(hess,))
+    built = dataclasses.replace(ctx.finish(solver, unpack, cons_g, lbx, ubx), keep=(hess, jac))
     log.info("built gait problem (26): %d variables, %d constraints in %.2f s", N_X, len(cons_g), built.build_time)
     return built
 

@@ -213,11 +213,13 @@ def ipopt_options(options: SolverOptions, **ipopt: Any) -> dict[str, Any]:
 
 
 def ipopt_solver(name: str, nlp: dict[str, Any], options: SolverOptions, *, residual: Any = None,
-                 residual_scale: Any = None, hessian: ca.Function | None = None, **ipopt: Any) -> ca.Function:
+                 residual_scale: Any = None, hessian: ca.Function | None = None, jacobian: ca.Function | None = None,
+                 **ipopt: Any) -> ca.Function:
     """IPOPT on ``nlp`` (keys x, p, f, g) with :func:`ipopt_options`.
 
     ``hessian``, if given, is the exact Hessian of the Lagrangian as nlpsol's ``hess_lag`` (e.g. a structured one,
-    :mod:`gaitlib.optimization.structured`), used with ``options.hessian == "exact"`` instead of CasADi's own.
+    :mod:`gaitlib.optimization.structured`), used with ``options.hessian == "exact"`` instead of CasADi's own;
+    ``jacobian``, if given, the constraints' Jacobian as nlpsol's ``jac_g`` (x, p) -> (g, dg/dx).
 
     With ``options.hessian == "gauss-newton"`` and the residual r of an objective f = |r|^2 / residual_scale
     (plus terms linear in x), IPOPT is given the Gauss-Newton Hessian of the Lagrangian 2 lam_f Jr^T Jr /
@@ -234,6 +236,8 @@ def ipopt_solver(name: str, nlp: dict[str, Any], options: SolverOptions, *, resi
     extra: dict[str, Any] = {}
     if options.hessian == "exact" and hessian is not None:
         extra["hess_lag"] = hessian
+    if jacobian is not None:
+        extra["jac_g"] = jacobian
     if options.hessian == "gauss-newton" and residual is not None:
         sym: Any = ca.MX if isinstance(x, ca.MX) else ca.SX  # x's type
         lam_f, lam_g = sym.sym("lam_f"), sym.sym("lam_g", nlp["g"].numel())

@@ -27,6 +27,7 @@ the shared Jacobian factored out, so that the sum costs about as much as one nod
 from __future__ import annotations
 
 import functools
+import inspect
 import logging
 import os
 import time
@@ -36,6 +37,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+import scipy.sparse
 
 from ..errors import GaitlibError, InvalidInputError
 from .compiled import compiled_function
@@ -82,6 +84,13 @@ class NodeGroup:
         G = ca.jacobian(o[list(coupled)], z) if coupled else ca.SX(0, self.d)
         return ca.Function(f"{self.name}_node_derivatives", [z, c], [o, w, ca.densify(H), ca.densify(G)],
                            ["z", "c"], ["o", "w", "H", "G"], {"cse": True})
+
+    def node_jacobian(self) -> ca.Function:
+        """z -> (o, D): o = h(z), D = do/dz (r x d)."""
+        z = ca.SX.sym("z", self.d)
+        o = self.h(z)
+        return ca.Function(f"{self.name}_node_jacobian", [z], [o, ca.densify(ca.jacobian(o, z))], ["z"], ["o", "D"],
+                           {"cse": True})
 
 
 @dataclass
@@ -131,6 +140,56 @@ class NodeGraph:
         """The structured exact Hessian of lam_f f + lam_g . g (f, g written in x, p and the blocks' symbols)."""
         return StructuredHessian(name, self, x, p, f, g)
 
+    def jacobian(self, name: str, x: Any, p: Any, g: Any) -> StructuredJacobian:
+        """The structured Jacobian of g (written in x, p and the blocks' symbols)."""
+        return StructuredJacobian(name, self, x, p, g)
+
+
+class _Layout:
+    """Where every block's outputs sit in O, its inputs in Y (block by block: [vec(V); S]), and which nodes of
+    each group's mapped Function are its."""
+
+    def __init__(self, graph: NodeGraph, x: Any) -> None:
+        if not isinstance(x, ca.SX):
+            raise InvalidInputError("the structured derivatives are built on SX graphs")
+        self.blocks: list[dict[str, Any]] = []
+        self.groups: dict[str, dict[str, Any]] = {}
+        Y_parts, o_at, y_at = [], 0, 0
+        for b in graph.blocks:
+            gr, m = b.group, b.m
+            ds = gr.d - gr.dv
+            entry = self.groups.setdefault(gr.name, {"group": gr, "blocks": [], "m": 0})
+            info = {"group": gr, "m": m, "node0": entry["m"],
+                    "o": o_at + np.arange(gr.r * m).reshape(m, gr.r),  # [node, row] -> index in O
+                    "v": y_at + np.arange(gr.dv * m).reshape(m, gr.dv),  # [node, varying input] -> index in Y
+                    "s": y_at + gr.dv * m + np.arange(ds)}  # [shared input] -> index in Y
+            self.blocks.append(info)
+            entry["blocks"].append(info)
+            entry["m"] += m
+            Y_parts += [ca.vec(b.varying), b.shared]
+            o_at += gr.r * m
+            y_at += gr.dv * m + ds
+        self.O = ca.vertcat(*[ca.vec(b.o) for b in graph.blocks])
+        self.Y = ca.vertcat(*Y_parts)
+        self.JY = ca.jacobian(self.Y, x)
+        self.nx, self.nO, self.nY = x.numel(), self.O.numel(), self.Y.numel()
+        JY_sp = np.asarray(ca.DM(self.JY.sparsity(), 1), dtype=float) != 0
+        for info in self.blocks:
+            info["varies"] = bool(JY_sp[info["v"].ravel()].any())  # False: the varying inputs are constants
+            info["input_cols"] = JY_sp[np.r_[info["v"].ravel(), info["s"]]].any(axis=0)
+        for entry in self.groups.values():  # where each node's z and c sit in Y and O: [input, node] gathers
+            entry["z_idx"] = np.hstack([np.vstack([info["v"].T, np.repeat(info["s"][:, None], info["m"], axis=1)])
+                                        for info in entry["blocks"]])
+            entry["o_idx"] = np.hstack([info["o"].T for info in entry["blocks"]])
+
+    def node_jacobians(self, info: dict[str, Any], Jv: Any, Js: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """[node, output, x column] of d o_n / dx on the block's columns: D_n (r x d) [Jv_n; Js]."""
+        dv = info["group"].dv
+        out = D[:, :, dv:] @ Js
+        if info["varies"]:
+            out += np.matmul(D[:, :, :dv], Jv)
+        return np.asarray(out)
+
 
 class StructuredHessian:
     """The hess_lag Function of nlpsol (x, p, lam_f, lam_g) -> triu(d2L/dx2), evaluated by the chain rule of the
@@ -138,103 +197,66 @@ class StructuredHessian:
 
     def __init__(self, name: str, graph: NodeGraph, x: Any, p: Any, f: Any, g: Any) -> None:
         t0 = time.perf_counter()
-        if not isinstance(x, ca.SX):
-            raise InvalidInputError("the structured Hessian is built on SX graphs")
+        L = self._layout = _Layout(graph, x)
         self.nx, self.np_, self.ng = x.numel(), p.numel(), g.numel()
-        blocks = graph.blocks
         lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self.ng)
-        O = ca.vertcat(*[ca.vec(b.o) for b in blocks])
         Phi = lam_f * f + ca.dot(lam_g, g)
-        c = ca.gradient(Phi, O)
-        if ca.depends_on(c, O):
+        c = ca.gradient(Phi, L.O)
+        if ca.depends_on(c, L.O):
             raise GaitlibError("the structured Hessian needs the node outputs to enter the Lagrangian linearly")
         # the rows of each group whose weight c depends on x (coupled): their Jacobians G enter S
         depends = np.asarray(np.asarray(ca.DM(ca.jacobian(c, x).sparsity(), 1), dtype=float).any(axis=1))
-        coupled: dict[str, set[int]] = {}
-        o_at = 0
-        for b in blocks:
-            dep_rows = depends[o_at:o_at + b.group.r * b.m].reshape(b.m, b.group.r).any(axis=0)
-            coupled.setdefault(b.group.name, set()).update(int(j) for j in np.flatnonzero(dep_rows))
-            o_at += b.group.r * b.m
-        self.coupled = {name_: tuple(sorted(rows_)) for name_, rows_ in coupled.items()}
-        # index maps: O and c are block by block, node by node (column-major r x m); Y likewise with [vec(V), S]
-        Y_parts, o_at, y_at = [], 0, 0
-        self._blocks: list[dict[str, Any]] = []
+        coupled: dict[str, set[int]] = {gname: set() for gname in L.groups}
+        for info in L.blocks:
+            rows = depends[info["o"]].any(axis=0)
+            coupled[info["group"].name].update(int(j) for j in np.flatnonzero(rows))
+        self.coupled = {gname: tuple(sorted(rows_)) for gname, rows_ in coupled.items()}
         coupled_rows: list[int] = []
-        for b in blocks:
-            gr, m = b.group, b.m
-            ds, cg = gr.d - gr.dv, self.coupled[gr.name]
-            o_idx = o_at + np.arange(gr.r * m).reshape(m, gr.r)  # [node, row] -> index in O
-            v_idx = y_at + np.arange(gr.dv * m).reshape(m, gr.dv)  # [node, varying input] -> in Y
-            s_idx = y_at + gr.dv * m + np.arange(ds)
-            c_rows = len(coupled_rows) + np.arange(m * len(cg)).reshape(m, len(cg))  # [node, coupled] -> in JC
-            coupled_rows += [int(o_idx[n, j]) for n in range(m) for j in cg]
-            self._blocks.append({"group": gr, "m": m, "o": o_idx, "v": v_idx, "s": s_idx, "coupled": c_rows})
-            Y_parts += [ca.vec(b.varying), b.shared]
-            o_at += gr.r * m
-            y_at += gr.dv * m + ds
-        Y = ca.vertcat(*Y_parts)
-        W = ca.SX.sym("W", Y.numel())
-        c_coupled = c[coupled_rows] if coupled_rows else ca.SX(0, 1)
-        JY, JC = ca.jacobian(Y, x), ca.jacobian(c_coupled, x)
-        first = ca.Function(f"{name}_chain", [x, p, lam_f, lam_g], [Y, ca.densify(JY), c, ca.densify(JC)],
-                            {"cse": True})
-        H1 = ca.hessian(Phi + ca.dot(W, Y), x)[0]
-        self.nO, self.nY = O.numel(), Y.numel()
-        # one mapped node Function per group, over every node of its blocks
-        self._groups: dict[str, dict[str, Any]] = {}
-        for info in self._blocks:
-            gr = info["group"]
-            entry = self._groups.setdefault(gr.name, {"group": gr, "blocks": [], "m": 0})
-            info["node0"] = entry["m"]
-            entry["blocks"].append(info)
-            entry["m"] += info["m"]
-        for entry in self._groups.values():
-            gr = entry["group"]
-            entry["fn"] = _Buffered(_node_function(gr, self.coupled[gr.name]).map(entry["m"], "serial"))
-            # where each node's z and c sit in Y and c: [input, node] gathers
-            z_idx, c_idx = [], []
-            for info in entry["blocks"]:
-                m = info["m"]
-                z_idx.append(np.vstack([info["v"].T, np.repeat(info["s"][:, None], m, axis=1)]))
-                c_idx.append(info["o"].T)
-            entry["z_idx"], entry["c_idx"] = np.hstack(z_idx), np.hstack(c_idx)
+        for info in L.blocks:
+            cg = self.coupled[info["group"].name]
+            info["coupled"] = len(coupled_rows) + np.arange(info["m"] * len(cg)).reshape(info["m"], len(cg))
+            coupled_rows += [int(k) for k in info["o"][:, list(cg)].ravel()]
+        W = ca.SX.sym("W", L.nY)
+        JC = ca.jacobian(c[coupled_rows] if coupled_rows else ca.SX(0, 1), x)
+        H1 = ca.hessian(Phi + ca.dot(W, L.Y), x)[0]
+        self._first = _Buffered(ca.Function(f"{name}_chain", [x, p, lam_f, lam_g],
+                                            [L.Y, ca.densify(L.JY), c, ca.densify(JC)], {"cse": True}))
+        self._second = _Buffered(ca.Function(f"{name}_outer_hessian", [x, p, lam_f, lam_g, L.O, W],
+                                             [ca.densify(H1)], {"cse": True}))
+        self._maps = {gname: _Buffered(_node_function(entry["group"], self.coupled[gname]).map(entry["m"], "serial"))
+                      for gname, entry in L.groups.items()}
         # the declared sparsity: Psi's, and each block's columns (its inputs' and its coupled weights')
-        pattern = np.array(ca.DM(H1.sparsity(), 1).full()) != 0
-        self._first, self._second = _Buffered(first), _Buffered(ca.Function(
-            f"{name}_outer_hessian", [x, p, lam_f, lam_g, O, W], [ca.densify(H1)], {"cse": True}))
-        JY_sp = np.array(ca.DM(JY.sparsity(), 1).full()) != 0
-        JC_sp = np.array(ca.DM(JC.sparsity(), 1).full()) != 0 if coupled_rows else np.zeros((0, self.nx), bool)
-        for info in self._blocks:
-            cols = JY_sp[np.r_[info["v"].ravel(), info["s"]]].any(axis=0)
+        pattern = np.asarray(ca.DM(H1.sparsity(), 1), dtype=float) != 0
+        JC_sp = np.asarray(ca.DM(JC.sparsity(), 1), dtype=float) != 0
+        for info in L.blocks:
+            cols = info["input_cols"].copy()
             if info["coupled"].size:
                 cols |= JC_sp[info["coupled"].ravel()].any(axis=0)
             pattern |= np.outer(cols, cols)
             info["cols"] = np.flatnonzero(cols)  # the block's columns of x: its products are computed on these only
-            info["varies"] = bool(JY_sp[info["v"].ravel()].any())  # False: the varying inputs are constants
         rows, cols_ = np.nonzero(np.triu(pattern))
         self.sparsity = ca.Sparsity.triplet(self.nx, self.nx, [int(i) for i in rows], [int(j) for j in cols_])
         nz_rows, nz_cols = self.sparsity.get_triplet()  # the order of a DM's nonzeros on this sparsity
-        self._nz_rows, self._nz_cols = np.array(nz_rows, dtype=int), np.array(nz_cols, dtype=int)
-        self._callback = _HessianCallback(f"{name}_structured_hessian", self)
-        xs, ps = ca.MX.sym("x", self.nx), ca.MX.sym("p", self.np_)
-        lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.ng)
-        self.function = ca.Function("nlp_hess_l", [xs, ps, lf, lg], [self._callback(xs, ps, lf, lg)],
-                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        self._nz = np.array(nz_rows, dtype=int) * self.nx + np.array(nz_cols, dtype=int)  # into H's C-order flat
+        self._callback = _Callback(f"{name}_structured_hessian", self.triu_nonzeros,
+                                   ("x", "p", "lam_f", "lam_g"), (self.nx, self.np_, 1, self.ng),
+                                   ("triu_hess_gamma_x_x",), (self.sparsity,))
+        self.function = self._callback.function("nlp_hess_l")
         self.build_time = time.perf_counter() - t0
         log.info("structured Hessian %s: %d node groups, %d blocks, %d nonzeros, built in %.1f s", name,
-                 len(self._groups), len(self._blocks), self.sparsity.nnz(), self.build_time)
+                 len(L.groups), len(L.blocks), self.sparsity.nnz(), self.build_time)
 
     def dense(self, x: Any, p: Any, lam_f: Any, lam_g: Any) -> np.ndarray:
         """The full Hessian d2L/dx2 (nx x nx) at (x, p, lam_f, lam_g), by the chain rule."""
+        L = self._layout
         Y, JYt, c, JCt = self._first(x, p, lam_f, lam_g)  # J^T: dense outputs are column-major
         JY, JC = JYt.reshape(self.nx, -1).T.copy(), JCt.reshape(self.nx, -1).T.copy()
-        O, W = np.zeros(self.nO), np.zeros(self.nY)
+        O, W = np.zeros(L.nO), np.zeros(L.nY)
         H = np.zeros((self.nx, self.nx))
-        for entry in self._groups.values():
+        for gname, entry in L.groups.items():
             gr = entry["group"]
-            M, d, dv, nc = entry["m"], gr.d, gr.dv, len(self.coupled[gr.name])
-            o, w, Hn, G = entry["fn"](Y[entry["z_idx"]].T, c[entry["c_idx"]].T)
+            M, d, dv, nc = entry["m"], gr.d, gr.dv, len(self.coupled[gname])
+            o, w, Hn, G = self._maps[gname](Y[entry["z_idx"]].T, c[entry["o_idx"]].T)
             o, w, Hn, G = o.reshape(M, gr.r), w.reshape(M, d), Hn.reshape(M, d, d), G.reshape(M, d, nc)
             for info in entry["blocks"]:
                 m, cols = info["m"], info["cols"]
@@ -245,6 +267,7 @@ class StructuredHessian:
                 Hb = Hn[nodes]  # symmetric: [node, i, j]
                 Js = JY[np.ix_(info["s"], cols)]  # [shared input, x]
                 local = Js.T @ Hb[:, dv:, dv:].sum(axis=0) @ Js
+                Jv = None
                 if info["varies"]:
                     Jv = JY[np.ix_(info["v"].ravel(), cols)].reshape(m, dv, cols.size)  # [node, varying input, x]
                     Jv2 = Jv.reshape(m * dv, cols.size)
@@ -255,21 +278,89 @@ class StructuredHessian:
                     JCb = JC[np.ix_(info["coupled"].ravel(), cols)].reshape(m, nc, cols.size)
                     E = np.matmul(G[nodes], JCb)  # [node, input, x]: G_n^T dc_n/dx
                     S = Js.T @ E[:, dv:].sum(axis=0)
-                    if info["varies"]:
+                    if Jv is not None:
                         S += Jv.reshape(m * dv, cols.size).T @ E[:, :dv].reshape(m * dv, cols.size)
                     local += S + S.T
                 H[np.ix_(cols, cols)] += local
         H += self._second(x, p, lam_f, lam_g, O, W)[0].reshape(self.nx, self.nx)
         return H
 
-    def triu_nonzeros(self, x: Any, p: Any, lam_f: Any, lam_g: Any) -> np.ndarray:
+    def triu_nonzeros(self, x: Any, p: Any, lam_f: Any, lam_g: Any) -> list[np.ndarray]:
         """The nonzeros of triu(d2L/dx2) on :attr:`sparsity`, in CasADi's order."""
-        return self.dense(x, p, lam_f, lam_g)[self._nz_rows, self._nz_cols]
+        return [self.dense(x, p, lam_f, lam_g).ravel().take(self._nz)]
+
+
+class StructuredJacobian:
+    """The jac_g Function of nlpsol (x, p) -> (g, dg/dx): dg/dx = dg~/dx + dg~/dO D(z) dY/dx, with D the node
+    Functions' Jacobians (compiled like the Hessian's). Keep this object alive as long as a solver uses
+    :attr:`function` (a CasADi Callback)."""
+
+    def __init__(self, name: str, graph: NodeGraph, x: Any, p: Any, g: Any) -> None:
+        t0 = time.perf_counter()
+        L = self._layout = _Layout(graph, x)
+        self.nx, self.np_, self.ng = x.numel(), p.numel(), g.numel()
+        Jx, Jo = ca.jacobian(g, x), ca.jacobian(g, L.O)
+        self._first = _Buffered(ca.Function(f"{name}_inputs", [x, p], [L.Y, ca.densify(L.JY)], {"cse": True}))
+        self._outer = _Buffered(ca.Function(f"{name}_outer_jacobian", [x, p, L.O], [g, Jx, Jo], {"cse": True}))
+        self._maps = {gname: _Buffered(_node_jacobian_function(entry["group"]).map(entry["m"], "serial"))
+                      for gname, entry in L.groups.items()}
+        self._jx = tuple(np.array(v, dtype=int) for v in Jx.sparsity().get_triplet())
+        jo_rows, jo_cols = (np.array(v, dtype=int) for v in Jo.sparsity().get_triplet())
+        # dg~/dO as CSR; CSR position i holds CasADi's nonzero _jo_order[i]
+        self._jo = scipy.sparse.csr_matrix((np.arange(1, jo_rows.size + 1, dtype=float), (jo_rows, jo_cols)),
+                                           shape=(self.ng, L.nO))
+        self._jo_order = self._jo.data.astype(int) - 1
+        # declared sparsity: dg~/dx's, and every row that reads a block's output on the block's input columns
+        pattern = np.asarray(ca.DM(Jx.sparsity(), 1), dtype=float) != 0
+        block_of = np.full(L.nO, -1)
+        for b, info in enumerate(L.blocks):
+            block_of[info["o"].ravel()] = b
+            info["cols"] = np.flatnonzero(info["input_cols"])
+        for r, k in zip(jo_rows, jo_cols, strict=True):
+            pattern[r, L.blocks[block_of[k]]["cols"]] = True
+        rows, cols_ = np.nonzero(pattern)
+        self.sparsity = ca.Sparsity.triplet(self.ng, self.nx, [int(i) for i in rows], [int(j) for j in cols_])
+        nz_rows, nz_cols = self.sparsity.get_triplet()  # the order of a DM's nonzeros on this sparsity
+        self._nz = np.array(nz_rows, dtype=int) * self.nx + np.array(nz_cols, dtype=int)  # into J's C-order flat
+        self._callback = _Callback(f"{name}_structured_jacobian", self.values, ("x", "p"), (self.nx, self.np_),
+                                   ("g", "jac_g_x"), (ca.Sparsity.dense(self.ng, 1), self.sparsity))
+        self.function = self._callback.function("nlp_jac_g")
+        self.build_time = time.perf_counter() - t0
+        log.info("structured Jacobian %s: %d nonzeros, built in %.1f s", name, self.sparsity.nnz(), self.build_time)
+
+    def dense(self, x: Any, p: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(g, dg/dx as an ng x nx array) at (x, p), by the chain rule."""
+        L = self._layout
+        Y, JYt = self._first(x, p)
+        JY = JYt.reshape(self.nx, -1).T.copy()
+        O = np.zeros(L.nO)
+        dO = np.zeros((L.nO, self.nx))  # d O / dx
+        for gname, entry in L.groups.items():
+            gr = entry["group"]
+            o, D = self._maps[gname](Y[entry["z_idx"]].T)
+            o, D = o.reshape(entry["m"], gr.r), D.reshape(entry["m"], gr.d, gr.r).transpose(0, 2, 1)
+            for info in entry["blocks"]:
+                m, cols, dv = info["m"], info["cols"], gr.dv
+                nodes = slice(info["node0"], info["node0"] + m)
+                O[info["o"]] = o[nodes]
+                Jv = JY[np.ix_(info["v"].ravel(), cols)].reshape(m, dv, cols.size) if info["varies"] else None
+                Js = JY[np.ix_(info["s"], cols)]
+                dO[np.ix_(info["o"].ravel(), cols)] = L.node_jacobians(info, Jv, Js, D[nodes]).reshape(-1, cols.size)
+        g, jx, jo = self._outer(x, p, O)
+        self._jo.data[:] = jo[self._jo_order]
+        J = np.asarray(self._jo @ dO)
+        J[self._jx] += jx
+        return g.copy(), J
+
+    def values(self, x: Any, p: Any) -> list[np.ndarray]:
+        """g and the nonzeros of dg/dx on :attr:`sparsity`, in CasADi's order."""
+        g, J = self.dense(x, p)
+        return [g, J.ravel().take(self._nz)]
 
 
 class _Buffered:
-    """A Function called on numpy arrays without copies (CasADi's buffer interface); every output dense, returned
-    as the flat array of its column-major nonzeros (overwritten by the next call)."""
+    """A Function called on numpy arrays without copies (CasADi's buffer interface); each output returned as the
+    flat array of its nonzeros in CasADi's (column-major) order, overwritten by the next call."""
 
     def __init__(self, fn: ca.Function) -> None:
         self.fn = fn
@@ -286,53 +377,74 @@ class _Buffered:
         return self._res
 
 
-class _HessianCallback(ca.Callback):  # type: ignore[misc]
-    def __init__(self, name: str, owner: StructuredHessian) -> None:
+class _Callback(ca.Callback):  # type: ignore[misc]
+    """A CasADi Callback on dense vector inputs whose outputs ``evaluate(*inputs)`` fills (nonzeros, in order)."""
+
+    def __init__(self, name: str, evaluate: Any, names_in: tuple[str, ...], sizes_in: tuple[int, ...],
+                 names_out: tuple[str, ...], sparsity_out: tuple[ca.Sparsity, ...]) -> None:
         ca.Callback.__init__(self)
-        self._owner = owner
+        self._evaluate = evaluate
+        self._names_in, self._sizes_in = names_in, sizes_in
+        self._names_out, self._sparsity_out = names_out, sparsity_out
         self.construct(name, {})
 
+    def function(self, name: str) -> ca.Function:
+        """This callback as a Function with nlpsol's names (MX symbols around the call)."""
+        args = [ca.MX.sym(n, k) for n, k in zip(self._names_in, self._sizes_in, strict=True)]
+        out = self(*args)
+        outs = list(out) if isinstance(out, (list, tuple)) else [out]
+        return ca.Function(name, args, outs, list(self._names_in), list(self._names_out))
+
     def get_n_in(self) -> int:
-        return 4
+        return len(self._names_in)
 
     def get_n_out(self) -> int:
-        return 1
+        return len(self._names_out)
 
     def get_name_in(self, i: int) -> str:
-        return ("x", "p", "lam_f", "lam_g")[i]
+        return self._names_in[i]
 
     def get_name_out(self, i: int) -> str:
-        return "triu_hess_gamma_x_x"
+        return self._names_out[i]
 
     def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        o = self._owner
-        return ca.Sparsity.dense((o.nx, o.np_, 1, o.ng)[i], 1)
+        return ca.Sparsity.dense(self._sizes_in[i], 1)
 
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
-        return self._owner.sparsity
+        return self._sparsity_out[i]
 
     def has_eval_buffer(self) -> bool:
         return True
 
     def eval_buffer(self, arg: Any, res: Any) -> int:
-        x, p, lam_f, lam_g = (np.frombuffer(a, dtype=np.float64) for a in arg)
-        np.frombuffer(res[0], dtype=np.float64)[:] = self._owner.triu_nonzeros(x, p, lam_f, lam_g)
+        values = self._evaluate(*(np.frombuffer(a, dtype=np.float64) for a in arg))
+        for r, v in zip(res, values, strict=True):
+            np.frombuffer(r, dtype=np.float64)[:] = v
         return 0
 
 
 def _node_function(group: NodeGroup, coupled: tuple[int, ...]) -> ca.Function:
-    """The group's node derivative Function, compiled (cached on disk) unless $GAITLIB_COMPILE_NODES=0 or no C
-    compiler works; the virtual machine's otherwise (the same numbers, slower)."""
-    return _node_function_of(group, coupled, os.environ.get(COMPILE_ENV, "1") != "0")
+    """The group's node derivative Function (:meth:`NodeGroup.node_derivatives`), compiled (cached on disk) unless
+    $GAITLIB_COMPILE_NODES=0 or no C compiler works; the virtual machine's otherwise (the same numbers, slower)."""
+    return _node_function_of(group, coupled, "derivatives", os.environ.get(COMPILE_ENV, "1") != "0")
+
+
+def _node_jacobian_function(group: NodeGroup) -> ca.Function:
+    """z -> (o, do/dz) of the group's node Function (:meth:`NodeGroup.node_jacobian`), compiled likewise."""
+    return _node_function_of(group, (), "jacobian", os.environ.get(COMPILE_ENV, "1") != "0")
 
 
 @functools.lru_cache(maxsize=16)
-def _node_function_of(group: NodeGroup, coupled: tuple[int, ...], compile_nodes: bool) -> ca.Function:
-    fn = group.node_derivatives(coupled)  # seconds for the dynamics node: once per process
+def _node_function_of(group: NodeGroup, coupled: tuple[int, ...], kind: str, compile_nodes: bool) -> ca.Function:
+    if kind == "derivatives":
+        name, make, code = (f"{group.name}_node_derivatives", lambda: group.node_derivatives(coupled),
+                            inspect.getsource(NodeGroup.node_derivatives))
+    else:
+        name, make, code = (f"{group.name}_node_jacobian", group.node_jacobian,
+                            inspect.getsource(NodeGroup.node_jacobian))
     if compile_nodes:
-        try:
-            return compiled_function(fn)
+        try:  # keyed by the node Function and the code deriving it: a cached library loads without building make()
+            return compiled_function(name, f"{group.h.serialize()}|{coupled}|{code}", make)
         except GaitlibError as exc:
-            log.warning("node Function %s runs in CasADi's virtual machine (%s): the same numbers, slower", fn.name(),
-                        exc)
-    return fn
+            log.warning("node Function %s runs in CasADi's virtual machine (%s): the same numbers, slower", name, exc)
+    return make()

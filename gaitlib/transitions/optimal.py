@@ -349,11 +349,12 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     J2_plain, g_plain = graph.substitute([J2, cons_g.expr])
     # the exact Hessian by the chain rule through the nodes (~10x cheaper than CasADi's own on this NLP);
     # the MX graph (for jit) and the Gauss-Newton option keep CasADi's
-    hess = (graph.hessian(name, x, p, J2, cons_g.expr) if sym is ca.SX and options.hessian == "exact"
-            and not options.jit else None)
+    structured = sym is ca.SX and not options.jit
+    hess = graph.hessian(name, x, p, J2, cons_g.expr) if structured and options.hessian == "exact" else None
+    jac = graph.jacobian(name, x, p, cons_g.expr) if structured else None
     nlp = {"x": x, "p": p, "f": J2_plain, "g": g_plain}
     solver = ipopt_solver(name, nlp, options, mu_strategy="adaptive", hessian=hess.function if hess else None,
-                          **(WARM_IPOPT if warm else {}))
+                          jacobian=jac.function if jac else None, **(WARM_IPOPT if warm else {}))
     unpack = ca.Function("unpack_optimal", [x, p], [*unpack_out, J2_plain, z2_after])
     # the lifted dq+ that the impact map gives at x: iterated n - 1 times from any x it makes x consistent
     relift = ca.Function("relift_optimal", [x, p], [ca.vertcat(*lifted_residual) if lifted_residual
@@ -369,7 +370,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         lbx[L.profile_interior(k)], ubx[L.profile_interior(k)] = 0.01, 2.0
     lbx[L.lifted], ubx[L.lifted] = -DQ_BOX, DQ_BOX
     lbg, ubg, blocks = np.array(cons_g.lbg), np.array(cons_g.ubg), tuple(cons_g.blocks)
-    built = BuiltNLP(solver, unpack, lbg, ubg, lbx, ubx, time.perf_counter() - t0, blocks, keep=(hess,))
+    built = BuiltNLP(solver, unpack, lbg, ubg, lbx, ubx, time.perf_counter() - t0, blocks, keep=(hess, jac))
     log.info("built the optimal %d-step transition%s: %d variables, %d constraints in %.1f s", n,
              " (warm-start settings)" if warm else "", L.size, len(lbg), built.build_time)
     return built, relift

@@ -14,6 +14,12 @@ from gaitlib.optimization.structured import NodeGraph, NodeGroup
 REL = 1e-12  # of the Hessian's largest entry: both are exact, they differ by rounding only (~1e-15 measured)
 
 
+@pytest.fixture(autouse=True)
+def private_cache(monkeypatch, tmp_path):
+    """The toy node Functions are compiled here, not in (nor found in) this machine's cache."""
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+
+
 def _groups() -> tuple[NodeGroup, NodeGroup]:
     z = ca.SX.sym("z", 4)  # two varying inputs, two shared
     h = ca.vertcat(z[0] ** 2 * z[2] + ca.sin(z[1] * z[3]), ca.exp(0.3 * z[0]) * z[2] * z[3] + z[1] ** 3)
@@ -54,7 +60,6 @@ def _reference(graph, x, p, f, g):
 @pytest.mark.parametrize("compile_nodes", ["1", "0"])
 def test_structured_hessian_equals_casadi_hessian_at_random_points(monkeypatch, tmp_path, compile_nodes):
     monkeypatch.setenv(structured.COMPILE_ENV, compile_nodes)
-    monkeypatch.setenv(CACHE_ENV, str(tmp_path))  # compiled here, not found in this machine's cache
     graph, x, p, f, g = _toy_nlp()
     hess = graph.hessian("toy_nlp", x, p, f, g)
     compiled = sorted(path.name for path in (tmp_path / "nlp").glob("*.so")) if (tmp_path / "nlp").exists() else []
@@ -72,6 +77,28 @@ def test_structured_hessian_equals_casadi_hessian_at_random_points(monkeypatch, 
         assert np.abs(triu - np.triu(want)).max() <= REL * np.abs(want).max()
 
 
+@pytest.mark.parametrize("compile_nodes", ["1", "0"])
+def test_structured_jacobian_equals_casadi_jacobian_at_random_points(monkeypatch, compile_nodes):
+    monkeypatch.setenv(structured.COMPILE_ENV, compile_nodes)
+    graph, x, p, f, g = _toy_nlp()
+    jac = graph.jacobian("toy_nlp", x, p, g)
+    (g_plain,) = graph.substitute([g])
+    ref = ca.Function("ref", [x, p], [g_plain, ca.densify(ca.jacobian(g_plain, x))])
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        xv, pv = rng.normal(size=7), rng.normal(size=2)
+        g_want, J_want = (np.array(v) for v in ref(xv, pv))
+        g_got, J_got = jac.dense(xv, pv)
+        assert np.abs(g_got - g_want.ravel()).max() <= REL * np.abs(g_want).max()
+        assert np.abs(J_got - J_want).max() <= REL * np.abs(J_want).max()
+        # the nlpsol form: g and the Jacobian on the declared sparsity, through the Callback
+        g_cb, J_cb = jac.function(xv, pv)
+        assert np.abs(np.array(ca.densify(J_cb)) - J_want).max() <= REL * np.abs(J_want).max()
+        assert np.abs(np.array(g_cb) - g_want).max() <= REL * np.abs(g_want).max()
+    exact = np.array(ca.DM(ca.jacobian(g_plain, x).sparsity(), 1)) != 0
+    assert not exact[np.array(ca.DM(jac.sparsity, 1)) == 0].any()
+
+
 def test_declared_sparsity_holds_every_nonzero_of_the_hessian():
     graph, x, p, f, g = _toy_nlp()
     hess = graph.hessian("toy_nlp", x, p, f, g)
@@ -82,14 +109,14 @@ def test_declared_sparsity_holds_every_nonzero_of_the_hessian():
     assert not (np.array(ca.DM(exact, 1)) != 0)[~declared].any()
 
 
-def test_a_solve_with_the_structured_hessian_matches_casadis():
+def test_a_solve_with_the_structured_derivatives_matches_casadis():
     graph, x, p, f, g = _toy_nlp()
     f_plain, g_plain = graph.substitute([f, g])
     nlp = {"x": x, "p": p, "f": f_plain, "g": g_plain}
     opts = {"ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-10}, "print_time": False}
-    hess = graph.hessian("toy_nlp", x, p, f, g)
+    hess, jac = graph.hessian("toy_nlp", x, p, f, g), graph.jacobian("toy_nlp", x, p, g)
     own = ca.nlpsol("own", "ipopt", nlp, opts)
-    chained = ca.nlpsol("chained", "ipopt", nlp, {**opts, "hess_lag": hess.function})
+    chained = ca.nlpsol("chained", "ipopt", nlp, {**opts, "hess_lag": hess.function, "jac_g": jac.function})
     args = {"x0": np.full(7, 0.3), "p": [1.0, 0.2], "lbx": -2.0, "ubx": 2.0, "lbg": -1.0, "ubg": 1.0}
     a, b = own(**args), chained(**args)
     assert own.stats()["success"] and chained.stats()["success"]

@@ -236,9 +236,9 @@ HESSIAN_REL = 1e-12  # of the largest entry: the chain rule and CasADi's symboli
 
 
 @pytest.mark.slow
-def test_optimal_transition_hessian_equals_casadis_symbolic_hessian(planner):
-    """The solver's Hessian of the Lagrangian (the chain rule through the node Functions,
-    gaitlib.optimization.structured) against CasADi's Hessian of the same NLP (f, g as IPOPT sees them), at the
+def test_optimal_transition_derivatives_equal_casadis_symbolic_ones(planner):
+    """The solver's Hessian of the Lagrangian and constraint Jacobian (the chain rule through the node Functions,
+    gaitlib.optimization.structured) against CasADi's of the same NLP (f, g as IPOPT sees them), at the
     orbit start and at a point off it, with multipliers drawn at random; N = 2, so one impact joins two transition
     steps (the lifted dq+)."""
     problem = OptimalTransitionProblem(planner.params, planner.settings, steps=2)
@@ -251,7 +251,8 @@ def test_optimal_transition_hessian_equals_casadis_symbolic_hessian(planner):
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
     reference = ca.Function("reference", [xs, ps, lam_f, lam_g],
                             [ca.densify(ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), xs)[0]))])
-    hessian = built.solver.get_function("nlp_hess_l")
+    reference_jacobian = ca.Function("reference_jacobian", [xs, ps], [ca.densify(ca.jacobian(g, xs))])
+    hessian, jacobian = built.solver.get_function("nlp_hess_l"), built.solver.get_function("nlp_jac_g")
     rng = np.random.default_rng(3)
     x_orbit = problem.lift(problem.start_from_orbit(a), p)
     for x in (x_orbit, problem.lift(x_orbit + 0.01 * rng.normal(size=x_orbit.size), p)):
@@ -259,3 +260,6 @@ def test_optimal_transition_hessian_equals_casadis_symbolic_hessian(planner):
         want = np.array(reference(x, p, lf, lg))
         got = np.array(ca.densify(hessian(x, p, lf, lg)))
         assert np.abs(got - want).max() <= HESSIAN_REL * np.abs(want).max()
+        want_J = np.array(reference_jacobian(x, p))
+        got_J = np.array(ca.densify(jacobian(x, p)[1]))
+        assert np.abs(got_J - want_J).max() <= HESSIAN_REL * np.abs(want_J).max()
