@@ -513,13 +513,16 @@ class OptimalTransitionProblem:
         transition steps, e.g. u3, as they are) and from both end orbits.
 
         The best is the walkable plan (IPOPT converged, every constraint holds on the fine grid) of least
-        J2; if none is walkable, the least-J2 plan is returned with ``ok`` False and its violations named.
+        J2. If none is walkable, the least-J2 start is continued from its end point (:meth:`_restart`); if that is
+        not walkable either, the least-J2 plan is returned with ``ok`` False and its violations named.
         ``plan.status`` has one entry per start; ``report``, if given, receives one :class:`StartReport` each.
         """
         env = self._envelope(a, b, envelope)
         x0s = [(f"{p.method}{'/' + p.chain if p.chain else ''}", self.start_from_plan(p)) for p in starts]
         x0s += [("orbit_v1", self.start_from_orbit(a)), ("orbit_v2", self.start_from_orbit(b))]
-        return self._best([self._attempt(a, b, label, x0, env, report) for label, x0 in x0s])
+        ends: list[np.ndarray] = []
+        tried = [self._attempt(a, b, label, x0, env, report, end=ends) for label, x0 in x0s]
+        return self._best(self._restart(a, b, env, report, tried, ends))
 
     def solve_near(self, a: Gait, b: Gait, near: Sequence[tuple[Surface, SpeedProfile, float]], *,
                    before: Sequence[tuple[Surface, SpeedProfile, float]] | None = None,
@@ -539,7 +542,9 @@ class OptimalTransitionProblem:
         2. with ``before``: the secant predictor;
         3. ``near`` itself;
         4. ``near`` with the default settings;
-        5. both end orbits, as in :meth:`solve` (not with ``orbits=False``: the caller has its own fallback).
+        5. both end orbits, as in :meth:`solve` (not with ``orbits=False``: the caller has its own fallback);
+        6. if none of these ended walkable (and not with ``orbits=False``), the least-J2 one continued from its end
+           point with the warm-start settings (:meth:`_restart`).
 
         The best walkable plan of the starts tried is kept.
 
@@ -568,13 +573,13 @@ class OptimalTransitionProblem:
         if orbits:
             stages.append([("orbit_v1", self.start_from_orbit(a), False),
                            ("orbit_v2", self.start_from_orbit(b), False)])
-        return self._first_walkable(a, b, env, report, stages)
+        return self._first_walkable(a, b, env, report, stages, restart=orbits)
 
     def solve_from_orbits(self, a: Gait, b: Gait, *, envelope: Envelope | None = None,
                           report: list[StartReport] | None = None) -> TransitionPlan:
         """The optimal transition from both end orbits with IPOPT's warm-start settings :data:`WARM_IPOPT`; if
-        neither ends walkable, from both with the default settings (:meth:`solve`'s starts). The best walkable
-        plan of the starts tried is kept.
+        neither ends walkable, from both with the default settings (:meth:`solve`'s starts), then the least-J2 of
+        them continued (:meth:`_restart`). The best walkable plan of the starts tried is kept.
 
         Measured on the 30 pairs of neighbouring speeds of the default grid: 26 of the 27 warm starts measured
         ended walkable, in 52-157 iterations (about 5-18 s), at the J2 of the default starts or up to 2.2%
@@ -593,19 +598,38 @@ class OptimalTransitionProblem:
         return env
 
     def _first_walkable(self, a: Gait, b: Gait, env: Envelope, report: list[StartReport] | None,
-                        stages: list[list[tuple[str, np.ndarray, bool]]]) -> TransitionPlan:
-        """Run the stages of (label, x0, warm) starts in order until one has given a walkable plan; the best."""
+                        stages: list[list[tuple[str, np.ndarray, bool]]], restart: bool = True) -> TransitionPlan:
+        """Run the stages of (label, x0, warm) starts in order until one has given a walkable plan; the best.
+
+        If none has (and ``restart``), the least-J2 start is solved once more from where it stopped, with IPOPT's
+        warm-start settings (:meth:`_restart`)."""
         tried: list[tuple[str, TransitionPlan]] = []
+        ends: list[np.ndarray] = []
         for stage in stages:
-            tried += [self._attempt(a, b, label, x0, env, report, warm=warm) for label, x0, warm in stage]
+            tried += [self._attempt(a, b, label, x0, env, report, warm=warm, end=ends) for label, x0, warm in stage]
             if any(p.ok for _, p in tried):
                 break
-        return self._best(tried)
+        return self._best(self._restart(a, b, env, report, tried, ends) if restart else tried)
+
+    def _restart(self, a: Gait, b: Gait, env: Envelope, report: list[StartReport] | None,
+                 tried: list[tuple[str, TransitionPlan]], ends: list[np.ndarray]) -> list[tuple[str, TransitionPlan]]:
+        """``tried`` and, if none of its plans is walkable, one more: the least-J2 start continued from its end point
+        with the warm-start settings. A start that stops at the iteration cap is often a few steps from a walkable
+        optimum that its IPOPT run was crawling towards: in a rebuild of the default grid, 0.26 -> 0.29 stopped at
+        the cap from all five starts (J2 0.8828, invariance violated by 1.3e-5 at two impacts) and, continued from
+        the secant start's end point, converged in 50 iterations to a walkable 0.8776."""
+        if not tried or any(p.ok for _, p in tried):
+            return tried
+        k = min(range(len(tried)), key=lambda i: tried[i][1].J2)
+        return tried + [self._attempt(a, b, f"{tried[k][0]} (restarted)", ends[k], env, report, warm=True)]
 
     def _attempt(self, a: Gait, b: Gait, label: str, x0: np.ndarray, env: Envelope,
-                 report: list[StartReport] | None, *, warm: bool = False) -> tuple[str, TransitionPlan]:
-        """One start: solve, re-run and judge; logged and reported."""
+                 report: list[StartReport] | None, *, warm: bool = False,
+                 end: list[np.ndarray] | None = None) -> tuple[str, TransitionPlan]:
+        """One start: solve, re-run and judge; logged and reported; its end point appended to ``end`` if given."""
         x, stats, wall = self.solve_from(a, b, x0, env, warm=warm)
+        if end is not None:
+            end.append(x)
         status = str(stats.get("return_status", "unknown"))
         plan = self.plan(a, b, x, env, status)
         log.info("optimal %.3f -> %.3f from %s: %s in %d iterations, %.2f s, J2 = %.5f%s", a.speed, b.speed,

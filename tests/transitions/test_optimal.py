@@ -7,6 +7,8 @@ from the u3 chain (IPOPT, tens of seconds per row: slow).
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -18,7 +20,13 @@ from gaitlib.hzd.reduced import dz2
 from gaitlib.hzd.surface import pz_functions, reset_map
 from gaitlib.library import open_default_library
 from gaitlib.planner import Planner
-from gaitlib.transitions.optimal import ZMP_MARGIN, Envelope, OptimalLayout, OptimalTransitionProblem
+from gaitlib.transitions.optimal import (
+    OPTIMAL_OPTIONS,
+    ZMP_MARGIN,
+    Envelope,
+    OptimalLayout,
+    OptimalTransitionProblem,
+)
 from gaitlib.transitions.plans import TransitionPlan
 
 N = 3
@@ -263,3 +271,29 @@ def test_optimal_transition_derivatives_equal_casadis_symbolic_ones(planner):
         want_J = np.array(reference_jacobian(x, p))
         got_J = np.array(ca.densify(jacobian(x, p)[1]))
         assert np.abs(got_J - want_J).max() <= HESSIAN_REL * np.abs(want_J).max()
+
+
+def test_a_start_stopped_at_the_iteration_cap_is_continued_from_where_it_stopped(planner, monkeypatch):
+    """When no start ends walkable, the least-J2 one is solved once more from its end point, with the warm-start
+    settings (every start capped at 5 iterations here, so none converges)."""
+    options = dataclasses.replace(OPTIMAL_OPTIONS, max_iter=5)
+    problem = OptimalTransitionProblem(planner.params, planner.settings, options, steps=1)
+    a, b = planner.library.gait(0.20), planner.library.gait(0.22)
+    runs = []  # (x0, x, warm) of every IPOPT run, in order
+    solve_from = problem.solve_from
+
+    def recording(a_, b_, x0, env, *, warm=False):
+        x, stats, wall = solve_from(a_, b_, x0, env, warm=warm)
+        runs.append((np.array(x0), x, warm))
+        return x, stats, wall
+
+    monkeypatch.setattr(problem, "solve_from", recording)
+    report = []
+    plan = problem.solve_from_orbits(a, b, envelope=Envelope(*ENVELOPE), report=report)
+    starts, restart = report[:-1], report[-1]
+    assert len(starts) == 4 and not any(r.ok for r in starts)  # warm and default settings from both orbits
+    k = min(range(4), key=lambda i: starts[i].J2)
+    assert restart.label == f"{starts[k].label} (restarted)"
+    np.testing.assert_array_equal(runs[-1][0], runs[k][1])  # from where the least-J2 start stopped
+    assert runs[-1][2]  # with the warm-start settings
+    assert plan.J2 == min(r.J2 for r in report)  # none walkable: the least J2 of all five, restart included
