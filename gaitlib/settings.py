@@ -154,8 +154,9 @@ class SolverOptions(_Data):
             cached on disk, then loaded in milliseconds; each IPOPT iteration of (26) about 2x faster than the
             SX graph in CasADi's virtual machine, the same optimum. Made for (26): the SX problems (29), (30)
             ignore it. The optimal transition's MX graph compiles too (86 MB of C for N = 3: 14 min here, once),
-            but gains only 1.3x per iteration over its SX graph (Hessian 44 vs 64 ms; same iterations, same
-            optima), so it stays on SX by default.
+            but gained only 1.3x per iteration over its SX graph with CasADi's derivatives (Hessian 44 vs 64 ms),
+            and the SX graph's derivatives by the chain rule (:mod:`gaitlib.optimization.structured`, the default
+            with ``jit=False``) are several times faster than either.
     """
 
     tol: float = 1e-8

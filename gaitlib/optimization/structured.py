@@ -1,4 +1,5 @@
-"""The exact Hessian of an NLP's Lagrangian by the chain rule through its node Functions.
+"""The exact Hessian of an NLP's Lagrangian, and its constraint Jacobian, by the chain rule through its node
+Functions.
 
 The optimal transition evaluates the same two Functions at hundreds of nodes: the torques (17) and path margins
 at the Chebyshev nodes of every step (33 inputs: z1, z2, dz2, alpha, z1+, z1-), and the swing-foot clearance at
@@ -22,6 +23,13 @@ Psi's Hessian is a cheap SX Function (the node Functions are not in it); the pro
 A node's inputs are split into the ``dv`` that vary from node to node (z1, z2, dz2) and the shared ones that are
 the same expressions at every node of a block (one step's alpha, z1+, z1-): J_n^T H_n J_n is then summed with
 the shared Jacobian factored out, so that the sum costs about as much as one node per block.
+
+The constraint Jacobian is the first-order rule, dg/dx = dg~/dx + dg~/dO D(z) dY/dx, with D the node Functions'
+Jacobians from a second compiled Function per kind of node (:class:`StructuredJacobian`).
+
+Measured on the N = 3 optimal transition (an AMD EPYC): the Hessian about 8 ms per evaluation instead of 113 ms,
+the Jacobian about 3 ms instead of 18 ms; the solver builds in about 10 s instead of 25-40 s (CasADi no longer
+differentiates the inlined NLP).
 """
 
 from __future__ import annotations
