@@ -50,7 +50,7 @@ import scipy.sparse
 from ..errors import GaitlibError, InvalidInputError
 from .compiled import compiled_function
 
-__all__ = ["COMPILE_ENV", "NodeGroup", "NodeGraph", "StructuredHessian"]
+__all__ = ["COMPILE_ENV", "NodeGroup", "NodeGraph", "StructuredHessian", "StructuredJacobian"]
 
 log = logging.getLogger(__name__)
 

@@ -8,7 +8,7 @@ import pytest
 
 from gaitlib.errors import GaitlibError, InvalidInputError
 from gaitlib.optimization import structured
-from gaitlib.optimization.compiled import CACHE_ENV
+from gaitlib.optimization.compiled import CACHE_ENV, compiled_function
 from gaitlib.optimization.structured import NodeGraph, NodeGroup
 
 REL = 1e-12  # of the Hessian's largest entry: both are exact, they differ by rounding only (~1e-15 measured)
@@ -139,3 +139,31 @@ def test_inputs_of_the_wrong_size_are_refused():
     x = ca.SX.sym("x", 3)
     with pytest.raises(InvalidInputError, match="1 varying and 3 shared inputs, the Function takes 2 and 2"):
         graph.evaluate(toy, ca.repmat(x[0], 1, 4), ca.vertcat(x[1], x[2], x[0]))
+
+
+def test_a_cached_node_library_is_loaded_without_building_its_function():
+    z = ca.SX.sym("z", 2)
+    built = []
+
+    def make():
+        built.append(1)
+        return ca.Function("cached_node", [z], [ca.sin(z[0]) * z[1]])
+
+    first = compiled_function("cached_node", "key-1", make)
+    again = compiled_function("cached_node", "key-1", make)
+    assert len(built) == 1  # compiled once, then found by its key
+    assert float(first([0.3, 2.0])) == float(again([0.3, 2.0])) == pytest.approx(np.sin(0.3) * 2.0, rel=1e-15)
+    compiled_function("cached_node", "key-2", make)  # another key (another node Function or code): built again
+    assert len(built) == 2
+
+
+def test_without_a_c_compiler_the_node_functions_run_in_the_virtual_machine(monkeypatch, caplog):
+    monkeypatch.setenv("CC", "no-such-compiler-here")
+    graph, x, p, f, g = _toy_nlp()
+    with caplog.at_level("WARNING", logger="gaitlib.optimization.structured"):
+        hess = graph.hessian("toy_nlp_vm", x, p, f, g)
+    assert "virtual machine" in caplog.text and "no-such-compiler-here" in caplog.text
+    ref = _reference(graph, x, p, f, g)
+    xv, pv, lg = np.full(7, 0.4), np.array([0.5, -0.2]), np.linspace(-1.0, 1.0, g.numel())
+    want = np.array(ref(xv, pv, 1.0, lg))
+    assert np.abs(hess.dense(xv, pv, 1.0, lg) - want).max() <= REL * np.abs(want).max()
