@@ -258,9 +258,25 @@ def version_copy(tmp_path: Path) -> Path:
 
 
 # ------------------------------------------------------------------------------------------ round trips
-@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+ROUND_TRIP = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large]}
+
+
+@settings(max_examples=6, **ROUND_TRIP)
 @given(contents=library_contents())
 def test_every_entry_type_round_trips_exactly(contents: Any) -> None:
+    assert_round_trip(contents)
+
+
+@pytest.mark.slow
+@settings(max_examples=30, **ROUND_TRIP)
+@given(contents=library_contents())
+def test_every_entry_type_round_trips_exactly_over_many_libraries(contents: Any) -> None:
+    """The round trip on more drawn libraries (about 1.3 s each: the full suite's share)."""
+    assert_round_trip(contents)
+
+
+def assert_round_trip(contents: Any) -> None:
+    """Write the drawn records as a version, open it, and check every field as stored and through the reader."""
     spec, gaits, connections, same, optimal = contents
     with tempfile.TemporaryDirectory() as tmp:
         directory = write_version(Path(tmp) / "v", spec, gaits, connections, same, optimal)
