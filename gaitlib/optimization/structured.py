@@ -444,15 +444,12 @@ def _node_jacobian_function(group: NodeGroup) -> ca.Function:
 
 @functools.lru_cache(maxsize=16)
 def _node_function_of(group: NodeGroup, coupled: tuple[int, ...], kind: str, compile_nodes: bool) -> ca.Function:
-    if kind == "derivatives":
-        name, make, code = (f"{group.name}_node_derivatives", lambda: group.node_derivatives(coupled),
-                            inspect.getsource(NodeGroup.node_derivatives))
-    else:
-        name, make, code = (f"{group.name}_node_jacobian", group.node_jacobian,
-                            inspect.getsource(NodeGroup.node_jacobian))
+    method: Any = NodeGroup.node_derivatives if kind == "derivatives" else NodeGroup.node_jacobian
+    name = f"{group.name}_node_{kind}"
+    make: Any = (lambda: group.node_derivatives(coupled)) if kind == "derivatives" else group.node_jacobian
     if compile_nodes:
         try:  # keyed by the node Function and the code deriving it: a cached library loads without building make()
-            return compiled_function(name, f"{group.h.serialize()}|{coupled}|{code}", make)
-        except GaitlibError as exc:
+            return compiled_function(name, f"{group.h.serialize()}|{coupled}|{inspect.getsource(method)}", make)
+        except (GaitlibError, OSError, RuntimeError) as exc:  # no compiler, an unwritable cache, a library not loaded
             log.warning("node Function %s runs in CasADi's virtual machine (%s): the same numbers, slower", name, exc)
     return make()

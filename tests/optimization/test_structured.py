@@ -167,3 +167,17 @@ def test_without_a_c_compiler_the_node_functions_run_in_the_virtual_machine(monk
     xv, pv, lg = np.full(7, 0.4), np.array([0.5, -0.2]), np.linspace(-1.0, 1.0, g.numel())
     want = np.array(ref(xv, pv, 1.0, lg))
     assert np.abs(hess.dense(xv, pv, 1.0, lg) - want).max() <= REL * np.abs(want).max()
+
+
+def test_an_unwritable_cache_leaves_the_node_functions_in_the_virtual_machine(monkeypatch, tmp_path, caplog):
+    blocked = tmp_path / "file"
+    blocked.write_text("not a directory")
+    monkeypatch.setenv(CACHE_ENV, str(blocked))  # the cache would be a folder under a file: cannot be created
+    graph, x, p, f, g = _toy_nlp()
+    with caplog.at_level("WARNING", logger="gaitlib.optimization.structured"):
+        hess = graph.hessian("toy_nlp_unwritable", x, p, f, g)
+    assert "virtual machine" in caplog.text
+    ref = _reference(graph, x, p, f, g)
+    xv, pv, lg = np.full(7, -0.3), np.array([0.7, 0.1]), np.linspace(1.0, -1.0, g.numel())
+    want = np.array(ref(xv, pv, 0.5, lg))
+    assert np.abs(hess.dense(xv, pv, 0.5, lg) - want).max() <= REL * np.abs(want).max()
