@@ -116,7 +116,8 @@ class _Block:
 @dataclass
 class NodeGraph:
     """The node blocks of an NLP while it is built: the NLP's expressions see each block's outputs as symbols
-    (:meth:`evaluate`); :meth:`substitute` gives the plain expressions, :meth:`hessian` the structured Hessian."""
+    (:meth:`evaluate`); :meth:`substitute` gives the plain expressions, :meth:`hessian` and :meth:`jacobian` the
+    structured derivatives."""
 
     sym: Any = ca.SX
     blocks: list[_Block] = field(default_factory=list)
