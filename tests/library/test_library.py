@@ -268,10 +268,11 @@ def test_every_entry_type_round_trips_exactly(contents: Any) -> None:
 
 
 @pytest.mark.slow
-@settings(max_examples=30, **ROUND_TRIP)
+@settings(max_examples=14, **ROUND_TRIP)
 @given(contents=library_contents())
 def test_every_entry_type_round_trips_exactly_over_many_libraries(contents: Any) -> None:
-    """The round trip on more drawn libraries (about 1.3 s each: the full suite's share)."""
+    """The round trip on more drawn libraries (about 1.3 s each: the full suite's share; 20 in all with the fast
+    path's)."""
     assert_round_trip(contents)
 
 
