@@ -93,15 +93,23 @@ def _locked(path: Path) -> Iterator[None]:
 
 def _compile(solver: ca.Function, name: str, target: Path) -> None:
     """Generate the C of ``solver``'s NLP functions and compile it to ``target``, atomically."""
+    # the oracle "nlp" and the derivatives IPOPT calls (nlp_grad_f, nlp_jac_g, nlp_hess_l, ...)
+    _compile_functions([solver.oracle(), *(solver.get_function(n) for n in solver.get_function())], name, target,
+                       "once per machine: minutes; 23 MB took 2 min, 86 MB 14 min on 2 idle cores")
+
+
+def _compile_functions(functions: list[ca.Function], name: str, target: Path, note: str = "") -> None:
+    """Generate the C of ``functions`` as one file and compile it to the shared library ``target``: written under a
+    temporary name beside it and renamed into place, so that a reader never loads a half-written library."""
     cc = c_compiler()
     with tempfile.TemporaryDirectory(dir=target.parent, prefix=f".{name}-") as tmp:
         t0 = time.perf_counter()
         cg = ca.CodeGenerator(f"{name}.c")
-        for fn in (solver.oracle(), *(solver.get_function(n) for n in solver.get_function())):
-            cg.add(fn)  # the oracle "nlp" and the derivatives IPOPT calls (nlp_grad_f, nlp_jac_g, nlp_hess_l, ...)
+        for fn in functions:
+            cg.add(fn)
         source = Path(cg.generate(tmp + os.sep))
-        log.info("compiling %s (%.1f MB of C, once per machine: minutes; 23 MB took 2 min, 86 MB 14 min on 2 idle "
-                 "cores) into %s", name, source.stat().st_size / 1e6, target.parent)
+        log.info("compiling %s (%.1f MB of C%s) into %s", name, source.stat().st_size / 1e6,
+                 f", {note}" if note else "", target.parent)
         partial = Path(tmp) / target.name
         run = subprocess.run([cc, *COMPILE_FLAGS, str(source), "-o", str(partial)], capture_output=True, text=True)
         if run.returncode != 0:
@@ -164,18 +172,5 @@ def compiled_function(name: str, key: str, make: Callable[[], ca.Function]) -> c
                 fn = make()
                 if fn.name() != name:
                     raise InvalidInputError(f"compiled_function: make() built {fn.name()!r}, expected {name!r}")
-                with tempfile.TemporaryDirectory(dir=folder, prefix=f".{name}-") as tmp:
-                    t0 = time.perf_counter()
-                    cg = ca.CodeGenerator(f"{name}.c")
-                    cg.add(fn)
-                    source = Path(cg.generate(tmp + os.sep))
-                    partial = Path(tmp) / target.name
-                    run = subprocess.run([cc, *COMPILE_FLAGS, str(source), "-o", str(partial)], capture_output=True,
-                                         text=True)
-                    if run.returncode != 0:
-                        raise SolverFailedError(f"compiling {name} with {cc} failed: {run.stderr.strip()[-2000:]}",
-                                                status=f"compiler exit {run.returncode}")
-                    os.replace(partial, target)
-                    log.info("compiled %s (%.1f MB of C) in %.1f s into %s", name, source.stat().st_size / 1e6,
-                             time.perf_counter() - t0, folder)
+                _compile_functions([fn], name, target)
     return ca.external(name, str(target))
