@@ -132,24 +132,21 @@ def summarise_library(path: str) -> None:
     if not lib.spec.optimal:
         raise SystemExit(f"{path}: the library stores no optimal transitions (built without --optimal)")
     planner = Planner(lib)
-    by_start: dict[str, list[tuple[float, int]]] = {"continued, quadratic predictor": [],
-                                                    "continued, secant predictor": [], "continued": [],
-                                                    "continued, default settings": [],
-                                                    "continued, then end orbits": [],
-                                                    "end orbits (neighbours)": []}
+    by_start: dict[str, list[tuple[float, int]]] = {}
     walls, failed = [], []
     for v1, v2 in lib.spec.optimal_pairs():
         _, info = lib.optimal_steps(v1, v2)
-        near = lib.spec.optimal_near((v1, v2))
-        if near is None:
-            kind = "end orbits (neighbours)"
+        if not lib.spec.optimal_starts((v1, v2)):
+            kind = "end orbits (grid's end pairs)"
         elif info["start"].startswith("near"):
             kind = ("continued, default settings" if info["start"].endswith("(default settings)")
                     else "continued, secant predictor" if info["start"].endswith("(secant)")
                     else "continued, quadratic predictor" if info["start"].endswith("(quadratic)") else "continued")
         else:
             kind = "continued, then end orbits"
-        by_start[kind].append((info["solve_time"], info["iterations"]))
+        if abs(lib.speeds.index(v1) - lib.speeds.index(v2)) == 1 and not kind.startswith("end orbits ("):
+            kind = "neighbours " + kind
+        by_start.setdefault(kind, []).append((info["solve_time"], info["iterations"]))
         walls.append(info["solve_time"])
         if not info["ok"]:
             failed.append((v1, v2, info["status"]))
@@ -157,14 +154,14 @@ def summarise_library(path: str) -> None:
     print(f"{path}: {len(lib.speeds)} speeds, N = {lib.spec.steps}, envelope {lib.spec.envelope}, {n} optimal "
           f"entries, {n - len(failed)} walkable")
     print()
-    print(f"{'how the pair was solved':>28} {'pairs':>6} {'median wall [s]':>16} {'median iterations':>18} "
+    print(f"{'how the pair was solved':>40} {'pairs':>6} {'median wall [s]':>16} {'median iterations':>18} "
           f"{'total wall [s]':>15}")
     for kind, rows in by_start.items():
         if rows:
-            print(f"{kind:>28} {len(rows):6d} {statistics.median(w for w, _ in rows):16.2f} "
+            print(f"{kind:>40} {len(rows):6d} {statistics.median(w for w, _ in rows):16.2f} "
                   f"{statistics.median(i for _, i in rows):18.0f} {sum(w for w, _ in rows):15.0f}")
     med = statistics.median(walls)
-    print(f"{'all':>28} {n:6d} {med:16.2f} {'':>18} {sum(walls):15.0f}")
+    print(f"{'all':>40} {n:6d} {med:16.2f} {'':>18} {sum(walls):15.0f}")
     print(f"median per pair: {med:.2f} s (target {TARGET:.0f} s: {'met' if med <= TARGET else 'missed'})")
     for v1, v2, status in failed:
         print(f"not walkable: {v1:.2f} -> {v2:.2f} ({status})")
@@ -204,11 +201,13 @@ def continuation(path: str | None, quadratic: bool = False) -> None:
           f"{'ok':>4}")
     walls, iters = [], []
     for v1, v2 in TABLE1_ROWS:
-        near = spec.optimal_near((v1, v2))
-        if near is None:
+        line = spec.optimal_starts((v1, v2))
+        if not line:
             continue
-        before = spec.optimal_near(near)
-        before2 = spec.optimal_near(before) if before and quadratic else None
+        near, before = line[0], line[1] if len(line) > 1 else None
+        # the quadratic predictor's third point: the next pair back on the same line (v1 fixed), if there is one
+        further = spec.optimal_starts(before) if before and quadratic else ()
+        before2 = further[0] if further and further[0][0] == v1 and before[0] == v1 else None
         steps = [optimal_transition_steps(optimal_record(lib.stored_plan("optimal", *k))) if k else None
                  for k in (near, before, before2)]
         report: list[StartReport] = []

@@ -52,7 +52,7 @@ class SerialExecutor:
     def __init__(self, interruption: Interruption | None = None) -> None:
         self.description = "serial, in-process (1 worker)"
         self.interruption = interruption or Interruption()
-        self._queue: list[tuple[int, int, Task, dict[str, Any]]] = []
+        self._queue: list[tuple[float, int, Task, dict[str, Any]]] = []
         self._seq = itertools.count()
 
     def __enter__(self) -> SerialExecutor:
@@ -62,7 +62,7 @@ class SerialExecutor:
         self._queue.clear()
 
     def submit(self, task: Task, spec: dict[str, Any]) -> None:
-        heapq.heappush(self._queue, (-priority(task.kind), next(self._seq), task, spec))
+        heapq.heappush(self._queue, (-priority(task), next(self._seq), task, spec))
 
     def pending(self) -> int:
         return len(self._queue)
@@ -74,6 +74,28 @@ class SerialExecutor:
                 return task, solve_entry(task.kind, spec, task.args), None
         except Exception as exc:  # an internal fault of one entry: reported by the job, the others go on
             return task, None, exc
+
+
+PRE_SPAWN_ENVIRON = "distributed.nanny.pre-spawn-environ"
+#: Environment variables of Dask's default pre-spawn environment that the job's workers do not get
+GLIBC_MALLOC_ENV = ("MALLOC_TRIM_THRESHOLD_",)
+
+
+def _pre_spawn_environ() -> dict[str, Any]:
+    """Dask's pre-spawn environment for the workers of a LocalCluster, without ``MALLOC_TRIM_THRESHOLD_``.
+
+    Dask sets it to 64 KiB so that a worker returns freed memory to the system at once. Setting it also stops
+    glibc from adapting its mmap threshold, so every allocation above 128 KiB (MUMPS's work space at each
+    factorisation, the derivatives' arrays) is mapped afresh and faulted in page by page: in a build of the
+    default grid, 54 million page faults and 195 s of the workers' time in the kernel. The workers keep glibc's
+    defaults instead (their memory is the solvers' and stays bounded, see docs/service.md). A value the user
+    exports is kept: the workers inherit this process's environment."""
+    import dask
+
+    environ = dict(dask.config.get(PRE_SPAWN_ENVIRON, default={}) or {})
+    for name in GLIBC_MALLOC_ENV:
+        environ.pop(name, None)
+    return environ
 
 
 class DaskExecutor:
@@ -98,13 +120,15 @@ class DaskExecutor:
         self._run_id = uuid.uuid4().hex[:8]  # task keys of two jobs sharing a scheduler never collide
 
     def __enter__(self) -> DaskExecutor:
+        import dask
         from distributed import Client, LocalCluster, as_completed
 
         try:
             if self.scheduler is None:
-                cluster = self._stack.enter_context(LocalCluster(
-                    n_workers=self.n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                    env=dict(SINGLE_THREAD_ENV)))
+                with dask.config.set({PRE_SPAWN_ENVIRON: _pre_spawn_environ()}):
+                    cluster = self._stack.enter_context(LocalCluster(
+                        n_workers=self.n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                        env=dict(SINGLE_THREAD_ENV)))
                 self._client = self._stack.enter_context(Client(cluster))
             else:
                 try:
@@ -140,7 +164,7 @@ class DaskExecutor:
 
     def submit(self, task: Task, spec: dict[str, Any]) -> None:
         fut = self._client.submit(solve_entry, task.kind, spec, task.args, key=f"{task.name}-{self._run_id}",
-                                  priority=priority(task.kind), pure=False)
+                                  priority=priority(task), pure=False)
         self._futures[fut.key] = (fut, task)
         self._completed.add(fut)
 

@@ -8,10 +8,11 @@ The job holds no math. Each entry is one call of :mod:`gaitlib.library.build` on
 3. (29) for every pair of :meth:`LibrarySpec.same_surface_pairs` if the gait at v_f was found:
    ``solve_same_surface_entry(spec, gait(v_f), v1, v2)``;
 4. if the spec asks for them, the optimal transition for every pair of :meth:`LibrarySpec.optimal_pairs`
-   whose two gaits were found: ``solve_optimal_entry(spec, gait(v1), gait(v2), near, before)``, where ``near`` is
-   the walkable record of the pair it continues from (:meth:`LibrarySpec.optimal_near`), submitted once that pair
-   is settled (None for neighbouring speeds, or if that pair was skipped, failed or is not walkable), and
-   ``before`` is the walkable record of near's own near pair (the secant predictor's second point), if any.
+   whose two gaits were found: ``solve_optimal_entry(spec, gait(v1), gait(v2), near, before)``, where ``near``
+   and ``before`` are the walkable records of the pairs it continues from (:meth:`LibrarySpec.optimal_starts`,
+   nearest first; the secant predictor through the two), submitted once those pairs are settled (none for the
+   two pairs at the grid's ends that have no start pair; fewer if a start pair was skipped, failed or is not
+   walkable). Among the optimal tasks, those with the longer chains of pairs waiting on them run first.
 
 The phases are dependencies, not barriers: a connection is submitted as soon as its two gaits are known
 and the same-surface entries as soon as the v_f gait is, so no worker idles while a phase drains. Every
@@ -182,6 +183,42 @@ def _digest(*records: Mapping[str, Any]) -> str:
     return hashlib.sha256(json.dumps(list(records), sort_keys=True, allow_nan=True).encode()).hexdigest()
 
 
+def _critical_ranks(after: Mapping[Key, Sequence[Key]], starts: Mapping[Key, Sequence[Key]]) -> dict[Key, float]:
+    """Each optimal pair's order among the optimal tasks, in [0, 1): the longer the chain of pairs continued from
+    it (itself included), the sooner it runs, so that the neighbouring pairs, on which every line waits, are not
+    queued behind pairs that nothing waits for."""
+    length: dict[Key, int] = {}
+    for pair in reversed(_topological(starts)):  # every pair after the pairs continued from it
+        length[pair] = 1 + max((length[d] for d in after.get(pair, ())), default=0)
+    top = max(length.values(), default=1)
+    return {pair: (n - 1) / top for pair, n in length.items()}
+
+
+def _topological(starts: Mapping[Key, Sequence[Key]]) -> list[Key]:
+    """The pairs ordered so that each comes after its start pairs (JobError on a cycle)."""
+    order: list[Key] = []
+    state: dict[Key, int] = {}  # 1: on the path, 2: placed
+    for root in starts:
+        if state.get(root):
+            continue
+        state[root] = 1
+        stack = [(root, iter(starts.get(root, ())))]
+        while stack:
+            node, deps = stack[-1]
+            for dep in deps:
+                if state.get(dep) == 1:
+                    raise JobError(f"the optimal pairs' starts form a cycle through {_fmt(dep)}")
+                if not state.get(dep):
+                    state[dep] = 1
+                    stack.append((dep, iter(starts.get(dep, ()))))
+                    break
+            else:
+                stack.pop()
+                state[node] = 2
+                order.append(node)
+    return order
+
+
 def _ok(kind: str, record: Mapping[str, Any]) -> bool:
     if kind.startswith(VERDICTS):
         return bool(record["passed"])
@@ -297,18 +334,19 @@ class _Run:
         self.counts["connections"].total = len(conn)
         self.counts["same_surface"].total = len(self.spec.same_surface_pairs())
         self.optimal_by_speed: dict[float, list[Key]] = {v: [] for v in self.spec.speeds}
-        # continuation: each optimal pair but those of neighbouring speeds is solved from the optimum of the pair
-        # next to it (LibrarySpec.optimal_near), once that one is done
-        self.optimal_near: dict[Key, Key | None] = {}
+        # continuation: each optimal pair but two is solved from the optima of the pairs before it on its line
+        # (LibrarySpec.optimal_starts), once those are settled
+        self.optimal_starts: dict[Key, tuple[Key, ...]] = {}
         self.optimal_after: dict[Key, list[Key]] = {}
         self.optimal_running: set[Key] = set()  # submitted, no record yet
         for a, b in self.spec.optimal_pairs():
             self.optimal_by_speed[a].append((a, b))
             self.optimal_by_speed[b].append((a, b))
-            near = self.spec.optimal_near((a, b))
-            self.optimal_near[(a, b)] = near
-            if near is not None:
-                self.optimal_after.setdefault(near, []).append((a, b))
+            starts = self.spec.optimal_starts((a, b))
+            self.optimal_starts[(a, b)] = starts
+            for start in starts:
+                self.optimal_after.setdefault(start, []).append((a, b))
+        self.optimal_rank = _critical_ranks(self.optimal_after, self.optimal_starts)
         self.counts["optimal"].total = len(self.spec.optimal_pairs())
 
     # a record arrived (from staging or from a task): keep it, count it, unlock what depends on it
@@ -368,22 +406,19 @@ class _Run:
         a, b = (gaits.get((s,)) for s in pair)
         if a is None or b is None:
             return
-        near_key = self.optimal_near.get(pair)
-        # the walkable records of the pairs this one continues from, nearest first (near, then before for the
-        # secant predictor), as long as each is walkable: near's own near was settled before near was scheduled.
-        # Not before2 (the quadratic predictor): in a build of the default grid its pairs four or more apart took
-        # a median of 45 iterations against 33 with the secant (8,988 against 8,980 in all)
+        starts = self.optimal_starts.get(pair, ())
+        if any(k not in self.handled["optimal"] or k in self.optimal_running for k in starts):
+            return  # not all settled yet: this pair is scheduled when the last one is
+        # the walkable records of the start pairs, nearest first (near, then before for the secant predictor), as
+        # long as each is walkable. Not before2 (the quadratic predictor): in a build of the default grid its pairs
+        # four or more apart took a median of 45 iterations against 33 with the secant (8,988 against 8,980 in all)
         chain: list[dict[str, Any]] = []
-        key = near_key
-        if key is not None and (key not in self.handled["optimal"] or key in self.optimal_running):
-            return  # not settled yet: this pair is scheduled when it is
-        while key is not None and len(chain) < 2:
+        for key in starts:
             record = self._walkable_optimal(key)
             if record is None:
                 break
             chain.append(record)
-            key = self.optimal_near.get(key)
-        self._schedule(Task("optimal", pair, (a, b, *chain), _digest(a, b, *chain)))
+        self._schedule(Task("optimal", pair, (a, b, *chain), _digest(a, b, *chain), self.optimal_rank[pair]))
 
     def _walkable_optimal(self, key: Key) -> dict[str, Any] | None:
         """The optimal record of ``key`` if it is in and walkable, else None."""

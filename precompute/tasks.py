@@ -34,21 +34,24 @@ class Task:
         key: (v,), (v, v'), (v1, v2) or (v1, v2) [m/s].
         args: the arguments of :func:`solve_entry` after the spec.
         inputs: SHA-256 of the gait records the entry is solved from (None for gaits).
+        order: among the tasks of its kind, in [0, 1): higher runs first (:func:`priority`).
     """
 
     kind: str
     key: Key
     args: tuple[Any, ...]
     inputs: str | None
+    order: float = 0.0
 
     @property
     def name(self) -> str:
         return f"{self.kind}-" + "-".join(f"{v:.6f}" for v in self.key)
 
 
-def priority(kind: str) -> int:
-    """Higher runs first (replays come after every solve: they need the complete library)."""
-    return PRIORITY.get(kind, 0)
+def priority(task: Task) -> float:
+    """Higher runs first: by kind (replays come after every solve: they need the complete library), then by the
+    task's order within its kind."""
+    return PRIORITY.get(task.kind, 0) + task.order
 
 
 @functools.lru_cache(maxsize=4)

@@ -118,13 +118,13 @@ def solve_optimal_entry(spec: LibrarySpec, gait_a: dict[str, Any], gait_b: dict[
                         before2: dict[str, Any] | None = None) -> dict[str, Any]:
     """The optimal N = spec.steps transition from O(v1, alpha(v1)) to O(v2, alpha(v2)), in the envelope of the
     grid's range (the solvers are built once per process). Without ``near``, from both end orbits
-    (:meth:`OptimalTransitionProblem.solve_from_orbits`); with ``near``, the walkable optimal record of a
-    neighbouring pair (v1 -> the grid speed next to v2 towards v1), by continuation from its transition steps
-    (:meth:`OptimalTransitionProblem.solve_near`, which falls back to the default settings, then to both end
-    orbits, if that start does not end walkable). ``before``, the walkable record of near's own near pair, makes
-    the first start the secant predictor through the two (used only with ``near``); ``before2``, the walkable
-    record of before's own near pair, makes it the quadratic predictor through the three (used only with
-    ``before``; the job does not pass it: see
+    (:meth:`OptimalTransitionProblem.solve_from_orbits`); with ``near``, the walkable optimal record of the pair
+    next to it on its line (the first of :meth:`~gaitlib.library.format.LibrarySpec.optimal_starts`), by
+    continuation from its transition steps (:meth:`OptimalTransitionProblem.solve_near`, which falls back to the
+    default settings, then to both end orbits, if that start does not end walkable). ``before``, the walkable
+    record of the pair one grid step further back on the same line, makes the first start the secant predictor
+    through the two (used only with ``near``); ``before2``, the one after that, makes it the quadratic predictor
+    through the three (used only with ``before``; the job does not pass it: see
     :meth:`~gaitlib.transitions.optimal.OptimalTransitionProblem.solve_near`). A transition that no start makes
     walkable is recorded with ``ok`` False and its violations.
 

@@ -126,15 +126,30 @@ class LibrarySpec:
         """The ordered pairs whose optimal transition is stored: all of them if ``optimal``, else none."""
         return self.same_surface_pairs() if self.optimal else []
 
-    def optimal_near(self, pair: tuple[float, float]) -> tuple[float, float] | None:
-        """The ordered pair whose optimal transition starts the solve of ``pair``'s (continuation,
-        :func:`~gaitlib.library.build.solve_optimal_entry`): v1 -> the grid speed next to v2 towards v1, or None
-        for neighbouring speeds (solved from the end orbits)."""
+    def optimal_starts(self, pair: tuple[float, float]) -> tuple[tuple[float, float], ...]:
+        """The ordered pairs whose optimal transitions start the solve of ``pair`` (continuation,
+        :func:`~gaitlib.library.build.solve_optimal_entry`), nearest first: ``near`` and, where the grid has it,
+        ``before``, one grid step further back on the same line of pairs (the secant predictor through the two).
+
+        - v1 -> v2 at least two grid steps apart: along v2, v1 -> v2' and v1 -> v2'', v2' and v2'' the grid speeds
+          one and two steps from v2 towards v1 (v1 -> v2'' only if v2'' != v1).
+        - Neighbouring speeds: along v1, v1' -> v2 and v1'' -> v2, v1' and v1'' the grid speeds one and two steps
+          from v1 away from v2. The two pairs at the ends of the grid with no v1' (slowest -> next, fastest ->
+          next) have no start pair: they are solved from the end orbits; those with no v1'' from near alone.
+
+        Every start pair comes before ``pair`` in an order that solves each line outwards from the neighbouring
+        pairs, and the neighbouring pairs outwards from the grid's ends, so the dependencies have no cycle. Measured
+        on the 28 pairs of neighbouring speeds of the default grid that have a start pair: all walkable, a median of
+        38.5 iterations and 93 s in all, against 173 iterations and 390 s from the end orbits (README)."""
         v1, v2 = pair
-        i, j = self.speeds.index(v1), self.speeds.index(v2)
-        if abs(j - i) <= 1:
-            return None
-        return v1, self.speeds[j - 1 if j > i else j + 1]
+        S = self.speeds
+        i, j = S.index(v1), S.index(v2)
+        s = 1 if j > i else -1  # the direction from v1 to v2
+        if abs(j - i) >= 2:
+            line = [(v1, S[j - s])] + ([(v1, S[j - 2 * s])] if abs(j - i) >= 3 else [])
+        else:
+            line = [(S[k], v2) for k in (i - s, i - 2 * s) if 0 <= k < len(S)]
+        return tuple(line)
 
     @property
     def envelope(self) -> tuple[float, float]:

@@ -190,6 +190,10 @@ class BuildContext:
                         lbx=lbx, ubx=ubx, build_time=time.perf_counter() - self.t0, blocks=tuple(cons_g.blocks))
 
 
+#: MUMPS's work space above its own estimate [%] (:func:`ipopt_options`)
+MUMPS_MEM_PERCENT = 100
+
+
 class Problem:
     """Base of the problems (26) and (30): one robot, one set of settings, one set of solver options."""
 
@@ -201,12 +205,18 @@ class Problem:
 
 
 def ipopt_options(options: SolverOptions, **ipopt: Any) -> dict[str, Any]:
-    """nlpsol options for IPOPT from :class:`SolverOptions` (plus problem-specific IPOPT options)."""
+    """nlpsol options for IPOPT from :class:`SolverOptions` (plus problem-specific IPOPT options).
+
+    With MUMPS, its work space is the estimate plus 100% (IPOPT's default is plus 1000%): MUMPS allocates it at
+    every factorisation, and above glibc's mmap threshold each allocation came fresh from the kernel, page by
+    page (about 1,000 page faults an iteration of the optimal transition, 10% of its solve time in the kernel).
+    If the estimate is ever short, IPOPT enlarges the work space and factorises again."""
+    mumps = {"mumps_mem_percent": MUMPS_MEM_PERCENT} if options.linear_solver == "mumps" else {}
     return {
         "ipopt": {
             "tol": options.tol, "constr_viol_tol": options.constr_viol_tol, "max_iter": options.max_iter,
             "max_cpu_time": options.max_cpu_time, "linear_solver": options.linear_solver,
-            "print_level": options.print_level, "sb": "yes", **ipopt,
+            "print_level": options.print_level, "sb": "yes", **mumps, **ipopt,
         },
         "print_time": False,
     }

@@ -64,20 +64,35 @@ def test_spec_optimal_must_be_a_bool_and_round_trips() -> None:
     assert spec.envelope == (0.29, 0.30)
 
 
-def test_each_optimal_pair_continues_from_the_pair_next_to_it_towards_v1() -> None:
-    spec = LibrarySpec(speeds=(0.15, 0.16, 0.17, 0.18), v_f=0.18, optimal=True)
-    near = {pair: spec.optimal_near(pair) for pair in spec.optimal_pairs()}
-    assert near[(0.15, 0.16)] is None and near[(0.17, 0.16)] is None  # neighbours: from the end orbits
-    assert near[(0.15, 0.18)] == (0.15, 0.17) and near[(0.15, 0.17)] == (0.15, 0.16)
-    assert near[(0.18, 0.15)] == (0.18, 0.16) and near[(0.17, 0.15)] == (0.17, 0.16)
-    assert near[(0.16, 0.18)] == (0.16, 0.17)
-    # every chain of continuations ends at a pair of neighbouring speeds
-    for pair in near:
-        seen = 0
-        while near[pair] is not None:
-            pair, seen = near[pair], seen + 1  # type: ignore[assignment]
-            assert seen < len(spec.speeds)
-        assert abs(spec.speeds.index(pair[0]) - spec.speeds.index(pair[1])) == 1
+def test_each_optimal_pair_continues_from_the_pairs_before_it_on_its_line() -> None:
+    spec = LibrarySpec(speeds=(0.15, 0.16, 0.17, 0.18, 0.19), v_f=0.19, optimal=True)
+    starts = {pair: spec.optimal_starts(pair) for pair in spec.optimal_pairs()}
+    # along v2 towards v1: near, then before one step further back (not v1 itself)
+    assert starts[(0.15, 0.19)] == ((0.15, 0.18), (0.15, 0.17))
+    assert starts[(0.15, 0.18)] == ((0.15, 0.17), (0.15, 0.16))
+    assert starts[(0.15, 0.17)] == ((0.15, 0.16),)
+    assert starts[(0.19, 0.16)] == ((0.19, 0.17), (0.19, 0.18))
+    assert starts[(0.18, 0.16)] == ((0.18, 0.17),)
+    # neighbouring speeds: along v1 away from v2; the grid's two end pairs from the end orbits
+    assert starts[(0.17, 0.18)] == ((0.16, 0.18), (0.15, 0.18))
+    assert starts[(0.17, 0.16)] == ((0.18, 0.16), (0.19, 0.16))
+    assert starts[(0.16, 0.17)] == ((0.15, 0.17),)
+    assert starts[(0.18, 0.17)] == ((0.19, 0.17),)
+    assert starts[(0.15, 0.16)] == () and starts[(0.19, 0.18)] == ()
+    assert [p for p, s in starts.items() if not s] == [(0.15, 0.16), (0.19, 0.18)]
+    # each start pair is on the same line, one and two grid steps back: the secant's equal spacing
+    S = spec.speeds
+    for (v1, v2), line in starts.items():
+        for k, (w1, w2) in enumerate(line, start=1):
+            assert (w1 == v1) != (w2 == v2)
+            moved = (S.index(v2) - S.index(w2)) if w1 == v1 else (S.index(v1) - S.index(w1))
+            assert abs(moved) == k
+    # the dependencies have no cycle: every pair is reached from the two end pairs
+    done = {p for p, s in starts.items() if not s}
+    while len(done) < len(starts):
+        ready = {p for p, s in starts.items() if p not in done and set(s) <= done}
+        assert ready, sorted(set(starts) - done)
+        done |= ready
 
 
 @pytest.mark.slow
@@ -195,7 +210,7 @@ def test_best_weighs_the_stored_optimal_plan(library: OrbitLibrary) -> None:
         assert "optimal: J2=" in best.warnings[-1]
 
 
-# ------------------------------------------------------------------ continuation (LibrarySpec.optimal_near)
+# ---------------------------------------------------------------- continuation (LibrarySpec.optimal_starts)
 def _record(library: OrbitLibrary, v1: float, v2: float) -> dict[str, Any]:
     """The stored optimal entry v1 -> v2 as the record the job passes to the entry it continues into."""
     return optimal_record(library.stored_plan("optimal", v1, v2))
