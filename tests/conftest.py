@@ -59,7 +59,7 @@ def sweep_solutions() -> list[GaitSolution]:
 
 
 #: The library of :func:`optimal_library_path`: two grid speeds, N = 3, every ordered pair's optimal transition.
-OPTIMAL_LIBRARY_SPEC = LibrarySpec(speeds=(0.29, 0.30), max_jump=0.01, v_f=0.30, steps=3, optimal=True)
+OPTIMAL_LIBRARY_SPEC = LibrarySpec(speeds=(0.26, 0.27), max_jump=0.01, v_f=0.27, steps=3, optimal=True)
 
 
 @pytest.fixture(scope="session")

@@ -50,7 +50,7 @@ OPTIMAL_FIELDS = ["v1", "v2", "ok", "status", "start", "J2", "final_orbit_residu
                   "envelope", "alpha", "z1_plus", "z1_minus", "profile", "duration", "violations"]
 GRID = [0.15, 0.16, 0.2, 0.25, 0.28, 0.29, 0.3]  # [m/s] speeds the made-up libraries pick from
 SMALL_SPEEDS = (0.28, 0.29, 0.30)  # [m/s] the grid of the small made-up libraries
-REAL_SPEEDS = (0.29, 0.30)  # [m/s] the grid of the real solves: 2 gaits, 2 connections, 2 same-surface pairs
+REAL_SPEEDS = (0.26, 0.27)  # [m/s] the grid of the real solves: 2 gaits, 2 connections, 2 same-surface pairs
 
 
 # ------------------------------------------------------------------------------------------ made-up records
@@ -233,8 +233,8 @@ def made_up_library(directory: Path, spec: LibrarySpec) -> Path:
 # ------------------------------------------------------------------------------------------ real solves
 @pytest.fixture(scope="module")
 def solved() -> tuple[LibrarySpec, list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]]]:
-    """(26) at 0.29 and 0.30 m/s, (30) both ways between them, (29) on PZ_alpha(0.30): every kind of record."""
-    spec = LibrarySpec(REAL_SPEEDS, max_jump=0.01, v_f=0.30, steps=3)
+    """(26) at 0.26 and 0.27 m/s, (30) both ways between them, (29) on PZ_alpha(0.27): every kind of record."""
+    spec = LibrarySpec(REAL_SPEEDS, max_jump=0.01, v_f=0.27, steps=3)
     gaits = [solve_gait_entry(spec, v) for v in spec.speeds]
     by_speed = {g["speed"]: g for g in gaits}
     assert all(g["found"] for g in gaits), [(g["speed"], g["reason"]) for g in gaits]

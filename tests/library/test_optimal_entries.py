@@ -28,7 +28,7 @@ from gaitlib.library.reader import OrbitLibrary
 from gaitlib.planner import Planner, library_plans, method_support, solved_on_demand, stores_optimal
 from gaitlib.transitions.optimal import Envelope, OptimalTransitionProblem, StartReport
 
-SPEEDS = (0.29, 0.30)
+SPEEDS = (0.26, 0.27)
 N = 3
 RECOMPOSE_REL_TOL = 1e-12  # the stored steps re-run give the stored J2 (the same arithmetic)
 MEAN_SPEED_TOL = 1e-6  # [m/s] IPOPT's constraint tolerance on D_k - v T_k >= 0, over T_k ~ 0.5 s
@@ -56,12 +56,12 @@ def written_before(library: OrbitLibrary, tmp_path_factory: pytest.TempPathFacto
 
 def test_spec_optimal_must_be_a_bool_and_round_trips() -> None:
     with pytest.raises(InvalidInputError, match="optimal must be true or false, got 'yes'"):
-        LibrarySpec(speeds=SPEEDS, v_f=0.30, optimal="yes")  # type: ignore[arg-type]
-    spec = LibrarySpec(speeds=SPEEDS, v_f=0.30, optimal=True)
+        LibrarySpec(speeds=SPEEDS, v_f=0.27, optimal="yes")  # type: ignore[arg-type]
+    spec = LibrarySpec(speeds=SPEEDS, v_f=0.27, optimal=True)
     assert LibrarySpec.from_dict(spec.to_dict()) == spec
-    assert spec.optimal_pairs() == [(0.29, 0.30), (0.30, 0.29)]
-    assert LibrarySpec(speeds=SPEEDS, v_f=0.30).optimal_pairs() == []
-    assert spec.envelope == (0.29, 0.30)
+    assert spec.optimal_pairs() == [(0.26, 0.27), (0.27, 0.26)]
+    assert LibrarySpec(speeds=SPEEDS, v_f=0.27).optimal_pairs() == []
+    assert spec.envelope == (0.26, 0.27)
 
 
 def test_each_optimal_pair_continues_from_the_pairs_before_it_on_its_line() -> None:
@@ -103,13 +103,13 @@ def test_every_ordered_pair_is_stored_walkable_and_recomposes_to_its_stored_J2(l
         assert len(transition) == N
         assert info["ok"], info
         assert info["status"] == "Solve_Succeeded"
-        assert info["envelope"] == (0.29, 0.30)
+        assert info["envelope"] == (0.26, 0.27)
         assert info["violations"] == {}
         assert info["iterations"] > 0
         plan = reference.plan(v1, v2, steps=N, method="optimal")
         assert plan.ok
         assert plan.J2 == pytest.approx(info["J2"], rel=RECOMPOSE_REL_TOL)
-        assert plan.envelope == (0.29, 0.30)
+        assert plan.envelope == (0.26, 0.27)
         assert plan.chain == info["start"]
         for step, (surface, profile) in zip([s for s in plan.steps if s.role == "transition"], transition,
                                             strict=True):
@@ -178,23 +178,24 @@ def test_a_library_written_before_optimal_plans_were_stored_whole_re_runs_them(
 
 @pytest.mark.slow
 def test_policy_says_what_is_stored_and_what_is_solved_on_demand(library: OrbitLibrary) -> None:
-    assert stores_optimal(library, 0.29, 0.30, N, None)
-    assert stores_optimal(library, 0.29, 0.30, N, (0.29, 0.30))
-    assert not stores_optimal(library, 0.29, 0.30, N, (0.28, 0.30))  # another envelope: solved on demand
-    # the same envelope written another way (0.1 + 0.19 is 0.29000000000000004): a micrometre per second, as grid keys
-    assert stores_optimal(library, 0.29, 0.30, N, (0.1 + 0.19, 0.30))
-    assert Planner(library).request_envelope("optimal", [0.1 + 0.19, 0.3], 0.29, 0.30) == Envelope(0.29, 0.30)
-    assert not stores_optimal(library, 0.29, 0.30, N + 1, None)  # another N: solved on demand
-    assert not stores_optimal(library, 0.29, 0.29, N, None)  # v1 == v2 is not stored
-    assert not solved_on_demand(library, 0.29, 0.30, N, "optimal")
-    assert solved_on_demand(library, 0.29, 0.30, N + 1, "optimal")
-    assert not library.has_stored_plan("optimal", 0.29, 0.29)
+    assert stores_optimal(library, 0.26, 0.27, N, None)
+    assert stores_optimal(library, 0.26, 0.27, N, (0.26, 0.27))
+    assert not stores_optimal(library, 0.26, 0.27, N, (0.25, 0.27))  # another envelope: solved on demand
+    # the same envelope written another way (0.56 - 0.3 is 0.26000000000000006): a micrometre per second, as grid keys
+    assert 0.56 - 0.3 != 0.26
+    assert stores_optimal(library, 0.26, 0.27, N, (0.56 - 0.3, 0.27))
+    assert Planner(library).request_envelope("optimal", [0.56 - 0.3, 0.27], 0.26, 0.27) == Envelope(0.26, 0.27)
+    assert not stores_optimal(library, 0.26, 0.27, N + 1, None)  # another N: solved on demand
+    assert not stores_optimal(library, 0.26, 0.26, N, None)  # v1 == v2 is not stored
+    assert not solved_on_demand(library, 0.26, 0.27, N, "optimal")
+    assert solved_on_demand(library, 0.26, 0.27, N + 1, "optimal")
+    assert not library.has_stored_plan("optimal", 0.26, 0.26)
     support = {m.method: m for m in method_support(library, 10)}
     assert support["optimal"].library_speeds == SPEEDS
     assert support["optimal"].library_steps == (N,)
     assert "optimal" in support["best"].controller
-    with pytest.raises(EntryNotFoundError, match=r"no optimal transition 0.29 -> 0.29 m/s"):
-        library.optimal_steps(0.29, 0.29)
+    with pytest.raises(EntryNotFoundError, match=r"no optimal transition 0.26 -> 0.26 m/s"):
+        library.optimal_steps(0.26, 0.26)
 
 
 @pytest.mark.slow

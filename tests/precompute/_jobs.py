@@ -17,10 +17,10 @@ import zarr
 from gaitlib.errors import LibraryError
 from gaitlib.library.reader import OrbitLibrary
 
-# --- the small grid: 3 gaits, 4 connections (max jump 0.01 m/s), 6 same-surface pairs on v_f = 0.30; N = 2, so
-# that the equally spaced chain 0.28 -> 0.29 -> 0.30 exists (test_validate.py replays it) ---
-SPEEDS = (0.28, 0.29, 0.30)  # [m/s]
-GRID_ARGS = ["--speeds", "0.28,0.29,0.30", "--max-jump", "0.01", "--v-f", "0.30", "--steps", "2"]
+# --- the small grid: 3 gaits, 4 connections (max jump 0.01 m/s), 6 same-surface pairs on v_f = 0.27; N = 2, so
+# that the equally spaced chain 0.25 -> 0.26 -> 0.27 exists (test_validate.py replays it) ---
+SPEEDS = (0.25, 0.26, 0.27)  # [m/s]
+GRID_ARGS = ["--speeds", "0.25,0.26,0.27", "--max-jump", "0.01", "--v-f", "0.27", "--steps", "2"]
 COUNTS = {"gaits": 3, "connections": 4, "same_surface": 6, "optimal": 0}  # built without --optimal
 N_ENTRIES = sum(COUNTS.values())
 

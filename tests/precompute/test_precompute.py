@@ -73,7 +73,7 @@ def test_killed_job_resumes_to_the_same_library_reusing_its_staged_entries(tmp_p
 
 
 # the grid of the interrupt test (issue 11): 2 gaits, 2 connections, 2 same-surface pairs
-SMALL_GRID_ARGS = ["--speeds", "0.28:0.30:0.02", "--max-jump", "0.02", "--v-f", "0.30", "--steps", "3"]
+SMALL_GRID_ARGS = ["--speeds", "0.25:0.27:0.02", "--max-jump", "0.02", "--v-f", "0.27", "--steps", "3"]
 MID_SOLVE_DELAY = 0.3  # [s] after an entry is staged the next solve runs (a gait takes 1 s or more to solve)
 SOLVING_DELAY = 2.0  # [s] after the job says it is solving, its first entry (the gaits' multi-start sweep) runs
 

@@ -3,8 +3,8 @@ MuJoCo and its verdict published inside the version; a current library without v
 solving; a job killed while replaying resumes without replaying what it staged; on a 2-worker Dask
 LocalCluster the solves and the replays give the serial library and verdicts.
 
-Grid: 0.28, 0.29, 0.30 m/s, max jump 0.01, v_f = 0.30, N = 2, so that the equally spaced chain 0.28 -> 0.29 ->
-0.30 exists: 3 gaits, 6 ramp, 6 same-surface and 2 connecting plans (17 replays of N + 2 + 1 steps)."""
+Grid: 0.25, 0.26, 0.27 m/s, max jump 0.01, v_f = 0.27, N = 2, so that the equally spaced chain 0.25 -> 0.26 ->
+0.27 exists: 3 gaits, 6 ramp, 6 same-surface and 2 connecting plans (17 replays of N + 2 + 1 steps)."""
 
 from __future__ import annotations
 
@@ -105,7 +105,7 @@ def test_validate_replays_every_plan_the_library_answers_and_publishes_the_verdi
             assert v.plan_sha256 == plan_digest(planner.plan(v1, v2, steps=2, method=method).to_dict())
     # every tiny-grid plan walks; the verdict's numbers are a replay's, not defaults
     assert summary["passed"] == summary["validated"], summary["failures"]
-    v = lib.verdict(0.28, 0.30, "connecting")
+    v = lib.verdict(0.25, 0.27, "connecting")
     assert 0.0 < v.max_effort_error < 0.05 and 0.0 < v.max_stance_pitch < 1e-2 and v.simulated_time > 3.0
 
     again = run_job(out, "--workers", "1", *VALIDATE_ARGS)  # same spec, code and replay settings: up to date

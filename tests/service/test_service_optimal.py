@@ -19,7 +19,7 @@ from gaitlib.library.reader import OrbitLibrary
 from gaitlib.planner import Planner
 from gaitlib.transitions.plans import TransitionPlan
 
-WIDE = (0.25, 0.35)  # [m/s] an envelope wider than the library's [0.29, 0.30]: not stored, solved on demand
+WIDE = (0.25, 0.35)  # [m/s] an envelope wider than the library's [0.26, 0.27]: not stored, solved on demand
 ON_DEMAND_TOL = 1e-9  # the same IPOPT solve in another process
 TIME_LIMIT = 1.0  # [s] solve_timeout of the 504 check (the solve cannot finish while its process is stopped)
 
@@ -57,7 +57,7 @@ def test_optimal_in_the_library_envelope_is_read_and_in_another_is_solved_on_dem
     """The library's own envelope, named or not, is one plan (one cache entry): the stored one. A wider envelope
     is solved on demand, the same plan as the in-process planner's, and the plan says which envelope it kept to."""
     lib = OrbitLibrary.open(optimal_library_path)
-    v1, v2, n = 0.29, 0.30, lib.spec.steps
+    v1, v2, n = 0.26, 0.27, lib.spec.steps
     own = lib.spec.envelope
     with run_server(optimal_library_path, tmp_path, solve_timeout=NO_LIMIT) as server, GaitClient(
             server.base_url, timeout=HTTP_TIMEOUT) as client:
@@ -90,8 +90,8 @@ def test_optimal_in_another_envelope_is_bounded_like_every_on_demand_solve(optim
         url = f"{server.base_url}/v1/plans"
         # the solver process starts with the first on-demand solve: an off-grid same-surface plan (seconds)
         with GaitClient(server.base_url, timeout=HTTP_TIMEOUT, retries=1000) as client:
-            assert client.plan_json(0.295, 0.30)["source"] == "on_demand"
-        body = {"v1": 0.29, "v2": 0.30, "steps": 3, "method": "optimal"}
+            assert client.plan_json(0.265, 0.27)["source"] == "on_demand"
+        body = {"v1": 0.26, "v2": 0.27, "steps": 3, "method": "optimal"}
 
         async def while_stopped() -> list[httpx.Response]:
             async with httpx.AsyncClient(timeout=HTTP_TIMEOUT) as c:
