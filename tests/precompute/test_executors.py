@@ -15,6 +15,8 @@ def _environment(names: tuple[str, ...]) -> dict[str, str | None]:
 
 
 NAMES = ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+# a scheduler of another test's cluster may hold Dask's default HTTP port: this one then takes another
+pytestmark = pytest.mark.filterwarnings("ignore:Port 8787 is already in use")
 
 
 def test_local_cluster_workers_keep_glibcs_malloc_defaults_and_one_blas_thread(
