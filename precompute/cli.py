@@ -146,8 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
                         f"{STEPS_LIMITS[1]}] (default 3)")
     p.add_argument("--optimal", action="store_true",
                    help="also solve the optimal N-step transition for every ordered pair of grid speeds (in the "
-                        "envelope of the grid's range; neighbouring speeds from both end orbits, every other pair "
-                        "continued from the optimum of the pair next to it; seconds to a minute a pair)")
+                        "envelope of the grid's range; each pair continued from the optima of the two pairs before it "
+                        "on its line, the grid's two end pairs from both end orbits; a few seconds a pair)")
     p.add_argument("--jit", action="store_true",
                    help="solve the gaits (26) on compiled C derivatives (SolverOptions(graph='mx', jit=True)): "
                         "about 2x faster per IPOPT iteration, after a one-off compile of 2-7 min per machine that "
