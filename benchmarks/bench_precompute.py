@@ -13,6 +13,10 @@ LocalCluster, and reports:
 Run: ``.venv/bin/python benchmarks/bench_precompute.py [--library PATH] [--speeds 0.15:0.30:0.01]``.
 ``--library PATH`` keeps the 2-worker library at PATH (which must not exist yet); otherwise both
 libraries are built in a temporary directory and removed.
+
+``--optimal`` times the build with the optimal transition of every ordered pair instead (``python -m precompute
+--optimal``, target <= 10 min with 2 workers), the parallel run only (the serial one takes about twice as long),
+and compares its optimal entries with the shipped library's where the grids agree.
 """
 
 from __future__ import annotations
@@ -34,11 +38,11 @@ import zarr
 
 from gaitlib.library.reader import OrbitLibrary
 
-TARGETS = {"speedup": 1.6, "wall_parallel": 180.0}  # [-], [s]
+TARGETS = {"speedup": 1.6, "wall_parallel": 180.0, "wall_optimal": 600.0}  # [-], [s], [s]
 DEFAULT = {"speeds": "0.15:0.30:0.01", "max_jump": "0.05", "v_f": "0.30", "steps": "3"}
 KINDS = ("gaits", "connections", "same_surface")
-FOUND = {"gaits": "found", "connections": "found", "same_surface": "ok"}
-COST = {"gaits": "J1", "connections": "J1", "same_surface": "J2"}
+FOUND = {"gaits": "found", "connections": "found", "same_surface": "ok", "optimal": "ok"}
+COST = {"gaits": "J1", "connections": "J1", "same_surface": "J2", "optimal": "J2"}
 CAPACITY_LOOP = 15_000_000  # iterations of the CPU-bound calibration loop (about 1.5 s)
 
 _LOOP = f"s = 0\nfor i in range({CAPACITY_LOOP}):\n    s += i\n"
@@ -73,10 +77,10 @@ class Run:
         return float(statistics.median(t)) if t.size else math.nan
 
 
-def run_job(workers: int, out: Path, grid: dict[str, str]) -> Run:
+def run_job(workers: int, out: Path, grid: dict[str, str], kinds: tuple[str, ...] = KINDS, *extra: str) -> Run:
     cmd = [sys.executable, "-m", "precompute", "--speeds", grid["speeds"], "--max-jump", grid["max_jump"],
            "--v-f", grid["v_f"], "--steps", grid["steps"], "--out", str(out), "--workers", str(workers),
-           "--no-progress", "--log-level", "WARNING"]
+           "--no-progress", "--log-level", "WARNING", *extra]
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -86,7 +90,7 @@ def run_job(workers: int, out: Path, grid: dict[str, str]) -> Run:
     print(proc.stdout.strip(), file=sys.stderr)
     version = OrbitLibrary.open(out).path  # verified in full
     root = zarr.open_group(str(version), mode="r")
-    data = {k: {name: np.asarray(arr[...]) for name, arr in root[k].arrays()} for k in KINDS}
+    data = {k: {name: np.asarray(arr[...]) for name, arr in root[k].arrays()} for k in kinds}
     return Run(workers, out, wall, load, data)
 
 
@@ -127,6 +131,39 @@ def table(serial: Run, parallel: Run, capacity: float) -> str:
     return "\n".join(lines)
 
 
+def optimal_table(run: Run, steps: int) -> str:
+    """The --optimal build: wall time against its target, medians per kind, and the optimal entries against the
+    shipped library's (same pair, same N): how many have the same J2, a lower or a higher one."""
+    kinds = ("gaits", "connections", "same_surface", "optimal")
+    lines = [f"{'run':<34}{'wall [s]':>10}{'target':>10}{'load avg':>10}",
+             f"{f'--optimal --workers {run.workers}':<34}{run.wall:>10.1f}{'<= 600':>10}{run.load:>10.2f}",
+             f"build of the library with its optimal transitions: {run.wall / 60:.1f} min (target <= "
+             f"{TARGETS['wall_optimal'] / 60:.0f} min: {'met' if run.wall <= TARGETS['wall_optimal'] else 'NOT met'})",
+             "", f"{'kind':<16}{'entries':>8}{'found/ok':>10}{'median solve [s]':>18}{'total solve [s]':>17}"]
+    for k in kinds:
+        t = run.data[k]["solve_time"]
+        lines.append(f"{k:<16}{len(t):>8}{int(run.found(k).sum()):>10}{run.median_solve(k):>18.3f}"
+                     f"{float(np.nansum(t)):>17.0f}")
+    from gaitlib.library import open_default_library
+
+    shipped = open_default_library()
+    mine = run.data["optimal"]
+    new = {(round(float(a), 6), round(float(b), 6)): float(j) for a, b, j in zip(mine["v1"], mine["v2"], mine["J2"],
+                                                                                strict=True)}
+    ref = {}
+    for v1, v2 in new:
+        if steps == shipped.spec.steps and shipped.on_grid(v1) and shipped.on_grid(v2) and \
+                shipped.has_stored_plan("optimal", v1, v2):
+            ref[(v1, v2)] = shipped.optimal_steps(v1, v2)[1]["J2"]
+    if ref:
+        rel = np.array([(new[k] - ref[k]) / ref[k] for k in ref])
+        lines += ["", f"optimal J2 against the shipped library's, {len(ref)} pairs: {int((abs(rel) <= 1e-6).sum())} "
+                      f"equal to 1e-6, {int((rel < -1e-6).sum())} lower (by up to {-100 * min(rel.min(), 0):.2f}%), "
+                      f"{int((rel > 1e-6).sum())} higher (by up to {100 * max(rel.max(), 0):.2f}%); sum of J2 "
+                      f"{sum(new[k] for k in ref):.4f} against {sum(ref.values()):.4f}"]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--library", type=Path, default=None, help="keep the 2-worker library here (must not exist)")
@@ -135,10 +172,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--v-f", default=DEFAULT["v_f"])
     p.add_argument("--steps", default=DEFAULT["steps"])
     p.add_argument("--workers", type=int, default=2, help="workers of the parallel run (default 2)")
+    p.add_argument("--optimal", action="store_true",
+                   help="time the build with --optimal (the parallel run only; target <= 10 min)")
     args = p.parse_args(argv)
     if args.library is not None and args.library.exists():
         p.error(f"argument --library: {args.library} exists; give a new path (the benchmark builds from scratch)")
     grid = {"speeds": args.speeds, "max_jump": args.max_jump, "v_f": args.v_f, "steps": args.steps}
+    if args.optimal:
+        with tempfile.TemporaryDirectory(prefix="bench_precompute_") as tmp:
+            run = run_job(args.workers, args.library or Path(tmp) / "optimal", grid,
+                          ("gaits", "connections", "same_surface", "optimal"), "--optimal")
+            print(optimal_table(run, int(args.steps)))
+        return 0
     capacity = parallel_capacity(2)
     with tempfile.TemporaryDirectory(prefix="bench_precompute_") as tmp:
         serial = run_job(1, Path(tmp) / "serial", grid)
