@@ -312,10 +312,10 @@ def test_a_near_start_that_the_warm_start_settings_do_not_walk_is_solved_again_w
 
 
 @pytest.mark.slow
-def test_neighbouring_speeds_are_solved_from_both_end_orbits_with_warm_start_settings(library: OrbitLibrary) -> None:
-    """The job's entries of neighbouring grid speeds (no pair to continue from): both end orbits with the
-    warm-start settings, which end walkable here, so the default settings are not tried; the result is the
-    optimum the job stored (from the same starts), to IPOPT's tolerance."""
+def test_the_grids_end_pairs_are_solved_from_both_end_orbits_with_warm_start_settings(library: OrbitLibrary) -> None:
+    """The job's entries with no pair to continue from (the grid's end pairs: here both pairs of the two-speed grid):
+    both end orbits with the warm-start settings, which end walkable here, so the default settings are not tried;
+    the result is the optimum the job stored (from the same starts), to IPOPT's tolerance."""
     v1, v2 = SPEEDS
     report: list[StartReport] = []
     plan = OptimalTransitionProblem(library.params, library.settings, steps=N).solve_from_orbits(
