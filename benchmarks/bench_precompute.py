@@ -41,6 +41,7 @@ from gaitlib.library.reader import OrbitLibrary
 TARGETS = {"speedup": 1.6, "wall_parallel": 180.0, "wall_optimal": 600.0}  # [-], [s], [s]
 DEFAULT = {"speeds": "0.15:0.30:0.01", "max_jump": "0.05", "v_f": "0.30", "steps": "3"}
 KINDS = ("gaits", "connections", "same_surface")
+OPTIMAL_KINDS = (*KINDS, "optimal")  # the kinds of a build with --optimal
 FOUND = {"gaits": "found", "connections": "found", "same_surface": "ok", "optimal": "ok"}
 COST = {"gaits": "J1", "connections": "J1", "same_surface": "J2", "optimal": "J2"}
 CAPACITY_LOOP = 15_000_000  # iterations of the CPU-bound calibration loop (about 1.5 s)
@@ -134,13 +135,13 @@ def table(serial: Run, parallel: Run, capacity: float) -> str:
 def optimal_table(run: Run, steps: int) -> str:
     """The --optimal build: wall time against its target, medians per kind, and the optimal entries against the
     shipped library's (same pair, same N): how many have the same J2, a lower or a higher one."""
-    kinds = ("gaits", "connections", "same_surface", "optimal")
+    target = f"<= {TARGETS['wall_optimal']:.0f}"
     lines = [f"{'run':<34}{'wall [s]':>10}{'target':>10}{'load avg':>10}",
-             f"{f'--optimal --workers {run.workers}':<34}{run.wall:>10.1f}{'<= 600':>10}{run.load:>10.2f}",
+             f"{f'--optimal --workers {run.workers}':<34}{run.wall:>10.1f}{target:>10}{run.load:>10.2f}",
              f"build of the library with its optimal transitions: {run.wall / 60:.1f} min (target <= "
              f"{TARGETS['wall_optimal'] / 60:.0f} min: {'met' if run.wall <= TARGETS['wall_optimal'] else 'NOT met'})",
              "", f"{'kind':<16}{'entries':>8}{'found/ok':>10}{'median solve [s]':>18}{'total solve [s]':>17}"]
-    for k in kinds:
+    for k in OPTIMAL_KINDS:
         t = run.data[k]["solve_time"]
         lines.append(f"{k:<16}{len(t):>8}{int(run.found(k).sum()):>10}{run.median_solve(k):>18.3f}"
                      f"{float(np.nansum(t)):>17.0f}")
@@ -181,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.optimal:
         with tempfile.TemporaryDirectory(prefix="bench_precompute_") as tmp:
             run = run_job(args.workers, args.library or Path(tmp) / "optimal", grid,
-                          ("gaits", "connections", "same_surface", "optimal"), "--optimal")
+                          OPTIMAL_KINDS, "--optimal")
             print(optimal_table(run, int(args.steps)))
         return 0
     capacity = parallel_capacity(2)

@@ -88,8 +88,8 @@ def _pre_spawn_environ() -> dict[str, Any]:
     glibc from adapting its mmap threshold, so every allocation above 128 KiB (MUMPS's work space at each
     factorisation, the derivatives' arrays) is mapped afresh and faulted in page by page: in a build of the
     default grid, 54 million page faults and 195 s of the workers' time in the kernel. The workers keep glibc's
-    defaults instead (their memory is the solvers' and stays bounded, see docs/service.md). A value the user
-    exports is kept: the workers inherit this process's environment."""
+    defaults instead (the largest worker of that build: 851 MB resident with them, 796 MB with Dask's setting).
+    A value the user exports is kept: the workers inherit this process's environment."""
     import dask
 
     environ = dict(dask.config.get(PRE_SPAWN_ENVIRON, default={}) or {})
