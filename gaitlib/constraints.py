@@ -5,7 +5,9 @@ numbers on a fine grid): the served gait is judged by the same formulas that sha
 
 Path margins along a step, in order (:data:`PATH_MARGIN_NAMES`):
 (D4) normal force, (D3) friction cone both sides, (D5) ZMP both sides, swing toe and heel clearance
-above h(tau) = h_max sin(pi tau), and the knees (stance q2 >= 0, swing q4 <= 0).
+above h(tau) = h_max sin(pi tau), and the knees (stance q2 >= 0, swing knee <= 0). A robot with torque limits
+or joint ranges (:attr:`BipedParams.has_limits`) has more rows after these (:func:`limit_margin_names`):
+|u_i| <= limit and each joint inside its range; :attr:`ConstraintFunctions.path_names` lists a robot's rows.
 
 Impact margins (:data:`IMPACT_MARGIN_NAMES`): normal impulse, impulse friction cone and centre of
 pressure, trailing toe and heel lifting off (and landing toe and heel descending), and the landing sole's
@@ -30,12 +32,13 @@ import numpy as np
 
 from ._casadi import sx_function
 from .dynamics.impact import impact_function
-from .dynamics.model import NQ, POINT_NAMES, SymbolicModel, contact_margins
-from .hzd.surface import ALPHA_SHAPE, ResetMap, Surface, pz_functions
+from .dynamics.model import POINT_NAMES, SymbolicModel, contact_margins
+from .hzd.surface import ResetMap, Surface, alpha_shape, pz_functions
+from .parameters import BipedParams
 from .settings import GaitSettings, Tolerances
 
 __all__ = ["contact_margins", "PATH_MARGIN_NAMES", "IMPACT_MARGIN_NAMES", "ConstraintFunctions", "constraint_functions",
-           "path_margins", "impact_margins", "violated", "MARGIN_KIND"]
+           "path_margins", "impact_margins", "violated", "MARGIN_KIND", "limit_margin_names", "margin_kind"]
 
 PATH_MARGIN_NAMES = (
     "normal_force",  # (D4) [N]
@@ -46,7 +49,7 @@ PATH_MARGIN_NAMES = (
     "toe_clearance",  # swing toe height - h(tau) [m]
     "heel_clearance",  # swing heel height - h(tau) [m]
     "stance_knee",  # q2 >= 0 [rad]
-    "swing_knee",  # -q4 >= 0 [rad]
+    "swing_knee",  # -(swing knee) >= 0 [rad]: -q4, or -q5 with a torso
 )
 PATH_KIND = ("force",) * 3 + ("moment",) * 2 + ("height",) * 2 + ("angle",) * 2
 
@@ -69,9 +72,51 @@ MARGIN_KIND = dict(zip(PATH_MARGIN_NAMES, PATH_KIND, strict=True)) | dict(
     zip(IMPACT_MARGIN_NAMES, IMPACT_KIND, strict=True))
 
 
+def limit_margin_names(params: BipedParams) -> tuple[tuple[str, str], ...]:
+    """(name, kind) of a robot's limit rows, after the path margins: ``torque_<joint>_upper`` = limit - u_i and
+    ``torque_<joint>_lower`` = limit + u_i [N m] for each joint with a torque limit, then
+    ``range_<joint>_upper`` / ``_lower`` [rad] for each joint with a range (joints of
+    :attr:`BipedParams.joint_names`). Empty for a robot without limits (the default)."""
+    rows: list[tuple[str, str]] = []
+    for joint, limit in zip(params.joint_names, params.joint_values("torque_limit"), strict=True):
+        if limit is not None:
+            rows += [(f"torque_{joint}_upper", "torque"), (f"torque_{joint}_lower", "torque")]
+    for joint, rng in zip(params.joint_names, params.joint_values("range"), strict=True):
+        if rng is not None:
+            rows += [(f"range_{joint}_upper", "angle"), (f"range_{joint}_lower", "angle")]
+    return tuple(rows)
+
+
+def margin_kind(name: str) -> str:
+    """The kind of any margin, a robot's limit rows included (``step1.`` prefixes and the like stripped)."""
+    base = name.rsplit(".", 1)[-1]
+    if base in MARGIN_KIND:
+        return MARGIN_KIND[base]
+    if base.startswith("torque_"):
+        return "torque"
+    if base.startswith("range_"):
+        return "angle"
+    raise KeyError(name)
+
+
+def _limit_rows(params: BipedParams, q: ca.SX, u: ca.SX) -> list[ca.SX]:
+    """The rows of :func:`limit_margin_names`, in its order; a stance-leg coordinate is minus its joint's angle
+    (:attr:`BipedParams.joint_signs`), so its range flips."""
+    rows: list[ca.SX] = []
+    for i, limit in enumerate(params.joint_values("torque_limit")):
+        if limit is not None:
+            rows += [limit - u[i], limit + u[i]]
+    for i, (rng, sign) in enumerate(zip(params.joint_values("range"), params.joint_signs, strict=True)):
+        if rng is not None:
+            lo, hi = (rng[0], rng[1]) if sign > 0 else (-rng[1], -rng[0])
+            rows += [hi - q[i], q[i] - lo]
+    return rows
+
+
 @dataclass(frozen=True)
 class ConstraintFunctions:
-    """``path(z1, z2, dz2, alpha, z1p, z1m, h_max) -> margins (9)``,
+    """``path(z1, z2, dz2, alpha, z1p, z1m, h_max) -> margins`` (rows ``path_names``: the 9 of
+    :data:`PATH_MARGIN_NAMES`, then the robot's limit rows),
     ``impact(q-, dq-, d_before, d_after, h_max, v_max, slope_weight) -> margins (11)`` and
     ``clearance(tau, alpha, z1p, z1m, h_max) -> (toe, heel) margins``: the two clearance rows of ``path``
     alone, which depend on the configuration only (no dynamics), so that the optimisers can impose them
@@ -80,6 +125,8 @@ class ConstraintFunctions:
     path: ca.Function
     impact: ca.Function
     clearance: ca.Function
+    path_names: tuple[str, ...] = PATH_MARGIN_NAMES
+    path_kinds: tuple[str, ...] = PATH_KIND
 
 
 @functools.lru_cache(maxsize=16)
@@ -88,18 +135,20 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
     p = model.params
     fns = pz_functions(model)
     z1, z2, dz2 = ca.SX.sym("z1"), ca.SX.sym("z2"), ca.SX.sym("dz2")
-    alpha = ca.SX.sym("alpha", *ALPHA_SHAPE)
+    alpha = ca.SX.sym("alpha", *alpha_shape(p.nq))
     z1p, z1m, h_max = ca.SX.sym("z1_plus"), ca.SX.sym("z1_minus"), ca.SX.sym("h_max")
     u, lam, q, dq, ddq, tau = fns.torque(z1, z2, dz2, alpha, z1p, z1m)
     P = model.points(q)
     idx = {n: i for i, n in enumerate(POINT_NAMES)}
     h = h_max * ca.sin(ca.pi * tau)
+    limits = limit_margin_names(p)
     path = ca.vertcat(
         contact_margins(p, lam),
         P[1, idx["swing_toe"]] - h,
         P[1, idx["swing_heel"]] - h,
         q[1],
-        -q[3],
+        -q[p.nq - 2],
+        *_limit_rows(p, q, u),
     )
     path_fn = sx_function(
         "path_margins",
@@ -121,7 +170,7 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
         ["margins"],
     )
 
-    qm, dqm = ca.SX.sym("q_minus", NQ), ca.SX.sym("dq_minus", NQ)
+    qm, dqm = ca.SX.sym("q_minus", p.nq), ca.SX.sym("dq_minus", p.nq)
     d_before, d_after, v_max = ca.SX.sym("d_before"), ca.SX.sym("d_after"), ca.SX.sym("v_max")
     slope = ca.SX.sym("slope_weight")
     q_plus, dq_plus, v_plus, imp, trailing = impact_function(model)(qm, dqm)
@@ -155,16 +204,18 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
         ["q_minus", "dq_minus", "d_before", "d_after", "h_max", "v_max", "slope_weight"],
         ["margins"],
     )
-    return ConstraintFunctions(path=path_fn, impact=impact_fn, clearance=clearance_fn)
+    return ConstraintFunctions(path=path_fn, impact=impact_fn, clearance=clearance_fn,
+                               path_names=PATH_MARGIN_NAMES + tuple(n for n, _ in limits),
+                               path_kinds=PATH_KIND + tuple(k for _, k in limits))
 
 
 # ------------------------------------------------------------------------------------- the fine-grid judge
 def path_margins(model: SymbolicModel, surface: Surface, z1: np.ndarray, z2: np.ndarray, dz2: np.ndarray,
                  h_max: float) -> dict[str, float]:
     """Smallest value of every path margin over the samples (z1, z2, dz2) of one step on ``surface``."""
-    fn = constraint_functions(model).path.map(len(z1))
-    m = np.array(fn(z1, z2, dz2, surface.alpha, surface.z1_plus, surface.z1_minus, h_max))
-    return {name: float(m[i].min()) for i, name in enumerate(PATH_MARGIN_NAMES)}
+    cons = constraint_functions(model)
+    m = np.array(cons.path.map(len(z1))(z1, z2, dz2, surface.alpha, surface.z1_plus, surface.z1_minus, h_max))
+    return {name: float(m[i].min()) for i, name in enumerate(cons.path_names)}
 
 
 def impact_margins(model: SymbolicModel, reset: ResetMap, z2_minus: float, d_before: float, d_after: float,
@@ -182,7 +233,7 @@ def violated(margins: dict[str, float], tol: Tolerances) -> dict[str, float]:
     ``tol.invariance``, every other margin by the tolerance of its kind (:data:`MARGIN_KIND`)."""
     out = {}
     for name, value in margins.items():
-        limit = tol.invariance if name == "invariance" else tol.for_kind(MARGIN_KIND[name])
+        limit = tol.invariance if name == "invariance" else tol.for_kind(margin_kind(name))
         if value < -limit:
             out[name] = value
     return out

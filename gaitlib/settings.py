@@ -41,7 +41,7 @@ class _Data:
 
 #: Which tolerance of :class:`Tolerances` judges each kind of margin.
 _TOLERANCE_OF_KIND = {"force": "force", "moment": "force", "impulse": "force", "angular_impulse": "force",
-                      "angle": "angle", "height": "height", "speed": "speed"}
+                      "angle": "angle", "height": "height", "speed": "speed", "torque": "force"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,7 +54,8 @@ class Tolerances(_Data):
     to hide a violation:
 
     Attributes:
-        force: [N] normal force and friction cone; also [N m] ZMP moments and [N s], [N m s] impulses.
+        force: [N] normal force and friction cone; also [N m] ZMP moments and torque limits, [N s], [N m s]
+            impulses.
             IPOPT's constraint tolerance (1e-9 on O(1)-scaled rows) times the row scale m g ~ 100 N,
             with margin for the re-evaluation's rounding.
         angle: [rad] knees and the landing foot angle; the knee bound is certified for every tau (de

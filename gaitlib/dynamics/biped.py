@@ -9,13 +9,10 @@ import numpy as np
 from ..errors import check_array
 from ..parameters import BipedParams
 from .impact import impact_map
-from .model import NQ, POINT_NAMES, contact_margins, symbolic_model
+from .model import POINT_NAMES, contact_margins, symbolic_model
 
 __all__ = ["Biped"]
 
-
-def _vec(name: str, value: object) -> np.ndarray:
-    return check_array(name, value, (NQ,))
 
 
 class Biped:
@@ -29,29 +26,37 @@ class Biped:
         self.params = params or BipedParams()
         self.model = symbolic_model(self.params)
 
+    @property
+    def nq(self) -> int:
+        """Pinned coordinates (5, or 6 with a torso)."""
+        return self.params.nq
+
+    def _vec(self, name: str, value: object) -> np.ndarray:
+        return check_array(name, value, (self.params.nq,))
+
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """M(q) of the pinned model (5x5), eq. (D1) restricted to the joints."""
-        return np.array(self.model.M(_vec("q", q)))
+        """M(q) of the pinned model (nq x nq), eq. (D1) restricted to the joints."""
+        return np.array(self.model.M(self._vec("q", q)))
 
     def bias(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """C(q, dq) dq + G(q) (5)."""
-        return np.array(self.model.h(_vec("q", q), _vec("dq", dq))).ravel()
+        return np.array(self.model.h(self._vec("q", q), self._vec("dq", dq))).ravel()
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """G(q) (5)."""
-        return np.array(self.model.G(_vec("q", q))).ravel()
+        return np.array(self.model.G(self._vec("q", q))).ravel()
 
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Joint torques u = M(q) ddq + C(q, dq) dq + G(q) with the stance foot flat (B = I)."""
-        return np.array(self.model.inverse_dynamics(_vec("q", q), _vec("dq", dq), _vec("ddq", ddq))).ravel()
+        return np.array(self.model.inverse_dynamics(self._vec("q", q), self._vec("dq", dq), self._vec("ddq", ddq))).ravel()
 
     def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Joint accelerations ddq = M^-1 (u - C dq - G), the drift and input of (9)."""
-        return np.array(self.model.forward_dynamics(_vec("q", q), _vec("dq", dq), _vec("u", u))).ravel()
+        return np.array(self.model.forward_dynamics(self._vec("q", q), self._vec("dq", dq), self._vec("u", u))).ravel()
 
     def contact_wrench(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Ground wrench lambda = (Fx [N], Fy [N], moment about the sole mid-point [N m]), (D1)-(D2)."""
-        return np.array(self.model.contact_wrench(_vec("q", q), _vec("dq", dq), _vec("ddq", ddq))).ravel()
+        return np.array(self.model.contact_wrench(self._vec("q", q), self._vec("dq", dq), self._vec("ddq", ddq))).ravel()
 
     def contact_margins(self, lam: np.ndarray) -> dict[str, np.ndarray]:
         """Margins of (D3)-(D5), each >= 0 when satisfied (forces in N, moment in N m): those of
@@ -62,25 +67,25 @@ class Biped:
 
     def points(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """Named points (joints, hip, toe and heel of both feet) in the stance-sole frame [m]."""
-        P = np.array(self.model.points(_vec("q", q)))
+        P = np.array(self.model.points(self._vec("q", q)))
         return {name: P[:, i] for i, name in enumerate(POINT_NAMES)}
 
     def point_velocities(self, q: np.ndarray, dq: np.ndarray) -> dict[str, np.ndarray]:
         """Velocities of the named points [m/s]."""
-        V = np.array(self.model.point_velocities(_vec("q", q), _vec("dq", dq)))
+        V = np.array(self.model.point_velocities(self._vec("q", q), self._vec("dq", dq)))
         return {name: V[:, i] for i, name in enumerate(POINT_NAMES)}
 
     def z1(self, q: np.ndarray) -> float:
         """Hip x relative to the stance sole mid-point, eq. (10) [m]."""
-        return float(self.model.z1(_vec("q", q)))
+        return float(self.model.z1(self._vec("q", q)))
 
     def z2(self, q: np.ndarray, dq: np.ndarray) -> float:
         """Hip forward velocity, eq. (12) [m/s]."""
-        return float((np.array(self.model.Jz1(_vec("q", q))) @ _vec("dq", dq))[0])
+        return float((np.array(self.model.Jz1(self._vec("q", q))) @ self._vec("dq", dq))[0])
 
     def energy(self, q: np.ndarray, dq: np.ndarray) -> tuple[float, float]:
         """(kinetic, potential) energy of the pinned model [J]."""
-        T, V = self.model.energy(_vec("q", q), _vec("dq", dq))
+        T, V = self.model.energy(self._vec("q", q), self._vec("dq", dq))
         return float(T), float(V)
 
     def swing_foot_heights(self, q: np.ndarray) -> tuple[float, float]:
@@ -101,5 +106,5 @@ class Biped:
 
     def impact(self, q_minus: np.ndarray, dq_minus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reset map (6): post-impact, relabelled (q+, dq+) from the pre-impact state, eqs. (3)-(5)."""
-        result = impact_map(self.model, _vec("q_minus", q_minus), _vec("dq_minus", dq_minus))
+        result = impact_map(self.model, self._vec("q_minus", q_minus), self._vec("dq_minus", dq_minus))
         return result.q_plus, result.dq_plus

@@ -16,12 +16,19 @@ import casadi as ca
 import numpy as np
 
 from .._casadi import spd_solve, sx_function
-from .model import NQ, POINT_NAMES, SymbolicModel
+from .model import POINT_NAMES, SymbolicModel
 
-__all__ = ["R", "ImpactResult", "impact_function", "impact_map"]
+__all__ = ["R", "relabel_matrix", "ImpactResult", "impact_function", "impact_map"]
 
-#: Relabelling matrix of (3) and (5): minus the 5x5 anti-diagonal identity, R @ R = I.
-R = -np.fliplr(np.eye(NQ))
+
+def relabel_matrix(nq: int) -> np.ndarray:
+    """Relabelling matrix of (3) and (5) for nq pinned coordinates: minus the nq x nq anti-diagonal identity,
+    R @ R = I (the legs swap; every link keeps its absolute angle, so each relative angle changes sign)."""
+    return -np.fliplr(np.eye(nq))
+
+
+#: The default (torso-free) robot's relabelling matrix, 5 x 5.
+R = relabel_matrix(5)
 
 
 @dataclass(frozen=True)
@@ -42,19 +49,19 @@ def impact_function(model: SymbolicModel) -> ca.Function:
 
     The stance foot is flat at the origin and at rest before the impact (pinned pre-impact state).
     """
-    q = ca.SX.sym("q_minus", NQ)
-    dq = ca.SX.sym("dq_minus", NQ)
+    q = ca.SX.sym("q_minus", model.nq)
+    dq = ca.SX.sym("dq_minus", model.nq)
     qf = ca.vertcat(ca.SX.zeros(3), q)
     dqf = ca.vertcat(ca.SX.zeros(3), dq)
     M = model.M_fb(qf)
     J = model.J_swing_foot(qf)
     # (4): [M -J^T; J 0] [v+; delta_lambda] = [M dq-; 0], solved through its Schur complement
     # v+ = dq- + M^-1 J^T delta_lambda, (J M^-1 J^T) delta_lambda = -J dq-. M is SPD, so this is far better
-    # conditioned than a symbolic solve of the indefinite 11 x 11 system, and Cholesky needs no pivoting.
+    # conditioned than a symbolic solve of the indefinite (nq + 6)-square system, and Cholesky needs no pivoting.
     MinvJT = spd_solve(M, J.T)
     impulse = spd_solve(J @ MinvJT, -(J @ dqf))
     v_plus = dqf + MinvJT @ impulse
-    Rm = ca.DM(R)
+    Rm = ca.DM(relabel_matrix(model.nq))
     q_plus = Rm @ q
     dq_plus = Rm @ v_plus[3:]
     half = 0.5 * model.params.foot_length

@@ -1,7 +1,7 @@
 """Input-output linearising controller (17)-(18) on the full-order state.
 
 Outputs: y1 = z2 - v_d (11), relative degree one, and y2 = ya(q) - yd(tau(q), alpha) (13), relative
-degree two. With H(q) = d(z1, y2)/dq (5 x 5) the outputs' derivatives are
+degree two. With H(q) = d(z1, y2)/dq (nq x nq) the outputs' derivatives are
 dz2 = Jz1 ddq + dq^T Hess(z1) dq and ddy2 = Jy2 ddq + dq^T Hess(y2) dq, and ddq = M^-1 (u - C dq - G).
 Asking for (O1)-(O2), dz2 = -eps (z2 - v_d) and ddy2 = -2 eps dy2 - eps^2 y2, gives
 
@@ -19,11 +19,11 @@ from dataclasses import dataclass
 import casadi as ca
 
 from .._casadi import sx_function
-from ..dynamics.model import NQ, SymbolicModel
+from ..dynamics.model import SymbolicModel
 from .bezier import bezier
 from .outputs import actual_outputs, phase
 from .reduced import dz2
-from .surface import ALPHA_SHAPE
+from .surface import alpha_shape
 
 __all__ = ["ControllerFunctions", "controller_functions"]
 
@@ -41,8 +41,9 @@ class ControllerFunctions:
 @functools.lru_cache(maxsize=16)
 def controller_functions(model: SymbolicModel) -> ControllerFunctions:
     """Build the controller (17) of one robot as CasADi Functions."""
-    q, dq = ca.SX.sym("q", NQ), ca.SX.sym("dq", NQ)
-    alpha = ca.SX.sym("alpha", *ALPHA_SHAPE)
+    nq = model.nq
+    q, dq = ca.SX.sym("q", nq), ca.SX.sym("dq", nq)
+    alpha = ca.SX.sym("alpha", *alpha_shape(nq))
     z1p, z1m = ca.SX.sym("z1_plus"), ca.SX.sym("z1_minus")
     v_d, eps = ca.SX.sym("v_d"), ca.SX.sym("epsilon")
     z1 = model.z1(q)
@@ -57,7 +58,7 @@ def controller_functions(model: SymbolicModel) -> ControllerFunctions:
     ddq_star = ca.solve(H, desired - drift)
     u = model.inverse_dynamics(q, dq, ddq_star)
     M = model.M(q)
-    A = H @ ca.solve(M, ca.SX.eye(NQ))  # decoupling matrix (18), for inspection only
+    A = H @ ca.solve(M, ca.SX.eye(nq))  # decoupling matrix (18), for inspection only
     args = [q, dq, alpha, z1p, z1m, v_d, eps]
     names = ["q", "dq", "alpha", "z1_plus", "z1_minus", "v_d", "epsilon"]
     control = sx_function("control", args, [u, z2 - v_d, y2, dy2, tau, A], names,

@@ -24,8 +24,14 @@ from ..errors import InvalidInputError, check_array
 from .bezier import BEZIER_DEGREE, bezier, bezier_derivative
 from .outputs import N_OUTPUTS, actual_outputs, phase
 
-__all__ = ["Surface", "PZFunctions", "pz_functions", "ResetMap", "reset_map"]
+__all__ = ["Surface", "PZFunctions", "pz_functions", "ResetMap", "reset_map", "alpha_shape"]
+#: alpha's shape for the default (torso-free) robot; :func:`alpha_shape` gives any robot's
 ALPHA_SHAPE = (N_OUTPUTS, BEZIER_DEGREE + 1)
+
+
+def alpha_shape(nq: int) -> tuple[int, int]:
+    """Shape of alpha (15) for a robot with nq pinned coordinates: one Bezier row per output (nq - 1)."""
+    return (nq - 1, BEZIER_DEGREE + 1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -33,7 +39,8 @@ class Surface:
     """A partial zero dynamics surface PZ_alpha of (20): Bezier coefficients and the phase's ends (16).
 
     Attributes:
-        alpha: 4 x 7 Bezier coefficients of (15), rows (th5, q2, q3, q4) [rad].
+        alpha: (nq - 1) x 7 Bezier coefficients of (15), rows :func:`~gaitlib.hzd.outputs.output_names`
+            (th5, q2, q3, q4 for the default robot) [rad].
         z1_plus: hip position at the start of the step (tau = 0) [m].
         z1_minus: hip position at the end of the step (tau = 1) [m].
     """
@@ -43,7 +50,11 @@ class Surface:
     z1_minus: float
 
     def __post_init__(self) -> None:
-        a = check_array("alpha", self.alpha, ALPHA_SHAPE).copy()
+        rows = np.shape(self.alpha)[0] if np.ndim(self.alpha) == 2 else 0
+        if rows not in (4, 5):
+            raise InvalidInputError(f"alpha must have shape (4, {BEZIER_DEGREE + 1}) (a robot without a torso) or "
+                                    f"(5, {BEZIER_DEGREE + 1}) (with a torso), got {np.shape(self.alpha)}")
+        a = check_array("alpha", self.alpha, (rows, BEZIER_DEGREE + 1)).copy()
         a.setflags(write=False)
         object.__setattr__(self, "alpha", a)
         zp = float(self.z1_plus)
@@ -105,19 +116,26 @@ def pz_functions(model: SymbolicModel) -> PZFunctions:
     z1 = ca.SX.sym("z1")
     z2 = ca.SX.sym("z2")
     dz2 = ca.SX.sym("dz2")
-    alpha = ca.SX.sym("alpha", *ALPHA_SHAPE)
+    alpha = ca.SX.sym("alpha", *alpha_shape(p.nq))
     z1p = ca.SX.sym("z1_plus")
     z1m = ca.SX.sym("z1_minus")
     tau = phase(z1, z1p, z1m)
-    yd = bezier(alpha, tau)  # (th5, q2, q3, q4) on PZ
-    q2, q3, q4 = yd[1], yd[2], yd[3]
-    # z1 = -ls sin q1 - lt sin(q1 + q2) = -r sin(q1 + gamma), eq. (10) with th0 = 0
+    yd = bezier(alpha, tau)  # ya of (14) on PZ: (th5, q2, q3, q4), or (th6, q2, th_torso, q4, q5)
+    q2 = yd[1]
+    # z1 = x_ankle - ls sin q1 - lt sin(q1 + q2) = x_ankle - r sin(q1 + gamma), eq. (10) with th0 = 0
     a = p.shin_length + p.thigh_length * ca.cos(q2)
     b = p.thigh_length * ca.sin(q2)
     r = ca.sqrt(a**2 + b**2)
-    q1 = ca.asin(-z1 / r) - ca.atan2(b, a)
-    q5 = yd[0] - (q1 + q2 + q3 + q4)
-    q = ca.vertcat(q1, q2, q3, q4, q5)
+    q1 = ca.asin(-(z1 - p.ankle_x if p.ankle_x else z1) / r) - ca.atan2(b, a)
+    if p.has_torso:
+        q3 = yd[2] - (q1 + q2)  # the torso's pitch is an output
+        q4, q5 = yd[3], yd[4]
+        q6 = yd[0] - (q1 + q2 + q3 + q4 + q5)
+        q = ca.vertcat(q1, q2, q3, q4, q5, q6)
+    else:
+        q3, q4 = yd[2], yd[3]
+        q5 = yd[0] - (q1 + q2 + q3 + q4)
+        q = ca.vertcat(q1, q2, q3, q4, q5)
     psi = ca.jacobian(q, z1)
     dpsi = ca.jacobian(psi, z1)
     reconstruct = sx_function(

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import LibraryError
+from ..parameters import BipedParams
 from .format import (
     FORMAT,
     SCHEMA_VERSION,
@@ -60,18 +61,18 @@ def _stack_or_nan(records: list[dict[str, Any] | None], name: str, shape: tuple[
     return out
 
 
-def _put_tables(parent: Any, records: list[dict[str, Any]], n_orbits: int, put: Any) -> None:
+def _put_tables(parent: Any, records: list[dict[str, Any]], n_orbits: int, put: Any, params: BipedParams) -> None:
     """``parent/table``: the surface tables of the entries (:class:`~gaitlib.transitions.tables.SurfaceTable`),
     NaN for an entry without one (a failed solve, or a record made without it: plans on it then run on the exact
     model); ``n_orbits`` orbit speeds per table (0 for connections)."""
     from ..constraints import IMPACT_MARGIN_NAMES
-    from ..transitions.surrogate import N_SERIES
-    from ..transitions.tables import GEOMETRY_MARGINS, TABLE_DEGREE
+    from ..transitions.surrogate import n_series
+    from ..transitions.tables import TABLE_DEGREE, geometry_margin_names
 
     tables = [r.get("table") for r in records]
     t = parent.create_group("table")
     n = TABLE_DEGREE + 1
-    for name, shape in (("series", (N_SERIES, n)), ("geometry", (len(GEOMETRY_MARGINS), n)),
+    for name, shape in (("series", (n_series(params.nq), n)), ("geometry", (len(geometry_margin_names(params)), n)),
                         ("impact", (len(IMPACT_MARGIN_NAMES), 2)), ("delta", ()), ("landing", ()),
                         ("invariance", ()), ("error", ())):
         put(t, name, _stack_or_nan(tables, name, shape))
@@ -80,18 +81,17 @@ def _put_tables(parent: Any, records: list[dict[str, Any]], n_orbits: int, put: 
             put(t, name, _stack_or_nan(tables, name, (n_orbits,)))
 
 
-def _put_plans(parent: Any, records: list[dict[str, Any]], n_steps: int, put: Any, name: str) -> None:
+def _put_plans(parent: Any, records: list[dict[str, Any]], n_steps: int, put: Any, name: str,
+               alpha_shape: tuple[int, int]) -> None:
     """``parent/name``: the "plan steps" records ``record[name]`` of the entries
     (:func:`~gaitlib.library.format.plan_record`), each of ``n_steps`` steps (NaN and a null ``meta`` for an entry
     without one: that plan is then run, not read)."""
-    from ..hzd.bezier import BEZIER_DEGREE
-    from ..hzd.outputs import N_OUTPUTS
     from ..hzd.profiles import PROFILE_DEGREE
     from .format import PLAN_STEP_FIELDS, canonical_json
 
     plans = [r.get(name) for r in records]
     g = parent.create_group(name)
-    for field, shape in (("alpha", (n_steps, N_OUTPUTS, BEZIER_DEGREE + 1)), ("z1_plus", (n_steps,)),
+    for field, shape in (("alpha", (n_steps, *alpha_shape)), ("z1_plus", (n_steps,)),
                          ("z1_minus", (n_steps,)), ("profile", (n_steps, PROFILE_DEGREE + 1)),
                          ("profile_duration", (n_steps,)), *((f, (n_steps,)) for f in PLAN_STEP_FIELDS),
                          ("J2", ()), ("final_orbit_residual", ())):
@@ -105,15 +105,14 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     """Write one complete version as a Zarr v3 group at ``directory`` (which must not exist)."""
     import zarr
 
-    from ..hzd.bezier import BEZIER_DEGREE
-    from ..hzd.outputs import N_OUTPUTS
     from ..hzd.profiles import PROFILE_DEGREE
+    from ..hzd.surface import alpha_shape as robot_alpha_shape
 
     directory = Path(directory)
     if directory.exists():
         raise LibraryError(f"refusing to overwrite {directory}")
     root = zarr.open_group(str(directory), mode="w-")
-    alpha_shape = (N_OUTPUTS, BEZIER_DEGREE + 1)
+    alpha_shape = robot_alpha_shape(spec.params.nq)
     put = put_array
 
     def scalars(group: Any, records: list[dict[str, Any]], names: list[str], kind: str = "f8") -> None:
@@ -131,7 +130,7 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     margin_names = sorted({k for r in gaits for k in r["margins"]})  # a failed gait may have none
     put(g, "margins", np.array([[r["margins"].get(k, np.nan) for k in margin_names] for r in gaits], dtype=float))
     g.attrs["margin_names"] = margin_names
-    _put_tables(g, gaits, len(spec.speeds), put)
+    _put_tables(g, gaits, len(spec.speeds), put, spec.params)
 
     c = root.create_group("connections")
     scalars(c, connections, ["v", "v_next", "z1_plus", "z1_minus", "duration", "J1", "z2_plus", "z2_minus",
@@ -141,7 +140,7 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     put(c, "status", np.array([r["status"] for r in connections], dtype=object))
     put(c, "beta", _stack(connections, "beta", alpha_shape))
     put(c, "profile", _stack(connections, "profile", (PROFILE_DEGREE + 1,)))
-    _put_tables(c, connections, 0, put)
+    _put_tables(c, connections, 0, put, spec.params)
 
     s = root.create_group("same_surface")
     scalars(s, same_surface, ["v1", "v2", "J2", "final_orbit_residual", "solve_time"])
@@ -166,7 +165,7 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     entries = {"same_surface": (s, same_surface), "optimal": (o, optimal)}
     for group, sub in STORED_PLANS.values():  # the whole plans, N + 2 steps each (initial and final orbit steps)
         parent, records = entries[group]
-        _put_plans(parent, records, spec.steps + 2, put, sub)
+        _put_plans(parent, records, spec.steps + 2, put, sub, alpha_shape)
 
     attrs: dict[str, Any] = {
         "format": FORMAT,

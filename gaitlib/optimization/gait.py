@@ -1,7 +1,8 @@
 """Gait optimisation (26): min J1 (25) over the surface, on its periodic orbit, s.t. docs/design.md section 4.
 
-Decision variables (23): the pre-impact configuration q- (5), the interior Bezier columns alpha_2..alpha_5
-(16), the step time T and the post-impact hip velocity z2+. Everything else follows:
+Decision variables (23): the pre-impact configuration q- (nq: 5, or 6 with a torso), the interior Bezier columns
+alpha_2..alpha_5 (16), the step time T and the post-impact hip velocity z2+ (:class:`GaitLayout`). Everything
+else follows:
 
 - alpha_6 = ya(q-), z1- = z1(q-) (the step ends at q-); q+ = R q- (3), alpha_0 = ya(q+), z1+ = z1(q+);
 - psi(z1-) = dq/dz1 at the end of the step (23), which depends on alpha_5, alpha_6 only;
@@ -28,8 +29,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..dynamics.impact import R, impact_function
-from ..dynamics.model import NQ, POINT_NAMES, SymbolicModel
+from ..dynamics.impact import impact_function, relabel_matrix
+from ..dynamics.model import POINT_NAMES, SymbolicModel
 from ..errors import GaitOptimizationError, InvalidInputError, OrbitNotFoundError
 from ..hzd.bezier import BEZIER_DEGREE
 from ..hzd.orbits import Orbit, evaluate_orbit
@@ -96,17 +97,50 @@ class StartReport:
         return cls(label, solution.found, solution.J1, solution.iterations, solution.solve_time, solution.status)
 
 
-class LAYOUT:
-    """Where each quantity sits in the decision vector."""
+@dataclass(frozen=True)
+class GaitLayout:
+    """Where each quantity sits in the decision vector of a robot with ``nq`` pinned coordinates."""
 
-    q_minus = slice(0, 5)
-    alpha_mid = slice(5, 21)  # alpha[:, 2:6], column-major
-    T = 21
-    z2_plus = 22
-    size = 23
+    nq: int
+
+    @property
+    def n_outputs(self) -> int:
+        return self.nq - 1
+
+    @property
+    def q_minus(self) -> slice:
+        return slice(0, self.nq)
+
+    @property
+    def alpha_mid(self) -> slice:
+        """alpha[:, 2:6], column-major."""
+        return slice(self.nq, self.nq + 4 * self.n_outputs)
+
+    @property
+    def T(self) -> int:
+        return self.nq + 4 * self.n_outputs
+
+    @property
+    def z2_plus(self) -> int:
+        return self.T + 1
+
+    @property
+    def size(self) -> int:
+        return self.T + 2
+
+    @classmethod
+    def of(cls, x: np.ndarray) -> GaitLayout:
+        """The layout of a decision vector, from its length (5 nq - 2)."""
+        nq, rest = divmod(np.size(x) + 2, 5)
+        if rest or nq not in (5, 6):
+            raise InvalidInputError(f"a decision vector of (26) has 23 (no torso) or 28 (torso) entries, "
+                                    f"got {np.size(x)}")
+        return cls(nq)
 
 
-N_X = LAYOUT.size  # decision variables
+#: The default (torso-free) robot's layout and its number of decision variables
+LAYOUT = GaitLayout(5)
+N_X = LAYOUT.size
 
 
 @dataclass
@@ -124,7 +158,7 @@ class GaitSolution:
     reason: str
     iterations: int
     solve_time: float  # [s] wall time of the IPOPT call
-    alpha: np.ndarray  # 4 x 7
+    alpha: np.ndarray  # (nq - 1) x 7
     z1_plus: float
     z1_minus: float
     z2_plus: float
@@ -216,36 +250,39 @@ def _two_link_ik(base: np.ndarray, end: np.ndarray, l1: float, l2: float) -> np.
 def initial_guess(params: BipedParams, speed: float, step_length: float = 0.25) -> np.ndarray:
     """A cold-start decision vector: a symmetric double-support posture at impact, straight-line outputs."""
     p = params
+    L = GaitLayout(p.nq)
     d = step_length
     ha = p.ankle_height
-    hip = np.array([0.5 * d, p.leg_length - 0.04])
-    ankle_st, ankle_sw = np.array([0.0, ha]), np.array([d, ha])
+    hip = np.array([0.5 * d + p.ankle_x, p.leg_length - 0.04])
+    ankle_st, ankle_sw = np.array([p.ankle_x, ha]), np.array([d + p.ankle_x, ha])
     knee_st = _two_link_ik(ankle_st, hip, p.shin_length, p.thigh_length)
     knee_sw = _two_link_ik(ankle_sw, hip, p.shin_length, p.thigh_length)
     up = lambda a, b: math.atan2(-(b[0] - a[0]), b[1] - a[1])  # noqa: E731
     down = lambda a, b: math.atan2(b[0] - a[0], -(b[1] - a[1]))  # noqa: E731
-    th = [0.0, up(ankle_st, knee_st), up(knee_st, hip), down(hip, knee_sw), down(knee_sw, ankle_sw), 0.0]
+    torso = [0.0] if p.has_torso else []  # upright
+    th = [0.0, up(ankle_st, knee_st), up(knee_st, hip), *torso, down(hip, knee_sw), down(knee_sw, ankle_sw), 0.0]
     q_minus = np.diff(th)
     a6 = actual_outputs(q_minus)
-    a0 = actual_outputs(R @ q_minus)
+    a0 = actual_outputs(relabel_matrix(p.nq) @ q_minus)
     mid = np.stack([a0 + (k / BEZIER_DEGREE) * (a6 - a0) for k in range(2, 6)], axis=1)
-    mid[3, :] -= np.array([0.3, 0.45, 0.45, 0.3])  # bend the swing knee to clear the ground
-    x = np.zeros(N_X)
-    x[LAYOUT.q_minus] = q_minus
-    x[LAYOUT.alpha_mid] = mid.ravel(order="F")
-    x[LAYOUT.T] = d / speed
-    x[LAYOUT.z2_plus] = speed
+    mid[-1, :] -= np.array([0.3, 0.45, 0.45, 0.3])  # bend the swing knee to clear the ground
+    x = np.zeros(L.size)
+    x[L.q_minus] = q_minus
+    x[L.alpha_mid] = mid.ravel(order="F")
+    x[L.T] = d / speed
+    x[L.z2_plus] = speed
     return x
 
 
 def _symbolic_step(model: SymbolicModel, x: ca.SX, v: ca.SX, eps: float) -> dict[str, ca.SX]:
     """The chain of derived quantities listed in the module docstring, from (x, v)."""
-    q_minus = x[LAYOUT.q_minus]
-    mid = ca.reshape(x[LAYOUT.alpha_mid], 4, 4)
-    T = x[LAYOUT.T]
-    z2p = x[LAYOUT.z2_plus]
+    L = GaitLayout(model.nq)
+    q_minus = x[L.q_minus]
+    mid = ca.reshape(x[L.alpha_mid], L.n_outputs, 4)
+    T = x[L.T]
+    z2p = x[L.z2_plus]
     z1m = model.z1(q_minus)
-    q_plus = ca.DM(R) @ q_minus
+    q_plus = ca.DM(relabel_matrix(model.nq)) @ q_minus
     z1p = model.z1(q_plus)
     d = z1m - z1p
     a6 = actual_outputs(q_minus)
@@ -256,7 +293,7 @@ def _symbolic_step(model: SymbolicModel, x: ca.SX, v: ca.SX, eps: float) -> dict
     dq_minus = psi_m * z2m
     q_plus_i, dq_plus, _, _, _ = impact_function(model)(q_minus, dq_minus)
     z2p_after = model.Jz1(q_plus_i) @ dq_plus
-    a1 = a0 + d * (ca.DM(actual_outputs_matrix()) @ dq_plus) / (BEZIER_DEGREE * z2p)
+    a1 = a0 + d * (ca.DM(actual_outputs_matrix(model.nq)) @ dq_plus) / (BEZIER_DEGREE * z2p)
     alpha = ca.horzcat(a0, a1, mid, a6)
     return {"q_minus": q_minus, "dq_minus": dq_minus, "alpha": alpha, "z1p": z1p, "z1m": z1m, "d": d,
             "T": T, "z2p": z2p, "z2m": z2m, "z1_T": z1_T, "z2p_after": z2p_after}
@@ -269,7 +306,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     # SX or MX (options.graph): the same code builds either graph; casadi's stubs overload each function per
     # type, which cannot express that, so the symbols are typed Any
     sym: Any = ca.MX if options.graph == "mx" else ca.SX
-    x = sym.sym("x", N_X)
+    L = GaitLayout(params.nq)
+    x = sym.sym("x", L.size)
     v = sym.sym("v")
     s = _symbolic_step(model, x, v, eps)
     alpha, z1p, z1m, T, z2p, d = s["alpha"], s["z1p"], s["z1m"], s["T"], s["z2p"], s["d"]
@@ -304,7 +342,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     dynamics_nodes, clearance_nodes = ctx.nodes
     shared = ca.vertcat(ca.vec(alpha), z1p, z1m)
     o = graph.evaluate(dynamics_nodes, ca.vertcat(z1_n.T, z2_n.T, dz2_n.T), shared)
-    cons_g.add_path(o[1:, :], ctx.scale_path)
+    cons_g.add_path(o[1:, :], ctx.scale_path, names=cons.path_names, kinds=cons.path_kinds)
     # swing-foot clearance also on a dense grid of phases (kinematics only): between the time nodes the
     # optimum otherwise dips under h(tau) where the foot comes down
     dense = graph.evaluate(clearance_nodes, ca.DM(clearance_phases(settings)).T, shared) / settings.clearance
@@ -312,7 +350,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     add(dense[1, :], 0.0, ca.inf, "heel_clearance_dense")
     # J1 = r^T r with r_k = sqrt(w_k T / (m g d)) u_k: a least-squares objective (the Gauss-Newton Hessian's r);
     # the same J1 on the node outputs |u_k|^2 for the exact Hessian
-    r = ca.vec(u_n * ca.repmat(ca.sqrt(ca.DM(weights).T * T / (ctx.mg * d)), NQ, 1))
+    r = ca.vec(u_n * ca.repmat(ca.sqrt(ca.DM(weights).T * T / (ctx.mg * d)), params.nq, 1))
     J1 = ca.dot(r, r)
     J1_nodes = ca.dot(ca.DM(weights) * T / (ctx.mg * d), o[0, :].T)
     (g_plain,) = graph.substitute([cons_g.expr])
@@ -324,13 +362,13 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
                           jacobian=jac.function if jac else None, mu_strategy="adaptive")
     unpack = ca.Function("unpack", [x, v], [alpha, z1p, z1m, T, z2p, s["z2m"], J1],
                          ["x", "v"], ["alpha", "z1p", "z1m", "T", "z2p", "z2m", "J1"])
-    lbx = np.full(N_X, -Q_BOX)  # joint angles of q-: a box that only keeps IPOPT in the physical range
-    ubx = np.full(N_X, Q_BOX)
-    lbx[LAYOUT.alpha_mid], ubx[LAYOUT.alpha_mid] = -ALPHA_BOX, ALPHA_BOX
-    lbx[LAYOUT.T], ubx[LAYOUT.T] = 0.05, 10.0
-    lbx[LAYOUT.z2_plus], ubx[LAYOUT.z2_plus] = 1e-3, 5.0
+    lbx = np.full(L.size, -Q_BOX)  # joint angles of q-: a box that only keeps IPOPT in the physical range
+    ubx = np.full(L.size, Q_BOX)
+    lbx[L.alpha_mid], ubx[L.alpha_mid] = -ALPHA_BOX, ALPHA_BOX
+    lbx[L.T], ubx[L.T] = 0.05, 10.0
+    lbx[L.z2_plus], ubx[L.z2_plus] = 1e-3, 5.0
     built = dataclasses.replace(ctx.finish(solver, unpack, cons_g, lbx, ubx), keep=(hess, jac))
-    log.info("built gait problem (26): %d variables, %d constraints in %.2f s", N_X, len(cons_g), built.build_time)
+    log.info("built gait problem (26): %d variables, %d constraints in %.2f s", L.size, len(cons_g), built.build_time)
     return built
 
 
@@ -361,7 +399,7 @@ class GaitProblem(Problem):
         return self.solve_from(v, x0)
 
     def solve_from(self, speed: float, x0: np.ndarray, label: str = "") -> GaitSolution:
-        """Solve (26) at ``speed`` [m/s] from the decision vector ``x0`` (see :class:`LAYOUT`)."""
+        """Solve (26) at ``speed`` [m/s] from the decision vector ``x0`` (see :class:`GaitLayout`)."""
         v = check_speed("speed", speed)
         built = self.built  # built (once) before the clock starts: solve_time is the solve alone
         t0 = time.perf_counter()
@@ -379,10 +417,11 @@ class GaitProblem(Problem):
         lam = np.abs(solution.lam_g)
         out = {name: float(lam[a:b].max()) if b > a else 0.0 for name, a, b in self.built.blocks}
         lam_x = np.abs(solution.lam_x)
+        L = GaitLayout(self.params.nq)
         for name in ("q_minus", "alpha_mid"):
-            out[f"box {name}"] = float(lam_x[getattr(LAYOUT, name)].max())
-        out["box T"] = float(lam_x[LAYOUT.T])
-        out["box z2_plus"] = float(lam_x[LAYOUT.z2_plus])
+            out[f"box {name}"] = float(lam_x[getattr(L, name)].max())
+        out["box T"] = float(lam_x[L.T])
+        out["box z2_plus"] = float(lam_x[L.z2_plus])
         return out
 
     def solve_global(self, speed: float, *, neighbours: Sequence[GaitSolution] = (),
@@ -449,17 +488,19 @@ class GaitProblem(Problem):
 def rescaled_start(solution: GaitSolution, speed: float) -> np.ndarray:
     """``solution``'s decision vector as a start at ``speed``: same step length, period scaled by speed."""
     x0 = solution.x.copy()
-    x0[LAYOUT.T] *= solution.speed / speed
-    x0[LAYOUT.z2_plus] *= speed / solution.speed
+    L = GaitLayout.of(x0)
+    x0[L.T] *= solution.speed / speed
+    x0[L.z2_plus] *= speed / solution.speed
     return x0
 
 
 def perturbed_start(x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """``x`` with q- and the interior Bezier columns moved by N(0, PERTURBATION) rad and T by that fraction."""
     x0 = x.copy()
-    n = LAYOUT.alpha_mid.stop
+    L = GaitLayout.of(x0)
+    n = L.alpha_mid.stop
     x0[:n] += PERTURBATION * rng.standard_normal(n)
-    x0[LAYOUT.T] *= 1.0 + PERTURBATION * rng.standard_normal()
+    x0[L.T] *= 1.0 + PERTURBATION * rng.standard_normal()
     return x0
 
 

@@ -26,7 +26,7 @@ from ..constraints import (
 )
 from ..dynamics.model import SymbolicModel, symbolic_model
 from ..hzd.bezier import BEZIER_DEGREE, bernstein, subdivision_matrix
-from ..hzd.surface import PZFunctions, pz_functions
+from ..hzd.surface import PZFunctions, alpha_shape, pz_functions
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .compiled import compiled_nlpsol
@@ -59,20 +59,23 @@ class Constraints:
     def expr(self) -> Any:
         return ca.vertcat(*self.g)
 
-    def add_path(self, path: Any, scale: Mapping[str, float], prefix: str = "", zmp_inset: float = 0.0) -> None:
+    def add_path(self, path: Any, scale: Mapping[str, float], prefix: str = "", zmp_inset: float = 0.0,
+                 names: tuple[str, ...] = PATH_MARGIN_NAMES, kinds: tuple[str, ...] = PATH_KIND) -> None:
         """The path margins at the NLP's nodes (rows in :data:`PATH_KIND` order), >= 0, each row divided by its
         kind's scale (:func:`path_scale`). The knee-angle rows are left out (:meth:`add_knees` bounds the knees
         for every tau); the height rows drop both ends, which are on the ground by construction. The two ZMP
         rows (D5) are imposed ``zmp_inset`` [m] inside the sole's ends: L/2 Fy -+ Mz >= zmp_inset Fy (the
-        optimal transition's safety margin, :data:`gaitlib.transitions.optimal.ZMP_MARGIN`)."""
-        for i, kind in enumerate(PATH_KIND):
-            if kind == "angle":
+        optimal transition's safety margin, :data:`gaitlib.transitions.optimal.ZMP_MARGIN`). ``names`` and
+        ``kinds`` are the robot's rows (:attr:`ConstraintFunctions.path_names`): its torque-limit and joint-range
+        rows follow the nine of :data:`PATH_MARGIN_NAMES` and are imposed at every node."""
+        for i, kind in enumerate(kinds):
+            if kind == "angle" and names[i] in PATH_MARGIN_NAMES:
                 continue
             row = path[i, :]
-            if zmp_inset and PATH_MARGIN_NAMES[i] in ("zmp_front", "zmp_back"):
-                row = row - zmp_inset * path[PATH_MARGIN_NAMES.index("normal_force"), :]
+            if zmp_inset and names[i] in ("zmp_front", "zmp_back"):
+                row = row - zmp_inset * path[names.index("normal_force"), :]
             row = row / scale[kind]
-            self.add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf, prefix + PATH_MARGIN_NAMES[i])
+            self.add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf, prefix + names[i])
 
     def add_impact(self, margins: Any, params: BipedParams, prefix: str = "", zmp_inset: float = 0.0) -> None:
         """The physical-impact margins (rows in :data:`IMPACT_KIND` order), >= 0, scaled by :func:`impact_scale`;
@@ -280,7 +283,8 @@ def ipopt_variant(name: str, built: BuiltNLP, options: SolverOptions, **ipopt: A
 def path_scale(params: BipedParams, settings: GaitSettings) -> dict[str, float]:
     """Scale of each kind of path margin, so that the NLP's constraint rows are O(1)."""
     mg = params.total_mass * params.g
-    return {"force": mg, "moment": mg * 0.5 * params.foot_length, "height": settings.clearance, "angle": 1.0}
+    return {"force": mg, "moment": mg * 0.5 * params.foot_length, "height": settings.clearance, "angle": 1.0,
+            "torque": mg * 0.5 * params.foot_length}
 
 
 def impact_scale(params: BipedParams) -> ca.DM:
@@ -339,30 +343,33 @@ def knee_matrix(settings: GaitSettings) -> np.ndarray:
 
 def knee_rows(alpha: Any, settings: GaitSettings) -> Any:
     """Stance-knee (row 0, >= 0) and swing-knee (row 1, <= 0) values the knee bounds apply to, linear in
-    alpha: q2 = yd_2(tau) and q4 = yd_4(tau) on PZ_alpha (eq. (15), docs/design.md section 4)."""
+    alpha: q2 = yd_2(tau) and the swing knee (the last row of alpha: q4, or q5 with a torso) on PZ_alpha
+    (eq. (15), docs/design.md section 4)."""
     S = ca.DM(knee_matrix(settings))
-    return ca.vertcat(alpha[1, :] @ S, alpha[3, :] @ S)
+    return ca.vertcat(alpha[1, :] @ S, alpha[alpha.shape[0] - 1, :] @ S)
 
 
 @functools.lru_cache(maxsize=16)
 def node_groups(model: SymbolicModel, clearance: float) -> tuple[NodeGroup, NodeGroup]:
     """The two kinds of node of the optimisers, for :mod:`gaitlib.optimization.structured`:
 
-    - ``dynamics``: z = (z1, z2, dz2, vec(alpha), z1+, z1-) (33) -> (|u|^2, the path margins of
-      :data:`PATH_MARGIN_NAMES`) (10), at the time nodes;
+    - ``dynamics``: z = (z1, z2, dz2, vec(alpha), z1+, z1-) (33 for the default robot) -> (|u|^2, the path
+      margins of the robot, :attr:`ConstraintFunctions.path_names`) (10), at the time nodes;
     - ``clearance``: z = (tau, vec(alpha), z1+, z1-) (31) -> (toe, heel) clearance margins, at the dense phases.
 
     ``clearance`` [m] is the swing foot's bump height h_max of both.
     """
     cons, fns = constraint_functions(model), pz_functions(model)
-    z = ca.SX.sym("z", 3 + 28 + 2)
-    alpha = ca.reshape(z[3:31], 4, 7)
-    args = (z[0], z[1], z[2], alpha, z[31], z[32])
+    rows, cols = alpha_shape(model.nq)
+    na = rows * cols
+    z = ca.SX.sym("z", 3 + na + 2)
+    alpha = ca.reshape(z[3:3 + na], rows, cols)
+    args = (z[0], z[1], z[2], alpha, z[3 + na], z[4 + na])
     u = fns.torque(*args)[0]
     dynamics = ca.Function("dynamics_node", [z], [ca.vertcat(ca.sum1(u * u), cons.path(*args, clearance))],
                            {"cse": True})
-    zc = ca.SX.sym("z", 1 + 28 + 2)
-    margins = cons.clearance(zc[0], ca.reshape(zc[1:29], 4, 7), zc[29], zc[30], clearance)
+    zc = ca.SX.sym("z", 1 + na + 2)
+    margins = cons.clearance(zc[0], ca.reshape(zc[1:1 + na], rows, cols), zc[1 + na], zc[2 + na], clearance)
     clear = ca.Function("clearance_node", [zc], [margins], {"cse": True})
     return NodeGroup("dynamics", dynamics, dv=3), NodeGroup("clearance", clear, dv=1)
 

@@ -39,7 +39,7 @@ from scipy.integrate import solve_ivp
 from .._casadi import sx_function
 from ..dynamics.biped import Biped
 from ..dynamics.impact import ImpactResult, impact_map
-from ..dynamics.model import NQ, POINT_NAMES, SymbolicModel, symbolic_model
+from ..dynamics.model import POINT_NAMES, SymbolicModel, symbolic_model
 from ..errors import InvalidInputError, SimulationError, check_array, check_finite_positive
 from ..gait import Gait
 from ..hzd.controller import controller_functions
@@ -62,6 +62,9 @@ CLEARANCE_WINDOW = (0.05, 0.95)
 GUARD_HEIGHT_TOL = 1e-7
 #: Default integrator; non-stiff closed loop (eigenvalues -epsilon), so explicit 8th order wins (measured).
 DEFAULT_METHOD = "DOP853"
+#: The full-order simulation's state layout is the torso-free robot's (nq = 5); a robot with a torso is checked in
+#: MuJoCo instead (:func:`gaitlib.validate`), and refused here by :func:`require_torso_free`.
+NQ = 5
 _N_ALPHA = ALPHA_SHAPE[0] * ALPHA_SHAPE[1]
 _N_P = _N_ALPHA + 4  # alpha (column-major), z1+, z1-, v_d, epsilon
 NX = 2 * NQ
@@ -165,9 +168,17 @@ def _unpack_p(p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
     return alpha, p[_N_ALPHA], p[_N_ALPHA + 1], p[_N_ALPHA + 2], p[_N_ALPHA + 3]
 
 
+def require_torso_free(params: BipedParams) -> None:
+    """The full-order closed loop is written for nq = 5: refuse another robot by name (never a silent guess)."""
+    if params.nq != NQ:
+        raise InvalidInputError(f"the full-order closed-loop simulation supports robots without a torso (nq = {NQ}); "
+                                f"{params.name!r} has nq = {params.nq}: validate it in MuJoCo (gaitlib.validate)")
+
+
 @functools.lru_cache(maxsize=16)
 def _rhs_function(model: SymbolicModel) -> ca.Function:
     """(x, p) -> (dx/dt of (9) under (17) augmented with u^T u (11), (sole height, tau, lambda) (5))."""
+    require_torso_free(model.params)
     x, p = ca.SX.sym("x", NX), ca.SX.sym("p", _N_P)
     q, dq = x[:NQ], x[NQ:]
     alpha, z1p, z1m, v_d, eps = _unpack_p(p)

@@ -17,11 +17,11 @@ import numpy as np
 from .._casadi import sx_function
 from ..dynamics.biped import Biped
 from ..dynamics.impact import impact_function, impact_map
-from ..dynamics.model import NQ, SymbolicModel, symbolic_model
+from ..dynamics.model import SymbolicModel, symbolic_model
 from ..errors import InvalidInputError, SimulationError, check_finite_positive
 from ..gait import Gait
 from ..hzd.orbits import Orbit
-from .closed_loop import DEFAULT_METHOD, NX, StepCommand, StepODE, run_step
+from .closed_loop import DEFAULT_METHOD, NQ, NX, StepCommand, StepODE, run_step
 
 __all__ = ["poincare_jacobian", "poincare_eigenvalues"]
 

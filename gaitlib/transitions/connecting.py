@@ -26,10 +26,9 @@ from ..dynamics.model import symbolic_model
 from ..errors import InvalidInputError, TransitionError
 from ..gait import Gait
 from ..hzd.orbits import Orbit, gait_orbit
-from ..hzd.outputs import N_OUTPUTS
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
 from ..hzd.reduced import dz2
-from ..hzd.surface import ALPHA_SHAPE, Surface, reset_map
+from ..hzd.surface import Surface, alpha_shape, reset_map
 from ..optimization.gait import GaitSolution, solve_gait_global
 from ..optimization.nlp import (
     ALPHA_BOX,
@@ -75,7 +74,10 @@ N_NODES_CONNECTING = 41  # the surface shape is optimised, so as many nodes as (
 @dataclass(frozen=True)
 class ConnectingLayout:
     """Where each quantity sits in the decision vector x of (30) (no positional magic): the free columns
-    beta_2..beta_4 (column-major), the profile's K - 1 interior coefficients, the step time T."""
+    beta_2..beta_4 (column-major), the profile's K - 1 interior coefficients, the step time T; ``n_outputs`` rows
+    of beta (nq - 1)."""
+
+    n_outputs: int = 4
 
     @property
     def mid_columns(self) -> slice:
@@ -84,7 +86,7 @@ class ConnectingLayout:
 
     @property
     def n_mid(self) -> int:
-        return N_OUTPUTS * (self.mid_columns.stop - self.mid_columns.start)
+        return self.n_outputs * (self.mid_columns.stop - self.mid_columns.start)
 
     @property
     def mid(self) -> slice:
@@ -103,8 +105,8 @@ class ConnectingLayout:
         return self.T + 1
 
     def mid_matrix(self, x: Any) -> Any:
-        """beta_2..beta_4 as an N_OUTPUTS x 3 matrix from the symbolic x."""
-        return ca.reshape(x[self.mid], N_OUTPUTS, self.n_mid // N_OUTPUTS)
+        """beta_2..beta_4 as an n_outputs x 3 matrix from the symbolic x."""
+        return ca.reshape(x[self.mid], self.n_outputs, self.n_mid // self.n_outputs)
 
 
 LAYOUT30 = ConnectingLayout()
@@ -134,12 +136,13 @@ def beta_boundary(alpha_a: Any, z1p_a: Any, z1m_a: Any, alpha_b: Any, z1p_b: Any
 def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions) -> BuiltNLP:
     ctx = BuildContext.start(params, settings)
     cons, pzf, eps = ctx.cons, ctx.pzf, ctx.eps
-    L = LAYOUT30
+    L = ConnectingLayout(params.n_outputs)
     x = ca.SX.sym("x", L.size)
     mid = L.mid_matrix(x)
     prof_mid = x[L.profile_interior]
     T = x[L.T]
-    alpha_a, alpha_b = ca.SX.sym("alpha_a", *ALPHA_SHAPE), ca.SX.sym("alpha_b", *ALPHA_SHAPE)
+    shape = alpha_shape(params.nq)
+    alpha_a, alpha_b = ca.SX.sym("alpha_a", *shape), ca.SX.sym("alpha_b", *shape)
     z1p_a, z1m_a, z1p_b, z1m_b = (ca.SX.sym(n) for n in ("z1p_a", "z1m_a", "z1p_b", "z1m_b"))
     v, v_next, z2_entry = ca.SX.sym("v"), ca.SX.sym("v_next"), ca.SX.sym("z2_entry")
     p = parameters30(alpha_a, z1p_a, z1m_a, alpha_b, z1p_b, z1m_b, v, v_next, z2_entry)
@@ -157,7 +160,8 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     args = (z1n, z2n, dz2(z2n, vdn, eps), ca.repmat(beta, 1, m), z1p * ones, z1m * ones)
     u = pzf.torque.map(m)(*args)[0]
     effort = T * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
-    cons_g.add_path(cons.path.map(m)(*args, settings.clearance * ones), ctx.scale_path)
+    cons_g.add_path(cons.path.map(m)(*args, settings.clearance * ones), ctx.scale_path, names=cons.path_names,
+                    kinds=cons.path_kinds)
     add(dense_clearance(cons, beta, z1p, z1m, settings) / settings.clearance, 0.0, ca.inf, "clearance_dense")
     cons_g.add_knees(beta, settings)
     z1e, z2e, _ = profile_state(T, T, coeffs, z1p, z2_entry, eps)

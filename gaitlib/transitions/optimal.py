@@ -7,12 +7,14 @@ them, and the cost is J2 (31) over the N + 2 steps as they run.
 
 Decision variables per transition step k (the layout of (26), step by step):
 
-- the pre-impact configuration q-_k (5) for k < N; for k = N it is q- of O(v2, alpha(v2)), fixed;
-- the interior Bezier columns alpha^k_2..alpha^k_5 (16) for k < N; alpha^N_2..alpha^N_4 (12) for k = N;
+- the pre-impact configuration q-_k (nq: 5, or 6 with a torso) for k < N; for k = N it is q- of
+  O(v2, alpha(v2)), fixed;
+- the interior Bezier columns alpha^k_2..alpha^k_5 (4 (nq - 1)) for k < N; alpha^N_2..alpha^N_4 (3 (nq - 1))
+  for k = N;
 - the step time T_k, and the v_d profile's two interior Bezier coefficients; the N - 1 junction values of
   v_d between steps (v_d is continuous at the impacts and equals v1 entering, v2 leaving, (T3)).
 
-and, lifted, the post-impact velocity dq+_k (5) entering each step k >= 2, with the impact map (4) as an
+and, lifted, the post-impact velocity dq+_k (nq) entering each step k >= 2, with the impact map (4) as an
 equality: step k's constraints then depend on step k - 1 only through q+_k = R q-_{k-1}, so the second
 derivatives stay within a step (the exact Hessian ~1.4x cheaper than with dq+_k substituted, measured on
 0.15 -> 0.30; the same optima).
@@ -50,8 +52,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..dynamics.impact import R, impact_function
-from ..dynamics.model import NQ, POINT_NAMES, symbolic_model
+from ..dynamics.impact import impact_function, relabel_matrix
+from ..dynamics.model import POINT_NAMES, symbolic_model
 from ..errors import InvalidInputError
 from ..gait import Gait
 from ..hzd.bezier import BEZIER_DEGREE, subdivision_matrix
@@ -170,35 +172,41 @@ def optimal_plan(a: Gait, b: Gait, transition: Sequence[tuple[Surface, SpeedProf
 
 @dataclass(frozen=True)
 class OptimalLayout:
-    """Where each quantity sits in the decision vector x of the N-step problem (no positional magic)."""
+    """Where each quantity sits in the decision vector x of the N-step problem (no positional magic), for a
+    robot with ``nq`` pinned coordinates (``nq - 1`` outputs)."""
 
     n: int
+    nq: int = 5
+
+    @property
+    def n_outputs(self) -> int:
+        return self.nq - 1
 
     @property
     def per_step(self) -> int:
-        return NQ + 16 + 1  # q-_k, alpha_2..alpha_5, T_k
+        return self.nq + 4 * self.n_outputs + 1  # q-_k, alpha_2..alpha_5, T_k
 
     def q_minus(self, k: int) -> slice:
         """q-_k (k < n - 1; 0-based step index)."""
         b = k * self.per_step
-        return slice(b, b + NQ)
+        return slice(b, b + self.nq)
 
     def mid(self, k: int) -> slice:
-        """alpha^k_2..alpha^k_5 (16) for k < n - 1, alpha^k_2..alpha^k_4 (12) for the last step."""
+        """alpha^k_2..alpha^k_5 for k < n - 1, alpha^k_2..alpha^k_4 for the last step (column-major)."""
         if k < self.n - 1:
-            b = k * self.per_step + NQ
-            return slice(b, b + 16)
+            b = k * self.per_step + self.nq
+            return slice(b, b + 4 * self.n_outputs)
         b = (self.n - 1) * self.per_step
-        return slice(b, b + 12)
+        return slice(b, b + 3 * self.n_outputs)
 
     def T(self, k: int) -> int:
         if k < self.n - 1:
-            return k * self.per_step + NQ + 16
-        return (self.n - 1) * self.per_step + 12
+            return k * self.per_step + self.nq + 4 * self.n_outputs
+        return (self.n - 1) * self.per_step + 3 * self.n_outputs
 
     @property
     def profile_start(self) -> int:
-        return (self.n - 1) * self.per_step + 13
+        return (self.n - 1) * self.per_step + 3 * self.n_outputs + 1
 
     def profile_interior(self, k: int) -> slice:
         b = self.profile_start + k * (K - 1)
@@ -214,8 +222,8 @@ class OptimalLayout:
 
     def dq_plus(self, k: int) -> slice:
         """dq+_k, the post-impact velocity entering step k (1 <= k < n), lifted (see :func:`_build`)."""
-        b = self.lifted_start + (k - 1) * NQ
-        return slice(b, b + NQ)
+        b = self.lifted_start + (k - 1) * self.nq
+        return slice(b, b + self.nq)
 
     @property
     def lifted(self) -> slice:
@@ -223,12 +231,18 @@ class OptimalLayout:
 
     @property
     def size(self) -> int:
-        return self.lifted_start + (self.n - 1) * NQ
+        return self.lifted_start + (self.n - 1) * self.nq
 
 
-# p = [q-(v1) (5), dq-(v1) (5), alpha(v2) (28), q-(v2) (5), v1, v2, effort of both orbits, d(v1) + d(v2),
-#      envelope lo, hi of v_d, z2+ of O(v2, alpha(v2)), bounds of the mean hip speed]
-P_SIZE = 5 + 5 + 28 + 5 + 9
+def p_size(nq: int) -> int:
+    """Length of the parameter vector p = [q-(v1) (nq), dq-(v1) (nq), alpha(v2) ((nq - 1) x 7), q-(v2) (nq), v1,
+    v2, effort of both orbits, d(v1) + d(v2), envelope lo, hi of v_d, z2+ of O(v2, alpha(v2)), bounds of the
+    mean hip speed]."""
+    return 3 * nq + 7 * (nq - 1) + 9
+
+
+#: the default robot's p
+P_SIZE = p_size(5)
 
 
 @functools.lru_cache(maxsize=4)
@@ -245,20 +259,22 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     t0, model, cons, pzf, eps, mg = ctx.t0, ctx.model, ctx.cons, ctx.pzf, ctx.eps, ctx.mg
     impact = impact_function(model)
     zmp_inset = zmp_margin * 0.5 * params.foot_length  # [m] how far inside the toe and the heel
-    L = OptimalLayout(n)
+    nq, no = params.nq, params.n_outputs
+    L = OptimalLayout(n, nq)
     sym: Any = ca.MX if options.graph == "mx" else ca.SX  # see gaitlib.optimization.gait._build
     x = sym.sym("x", L.size)
-    p = sym.sym("p", P_SIZE)
-    q_m1, dq_m1 = p[0:5], p[5:10]
-    alpha_v2 = ca.reshape(p[10:38], 4, 7)
-    q_m2 = p[38:43]
-    v1, v2, e_fixed, d_fixed, lo, hi, z2_target, mean_lo, mean_hi = (p[43 + i] for i in range(9))
+    p = sym.sym("p", p_size(nq))
+    q_m1, dq_m1 = p[0:nq], p[nq:2 * nq]
+    alpha_v2 = ca.reshape(p[2 * nq:2 * nq + 7 * no], no, 7)
+    q_m2 = p[2 * nq + 7 * no:3 * nq + 7 * no]
+    v1, v2, e_fixed, d_fixed, lo, hi, z2_target, mean_lo, mean_hi = (p[3 * nq + 7 * no + i] for i in range(9))
+    Rm = ca.DM(relabel_matrix(nq))
 
     nodes, weights = clenshaw_curtis(settings.n_nodes)
     graph = NodeGraph(sym)
     dynamics_nodes, clearance_nodes = ctx.nodes
     scale_path = ctx.scale_path
-    Jya = ca.DM(actual_outputs_matrix())
+    Jya = ca.DM(actual_outputs_matrix(nq))
     S_vd = ca.DM(subdivision_matrix(VD_PIECES, K)[:, 1:-1])  # the ends are v1, v2 or junctions
     cons_g = Constraints()
     add, add_path = cons_g.add, cons_g.add_path
@@ -270,7 +286,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     ends = []  # (q-_k, dq-_k, D_k) for the impact constraints, once D_{k+1} is known
     unpack_out = []
     # hip travel of O(v2, alpha(v2)) on its own surface, for the slope terms of the last impact
-    q_plus2 = ca.DM(R) @ q_m2
+    q_plus2 = Rm @ q_m2
     D_v2 = model.z1(q_m2) - model.z1(q_plus2)
     lifted_residual = []  # the impact map (4) of each step's end, against the lifted dq+ of the next step
     for k in range(n):
@@ -290,12 +306,12 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         a1 = a0 + D * (Jya @ dq_plus) / (M * z2p)  # (TR1) at velocity level into surface k
         a6 = actual_outputs(q_minus)
         if last:
-            mid = ca.reshape(x[L.mid(k)], 4, 3)
+            mid = ca.reshape(x[L.mid(k)], no, 3)
             d2 = alpha_v2[:, 6] - alpha_v2[:, 5]
             a5 = a6 - d2 * D / D_v2  # the end direction of alpha(v2): its impact lands on PZ_alpha(v2)
             alpha = ca.horzcat(a0, a1, mid, a5, a6)
         else:
-            mid = ca.reshape(x[L.mid(k)], 4, 4)
+            mid = ca.reshape(x[L.mid(k)], no, 4)
             alpha = ca.horzcat(a0, a1, mid, a6)
         T = x[L.T(k)]
         coeffs = ca.horzcat(junction[k], x[L.profile_interior(k)].T, junction[k + 1])
@@ -306,7 +322,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         shared = ca.vertcat(ca.vec(alpha), z1p, z1m)
         o = graph.evaluate(dynamics_nodes, ca.vertcat(z1n, z2n, dz2(z2n, vdn, eps)), shared)
         effort += T * ca.dot(ca.DM(weights), o[0, :].T)
-        add_path(o[1:, :], scale_path, f"step{k}.", zmp_inset=zmp_inset)
+        add_path(o[1:, :], scale_path, f"step{k}.", zmp_inset=zmp_inset, names=cons.path_names,
+                 kinds=cons.path_kinds)
         dense = graph.evaluate(clearance_nodes, ca.DM(clearance_phases(settings)).T, shared) / settings.clearance
         add(dense, 0.0, ca.inf, f"step{k}.clearance_dense")
         cons_g.add_knees(alpha, settings, f"step{k}.")
@@ -314,7 +331,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         z1e, z2e, _ = profile_state(T, T, coeffs, z1p, z2p, eps)
         add(z1e - z1m, 0.0, 0.0, f"step{k}.step_end")
         # where the swing foot lands: d of (31); flat-foot landing (N3) and the step-length bound
-        d_land = z1m - model.z1(ca.DM(R) @ q_minus)
+        d_land = z1m - model.z1(Rm @ q_minus)
         if not last:
             P_m = model.points(q_minus)
             add(P_m[1, POINT_NAMES.index("swing_sole")], 0.0, 0.0, f"step{k}.landing_height")
@@ -390,7 +407,7 @@ class OptimalTransitionProblem:
         if isinstance(zmp_margin, bool) or not isinstance(zmp_margin, (int, float)) or not 0.0 <= zmp_margin < 1.0:
             raise InvalidInputError(f"zmp_margin must be a fraction of the half-sole in [0, 1), got {zmp_margin!r}")
         self.zmp_margin = float(zmp_margin)
-        self.layout = OptimalLayout(self.steps)
+        self.layout = OptimalLayout(self.steps, self.params.nq)
 
     @property
     def built(self) -> BuiltNLP:

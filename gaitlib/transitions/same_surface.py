@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 
 from ..constraints import PATH_KIND, PATH_MARGIN_NAMES
-from ..dynamics.model import NQ, contact_margins, symbolic_model
+from ..dynamics.model import contact_margins, symbolic_model
 from ..gait import Gait
 from ..hzd.orbits import evaluate_orbit
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
@@ -25,7 +25,7 @@ from ..optimization.nlp import BuildContext, BuiltNLP, Constraints, SolveStatus,
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .plans import OrbitEntry, TransitionPlan, evaluator_of, finish_plan, orbit_step
-from .surrogate import N_SERIES, SURROGATE_DEGREE, surface_series, torque_and_wrench
+from .surrogate import SURROGATE_DEGREE, n_series, surface_series, torque_and_wrench
 from .tables import orbit_on
 
 __all__ = ["SameSurfaceProblem", "SameSurfaceLayout", "parameters29"]
@@ -117,9 +117,10 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     sigma = x[L.sigma]
     # parameters: the surface's torque/wrench series (gaitlib.transitions.surrogate), its phase ends, its reset, the
     # orbits at both ends and their fixed efforts
-    series = ca.SX.sym("series", N_SERIES, SURROGATE_DEGREE + 1)
+    nq = params.nq
+    series = ca.SX.sym("series", n_series(nq), SURROGATE_DEGREE + 1)
     z1p, z1m, delta = ca.SX.sym("z1p"), ca.SX.sym("z1m"), ca.SX.sym("delta")
-    q_minus, psi_minus = ca.SX.sym("q_minus", NQ), ca.SX.sym("psi_minus", NQ)
+    q_minus, psi_minus = ca.SX.sym("q_minus", nq), ca.SX.sym("psi_minus", nq)
     v1, v2, z2_entry, z2_target, e_fixed = (ca.SX.sym(s) for s in ("v1", "v2", "z2_entry", "z2_target", "e_fixed"))
     p = parameters29(series, z1p, z1m, delta, q_minus, psi_minus, v1, v2, z2_entry, z2_target, e_fixed)
     rows = _profile_matrix(x, v1, v2, L)
@@ -140,10 +141,14 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
         dz2n = dz2(z2n, vdn, eps)
         u, lam = torque_and_wrench(series, (z1n - z1p) / d, z2n, dz2n)
         effort += Ts[k] * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
-        residuals.append(ca.vec(u * ca.repmat(ca.sqrt(Ts[k] * ca.DM(weights).T), NQ, 1)))
+        residuals.append(ca.vec(u * ca.repmat(ca.sqrt(Ts[k] * ca.DM(weights).T), nq, 1)))
         contact = contact_margins(params, lam)
         for i in contact_rows:
             add(contact[i, :] / scale_path[PATH_KIND[i]] + sigma, 0.0, ca.inf, f"step{k}.{PATH_MARGIN_NAMES[i]}")
+        for j, limit in enumerate(params.joint_values("torque_limit")):  # |u_j| <= limit, hard (no slack)
+            if limit is not None:
+                add(u[j, :] / scale_path["torque"], -limit / scale_path["torque"], limit / scale_path["torque"],
+                    f"step{k}.torque_{params.joint_names[j]}")
         z1e, z2e, _ = profile_state(Ts[k], Ts[k], rows[k], z1p, z2p, eps)
         add(z1e - z1m, 0.0, 0.0, f"step{k}.step_end")  # the step ends at the guard
         cons_g.add_impact(cons.impact(q_minus, psi_minus * z2e, d, d, settings.clearance,

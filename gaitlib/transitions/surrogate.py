@@ -25,16 +25,24 @@ from numpy.polynomial import chebyshev as cheb
 from ..dynamics.model import SymbolicModel
 from ..hzd.surface import Surface, pz_functions
 
-__all__ = ["SURROGATE_DEGREE", "N_SERIES", "surface_series", "series_eval", "chebyshev_basis", "torque_and_wrench"]
+__all__ = ["SURROGATE_DEGREE", "N_SERIES", "n_series", "surface_series", "series_eval", "chebyshev_basis",
+           "torque_and_wrench"]
 
 SURROGATE_DEGREE = 24
-N_SERIES = 3 * (5 + 3)  # (A, B, G) for u (5) and lambda (3)
+
+
+def n_series(nq: int) -> int:
+    """Rows of a surface's series for a robot with nq joints: (A, B, G) for u (nq) and lambda (3)."""
+    return 3 * (nq + 3)
+
+
+N_SERIES = n_series(5)  # the default robot's
 
 
 @functools.lru_cache(maxsize=256)
 def surface_series(model: SymbolicModel, surface: Surface, degree: int = SURROGATE_DEGREE) -> np.ndarray:
-    """Chebyshev coefficients (N_SERIES x degree+1) in x = 2 tau - 1 of the rows
-    [A_u (5), A_l (3), B_u (5), B_l (3), G_u (5), G_l (3)]."""
+    """Chebyshev coefficients (:func:`n_series` x degree+1) in x = 2 tau - 1 of the rows
+    [A_u (nq), A_l (3), B_u (nq), B_l (3), G_u (nq), G_l (3)]."""
     x = np.cos(np.pi * (np.arange(degree + 1) + 0.5) / (degree + 1))
     z1 = surface.z1_plus + 0.5 * (x + 1.0) * surface.step_length
     n = degree + 1
@@ -76,11 +84,12 @@ def series_eval(coefficients: Any, tau: Any) -> Any:
 
 
 def torque_and_wrench(series: Any, tau: Any, z2: Any, dz2: Any) -> tuple[Any, Any]:
-    """(u (5 x n), lambda (3 x n)) at phases tau with hip velocity z2 and acceleration dz2 (1 x n rows)."""
+    """(u (nq x n), lambda (3 x n)) at phases tau with hip velocity z2 and acceleration dz2 (1 x n rows)."""
     S = series_eval(series, tau)
-    A, B, G = S[0:8, :], S[8:16, :], S[16:24, :]
+    r = series.shape[0] // 3  # nq + 3
+    A, B, G = S[0:r, :], S[r:2 * r, :], S[2 * r:3 * r, :]
     if isinstance(S, (ca.SX, ca.MX)):
-        full = A * ca.repmat(dz2, 8, 1) + B * ca.repmat(z2**2, 8, 1) + G
+        full = A * ca.repmat(dz2, r, 1) + B * ca.repmat(z2**2, r, 1) + G
     else:
         full = A * dz2 + B * z2**2 + G
-    return full[0:5, :], full[5:8, :]
+    return full[0:r - 3, :], full[r - 3:r, :]

@@ -34,14 +34,14 @@ import numpy as np
 from numpy.polynomial import chebyshev as cheb
 
 from ..constraints import IMPACT_MARGIN_NAMES, PATH_MARGIN_NAMES, constraint_functions, impact_margins
-from ..dynamics.model import SymbolicModel, contact_margins
+from ..dynamics.model import SymbolicModel, contact_margins, symbolic_model
 from ..errors import InvalidInputError
 from ..hzd.orbits import Orbit, cached_reset, evaluate_orbit, gait_orbit
 from ..hzd.outputs import phase
 from ..hzd.surface import Surface, reset_map
 from ..parameters import BipedParams
 from ..settings import GaitSettings
-from .surrogate import N_SERIES, chebyshev_basis, surface_series
+from .surrogate import chebyshev_basis, n_series, surface_series
 
 if TYPE_CHECKING:
     from ..gait import Gait
@@ -55,7 +55,57 @@ TABLE_DEGREE = 48  # Chebyshev degree of the tabulated phase functions (see the 
 GEOMETRY_MARGINS = PATH_MARGIN_NAMES[5:]
 N_CONTACT = len(PATH_MARGIN_NAMES) - len(GEOMETRY_MARGINS)  # contact margins (D3)-(D5): from lambda
 N_CHECK = 97  # phases (between the interpolation nodes) at which a new table's error is measured
-_U_ROWS, _LAMBDA_ROWS = np.arange(0, 5), np.arange(5, 8)  # u and lambda among the 8 rows of each of A, B, G
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """How a robot's path margins (:attr:`ConstraintFunctions.path_names`) come out of a table: the contact
+    rows from lambda, the torque-limit rows from u, every other row (clearance, knees, joint ranges) from the
+    phase alone (the table's ``geometry``)."""
+
+    names: tuple[str, ...]
+    geometry: tuple[int, ...]  # indices into names of the phase-only rows, in the order of the geometry rows
+    torque: tuple[tuple[int, int, float, float], ...]  # (index into names, joint, sign, limit): limit + sign u_j
+    nq: int
+
+    @property
+    def u(self) -> np.ndarray:
+        return np.arange(0, self.nq)
+
+    @property
+    def lam(self) -> np.ndarray:
+        return np.arange(self.nq, self.nq + 3)
+
+    def assemble(self, contact: np.ndarray, geometry: np.ndarray, u: np.ndarray | None) -> np.ndarray:
+        """Rows in ``names`` order from contact margins, geometry rows and torques (first axis the rows)."""
+        out = np.empty((len(self.names), *contact.shape[1:]))
+        out[:N_CONTACT] = contact
+        out[list(self.geometry)] = geometry
+        for i, j, sign, limit in self.torque:
+            assert u is not None
+            out[i] = limit + sign * u[j]
+        return out
+
+
+@functools.lru_cache(maxsize=16)
+def _rows_of(params: BipedParams) -> _Rows:
+    cons = constraint_functions(symbolic_model(params))
+    names, kinds = cons.path_names, cons.path_kinds
+    geometry = tuple(i for i in range(N_CONTACT, len(names)) if kinds[i] != "torque")
+    limits = dict(zip(params.joint_names, params.joint_values("torque_limit"), strict=True))
+    torque = []
+    for i, name in enumerate(names):
+        if kinds[i] == "torque":
+            joint = name[len("torque_"):].rsplit("_", 1)[0]
+            sign = -1.0 if name.endswith("_upper") else 1.0
+            torque.append((i, params.joint_names.index(joint), sign, float(limits[joint])))
+    return _Rows(names=names, geometry=geometry, torque=tuple(torque), nq=params.nq)
+
+
+def geometry_margin_names(params: BipedParams) -> tuple[str, ...]:
+    """The rows of a table's ``geometry`` for this robot (:data:`GEOMETRY_MARGINS` and its joint ranges)."""
+    r = _rows_of(params)
+    return tuple(r.names[i] for i in r.geometry)
 
 
 @dataclass(frozen=True)
@@ -112,19 +162,25 @@ class SurfaceTable:
 
     @functools.cached_property
     def _rows(self) -> dict[int, np.ndarray]:
-        """The series of A, B, G of u (key 0) and of lambda (key 5), stacked: what :meth:`_affine` multiplies."""
-        return {r[0]: self.series[np.concatenate([r, r + 8, r + 16])] for r in (_U_ROWS, _LAMBDA_ROWS)}
+        """The series of A, B, G of u (key 0) and of lambda (key nq), stacked: what :meth:`_affine` multiplies."""
+        r = self.series.shape[0] // 3
+        return {rows[0]: self.series[np.concatenate([rows, rows + r, rows + 2 * r])]
+                for rows in (self._layout.u, self._layout.lam)}
+
+    @functools.cached_property
+    def _layout(self) -> _Rows:
+        return _rows_of(self.params)
 
     def _affine(self, basis: np.ndarray, rows: np.ndarray, z2: np.ndarray, dz2: np.ndarray) -> np.ndarray:
-        """A dz2 + B z2^2 + G for the rows ``rows`` (u or lambda, of the 8 of each of A, B, G)."""
+        """A dz2 + B z2^2 + G for the rows ``rows`` (u or lambda, of the nq + 3 of each of A, B, G)."""
         n = rows.size
         S = self._rows[int(rows[0])] @ basis
         return S[:n] * dz2 + S[n:2 * n] * (z2 * z2) + S[2 * n:]
 
     def torque(self, z1: np.ndarray, z2: np.ndarray, dz2: np.ndarray) -> np.ndarray:
-        """u (5 x n) at the samples (z1, z2, dz2) of a step on this surface."""
+        """u (nq x n) at the samples (z1, z2, dz2) of a step on this surface."""
         basis = chebyshev_basis(self._phase(z1), self.series.shape[1] - 1)
-        return self._affine(basis, _U_ROWS, z2, dz2)
+        return self._affine(basis, self._layout.u, z2, dz2)
 
     def path_margins(self, z1: np.ndarray, z2: np.ndarray, dz2: np.ndarray, h_max: float) -> dict[str, float]:
         """Smallest value of every path margin over the samples; ``h_max`` is the table's own (checked)."""
@@ -134,9 +190,11 @@ class SurfaceTable:
 
     def _path_margins(self, basis: np.ndarray, z2: np.ndarray, dz2: np.ndarray) -> dict[str, float]:
         """The path margins' smallest values over samples whose Chebyshev basis is ``basis``."""
-        contact = contact_margins(self.params, self._affine(basis, _LAMBDA_ROWS, z2, dz2)).min(axis=1)
-        lowest = contact.tolist() + (self.geometry @ basis).min(axis=1).tolist()
-        return dict(zip(PATH_MARGIN_NAMES, lowest, strict=True))
+        L = self._layout
+        contact = contact_margins(self.params, self._affine(basis, L.lam, z2, dz2))
+        u = self._affine(basis, L.u, z2, dz2) if L.torque else None
+        lowest = L.assemble(contact, self.geometry @ basis, u).min(axis=1)
+        return dict(zip(L.names, lowest.tolist(), strict=True))
 
     @property
     def step_length(self) -> float:
@@ -190,12 +248,12 @@ class SurfaceTable:
 
 
 def _geometry_values(model: SymbolicModel, surface: Surface, tau: np.ndarray, h_max: float) -> np.ndarray:
-    """The path margins :data:`GEOMETRY_MARGINS` at phases ``tau`` (exact model; they ignore z2 and dz2)."""
+    """The path margins of :func:`geometry_margin_names` at phases ``tau`` (exact model; they ignore z2 and dz2)."""
     n = tau.size
     z1 = surface.z1_plus + tau * surface.step_length
     m = np.array(constraint_functions(model).path.map(n)(z1, np.zeros(n), np.zeros(n), surface.alpha,
                                                           surface.z1_plus, surface.z1_minus, h_max))
-    return m[N_CONTACT:]
+    return m[list(_rows_of(model.params).geometry)]
 
 
 def _table_error(model: SymbolicModel, table: SurfaceTable, h_max: float) -> float:
@@ -215,8 +273,9 @@ def _table_error(model: SymbolicModel, table: SurfaceTable, h_max: float) -> flo
         ref_m = np.array(constraint_functions(model).path.map(N_CHECK)(z1, z2, dz2, s.alpha, s.z1_plus, s.z1_minus,
                                                                         h_max))
         basis = chebyshev_basis(tau, table.series.shape[1] - 1)
-        got_m = np.vstack([contact_margins(table.params, table._affine(basis, _LAMBDA_ROWS, z2, dz2)),
-                           table.geometry @ basis])
+        L = table._layout
+        got_m = L.assemble(contact_margins(table.params, table._affine(basis, L.lam, z2, dz2)), table.geometry @ basis,
+                           table._affine(basis, L.u, z2, dz2))
         for ref, got in ((ref_u, got_u), (ref_m, got_m)):
             scale = np.maximum(np.max(np.abs(ref), axis=1), 1e-3)
             worst = max(worst, float(np.max(np.max(np.abs(got - ref), axis=1) / scale)))
@@ -252,7 +311,7 @@ def tabulate_surface(model: SymbolicModel, surface: Surface, settings: GaitSetti
         except OrbitNotFoundError:
             continue
         z2p[i], period[i], J1[i] = o.z2_plus, o.period, o.J1
-    assert series.shape[0] == N_SERIES
+    assert series.shape[0] == n_series(model.nq)
     table = SurfaceTable(surface=surface, params=model.params, h_max=settings.clearance, series=series,
                          geometry=geometry, delta=reset.delta, landing=reset.step_length, impact=impact,
                          invariance=invariance, error=0.0, orbit_speeds=tuple(float(v) for v in orbit_speeds),
@@ -299,12 +358,14 @@ def evaluate_tabulated(effort_tables: Sequence[SurfaceTable], grid_tables: Seque
         S = np.matmul(np.stack([t._rows[int(rows[0])] for t in ts]), B)
         return S[:, :n] * dz2[:, None, :] + S[:, n:2 * n] * (z2 * z2)[:, None, :] + S[:, 2 * n:]
 
-    us = [] if efforts is None else list(affine(effort_tables, _U_ROWS, basis[0], efforts[1], efforts[2]))
+    L = _rows_of(params)
+    us = [] if efforts is None else list(affine(effort_tables, L.u, basis[0], efforts[1], efforts[2]))
     if grids is None:
         return us, None
     B = basis[-1]
-    lam = affine(grid_tables, _LAMBDA_ROWS, B, grids[1], grids[2])  # k x 3 x n
-    contact = contact_margins(params, lam.transpose(1, 0, 2)).min(axis=2).T  # k x 5
-    geometry = np.matmul(np.stack([t.geometry for t in grid_tables]), B).min(axis=2)  # k x 4
-    lowest = np.concatenate([contact, geometry], axis=1).tolist()
-    return us, [dict(zip(PATH_MARGIN_NAMES, row, strict=True)) for row in lowest]
+    lam = affine(grid_tables, L.lam, B, grids[1], grids[2])  # k x 3 x n
+    contact = contact_margins(params, lam.transpose(1, 0, 2))  # 5 x k x n
+    geometry = np.matmul(np.stack([t.geometry for t in grid_tables]), B).transpose(1, 0, 2)  # rows x k x n
+    u = affine(grid_tables, L.u, B, grids[1], grids[2]).transpose(1, 0, 2) if L.torque else None
+    lowest = L.assemble(contact, geometry, u).min(axis=2).T.tolist()  # k x rows
+    return us, [dict(zip(L.names, row, strict=True)) for row in lowest]
