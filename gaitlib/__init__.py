@@ -1,7 +1,9 @@
 """gaitlib: optimal walking-speed transitions of a fully actuated planar biped (PHZD).
 
-The public names below are the stable API; see README.md for a tour.
+The public names below are the stable API; see README.md and the documentation site (docs/) for a tour.
 """
+
+from importlib import metadata as _metadata
 
 from . import _blas
 from .dynamics.biped import Biped
@@ -41,7 +43,10 @@ from .transitions.plans import PlanStep, TransitionPlan
 from .transitions.ramp import ramp_plan
 from .transitions.same_surface import SameSurfaceProblem
 
-__version__ = "0.1.0"
+try:  # the one version: the installed distribution's metadata (pyproject.toml's [project] version)
+    __version__: str = _metadata.version("gaitlib")
+except _metadata.PackageNotFoundError:  # a source tree on sys.path that was never installed
+    __version__ = "0+unknown"
 
 try:  # one BLAS thread for IPOPT in every process (see gaitlib._blas for the measurements)
     _blas.set_solver_blas_threads()

@@ -123,7 +123,7 @@ class HealthPublic(BaseModel):
     status: Literal["ok"] = "ok"
     version: str = Field(description="gaitlib version of the service")
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{"status": "ok", "version": "0.1.0"}]})
+    model_config = ConfigDict(json_schema_extra={"examples": [{"status": "ok", "version": "0.3.0"}]})
 
 
 class CacheStatusPublic(BaseModel):
