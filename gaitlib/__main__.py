@@ -1,10 +1,11 @@
-"""Command line: ``python -m gaitlib fig2 --out DIR`` and ``python -m gaitlib sweep --out DIR``
-(and ``validate``, ``plot``, ``animate`` of a plan, :mod:`gaitlib.commands`).
+"""Command line of gaitlib: ``python -m gaitlib COMMAND`` (or the ``gaitlib`` script).
 
 ``fig2`` solves (26) at every speed, evaluates the orbits on PZ_alpha(v_f) and writes DIR/fig2.png,
 DIR/fig2.csv and DIR/fig2.json (Fig. 2 of the seed); ``sweep`` solves (26) at every speed and writes
 each solution's summary to DIR/sweep.json. Both exit with 1 if (26) failed at any speed (the failing
-speeds and statuses go to stderr), 2 on bad arguments, 0 otherwise.
+speeds and statuses go to stderr), 2 on bad arguments, 0 otherwise. ``table1`` writes the seed's Table I,
+``report`` renders docs/results.md from a library and the benchmarks' JSON (:mod:`gaitlib.report`), and
+``validate``, ``plot``, ``animate`` take a plan (:mod:`gaitlib.commands`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from .errors import GaitOptimizationError, InvalidInputError
 from .experiments.fig2 import FIG2_SPEEDS, V_F, fig2
 from .optimization.gait import GaitSolution
 from .optimization.sweep import solve_sweep
+from .report import RESULTS_DIR
 from .settings import SolverOptions
 
 log = logging.getLogger("gaitlib")
@@ -58,9 +60,10 @@ def parse_speeds(text: str) -> np.ndarray:
 
 def _build_parser() -> argparse.ArgumentParser:
     default_speeds = f"{FIG2_SPEEDS[0]:g}:{FIG2_SPEEDS[-1]:g}:0.01"
-    parser = argparse.ArgumentParser(prog="gaitlib", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="gaitlib", description=DESCRIPTION, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"gaitlib {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def common(p: argparse.ArgumentParser) -> None:
         p.add_argument("--out", type=Path, required=True, help="output directory (created if missing)")
@@ -72,22 +75,37 @@ def _build_parser() -> argparse.ArgumentParser:
         p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                        help="logging to stderr (default INFO)")
 
-    p_fig2 = sub.add_parser("fig2", help="Fig. 2: J1 on the optimal surfaces vs on PZ_alpha(v_f)")
+    p_fig2 = sub.add_parser("fig2", help="Fig. 2: J1 on the optimal surfaces vs on PZ_alpha(v_f) (minutes)")
     common(p_fig2)
     p_fig2.add_argument("--v-f", type=float, default=V_F, help=f"the fixed surface's speed (default {V_F})")
-    p_sweep = sub.add_parser("sweep", help="solve (26) at every speed, write sweep.json")
+    p_sweep = sub.add_parser("sweep", help="solve (26) at every speed, write sweep.json (minutes)")
     common(p_sweep)
-    p_table = sub.add_parser("table1", help="the seed's Table I for this robot: table1.md, .json, .png")
+    p_table = sub.add_parser("table1", help="the seed's Table I on this robot: table1.md, .json, .png (minutes)")
     p_table.add_argument("--out", type=Path, required=True, help="output directory (created if missing)")
     p_table.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                          help="logging to stderr (default INFO)")
     p_table.add_argument("--optimal", action="store_true",
                          help="also the whole transition as one NLP (method optimal): a column 'opt', minutes per row")
     p_table.set_defaults(hessian="exact")
+    p_report = sub.add_parser("report", help="render docs/results.md from a library and the benchmarks' JSON")
+    p_report.add_argument("--out", type=Path, default=Path("docs") / "results.md",
+                          help="the page to write (default docs/results.md)")
+    p_report.add_argument("--library", type=Path, default=None,
+                          help="the orbit library to read (default: the shipped one)")
+    p_report.add_argument("--results", type=Path, default=RESULTS_DIR,
+                          help=f"the benchmarks' JSON files (default {RESULTS_DIR})")
+    p_report.add_argument("--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
+                          help="logging to stderr (default WARNING)")
     from .commands import add_commands
 
     add_commands(sub)  # validate, plot, animate
     return parser
+
+
+DESCRIPTION = "gaitlib: optimal walking-speed transitions of a planar biped (PHZD), from the command line."
+EPILOG = """Run `gaitlib COMMAND --help` for a command's options. The planning service is `python -m service` and the
+precompute job `python -m precompute`.
+"""
 
 
 @contextmanager
@@ -173,6 +191,20 @@ def _run_sweep(args: argparse.Namespace, options: SolverOptions) -> int:
     return _report_failures([(s.speed, s.status) for s in sols if not s.found])
 
 
+def _run_report(args: argparse.Namespace) -> int:
+    from .library.reader import OrbitLibrary
+    from .report import write_report
+
+    try:
+        library = OrbitLibrary.open(args.library) if args.library is not None else None
+        path = write_report(args.out, library=library, results=args.results)
+    except (InvalidInputError, OSError) as exc:
+        log.error("%s", exc)
+        return EXIT_USAGE
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m gaitlib`` and the ``gaitlib`` script; returns the exit code."""
     parser = _build_parser()
@@ -187,6 +219,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     if args.command in COMMANDS:
         return run_command(args)
+    if args.command == "report":
+        return _run_report(args)
     options = SolverOptions(hessian=args.hessian)
     try:
         args.out.mkdir(parents=True, exist_ok=True)
