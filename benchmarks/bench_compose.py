@@ -1,6 +1,7 @@
 """Composition of library plans: in process, cold, and through the service end to end.
 
     python benchmarks/bench_compose.py [--library PATH] [--steps 3,1,5,10] [--repeat R] [--reference] [--no-service]
+                                       [--json [PATH]]
 
 In process: for every method the library answers (ramp, same_surface, connecting, best, and optimal in a library
 built with optimal transitions) and every ordered pair of grid speeds, one plan composed by a fresh ``Planner`` on
@@ -16,6 +17,9 @@ once (each a cache miss: composed for that request) and then once more (a cache 
 client sees them on loopback.
 
 Targets: in-process p50 <= 5 ms per method, service p50 <= 5 ms.
+
+``--json`` also writes the timings as JSON (default ``benchmarks/results/compose.json``) for ``python -m gaitlib
+report``.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from _service import free_port, wait_ready
 
 from gaitlib.library.reader import OrbitLibrary, default_library_path
 from gaitlib.planner import Planner
+from gaitlib.report import RESULTS_DIR, write_results
 
 TARGET_MS = 5.0
 METHODS = ("ramp", "same_surface", "connecting", "best")
@@ -115,14 +120,18 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="time every pair this many times (default 1)")
     ap.add_argument("--reference", action="store_true", help="also time the reference path (recompute=True)")
     ap.add_argument("--no-service", action="store_true")
+    ap.add_argument("--json", nargs="?", const=RESULTS_DIR / "compose.json", default=None, metavar="PATH",
+                    help="also write the timings as JSON (default PATH: benchmarks/results/compose.json)")
     args = ap.parse_args()
+    results: dict = {"in_process": [], "service": {}}
     lib = OrbitLibrary.open(args.library)
     n_lib = lib.spec.steps
     steps = [int(s) for s in args.steps.split(",")] if args.steps else sorted({n_lib, 1, 5, 10})
     print(f"library {lib.path} ({len(lib.speeds)} speeds, N = {n_lib}); load {os.getloadavg()[0]:.2f} at the start")
     pair = _first_pair(lib)
-    print(f"first plan (best {pair[0]} -> {pair[1]}) of a fresh process: "
-          f"{1e3 * _first_plan_in_a_fresh_process(lib.path, pair):.2f} ms")
+    first = _first_plan_in_a_fresh_process(lib.path, pair)
+    results["first_plan_ms"] = 1e3 * first
+    print(f"first plan (best {pair[0]} -> {pair[1]}) of a fresh process: {1e3 * first:.2f} ms")
     print(f"\n{'method':>13} {'N':>3} {'plans':>6} {'p50 [ms]':>9} {'p95 [ms]':>9} {'max [ms]':>9}  target p50 <= 5 ms")
     rows = []
     for method in _methods(lib):
@@ -130,6 +139,8 @@ def main() -> None:
             ts = _time_plans(lib, method, n, repeat=args.repeat)
             p50, p95, worst = _stats(ts)
             rows.append((method, n, p50))
+            results["in_process"].append({"method": method, "N": n, "plans": len(ts), "p50_ms": 1e3 * p50,
+                                          "p95_ms": 1e3 * p95, "max_ms": 1e3 * worst})
             print(f"{method:>13} {n:>3} {len(ts):>6} {1e3 * p50:>9.2f} {1e3 * p95:>9.2f} {1e3 * worst:>9.2f}  "
                   f"{'ok' if 1e3 * p50 <= TARGET_MS else 'MISSED'}")
     if args.reference:
@@ -144,9 +155,13 @@ def main() -> None:
         miss, hit = _service(lib.path, lib)
         for what, ts in (("composed (cache miss)", miss), ("cached (hit)", hit)):
             p50, p95, worst = _stats(ts)
+            results["service"][what] = {"plans": len(ts), "p50_ms": 1e3 * p50, "p95_ms": 1e3 * p95,
+                                        "max_ms": 1e3 * worst}
             print(f"\nservice, {what}: {len(ts)} plans, p50 {1e3 * p50:.2f} ms, p95 {1e3 * p95:.2f} ms, max "
                   f"{1e3 * worst:.2f} ms  {'ok' if 1e3 * p50 <= TARGET_MS else 'MISSED'}")
     print(f"\nload {os.getloadavg()[0]:.2f} at the end")
+    if args.json is not None:
+        print(f"wrote {write_results(args.json, 'compose', results)}")
 
 
 if __name__ == "__main__":

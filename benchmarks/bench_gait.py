@@ -12,8 +12,9 @@ compiled C, :mod:`gaitlib.optimization.compiled`):
 and, once, the median time of :func:`gaitlib.evaluate_orbit` (the reduced J1 of one orbit) over 200 calls.
 
 Run: ``.venv/bin/python benchmarks/bench_gait.py [--speeds 0.15:0.30:0.01]
-[--variants exact,gauss-newton,exact+jit] [--plain]``. The table is plain text unless rich is installed and
-stdout is a terminal.
+[--variants exact,gauss-newton,exact+jit] [--plain] [--json [PATH]]``. The table is plain text unless rich is
+installed and stdout is a terminal. ``--json`` also writes the summary as JSON (default
+``benchmarks/results/gait.json``) for ``python -m gaitlib report``.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from gaitlib import GaitProblem, GaitSolution, SolverOptions, evaluate_orbit
 from gaitlib.__main__ import parse_speeds
 from gaitlib.experiments.fig2 import FIG2_SPEEDS, V_F
 from gaitlib.optimization.sweep import solve_sweep
+from gaitlib.report import RESULTS_DIR, write_results
 
 TARGETS = {"build": 5.0, "cold": 1.0, "warm": 0.5, "evaluate_orbit": 1.0}  # [s], [s], [s], [ms]
 N_EVALUATE = 200  # calls of evaluate_orbit timed
@@ -202,6 +204,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--variants", "--hessians", default="exact,gauss-newton",
                         help="comma list of SolverOptions.hessian, each optionally +jit (e.g. exact,exact+jit)")
     parser.add_argument("--plain", action="store_true", help="plain-text table even if rich is installed")
+    parser.add_argument("--json", nargs="?", const=RESULTS_DIR / "gait.json", default=None, metavar="PATH",
+                        help="also write the summary as JSON (default PATH: benchmarks/results/gait.json)")
     args = parser.parse_args(argv)
     speeds = np.sort(np.asarray(args.speeds, dtype=float))
     t0 = time.perf_counter()
@@ -211,7 +215,25 @@ def main(argv: list[str] | None = None) -> int:
     print(f"gait optimisation (26) benchmark: {len(speeds)} speeds {speeds[0]:g}..{speeds[-1]:g} m/s, "
           f"{time.perf_counter() - t0:.0f} s in all")
     print_tables(*tables(results, speeds, eval_ms), plain=args.plain)
+    if args.json is not None:
+        cmd = None if argv is None else ["benchmarks/bench_gait.py", *argv]
+        print(f"wrote {write_results(args.json, 'gait', summary(results, speeds, eval_ms), cmd)}")
     return 0
+
+
+def summary(results: list[OptionResult], speeds: np.ndarray, eval_ms: float) -> dict:
+    """The summary table as data (``--json``)."""
+    return {"speeds": [float(v) for v in speeds], "targets": TARGETS, "evaluate_orbit_ms": eval_ms,
+            "evaluate_orbit_calls": N_EVALUATE,
+            "variants": [{"variant": r.variant, "build": r.build["build"], "import": r.build["import"],
+                          "compile_time": r.compile_time, "cold_median": r.median("cold", "solve_time"),
+                          "warm_median": r.median("warm", "solve_time"),
+                          "cold_iterations": r.median("cold", "iterations"),
+                          "warm_iterations": r.median("warm", "iterations"), "sweep_time": r.sweep_time,
+                          "sweep_found": r.sweep_found,
+                          "cold": {str(v): {"time": s.solve_time, "iterations": s.iterations, "J1": s.J1,
+                                            "found": s.found} for v, s in r.cold.items()}}
+                         for r in results]}
 
 
 if __name__ == "__main__":

@@ -25,7 +25,9 @@ quadratic predictor first, which the build does not use), both solvers built onc
 its stored J2.
 
 Run: ``.venv/bin/python benchmarks/bench_optimal.py [--rows all|3] [--envelope 0.15 0.30] [--validate]``, or
-``.venv/bin/python benchmarks/bench_optimal.py --library PATH [--continuation [--quadratic]]``.
+``.venv/bin/python benchmarks/bench_optimal.py --library PATH [--continuation [--quadratic]]``. With ``--continuation``,
+``--json [PATH]`` also writes the rows as JSON (default ``benchmarks/results/optimal_continuation.json``), which
+``python -m gaitlib report`` renders into docs/results.md.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ import time
 from gaitlib.experiments.table1 import TABLE1_ROWS
 from gaitlib.library import open_default_library
 from gaitlib.planner import Planner
+from gaitlib.report import RESULTS_DIR, write_results
 from gaitlib.transitions.optimal import Envelope, OptimalTransitionProblem
 
 N = 3
@@ -57,10 +60,15 @@ def main() -> None:
     ap.add_argument("--quadratic", action="store_true",
                     help="with --continuation: start from the quadratic predictor (three stored optima), which the "
                          "build does not use")
+    ap.add_argument("--json", nargs="?", const=RESULTS_DIR / "optimal_continuation.json", default=None,
+                    metavar="PATH", help="with --continuation: also write the rows as JSON for `python -m gaitlib "
+                                         "report` (default PATH: benchmarks/results/optimal_continuation.json)")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     if args.continuation:
-        continuation(args.library, quadratic=args.quadratic)
+        results = continuation(args.library, quadratic=args.quadratic)
+        if args.json is not None:
+            print(f"wrote {write_results(args.json, 'optimal_continuation', results)}")
         return
     if args.library:
         summarise_library(args.library)
@@ -179,7 +187,7 @@ def summarise_library(path: str) -> None:
               f"{100 * (jo - j3) / j3:6.1f}% {info['start']:>18} {info['iterations']:5d} {info['solve_time']:9.2f}")
 
 
-def continuation(path: str | None, quadratic: bool = False) -> None:
+def continuation(path: str | None, quadratic: bool = False) -> dict:
     """Each Table I row solved as the library build solves it (``solve_near`` from the stored optimum of the pair
     before it, and of the one before that for the secant predictor), timed by itself with the solvers built once:
     the per-pair solve time of the build on a quiet machine, against the stored J2. With ``quadratic`` the first
@@ -195,11 +203,12 @@ def continuation(path: str | None, quadratic: bool = False) -> None:
     t0 = time.perf_counter()
     prob.built  # noqa: B018
     prob.built_warm  # noqa: B018
-    print(f"build of both N = {spec.steps} solvers (default and warm-start settings): {time.perf_counter() - t0:.1f} s")
+    build = time.perf_counter() - t0
+    print(f"build of both N = {spec.steps} solvers (default and warm-start settings): {build:.1f} s")
     env = Envelope(*spec.envelope)
     print(f"{'row':>12} {'kept start':>28} {'starts':>6} {'iter':>5} {'wall [s]':>9} {'J2':>8} {'stored J2':>10} "
           f"{'ok':>4}")
-    walls, iters = [], []
+    walls, iters, rows = [], [], []
     for v1, v2 in TABLE1_ROWS:
         line = spec.optimal_starts((v1, v2))
         if not line:
@@ -221,9 +230,13 @@ def continuation(path: str | None, quadratic: bool = False) -> None:
         _, info = lib.optimal_steps(v1, v2)
         print(f"{v1:5.2f}->{v2:5.2f} {plan.chain:>28} {len(report):6d} {it:5d} {wall:9.2f} {plan.J2:8.4f} "
               f"{info['J2']:10.4f} {'yes' if plan.ok else 'no':>4}")
+        rows.append({"v1": v1, "v2": v2, "start": plan.chain, "starts": len(report), "iterations": it, "wall": wall,
+                     "J2": plan.J2, "stored_J2": info["J2"], "ok": plan.ok})
     med = statistics.median(walls)
     print(f"median per row: {med:.2f} s, {statistics.median(iters):.0f} iterations (target {TARGET:.0f} s: "
           f"{'met' if med <= TARGET else 'missed'})")
+    return {"library": lib.path.name, "steps": spec.steps, "quadratic": quadratic, "build": build, "rows": rows,
+            "median_wall": med, "median_iterations": statistics.median(iters), "target": TARGET}
 
 
 if __name__ == "__main__":

@@ -17,6 +17,9 @@ libraries are built in a temporary directory and removed.
 ``--optimal`` times the build with the optimal transition of every ordered pair instead (``python -m precompute
 --optimal``, target <= 10 min with 2 workers), the parallel run only (the serial one takes about twice as long),
 and compares its optimal entries with the shipped library's where the grids agree.
+
+``--json [PATH]`` also writes the runs as JSON (default ``benchmarks/results/precompute.json``) for ``python -m
+gaitlib report``.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ import numpy as np
 import zarr
 
 from gaitlib.library.reader import OrbitLibrary
+from gaitlib.report import RESULTS_DIR, write_results
 
 TARGETS = {"speedup": 1.6, "wall_parallel": 180.0, "wall_optimal": 600.0}  # [-], [s], [s]
 DEFAULT = {"speeds": "0.15:0.30:0.01", "max_jump": "0.05", "v_f": "0.30", "steps": "3"}
@@ -165,6 +169,15 @@ def optimal_table(run: Run, steps: int) -> str:
     return "\n".join(lines)
 
 
+def _run_record(run: Run, flags: str, target: float | None, kinds: tuple[str, ...]) -> dict:
+    """One run as data (``--json``): the command's wall time and, per kind of entry, counts and solve times."""
+    name = f"--workers {run.workers}" + (f" {flags}" if flags else "") + (" (serial)" if run.workers == 1 else "")
+    return {"run": name, "workers": run.workers, "wall": run.wall, "target": target, "load": run.load,
+            "kinds": {k: {"entries": len(run.data[k]["solve_time"]), "found": int(run.found(k).sum()),
+                          "median_solve": run.median_solve(k),
+                          "total_solve": float(np.nansum(run.data[k]["solve_time"]))} for k in kinds}}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--library", type=Path, default=None, help="keep the 2-worker library here (must not exist)")
@@ -175,7 +188,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2, help="workers of the parallel run (default 2)")
     p.add_argument("--optimal", action="store_true",
                    help="time the build with --optimal (the parallel run only; target <= 10 min)")
+    p.add_argument("--json", nargs="?", const=RESULTS_DIR / "precompute.json", default=None, type=Path, metavar="PATH",
+                   help="also write the runs as JSON (default PATH: benchmarks/results/precompute.json)")
     args = p.parse_args(argv)
+    cmd = None if argv is None else ["benchmarks/bench_precompute.py", *argv]
     if args.library is not None and args.library.exists():
         p.error(f"argument --library: {args.library} exists; give a new path (the benchmark builds from scratch)")
     grid = {"speeds": args.speeds, "max_jump": args.max_jump, "v_f": args.v_f, "steps": args.steps}
@@ -184,12 +200,21 @@ def main(argv: list[str] | None = None) -> int:
             run = run_job(args.workers, args.library or Path(tmp) / "optimal", grid,
                           OPTIMAL_KINDS, "--optimal")
             print(optimal_table(run, int(args.steps)))
+            if args.json is not None:
+                results = {"grid": grid, "runs": [_run_record(run, "--optimal", TARGETS["wall_optimal"],
+                                                              OPTIMAL_KINDS)]}
+                print(f"wrote {write_results(args.json, 'precompute', results, cmd)}")
         return 0
     capacity = parallel_capacity(2)
     with tempfile.TemporaryDirectory(prefix="bench_precompute_") as tmp:
         serial = run_job(1, Path(tmp) / "serial", grid)
         parallel = run_job(args.workers, args.library or Path(tmp) / "parallel", grid)
         print(table(serial, parallel, capacity))
+        if args.json is not None:
+            results = {"grid": grid, "capacity": capacity, "speedup": serial.wall / parallel.wall,
+                       "runs": [_run_record(serial, "", None, KINDS),
+                                _run_record(parallel, "", TARGETS["wall_parallel"], KINDS)]}
+            print(f"wrote {write_results(args.json, 'precompute', results, cmd)}")
         shutil.rmtree(Path(tmp) / "serial", ignore_errors=True)
     if args.library is not None:
         print(f"\nthe {args.workers}-worker library is at {args.library} (current -> "
