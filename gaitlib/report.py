@@ -382,7 +382,7 @@ def _solve_times(lib: dict[str, Any] | None, by_name: dict[str, dict[str, Any]])
     gait = by_name.get("gait")
     if gait:
         r = gait["results"]
-        out += [f"Gait optimisation (26) over {len(r['speeds'])} speeds {r['speeds'][0]:g}-{r['speeds'][-1]:g} m/s "
+        out += [f"Gait optimisation (26) over {len(r['speeds'])} speeds {r['speeds'][0]:.2f}-{r['speeds'][-1]:.2f} m/s "
                 f"(`benchmarks/bench_gait.py`, targets in brackets):", ""]
         t = r.get("targets", {})
         out += _table(["variant", f"build, fresh process [s] (<= {t.get('build', '-')})",
@@ -422,7 +422,7 @@ def _solve_times(lib: dict[str, Any] | None, by_name: dict[str, dict[str, Any]])
         if r.get("first_plan_ms") is not None:
             extra.append(f"the first plan of a fresh process {r['first_plan_ms']:.2f} ms")
         for what, s in (r.get("service") or {}).items():
-            extra.append(f"through the service ({what}) p50 {s['p50_ms']:.2f} ms, p95 {s['p95_ms']:.2f} ms")
+            extra.append(f"through the service, {what}: p50 {s['p50_ms']:.2f} ms, p95 {s['p95_ms']:.2f} ms")
         if extra:
             out += ["; ".join(extra).capitalize() + ".", ""]
     else:
