@@ -153,7 +153,7 @@ class GaitClient:
              envelope: tuple[float, float] | None = None) -> TransitionPlan:
         """POST /v1/plans: the transition plan from O(v1) to O(v2) [m/s] in ``steps`` steps.
 
-        ``envelope``: for method "optimal", the speed envelope [lo, hi] [m/s] (default: the library's speed
+        ``envelope``: for method "optimal", the speed envelope (lo, hi) in m/s (default: the library's speed
         range); the plan's ``envelope`` says which was used."""
         return TransitionPlan.from_dict(self.plan_json(v1, v2, steps=steps, method=method, chain=chain,
                                                        envelope=envelope))
