@@ -25,6 +25,9 @@ log = logging.getLogger("gaitlib")
 COMMANDS = ("validate", "plot", "animate")
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 _PLAN_KEYS = ("v1", "v2", "method", "steps", "J2", "final_orbit_residual")
+#: The header of ``validate``'s per-step lines: each pair is MuJoCo's measurement / the reduced model's prediction.
+STEP_HEADER = ("per step, MuJoCo / predicted: duration [s], effort = integral of u^T u [N^2 m^2 s] (relative error), "
+               "post-impact hip speed z2+ [m/s], largest stance-foot pitch [rad]")
 
 
 def parse_plan(data: Any, params: BipedParams | None = None, *, source: str = "plan",
@@ -161,6 +164,7 @@ def run_command(args: argparse.Namespace) -> int:
                 args.out.parent.mkdir(parents=True, exist_ok=True)
                 args.out.write_text(json.dumps(verdict.to_dict(), indent=2) + "\n")
             print(verdict.summary())
+            print(STEP_HEADER)
             for s in verdict.steps:
                 print(f"step {s.index:2d} {s.role:13s} duration {s.duration:.4f}/{s.duration_predicted:.4f} s, "
                       f"effort {s.effort:8.3f}/{s.effort_predicted:8.3f} ({s.effort_error:.2%}), "

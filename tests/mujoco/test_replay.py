@@ -150,7 +150,11 @@ def test_cli_validate_passes_a_library_plan_and_writes_the_verdict(library, tmp_
     out = tmp_path / "verdict.json"
     assert main(["validate", str(plan_file), "--steps", "5", "--out", str(out)]) == 0
     assert Verdict.from_dict(json.loads(out.read_text())).passed
-    assert capsys.readouterr().out.startswith("passed (5/5 steps")
+    printed = capsys.readouterr().out
+    assert printed.startswith("passed (5/5 steps")
+    header, first_step = printed.splitlines()[1:3]  # the per-step lines under a header with their units
+    assert "duration [s]" in header and "[N^2 m^2 s]" in header and "z2+ [m/s]" in header and "[rad]" in header
+    assert first_step.startswith("step  0 ")
 
 
 def test_cli_validate_exits_1_on_a_plan_that_falls(library, tmp_path):
