@@ -97,8 +97,10 @@ def _build_parser() -> argparse.ArgumentParser:
     p_report.add_argument("--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                           help="logging to stderr (default WARNING)")
     from .commands import add_commands
+    from .robots.commands import add_robot_command
 
     add_commands(sub)  # validate, plot, animate
+    add_robot_command(sub)  # robot import / check
     return parser
 
 
@@ -221,6 +223,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return run_command(args)
     if args.command == "report":
         return _run_report(args)
+    if args.command == "robot":
+        from .robots.commands import run_robot
+
+        return run_robot(args)
     options = SolverOptions(hessian=args.hessian)
     try:
         args.out.mkdir(parents=True, exist_ok=True)

@@ -99,17 +99,38 @@ def margin_kind(name: str) -> str:
     raise KeyError(name)
 
 
-def _limit_rows(params: BipedParams, q: ca.SX, u: ca.SX) -> list[ca.SX]:
-    """The rows of :func:`limit_margin_names`, in its order; a stance-leg coordinate is minus its joint's angle
-    (:attr:`BipedParams.joint_signs`), so its range flips."""
+def chain_range(params: BipedParams, i: int) -> tuple[float, float] | None:
+    """The range of pinned coordinate q_i (its joint's range, flipped on the stance leg: there q_i is minus the
+    joint's angle, :attr:`BipedParams.joint_signs`), None if unlimited."""
+    rng = params.joint_values("range")[i]
+    if rng is None:
+        return None
+    return (rng[0], rng[1]) if params.joint_signs[i] > 0 else (-rng[1], -rng[0])
+
+
+def output_combinations(nq: int) -> dict[int, np.ndarray]:
+    """The pinned coordinates that are linear combinations of the outputs (14) alone, q_i = c_i . ya: on PZ they are
+    Bezier polynomials in tau (15), so their ranges can be bounded for every tau like the knees. The others depend
+    on the stance ankle q1, which z1 (10) sets (q1 itself, and the hip or stance hip)."""
+    from .hzd.outputs import actual_outputs_matrix
+
+    H = np.vstack([np.eye(nq)[0], actual_outputs_matrix(nq)])  # (q1, ya) = H q
+    Hinv = np.linalg.inv(H)
+    return {i: Hinv[i, 1:] for i in range(nq) if abs(Hinv[i, 0]) < 1e-12}
+
+
+def _limit_rows(params: BipedParams, q: ca.SX, u: ca.SX, *, skip_bezier: bool = False) -> list[ca.SX]:
+    """The rows of :func:`limit_margin_names`, in its order; with ``skip_bezier`` the ranges of the coordinates
+    that :func:`output_combinations` bounds for every tau are left out (the optimisers' dense rows)."""
     rows: list[ca.SX] = []
     for i, limit in enumerate(params.joint_values("torque_limit")):
         if limit is not None:
             rows += [limit - u[i], limit + u[i]]
-    for i, (rng, sign) in enumerate(zip(params.joint_values("range"), params.joint_signs, strict=True)):
-        if rng is not None:
-            lo, hi = (rng[0], rng[1]) if sign > 0 else (-rng[1], -rng[0])
-            rows += [hi - q[i], q[i] - lo]
+    linear = output_combinations(params.nq) if skip_bezier else {}
+    for i in range(params.nq):
+        rng = chain_range(params, i)
+        if rng is not None and i not in linear:
+            rows += [rng[1] - q[i], q[i] - rng[0]]
     return rows
 
 
@@ -118,9 +139,9 @@ class ConstraintFunctions:
     """``path(z1, z2, dz2, alpha, z1p, z1m, h_max) -> margins`` (rows ``path_names``: the 9 of
     :data:`PATH_MARGIN_NAMES`, then the robot's limit rows),
     ``impact(q-, dq-, d_before, d_after, h_max, v_max, slope_weight) -> margins (11)`` and
-    ``clearance(tau, alpha, z1p, z1m, h_max) -> (toe, heel) margins``: the two clearance rows of ``path``
-    alone, which depend on the configuration only (no dynamics), so that the optimisers can impose them
-    on a dense grid of phases at little cost."""
+    ``clearance(tau, alpha, z1p, z1m, h_max) -> (toe, heel, joint ranges...) margins``: the two clearance rows
+    of ``path`` alone and the robot's joint-range rows, which depend on the configuration only (no dynamics), so
+    that the optimisers can impose them on a dense grid of phases at little cost."""
 
     path: ca.Function
     impact: ca.Function
@@ -162,10 +183,12 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
     q_c = fns.reconstruct(z1p + tau_c * (z1m - z1p), alpha, z1p, z1m)[0]
     P_c = model.points(q_c)
     h_c = h_max * ca.sin(ca.pi * tau_c)
+    # the joint ranges depend on the configuration alone too: the optimisers impose them on the dense phases
+    ranges = [row for row in _limit_rows(p, q_c, ca.SX.zeros(p.nq), skip_bezier=True) if not row.is_constant()]
     clearance_fn = sx_function(
         "clearance_margins",
         [tau_c, alpha, z1p, z1m, h_max],
-        [ca.vertcat(P_c[1, idx["swing_toe"]] - h_c, P_c[1, idx["swing_heel"]] - h_c)],
+        [ca.vertcat(P_c[1, idx["swing_toe"]] - h_c, P_c[1, idx["swing_heel"]] - h_c, *ranges)],
         ["tau", "alpha", "z1_plus", "z1_minus", "h_max"],
         ["margins"],
     )

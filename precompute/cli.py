@@ -114,6 +114,23 @@ def _int_in(lo: int, hi: int | None) -> Any:
     return parse
 
 
+def _robot(text: str) -> BipedParams:
+    """A robot file (MJCF, or BipedParams JSON); an MJCF must pass ``gaitlib robot check`` against MuJoCo."""
+    from gaitlib.robots import check_robot, load_robot
+
+    try:
+        params = load_robot(text)
+        if Path(text).suffix.lower() in (".xml", ".mjcf"):
+            report = check_robot(text)
+            if not report.passed:
+                raise argparse.ArgumentTypeError(f"{text!r} fails the check against MuJoCo:\n{report.table()}")
+        return params
+    except FileNotFoundError:
+        raise argparse.ArgumentTypeError(f"no such file: {text!r}") from None
+    except (OSError, ValueError, TypeError) as exc:
+        raise argparse.ArgumentTypeError(f"cannot read a robot from {text!r}: {exc}") from None
+
+
 def _params(text: str) -> BipedParams:
     try:
         return BipedParams.from_file(text)
@@ -154,6 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "is cached (needs gcc or $CC); recorded in the library's spec")
     p.add_argument("--params", type=_params, default=None, metavar="FILE",
                    help="robot parameters as BipedParams JSON (default: the robot of docs/design.md)")
+    p.add_argument("--robot", type=_robot, default=None, metavar="FILE",
+                   help="the robot as MJCF (checked against MuJoCo first) or BipedParams JSON; instead of --params")
     p.add_argument("--workers", type=_int_in(1, None), default=None, metavar="N",
                    help="worker processes on a local Dask cluster; 1 runs serially without Dask "
                         f"(default: the number of CPUs, {os.cpu_count()})")
@@ -198,8 +217,10 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
             p.error(f"argument --validate: needs MuJoCo, the [mujoco] extra (pip install -e '.[mujoco]'): {exc}")
     try:
         chosen: dict[str, Any] = {}
-        if args.params is not None:
-            chosen["params"] = args.params
+        if args.params is not None and args.robot is not None:
+            p.error("argument --robot: give --robot or --params, not both")
+        if args.params is not None or args.robot is not None:
+            chosen["params"] = args.robot if args.robot is not None else args.params
         if args.jit:
             chosen["options"] = SolverOptions(graph="mx", jit=True)
         spec = LibrarySpec(speeds=args.speeds, max_jump=args.max_jump, v_f=args.v_f, steps=args.steps,

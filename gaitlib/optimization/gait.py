@@ -342,12 +342,12 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     dynamics_nodes, clearance_nodes = ctx.nodes
     shared = ca.vertcat(ca.vec(alpha), z1p, z1m)
     o = graph.evaluate(dynamics_nodes, ca.vertcat(z1_n.T, z2_n.T, dz2_n.T), shared)
-    cons_g.add_path(o[1:, :], ctx.scale_path, names=cons.path_names, kinds=cons.path_kinds)
+    certified = cons_g.add_ranges(alpha, params, settings)
+    cons_g.add_path(o[1:, :], ctx.scale_path, names=cons.path_names, kinds=cons.path_kinds, skip=certified)
     # swing-foot clearance also on a dense grid of phases (kinematics only): between the time nodes the
     # optimum otherwise dips under h(tau) where the foot comes down
-    dense = graph.evaluate(clearance_nodes, ca.DM(clearance_phases(settings)).T, shared) / settings.clearance
-    add(dense[0, :], 0.0, ca.inf, "toe_clearance_dense")
-    add(dense[1, :], 0.0, ca.inf, "heel_clearance_dense")
+    cons_g.add_dense(graph.evaluate(clearance_nodes, ca.DM(clearance_phases(settings)).T, shared), settings,
+                     split=True)
     # J1 = r^T r with r_k = sqrt(w_k T / (m g d)) u_k: a least-squares objective (the Gauss-Newton Hessian's r);
     # the same J1 on the node outputs |u_k|^2 for the exact Hessian
     r = ca.vec(u_n * ca.repmat(ca.sqrt(ca.DM(weights).T * T / (ctx.mg * d)), params.nq, 1))

@@ -22,7 +22,9 @@ from ..constraints import (
     PATH_KIND,
     PATH_MARGIN_NAMES,
     ConstraintFunctions,
+    chain_range,
     constraint_functions,
+    output_combinations,
 )
 from ..dynamics.model import SymbolicModel, symbolic_model
 from ..hzd.bezier import BEZIER_DEGREE, bernstein, subdivision_matrix
@@ -60,14 +62,16 @@ class Constraints:
         return ca.vertcat(*self.g)
 
     def add_path(self, path: Any, scale: Mapping[str, float], prefix: str = "", zmp_inset: float = 0.0,
-                 names: tuple[str, ...] = PATH_MARGIN_NAMES, kinds: tuple[str, ...] = PATH_KIND) -> None:
+                 names: tuple[str, ...] = PATH_MARGIN_NAMES, kinds: tuple[str, ...] = PATH_KIND,
+                 skip: frozenset[str] = frozenset()) -> None:
         """The path margins at the NLP's nodes (rows in :data:`PATH_KIND` order), >= 0, each row divided by its
         kind's scale (:func:`path_scale`). The knee-angle rows are left out (:meth:`add_knees` bounds the knees
         for every tau); the height rows drop both ends, which are on the ground by construction. The two ZMP
         rows (D5) are imposed ``zmp_inset`` [m] inside the sole's ends: L/2 Fy -+ Mz >= zmp_inset Fy (the
         optimal transition's safety margin, :data:`gaitlib.transitions.optimal.ZMP_MARGIN`). ``names`` and
         ``kinds`` are the robot's rows (:attr:`ConstraintFunctions.path_names`): its torque-limit and joint-range
-        rows follow the nine of :data:`PATH_MARGIN_NAMES` and are imposed at every node."""
+        rows follow the nine of :data:`PATH_MARGIN_NAMES` and are imposed at every node, but for the ranges that
+        :meth:`add_ranges` bounds for every tau (named in ``skip``)."""
         for i, kind in enumerate(kinds):
             if kind == "angle" and names[i] in PATH_MARGIN_NAMES:
                 continue
@@ -75,7 +79,10 @@ class Constraints:
             if zmp_inset and names[i] in ("zmp_front", "zmp_back"):
                 row = row - zmp_inset * path[names.index("normal_force"), :]
             row = row / scale[kind]
-            self.add(row[:, 1:-1] if kind == "height" else row, 0.0, ca.inf, prefix + names[i])
+            lo = RANGE_BACKOFF if names[i].startswith("range_") else 0.0  # inside, as at the dense phases
+            if names[i] in skip:
+                continue
+            self.add(row[:, 1:-1] if kind == "height" else row, lo, ca.inf, prefix + names[i])
 
     def add_impact(self, margins: Any, params: BipedParams, prefix: str = "", zmp_inset: float = 0.0) -> None:
         """The physical-impact margins (rows in :data:`IMPACT_KIND` order), >= 0, scaled by :func:`impact_scale`;
@@ -86,6 +93,35 @@ class Constraints:
             if zmp_inset and name in ("impulse_cop_front", "impulse_cop_back"):
                 row = row - zmp_inset * margins[IMPACT_MARGIN_NAMES.index("impulse_normal")]
             self.add(row / scale[i], 0.0, ca.inf, prefix + name)
+
+    def add_dense(self, dense: Any, settings: GaitSettings, prefix: str = "", split: bool = False) -> None:
+        """The clearance-node outputs at the dense phases (:func:`dense_clearance`): toe and heel clearance
+        (scaled by h_max), then the robot's joint-range rows [rad], :data:`RANGE_BACKOFF` inside (none for a robot
+        without ranges). ``split``: the toe and heel rows as two blocks (the gait problem's names)."""
+        clearance = dense[0:2, :] / settings.clearance
+        if split:
+            self.add(clearance[0, :], 0.0, ca.inf, prefix + "toe_clearance_dense")
+            self.add(clearance[1, :], 0.0, ca.inf, prefix + "heel_clearance_dense")
+        else:
+            self.add(clearance, 0.0, ca.inf, prefix + "clearance_dense")
+        if dense.shape[0] > 2:
+            self.add(dense[2:, :], RANGE_BACKOFF, ca.inf, prefix + "joint_ranges_dense")
+
+    def add_ranges(self, alpha: Any, params: BipedParams, settings: GaitSettings, prefix: str = "") -> frozenset[str]:
+        """The ranges of the joints that are Bezier polynomials on PZ (:func:`~gaitlib.constraints.output_combinations`)
+        for every tau: the control points of their de Casteljau sub-curves (:func:`knee_matrix`), linear in alpha,
+        :data:`RANGE_BACKOFF` inside. Returns the path-margin names they certify (left out at the nodes)."""
+        S = ca.DM(knee_matrix(settings))
+        done = set()
+        for i, c in output_combinations(params.nq).items():
+            rng = chain_range(params, i)
+            if rng is None:
+                continue
+            points = ca.DM(c).T @ alpha @ S
+            joint = params.joint_names[i]
+            self.add(points, rng[0] + RANGE_BACKOFF, rng[1] - RANGE_BACKOFF, f"{prefix}range_{joint}")
+            done |= {f"range_{joint}_upper", f"range_{joint}_lower"}
+        return frozenset(done)
 
     def add_knees(self, alpha: Any, settings: GaitSettings, prefix: str = "") -> None:
         """Stance knee >= 0 and swing knee <= 0 for every tau (:func:`knee_rows`), :data:`KNEE_BACKOFF` inside."""
@@ -297,6 +333,11 @@ def impact_scale(params: BipedParams) -> ca.DM:
 # [rad] the knee bounds are imposed this far inside 0, so that IPOPT's bound relaxation (1e-8) and
 # constraint tolerance (1e-9) cannot leave the served knee a hair past straight; costs nothing measurable
 KNEE_BACKOFF = 1e-6
+
+
+# [rad] the joint ranges are imposed this far inside at the dense phases (:meth:`Constraints.add_dense`), so that
+# the fine-grid judge (1e-6 rad) never sees a joint a hair past its range between the phases
+RANGE_BACKOFF = 1e-4
 
 
 # [rad] box on the interior Bezier coefficients. They are not angles the robot takes (the curve stays

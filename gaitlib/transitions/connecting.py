@@ -160,9 +160,10 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     args = (z1n, z2n, dz2(z2n, vdn, eps), ca.repmat(beta, 1, m), z1p * ones, z1m * ones)
     u = pzf.torque.map(m)(*args)[0]
     effort = T * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
+    certified = cons_g.add_ranges(beta, params, settings)
     cons_g.add_path(cons.path.map(m)(*args, settings.clearance * ones), ctx.scale_path, names=cons.path_names,
-                    kinds=cons.path_kinds)
-    add(dense_clearance(cons, beta, z1p, z1m, settings) / settings.clearance, 0.0, ca.inf, "clearance_dense")
+                    kinds=cons.path_kinds, skip=certified)
+    cons_g.add_dense(dense_clearance(cons, beta, z1p, z1m, settings), settings)
     cons_g.add_knees(beta, settings)
     z1e, z2e, _ = profile_state(T, T, coeffs, z1p, z2_entry, eps)
     add(z1e - z1m, 0.0, 0.0, "step_end")
@@ -233,7 +234,7 @@ class ConnectingProblem(Problem):
         # them, and keep the best converged solution (deterministic, at most three solves).
         t0 = time.perf_counter()
         best: tuple[float, Any, dict[str, Any]] | None = None
-        L = LAYOUT30
+        L = ConnectingLayout(self.params.n_outputs)
         mid_a, mid_b = Sa.alpha[:, L.mid_columns], Sb.alpha[:, L.mid_columns]
         for mid0 in (0.5 * (mid_a + mid_b), mid_b, mid_a):
             x0 = np.empty(L.size)

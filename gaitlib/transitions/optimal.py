@@ -322,10 +322,11 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         shared = ca.vertcat(ca.vec(alpha), z1p, z1m)
         o = graph.evaluate(dynamics_nodes, ca.vertcat(z1n, z2n, dz2(z2n, vdn, eps)), shared)
         effort += T * ca.dot(ca.DM(weights), o[0, :].T)
+        certified = cons_g.add_ranges(alpha, params, settings, f"step{k}.")
         add_path(o[1:, :], scale_path, f"step{k}.", zmp_inset=zmp_inset, names=cons.path_names,
-                 kinds=cons.path_kinds)
-        dense = graph.evaluate(clearance_nodes, ca.DM(clearance_phases(settings)).T, shared) / settings.clearance
-        add(dense, 0.0, ca.inf, f"step{k}.clearance_dense")
+                 kinds=cons.path_kinds, skip=certified)
+        cons_g.add_dense(graph.evaluate(clearance_nodes, ca.DM(clearance_phases(settings)).T, shared), settings,
+                         f"step{k}.")
         cons_g.add_knees(alpha, settings, f"step{k}.")
         # the step ends at the guard
         z1e, z2e, _ = profile_state(T, T, coeffs, z1p, z2p, eps)
