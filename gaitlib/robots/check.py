@@ -94,7 +94,7 @@ def mjcf_map(model: Any, params: BipedParams, legs: LegMap) -> MjcfMap:
     off = origin0 - hip0
     thT = th[3]
     origin = hip + ca.vertcat(ca.cos(thT) * off[0] - ca.sin(thT) * off[1], ca.sin(thT) * off[0] + ca.cos(thT) * off[1])
-    qpos = [ca.SX(0.0)] * model.nq
+    qpos: list[Any] = [ca.SX(0.0)] * model.nq
     roots = [j for j in range(model.njnt) if model.jnt_bodyid[j] == root_body]
     kinds = set()
     for j in roots:

@@ -185,8 +185,8 @@ def _leg_params(links: list[Link], leg: tuple[int, int, int], name: str) -> dict
 def _same(a: object, b: object) -> bool:
     if a is None or b is None:
         return a is b
-    if isinstance(a, tuple):
-        return all(_same(x, y) for x, y in zip(a, b, strict=True))  # type: ignore[arg-type]
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return all(_same(x, y) for x, y in zip(a, b, strict=True))
     x, y = float(a), float(b)  # type: ignore[arg-type]
     return abs(x - y) <= TOLERANCE * max(1.0, abs(x), abs(y))
 
