@@ -118,7 +118,7 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     # parameters: the surface's torque/wrench series (gaitlib.transitions.surrogate), its phase ends, its reset, the
     # orbits at both ends and their fixed efforts
     nq = params.nq
-    series = ca.SX.sym("series", n_series(nq), SURROGATE_DEGREE + 1)
+    series = ca.SX.sym("series", n_series(nq, damped=any(params.joint_values("damping"))), SURROGATE_DEGREE + 1)
     z1p, z1m, delta = ca.SX.sym("z1p"), ca.SX.sym("z1m"), ca.SX.sym("delta")
     q_minus, psi_minus = ca.SX.sym("q_minus", nq), ca.SX.sym("psi_minus", nq)
     v1, v2, z2_entry, z2_target, e_fixed = (ca.SX.sym(s) for s in ("v1", "v2", "z2_entry", "z2_target", "e_fixed"))

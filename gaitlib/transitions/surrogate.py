@@ -25,15 +25,25 @@ from numpy.polynomial import chebyshev as cheb
 from ..dynamics.model import SymbolicModel
 from ..hzd.surface import Surface, pz_functions
 
-__all__ = ["SURROGATE_DEGREE", "N_SERIES", "n_series", "surface_series", "series_eval", "chebyshev_basis",
+__all__ = ["SURROGATE_DEGREE", "N_SERIES", "n_series", "series_layout", "surface_series", "series_eval", "chebyshev_basis",
            "torque_and_wrench"]
 
 SURROGATE_DEGREE = 24
 
 
-def n_series(nq: int) -> int:
-    """Rows of a surface's series for a robot with nq joints: (A, B, G) for u (nq) and lambda (3)."""
-    return 3 * (nq + 3)
+def n_series(nq: int, damped: bool = False) -> int:
+    """Rows of a surface's series for a robot with nq joints: (A, B, G) for u (nq) and lambda (3), and E (the
+    damping's term linear in z2) for a robot with joint damping."""
+    return (4 if damped else 3) * (nq + 3)
+
+
+def series_layout(rows: int) -> tuple[int, int]:
+    """(nq + 3, blocks) of a series with ``rows`` rows: 3 blocks (A, B, G) or 4 (A, B, G, E) of nq + 3 rows."""
+    for blocks in (3, 4):
+        r, rest = divmod(rows, blocks)
+        if not rest and r - 3 in (5, 6):
+            return r, blocks
+    raise ValueError(f"a surface series has 24, 27, 32 or 36 rows, got {rows}")
 
 
 N_SERIES = n_series(5)  # the default robot's
@@ -42,7 +52,9 @@ N_SERIES = n_series(5)  # the default robot's
 @functools.lru_cache(maxsize=256)
 def surface_series(model: SymbolicModel, surface: Surface, degree: int = SURROGATE_DEGREE) -> np.ndarray:
     """Chebyshev coefficients (:func:`n_series` x degree+1) in x = 2 tau - 1 of the rows
-    [A_u (nq), A_l (3), B_u (nq), B_l (3), G_u (nq), G_l (3)]."""
+    [A_u (nq), A_l (3), B_u (nq), B_l (3), G_u (nq), G_l (3)] with u = A dz2 + B z2^2 + G on PZ (the torques
+    are affine in dz2 and z2^2), then [E_u, E_l] for a robot with joint damping, whose torques have the term
+    E z2 too (D dq = D psi z2)."""
     x = np.cos(np.pi * (np.arange(degree + 1) + 0.5) / (degree + 1))
     z1 = surface.z1_plus + 0.5 * (x + 1.0) * surface.step_length
     n = degree + 1
@@ -54,7 +66,11 @@ def surface_series(model: SymbolicModel, surface: Surface, degree: int = SURROGA
         return np.vstack([np.array(out[0]), np.array(out[1])])
 
     G = rows(zero, zero)
-    values = np.vstack([rows(zero, one) - G, rows(one, zero) - G, G])
+    if any(model.params.joint_values("damping")):
+        plus, minus = rows(one, zero), rows(-one, zero)
+        values = np.vstack([rows(zero, one) - G, 0.5 * (plus + minus) - G, G, 0.5 * (plus - minus)])
+    else:
+        values = np.vstack([rows(zero, one) - G, rows(one, zero) - G, G])
     return np.array([cheb.chebfit(x, values[i], degree) for i in range(values.shape[0])])
 
 
@@ -86,10 +102,14 @@ def series_eval(coefficients: Any, tau: Any) -> Any:
 def torque_and_wrench(series: Any, tau: Any, z2: Any, dz2: Any) -> tuple[Any, Any]:
     """(u (nq x n), lambda (3 x n)) at phases tau with hip velocity z2 and acceleration dz2 (1 x n rows)."""
     S = series_eval(series, tau)
-    r = series.shape[0] // 3  # nq + 3
+    r, blocks = series_layout(series.shape[0])  # r = nq + 3
     A, B, G = S[0:r, :], S[r:2 * r, :], S[2 * r:3 * r, :]
     if isinstance(S, (ca.SX, ca.MX)):
         full = A * ca.repmat(dz2, r, 1) + B * ca.repmat(z2**2, r, 1) + G
+        if blocks == 4:
+            full = full + S[3 * r:4 * r, :] * ca.repmat(z2, r, 1)
     else:
         full = A * dz2 + B * z2**2 + G
+        if blocks == 4:
+            full = full + S[3 * r:4 * r, :] * z2
     return full[0:r - 3, :], full[r - 3:r, :]

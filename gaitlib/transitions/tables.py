@@ -41,7 +41,7 @@ from ..hzd.outputs import phase
 from ..hzd.surface import Surface, reset_map
 from ..parameters import BipedParams
 from ..settings import GaitSettings
-from .surrogate import chebyshev_basis, n_series, surface_series
+from .surrogate import chebyshev_basis, n_series, series_layout, surface_series
 
 if TYPE_CHECKING:
     from ..gait import Gait
@@ -163,8 +163,8 @@ class SurfaceTable:
     @functools.cached_property
     def _rows(self) -> dict[int, np.ndarray]:
         """The series of A, B, G of u (key 0) and of lambda (key nq), stacked: what :meth:`_affine` multiplies."""
-        r = self.series.shape[0] // 3
-        return {rows[0]: self.series[np.concatenate([rows, rows + r, rows + 2 * r])]
+        r, blocks = series_layout(self.series.shape[0])
+        return {rows[0]: self.series[np.concatenate([rows + k * r for k in range(blocks)])]
                 for rows in (self._layout.u, self._layout.lam)}
 
     @functools.cached_property
@@ -175,7 +175,8 @@ class SurfaceTable:
         """A dz2 + B z2^2 + G for the rows ``rows`` (u or lambda, of the nq + 3 of each of A, B, G)."""
         n = rows.size
         S = self._rows[int(rows[0])] @ basis
-        return S[:n] * dz2 + S[n:2 * n] * (z2 * z2) + S[2 * n:]
+        out = S[:n] * dz2 + S[n:2 * n] * (z2 * z2) + S[2 * n:3 * n]
+        return out + S[3 * n:] * z2 if S.shape[0] > 3 * n else out  # the damping's E z2
 
     def torque(self, z1: np.ndarray, z2: np.ndarray, dz2: np.ndarray) -> np.ndarray:
         """u (nq x n) at the samples (z1, z2, dz2) of a step on this surface."""
@@ -311,7 +312,7 @@ def tabulate_surface(model: SymbolicModel, surface: Surface, settings: GaitSetti
         except OrbitNotFoundError:
             continue
         z2p[i], period[i], J1[i] = o.z2_plus, o.period, o.J1
-    assert series.shape[0] == n_series(model.nq)
+    assert series.shape[0] == n_series(model.nq, damped=any(model.params.joint_values("damping")))
     table = SurfaceTable(surface=surface, params=model.params, h_max=settings.clearance, series=series,
                          geometry=geometry, delta=reset.delta, landing=reset.step_length, impact=impact,
                          invariance=invariance, error=0.0, orbit_speeds=tuple(float(v) for v in orbit_speeds),
@@ -356,7 +357,8 @@ def evaluate_tabulated(effort_tables: Sequence[SurfaceTable], grid_tables: Seque
         """A dz2 + B z2^2 + G of the rows ``rows`` of every sample row: rows x len(rows) x n."""
         n = rows.size
         S = np.matmul(np.stack([t._rows[int(rows[0])] for t in ts]), B)
-        return S[:, :n] * dz2[:, None, :] + S[:, n:2 * n] * (z2 * z2)[:, None, :] + S[:, 2 * n:]
+        out = S[:, :n] * dz2[:, None, :] + S[:, n:2 * n] * (z2 * z2)[:, None, :] + S[:, 2 * n:3 * n]
+        return out + S[:, 3 * n:] * z2[:, None, :] if S.shape[1] > 3 * n else out  # the damping's E z2
 
     L = _rows_of(params)
     us = [] if efforts is None else list(affine(effort_tables, L.u, basis[0], efforts[1], efforts[2]))
