@@ -114,7 +114,18 @@ class GaitSettings(_Data):
         n_clearance: equally spaced interior phases at which the optimisers also impose the swing-foot
             clearance (it depends on the configuration only, so these points are cheap).
         tolerances: how far below zero a margin may be on the fine grid (:class:`Tolerances`).
+        zmp_margin: the ZMP and the impulse's centre of pressure are kept this fraction of the half sole inside
+            the sole's ends in (26) (0: at the ends themselves, the default robot's problem); the fine-grid judge
+            checks the ends. A robot whose optimum puts the ZMP at its heel rolls on it in MuJoCo.
     """
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data; ``zmp_margin`` only when set (so the default problem's dict, and its hashes, stay as
+        they were before it existed)."""
+        d = dataclasses.asdict(self)
+        if not d["zmp_margin"]:
+            del d["zmp_margin"]
+        return d
 
     epsilon: float = 8.0
     n_nodes: int = 41
@@ -125,11 +136,17 @@ class GaitSettings(_Data):
     knee_resolution: int = 16
     n_clearance: int = 100
     tolerances: Tolerances = Tolerances()
+    zmp_margin: float = 0.0
 
     def __post_init__(self) -> None:
         _validate(self, ("epsilon", "n_nodes", "clearance", "min_step_length", "max_landing_speed",
                          "knee_resolution", "n_clearance"),
                   ints=("n_nodes", "knee_resolution", "n_clearance"))
+        z = self.zmp_margin
+        if isinstance(z, bool) or not isinstance(z, (int, float)) or not 0.0 <= z < 1.0:
+            raise InvalidInputError(f"GaitSettings.zmp_margin must be a number in [0, 1) (a fraction of the half "
+                                    f"sole), got {z!r}")
+        object.__setattr__(self, "zmp_margin", float(z))
         if isinstance(self.tolerances, dict):
             object.__setattr__(self, "tolerances", Tolerances.from_dict(self.tolerances))
         if not isinstance(self.tolerances, Tolerances):

@@ -220,6 +220,9 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
     opts = options or ReplayOptions()
     tol = tolerances or VerdictTolerances()
     preds, params, q0, dq0 = predictions_of(plan_or_gait, steps)
+    if params.has_torso:
+        raise InvalidInputError(f"replay() regenerates the torso-free robot's MJCF; {params.name!r} has a torso: "
+                                "use validate(..., mjcf=PATH) with its own MJCF, or gaitlib.mujoco.replay_mjcf")
     wall0 = time.perf_counter()
     m = build_model(params, opts.mjcf)
     d = mujoco.MjData(m)
@@ -333,7 +336,30 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
 
 
 def validate(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None = None,
-             tolerances: VerdictTolerances | None = None) -> Verdict:
-    """Walk a gait or a plan ``steps`` steps in MuJoCo and judge it (:func:`replay` without the trajectory)."""
+             tolerances: VerdictTolerances | None = None, mjcf: str | None = None,
+             timestep: float | None = None) -> Verdict:
+    """Walk a gait or a plan ``steps`` steps in MuJoCo and judge it (:func:`replay` without the trajectory).
+
+    ``mjcf``: the robot's own MJCF file (e.g. the dm_control walker's), replayed as it is, with its contacts,
+    damping, armature, actuator limits and (unless ``timestep`` overrides it) time step
+    (:func:`gaitlib.mujoco.own_mjcf.replay_mjcf`); default: the MJCF regenerated from the plan's robot."""
     opts = dataclasses.replace(options or ReplayOptions(), record=False)
+    if mjcf is not None:
+        from .own_mjcf import replay_mjcf
+
+        return replay_mjcf(plan_or_gait, mjcf, steps, options=opts, tolerances=tolerances, timestep=timestep).verdict
+    if timestep is not None:
+        opts = dataclasses.replace(opts, mjcf=dataclasses.replace(opts.mjcf, timestep=timestep))
+    params = predictions_of(plan_or_gait, steps)[1]
+    if params.has_torso:  # regenerated as gaitlib.robots.to_mjcf writes it, and replayed as an own MJCF
+        import tempfile
+        from pathlib import Path
+
+        from ..robots.mjcf import to_mjcf
+        from .own_mjcf import replay_mjcf
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / f"{params.name}.xml"
+            path.write_text(to_mjcf(params, timestep=timestep or 0.001))
+            return replay_mjcf(plan_or_gait, path, steps, options=opts, tolerances=tolerances).verdict
     return replay(plan_or_gait, steps, options=opts, tolerances=tolerances).verdict

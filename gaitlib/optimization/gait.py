@@ -327,8 +327,9 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     add(d, settings.min_step_length, ca.inf, "step_length")
     cons_g.add_knees(alpha, settings)
     # physical impact
+    zmp_inset = settings.zmp_margin * 0.5 * params.foot_length  # [m] inside the toe and the heel (0 by default)
     cons_g.add_impact(cons.impact(s["q_minus"], s["dq_minus"], d, d, settings.clearance,
-                                  settings.max_landing_speed, 1.0), params)
+                                  settings.max_landing_speed, 1.0), params, zmp_inset=zmp_inset)
     # path constraints and J1 at the nodes
     t_nodes = T * ca.DM(nodes)
     z1_n, z2_n = reduced_state(t_nodes, z1p, z2p, v, eps)
@@ -343,7 +344,8 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     shared = ca.vertcat(ca.vec(alpha), z1p, z1m)
     o = graph.evaluate(dynamics_nodes, ca.vertcat(z1_n.T, z2_n.T, dz2_n.T), shared)
     certified = cons_g.add_ranges(alpha, params, settings)
-    cons_g.add_path(o[1:, :], ctx.scale_path, names=cons.path_names, kinds=cons.path_kinds, skip=certified)
+    cons_g.add_path(o[1:, :], ctx.scale_path, names=cons.path_names, kinds=cons.path_kinds, skip=certified,
+                    zmp_inset=zmp_inset)
     # swing-foot clearance also on a dense grid of phases (kinematics only): between the time nodes the
     # optimum otherwise dips under h(tau) where the foot comes down
     cons_g.add_dense(graph.evaluate(clearance_nodes, ca.DM(clearance_phases(settings)).T, shared), settings,

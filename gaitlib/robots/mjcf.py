@@ -187,10 +187,13 @@ def _f(x: float) -> str:
     return repr(float(x))
 
 
-def to_mjcf(params: BipedParams, *, timestep: float = 0.001) -> str:
+def to_mjcf(params: BipedParams, *, timestep: float = 0.001, solref_timeconst: float | None = None) -> str:
     """MJCF of a robot with a torso: a planar base (slide x, slide z, hinge y) at the hip, two identical legs with
     motors whose gear is the torque limit and control range +-1 (or gear 1, unlimited), capsule-free box feet whose
-    bottoms are the soles. :func:`from_mjcf` inverts it exactly (to rounding)."""
+    bottoms are the soles. :func:`from_mjcf` inverts it exactly (to rounding). ``solref_timeconst``: the
+    contacts' time constant [s] (MuJoCo's default 0.02 s if None; a stiff floor, e.g. 0.002 s, needs a time step
+    well below it)."""
+    solref = f' solref="{_f(solref_timeconst)} 1"' if solref_timeconst is not None else ""
     if not params.has_torso:
         raise RobotDescriptionError(f"to_mjcf writes robots with a torso; {params.name!r} has none (its MJCF for "
                                     "replay is gaitlib.mujoco.mjcf_xml)")
@@ -222,7 +225,7 @@ def to_mjcf(params: BipedParams, *, timestep: float = 0.001) -> str:
             {joint(f"{side}_ankle", "ankle")}
             {inertial(sole_mid + p.foot_com_x, p.foot_com_height - p.ankle_height, p.foot_mass, p.inertia("foot"))}
             <geom type="box" pos="{_f(sole_mid)} 0 {_f(-0.5 * p.ankle_height)}" size="{_f(half)} 0.04 {_f(0.5 * p.ankle_height)}"
-                  contype="1" conaffinity="0" friction="{_f(p.mu)} 0 0"/>
+                  contype="1" conaffinity="0" friction="{_f(p.mu)} 0 0"{solref}/>
           </body>
         </body>
       </body>"""
@@ -241,7 +244,7 @@ def to_mjcf(params: BipedParams, *, timestep: float = 0.001) -> str:
   <compiler angle="radian" inertiafromgeom="false"/>
   <option timestep="{_f(timestep)}" gravity="0 0 {_f(-p.g)}"/>
   <worldbody>
-    <geom name="floor" type="plane" size="0 0 1" contype="0" conaffinity="1" friction="{_f(p.mu)} 0 0"/>
+    <geom name="floor" type="plane" size="0 0 1" contype="0" conaffinity="1" friction="{_f(p.mu)} 0 0"{solref}/>
     <body name="torso" pos="0 0 {_f(h0)}">
       <joint name="rootx" type="slide" axis="1 0 0" limited="false"/>
       <joint name="rootz" type="slide" axis="0 0 1" limited="false"/>

@@ -161,8 +161,9 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     u = pzf.torque.map(m)(*args)[0]
     effort = T * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
     certified = cons_g.add_ranges(beta, params, settings)
+    zmp_inset = settings.zmp_margin * 0.5 * params.foot_length  # [m] (GaitSettings.zmp_margin; 0 by default)
     cons_g.add_path(cons.path.map(m)(*args, settings.clearance * ones), ctx.scale_path, names=cons.path_names,
-                    kinds=cons.path_kinds, skip=certified)
+                    kinds=cons.path_kinds, skip=certified, zmp_inset=zmp_inset)
     cons_g.add_dense(dense_clearance(cons, beta, z1p, z1m, settings), settings)
     cons_g.add_knees(beta, settings)
     z1e, z2e, _ = profile_state(T, T, coeffs, z1p, z2_entry, eps)
@@ -171,7 +172,7 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     # the end of beta is alpha(v')'s end (TR1), so its touch-down is judged with alpha(v')'s own step length
     d_b = z1m_b - z1p_b
     cons_g.add_impact(cons.impact(q_m, psi_m * z2e, d_b, d_b, settings.clearance, settings.max_landing_speed, 1.0),
-                      params)
+                      params, zmp_inset=zmp_inset)
     J1 = effort / (ctx.mg * d_b)  # the foot lands where alpha(v') lands it: d_b, not the hip's travel d
     nlp = {"x": x, "p": p, "f": J1, "g": cons_g.expr}
     solver = ipopt_solver("connecting_30", nlp, options, mu_strategy="adaptive")  # exact Hessian

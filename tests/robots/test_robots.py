@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaitlib import BipedParams
+from gaitlib import BipedParams, InvalidInputError
 from gaitlib.dynamics.impact import relabel_matrix
 from gaitlib.dynamics.model import symbolic_model
 from gaitlib.hzd.outputs import actual_outputs_matrix
@@ -170,3 +170,32 @@ def test_walker_gait_is_found_within_its_torque_limits_and_joint_ranges(walker: 
     margins = sol.orbit.path_margins
     limit_rows = [n for n in names if n.startswith(("torque_", "range_"))]
     assert len(limit_rows) == 24 and all(margins[n] >= -1e-6 for n in limit_rows), margins
+
+
+@pytest.mark.slow
+def test_walker_gait_walks_on_walker_xml_itself(walker: BipedParams) -> None:
+    """The (26) gait at 0.4 m/s replayed in MuJoCo on walker.xml as it is (its capsule feet, soft contacts,
+    damping, armature, 2.5 ms time step and motor limits): every step completes without a fall and lasts what the
+    model predicts; the fidelity figures (effort, post-impact speed) are what docs/robots.md reports."""
+    from gaitlib.mujoco import replay_mjcf
+    from gaitlib.optimization.gait import GaitProblem, initial_guess
+
+    sol = GaitProblem(walker).solve_from(0.4, initial_guess(walker, 0.4, step_length=0.3))
+    run = replay_mjcf(sol, WALKER, steps=6)
+    v = run.verdict
+    assert run.timestep == 0.0025 and not v.fell and v.steps_completed == 6, v.summary()
+    assert max(abs(s.duration / s.duration_predicted - 1.0) for s in v.completed) < 0.01
+    assert run.max_torque_ratio_after_landing <= 1.0  # the motors' limits bind only inside the landing windows
+    with pytest.raises(InvalidInputError, match="not for the robot of"):
+        replay_mjcf(sol, _edited_walker_other_mass(), steps=3)
+
+
+def _edited_walker_other_mass() -> Path:
+    import tempfile
+
+    tmp = Path(tempfile.mkdtemp())
+    shutil.copytree(WALKER.parent / "common", tmp / "common")
+    out = tmp / "heavier.xml"
+    out.write_text(WALKER.read_text().replace('<geom name="torso" size="0.07 0.3"/>',
+                                              '<geom name="torso" size="0.08 0.3"/>'))
+    return out
