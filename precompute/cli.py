@@ -115,12 +115,13 @@ def _int_in(lo: int, hi: int | None) -> Any:
 
 
 def _robot(text: str) -> BipedParams:
-    """A robot file (MJCF, or BipedParams JSON); an MJCF must pass ``gaitlib robot check`` against MuJoCo."""
+    """A robot file (MJCF, or BipedParams JSON; a URDF lacks the friction: import it to JSON with `gaitlib robot
+    import FILE --mu MU --out robot.json`); an MJCF must pass ``gaitlib robot check`` against MuJoCo."""
     from gaitlib.robots import check_robot, load_robot
 
     try:
         params = load_robot(text)
-        if Path(text).suffix.lower() in (".xml", ".mjcf"):
+        if Path(text).suffix.lower() in (".xml", ".mjcf", ".urdf"):
             report = check_robot(text)
             if not report.passed:
                 raise argparse.ArgumentTypeError(f"{text!r} fails the check against MuJoCo:\n{report.table()}")

@@ -1,12 +1,14 @@
-"""Robots in and out: planar bipeds with flat feet from MJCF (:func:`from_mjcf`) and URDF, back to MJCF
-(:func:`to_mjcf`), and the check of an imported model against its source (:func:`check_robot`)."""
+"""Robots in and out: planar bipeds with flat feet from MJCF (:func:`from_mjcf`, MuJoCo's parser) and URDF
+(:func:`from_urdf`, yourdfpy), back to either (:func:`to_mjcf`, :func:`to_urdf`), and the check of an imported model
+against its source (:func:`check_robot`: MuJoCo on the MJCF, Pinocchio on the URDF)."""
 
 from .check import CheckReport, check_robot, load_robot
 from .links import RobotDescriptionError
 from .mjcf import from_mjcf, to_mjcf
+from .urdf import from_urdf, to_urdf
 
-__all__ = ["from_mjcf", "to_mjcf", "check_robot", "CheckReport", "load_robot", "RobotDescriptionError",
-           "walker_xml"]
+__all__ = ["from_mjcf", "to_mjcf", "from_urdf", "to_urdf", "check_robot", "CheckReport", "load_robot",
+           "RobotDescriptionError", "walker_xml"]
 
 
 def walker_xml() -> str:

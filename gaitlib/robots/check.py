@@ -49,8 +49,9 @@ class CheckReport:
         return "\n".join(lines)
 
 
-def load_robot(path: str | Path) -> BipedParams:
-    """A robot from a file: MJCF (``.xml``), URDF (``.urdf``) or :class:`BipedParams` JSON (``.json``)."""
+def load_robot(path: str | Path, *, mu: float | None = None) -> BipedParams:
+    """A robot from a file: MJCF (``.xml``), URDF (``.urdf``, with the friction coefficient ``mu`` it lacks) or
+    :class:`BipedParams` JSON (``.json``)."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".json":
@@ -60,8 +61,12 @@ def load_robot(path: str | Path) -> BipedParams:
 
         return from_mjcf(path)
     if suffix == ".urdf":
-        raise RobotDescriptionError(f"{path}: URDF import is not available yet; convert it to MJCF (MuJoCo's "
-                                    "`compile` tool reads URDF) and import that")
+        from .urdf import from_urdf
+
+        if mu is None:
+            raise InvalidInputError(f"{path}: a URDF does not give the feet's friction coefficient: pass mu "
+                                    "(gaitlib robot import FILE --mu 0.7)")
+        return from_urdf(path, mu=mu)
     raise InvalidInputError(f"a robot file is MJCF (.xml), URDF (.urdf) or BipedParams JSON (.json), got {path.name!r}")
 
 
@@ -77,49 +82,29 @@ class MjcfMap:
     points_jacobian: ca.Function  # qf -> d points / d qf, 8 x (nq + 3)
 
 
-def mjcf_map(model: Any, params: BipedParams, legs: LegMap) -> MjcfMap:
-    """Build the coordinate map of a description with a planar root (slide x, slide z, hinge y)."""
-    import mujoco
-
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
+def planar_map(params: BipedParams, n_qpos: int, origin0: np.ndarray, hip0: np.ndarray,
+               base: dict[str, tuple[int, float]], legs: tuple[tuple[tuple[int, float], ...], ...]) -> MjcfMap:
+    """The map from gaitlib's floating-base coordinates (stance = ``legs[0]``) to another model's configuration
+    of ``n_qpos`` entries with a planar base at the torso's origin: ``base`` gives the (index, sign) of its x and z
+    translations and of its pitch (the other model's value = sign x gaitlib's), ``legs`` the (index, sign) of
+    each leg's hip, knee and ankle. ``origin0`` and ``hip0`` are the torso's origin and the hip in the zero pose."""
     nqf = params.nq + 3
     qf, dqf = ca.SX.sym("qf", nqf), ca.SX.sym("dqf", nqf)
     th, pts = chain_kinematics(params, qf)
-    root_body = legs.root + 1  # links are bodies 1..nbody-1
-    hip = pts["hip"]
-    origin0 = np.array([data.xpos[root_body][0], data.xpos[root_body][2]])
-    hip_joint = next(j for j in range(model.njnt) if model.jnt_bodyid[j] == legs.legs[0][0] + 1)
-    hip0 = np.array([data.xanchor[hip_joint][0], data.xanchor[hip_joint][2]])
-    off = origin0 - hip0
+    off = np.asarray(origin0, dtype=float) - np.asarray(hip0, dtype=float)
     thT = th[3]
-    origin = hip + ca.vertcat(ca.cos(thT) * off[0] - ca.sin(thT) * off[1], ca.sin(thT) * off[0] + ca.cos(thT) * off[1])
-    qpos: list[Any] = [ca.SX(0.0)] * model.nq
-    roots = [j for j in range(model.njnt) if model.jnt_bodyid[j] == root_body]
-    kinds = set()
-    for j in roots:
-        axis = model.jnt_axis[j]
-        adr = model.jnt_qposadr[j]
-        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE and abs(axis[1]) < TOLERANCE:
-            qpos[adr] = (origin[0] - origin0[0]) * axis[0] + (origin[1] - origin0[1]) * axis[2]
-            kinds.add("slide_x" if abs(axis[0]) > 0.5 else "slide_z")
-        elif model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and abs(abs(axis[1]) - 1) < TOLERANCE and \
-                np.allclose(data.xanchor[j], data.xpos[root_body], atol=TOLERANCE):
-            qpos[adr] = -axis[1] * thT
-            kinds.add("hinge_y")
-        else:
-            raise RobotDescriptionError(f"root joint {model.joint(j).name!r} is not a planar base joint (rule for the "
-                                        "check and the replay: slide x, slide z and hinge y at the torso's origin)")
-    if kinds != {"slide_x", "slide_z", "hinge_y"}:
-        raise RobotDescriptionError(f"the root body {model.body(root_body).name!r} has base joints {sorted(kinds)}; "
-                                    "the check and the replay need a planar base: slide x, slide z, hinge y")
-    torso = 3
-    leg_angles = ((th[2] - th[torso], th[1] - th[2], th[0] - th[1]),  # stance: hip, knee, ankle
-                  (th[4] - th[torso], th[5] - th[4], th[6] - th[5]))  # swing
-    for leg, angles in zip(legs.legs, leg_angles, strict=True):
-        for body, angle in zip(leg, angles, strict=True):
-            j = next(j for j in range(model.njnt) if model.jnt_bodyid[j] == body + 1)
-            qpos[model.jnt_qposadr[j]] = -model.jnt_axis[j][1] * angle if abs(model.jnt_axis[j][1]) > 0.5 else 0.0
+    origin = pts["hip"] + ca.vertcat(ca.cos(thT) * off[0] - ca.sin(thT) * off[1],
+                                     ca.sin(thT) * off[0] + ca.cos(thT) * off[1])
+    qpos: list[Any] = [ca.SX(0.0)] * n_qpos
+    (ix, sx), (iz, sz), (ip, sp) = base["x"], base["z"], base["pitch"]
+    qpos[ix] = sx * (origin[0] - origin0[0])
+    qpos[iz] = sz * (origin[1] - origin0[1])
+    qpos[ip] = sp * thT
+    leg_angles = ((th[2] - th[3], th[1] - th[2], th[0] - th[1]),  # stance: hip, knee, ankle (leg convention)
+                  (th[4] - th[3], th[5] - th[4], th[6] - th[5]))  # swing
+    for leg, angles in zip(legs, leg_angles, strict=True):
+        for (i, sign), angle in zip(leg, angles, strict=True):
+            qpos[i] = sign * angle
     qp = ca.vertcat(*qpos)
     J = ca.jacobian(qp, qf)
     sole = ca.horzcat(*[pts[n] for n in SOLE_POINTS])
@@ -128,6 +113,44 @@ def mjcf_map(model: Any, params: BipedParams, legs: LegMap) -> MjcfMap:
         jdot_dq=ca.Function("Jdot_dq", [qf, dqf], [ca.jtimes(J @ dqf, qf, dqf)]),
         points=ca.Function("sole_points", [qf], [sole]),
         points_jacobian=ca.Function("sole_jacobian", [qf], [ca.jacobian(ca.vec(sole), qf)]))
+
+
+def mjcf_map(model: Any, params: BipedParams, legs: LegMap) -> MjcfMap:
+    """The coordinate map of an MJCF with a planar root (slide x, slide z, hinge y at the torso's origin)."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    root_body = legs.root + 1  # links are bodies 1..nbody-1
+    origin0 = np.array([data.xpos[root_body][0], data.xpos[root_body][2]])
+    hip_joint = next(j for j in range(model.njnt) if model.jnt_bodyid[j] == legs.legs[0][0] + 1)
+    hip0 = np.array([data.xanchor[hip_joint][0], data.xanchor[hip_joint][2]])
+    base: dict[str, tuple[int, float]] = {}
+    for j in (j for j in range(model.njnt) if model.jnt_bodyid[j] == root_body):
+        axis = model.jnt_axis[j]
+        adr = int(model.jnt_qposadr[j])
+        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE and abs(axis[1]) < TOLERANCE \
+                and (abs(abs(axis[0]) - 1) < TOLERANCE or abs(abs(axis[2]) - 1) < TOLERANCE):
+            kind = "x" if abs(axis[0]) > 0.5 else "z"
+            base[kind] = (adr, float(axis[0] if kind == "x" else axis[2]))
+        elif model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and abs(abs(axis[1]) - 1) < TOLERANCE and \
+                np.allclose(data.xanchor[j], data.xpos[root_body], atol=TOLERANCE):
+            base["pitch"] = (adr, -float(axis[1]))
+        else:
+            raise RobotDescriptionError(f"root joint {model.joint(j).name!r} is not a planar base joint (rule for the "
+                                        "check and the replay: slide x, slide z and hinge y at the torso's origin)")
+    if set(base) != {"x", "z", "pitch"} or len(base) != sum(1 for j in range(model.njnt)
+                                                           if model.jnt_bodyid[j] == root_body):
+        raise RobotDescriptionError(f"the root body {model.body(root_body).name!r} has base joints {sorted(base)}; "
+                                    "the check and the replay need a planar base: slide x, slide z, hinge y")
+    leg_q = []
+    for leg in legs.legs:
+        entries = []
+        for body in leg:
+            j = next(j for j in range(model.njnt) if model.jnt_bodyid[j] == body + 1)
+            entries.append((int(model.jnt_qposadr[j]), -float(model.jnt_axis[j][1])))
+        leg_q.append(tuple(entries))
+    return planar_map(params, model.nq, origin0, hip0, base, tuple(leg_q))
 
 
 def _body_points(model: Any, legs: LegMap, params: BipedParams) -> list[tuple[int, np.ndarray]]:
@@ -155,11 +178,86 @@ def check_robot(path: str | Path, *, samples: int = 100, seed: int = 0) -> Check
     """Compare the model imported from the MJCF at ``path`` with MuJoCo on that file (see the module docstring)."""
 
     path = Path(path)
-    if path.suffix.lower() not in (".xml", ".mjcf"):
-        raise InvalidInputError(f"gaitlib robot check compares an MJCF with MuJoCo; got {path.name!r}")
+    suffix = path.suffix.lower()
+    if suffix == ".urdf":
+        return _check_urdf(path, samples, seed)
+    if suffix not in (".xml", ".mjcf"):
+        raise InvalidInputError(f"gaitlib robot check compares an MJCF with MuJoCo or a URDF with Pinocchio; got "
+                                f"{path.name!r}")
     model = load_mjcf(path)
     params, legs = from_mjcf_model(model, path.stem)
     return _check(model, params, legs, samples, seed, str(path))
+
+
+def _check_urdf(path: Path, samples: int, seed: int) -> CheckReport:
+    """The URDF's model in Pinocchio (a planar base PX, PZ, RY at the base link) against the import."""
+    import pinocchio as pin
+
+    from .urdf import from_urdf_robot, load_urdf
+
+    robot = load_urdf(path)
+    params, legs = from_urdf_robot(robot, mu=1.0, g=9.81, name=path.stem)
+    root = pin.JointModelComposite()
+    for j in (pin.JointModelPX(), pin.JointModelPZ(), pin.JointModelRY()):
+        root.addJoint(j)
+    model = pin.buildModelFromUrdf(str(path), root)
+    model.gravity.linear[:] = (0.0, 0.0, -params.g)
+    data = model.createData()
+    names = list(robot.link_map)
+    joint_of = {j.child: j for j in robot.joint_map.values()}
+    leg_q = []
+    for leg in legs.legs:
+        entries = []
+        for i in leg:
+            j = joint_of[names[i]]
+            axis = np.asarray(j.axis, dtype=float)
+            entries.append((model.joints[model.getJointId(j.name)].idx_q, -float(axis[1])))
+        leg_q.append(tuple(entries))
+    hip_T = robot.get_transform(frame_to=names[legs.legs[0][0]], frame_from=robot.base_link)
+    cmap = planar_map(params, model.nq, np.zeros(2), np.array([hip_T[0, 3], hip_T[2, 3]]),
+                      {"x": (0, 1.0), "z": (1, 1.0), "pitch": (2, -1.0)}, tuple(leg_q))
+    # the soles' heel and toe as frames on the ankle joints (a URDF link's frame is its joint's frame)
+    frames = []
+    for leg in legs.legs:
+        foot = names[leg[2]]
+        T = robot.get_transform(frame_to=foot, frame_from=robot.base_link)
+        jid = model.getJointId(joint_of[foot].name)
+        ankle = T[:3, 3]
+        for dx in (-params.heel_distance, params.toe_distance):
+            world = np.array([ankle[0] + dx, ankle[1], ankle[2] - params.ankle_height])
+            local = T[:3, :3].T @ (world - ankle)
+            frames.append(model.addFrame(pin.Frame(f"sole_{len(frames)}", jid, 0, pin.SE3(np.eye(3), local),
+                                                   pin.FrameType.OP_FRAME)))
+    data = model.createData()
+    damping = np.zeros(model.nv)
+    for leg in leg_q:
+        for (iq, _), kind in zip(leg, ("hip", "knee", "ankle"), strict=True):
+            damping[iq] = getattr(params, f"{kind}_damping")  # idx_v == idx_q for revolute joints
+    M_fb, h_fb = _ours(params)
+    rng = np.random.default_rng(seed)
+    nqf = params.nq + 3
+    err = {"mass matrix": 0.0, "bias forces": 0.0, "sole positions": 0.0, "contact Jacobian": 0.0}
+    for _ in range(samples):
+        qf = np.concatenate([rng.uniform(-0.5, 0.5, 2), rng.uniform(-0.3, 0.3, 1), rng.uniform(-0.6, 0.6, params.nq)])
+        dqf = rng.normal(0.0, 1.0, nqf)
+        q = np.array(cmap.qpos(qf)).ravel()
+        J = np.array(cmap.jacobian(qf))
+        v = J @ dqf
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        a_bias = np.array(cmap.jdot_dq(qf, dqf)).ravel()
+        tau = pin.rnea(model, data, q, v, a_bias) + damping * v  # Pinocchio has no joint damping: the URDF's
+        err["mass matrix"] = max(err["mass matrix"], _rel(np.array(M_fb(qf)), J.T @ M @ J))
+        err["bias forces"] = max(err["bias forces"], _rel(np.array(h_fb(qf, dqf)).ravel(), J.T @ tau))
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        pin.computeJointJacobians(model, data, q)
+        ref_pts = np.array([data.oMf[f].translation[[0, 2]] for f in frames]).T
+        ref_jac = np.vstack([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[[0, 2]] @ J
+                             for f in frames])
+        err["sole positions"] = max(err["sole positions"], _rel(np.array(cmap.points(qf)), ref_pts))
+        err["contact Jacobian"] = max(err["contact Jacobian"], _rel(np.array(cmap.points_jacobian(qf)), ref_jac))
+    return CheckReport(source=str(path), samples=samples, errors=err)
 
 
 @functools.lru_cache(maxsize=4)

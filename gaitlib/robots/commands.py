@@ -18,18 +18,21 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
 def add_robot_command(sub: Any) -> None:
-    p = sub.add_parser("robot", help="import a robot from MJCF or JSON, or check an import against its source",
+    p = sub.add_parser("robot", help="import a robot from MJCF, URDF or JSON, or check an import against its source",
                        description="Robots in: `robot import FILE --out robot.json` writes the BipedParams of a "
-                                   "planar biped with feet read from MJCF (or JSON); `robot check FILE` compares the "
-                                   "imported model with MuJoCo on the file itself (exit 1 above 1e-8).")
+                                   "planar biped with feet read from MJCF, URDF (with --mu) or JSON; `robot check "
+                                   "FILE` compares the imported model with MuJoCo on an MJCF, or Pinocchio on a URDF "
+                                   "(exit 1 above 1e-8).")
     p.add_argument("--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                    help="logging to stderr (default WARNING)")
     rsub = p.add_subparsers(dest="robot_command", required=True, metavar="ACTION")
     imp = rsub.add_parser("import", help="write the robot's BipedParams JSON")
-    imp.add_argument("file", type=Path, help="MJCF (.xml) or BipedParams JSON (.json)")
+    imp.add_argument("file", type=Path, help="MJCF (.xml), URDF (.urdf) or BipedParams JSON (.json)")
     imp.add_argument("--out", type=Path, required=True, help="the JSON file to write")
-    chk = rsub.add_parser("check", help="compare the imported model with MuJoCo on the MJCF (100 random states)")
-    chk.add_argument("file", type=Path, help="MJCF (.xml)")
+    imp.add_argument("--mu", type=float, default=None, help="the feet's friction coefficient (a URDF does not say)")
+    chk = rsub.add_parser("check", help="compare the imported model with MuJoCo on the MJCF, or with Pinocchio on "
+                                        "the URDF (100 random states)")
+    chk.add_argument("file", type=Path, help="MJCF (.xml) or URDF (.urdf)")
     chk.add_argument("--samples", type=int, default=100, help="random states (default 100)")
     chk.add_argument("--json", action="store_true", help="print the report as JSON")
 
@@ -37,7 +40,7 @@ def add_robot_command(sub: Any) -> None:
 def run_robot(args: argparse.Namespace) -> int:
     try:
         if args.robot_command == "import":
-            params = load_robot(args.file)
+            params = load_robot(args.file, mu=args.mu)
             args.out.parent.mkdir(parents=True, exist_ok=True)
             params.to_file(args.out)
             print(f"{params.name}: nq = {params.nq} ({'torso' if params.has_torso else 'no torso'}), "

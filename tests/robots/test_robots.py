@@ -199,3 +199,35 @@ def _edited_walker_other_mass() -> Path:
     out.write_text(WALKER.read_text().replace('<geom name="torso" size="0.07 0.3"/>',
                                               '<geom name="torso" size="0.08 0.3"/>'))
     return out
+
+
+def test_urdf_round_trip_is_exact_and_matches_pinocchio(walker: BipedParams, tmp_path: Path) -> None:
+    from gaitlib.robots import from_urdf, to_urdf
+
+    path = tmp_path / "walker.urdf"
+    path.write_text(to_urdf(walker))
+    back = from_urdf(path, mu=walker.mu, name=walker.name, armature={"hip": 0.01, "knee": 0.01, "ankle": 0.01})
+    a, b = walker.to_dict(), back.to_dict()
+    assert a.keys() == b.keys()
+    for key, value in a.items():
+        if isinstance(value, float):
+            assert abs(b[key] - value) <= ROUND_TRIP_TOL * max(1.0, abs(value)), key
+        elif isinstance(value, list):
+            np.testing.assert_allclose(b[key], value, rtol=0, atol=ROUND_TRIP_TOL)
+        else:
+            assert b[key] == value, key
+    report = check_robot(path, samples=10)  # against Pinocchio on the URDF
+    assert report.passed and max(report.errors.values()) < 1e-12, report.table()
+
+
+def test_urdf_without_friction_or_with_an_axis_off_the_plane_is_refused(walker: BipedParams, tmp_path: Path) -> None:
+    from gaitlib.robots import load_robot, to_urdf
+
+    path = tmp_path / "walker.urdf"
+    text = to_urdf(walker)
+    path.write_text(text)
+    with pytest.raises(InvalidInputError, match="friction coefficient: pass mu"):
+        load_robot(path)
+    path.write_text(text.replace('<axis xyz="0 -1 0"/>', '<axis xyz="0.2 -1 0"/>', 1))
+    with pytest.raises(RobotDescriptionError, match="joint 'right_hip' has axis"):
+        load_robot(path, mu=0.7)
