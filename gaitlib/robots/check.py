@@ -205,9 +205,9 @@ def _check_urdf(path: Path, samples: int, seed: int) -> CheckReport:
     data = model.createData()
     names = list(robot.link_map)
     joint_of = {j.child: j for j in robot.joint_map.values()}
-    leg_q = []
+    leg_q: list[tuple[tuple[int, float], ...]] = []
     for leg in legs.legs:
-        entries = []
+        entries: list[tuple[int, float]] = []
         for i in leg:
             j = joint_of[names[i]]
             axis = np.asarray(j.axis, dtype=float)
@@ -217,7 +217,7 @@ def _check_urdf(path: Path, samples: int, seed: int) -> CheckReport:
     cmap = planar_map(params, model.nq, np.zeros(2), np.array([hip_T[0, 3], hip_T[2, 3]]),
                       {"x": (0, 1.0), "z": (1, 1.0), "pitch": (2, -1.0)}, tuple(leg_q))
     # the soles' heel and toe as frames on the ankle joints (a URDF link's frame is its joint's frame)
-    frames = []
+    frames: list[int] = []
     for leg in legs.legs:
         foot = names[leg[2]]
         T = robot.get_transform(frame_to=foot, frame_from=robot.base_link)
@@ -230,8 +230,8 @@ def _check_urdf(path: Path, samples: int, seed: int) -> CheckReport:
                                                    pin.FrameType.OP_FRAME)))
     data = model.createData()
     damping = np.zeros(model.nv)
-    for leg in leg_q:
-        for (iq, _), kind in zip(leg, ("hip", "knee", "ankle"), strict=True):
+    for joints in leg_q:
+        for (iq, _), kind in zip(joints, ("hip", "knee", "ankle"), strict=True):
             damping[iq] = getattr(params, f"{kind}_damping")  # idx_v == idx_q for revolute joints
     M_fb, h_fb = _ours(params)
     rng = np.random.default_rng(seed)

@@ -128,7 +128,8 @@ def from_urdf_robot(robot: Any, *, mu: float, g: float, name: str,
     if unknown:
         raise RobotDescriptionError(f"armature is given per joint kind (hip, knee, ankle), got {unknown}")
     if extra:
-        params = dataclasses.replace(params, **{f"{k}_armature": float(v) for k, v in extra.items()})
+        values: dict[str, Any] = {f"{k}_armature": float(v) for k, v in extra.items()}
+        params = dataclasses.replace(params, **values)
     return params, legs
 
 
