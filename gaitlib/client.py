@@ -141,34 +141,42 @@ class GaitClient:
         """GET /v1/ready: readiness, the library version and the plan cache's state."""
         return self._request("GET", "/v1/ready")  # type: ignore[no-any-return]
 
-    def library(self) -> dict[str, Any]:
-        """GET /v1/library: parameters, settings, grid, max jump, v_f, N, and what each method supports."""
-        return self._request("GET", "/v1/library")  # type: ignore[no-any-return]
+    def robots(self) -> list[dict[str, Any]]:
+        """GET /v1/robots: every robot the service serves (name, structure, torque limits, library, speeds)."""
+        return self._request("GET", "/v1/robots")["robots"]  # type: ignore[no-any-return]
 
-    def gait(self, speed: float) -> GaitInfo:
+    def library(self, robot: str | None = None) -> dict[str, Any]:
+        """GET /v1/library: parameters, settings, grid, max jump, v_f, N, and what each method supports (of
+        ``robot``'s library: needed when the service serves several robots)."""
+        return self._request("GET", "/v1/library", params=_robot(robot))  # type: ignore[no-any-return]
+
+    def gait(self, speed: float, robot: str | None = None) -> GaitInfo:
         """GET /v1/gaits/{speed}: the stored optimal gait at a grid speed [m/s]."""
-        return GaitInfo.from_dict(self._request("GET", f"/v1/gaits/{float(speed)!r}"))
+        return GaitInfo.from_dict(self._request("GET", f"/v1/gaits/{float(speed)!r}", params=_robot(robot)))
 
     def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", chain: str = "equal",
-             envelope: tuple[float, float] | None = None) -> TransitionPlan:
+             envelope: tuple[float, float] | None = None, robot: str | None = None) -> TransitionPlan:
         """POST /v1/plans: the transition plan from O(v1) to O(v2) [m/s] in ``steps`` steps.
 
         ``envelope``: for method "optimal", the speed envelope (lo, hi) in m/s (default: the library's speed
-        range); the plan's ``envelope`` says which was used."""
+        range); the plan's ``envelope`` says which was used. ``robot``: which robot (:meth:`robots`), needed
+        when the service serves several."""
         return TransitionPlan.from_dict(self.plan_json(v1, v2, steps=steps, method=method, chain=chain,
-                                                       envelope=envelope))
+                                                       envelope=envelope, robot=robot))
 
     def plan_json(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", chain: str = "equal",
-                  envelope: tuple[float, float] | None = None) -> dict[str, Any]:
+                  envelope: tuple[float, float] | None = None, robot: str | None = None) -> dict[str, Any]:
         """POST /v1/plans as the server's JSON (with its extras: ok, J2_parts, source, ...); nulls become NaN."""
-        body: dict[str, Any] = {"v1": v1, "v2": v2, "steps": steps, "method": method, "chain": chain}
+        body: dict[str, Any] = {"v1": v1, "v2": v2, "steps": steps, "method": method, "chain": chain,
+                                **_robot(robot)}
         if envelope is not None:  # sent only when given: the default is the server's (the library's range)
             body["envelope"] = list(envelope)
         return _nulls_to_nan(self._request("POST", "/v1/plans", json=body))
 
-    def compare(self, v1: float, v2: float, steps: int = 3) -> dict[str, Any]:
+    def compare(self, v1: float, v2: float, steps: int = 3, robot: str | None = None) -> dict[str, Any]:
         """POST /v1/compare: every method side by side with the seed's improvement percentages."""
-        return self._request("POST", "/v1/compare", json={"v1": v1, "v2": v2, "steps": steps})  # type: ignore
+        return self._request("POST", "/v1/compare",  # type: ignore[no-any-return]
+                             json={"v1": v1, "v2": v2, "steps": steps, **_robot(robot)})
 
     def validate(self, plan: TransitionPlan | dict[str, Any], steps: int = 4) -> Verdict:
         """POST /v1/plans/validate: the plan's N + 2 steps and ``steps`` more of its final orbit walked in MuJoCo,
@@ -202,6 +210,11 @@ class GaitClient:
                 return r.json()
             raise _error(r)
         raise AssertionError("unreachable")  # the last attempt returns or raises
+
+
+def _robot(robot: str | None) -> dict[str, str]:
+    """The ``robot`` of a request, sent only when given (the default is the service's only robot)."""
+    return {} if robot is None else {"robot": robot}
 
 
 def _retry_after(header: str | None) -> float:

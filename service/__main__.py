@@ -37,8 +37,9 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Serve gaitlib transition plans from an orbit library "
                                                        "(API under /v1, docs at /docs).")
     a = p.add_argument
-    a("--library", dest="library_path", metavar="PATH",
-      help="orbit library directory (env GAITLIB_LIBRARY_PATH; default: the library shipped in gaitlib)")
+    a("--library", dest="library_path", metavar="PATH", action="append",
+      help="orbit library directory (env GAITLIB_LIBRARY_PATH; default: the library shipped in gaitlib); give it "
+           "more than once, or a folder of libraries, to serve several robots (a request names its robot)")
     a("--params-file", metavar="JSON",
       help="robot parameters the library must match (default: the robot of docs/design.md)")
     a("--settings-file", metavar="JSON",
@@ -89,6 +90,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     overrides: dict[str, Any] = {k: v for k, v in vars(args).items() if v is not None}
+    if "library_path" in overrides:  # --library given once or more: the first, and the others beside it
+        first, *rest = overrides.pop("library_path")
+        overrides["library_path"] = first
+        if rest:
+            overrides["extra_libraries"] = tuple(rest)
 
     from pydantic import ValidationError
 

@@ -24,6 +24,7 @@ from gaitlib.errors import GaitlibError, LibraryMismatchError
 from gaitlib.library.reader import OrbitLibrary
 
 from .config import ServiceSettings
+from .deps import Robots
 from .engine import PlanEngine
 from .errors import BodySizeLimit, install_error_handlers
 from .lifetime import die_with_parent
@@ -59,7 +60,23 @@ def load_library(settings: ServiceSettings) -> OrbitLibrary:
     Raises:
         gaitlib.library.LibraryError (or a subclass): missing, corrupted or made for other parameters.
     """
-    return OrbitLibrary.open(settings.library_path, params=settings.robot_params(), settings=settings.gait_settings())
+    paths = settings.library_paths()
+    if not _checks_first(settings):
+        return OrbitLibrary.open(paths[0])  # several robots: each library serves its own robot and settings
+    return OrbitLibrary.open(paths[0], params=settings.robot_params(), settings=settings.gait_settings())
+
+
+def _checks_first(settings: ServiceSettings) -> bool:
+    """Whether the first library must match ``--params-file`` / ``--settings-file`` (or the defaults): always
+    with one library, with several only when a file is given."""
+    return len(settings.library_paths()) == 1 or settings.params_file is not None \
+        or settings.settings_file is not None
+
+
+def load_extra_libraries(settings: ServiceSettings) -> list[OrbitLibrary]:
+    """The libraries served beside the first (:meth:`ServiceSettings.library_paths`), each opened and verified
+    (checksums, manifest, digest, schema) for its own robot and problem settings."""
+    return [OrbitLibrary.open(path) for path in settings.library_paths()[1:]]
 
 
 def library_hint(exc: Exception) -> str:
@@ -109,20 +126,31 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
     params, gait_settings = settings.robot_params(), settings.gait_settings()
     if library is None:
         library = load_library(settings)
-    elif library.params != params or library.settings != gait_settings:
+    elif _checks_first(settings) and (library.params != params or library.settings != gait_settings):
         raise LibraryMismatchError(f"{library.path} was made for other robot parameters or problem settings "
                                    "than the service is configured for")
-    engine = PlanEngine(library, settings, params, gait_settings)
+    params, gait_settings = library.params, library.settings
+    entries = {library.params.name: (library, PlanEngine(library, settings, params, gait_settings))}
+    for extra in load_extra_libraries(settings):
+        name = extra.params.name
+        if name in entries:
+            raise LibraryMismatchError(f"two libraries for robot {name!r} ({entries[name][0].path} and {extra.path}): "
+                                       "serve one library per robot")
+        entries[name] = (extra, PlanEngine(extra, settings, extra.params, extra.settings))
+    robots = Robots(entries)
+    engine = entries[robots.default][1]
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        log.info("serving orbit library %s (%d speeds %s..%s m/s)", library.path, len(library.speeds),
-                 *library.speed_range)
-        engine.start()
+        for name, (lib, eng) in entries.items():
+            log.info("serving orbit library %s for robot %r (%d speeds %s..%s m/s)", lib.path, name,
+                     len(lib.speeds), *lib.speed_range)
+            eng.start()
         try:
             yield
         finally:
-            await engine.close()
+            for _, eng in entries.values():
+                await eng.close()
             if multiprocessing.parent_process() is not None:
                 # a uvicorn worker (--workers N) ends by re-raising SIGTERM, which skips multiprocessing's exit
                 # clean-up: run it now (it unregisters every semaphore still alive from the resource tracker,
@@ -136,6 +164,7 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
     app.state.settings = settings
     app.state.library = library
     app.state.engine = engine
+    app.state.robots = robots
     for router in (health.router, library_routes.router, gaits.router, plans.router, validate.router):
         app.include_router(router, prefix="/v1")
     _install_docs(app)

@@ -21,6 +21,18 @@ from .protocol import REQUEST_TIMEOUT
 
 __all__ = ["ServiceSettings", "DEPRECATED"]
 
+
+def _is_library(path: Path) -> bool:
+    return (path / "current").exists() or (path / "zarr.json").exists()
+
+
+def _expand(path: Path) -> list[Path]:
+    """``path`` if it is a library (or does not exist: opening it says why), else the libraries inside it."""
+    if not path.is_dir() or _is_library(path):
+        return [path]
+    inside = sorted(p for p in path.iterdir() if p.is_dir() and _is_library(p))
+    return inside or [path]
+
 #: Settings that no longer do anything (the start-up warm-up was removed: library plans take milliseconds).
 DEPRECATED = frozenset({"warm_cache", "warm_budget"})
 
@@ -30,7 +42,9 @@ class ServiceSettings(BaseSettings):
 
     Attributes:
         library_path: the orbit library (a library directory or one version directory); default: the
-            library shipped inside the package.
+            library shipped inside the package. A folder holding libraries serves each of them.
+        extra_libraries: more libraries, each for its own robot (``--library`` given more than once; env
+            ``GAITLIB_EXTRA_LIBRARIES`` as a JSON list); each is verified, and a request names its robot.
         params_file: JSON robot parameters (``BipedParams.to_file``) the library must have been made for;
             default: the default robot of docs/design.md.
         settings_file: JSON problem settings (``GaitSettings.to_dict``) the library must have been made for;
@@ -62,6 +76,7 @@ class ServiceSettings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="GAITLIB_", extra="ignore", frozen=True)
 
     library_path: Path = Field(default_factory=default_library_path)
+    extra_libraries: tuple[Path, ...] = ()
     params_file: Path | None = None
     settings_file: Path | None = None
     host: str = "127.0.0.1"
@@ -100,6 +115,14 @@ class ServiceSettings(BaseSettings):
             raise ValueError(f"cannot read the {what} from {str(path)!r}: {exc}") from None
         return path
 
+    def library_paths(self) -> list[Path]:
+        """Every library to serve, the first one the default robot's: ``library_path`` then ``extra_libraries``,
+        a folder that holds libraries (no ``current`` and no manifest of its own) standing for all of them."""
+        out: list[Path] = []
+        for path in (self.library_path, *self.extra_libraries):
+            out += _expand(Path(path))
+        return out
+
     def deprecated_set(self) -> list[str]:
         """The deprecated settings this configuration sets explicitly (they have no effect)."""
         return sorted(DEPRECATED & self.model_fields_set)
@@ -119,6 +142,10 @@ class ServiceSettings(BaseSettings):
         """These settings as ``GAITLIB_*`` environment variables (for worker processes started by uvicorn)."""
         out = {}
         for name, value in self.model_dump().items():
-            if value is not None and name not in DEPRECATED:
+            if value is None or name in DEPRECATED:
+                continue
+            if isinstance(value, (tuple, list)):  # a complex field: pydantic-settings reads it as JSON
+                out[f"GAITLIB_{name.upper()}"] = json.dumps([str(v) for v in value])
+            else:
                 out[f"GAITLIB_{name.upper()}"] = str(value).lower() if isinstance(value, bool) else str(value)
         return out

@@ -16,8 +16,37 @@ from .config import ServiceSettings
 from .engine import PlanEngine
 from .validation import ReplayPool
 
-__all__ = ["LibraryDep", "SettingsDep", "EngineDep", "ReplaysDep", "get_library", "get_settings", "get_engine",
-           "get_replays"]
+__all__ = ["LibraryDep", "SettingsDep", "EngineDep", "ReplaysDep", "RobotsDep", "Robots", "get_library",
+           "get_settings", "get_engine", "get_replays", "get_robots"]
+
+
+class Robots:
+    """The robots served: their libraries and plan engines by robot name, the first the default one."""
+
+    def __init__(self, entries: dict[str, tuple[OrbitLibrary, PlanEngine]]) -> None:
+        self.entries = entries
+        self.default = next(iter(entries))
+
+    def names(self) -> list[str]:
+        return list(self.entries)
+
+    def _get(self, robot: str | None) -> tuple[OrbitLibrary, PlanEngine]:
+        from gaitlib.errors import InvalidInputError
+
+        if robot is None:
+            if len(self.entries) > 1:
+                raise InvalidInputError(f"robot: this service serves {len(self.entries)} robots, name one of "
+                                        f"{self.names()}")
+            return self.entries[self.default]
+        if robot not in self.entries:
+            raise InvalidInputError(f"robot must be one of {self.names()}, got {robot!r}")
+        return self.entries[robot]
+
+    def library(self, robot: str | None) -> OrbitLibrary:
+        return self._get(robot)[0]
+
+    def engine(self, robot: str | None) -> PlanEngine:
+        return self._get(robot)[1]
 
 
 async def get_library(request: Request) -> OrbitLibrary:
@@ -40,7 +69,13 @@ async def get_replays(request: Request) -> ReplayPool:
     return request.app.state.replays  # type: ignore[no-any-return]
 
 
+async def get_robots(request: Request) -> Robots:
+    """The robots served (one library and engine each)."""
+    return request.app.state.robots  # type: ignore[no-any-return]
+
+
 LibraryDep = Annotated[OrbitLibrary, Depends(get_library)]
+RobotsDep = Annotated[Robots, Depends(get_robots)]
 SettingsDep = Annotated[ServiceSettings, Depends(get_settings)]
 EngineDep = Annotated[PlanEngine, Depends(get_engine)]
 ReplaysDep = Annotated[ReplayPool, Depends(get_replays)]

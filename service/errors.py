@@ -41,7 +41,7 @@ __all__ = ["install_error_handlers", "BodySizeLimit", "error_responses", "allowe
 log = logging.getLogger("service.errors")
 
 MAX_INPUT_REPR = 80
-KNOWN_FIELDS = ("v1", "v2", "steps", "method", "chain", "envelope", "speed", "v_f", "plan")
+KNOWN_FIELDS = ("v1", "v2", "steps", "method", "chain", "envelope", "speed", "v_f", "plan", "robot")
 
 
 def _error(status: int, detail: str, errors: list[FieldErrorPublic] | None = None,
@@ -64,7 +64,8 @@ def allowed_values(app: FastAPI) -> dict[str, str]:
     return {"v1": speed, "v2": speed, "steps": f"an integer in [1, {app.state.settings.max_steps}]",
             "method": "one of " + ", ".join(METHODS), "chain": "one of " + ", ".join(CHAINS),
             "envelope": f"{ENVELOPE_RULE} (default: the library's speed range [{lo:g}, {hi:g}] m/s)",
-            "speed": "a finite number [m/s]", "body": "a JSON object"}
+            "speed": "a finite number [m/s]", "body": "a JSON object",
+            "robot": "one of " + ", ".join(app.state.robots.names()) + " (GET /v1/robots)"}
 
 
 def _field_of(message: str) -> str:

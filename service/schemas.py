@@ -54,8 +54,11 @@ if set(Method.__args__) != set(METHODS) or set(Chain.__args__) != set(CHAINS):  
 
 Num = float | None  # a computed number; null when it is not finite
 Row7 = Annotated[list[float], Field(min_length=7, max_length=7)]
-Alpha = Annotated[list[Row7], Field(min_length=4, max_length=4,
-                                    description="Bezier coefficients of the 4 desired outputs (15), 4 x 7")]
+Alpha = Annotated[list[Row7], Field(min_length=4, max_length=5,
+                                    description="Bezier coefficients of the desired outputs (15), one row of 7 per "
+                                                "output: 4 x 7 for a robot without a torso (swing foot, stance "
+                                                "knee, hip, swing knee), 5 x 7 with one (swing foot, stance knee, "
+                                                "torso pitch, swing hip, swing knee) [rad]")]
 RequestSpeed = Annotated[float, Field(allow_inf_nan=False, description="[m/s], inside the library's speed range "
                                                                        "(GET /v1/library: speed_range)")]
 
@@ -239,6 +242,26 @@ class ValidationSummaryPublic(BaseModel):
     failures: list[VerdictFailurePublic] = Field(description="the first failures, briefly")
 
 
+class RobotPublic(BaseModel):
+    """One robot the service serves, with its library."""
+
+    name: str = Field(description="the robot's name (BipedParams.name): the `robot` of a request")
+    default: bool = Field(description="requests without `robot` plan for it (when it is the only one)")
+    nq: int = Field(description="pinned coordinates = actuators: 5 without a torso, 6 with one")
+    torso: bool
+    outputs: int = Field(description="rows of alpha (15)")
+    total_mass: float = Field(description="[kg]")
+    torque_limits: dict[str, float | None] = Field(description="per joint kind (hip, knee, ankle) [N m]; null: none")
+    library_version: str
+    speed_range: list[float] = Field(description="[lo, hi] of its library's grid [m/s]")
+
+
+class RobotsPublic(BaseModel):
+    """Every robot the service serves."""
+
+    robots: list[RobotPublic]
+
+
 class LibraryPublic(BaseModel):
     """The loaded orbit library: what it was made for, what it holds, what each method supports."""
 
@@ -311,6 +334,8 @@ class PlanRequest(BaseModel):
     v1: RequestSpeed
     v2: RequestSpeed
     steps: RequestSteps = 3
+    robot: str | None = Field(default=None, description="the robot to plan for, by name (GET /v1/robots); "
+                                                        "default: the only robot the service serves")
     method: Method = Field(default="same_surface", description="ramp (u1), same_surface (u2, (29)), connecting "
                                                                 "(u3, chained (30)), best (least J2 of those three "
                                                                 "and of the optimal plan where the library stores it, "
@@ -346,6 +371,8 @@ class CompareRequest(BaseModel):
     v1: RequestSpeed
     v2: RequestSpeed
     steps: RequestSteps = 3
+    robot: str | None = Field(default=None, description="the robot to plan for, by name (GET /v1/robots); "
+                                                        "default: the only robot the service serves")
 
 
 class SurfacePublic(BaseModel):

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path
+from fastapi import APIRouter, Path, Query
 
 from gaitlib.errors import EntryNotFoundError
 
-from ..deps import LibraryDep
+from ..deps import RobotsDep
 from ..errors import error_responses
 from ..schemas import GaitPublic, plain
 
@@ -19,9 +19,12 @@ router = APIRouter(tags=["gaits"])
             summary="The optimal gait at a grid speed")
 async def read_gait(speed: Annotated[float, Path(allow_inf_nan=False, description="a grid speed [m/s]",
                                                  examples=[0.3])],
-                    library: LibraryDep) -> GaitPublic:
+                    robots: RobotsDep,
+                    robot: Annotated[str | None, Query(description="the robot (GET /v1/robots)")] = None
+                    ) -> GaitPublic:
     """alpha (4 x 7), z1+, z1-, period, step length, J1, stability multiplier and solver status of the stored
     gait. A speed off the grid is a 404 naming the nearest grid speeds."""
+    library = robots.library(robot)
     if not library.on_grid(speed):
         a, b = library.nearest_grid_speeds(speed)
         near = f"{a:g} m/s" if a == b else f"{a:g} and {b:g} m/s"

@@ -9,7 +9,7 @@ from gaitlib.errors import EntryNotFoundError, InvalidInputError
 from gaitlib.planner import stores_optimal
 from gaitlib.transitions.plans import improvement
 
-from ..deps import EngineDep
+from ..deps import RobotsDep
 from ..errors import error_responses
 from ..schemas import ComparePublic, CompareRequest, Method, MethodComparisonPublic, PlanPublic, PlanRequest, plain
 
@@ -20,7 +20,7 @@ COMPARED: tuple[Method, ...] = ("ramp", "same_surface", "connecting", "optimal",
 
 
 @router.post("/plans", response_model=PlanPublic, responses=PLAN_ERRORS, summary="Plan a speed transition")
-async def create_plan(body: PlanRequest, engine: EngineDep) -> Response:
+async def create_plan(body: PlanRequest, robots: RobotsDep) -> Response:
     """Per-step controller parameters (surface alpha 4 x 7 with z1+ and z1-, epsilon, the v_d profile) and
     predictions (duration, step length, effort, z2+ and z2-), the predicted J2 (31) with its per-step parts,
     the method and chain used, and whether every constraint holds.
@@ -31,18 +31,20 @@ async def create_plan(body: PlanRequest, engine: EngineDep) -> Response:
     422): a library built with optimal transitions answers its grid pairs at its N in its own envelope, and every
     other optimal request is solved on demand. The plan's ``envelope`` says which envelope was used.
     """
+    engine = robots.engine(body.robot)
     entry = await engine.plan(body.v1, body.v2, steps=body.steps, method=body.method, chain=body.chain,
                               envelope=body.envelope)
     return Response(content=entry.body, media_type="application/json")
 
 
 @router.post("/compare", response_model=ComparePublic, responses=PLAN_ERRORS, summary="Compare every method")
-async def compare(body: CompareRequest, engine: EngineDep) -> ComparePublic:
+async def compare(body: CompareRequest, robots: RobotsDep) -> ComparePublic:
     """ramp (u1), same_surface (u2), connecting (u3), optimal and best for one transition, with the seed's
     improvement percentages 100 (J2(u1) - J2(u2)) / J2(u1) and 100 (J2(u2) - J2(u3)) / J2(u2). A method that
     cannot plan it (connecting off the grid) is listed as unavailable with the reason. optimal is read where the
     library stores it (its grid pairs at its N, in its envelope) and never solved on demand inside a comparison
     (POST /v1/plans does that); best weighs it where stored. A comparison takes no envelope."""
+    engine = robots.engine(body.robot)
     v1, v2 = engine.check_request(body.v1, body.v2, body.steps)
     rows: list[MethodComparisonPublic] = []
     J2: dict[str, float | None] = {}

@@ -32,8 +32,8 @@ from service.config import ServiceSettings
 
 CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_headers_conformance,
           response_schema_conformance]
-OPERATIONS = ["GET /v1/health", "GET /v1/ready", "GET /v1/library", "GET /v1/gaits/{speed}", "POST /v1/plans",
-              "POST /v1/compare", "POST /v1/plans/validate"]
+OPERATIONS = ["GET /v1/health", "GET /v1/ready", "GET /v1/robots", "GET /v1/library", "GET /v1/gaits/{speed}",
+              "POST /v1/plans", "POST /v1/compare", "POST /v1/plans/validate"]
 EXAMPLES = {"POST /v1/plans": 30, "POST /v1/compare": 15, "GET /v1/gaits/{speed}": 30,
             "POST /v1/plans/validate": 30}  # others: 5
 READ_TIMEOUT = 4 * NO_LIMIT + HTTP_TIMEOUT  # [s] hang guard: /v1/compare may wait for 4 plans in turn
@@ -56,7 +56,8 @@ def test_schema_lists_every_operation(api_schema):
 
 
 # the others take no input
-WITH_INPUT = ["GET /v1/gaits/{speed}", "POST /v1/plans", "POST /v1/compare", "POST /v1/plans/validate"]
+WITH_INPUT = ["GET /v1/library", "GET /v1/gaits/{speed}", "POST /v1/plans", "POST /v1/compare",
+              "POST /v1/plans/validate"]
 CASES = [(label, GenerationMode.POSITIVE) for label in OPERATIONS] + [
     (label, GenerationMode.NEGATIVE) for label in WITH_INPUT]
 
