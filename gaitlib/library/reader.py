@@ -34,7 +34,11 @@ A version directory (also usable on its own, e.g. the library shipped inside the
     validation/       optional: one MuJoCo verdict per plan the library answers (gaitlib.library.validation)
 
 Every array carries a crc32c checksum (a flipped byte fails the read); the reader loads and so verifies
-every chunk when it opens, and checks the digest, the schema version and, if asked, the parameters.
+every chunk when it opens, and checks the digest, the schema version and, if asked, the parameters. It reads
+every file of the version once and serves what it read, from memory, after checking those very bytes against the
+manifest; a version holding a symbolic link (to a file or a folder) or any entry that is not a regular file or a
+folder is refused, naming it, and so is root metadata with anything but the group's attributes (consolidated
+metadata would replace the arrays' checked metadata).
 
 Plans are composed from what is stored, without the CasADi model: the chains of connections and orbit steps and
 the ramps of other N or v_f run on the stored tables, and the plans stored whole
@@ -62,12 +66,16 @@ from .format import (
     FORMAT,
     LATER_PLANS,
     PLAN_STEP_FIELDS,
+    ROOT_METADATA,
     SCHEMA_VERSION,
     STORED_PLANS,
+    FileStamp,
     LibrarySpec,
     attrs_digest,
-    file_manifest,
+    manifest_of,
+    read_version_files,
     speed_key,
+    stamp_version_files,
 )
 from .validation import GROUP as VALIDATION_GROUP
 from .validation import StoredVerdict, ValidationTable
@@ -112,6 +120,32 @@ def resolve_version(path: str | Path) -> Path:
 
 
 # ----------------------------------------------------------------------------------------------- reading
+#: The keys a version's root metadata may have (consolidated metadata, which zarr would read instead of the
+#: manifest-checked metadata of the arrays, is refused).
+ROOT_KEYS = frozenset({"zarr_format", "node_type", "attributes"})
+
+
+def _read_only_store(contents: dict[str, bytes]) -> Any:
+    """The version's files, as read and verified, as a read-only zarr store in memory."""
+    from zarr.core.buffer import default_buffer_prototype
+    from zarr.storage import MemoryStore
+
+    buffer = default_buffer_prototype().buffer
+    return MemoryStore({rel: buffer.from_bytes(data) for rel, data in contents.items()}, read_only=True)
+
+
+def _check_root_metadata(version_dir: Path, contents: dict[str, bytes]) -> None:
+    """The root metadata holds nothing but the group and its attributes (which the digest covers)."""
+    try:
+        meta = json.loads(contents[ROOT_METADATA])
+    except (KeyError, ValueError) as exc:
+        raise LibraryCorruptError(f"cannot read the library metadata at {version_dir}: {exc!r}") from None
+    other = sorted(k for k in meta if k not in ROOT_KEYS and meta[k] is not None)
+    if other:
+        raise LibraryCorruptError(f"the root metadata of {version_dir} holds {other}, which no library writer "
+                                  f"writes (allowed: {sorted(ROOT_KEYS)}): it would not be covered by the digest")
+
+
 def _read_validation(root: Any) -> ValidationTable | None:
     """The version's verdicts (every chunk read, so crc-checked), or None if it has none."""
     if VALIDATION_GROUP not in root:
@@ -197,6 +231,7 @@ class OrbitLibrary:
         self._pair_index = {group: {(speed_key(a), speed_key(b)): i for i, (a, b) in enumerate(
             zip(data[group]["v1"], data[group]["v2"], strict=True))} for group, _ in STORED_PLANS.values()}
         self._gaits: dict[int, StoredGait] = {}  # read-only entries, built once when first asked for
+        self._stamps: dict[str, FileStamp] | None = None  # the version's files as verified (set by open)
         self._connections: dict[int, Any] = {}
 
     @classmethod
@@ -212,10 +247,15 @@ class OrbitLibrary:
 
         version_dir = resolve_version(path)
         try:
-            root = zarr.open_group(str(version_dir), mode="r")
+            contents, stamps = read_version_files(version_dir)
+        except FileNotFoundError as exc:
+            raise LibraryError(f"no orbit library at {version_dir}: {exc}") from None
+        try:
+            root = zarr.open_group(store=_read_only_store(contents), mode="r", use_consolidated=False)
             attrs: dict[str, Any] = dict(root.attrs)  # JSON as written by write_version (the digest checks it)
         except Exception as exc:  # zarr raises several types for unreadable metadata
             raise LibraryCorruptError(f"cannot read the library metadata at {version_dir}: {exc}") from exc
+        _check_root_metadata(version_dir, contents)
         if attrs.get("format") != FORMAT:
             raise LibraryMismatchError(f"{version_dir} is not a {FORMAT} (format={attrs.get('format')!r})")
         if attrs.get("digest") != attrs_digest(attrs):
@@ -224,7 +264,7 @@ class OrbitLibrary:
             raise LibraryMismatchError(f"{version_dir} has schema version {attrs.get('schema_version')!r}; this "
                                        f"code reads version {SCHEMA_VERSION}: rebuild it with the precompute job")
         manifest = attrs.get("manifest", {})
-        found = file_manifest(version_dir)
+        found = manifest_of(contents)  # of the very bytes read below (from memory, not from the disk again)
         missing = sorted(set(manifest) - set(found))
         changed = sorted(k for k in manifest if k in found and found[k] != manifest[k])
         extra = sorted(set(found) - set(manifest))
@@ -266,7 +306,35 @@ class OrbitLibrary:
             got = len(next(iter(data[group].values()), []))
             if got != n:
                 raise LibraryCorruptError(f"{version_dir}: {group} holds {got} entries, its metadata says {n}")
-        return cls(version_dir, attrs, data, margin_names, validation=validation)
+        lib = cls(version_dir, attrs, data, margin_names, validation=validation)
+        lib._stamps = stamps
+        return lib
+
+    def disk_problem(self) -> str | None:
+        """None if the version directory still holds exactly the files verified when it was opened, unchanged
+        (by their stamps: device, inode, size, modification and change times; nothing is read), else what is
+        wrong: the version is gone (e.g. removed by ``precompute --keep`` while it was served) or was changed.
+
+        What was read at :meth:`open` stays served as verified, whatever happens on disk; this says whether the
+        disk still holds it, for those that open the version again (e.g. a service's solver processes)."""
+        if self._stamps is None:
+            return None
+        try:
+            now = stamp_version_files(self.path)
+        except FileNotFoundError:
+            return (f"the library version {self.path} is gone: it was removed after it was opened and verified "
+                    "(e.g. by `python -m precompute --keep`)")
+        except LibraryCorruptError as exc:
+            return f"the library version on disk is damaged: {exc}"
+        missing = sorted(set(self._stamps) - set(now))
+        changed = sorted(k for k in self._stamps if k in now and now[k] != self._stamps[k])
+        extra = sorted(set(now) - set(self._stamps))
+        if not (missing or changed or extra):
+            return None
+        if not now:
+            return f"the library version {self.path} is gone: its files were removed after it was opened and verified"
+        return (f"the library version {self.path} changed on disk after it was opened and verified: missing "
+                f"{missing[:5]}, changed {changed[:5]}, unexpected {extra[:5]}")
 
     # grid and metadata
     @property

@@ -479,6 +479,66 @@ def test_tampered_array_metadata_is_refused_as_corrupt(version_copy: Path) -> No
         OrbitLibrary.open(version_copy)
 
 
+# A symbolic link anywhere in a version is refused, naming it (issue 29): the bytes behind a link are not the
+# version's own, and a folder link (which a walk of the tree skips) served another library's verdicts unchecked.
+def _link_to_a_copy(version_dir: Path, rel: str) -> None:
+    """``rel`` replaced by a link to a copy of itself, elsewhere: the same bytes, behind a link."""
+    import shutil
+
+    target = version_dir.parent / f"copy-of-{rel.replace('/', '_')}"
+    (shutil.copytree if (version_dir / rel).is_dir() else shutil.copy2)(version_dir / rel, target)
+    shutil.rmtree(version_dir / rel) if (version_dir / rel).is_dir() else (version_dir / rel).unlink()
+    (version_dir / rel).symlink_to(target)
+
+
+@pytest.mark.parametrize("link", ["file", "folder_outside_the_manifest", "folder_loop", "folder_alias"])
+def test_a_version_holding_a_symbolic_link_is_refused_naming_it(version_copy: Path, link: str) -> None:
+    from gaitlib.library.reader import default_library_path
+
+    if link == "file":  # a chunk's bytes, unchanged, behind a link
+        rel = "gaits/J1/zarr.json"
+        _link_to_a_copy(version_copy, rel)
+    elif link == "folder_outside_the_manifest":  # another library's verdicts, not listed in this one's manifest
+        rel = "validation"
+        (version_copy / rel).symlink_to(default_library_path() / "validation")
+    elif link == "folder_loop":
+        rel = "gaits/loop"
+        (version_copy / rel).symlink_to("..")
+    else:
+        rel = "gaits/J1alias"
+        (version_copy / rel).symlink_to("J1")
+    with pytest.raises(LibraryCorruptError, match="symbolic link") as err:
+        OrbitLibrary.open(version_copy)
+    assert f"{rel} -> " in str(err.value)
+    assert isinstance(err.value, LibraryError)
+
+
+def test_root_metadata_with_consolidated_metadata_is_refused(version_copy: Path) -> None:
+    """zarr would read the arrays' metadata from the root's consolidated metadata, which neither the manifest nor the
+    digest covers, instead of their own (checked) files."""
+    meta_path = version_copy / "zarr.json"
+    meta = json.loads(meta_path.read_text())
+    meta["consolidated_metadata"] = {"kind": "inline", "must_understand": False, "metadata": {}}
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(LibraryCorruptError, match="consolidated_metadata"):
+        OrbitLibrary.open(version_copy)
+
+
+def test_disk_problem_says_when_the_opened_version_is_removed_or_changed(version_copy: Path) -> None:
+    import shutil
+
+    lib = OrbitLibrary.open(version_copy)
+    assert lib.disk_problem() is None
+    chunk = next(p for p in (version_copy / "gaits" / "J1").rglob("*") if p.is_file() and p.name != "zarr.json")
+    chunk.write_bytes(chunk.read_bytes())  # the same bytes, written again: not the file that was verified
+    problem = lib.disk_problem()
+    assert problem is not None and "changed on disk" in problem and "gaits/J1/c" in problem
+    shutil.rmtree(version_copy)
+    problem = lib.disk_problem()
+    assert problem is not None and "is gone" in problem
+    assert lib.gait(SMALL_SPEEDS[0]).found  # what was verified is still served from memory
+
+
 def test_tampered_metadata_attribute_fails_the_digest(version_copy: Path) -> None:
     edit_root_attrs(version_copy, lambda a: a["spec"].update(max_jump=0.02), reseal=False)
     with pytest.raises(LibraryCorruptError, match="digest"):
