@@ -17,4 +17,10 @@ from precompute.cli import main  # noqa: E402  (after the environment is set)
 __all__ = ["main"]
 
 if __name__ == "__main__":  # guarded: Dask's spawned workers import this module as __mp_main__
-    raise SystemExit(main())
+    _status = main()
+    if _status == 0:  # published (or up to date): a signal while the interpreter exits must not turn it into 143
+        import signal
+
+        for _sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(_sig, signal.SIG_IGN)
+    raise SystemExit(_status)

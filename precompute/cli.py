@@ -5,7 +5,8 @@ Builds the orbit library (26) + (30) + (29) over a speed grid and publishes it a
 published with it. Killed at any moment, the same command resumes from the staged entries. Exit codes:
 0 published, 1 not published (an entry raised, the cluster failed, another job holds PATH), 2 bad
 arguments, 130 / 143 interrupted by SIGINT / SIGTERM (nothing published, the staged entries kept; a solve the
-signal cut short is not staged, see :mod:`precompute.interrupt`).
+signal cut short is not staged, see :mod:`precompute.interrupt`). A signal during the publish step, or after it,
+does not change the outcome: the version is published and the exit status is 0.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import argparse
 import logging
 import math
 import os
+import signal
 import statistics
 import sys
 from collections.abc import Sequence
@@ -311,11 +313,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             reporter = LogReporter()
     _setup_logging(args.log_level, console)
+    interruption = Interruption()
     try:
-        interruption = Interruption()
+        # the handlers stay until the summary is out: a signal after the publish is only logged (exit status 0)
         with interruption.installed():
             result = run_job(config, reporter=reporter, interruption=interruption)
+            print(summary(result), flush=True)
+            if interruption.version is not None and interruption.signum is not None:
+                log.warning("%s came during or after the publish of %s: the library was published; exit status 0",
+                            signal.Signals(interruption.signum).name, interruption.version)
+            return EXIT_OK if result.published else EXIT_FAILED
     except KeyboardInterrupt as exc:  # JobInterrupted, or a KeyboardInterrupt from outside the handlers
+        if interruption.version is not None:  # e.g. a KeyboardInterrupt raised before the handler could note it
+            log.warning("%s after the publish of %s: the library was published; exit status 0", exc or "interrupted",
+                        interruption.version)
+            return EXIT_OK
         code = exc.exit_code if isinstance(exc, JobInterrupted) else interruption.exit_code
         log.error("%s: nothing published; the entries solved so far stay staged under %s; run the same command "
                   "again to resume", exc or "interrupted", config.out / "staging")
@@ -323,5 +335,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except JobError as exc:
         log.error("%s", exc)
         return EXIT_FAILED
-    print(summary(result), flush=True)
-    return EXIT_OK if result.published else EXIT_FAILED

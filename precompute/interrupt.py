@@ -16,6 +16,10 @@ multi-start sweep of (26)) would simply go on with its next start. So:
 
 The job ends with :class:`JobInterrupted` (a KeyboardInterrupt) and exit status 128 + the signal's number:
 130 for SIGINT, 143 for SIGTERM. Every entry staged before is kept, so the same command resumes.
+
+Once the version is published (:meth:`Interruption.published`, called by the job inside the deferred publish
+step), the job's work is done: a signal that came during the publish, or comes after it (removing old versions,
+printing the summary), is logged and changes nothing; the job ends with exit status 0 as it would have without it.
 """
 
 from __future__ import annotations
@@ -38,7 +42,8 @@ INTERRUPTED_STATUSES = frozenset({"NonIpopt_Exception_Thrown", "User_Requested_S
 
 
 class JobInterrupted(KeyboardInterrupt):
-    """The job stopped on a signal; nothing was published (unless it came while publishing)."""
+    """The job stopped on a signal; nothing was published (a signal during or after the publish does not
+    stop the job: :meth:`Interruption.published`)."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(f"interrupted by {signal.Signals(signum).name}")
@@ -57,6 +62,7 @@ class Interruption:
         self._deferring = 0
         self._solving = False
         self._previous_alarm: Any = None  # SIGALRM's handler while the pump runs, else None
+        self.version: Any = None  # the version published (a Path), once it is: signals no longer interrupt
 
     @property
     def requested(self) -> bool:
@@ -70,9 +76,15 @@ class Interruption:
     # ------------------------------------------------------------------------------------ handlers
     def handle(self, signum: int, frame: FrameType | None) -> None:
         """SIGINT/SIGTERM: note the signal; outside a deferred step, stop what runs now."""
+        if self.version is not None:  # the job's work is done: finish it
+            log.warning("%s received after version %s was published: finishing the job (nothing is undone; exit "
+                        "status 0)", signal.Signals(signum).name, self.version)
+            return
         if self.signum is None:
             self.signum = signum
-            log.warning("%s received: stopping (the entries staged so far are kept)", signal.Signals(signum).name)
+            log.warning("%s received: stopping%s (the entries staged so far are kept)", signal.Signals(signum).name,
+                        " once the step under way (staging an entry, publishing) is complete" if self._deferring
+                        else "")
         if self._solving:
             self._start_pump()
         if self._deferring == 0:
@@ -99,9 +111,17 @@ class Interruption:
 
     # ------------------------------------------------------------------------------------- the job's side
     def check(self) -> None:
-        """Raise JobInterrupted if a signal came."""
-        if self.signum is not None:
+        """Raise JobInterrupted if a signal came (before the version was published)."""
+        if self.signum is not None and self.version is None:
             raise JobInterrupted(self.signum)
+
+    def published(self, version: Any) -> None:
+        """The version is published (call it inside the deferred publish step): from now on no signal interrupts
+        the job; one that came during the publish is logged as such."""
+        self.version = version
+        if self.signum is not None:
+            log.warning("%s came while publishing; the publish was completed: %s (exit status 0)",
+                        signal.Signals(self.signum).name, version)
 
     def discards(self, what: str, record: dict[str, Any] | None) -> bool:
         """Whether a result that came back is to be dropped (not staged): after the signal, any may have been

@@ -37,7 +37,8 @@ the newest ``keep`` (never ``current``).
 
 Interrupted (SIGINT, SIGTERM; see :mod:`precompute.interrupt`), the job publishes nothing and stages nothing
 that comes back after the signal (it may have been cut short); it raises
-:class:`~precompute.interrupt.JobInterrupted`.
+:class:`~precompute.interrupt.JobInterrupted`. A signal during the publish step lets it complete, and one during
+or after it (removing the staging and old versions) does not stop the job: it returns its result, published.
 
 Executors (:mod:`precompute.executors`): in-process without Dask for one worker, else a
 ``distributed.LocalCluster`` of single-threaded worker processes, or an existing scheduler. The solvers
@@ -588,8 +589,8 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
 
     Raises:
         JobLockedError: another job holds the library directory. JobError: the cluster cannot be used.
-        JobInterrupted: a signal came; nothing was published (unless it came during the publish itself, which
-            is then completed) and nothing that came back after it was staged.
+        JobInterrupted: a signal came before the publish; nothing was published and nothing that came back after
+            it was staged (a signal during the publish lets it complete, and the job then returns as usual).
     """
     reporter = reporter or NullReporter()
     interruption = interruption or Interruption()
@@ -606,6 +607,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
             result = JobResult(spec=spec, out=config.out, executor="nothing (up to date)",
                                counts=_current_counts(spec), failures=[], wall_time=float("nan"), version=current,
                                up_to_date=True)
+            interruption.published(current)  # nothing left to do but prune: a signal changes nothing (exit 0)
             if config.keep is not None:
                 result.removed = prune_versions(config.out, config.keep)
             result.wall_time = time.perf_counter() - t0
@@ -656,11 +658,10 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
                     assert source is not None  # written above
                     result.verdicts = state.verdicts()
                     result.version = publish_validated(config.out, spec, source, vspec, result.verdicts)
+                interruption.published(result.version)  # done: a signal from now on changes nothing (exit 0)
                 staging.remove()
                 with contextlib.suppress(OSError):  # staging/ itself, if no other spec has entries there
                     staging.dir.parent.rmdir()
-                if interruption.requested:
-                    log.warning("the signal came while publishing; the publish was completed: %s", result.version)
             if config.keep is not None:
                 result.removed = prune_versions(config.out, config.keep)
     result.wall_time = time.perf_counter() - t0

@@ -17,6 +17,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -141,6 +142,82 @@ def test_signal_at_any_moment_publishes_nothing_and_the_job_resumes(tmp_path: Pa
     assert current_target(out) == published and sorted(p.name for p in (out / "versions").iterdir()) == versions
     assert not INTERRUPTED_STATUSES & set(staged_statuses(out)), log
     assert OrbitLibrary.open(out).path == lib.path  # readers still get the complete library
+
+
+# the cheapest grid a job can build (issue 29): 2 gaits, no connection, 2 same-surface pairs of N = 1
+TINY_GRID_ARGS = ["--speeds", "0.25,0.27", "--max-jump", "0.01", "--v-f", "0.27", "--steps", "1"]
+PUBLISH_POLL = 0.002  # [s] how often the test looks for the version being written (versions/.*.partial)
+
+
+def _filled_pipe() -> tuple[int, int]:
+    """A pipe whose buffer is full: a process writing to it blocks until the reader drains it."""
+    r, w = os.pipe()
+    os.set_blocking(w, False)
+    try:
+        while True:
+            os.write(w, b"x" * 4096)
+    except BlockingIOError:
+        pass
+    os.set_blocking(w, True)
+    return r, w
+
+
+def _blocked_writing(pid: int) -> bool:
+    """The process waits to write into a pipe (Linux: its wait channel; True where the kernel does not say)."""
+    try:
+        wchan = Path(f"/proc/{pid}/wchan").read_text().strip()
+    except OSError:
+        return True
+    return wchan in ("", "0") or "pipe_write" in wchan
+
+
+@pytest.mark.slow
+def test_signal_during_or_after_the_publish_exits_0_with_the_version_published(tmp_path: Path) -> None:
+    """SIGTERM while the version is written (caught with SIGSTOP once ``versions/.*.partial`` appears) and SIGINT
+    once it is published (the job blocked printing its summary into a full pipe): the version is published, the exit
+    status is 0 and the log says what happened, not "nothing published"."""
+    out = tmp_path / "lib"
+    command = [sys.executable, "-m", "precompute", *TINY_GRID_ARGS, "--out", str(out), "--workers", "1",
+               "--no-progress", "--log-level", "INFO"]
+    log_path = tmp_path / "job.log"
+    r, w = _filled_pipe()
+    with log_path.open("w") as log:
+        proc = subprocess.Popen(command, stdout=w, stderr=log, text=True)
+    os.close(w)
+    drained = b""
+    try:
+        deadline = time.monotonic() + JOB_TIMEOUT
+        while not list((out / "versions").glob(".*.partial")):  # the publish step begins
+            assert proc.poll() is None, f"the job ended before its publish was seen:\n{log_path.read_text()}"
+            assert time.monotonic() < deadline, "no publish in time"
+            time.sleep(PUBLISH_POLL)
+        proc.send_signal(signal.SIGSTOP)
+        during = current_target(out) is None  # stopped before `current` was switched: inside the publish step
+        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(signal.SIGCONT)
+        # published: then the job prints its summary into the full pipe and blocks there
+        wait_until = time.monotonic() + JOB_TIMEOUT
+        while current_target(out) is None or not _blocked_writing(proc.pid):
+            assert proc.poll() is None, f"the job ended before it printed its summary:\n{log_path.read_text()}"
+            assert time.monotonic() < wait_until, "not published in time"
+            time.sleep(PUBLISH_POLL)
+        proc.send_signal(signal.SIGINT)
+        with os.fdopen(r, "rb") as pipe:
+            drained = pipe.read()  # let it go on
+        rc = proc.wait(timeout=JOB_TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    log = log_path.read_text()
+    assert rc == 0, log
+    assert b"published at" in drained, drained[-2000:]
+    assert "nothing published" not in log, log
+    assert OrbitLibrary.open(out).attrs["counts"] == {"gaits": 2, "connections": 0, "same_surface": 2, "optimal": 0}
+    assert not staged_entries(out)
+    if during:
+        assert "SIGTERM came while publishing; the publish was completed" in log, log
+    assert "SIGINT received after version" in log, log
+    assert "the library was published; exit status 0" in log, log
 
 
 # ---------------------------------------------------------------------------------------- readers
