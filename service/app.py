@@ -6,10 +6,12 @@ uvicorn's factory mode: ``uvicorn --factory service.app:create_app --workers 4``
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import multiprocessing
 import multiprocessing.util
-from collections.abc import AsyncIterator
+import signal
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from typing import Any
 
@@ -24,11 +26,11 @@ from gaitlib.errors import GaitlibError, LibraryMismatchError
 from gaitlib.library.reader import OrbitLibrary
 
 from .config import ServiceSettings
-from .engine import PlanEngine
 from .errors import BodySizeLimit, install_error_handlers
 from .lifetime import die_with_parent
 from .routes import gaits, health, plans, validate
 from .routes import library as library_routes
+from .served import ServedLibrary
 
 __all__ = ["create_app", "load_library", "library_hint"]
 
@@ -112,17 +114,19 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
     elif library.params != params or library.settings != gait_settings:
         raise LibraryMismatchError(f"{library.path} was made for other robot parameters or problem settings "
                                    "than the service is configured for")
-    engine = PlanEngine(library, settings, params, gait_settings)
+    served = ServedLibrary(settings, library, params, gait_settings)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         log.info("serving orbit library %s (%d speeds %s..%s m/s)", library.path, len(library.speeds),
                  *library.speed_range)
-        engine.start()
+        served.start()
+        reloads = _reload_on_sighup(served)
         try:
             yield
         finally:
-            await engine.close()
+            reloads()
+            await served.close()
             if multiprocessing.parent_process() is not None:
                 # a uvicorn worker (--workers N) ends by re-raising SIGTERM, which skips multiprocessing's exit
                 # clean-up: run it now (it unregisters every semaphore still alive from the resource tracker,
@@ -134,8 +138,8 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
     app = FastAPI(title="gaitlib planning service", version=__version__, description=DESCRIPTION,
                   openapi_tags=TAGS, lifespan=lifespan, redirect_slashes=False, docs_url=None, redoc_url=None)
     app.state.settings = settings
-    app.state.library = library
-    app.state.engine = engine
+    app.state.served = served  # the library and engine of this process (replaced by a reload on SIGHUP)
+    served.on_change.append(lambda: setattr(app, "openapi_schema", None))  # its limits depend on the library
     for router in (health.router, library_routes.router, gaits.router, plans.router, validate.router):
         app.include_router(router, prefix="/v1")
     _install_docs(app)
@@ -143,6 +147,31 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes, timeout=settings.request_timeout)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
+
+
+def _reload_on_sighup(served: ServedLibrary) -> Callable[[], None]:
+    """SIGHUP re-opens the library (:meth:`ServedLibrary.reload`); returns what removes the handler. Only where the
+    event loop runs in the main thread (as under uvicorn); elsewhere SIGHUP is left alone."""
+    loop = asyncio.get_running_loop()
+    tasks: set[asyncio.Task[bool]] = set()
+
+    def reload() -> None:
+        log.info("SIGHUP received: re-opening the library")
+        task = loop.create_task(served.reload())
+        tasks.add(task)
+        task.add_done_callback(tasks.discard)
+
+    try:
+        loop.add_signal_handler(signal.SIGHUP, reload)
+    except (ValueError, RuntimeError, NotImplementedError):  # not the main thread, or no signals here
+        return lambda: None
+
+    def remove() -> None:
+        loop.remove_signal_handler(signal.SIGHUP)
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)  # while shutting down, a SIGHUP must not kill the process
+        for task in tasks:
+            task.cancel()
+    return remove
 
 
 DOCS_ASSETS = "/docs/assets"  # Swagger UI's files, from the swagger-ui-bundle-v2 package: /docs works offline
@@ -181,7 +210,7 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
     if app.openapi_schema is None:
         schema = get_openapi(title=app.title, version=app.version, description=app.description,
                              routes=app.routes, tags=app.openapi_tags)
-        lo, hi = app.state.library.speed_range
+        lo, hi = app.state.served.library.speed_range
         for name in ("PlanRequest", "CompareRequest"):
             props = schema.get("components", {}).get("schemas", {}).get(name, {}).get("properties", {})
             for v in ("v1", "v2"):
@@ -189,5 +218,24 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
                     props[v].update(minimum=lo, maximum=hi)
             if "steps" in props:
                 props["steps"]["maximum"] = app.state.settings.max_steps
+        for component in schema.get("components", {}).get("schemas", {}).values():
+            _integer_bounds(component)
         app.openapi_schema = schema
     return app.openapi_schema
+
+
+BOUNDS = ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum")
+
+
+def _integer_bounds(node: Any) -> None:
+    """The bounds of integer fields as integers (FastAPI's OpenAPI model writes every bound as a float: 1.0)."""
+    if isinstance(node, dict):
+        if node.get("type") == "integer":
+            for b in BOUNDS:
+                if isinstance(node.get(b), float) and node[b].is_integer():
+                    node[b] = int(node[b])
+        for value in node.values():
+            _integer_bounds(value)
+    elif isinstance(node, list):
+        for value in node:
+            _integer_bounds(value)

@@ -68,13 +68,20 @@ def _integral(value: Any) -> Any:
     return value
 
 
-EnvelopeSpeed = Annotated[float, Field(gt=0, allow_inf_nan=False, description="[m/s], finite and > 0")]
+# speeds are keys rounded to a micrometre per second (gaitlib.library.format.speed_key): the smallest envelope speed
+# the planner can take is 1e-6 m/s (a smaller one rounds to 0), and that is the bound the schema states
+MIN_ENVELOPE_SPEED = 1e-6  # [m/s]
+EnvelopeSpeed = Annotated[float, Field(ge=MIN_ENVELOPE_SPEED, allow_inf_nan=False,
+                                       description="[m/s], finite and at least 1e-6 (speeds are rounded to a "
+                                                   "micrometre per second)")]
 RequestEnvelope = Annotated[list[EnvelopeSpeed], Field(min_length=2, max_length=2)]
 ENVELOPE_RULE = "two finite speeds [lo, hi] with 0 < lo < hi m/s, holding v1 and v2, with method optimal only"
 
-RequestSteps = Annotated[int, BeforeValidator(_integral),
-                         Field(ge=1, le=MAX_STEPS, description="N, the number of transition steps (at most the "
-                                                               "service's max_steps); 4 and 4.0 are the same")]
+# the bounds annotate the integer itself, before the BeforeValidator wraps it: so they are JSON Schema's minimum
+# and maximum in the OpenAPI schema (placed after the validator they were dumped as pydantic's own ge / le)
+RequestSteps = Annotated[int, Field(ge=1, le=MAX_STEPS), BeforeValidator(_integral),
+                         Field(description="N, the number of transition steps (at most the service's max_steps); 4 "
+                                           "and 4.0 are the same")]
 
 
 def plain(x: Any) -> Any:
@@ -148,9 +155,11 @@ class SolverProcessPublic(BaseModel):
 
 
 class ReadyPublic(BaseModel):
-    """Readiness: the library is loaded and verified; plans can be answered."""
+    """Readiness: the library is loaded and verified, and the version served is still on disk as verified."""
 
     ready: bool
+    reason: str | None = Field(default=None, description="why it is not ready (null when it is): the served version "
+                                                         "is gone or was changed on disk")
     library_version: str
     speeds: int = Field(description="grid speeds in the library")
     cache: CacheStatusPublic
@@ -477,9 +486,8 @@ class ValidateRequest(BaseModel):
 
     plan: dict[str, Any] = Field(description="a plan: the body of a /v1/plans response, or "
                                              "TransitionPlan.to_dict(); for the library's robot parameters")
-    steps: Annotated[int, BeforeValidator(_integral), Field(
-        ge=0, le=MAX_VALIDATE_STEPS, description="steps of the final orbit walked after the plan's own N + 2 "
-                                                 "(to see it land on the orbit)")] = 4
+    steps: Annotated[int, Field(ge=0, le=MAX_VALIDATE_STEPS), BeforeValidator(_integral), Field(
+        description="steps of the final orbit walked after the plan's own N + 2 (to see it land on the orbit)")] = 4
 
     @model_validator(mode="before")
     @classmethod
