@@ -138,8 +138,9 @@ class GaitClient:
         return self._request("GET", "/v1/health")  # type: ignore[no-any-return]
 
     def ready(self) -> dict[str, Any]:
-        """GET /v1/ready: readiness, the library version and the plan cache's state."""
-        return self._request("GET", "/v1/ready")  # type: ignore[no-any-return]
+        """GET /v1/ready: readiness (``ready``, and the ``reason`` when it is false: the server then answers 503
+        with this body, which is returned, not retried or raised), the library version and the plan cache's state."""
+        return self._request("GET", "/v1/ready", answer=_readiness)  # type: ignore[no-any-return]
 
     def library(self) -> dict[str, Any]:
         """GET /v1/library: parameters, settings, grid, max jump, v_f, N, and what each method supports."""
@@ -186,7 +187,9 @@ class GaitClient:
         return verdict  # type: ignore[no-any-return]
 
     # transport
-    def _request(self, method: str, path: str, **kwargs: Any) -> Any:
+    def _request(self, method: str, path: str, *, answer: Any = None, **kwargs: Any) -> Any:
+        """The JSON of a successful answer (503/504 retried); ``answer(response)``, if given, may return the body
+        of any other response to return as it is (None: handled as usual)."""
         import httpx
 
         for attempt in range(self.retries + 1):
@@ -195,6 +198,9 @@ class GaitClient:
             except httpx.HTTPError as exc:
                 raise GaitServiceUnavailableError(f"no answer from {self.base_url}{path}: {exc}", status_code=0
                                                   ) from exc
+            body = answer(r) if answer is not None else None
+            if body is not None:
+                return body
             if r.status_code in RETRIED and attempt < self.retries:
                 time.sleep(_retry_after(r.headers.get("Retry-After")))
                 continue
@@ -202,6 +208,17 @@ class GaitClient:
                 return r.json()
             raise _error(r)
         raise AssertionError("unreachable")  # the last attempt returns or raises
+
+
+def _readiness(r: Any) -> dict[str, Any] | None:
+    """The body of a /v1/ready that says the service is not ready (503 with ``ready`` false), else None."""
+    if r.status_code != 503:
+        return None
+    try:
+        body = r.json()
+    except ValueError:
+        return None
+    return body if isinstance(body, dict) and body.get("ready") is False else None
 
 
 def _retry_after(header: str | None) -> float:

@@ -60,6 +60,7 @@ __all__ = [
     "ServiceBusyError",
     "SolveTimeoutError",
     "WorkerUnavailableError",
+    "LibraryUnavailableError",
     "PlanFailedError",
     "WorkerInit",
 ]
@@ -93,6 +94,11 @@ class WorkerUnavailableError(Exception):
     def __init__(self, message: str, retry_after: int) -> None:
         super().__init__(message)
         self.retry_after = retry_after
+
+
+class LibraryUnavailableError(WorkerUnavailableError):
+    """The served library version is no longer on disk as verified, so no solver process can open it: answer 503
+    at once with the reason (see :mod:`service.served`)."""
 
 
 class PlanFailedError(Exception):
@@ -349,7 +355,20 @@ class PlanEngine:
                                         ) from None
         if not solved_on_demand(self.library, v1, v2, steps, method, envelope=env):
             return self._compose(key)
-        return await self._get(key)
+        hit = self._cache_get(key)
+        if hit is None:
+            self._check_library_on_disk()
+        return hit if hit is not None else await self._get(key)
+
+    def _check_library_on_disk(self) -> None:
+        """Solver processes open the served version from disk: raise 503 at once if they could not."""
+        problem = self.library.disk_problem()
+        if problem is not None:
+            from .served import RELOAD_HINT
+
+            raise LibraryUnavailableError(f"this plan is solved on demand, by solver processes that open the served "
+                                          f"library version from disk, and {problem}; {RELOAD_HINT} (plans answered "
+                                          "from the library are still served)", self.settings.retry_after)
 
     def _compose(self, key: PlanKey) -> CachedPlan:
         """A plan the library answers, composed here and now (milliseconds: no pool, no time limit) and cached."""
@@ -449,6 +468,14 @@ class PlanEngine:
         except (BrokenProcessPool, RuntimeError) as exc:
             if self._closed:
                 raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after) from None
+            if self.library.disk_problem() is not None:  # its processes cannot open the library: start none
+                with self._lock:
+                    if self._pools.get(kind) is pool:
+                        del self._pools[kind]
+                pool.shutdown(wait=False, cancel_futures=True)
+                log.error("the %s process planning %s stopped, and the served library is no longer on disk as "
+                          "verified (%s): not starting new ones", kind, key, self.library.disk_problem())
+                self._check_library_on_disk()
             why = await asyncio.to_thread(_deaths, pool)
             log.error("the %s worker process stopped while planning %s (%s): %r; replacing the pool", kind, key,
                       why, exc)
@@ -550,6 +577,12 @@ class PlanEngine:
         ``build_timeout``)."""
         with self._lock:
             self._closed = False
+
+    async def drain(self, timeout: float) -> None:
+        """Wait up to ``timeout`` seconds for the on-demand solves in flight (an engine being replaced)."""
+        tasks = [t for t in self._inflight.values() if not t.done()]
+        if tasks:
+            await asyncio.wait(tasks, timeout=timeout)
 
     async def close(self) -> None:
         """Stop the worker processes (running solves are abandoned)."""

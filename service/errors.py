@@ -59,7 +59,7 @@ def allowed_values(app: FastAPI) -> dict[str, str]:
     """What each request field accepts, for messages (depends on the loaded library and the settings)."""
     from gaitlib.limits import CHAINS, METHODS
 
-    lo, hi = app.state.library.speed_range
+    lo, hi = app.state.served.library.speed_range
     speed = f"a finite number in [{lo:g}, {hi:g}] m/s (the library's speed range)"
     return {"v1": speed, "v2": speed, "steps": f"an integer in [1, {app.state.settings.max_steps}]",
             "method": "one of " + ", ".join(METHODS), "chain": "one of " + ", ".join(CHAINS),

@@ -101,3 +101,17 @@ def test_plan_request_body_carries_every_argument():
 def test_retries_must_be_a_non_negative_integer():
     with pytest.raises(ValueError):
         GaitClient(retries=-1)
+
+
+def test_ready_returns_the_not_ready_answer_without_retrying(sleeps):
+    body = {"ready": False, "reason": "the library version /x is gone", "library_version": "x", "speeds": 3,
+            "cache": {"entries": 0, "capacity": 1, "hits": 0, "misses": 0}, "solvers": []}
+    calls = []
+
+    def handler(request):
+        calls.append(request)
+        return httpx.Response(503, json=body)
+
+    with _client(handler) as c:
+        assert c.ready() == body
+    assert len(calls) == 1 and sleeps == []
