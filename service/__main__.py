@@ -6,8 +6,10 @@ missing, corrupted or mismatched library stops the start with a message on stder
 (exit status 2: invalid flags or settings, a missing or unreadable --params-file/--settings-file; exit status
 3: the address cannot be listened on, e.g. the port is in use, found before anything else is started).
 
-SIGTERM or SIGINT (Ctrl-C) shut the server down gracefully (requests in flight are answered, worker processes
-stopped) and the exit status is 0, with one worker process or several.
+SIGTERM or SIGINT (Ctrl-C) shut the server down gracefully: new connections are refused at once, requests in
+flight are answered within --shutdown-timeout seconds, worker processes stopped, and the exit status is 0, with
+one worker process or several (``--workers N`` runs under :mod:`service.supervisor`). SIGHUP re-opens the
+library (:mod:`service.served`).
 """
 
 from __future__ import annotations
@@ -24,10 +26,6 @@ from types import FrameType
 from typing import Any
 
 EXIT_OK, EXIT_LIBRARY, EXIT_USAGE, EXIT_LISTEN = 0, 1, 2, 3
-# [s] uvicorn's supervisor SIGKILLs and restarts a worker that does not answer its health check in this long
-# (uvicorn's default, 5 s, is reached by a worker importing CasADi on a loaded 2-core machine; a killed worker
-# cannot release its semaphores, which the resource tracker then reports as leaked)
-WORKER_HEALTHCHECK = 60
 PROG = "gaitlib-service"
 
 log = logging.getLogger("service")
@@ -58,6 +56,8 @@ def _parser() -> argparse.ArgumentParser:
       help="time a client has to send a request's head, then its body; beyond it 408 (default 10)")
     a("--max-steps", type=int, help="most transition steps a request may ask for (default 10)")
     a("--cache-size", type=int, help="plans kept in each worker's LRU cache (default 4096)")
+    a("--shutdown-timeout", type=int, metavar="SECONDS",
+      help="on SIGTERM/SIGINT, the time requests in flight have to finish before they are cancelled (default 20)")
     a("--no-warm-cache", dest="warm_cache", action="store_const", const=False,
       help="deprecated, no effect: library plans are composed on request in milliseconds (no warm-up)")
     a("--warm-budget", type=float, metavar="SECONDS", help="deprecated, no effect (no warm-up)")
@@ -108,7 +108,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             lines.append(f"  {where}: {message} (got {e.get('input')!r})")
         print(f"{PROG}: invalid settings:\n" + "\n".join(lines), file=sys.stderr)
         return EXIT_USAGE
-    logging.basicConfig(level=settings.log_level.upper(), format="%(levelname)s:     %(name)s: %(message)s")
+    from .supervisor import LOG_FORMAT
+
+    logging.basicConfig(level=settings.log_level.upper(), format=LOG_FORMAT)
     for name in settings.deprecated_set():
         flag = {"warm_cache": "--no-warm-cache", "warm_budget": "--warm-budget"}[name]
         log.warning("%s (GAITLIB_%s) is deprecated and has no effect: there is no start-up warm-up any more, library "
@@ -144,12 +146,20 @@ def main(argv: Sequence[str] | None = None) -> int:
              "in this process" if settings.workers == 1 else f"{settings.workers} worker processes")
     if settings.workers == 1:
         uvicorn.run(create_app(settings, library=library), host=settings.host, port=settings.port,
-                    log_level=settings.log_level, http=TimedH11Protocol)
-    else:  # each worker process builds its own app from the environment
-        uvicorn.run("service.app:create_app", factory=True, host=settings.host, port=settings.port,
-                    workers=settings.workers, log_level=settings.log_level, http=TimedH11Protocol,
-                    timeout_worker_healthcheck=WORKER_HEALTHCHECK)
-    return EXIT_OK
+                    log_level=settings.log_level, http=TimedH11Protocol,
+                    timeout_graceful_shutdown=settings.shutdown_timeout)
+        return EXIT_OK
+    # each worker process builds its own app from the environment, under this process's supervisor (which, unlike
+    # uvicorn's, stops accepting connections the moment it is signalled: service.supervisor)
+    from .supervisor import serve_workers
+
+    del library  # each worker opens and verifies its own
+    config = uvicorn.Config("service.app:create_app", factory=True, host=settings.host, port=settings.port,
+                            log_level=settings.log_level, http=TimedH11Protocol,
+                            timeout_graceful_shutdown=settings.shutdown_timeout)
+    status = serve_workers(config, settings.workers, shutdown_timeout=settings.shutdown_timeout,
+                           log_level=settings.log_level)
+    return EXIT_OK if status == 0 else EXIT_LIBRARY
 
 
 if __name__ == "__main__":

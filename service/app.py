@@ -128,9 +128,10 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
             reloads()
             await served.close()
             if multiprocessing.parent_process() is not None:
-                # a uvicorn worker (--workers N) ends by re-raising SIGTERM, which skips multiprocessing's exit
-                # clean-up: run it now (it unregisters every semaphore still alive from the resource tracker,
-                # which would otherwise report them as leaked when the service stops)
+                # a worker of uvicorn's own supervisor (uvicorn --factory --workers N) ends by re-raising SIGTERM,
+                # which skips multiprocessing's exit clean-up: run it now (it unregisters every semaphore still
+                # alive from the resource tracker, which would otherwise report them as leaked when the service
+                # stops). The workers of python -m service exit normally (service.supervisor): no harm there
                 multiprocessing.util._run_finalizers(0)  # type: ignore[attr-defined]  # private, not in typeshed
 
     # redirect_slashes=False: a trailing-slash redirect would put the request's Host header into Location

@@ -21,6 +21,7 @@ from .protocol import REQUEST_TIMEOUT
 
 __all__ = ["ServiceSettings", "DEPRECATED"]
 
+SHUTDOWN_TIMEOUT = 20  # [s] default grace period at shutdown: within the 30 s orchestrators commonly allow
 #: Settings that no longer do anything (the start-up warm-up was removed: library plans take milliseconds).
 DEPRECATED = frozenset({"warm_cache", "warm_budget"})
 
@@ -52,6 +53,8 @@ class ServiceSettings(BaseSettings):
             then its body (beyond it 408) [s].
         max_steps: largest number of transition steps a request may ask for.
         cache_size: plans kept in the per-process LRU cache.
+        shutdown_timeout: on SIGTERM/SIGINT, the seconds the requests in flight have to finish (new connections are
+            refused at once); then they are cancelled and the worker processes stopped [s].
         warm_cache, warm_budget: deprecated, no effect (there is no start-up warm-up any more: library plans are
             composed on request in milliseconds); accepted so that existing settings still start the service, with
             a warning when set.
@@ -75,6 +78,7 @@ class ServiceSettings(BaseSettings):
     request_timeout: float = Field(default=REQUEST_TIMEOUT, gt=0, le=3600)
     max_steps: int = Field(default=MAX_STEPS, ge=1, le=MAX_STEPS)
     cache_size: int = Field(default=4096, ge=0, le=1_000_000)
+    shutdown_timeout: int = Field(default=SHUTDOWN_TIMEOUT, ge=1, le=3600)
     warm_cache: bool = Field(default=True, description="deprecated, no effect")
     warm_budget: float = Field(default=300.0, ge=0, le=86400, description="deprecated, no effect")
     retry_after: int = Field(default=1, ge=1, le=600)
