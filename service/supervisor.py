@@ -101,10 +101,18 @@ class _Supervisor:
                     pass
 
     # ------------------------------------------------------------------------------------ workers
-    def _start_worker(self) -> BaseProcess:
+    def _start_worker(self) -> BaseProcess | None:
+        """A new worker process; None if the service is stopping (its socket may be closed already)."""
+        if self.stopping is not None:
+            return None
         w = self.context.Process(target=_worker, args=(self.config, self.sock, self.log_level),
                                  name="gaitlib-service-worker")
-        w.start()
+        try:
+            w.start()
+        except (OSError, ValueError):  # the socket was closed by a signal meanwhile
+            if self.stopping is None:
+                raise
+            return None
         return w
 
     def _watch(self) -> None:
@@ -121,14 +129,19 @@ class _Supervisor:
             how = (f"killed by {signal.Signals(-w.exitcode).name}" if w.exitcode < 0
                    else f"exited with status {w.exitcode}")
             log.warning("worker process %s %s: starting another", w.pid, how)
-            self.workers[i] = self._start_worker()
+            replacement = self._start_worker()
+            if replacement is not None:
+                self.workers[i] = replacement
 
     def run(self) -> int:
         previous = {sig: signal.signal(sig, self._on_stop) for sig in (signal.SIGTERM, signal.SIGINT)}
         previous[signal.SIGHUP] = signal.signal(signal.SIGHUP, self._on_hup)
         try:
             self.sock = self.config.bind_socket()
-            self.workers = [self._start_worker() for _ in range(self.n)]
+            for _ in range(self.n):
+                w = self._start_worker()
+                if w is not None:
+                    self.workers.append(w)
             log.info("supervisor %d: %d worker processes on http://%s:%d", os.getpid(), self.n, self.config.host,
                      self.config.port)
             while self.stopping is None:
