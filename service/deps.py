@@ -14,23 +14,26 @@ from gaitlib.library.reader import OrbitLibrary
 
 from .config import ServiceSettings
 from .engine import PlanEngine
+from .served import ServedLibrary
 from .validation import ReplayPool
 
-__all__ = ["LibraryDep", "SettingsDep", "EngineDep", "ReplaysDep", "RobotsDep", "Robots", "get_library",
-           "get_settings", "get_engine", "get_replays", "get_robots"]
+__all__ = ["LibraryDep", "SettingsDep", "EngineDep", "ReplaysDep", "ServedDep", "RobotsDep", "Robots", "get_library",
+           "get_settings", "get_engine", "get_replays", "get_served", "get_robots"]
 
 
 class Robots:
-    """The robots served: their libraries and plan engines by robot name, the first the default one."""
+    """The robots served, by name, each with its :class:`~service.served.ServedLibrary` (library, plan engine,
+    readiness); the first is the default one."""
 
-    def __init__(self, entries: dict[str, tuple[OrbitLibrary, PlanEngine]]) -> None:
+    def __init__(self, entries: dict[str, ServedLibrary]) -> None:
         self.entries = entries
         self.default = next(iter(entries))
 
     def names(self) -> list[str]:
         return list(self.entries)
 
-    def _get(self, robot: str | None) -> tuple[OrbitLibrary, PlanEngine]:
+    def served(self, robot: str | None) -> ServedLibrary:
+        """The served library of ``robot`` (None: the only one); a 422 naming the robots otherwise."""
         from gaitlib.errors import InvalidInputError
 
         if robot is None:
@@ -43,15 +46,15 @@ class Robots:
         return self.entries[robot]
 
     def library(self, robot: str | None) -> OrbitLibrary:
-        return self._get(robot)[0]
+        return self.served(robot).library
 
     def engine(self, robot: str | None) -> PlanEngine:
-        return self._get(robot)[1]
+        return self.served(robot).engine
 
 
 async def get_library(request: Request) -> OrbitLibrary:
-    """The orbit library loaded (and verified) at start-up."""
-    return request.app.state.library  # type: ignore[no-any-return]
+    """The orbit library served (loaded and verified at start-up, or by the last reload: service.served)."""
+    return request.app.state.served.library  # type: ignore[no-any-return]
 
 
 async def get_settings(request: Request) -> ServiceSettings:
@@ -60,8 +63,13 @@ async def get_settings(request: Request) -> ServiceSettings:
 
 
 async def get_engine(request: Request) -> PlanEngine:
-    """The plan engine (cache and worker pools) of this process."""
-    return request.app.state.engine  # type: ignore[no-any-return]
+    """The plan engine (cache and worker pools) of the library this process serves."""
+    return request.app.state.served.engine  # type: ignore[no-any-return]
+
+
+async def get_served(request: Request) -> ServedLibrary:
+    """The served library, its engine and its readiness."""
+    return request.app.state.served  # type: ignore[no-any-return]
 
 
 async def get_replays(request: Request) -> ReplayPool:
@@ -79,3 +87,4 @@ RobotsDep = Annotated[Robots, Depends(get_robots)]
 SettingsDep = Annotated[ServiceSettings, Depends(get_settings)]
 EngineDep = Annotated[PlanEngine, Depends(get_engine)]
 ReplaysDep = Annotated[ReplayPool, Depends(get_replays)]
+ServedDep = Annotated[ServedLibrary, Depends(get_served)]
