@@ -288,8 +288,50 @@ def render(library: dict[str, Any] | None, benchmarks: Sequence[dict[str, Any]],
     lines += _table(["source", "what", "machine", "date"], src) if src else ["No sources found.", ""]
     if library is not None:
         lines += _fig2(library, figures) + _table1(library, figures)
-    lines += _solve_times(library, by_name) + _builds(library, by_name) + _verdicts(library)
+    lines += _solve_times(library, by_name) + _builds(library, by_name) + _verdicts(library) + _robots(by_name)
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _robots(by_name: dict[str, dict[str, Any]]) -> list[str]:
+    """The dm_control walker: the import check, its cold (26) solves, the default robot's A/B, its Table I."""
+    out = ["## Another robot: the dm_control walker", ""]
+    rob = by_name.get("robots")
+    if rob:
+        r = rob["results"]
+        out += ["`benchmarks/bench_robots.py` ([Bring your own robot](robots.md)):", ""]
+        rows = [["`gaitlib robot check` on walker.xml, 100 states [s]", _f(r["check"]["median_s"], 3),
+                 f"<= {r['check']['target_s']:g}"],
+                ["largest relative error of the check", f"{r['check']['max_error']:.1e}", "<= 1e-8"],
+                [f"walker (26) cold solve, median of {r['walker']['solves']} [s] ({r['walker']['found']} found)",
+                 _f(r["walker"]["cold_median_s"], 2), f"<= {r['walker']['target_s']:g}"],
+                ["default robot (26) cold solve, median [s]", _f(r["default"]["this_median_s"], 2), "-"]]
+        if r["default"].get("ratio") is not None:
+            rows.append(["  against the checkout before general robots [s]",
+                         _f(r["default"]["baseline_median_s"], 2), "-"])
+            rows.append(["  ratio", _f(r["default"]["ratio"], 3), "<= 1.2"])
+        out += _table(["quantity", "value", "target"], rows)
+    else:
+        out += _missing("robots.json", "python benchmarks/bench_robots.py --baseline CHECKOUT --json")
+    walker = by_name.get("walker_table1")
+    if walker:
+        r = walker["results"]
+        out += [f"Table I on the walker (N = {r['steps']}, library `{r['library']}`, u1 and u2 on "
+                f"PZ_alpha({r['v_f']:g}), optimal in [{r['speed_range'][0]:g}, {r['speed_range'][1]:g}] m/s); "
+                "J2 (31), x: not walkable:", ""]
+
+        def cell(c: dict[str, Any]) -> str:
+            return "-" if c.get("J2") is None else f"{c['J2']:.3f}{'' if c['ok'] else ' x'}"
+
+        methods = ("ramp", "same_surface", "connecting", "optimal")
+        out += _table(["v1 -> v2 [m/s]", "u1", "u2", "u3", "optimal", "optimal solve [s]"],
+                      [[f"{row['v1']:.2f} -> {row['v2']:.2f}", *(cell(row[m]) for m in methods),
+                        _f(row["optimal"]["time"], 1)] for row in r["rows"]])
+        walkable = {m: sum(1 for row in r["rows"] if row[m].get("ok")) for m in methods}
+        out += [f"Walkable: u1 {walkable['ramp']}, u2 {walkable['same_surface']}, u3 {walkable['connecting']}, "
+                f"optimal {walkable['optimal']} of {len(r['rows'])} rows.", ""]
+    else:
+        out += _missing("walker_table1.json", "python benchmarks/bench_walker.py --library WALKER_LIBRARY --json")
+    return out
 
 
 def _fig2(lib: dict[str, Any], figures: Path | None) -> list[str]:

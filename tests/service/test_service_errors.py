@@ -189,7 +189,8 @@ def test_openapi_declares_errors_and_examples(server):
     schemas = spec["components"]["schemas"]
     assert schemas["PlanRequest"]["properties"]["v1"]["minimum"] == 0.28
     envelope = next(s for s in schemas["PlanRequest"]["properties"]["envelope"]["anyOf"] if s["type"] == "array")
-    assert (envelope["minItems"], envelope["maxItems"], envelope["items"]["exclusiveMinimum"]) == (2, 2, 0)
+    # speeds are kept to 1e-6 m/s (SPEED_DECIMALS): the smallest speed an envelope may hold is 1e-6 m/s
+    assert (envelope["minItems"], envelope["maxItems"], envelope["items"]["minimum"]) == (2, 2, 1e-6)
     assert {"array", "null"} == {s["type"] for s in schemas["PlanPublic"]["properties"]["envelope"]["anyOf"]}
     assert "envelope" in schemas["CompareRequest"]["description"]  # it says which envelope its best weighs
     for name in ("PlanRequest", "PlanPublic", "ComparePublic", "LibraryPublic", "GaitPublic", "ErrorPublic"):
