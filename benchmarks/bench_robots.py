@@ -66,7 +66,7 @@ def main() -> int:
     walker = from_mjcf(walker_xml())
     problem = gaitlib.GaitProblem(walker)
     t = time.perf_counter()
-    problem.built
+    problem.built  # noqa: B018  (the build, timed: a property)
     build = time.perf_counter() - t
     rows = []
     for v in (float(s) for s in args.speeds.split(",")):
@@ -94,7 +94,8 @@ def main() -> int:
     if ab["baseline"]:
         summary["default"]["ratio"] = summary["default"]["this_median_s"] / summary["default"]["baseline_median_s"]
     print(f"{'quantity':<40} {'value':>10}  target")
-    print(f"{'robot check (walker.xml, 100 states) [s]':<40} {summary['check']['median_s']:10.3f}  <= {TARGETS['check']}")
+    check = summary["check"]["median_s"]
+    print(f"{'robot check (walker.xml, 100 states) [s]':<40} {check:10.3f}  <= {TARGETS['check']}")
     print(f"{'walker (26) cold solve median [s]':<40} {summary['walker']['cold_median_s']:10.3f}  <= "
           f"{TARGETS['walker_cold']}  ({summary['walker']['found']}/{len(rows)} found)")
     print(f"{'default (26) cold solve median [s]':<40} {summary['default']['this_median_s']:10.3f}")

@@ -69,7 +69,7 @@ class BipedParams:
     shin_inertia: float | None = None  # [kg m^2] about the shin CoM
     thigh_inertia: float | None = None  # [kg m^2] about the thigh CoM
     name: str = "default"
-    ankle_x: float = 0.0  # [m] ankle forward of the sole's mid-point (heel L/2 + ankle_x behind it, toe L/2 - ankle_x ahead)
+    ankle_x: float = 0.0  # [m] ankle forward of the sole's mid-point (heel L/2 + ankle_x behind the ankle)
     foot_com_x: float = 0.0  # [m] foot CoM forward of the sole's mid-point
     torso_mass: float = 0.0  # [kg] 0: no torso
     torso_com_from_hip: float = 0.0  # [m] torso CoM above the hip, along the torso

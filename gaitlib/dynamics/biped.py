@@ -48,7 +48,8 @@ class Biped:
 
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Joint torques u = M(q) ddq + C(q, dq) dq + G(q) with the stance foot flat (B = I)."""
-        return np.array(self.model.inverse_dynamics(self._vec("q", q), self._vec("dq", dq), self._vec("ddq", ddq))).ravel()
+        args = self._vec("q", q), self._vec("dq", dq), self._vec("ddq", ddq)
+        return np.array(self.model.inverse_dynamics(*args)).ravel()
 
     def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Joint accelerations ddq = M^-1 (u - C dq - G), the drift and input of (9)."""
@@ -56,7 +57,8 @@ class Biped:
 
     def contact_wrench(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Ground wrench lambda = (Fx [N], Fy [N], moment about the sole mid-point [N m]), (D1)-(D2)."""
-        return np.array(self.model.contact_wrench(self._vec("q", q), self._vec("dq", dq), self._vec("ddq", ddq))).ravel()
+        args = self._vec("q", q), self._vec("dq", dq), self._vec("ddq", ddq)
+        return np.array(self.model.contact_wrench(*args)).ravel()
 
     def contact_margins(self, lam: np.ndarray) -> dict[str, np.ndarray]:
         """Margins of (D3)-(D5), each >= 0 when satisfied (forces in N, moment in N m): those of

@@ -72,7 +72,8 @@ def _put_tables(parent: Any, records: list[dict[str, Any]], n_orbits: int, put: 
     tables = [r.get("table") for r in records]
     t = parent.create_group("table")
     n = TABLE_DEGREE + 1
-    for name, shape in (("series", (n_series(params.nq, any(params.joint_values("damping"))), n)), ("geometry", (len(geometry_margin_names(params)), n)),
+    rows = n_series(params.nq, any(params.joint_values("damping")))
+    for name, shape in (("series", (rows, n)), ("geometry", (len(geometry_margin_names(params)), n)),
                         ("impact", (len(IMPACT_MARGIN_NAMES), 2)), ("delta", ()), ("landing", ()),
                         ("invariance", ()), ("error", ())):
         put(t, name, _stack_or_nan(tables, name, shape))

@@ -28,8 +28,8 @@ from ..robots.check import mjcf_map
 from ..robots.links import LegMap
 from ..robots.mjcf import from_mjcf_model, load_mjcf
 from ..runs import predictions_of
-from .replay import EARLY_CONTACT_FROM, GUARD_PHASE, ReplayOptions, _Control, _StepLog
-from .verdict import StepVerdict, Verdict, VerdictTolerances
+from .replay import EARLY_CONTACT_FROM, GUARD_PHASE, ReplayOptions, _Control, _StepLog, step_verdicts
+from .verdict import Verdict, VerdictTolerances
 
 __all__ = ["OwnReplay", "replay_mjcf", "validate_mjcf"]
 
@@ -238,19 +238,7 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
             break
         stance = 1 - stance
     wall = time.perf_counter() - wall0
-    ends = [lg.t_start for lg in logs[1:]] + [t]
-    verdict = Verdict(
-        steps_requested=len(preds), fell=fell, reason=reason, simulated_time=t, wall_time=wall, mu=params.mu,
-        tolerances=tol,
-        steps=tuple(StepVerdict(
-            index=k, role=pred.role, completed=not math.isnan(lg.touchdown_phase),
-            duration=end - lg.t_start, duration_predicted=pred.duration, effort=lg.effort,
-            effort_predicted=pred.effort, z2_plus=lg.z2_plus, z2_plus_predicted=pred.z2_plus,
-            z2_minus=lg.z2_minus, z2_minus_predicted=pred.z2_minus, max_stance_pitch=lg.max_pitch,
-            stance_slip=lg.slip, early_swing_contact=lg.early_contact, touchdown_phase=lg.touchdown_phase,
-            max_friction_ratio=lg.max_friction_ratio, max_zmp_ratio=lg.max_zmp_ratio,
-            landing_zmp_ratio=lg.landing_zmp_ratio)
-            for k, (pred, lg, end) in enumerate(zip(preds, logs, ends, strict=False))))
+    verdict = step_verdicts(preds, logs, t, wall, fell=fell, reason=reason, mu=params.mu, tolerances=tol)
     return OwnReplay(verdict=verdict, timestep=h, torque_limited=limited, torque_limited_landing=limited_landing,
                      max_torque_ratio=worst_ratio, max_torque_ratio_after_landing=worst_after)
 

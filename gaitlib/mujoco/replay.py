@@ -316,10 +316,21 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
             break
         reroot(m, d)
     wall = time.perf_counter() - wall0
+    verdict = step_verdicts(preds, logs, t, wall, fell=fell, reason=reason, mu=params.mu, tolerances=tol)
+    log.info("MuJoCo replay: %.2f s of motion in %.2f s wall; %s", t, wall, verdict.summary())
+    a = rec.arrays()
+    return Replay(verdict=verdict, t=a["t"], qpos=a["qpos"], qvel=a["qvel"], u=a["u"], v_d=a["v_d"], z2=a["z2"],
+                  step_index=a["k"], points=a["pts"], lam=a["lam"], predictions=tuple(preds))
+
+
+def step_verdicts(preds: list[StepPrediction], logs: list[_StepLog], t: float, wall: float, *, fell: bool,
+                  reason: str, mu: float, tolerances: VerdictTolerances) -> Verdict:
+    """The :class:`~.verdict.Verdict` of a replay from what was measured of each step started (``logs``) against
+    its prediction; ``t`` is the simulated time at the end [s], ``wall`` the computation's [s]."""
     ends = [lg.t_start for lg in logs[1:]] + [t]
-    verdict = Verdict(
-        steps_requested=len(preds), fell=fell, reason=reason, simulated_time=t, wall_time=wall, mu=params.mu,
-        tolerances=tol,
+    return Verdict(
+        steps_requested=len(preds), fell=fell, reason=reason, simulated_time=t, wall_time=wall, mu=mu,
+        tolerances=tolerances,
         steps=tuple(StepVerdict(
             index=k, role=pred.role, completed=not math.isnan(lg.touchdown_phase),
             duration=end - lg.t_start, duration_predicted=pred.duration, effort=lg.effort,
@@ -329,10 +340,6 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
             max_friction_ratio=lg.max_friction_ratio, max_zmp_ratio=lg.max_zmp_ratio,
             landing_zmp_ratio=lg.landing_zmp_ratio)
             for k, (pred, lg, end) in enumerate(zip(preds, logs, ends, strict=False))))
-    log.info("MuJoCo replay: %.2f s of motion in %.2f s wall; %s", t, wall, verdict.summary())
-    a = rec.arrays()
-    return Replay(verdict=verdict, t=a["t"], qpos=a["qpos"], qvel=a["qvel"], u=a["u"], v_d=a["v_d"], z2=a["z2"],
-                  step_index=a["k"], points=a["pts"], lam=a["lam"], predictions=tuple(preds))
 
 
 def validate(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None = None,

@@ -109,7 +109,8 @@ def leg_map(links: list[Link]) -> LegMap:
     """Find the torso and the two legs; refuse anything else by name."""
     roots = [i for i, link in enumerate(links) if link.parent < 0]
     if len(roots) != 1:
-        raise RobotDescriptionError(f"a planar biped has one root body (the torso), found {[links[i].name for i in roots]}")
+        raise RobotDescriptionError(f"a planar biped has one root body (the torso), found "
+                                    f"{[links[i].name for i in roots]}")
     root = roots[0]
     for link in links:
         if link.mass <= 0.0:
@@ -135,7 +136,8 @@ def leg_map(links: list[Link]) -> LegMap:
             chain.append(kids[0])
         extra = _children(links, chain[-1])
         if extra:
-            raise RobotDescriptionError(f"foot {links[chain[-1]].name!r} has child bodies {[links[i].name for i in extra]}"
+            raise RobotDescriptionError(f"foot {links[chain[-1]].name!r} has child bodies "
+                                        f"{[links[i].name for i in extra]}"
                                         " (rule: the foot ends the leg)")
         for i in chain:
             if links[i].joint is None:
@@ -143,7 +145,8 @@ def leg_map(links: list[Link]) -> LegMap:
                                             "ankle are hinges)")
         if links[chain[2]].sole is None:
             raise RobotDescriptionError(f"foot {links[chain[2]].name!r} has no flat sole in its collision geometry "
-                                        "(rule: flat feet; a capsule or box lying along x, or two spheres at one height)")
+                                        "(rule: flat feet; a capsule or box lying along x, or two spheres at one "
+                                        "height)")
         legs.append((chain[0], chain[1], chain[2]))
     names = tuple(tuple(links[i].joint.name for i in leg) for leg in legs)  # type: ignore[union-attr]
     return LegMap(root=root, legs=(legs[0], legs[1]), joint_names=(names[0], names[1]))  # type: ignore[arg-type]
@@ -154,7 +157,8 @@ def _leg_params(links: list[Link], leg: tuple[int, int, int], name: str) -> dict
     hip, knee, ankle = (link.joint.anchor for link in (thigh, shin, foot))  # type: ignore[union-attr]
     for a, b, what in ((hip, knee, "thigh"), (knee, ankle, "shin")):
         if abs(a[0] - b[0]) > TOLERANCE:
-            raise RobotDescriptionError(f"{what} of leg {name!r} is not vertical in the zero pose (joints at x = {a[0]} "
+            raise RobotDescriptionError(f"{what} of leg {name!r} is not vertical in the zero pose (joints at x = "
+                                        f"{a[0]} "
                                         f"and {b[0]}; rule: the zero pose stands straight)")
     for link, top in ((thigh, hip), (shin, knee)):
         if abs(link.com[0] - top[0]) > TOLERANCE:

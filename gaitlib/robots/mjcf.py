@@ -52,7 +52,8 @@ def _sole_of(model: Any, data: Any, body: int) -> Sole | None:
                 continue
             lows += [(float(e[0]), float(e[2] - depth)) for e in ends]
         elif kind == mujoco.mjtGeom.mjGEOM_BOX:
-            corners = [centre + R @ (size * np.array(s)) for s in np.array(np.meshgrid(*[[-1, 1]] * 3)).T.reshape(-1, 3)]
+            signs = np.array(np.meshgrid(*[[-1, 1]] * 3)).T.reshape(-1, 3)
+            corners = [centre + R @ (size * s) for s in signs]
             lows += [(float(c[0]), float(c[2])) for c in corners]
         elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
             lows.append((float(centre[0]), float(centre[2] - size[0])))
@@ -83,13 +84,16 @@ def _torque_limits(model: Any) -> dict[int, float | None]:
     for a in range(model.nu):
         name = model.actuator(a).name
         if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
-            raise RobotDescriptionError(f"actuator {name!r} does not drive a joint directly (rule: one motor per joint)")
-        if model.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_NONE or model.actuator_gaintype[a] != mujoco.mjtGain.mjGAIN_FIXED:
+            raise RobotDescriptionError(f"actuator {name!r} does not drive a joint directly (rule: one motor per "
+                                        "joint)")
+        if model.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_NONE \
+                or model.actuator_gaintype[a] != mujoco.mjtGain.mjGAIN_FIXED:
             raise RobotDescriptionError(f"actuator {name!r} is not a torque motor (rule: motors give torque = gear x "
                                         "control; position or velocity servos are not torque sources)")
         joint = int(model.actuator_trnid[a][0])
         if joint in out:
-            raise RobotDescriptionError(f"joint {model.joint(joint).name!r} has two actuators (rule: one motor per joint)")
+            raise RobotDescriptionError(f"joint {model.joint(joint).name!r} has two actuators (rule: one motor per "
+                                        "joint)")
         gear = abs(float(model.actuator_gear[a][0])) * float(model.actuator_gainprm[a][0])
         limit: float | None = None
         if model.actuator_ctrllimited[a]:
@@ -129,7 +133,8 @@ def mjcf_links(model: Any) -> tuple[list[Link], float]:
         else:
             root_parent = index[parent]
             if len(joints) != 1:
-                raise RobotDescriptionError(f"body {name!r} has {len(joints)} joints to its parent (rule: one hinge per "
+                raise RobotDescriptionError(f"body {name!r} has {len(joints)} joints to its parent (rule: one hinge "
+                                            "per "
                                             "joint of the biped; weld fixed parts into one body)")
             j = joints[0]
             jname = model.joint(j).name or f"joint{j}"
@@ -137,12 +142,14 @@ def mjcf_links(model: Any) -> tuple[list[Link], float]:
                 raise RobotDescriptionError(f"joint {jname!r} is not a hinge (rule: hip, knee and ankle are hinges)")
             axis = data.xaxis[j]
             if abs(abs(axis[1]) - 1.0) > TOLERANCE or abs(axis[0]) > TOLERANCE or abs(axis[2]) > TOLERANCE:
-                raise RobotDescriptionError(f"joint {jname!r} has axis {axis.round(6).tolist()} off the sagittal plane's "
+                raise RobotDescriptionError(f"joint {jname!r} has axis {axis.round(6).tolist()} off the sagittal "
+                                            "plane's "
                                             "normal (rule: every hinge turns about the y axis)")
             dof = model.jnt_dofadr[j]
             rng = tuple(float(r) for r in model.jnt_range[j]) if model.jnt_limited[j] else None
             if model.jnt_stiffness[j] or model.dof_frictionloss[dof]:
-                raise RobotDescriptionError(f"joint {jname!r} has stiffness or friction loss (rule: viscous damping and "
+                raise RobotDescriptionError(f"joint {jname!r} has stiffness or friction loss (rule: viscous damping "
+                                            "and "
                                             "armature only)")
             joint = Joint(name=jname, anchor=(float(data.xanchor[j][0]), float(data.xanchor[j][2])),
                           sign=int(round(-axis[1])), damping=float(model.dof_damping[dof]),
@@ -203,7 +210,8 @@ def to_mjcf(params: BipedParams, *, timestep: float = 0.001, solref_timeconst: f
     sole_mid = -p.ankle_x  # the sole's mid-point x relative to the ankle
 
     def inertial(com_x: float, com_z: float, mass: float, iyy: float) -> str:
-        return f'<inertial pos="{_f(com_x)} 0 {_f(com_z)}" mass="{_f(mass)}" diaginertia="{_f(iyy)} {_f(iyy)} {_f(iyy)}"/>'
+        return (f'<inertial pos="{_f(com_x)} 0 {_f(com_z)}" mass="{_f(mass)}" '
+                f'diaginertia="{_f(iyy)} {_f(iyy)} {_f(iyy)}"/>')
 
     def joint(name: str, kind: str) -> str:
         rng = getattr(p, f"{kind}_range")
@@ -224,7 +232,8 @@ def to_mjcf(params: BipedParams, *, timestep: float = 0.001, solref_timeconst: f
           <body name="{side}_foot" pos="0 0 {_f(-p.shin_length)}">
             {joint(f"{side}_ankle", "ankle")}
             {inertial(sole_mid + p.foot_com_x, p.foot_com_height - p.ankle_height, p.foot_mass, p.inertia("foot"))}
-            <geom type="box" pos="{_f(sole_mid)} 0 {_f(-0.5 * p.ankle_height)}" size="{_f(half)} 0.04 {_f(0.5 * p.ankle_height)}"
+            <geom type="box" pos="{_f(sole_mid)} 0 {_f(-0.5 * p.ankle_height)}"
+                  size="{_f(half)} 0.04 {_f(0.5 * p.ankle_height)}"
                   contype="1" conaffinity="0" friction="{_f(p.mu)} 0 0"{solref}/>
           </body>
         </body>

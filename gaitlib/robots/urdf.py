@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..parameters import BipedParams
-from .links import TOLERANCE, Joint, LegMap, Link, RobotDescriptionError, Sole, inertia_about_y, params_from_links
+from .links import TOLERANCE, Joint, LegMap, Link, RobotDescriptionError, Sole, params_from_links
 
 __all__ = ["from_urdf", "to_urdf", "load_urdf", "urdf_links"]
 
@@ -181,7 +181,8 @@ def to_urdf(params: BipedParams) -> str:
              f'length="{_f(p.torso_length)}"/></geometry></visual></link>']
     for side in ("right", "left"):
         parts += [
-            f'<link name="{side}_thigh">{inertial(0.0, -p.thigh_com_from_hip, p.thigh_mass, p.inertia("thigh"))}</link>',
+            f'<link name="{side}_thigh">'
+            f'{inertial(0.0, -p.thigh_com_from_hip, p.thigh_mass, p.inertia("thigh"))}</link>',
             joint(f"{side}_hip", "hip", "torso", f"{side}_thigh", 0.0),
             f'<link name="{side}_shin">{inertial(0.0, -p.shin_com_from_knee, p.shin_mass, p.inertia("shin"))}</link>',
             joint(f"{side}_knee", "knee", f"{side}_thigh", f"{side}_shin", -p.thigh_length),

@@ -25,7 +25,8 @@ from numpy.polynomial import chebyshev as cheb
 from ..dynamics.model import SymbolicModel
 from ..hzd.surface import Surface, pz_functions
 
-__all__ = ["SURROGATE_DEGREE", "N_SERIES", "n_series", "series_layout", "surface_series", "series_eval", "chebyshev_basis",
+__all__ = ["SURROGATE_DEGREE", "N_SERIES", "n_series", "series_layout", "surface_series", "series_eval",
+           "chebyshev_basis",
            "torque_and_wrench"]
 
 SURROGATE_DEGREE = 24
