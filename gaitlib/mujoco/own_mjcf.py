@@ -28,7 +28,7 @@ from ..robots.check import mjcf_map
 from ..robots.links import LegMap
 from ..robots.mjcf import from_mjcf_model, load_mjcf
 from ..runs import predictions_of
-from .replay import EARLY_CONTACT_FROM, GUARD_PHASE, ReplayOptions, _Control, _StepLog, step_verdicts
+from .replay import ReplayOptions, _Control, _StepLog, fall_reason, step_verdicts
 from .verdict import Verdict, VerdictTolerances
 
 __all__ = ["OwnReplay", "replay_mjcf", "validate_mjcf"]
@@ -162,14 +162,14 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
         for i in contacts(foot):
             mujoco.mj_contactForce(model, d, i, force)
             frame = d.contact[i].frame.reshape(3, 3)
-            f = frame.T @ force[:3]  # world force of the contact on geom2 ... sign by which geom is the floor
+            f = frame.T @ force[:3]  # in world axes, on geom2 from geom1: on the foot unless the foot is geom1
             if d.contact[i].geom2 in floor:
                 f = -f
             r = d.contact[i].pos - mid
             Fx += f[0]
             Fy += f[2]
-            M += r[2] * f[0] - r[0] * f[2]  # moment about -y (counter-clockwise in x-z): z Fx - x Fz ... sign below
-        return Fx, Fy, -M, float(mid[0])
+            M += r[2] * f[0] - r[0] * f[2]  # moment about +y: z Fx - x Fz
+        return Fx, Fy, -M, float(mid[0])  # about -y: counter-clockwise in gaitlib's plane
 
     for k, pred in enumerate(preds):
         ctrl.set_step(pred)
@@ -212,27 +212,13 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
             Fx, Fy, Mz, mid_x = stance_wrench(stance)
             if math.isnan(lg.sole_x0) and window_done:
                 lg.sole_x0 = mid_x
-            if not swing_contact and Fy > min_normal:
-                if window_done:
-                    lg.slip = max(lg.slip, abs(mid_x - lg.sole_x0))
-                    lg.max_friction_ratio = max(lg.max_friction_ratio, abs(Fx) / Fy)
-                    lg.max_zmp_ratio = max(lg.max_zmp_ratio, abs(Mz) / (half * Fy))
-                else:
-                    lg.landing_zmp_ratio = max(lg.landing_zmp_ratio, abs(Mz) / (half * Fy))
             if not swing_contact:
-                lg.lifted = True
-            elif lg.lifted and tau > GUARD_PHASE:
-                lg.touchdown_phase = tau
+                lg.stance_sample(Fx, Fy, Mz, mid_x, window_done, min_normal, half)
+            if lg.touched_down(swing_contact, tau):
                 break
-            elif lg.lifted and tau > EARLY_CONTACT_FROM:
-                lg.early_contact = True
-            hip_z = float(d.xanchor[hip_joint][2])
-            if hip_z < fall_height:
-                fell, reason = True, f"step {k}: fell (hip at {hip_z:.3f} m, below {fall_height:.3f} m)"
-                break
-            if pitch > opts.fall_pitch:
-                fell, reason = True, (f"step {k}: fell by foot rotation (stance foot pitched {pitch:.3f} rad, "
-                                      f"more than {opts.fall_pitch:g} rad)")
+            why = fall_reason(k, float(d.xanchor[hip_joint][2]), fall_height, pitch, opts.fall_pitch)
+            if why is not None:
+                fell, reason = True, why
                 break
         if math.isnan(lg.touchdown_phase):
             break

@@ -200,6 +200,41 @@ class _StepLog:
     landing_zmp_ratio: float = 0.0  # inside the impact window: reported, not judged
     touchdown_phase: float = math.nan
 
+    def stance_sample(self, Fx: float, Fy: float, Mz: float, x: float, window_done: bool, min_normal: float,
+                      half: float) -> None:
+        """One sample of the stance foot's wrench (Fx [N], Fy [N], moment about its sole mid-point [N m]) and sole
+        position x [m], taken while the swing foot is off the floor: slip, friction ratio and centre of pressure
+        after the impact window, the centre of pressure inside it (reported, not judged)."""
+        if window_done:
+            self.slip = max(self.slip, abs(x - self.sole_x0))
+            if Fy > min_normal:
+                self.max_friction_ratio = max(self.max_friction_ratio, abs(Fx) / Fy)
+                self.max_zmp_ratio = max(self.max_zmp_ratio, abs(Mz) / (half * Fy))
+        elif Fy > min_normal:
+            self.landing_zmp_ratio = max(self.landing_zmp_ratio, abs(Mz) / (half * Fy))
+
+    def touched_down(self, swing_contact: bool, tau: float) -> bool:
+        """Whether the swing foot's contact at phase ``tau`` (16) ends the step; records lift-off and scuffing."""
+        if not swing_contact:
+            self.lifted = True
+        elif self.lifted and tau > GUARD_PHASE:
+            self.touchdown_phase = tau
+            return True
+        elif self.lifted and tau > EARLY_CONTACT_FROM:
+            self.early_contact = True
+        return False
+
+
+def fall_reason(k: int, hip_z: float, fall_height: float, pitch: float, fall_pitch: float) -> str | None:
+    """Why step ``k`` ends in a fall (the hip below ``fall_height`` [m], the stance foot pitched more than
+    ``fall_pitch`` [rad]), or None."""
+    if hip_z < fall_height:
+        return f"step {k}: fell (hip at {hip_z:.3f} m, below {fall_height:.3f} m)"
+    if pitch > fall_pitch:
+        return (f"step {k}: fell by foot rotation (stance foot pitched {pitch:.3f} rad, more than "
+                f"{fall_pitch:g} rad)")
+    return None
+
 
 def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None = None,
            tolerances: VerdictTolerances | None = None) -> Replay:
@@ -287,27 +322,13 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
             # the box sole touches the plane when a bottom corner is below it (MuJoCo's box-plane contact)
             swing_contact = toe_z[0] < 0.0 or heel_z[0] < 0.0
             if not swing_contact:
-                Fx, Fy, Mz = float(lam[0]), float(lam[1]), float(lam[2])
-                if window_done:
-                    lg.slip = max(lg.slip, abs(float(qpos[0]) - lg.sole_x0))
-                    if Fy > min_normal:
-                        lg.max_friction_ratio = max(lg.max_friction_ratio, abs(Fx) / Fy)
-                        lg.max_zmp_ratio = max(lg.max_zmp_ratio, abs(Mz) / (half * Fy))
-                elif Fy > min_normal:
-                    lg.landing_zmp_ratio = max(lg.landing_zmp_ratio, abs(Mz) / (half * Fy))
-            if not swing_contact:
-                lg.lifted = True
-            elif lg.lifted and tau > GUARD_PHASE:
-                lg.touchdown_phase = tau
+                lg.stance_sample(float(lam[0]), float(lam[1]), float(lam[2]), float(qpos[0]), window_done,
+                                 min_normal, half)
+            if lg.touched_down(swing_contact, tau):
                 break
-            elif lg.lifted and tau > EARLY_CONTACT_FROM:
-                lg.early_contact = True
-            if hip_z[0] < fall_height:
-                fell, reason = True, f"step {k}: fell (hip at {hip_z[0]:.3f} m, below {fall_height:.3f} m)"
-                break
-            if pitch > opts.fall_pitch:
-                fell, reason = True, (f"step {k}: fell by foot rotation (stance foot pitched {pitch:.3f} rad, "
-                                      f"more than {opts.fall_pitch:g} rad)")
+            why = fall_reason(k, float(hip_z[0]), fall_height, pitch, opts.fall_pitch)
+            if why is not None:
+                fell, reason = True, why
                 break
             if not math.isfinite(float(qpos.sum())):
                 fell, reason = True, f"step {k}: the MuJoCo state became non-finite"

@@ -16,7 +16,7 @@ from gaitlib.dynamics.impact import relabel_matrix
 from gaitlib.dynamics.model import symbolic_model
 from gaitlib.hzd.outputs import actual_outputs_matrix
 from gaitlib.robots import RobotDescriptionError, check_robot, from_mjcf, to_mjcf, walker_xml
-from gaitlib.robots.commands import EXIT_FAILED, EXIT_OK, EXIT_USAGE
+from gaitlib.robots.commands import EXIT_OK, EXIT_USAGE
 
 pytest.importorskip("dm_control")
 
@@ -113,7 +113,6 @@ def test_robot_command_imports_checks_and_refuses(tmp_path: Path, capsys: pytest
     assert main(["robot", "check", str(WALKER), "--samples", "3"]) == EXIT_OK
     assert "mass matrix" in capsys.readouterr().out
     assert main(["robot", "import", str(tmp_path / "robot.txt"), "--out", str(out)]) == EXIT_USAGE
-    assert EXIT_FAILED == 1
 
 
 def test_default_robot_dict_is_the_one_written_before_general_robots() -> None:
