@@ -7,6 +7,8 @@ name and names the allowed range and the value given (the service maps the first
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -19,12 +21,16 @@ __all__ = [
     "V_F",
     "MAX_STEPS",
     "MAX_JUMP_RANGE",
+    "Method",
+    "Chain",
     "METHODS",
     "CHAINS",
+    "PlanRequest",
     "SPEED_MATCH",
     "check_speed",
     "check_speeds",
     "check_steps",
+    "check_choice",
 ]
 
 SPEED_RANGE = (0.01, 2.0)  # [m/s] speeds (26) and a library's grid accept
@@ -32,9 +38,28 @@ DEFAULT_SPEED_RANGE = (0.15, 0.30)  # [m/s] the speeds the default problem is va
 V_F = 0.30  # [m/s] the seed's fixed speed v_f: the surface of Fig. 2, of the ramp u1 and of the profiles u2
 MAX_STEPS = 10  # transition steps N a plan (and a library's same-surface entries) may have
 MAX_JUMP_RANGE = (0.0, 10.0)  # [m/s] a library's max jump between connected speeds: the open interval
-# u1, u2 (29), u3 (30), the least J2 of those three, and the whole transition optimised as one NLP
-METHODS = ("ramp", "same_surface", "connecting", "best", "optimal")
-CHAINS = ("equal", "best")  # how a connecting plan picks its intermediate speeds
+
+
+class Method(StrEnum):
+    """How a transition is planned: the one definition of the method names (the planner, the library's stored
+    plans, the service's schemas and its comparison all take them from here)."""
+
+    RAMP = "ramp"  # u1: v_d ramps from v1 to v2 on PZ_alpha(v_f)
+    SAME_SURFACE = "same_surface"  # u2: v_d optimised by (29) on PZ_alpha(v_f)
+    CONNECTING = "connecting"  # u3: connecting surfaces (30) chained through intermediate speeds
+    BEST = "best"  # the least J2 of u1, u2, u3 (and of the stored optimal transition)
+    OPTIMAL = "optimal"  # the whole transition optimised as one NLP
+
+
+class Chain(StrEnum):
+    """How a connecting plan picks its intermediate speeds."""
+
+    EQUAL = "equal"  # equally spaced, as in the seed
+    BEST = "best"  # the grid chain of least J2
+
+
+METHODS = tuple(Method)
+CHAINS = tuple(Chain)
 SPEED_MATCH = 1e-9  # [m/s] two speeds closer than this are the same speed
 
 
@@ -99,3 +124,38 @@ def check_steps(steps: Any, max_steps: int = MAX_STEPS, *, where: str = "") -> i
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 1 <= int(steps) <= max_steps:
         raise InvalidInputError(f"steps must be an integer in [1, {max_steps}]{where}, got {steps!r}")
     return int(steps)
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """One plan request, parsed once (:meth:`gaitlib.planner.Planner.request`): speeds as grid keys [m/s], the
+    step count checked, the method and chain as their enums, v_f and the envelope resolved (the envelope is
+    [lo, hi] for method optimal, its default filled in, and None for every other method)."""
+
+    v1: float
+    v2: float
+    steps: int
+    method: Method
+    chain: Chain
+    v_f: float
+    envelope: tuple[float, float] | None
+
+    @property
+    def key(self) -> tuple[float, float, int, str, str, float, tuple[float, float] | None]:
+        """What makes two requests the same plan: the chain matters only to plans that chain connecting surfaces
+        (connecting, best), v_f only to plans on PZ_alpha(v_f) (ramp, same_surface, best)."""
+        chain = self.chain if self.method in (Method.CONNECTING, Method.BEST) else Chain.EQUAL
+        v_f = self.v_f if self.method in (Method.RAMP, Method.SAME_SURFACE, Method.BEST) else 0.0
+        return (self.v1, self.v2, self.steps, str(self.method), str(chain), v_f, self.envelope)
+
+
+def check_choice(name: str, value: Any, choices: type[StrEnum]) -> Any:
+    """``value`` as the member of the enum ``choices`` it names.
+
+    Raises:
+        InvalidInputError: naming the choices and the value given.
+    """
+    try:
+        return choices(value)
+    except ValueError:
+        raise InvalidInputError(f"{name} must be one of {', '.join(choices)}, got {value!r}") from None

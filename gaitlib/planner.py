@@ -30,8 +30,22 @@ from typing import Any
 from .errors import EntryNotFoundError, InvalidInputError
 from .library.format import speed_key
 from .library.reader import OrbitLibrary
-from .limits import CHAINS, DEFAULT_SPEED_RANGE, METHODS, SPEED_MATCH, V_F, check_speed, check_steps
+from .limits import (
+    CHAINS,
+    DEFAULT_SPEED_RANGE,
+    MAX_STEPS,
+    METHODS,
+    SPEED_MATCH,
+    V_F,
+    Chain,
+    Method,
+    PlanRequest,
+    check_choice,
+    check_speed,
+    check_steps,
+)
 from .parameters import BipedParams
+from .routing import MethodSupport, Route, Source, method_support, route
 from .settings import GaitSettings
 from .transitions.connecting import (
     ChainLink,
@@ -47,8 +61,8 @@ from .transitions.plans import TransitionPlan
 from .transitions.ramp import ramp_plan
 from .transitions.same_surface import SameSurfaceProblem, same_surface_plan
 
-__all__ = ["Planner", "plan_transition", "METHODS", "CHAINS", "solved_on_demand", "stores_same_surface",
-           "stores_optimal", "MethodSupport", "method_support", "library_plans", "equal_chain", "stores_equal_chain"]
+__all__ = ["Planner", "plan_transition", "METHODS", "CHAINS", "MethodSupport", "method_support", "library_plans",
+           "equal_chain", "stores_equal_chain"]
 
 log = logging.getLogger(__name__)
 
@@ -108,43 +122,80 @@ class Planner:
 
     def _speed(self, name: str, value: Any) -> float:
         """A requested speed inside the planner's range (to a grid key's rounding), as a key."""
-        where = " (the speeds the surfaces support)"
+        where = " (the library's speed range)" if self.library is not None else " (the speeds the surfaces support)"
         return round(check_speed(name, value, self.speed_range, where=where, tol=SPEED_MATCH), 6)
 
     # planning
+    def request(self, v1: Any, v2: Any, *, steps: Any = 3, method: Any = "same_surface", v_f: Any = None,
+                chain: Any = "equal", envelope: Any = None, max_steps: int = MAX_STEPS,
+                steps_where: str = "") -> PlanRequest:
+        """The request parsed once into a value: speeds inside the planner's range as grid keys, the step count in
+        [1, ``max_steps``] (``steps_where`` says where a lower cap comes from), method and chain as their enums,
+        v_f (default: the library's, or 0.30) and the envelope resolved (:meth:`request_envelope`). The chain is
+        kept only where it matters (connecting, best), so requests of the same plan are equal values.
+
+        Raises:
+            InvalidInputError: a field out of range, naming the field, the range and the value given.
+        """
+        m = check_choice("method", method, Method)
+        c = check_choice("chain", chain, Chain)
+        a, b = self._speed("v1", v1), self._speed("v2", v2)
+        env = self.request_envelope(m, envelope, a, b)
+        default_vf = self.library.spec.v_f if self.library is not None else V_F
+        return PlanRequest(v1=a, v2=b, steps=check_steps(steps, max_steps, where=steps_where), method=m,
+                           chain=c if m in (Method.CONNECTING, Method.BEST) else Chain.EQUAL,
+                           v_f=self._speed("v_f", default_vf if v_f is None else v_f),
+                           envelope=None if env is None else (env.lo, env.hi))
+
+    def route(self, request: PlanRequest) -> Route:
+        """Where ``request``'s plan comes from: stored, tables, on demand or refused (:func:`gaitlib.routing.route`,
+        the one routing decision)."""
+        return route(self.library, request, recompute=self.recompute)
+
     def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", v_f: float | None = None,
              chain: str = "equal", envelope: tuple[float, float] | None = None) -> TransitionPlan:
         """A transition plan; see :func:`plan_transition`."""
-        v1, v2 = self._speed("v1", v1), self._speed("v2", v2)
-        env = self.request_envelope(method, envelope, v1, v2)
-        default_vf = self.library.spec.v_f if self.library is not None else V_F
-        v_f = self._speed("v_f", default_vf if v_f is None else v_f)
-        n = check_steps(steps)
-        if method not in METHODS:
-            raise InvalidInputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-        if chain not in CHAINS:
-            raise InvalidInputError(f"chain must be one of {', '.join(CHAINS)}, got {chain!r}")
-        if self.library is not None and method in ("ramp", "same_surface") and not self.library.on_grid(v_f):
-            raise InvalidInputError(f"v_f must be a grid speed of the library {list(self.library.speeds)}, got {v_f}")
-        if method == "ramp":
-            return self._ramp(v1, v2, n, v_f)
-        if method == "same_surface":
-            return self._same_surface(v1, v2, n, v_f)
-        if method == "connecting":
-            return self._connecting(v1, v2, n, chain)
-        if method == "optimal":
-            assert env is not None
-            return self._optimal(v1, v2, n, env)
+        return self.answer(self.request(v1, v2, steps=steps, method=method, v_f=v_f, chain=chain, envelope=envelope))
+
+    def answer(self, request: PlanRequest) -> TransitionPlan:
+        """The plan of a parsed request, from where :meth:`route` sends it.
+
+        Raises:
+            InvalidInputError: the route refuses it (its reason is the message).
+        """
+        r = self.route(request)
+        if r.refused:
+            raise InvalidInputError(r.reason)
+        v1, v2, n = request.v1, request.v2, request.steps
+        if request.method == Method.RAMP:
+            return self._ramp(request, r.source)
+        if request.method == Method.SAME_SURFACE:
+            return self._same_surface(request, r.source)
+        if request.method == Method.CONNECTING:
+            return self._connecting(v1, v2, n, request.chain)
+        if request.method == Method.OPTIMAL:
+            assert request.envelope is not None
+            return self._optimal(v1, v2, n, Envelope(*request.envelope), r.source)
+        return self._best(request)
+
+    def _best(self, request: PlanRequest) -> TransitionPlan:
+        """The least J2 of ramp, same_surface and connecting, and of the optimal transition where the library stores
+        it (never solved on demand here), preferring plans whose constraints hold and, among those, plans whose
+        stored MuJoCo verdict did not fail."""
         candidates: dict[str, TransitionPlan] = {}
         refused: list[str] = []
-        considered = ["connecting", "ramp", "same_surface"]  # connecting first: it may be refused off the grid
-        if self.library is not None and stores_optimal(self.library, v1, v2, n, None):
-            considered.append("optimal")  # read from the library; never solved on demand inside best
+        considered = [Method.CONNECTING, Method.RAMP, Method.SAME_SURFACE]  # connecting first: it may be refused
+        stored_optimal = dataclasses.replace(request, method=Method.OPTIMAL, chain=Chain.EQUAL, envelope=(
+            tuple(self.library.spec.envelope) if self.library is not None else None))
+        if self.library is not None and self.library.lookup(stored_optimal) is not None:
+            considered.append(Method.OPTIMAL)  # read from the library; never solved on demand inside best
         for m in considered:
+            part = stored_optimal if m == Method.OPTIMAL else dataclasses.replace(
+                request, method=m, chain=request.chain if m == Method.CONNECTING else Chain.EQUAL)
             try:
-                candidates[m] = self.plan(v1, v2, steps=n, method=m, v_f=v_f, chain=chain)
+                candidates[m] = self.answer(part)
             except InvalidInputError as exc:
-                if m != "connecting":
+                if m != Method.CONNECTING:
                     raise
                 refused.append(f"connecting not possible: {exc}")
         feasible = {m: c for m, c in candidates.items() if c.ok}
@@ -152,12 +203,12 @@ class Planner:
         # verdicts are looked up cheapest first, until one did not fail
         failed_replay: dict[str, str] = {}
         replayed = None
-        for m in sorted(feasible, key=lambda m: feasible[m].J2):
-            why = self._failed_replay(feasible[m])
+        for name in sorted(feasible, key=lambda k: feasible[k].J2):
+            why = self._failed_replay(feasible[name])
             if why is None:
-                replayed = m
+                replayed = name
                 break
-            failed_replay[m] = why
+            failed_replay[name] = why
         pool = feasible or candidates
         chosen = replayed or min(pool, key=lambda m: pool[m].J2)
         summary = ", ".join(f"{m}: J2={c.J2:.5g}{'' if c.ok else ' (constraints violated)'}"
@@ -182,28 +233,28 @@ class Planner:
             return None
         return "; ".join(verdict.failures) or verdict.reason or "did not pass"
 
-    def _ramp(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
+    def _ramp(self, request: PlanRequest, source: Source) -> TransitionPlan:
         """u1: read if the library stores it (grid pairs of its N and v_f), else run on the library's tables (or
-        evaluated on the exact model without a library, or with ``recompute``)."""
-        lib = self.library
-        if (lib is not None and not self.recompute and stores_same_surface(lib, v1, v2, n, v_f)
-                and lib.has_stored_plan("ramp", v1, v2)):
-            return lib.stored_plan("ramp", v1, v2)
-        return ramp_plan(self.gait(v_f), v1, v2, steps=n)
+        evaluated on the exact model without a library, off the grid, or with ``recompute``)."""
+        v1, v2 = request.v1, request.v2
+        if source == Source.STORED:
+            return self.library.stored_plan("ramp", v1, v2)
+        return ramp_plan(self.gait(request.v_f), v1, v2, steps=request.steps)
 
-    def _same_surface(self, v1: float, v2: float, n: int, v_f: float) -> TransitionPlan:
-        lib = self.library
-        if lib is not None and stores_same_surface(lib, v1, v2, n, v_f):
-            if not self.recompute and lib.has_stored_plan("same_surface", v1, v2):
-                return lib.stored_plan("same_surface", v1, v2)
+    def _same_surface(self, request: PlanRequest, source: Source) -> TransitionPlan:
+        lib, v1, v2 = self.library, request.v1, request.v2
+        if source == Source.STORED:
+            return lib.stored_plan("same_surface", v1, v2)
+        if source == Source.TABLES:
             profiles, status = lib.same_surface_profiles(v1, v2)
-            return same_surface_plan(self.gait(v_f), v1, v2, profiles, {"same_surface_29": status})
-        return SameSurfaceProblem(self.gait(v_f), steps=n).solve(v1, v2)
+            return same_surface_plan(self.gait(request.v_f), v1, v2, profiles, {"same_surface_29": status})
+        return SameSurfaceProblem(self.gait(request.v_f), steps=request.steps).solve(v1, v2)
 
-    def _optimal(self, v1: float, v2: float, n: int, env: Envelope) -> TransitionPlan:
+    def _optimal(self, v1: float, v2: float, n: int, env: Envelope, source: Source) -> TransitionPlan:
         """The whole transition optimised as one NLP (:mod:`gaitlib.transitions.optimal`): from the library where
-        it stores it (:func:`stores_optimal`), else solved on demand from the u3 chain (the equally spaced or
-        least-J2 grid chain, where one exists) and from both end orbits.
+        it stores it (``source`` stored or tables: :meth:`~gaitlib.library.OrbitLibrary.lookup`), else solved on
+        demand from the u3 chain (the equally spaced or least-J2 grid chain, where one exists) and from both end
+        orbits.
 
         A grid pair the library stores at its N, asked in another envelope, continues from the stored optimum first
         (:meth:`~gaitlib.transitions.optimal.OptimalTransitionProblem.solve_near` without its orbit stage: a few
@@ -216,19 +267,13 @@ class Planner:
         the transition steps only: :data:`~gaitlib.library.format.LATER_PLANS`), the stored steps are re-run between
         the end orbits on the exact model and judged on the fine grid (tens of ms): the same plan to round-off."""
         lib = self.library
-        if lib is not None and stores_optimal(lib, v1, v2, n, (env.lo, env.hi)):
-            if not self.recompute and lib.has_stored_plan("optimal", v1, v2):
-                return lib.stored_plan("optimal", v1, v2)
+        if source == Source.STORED:
+            return lib.stored_plan("optimal", v1, v2)
+        if source == Source.TABLES:
             transition, info = lib.optimal_steps(v1, v2)
             plan = optimal_plan(self.gait(v1), self.gait(v2), transition, env, info["status"], params=self.params,
                                 settings=self.settings)
             return dataclasses.replace(plan, chain=info["start"])
-        if lib is not None:
-            for name, v in (("v1", v1), ("v2", v2)):
-                if not lib.on_grid(v):
-                    a, b = lib.nearest_grid_speeds(v)
-                    raise InvalidInputError(f"optimal plans from a library need grid speeds (its optimal gaits); "
-                                            f"{name}={v} m/s is off the grid, nearest grid speeds: {a} and {b} m/s")
         starts = []
         if v1 != v2:
             try:
@@ -260,7 +305,7 @@ class Planner:
         """
         if method != "optimal":
             if envelope is not None:
-                raise InvalidInputError(f"envelope applies to method 'optimal' only, got method {method!r}")
+                raise InvalidInputError(f"envelope applies to method 'optimal' only, got method {str(method)!r}")
             return None
         if envelope is None:
             env = Envelope(*self.speed_range)
@@ -279,16 +324,8 @@ class Planner:
     def _connecting(self, v1: float, v2: float, n: int, chain: str) -> TransitionPlan:
         lib = self.library
         equal = equal_chain(v1, v2, n)
-        if lib is None:
-            if chain == "best":
-                raise InvalidInputError("chain='best' picks intermediate speeds on an orbit library's grid: "
-                                        "pass library=...")
+        if lib is None:  # chain="best" needs a library's grid: refused by the route
             return self._chain(equal, "equal")
-        for name, v in (("v1", v1), ("v2", v2)):
-            if not lib.on_grid(v):
-                a, b = lib.nearest_grid_speeds(v)
-                raise InvalidInputError(f"connecting plans from a library need grid speeds; {name}={v} m/s is off the "
-                                        f"grid, nearest grid speeds: {a} and {b} m/s")
         if chain == "equal" and stores_equal_chain(lib, equal):
             return self._chain(equal, "equal")
         plan = self._best_chain(v1, v2, n)
@@ -445,23 +482,6 @@ def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same
 
 
 # ---------------------------------------------------------------------------- what the library answers
-def stores_same_surface(library: OrbitLibrary, v1: float, v2: float, steps: int, v_f: float) -> bool:
-    """Whether ``library`` holds the same-surface profiles (29) of this request: grid speeds v1 != v2 and the
-    library's own N and v_f. Anything else is solved on demand."""
-    return (steps == library.spec.steps and v_f == library.spec.v_f and library.on_grid(v1)
-            and library.on_grid(v2) and v1 != v2)
-
-
-def stores_optimal(library: OrbitLibrary, v1: float, v2: float, steps: int,
-                   envelope: tuple[float, float] | None) -> bool:
-    """Whether ``library`` holds the optimal transition of this request: a stored grid pair (the library was
-    built with optimal transitions), the library's N, and the default envelope (None or the grid's range, to a
-    micrometre per second)."""
-    return (steps == library.spec.steps
-            and (envelope is None or tuple(speed_key(v) for v in envelope) == tuple(library.spec.envelope))
-            and library.has_optimal(v1, v2))
-
-
 def equal_chain(v1: float, v2: float, steps: int) -> list[float]:
     """The seed's u3 chain: v1, the N - 1 equally spaced intermediate speeds, v2 [m/s] (rounded as grid keys)."""
     return [speed_key(v1 + (v2 - v1) * k / steps) for k in range(steps + 1)]
@@ -512,82 +532,3 @@ def _stores_profiles(library: OrbitLibrary, v1: float, v2: float) -> bool:
     except EntryNotFoundError:
         return False
     return True
-
-
-def solved_on_demand(library: OrbitLibrary, v1: float, v2: float, steps: int, method: str,
-                     v_f: float | None = None, envelope: tuple[float, float] | None = None) -> bool:
-    """Whether :meth:`Planner.plan` solves (or, for ramp, evaluates) off the library for this request.
-
-    ramp: off the grid. same_surface and best (which contains a same-surface plan): unless the library stores
-    the profiles (:func:`stores_same_surface`). connecting: never (off the grid the planner refuses).
-    optimal: unless the library stores it (:func:`stores_optimal`).
-    """
-    if method == "ramp":
-        return not (library.on_grid(v1) and library.on_grid(v2))
-    if method == "connecting":
-        return False
-    if method == "optimal":
-        return not stores_optimal(library, v1, v2, steps, envelope)
-    return not stores_same_surface(library, v1, v2, steps, library.spec.v_f if v_f is None else v_f)
-
-
-@dataclasses.dataclass(frozen=True)
-class MethodSupport:
-    """What one method answers from a library and what it solves on demand (GET /v1/library says it)."""
-
-    method: str
-    controller: str
-    library_speeds: tuple[float, ...]
-    library_steps: tuple[int, ...]
-    on_demand: bool
-    description: str
-    on_demand_speeds: str
-
-
-def method_support(library: OrbitLibrary, max_steps: int) -> list[MethodSupport]:
-    """Which requests each method answers from ``library`` and which it solves on demand, for requests of
-    at most ``max_steps`` steps: the policy of :class:`Planner` (and :func:`solved_on_demand`) in words."""
-    grid = tuple(library.speeds)
-    lo, hi = library.speed_range
-    n, v_f = library.spec.steps, library.spec.v_f
-    any_steps = tuple(range(1, max_steps + 1))
-    span = f"[{lo:g}, {hi:g}] m/s"
-    return [
-        MethodSupport(
-            method="ramp", controller="u1", library_speeds=grid, library_steps=any_steps, on_demand=True,
-            description=f"v_d ramps linearly from v1 to v2 over the N steps on PZ_alpha(v_f = {v_f:g}); stored for "
-                        f"grid pairs v1 != v2 and N = {n}, run on the library's tables for other grid speeds and N",
-            on_demand_speeds=f"v1 or v2 off the grid, anywhere in {span}: evaluated on demand"),
-        MethodSupport(
-            method="same_surface", controller="u2", library_speeds=grid, library_steps=(n,) if n <= max_steps else (),
-            on_demand=True, description=f"v_d optimised by (29) on PZ_alpha(v_f = {v_f:g}); stored for grid pairs "
-                                        f"v1 != v2 and N = {n}",
-            on_demand_speeds=f"v1 or v2 off the grid (anywhere in {span}), v1 == v2, or N != {n}: (29) solved on "
-                             "demand (about 0.1 s; the first solve of a new N builds its solver, 1-15 s)"),
-        MethodSupport(
-            method="connecting", controller="u3", library_speeds=grid, library_steps=any_steps, on_demand=False,
-            description=f"connecting surfaces (30) chained through grid speeds (stored for grid pairs at most "
-                        f"{library.spec.max_jump:g} m/s apart); chain=equal uses equally spaced intermediate "
-                        "speeds when they are on the grid and connected, otherwise the least-J2 grid chain",
-            on_demand_speeds="none: off the grid it is refused (422) with the nearest grid speeds named"),
-        MethodSupport(
-            method="best", controller="least J2 of u1, u2, u3" + (" and optimal" if library.spec.optimal else ""),
-            library_speeds=grid, library_steps=(n,) if n <= max_steps else (), on_demand=True,
-            description="the least J2 of ramp, same_surface, connecting" + (
-                " and the stored optimal transition (where stored; never solved on demand inside best)"
-                if library.spec.optimal else "") + ", preferring plans whose constraints hold",
-            on_demand_speeds=f"grid speeds with v1 == v2 or N != {n} (its same-surface part is solved on demand); "
-                             "off the grid it is refused (422), as connecting is"),
-        MethodSupport(
-            method="optimal", controller="the whole transition as one NLP",
-            library_speeds=grid if library.spec.optimal else (),
-            library_steps=(n,) if library.spec.optimal and n <= max_steps else (), on_demand=True,
-            description="every transition step on its own surface with its own v_d, J2 (31) minimised over the whole "
-                        "transition, speeds kept in an envelope (default the library's range); "
-                        + (f"stored for every ordered grid pair with N = {n} and the default envelope"
-                           if library.spec.optimal else "this library stores none (built without --optimal)")
-                        + "; solved on demand from the u3 chain and from both end orbits",
-            on_demand_speeds="grid speeds, " + (f"N != {n} or another envelope" if library.spec.optimal else "any N")
-                             + ": solved on demand (tens of seconds; the first request of an N builds its solver, "
-                               "about 15-30 s for N = 3); off the grid it is refused (422)"),
-    ]

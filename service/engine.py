@@ -17,7 +17,8 @@ shares it (``gaitlib.transitions.same_surface._build29`` is an lru_cache), and t
 once in two threads of one process crash it (NaNs, then a segmentation fault; measured with casadi 3.8.2). Each
 solver process holds its own solver.
 
-Which requests are solved on demand the planner decides (:func:`gaitlib.planner.solved_on_demand`).
+Which requests are solved on demand the planner decides, by its one routing decision
+(:meth:`gaitlib.planner.Planner.route`): exactly the requests routed ``on_demand`` go to the solver pool.
 """
 
 from __future__ import annotations
@@ -43,11 +44,10 @@ from typing import Any
 from pydantic import ValidationError
 
 from gaitlib.errors import EntryNotFoundError, InvalidInputError
-from gaitlib.library.format import speed_key
 from gaitlib.library.reader import OrbitLibrary
-from gaitlib.limits import check_speed, check_steps
+from gaitlib.limits import PlanRequest
 from gaitlib.parameters import BipedParams
-from gaitlib.planner import solved_on_demand
+from gaitlib.planner import Planner
 from gaitlib.settings import GaitSettings
 
 from .config import ServiceSettings
@@ -67,8 +67,6 @@ __all__ = [
 
 log = logging.getLogger("service.engine")
 
-# v1, v2, steps, method, chain, envelope (optimal: the [lo, hi] planned in, the default resolved; others: None)
-PlanKey = tuple[float, float, int, str, str, tuple[float, float] | None]
 SHUTDOWN_GRACE = 2.0  # [s] worker processes get this long to finish before they are terminated
 
 
@@ -185,8 +183,7 @@ def _solvers() -> dict[str, Any]:
             "optimal_steps": list(_steps_built.get("optimal", ()))}
 
 
-def _plan_in_worker(token: int, v1: float, v2: float, steps: int, method: str, chain: str,
-                    envelope: tuple[float, float] | None) -> tuple[str, Any, dict[str, Any]]:
+def _plan_in_worker(token: int, request: PlanRequest) -> tuple[str, Any, dict[str, Any]]:
     """``Planner.plan`` as plain data: ("ok", record, solvers) or (kind, message, solvers), with
     :func:`_solvers` after it; exceptions never cross the pipe (some gaitlib errors take keyword-only arguments
     and cannot be unpickled). ``token`` is marked started first (:class:`StartLog`)."""
@@ -194,15 +191,15 @@ def _plan_in_worker(token: int, v1: float, v2: float, steps: int, method: str, c
 
     _mark_started(token)
     before = built_solvers()
-    status, payload = _plan(_planner, v1, v2, steps, method, chain, envelope)
+    status, payload = _plan(_planner, request)
     after = built_solvers()
     evicted = False
     for kind, a in after.items():
         b = before[kind]
         if a.hits + a.misses > b.hits + b.misses:  # the solver of this kind and N was used
             held = _steps_built.setdefault(kind, OrderedDict())
-            held[steps] = None
-            held.move_to_end(steps)
+            held[request.steps] = None
+            held.move_to_end(request.steps)
             while len(held) > (a.maxsize or len(held)):
                 held.popitem(last=False)
             evicted |= a.misses > b.misses and b.currsize == b.maxsize
@@ -220,21 +217,17 @@ def _release_freed_memory() -> None:
         pass
 
 
-def _plan(planner: Any, v1: float, v2: float, steps: int, method: str, chain: str,
-          envelope: tuple[float, float] | None) -> tuple[str, Any]:
-    """``planner.plan`` as ("ok", the plan's record) or (kind of failure, message): the one place that turns a
-    plan into what the service sends, for library answers and on-demand solves alike."""
-    from gaitlib.errors import InvalidInputError
-
+def _plan(planner: Planner, request: PlanRequest) -> tuple[str, Any]:
+    """``planner.answer(request)`` as ("ok", the plan's record) or (kind of failure, message): the one place that
+    turns a plan into what the service sends, for library answers and on-demand solves alike."""
     try:
-        plan = planner.plan(v1, v2, steps=steps, method=method, chain=chain, envelope=envelope)
+        plan = planner.answer(request)
     except EntryNotFoundError as exc:
         return "not_found", str(exc.args[0]) if exc.args else str(exc)
     except (InvalidInputError, ValueError) as exc:
         return "invalid", str(exc)
     except Exception as exc:
-        log.exception("planning %s -> %s m/s, steps=%s, method=%s, chain=%s, envelope=%s failed", v1, v2, steps,
-                      method, chain, envelope)
+        log.exception("planning %s failed", request)
         return "error", f"{type(exc).__name__}: {exc}"
     record = plan.to_dict()
     mgd = plan.params.total_mass * plan.params.g * plan.distance
@@ -277,15 +270,13 @@ class PlanEngine:
 
     def __init__(self, library: OrbitLibrary, settings: ServiceSettings, params: BipedParams,
                  gait_settings: GaitSettings) -> None:
-        from gaitlib.planner import Planner
-
         self.library = library
         self.settings = settings
         self.planner = Planner(library)  # composes what the library answers, in this process
         self._init = (str(library.path), params.to_dict(), gait_settings.to_dict())
         self._solvers: dict[int, dict[str, Any]] = {}  # solver pid -> its built solvers (after its last plan)
-        self._cache: OrderedDict[PlanKey, CachedPlan] = OrderedDict()
-        self._inflight: dict[PlanKey, asyncio.Task[CachedPlan]] = {}
+        self._cache: OrderedDict[PlanRequest, CachedPlan] = OrderedDict()
+        self._inflight: dict[PlanRequest, asyncio.Task[CachedPlan]] = {}
         self._lock = threading.Lock()
         self._free_slots = settings.max_concurrent_solves
         self._pools: dict[str, ProcessPoolExecutor] = {}
@@ -295,35 +286,17 @@ class PlanEngine:
         self.hits = 0  # requests answered from the cache
         self.misses = 0  # requests whose plan was composed or solved (or joined one in flight)
 
-    # ------------------------------------------------------------------------------------ validation
-    def check_request(self, v1: float, v2: float, steps: int) -> tuple[float, float]:
-        """Speeds inside the library's range, steps within the service's limit; the speeds as keys."""
-        where = " (the library's speed range)"
-        v1 = speed_key(check_speed("v1", v1, self.library.speed_range, where=where))
-        v2 = speed_key(check_speed("v2", v2, self.library.speed_range, where=where))
-        check_steps(steps, self.settings.max_steps, where=" (the service's max_steps)")
-        return v1, v2
-
-    def request_envelope(self, method: str, envelope: list[float] | tuple[float, float] | None, v1: float,
-                         v2: float) -> tuple[float, float] | None:
-        """The speed envelope the request plans in, by the planner's rule (``Planner.request_envelope``): for
-        optimal the one given or the library's speed range, holding v1 and v2; None for the other methods.
+    # -------------------------------------------------------------------------------------- planning
+    def request(self, v1: Any, v2: Any, *, steps: Any = 3, method: Any = "same_surface", chain: Any = "equal",
+                envelope: Any = None) -> PlanRequest:
+        """The request parsed once (:meth:`gaitlib.planner.Planner.request`), with the service's step cap.
 
         Raises:
-            InvalidInputError: an envelope with another method, or one that does not hold v1 and v2 (422).
+            InvalidInputError: a field out of range (422), naming it, the range and the value given.
         """
-        env = self.planner.request_envelope(method, envelope, v1, v2)
-        return None if env is None else (env.lo, env.hi)
+        return self.planner.request(v1, v2, steps=steps, method=method, chain=chain, envelope=envelope,
+                                    max_steps=self.settings.max_steps, steps_where=" (the service's max_steps)")
 
-    @staticmethod
-    def key(v1: float, v2: float, steps: int, method: str, chain: str,
-            envelope: tuple[float, float] | None = None) -> PlanKey:
-        # chain only matters to plans that chain connecting surfaces, the envelope only to optimal ones (where the
-        # default is resolved first: a request naming the library's own range is the same plan as one naming none)
-        return (speed_key(v1), speed_key(v2), steps, method, chain if method in ("connecting", "best") else "equal",
-                envelope if method == "optimal" else None)
-
-    # -------------------------------------------------------------------------------------- planning
     async def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface",
                    chain: str = "equal", envelope: list[float] | tuple[float, float] | None = None) -> CachedPlan:
         """The plan for one request, from the cache, composed from the library, or solved in the solver pool.
@@ -336,29 +309,23 @@ class PlanEngine:
             ServiceBusyError: every on-demand slot is taken (503). SolveTimeoutError: too slow (504).
             WorkerUnavailableError: a worker process died (503). PlanFailedError: a gaitlib fault (500).
         """
-        v1, v2 = self.check_request(v1, v2, steps)
-        env = self.request_envelope(method, envelope, v1, v2)
-        key = self.key(v1, v2, steps, method, chain, env)
-        hit = self._cache_get(key)
+        return await self.answer(self.request(v1, v2, steps=steps, method=method, chain=chain, envelope=envelope))
+
+    async def answer(self, request: PlanRequest) -> CachedPlan:
+        """The plan of a parsed request, by its route (:meth:`gaitlib.planner.Planner.route`): refused (422),
+        composed here (stored or tables), or solved in the solver pool (on demand)."""
+        hit = self._cache_get(request)
         if hit is not None:
             self.hits += 1
             return hit
         self.misses += 1
-        grid = self.library.on_grid(v1) and self.library.on_grid(v2)
-        if method == "best" and not grid:
-            # best weighs the connecting plan too, which the planner refuses off the grid: let it say so
-            # before spending an on-demand slot on the other two
-            try:
-                self._compose(self.key(v1, v2, steps, "connecting", chain))
-            except InvalidInputError as exc:
-                raise InvalidInputError(f"method 'best' weighs the connecting plan, which is refused here: {exc}"
-                                        ) from None
-        if not solved_on_demand(self.library, v1, v2, steps, method, envelope=env):
-            return self._compose(key)
-        hit = self._cache_get(key)
-        if hit is None:
-            self._check_library_on_disk()
-        return hit if hit is not None else await self._get(key)
+        route = self.planner.route(request)
+        if route.refused:
+            raise InvalidInputError(route.reason)
+        if not route.on_demand:
+            return self._compose(request)
+        self._check_library_on_disk()
+        return await self._get(request)
 
     def _check_library_on_disk(self) -> None:
         """Solver processes open the served version from disk: raise 503 at once if they could not."""
@@ -370,21 +337,18 @@ class PlanEngine:
                                           f"library version from disk, and {problem}; {RELOAD_HINT} (plans answered "
                                           "from the library are still served)", self.settings.retry_after)
 
-    def _compose(self, key: PlanKey) -> CachedPlan:
+    def _compose(self, key: PlanRequest) -> CachedPlan:
         """A plan the library answers, composed here and now (milliseconds: no pool, no time limit) and cached."""
-        hit = self._cache_get(key)
-        if hit is not None:
-            return hit
-        return self._entry(key, *_plan(self.planner, *key), on_demand=False)
+        return self._entry(key, *_plan(self.planner, key), on_demand=False)
 
-    def _cache_get(self, key: PlanKey) -> CachedPlan | None:
+    def _cache_get(self, key: PlanRequest) -> CachedPlan | None:
         with self._lock:
             hit = self._cache.get(key)
             if hit is not None:
                 self._cache.move_to_end(key)
             return hit
 
-    def _cache_put(self, key: PlanKey, value: CachedPlan) -> None:
+    def _cache_put(self, key: PlanRequest, value: CachedPlan) -> None:
         if self.settings.cache_size <= 0:
             return
         with self._lock:
@@ -397,7 +361,7 @@ class PlanEngine:
     def cache_entries(self) -> int:
         return len(self._cache)
 
-    async def _get(self, key: PlanKey) -> CachedPlan:
+    async def _get(self, key: PlanRequest) -> CachedPlan:
         """A plan solved on demand in the solver pool (joining a solve of the same plan in flight), within the
         time limit (plus the build time limit while a solver process may still build the solver of its N)."""
         hit = self._cache_get(key)
@@ -411,15 +375,16 @@ class PlanEngine:
             task.add_done_callback(functools.partial(self._finished, key))
             self._inflight[key] = task
         timeout = self.settings.solve_timeout
-        if not self._solver_built(key[2], key[3]):  # a solver process builds the solver first
+        if not self._solver_built(key.steps, key.method):  # a solver process builds the solver first
             timeout += self.settings.build_timeout
         try:
             return await asyncio.wait_for(asyncio.shield(task), timeout)
         except TimeoutError:
-            v1, v2, steps, method, chain, env = key
+            env = key.envelope
             inside = f" in the envelope [{env[0]:g}, {env[1]:g}] m/s" if env is not None else ""
             raise SolveTimeoutError(
-                f"the on-demand solve of the {method} plan {v1} -> {v2} m/s in {steps} steps{inside} did not finish "
+                f"the on-demand solve of the {key.method} plan {key.v1} -> {key.v2} m/s in {key.steps} steps{inside} "
+                "did not finish "
                 f"within {timeout:g} s; it goes on in the background and its plan will be cached: repeat the same "
                 "request in a few seconds", self.settings.retry_after) from None
 
@@ -438,7 +403,7 @@ class PlanEngine:
         with self._lock:
             self._free_slots += 1
 
-    def _finished(self, key: PlanKey, task: asyncio.Task[CachedPlan]) -> None:
+    def _finished(self, key: PlanRequest, task: asyncio.Task[CachedPlan]) -> None:
         """Done-callback of a solve: free its slot (the worker process is done with it), forget it, and mark its
         exception as seen (its requesters may all have timed out)."""
         self._give_slot()
@@ -447,13 +412,13 @@ class PlanEngine:
         if not task.cancelled():
             task.exception()
 
-    async def _compute(self, key: PlanKey) -> CachedPlan:
+    async def _compute(self, key: PlanRequest) -> CachedPlan:
         kind = "solver"
         pool = self._pool(kind)
         token = self._starts.token()
         try:
             try:
-                future = pool.submit(_plan_in_worker, token, *key)
+                future = pool.submit(_plan_in_worker, token, key)
                 outcome = await asyncio.wrap_future(future)
             except (BrokenProcessPool, RuntimeError):  # RuntimeError: submit after shutdown
                 if self._closed or self._starts.started(token):
@@ -463,7 +428,7 @@ class PlanEngine:
                 log.warning("a %s process stopped before planning %s; planning it in a new pool", kind, key)
                 pool = self._replace_pool(kind, pool)
                 token = self._starts.token()
-                future = pool.submit(_plan_in_worker, token, *key)
+                future = pool.submit(_plan_in_worker, token, key)
                 outcome = await asyncio.wrap_future(future)
         except (BrokenProcessPool, RuntimeError) as exc:
             if self._closed:
@@ -487,7 +452,7 @@ class PlanEngine:
         self._solvers[solvers["pid"]] = solvers
         return self._entry(key, status, payload, on_demand=True)
 
-    def _entry(self, key: PlanKey, status: str, payload: Any, *, on_demand: bool) -> CachedPlan:
+    def _entry(self, key: PlanRequest, status: str, payload: Any, *, on_demand: bool) -> CachedPlan:
         """The answer to ``key`` from the planner's outcome (:func:`_plan`): the cached plan, or the error to raise."""
         if status == "invalid":
             raise InvalidInputError(payload)
@@ -497,7 +462,7 @@ class PlanEngine:
             raise PlanFailedError(f"planning {key} failed inside gaitlib: {payload}")
         record = plain(payload)
         try:
-            model = PlanPublic.model_validate({**record, "requested_method": key[3],
+            model = PlanPublic.model_validate({**record, "requested_method": str(key.method),
                                                "source": "on_demand" if on_demand else "library"})
         except ValidationError as exc:  # gaitlib's plan does not fit the schema: a bug, not the user's input
             raise PlanFailedError(f"the plan for {key} does not fit PlanPublic: {exc}") from None

@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
 
-from gaitlib.limits import CHAINS, MAX_STEPS, METHODS
+from gaitlib.limits import MAX_STEPS, Chain, Method
 from gaitlib.transitions.optimal import Envelope
 
 __all__ = [
@@ -47,10 +47,6 @@ __all__ = [
     "plain",
 ]
 
-Method = Literal["ramp", "same_surface", "connecting", "best", "optimal"]
-Chain = Literal["equal", "best"]
-if set(Method.__args__) != set(METHODS) or set(Chain.__args__) != set(CHAINS):  # type: ignore[attr-defined]
-    raise ImportError(f"service.schemas is out of date with gaitlib.planner: METHODS={METHODS}, CHAINS={CHAINS}")
 
 Num = float | None  # a computed number; null when it is not finite
 Row7 = Annotated[list[float], Field(min_length=7, max_length=7)]
@@ -345,15 +341,13 @@ class PlanRequest(BaseModel):
     steps: RequestSteps = 3
     robot: str | None = Field(default=None, description="the robot to plan for, by name (GET /v1/robots); "
                                                         "default: the only robot the service serves")
-    method: Method = Field(default="same_surface", description="ramp (u1), same_surface (u2, (29)), connecting "
-                                                                "(u3, chained (30)), best (least J2 of those three "
-                                                                "and of the optimal plan where the library stores it, "
-                                                                "in the library's envelope) or optimal (the whole "
-                                                                "transition as one NLP: read from a library built "
-                                                                "with optimal transitions for its N and envelope, "
-                                                                "else solved on demand, tens of seconds)")
-    chain: Chain = Field(default="equal", description="connecting: equally spaced intermediate speeds (equal) "
-                                                      "or the grid chain of least J2 (best)")
+    method: Method = Field(default=Method.SAME_SURFACE, strict=False, description=(
+        "ramp (u1), same_surface (u2, (29)), connecting (u3, chained (30)), best (least J2 of those three and of the "
+        "optimal plan where the library stores it, in the library's envelope) or optimal (the whole transition as "
+        "one NLP: read from a library built with optimal transitions for its N and envelope, else solved on demand, "
+        "tens of seconds)"))
+    chain: Chain = Field(default=Chain.EQUAL, strict=False, description=(
+        "connecting: equally spaced intermediate speeds (equal) or the grid chain of least J2 (best)"))
     envelope: RequestEnvelope | None = Field(
         default=None, description="method optimal only: [lo, hi] [m/s] bounding each transition step's v_d and "
                                   "mean speed; 0 < lo < hi, holding v1 and v2, and may be narrower or wider than "

@@ -60,6 +60,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import EntryNotFoundError, LibraryCorruptError, LibraryError, LibraryMismatchError
+from ..limits import Method, PlanRequest
 from ..parameters import BipedParams
 from ..settings import GaitSettings
 from .format import (
@@ -446,6 +447,40 @@ class OrbitLibrary:
         s = self._data["same_surface"]
         profiles = [SpeedProfile(s["profile"][i][k], float(s["duration"][i][k])) for k in range(self.spec.steps)]
         return profiles, str(s["status"][i])
+
+    def lookup(self, request: PlanRequest) -> str | None:
+        """What the library holds of ``request`` (the one question the planner's routing asks it,
+        :func:`gaitlib.routing.route`):
+
+        - "plan": the whole plan, read back as stored (:meth:`stored_plan`): ramp and same_surface for grid
+          pairs v1 != v2 at the library's N and v_f, optimal for its stored pairs at its N in its envelope;
+        - "parts": what the planner composes the plan from without solving: the v_f orbit's tables (ramp, for
+          grid speeds at any N), the (29) profiles (same_surface where no whole plan is stored), the stored
+          connections (connecting and, with its same-surface part stored, best), the optimal transition's
+          stored steps (a library written before optimal plans were stored whole);
+        - None: nothing; the plan is solved on demand (or refused: off the grid, for the methods that chain
+          grid speeds).
+        """
+        v1, v2, n = request.v1, request.v2, request.steps
+        if not (self.on_grid(v1) and self.on_grid(v2)):
+            return None
+        own_surface = n == self.spec.steps and request.v_f == self.spec.v_f and v1 != v2
+        method = request.method
+        if method == Method.RAMP:
+            return "plan" if own_surface and self.has_stored_plan("ramp", v1, v2) else "parts"
+        if method in (Method.SAME_SURFACE, Method.BEST):
+            if not own_surface:
+                return None
+            if method == Method.SAME_SURFACE and self.has_stored_plan("same_surface", v1, v2):
+                return "plan"
+            return "parts"
+        if method == Method.CONNECTING:
+            return "parts"
+        own_envelope = request.envelope is None or tuple(speed_key(v) for v in request.envelope) == tuple(
+            self.spec.envelope)
+        if n != self.spec.steps or not own_envelope or not self.has_optimal(v1, v2):
+            return None
+        return "plan" if self.has_stored_plan("optimal", v1, v2) else "parts"
 
     def has_stored_plan(self, method: str, v1: float, v2: float) -> bool:
         """Whether the library stores the whole ``method`` plan v1 -> v2 (:meth:`stored_plan`): False for an entry

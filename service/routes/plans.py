@@ -6,17 +6,18 @@ from fastapi import APIRouter
 from fastapi.responses import Response
 
 from gaitlib.errors import EntryNotFoundError, InvalidInputError
-from gaitlib.planner import stores_optimal
+from gaitlib.limits import Method
+from gaitlib.routing import Source
 from gaitlib.transitions.plans import improvement
 
 from ..deps import RobotsDep
 from ..errors import error_responses
-from ..schemas import ComparePublic, CompareRequest, Method, MethodComparisonPublic, PlanPublic, PlanRequest, plain
+from ..schemas import ComparePublic, CompareRequest, MethodComparisonPublic, PlanPublic, PlanRequest, plain
 
 router = APIRouter(tags=["plans"])
 
 PLAN_ERRORS = error_responses(400, 404, 413, 422, 503, 504)
-COMPARED: tuple[Method, ...] = ("ramp", "same_surface", "connecting", "optimal", "best")
+COMPARED = (Method.RAMP, Method.SAME_SURFACE, Method.CONNECTING, Method.OPTIMAL, Method.BEST)
 
 
 @router.post("/plans", response_model=PlanPublic, responses=PLAN_ERRORS, summary="Plan a speed transition")
@@ -45,12 +46,14 @@ async def compare(body: CompareRequest, robots: RobotsDep) -> ComparePublic:
     library stores it (its grid pairs at its N, in its envelope) and never solved on demand inside a comparison
     (POST /v1/plans does that); best weighs it where stored. A comparison takes no envelope."""
     engine = robots.engine(body.robot)
-    v1, v2 = engine.check_request(body.v1, body.v2, body.steps)
+    engine.request(body.v1, body.v2, steps=body.steps)  # the speeds and steps, judged once for every method
     rows: list[MethodComparisonPublic] = []
     J2: dict[str, float | None] = {}
     lib = engine.planner.library
     for method in COMPARED:  # one after the other: an on-demand slot is enough for all of them
-        if method == "optimal" and (lib is None or not stores_optimal(lib, v1, v2, body.steps, None)):
+        asked = engine.request(body.v1, body.v2, steps=body.steps, method=method)
+        composed = engine.planner.route(asked).source in (Source.STORED, Source.TABLES)
+        if method == Method.OPTIMAL and not composed:
             stored = f"at N = {lib.spec.steps}" if lib is not None and lib.spec.optimal else "(built without --optimal)"
             rows.append(MethodComparisonPublic(method=method, available=False, reason=(
                 f"the library stores optimal transitions only between grid speeds {stored}; a comparison does not "
@@ -58,7 +61,7 @@ async def compare(body: CompareRequest, robots: RobotsDep) -> ComparePublic:
             J2[method] = None
             continue
         try:
-            p = (await engine.plan(body.v1, body.v2, steps=body.steps, method=method)).plan
+            p = (await engine.answer(asked)).plan
         except (InvalidInputError, EntryNotFoundError) as exc:
             reason = str(exc.args[0]) if isinstance(exc, EntryNotFoundError) and exc.args else str(exc)
             rows.append(MethodComparisonPublic(method=method, available=False, reason=reason))

@@ -25,7 +25,8 @@ from gaitlib.hzd.surface import Surface
 from gaitlib.library.build import optimal_transition_steps, solve_optimal_entry
 from gaitlib.library.format import LibrarySpec, optimal_record
 from gaitlib.library.reader import OrbitLibrary
-from gaitlib.planner import Planner, library_plans, method_support, solved_on_demand, stores_optimal
+from gaitlib.planner import Planner, library_plans, method_support
+from gaitlib.routing import Source
 from gaitlib.transitions.optimal import Envelope, OptimalTransitionProblem, StartReport
 
 SPEEDS = (0.26, 0.27)
@@ -167,7 +168,8 @@ def test_a_library_written_before_optimal_plans_were_stored_whole_re_runs_them(
     old, new = Planner(written_before), Planner(library)
     assert library_plans(written_before) == library_plans(library)
     for v1, v2 in library.spec.optimal_pairs():
-        assert written_before.has_optimal(v1, v2) and stores_optimal(written_before, v1, v2, N, None)
+        assert written_before.has_optimal(v1, v2)
+        assert old.route(old.request(v1, v2, steps=N, method="optimal")).source == Source.TABLES  # steps re-run
         assert not written_before.has_stored_plan("optimal", v1, v2)
         with pytest.raises(EntryNotFoundError, match=f"no stored optimal plan {v1} -> {v2} m/s"):
             written_before.stored_plan("optimal", v1, v2)
@@ -178,17 +180,23 @@ def test_a_library_written_before_optimal_plans_were_stored_whole_re_runs_them(
 
 @pytest.mark.slow
 def test_policy_says_what_is_stored_and_what_is_solved_on_demand(library: OrbitLibrary) -> None:
-    assert stores_optimal(library, 0.26, 0.27, N, None)
-    assert stores_optimal(library, 0.26, 0.27, N, (0.26, 0.27))
-    assert not stores_optimal(library, 0.26, 0.27, N, (0.25, 0.27))  # another envelope: solved on demand
+    planner = Planner(library)
+
+    def source(v1: float, v2: float, steps: int = N, envelope: tuple[float, float] | None = None) -> Source:
+        return planner.route(planner.request(v1, v2, steps=steps, method="optimal", envelope=envelope)).source
+
+    assert source(0.26, 0.27) == Source.STORED
+    assert source(0.26, 0.27, envelope=(0.26, 0.27)) == Source.STORED
+    assert source(0.26, 0.27, envelope=(0.25, 0.27)) == Source.ON_DEMAND  # another envelope: solved on demand
     # the same envelope written another way (0.56 - 0.3 is 0.26000000000000006): a micrometre per second, as grid keys
     assert 0.56 - 0.3 != 0.26
-    assert stores_optimal(library, 0.26, 0.27, N, (0.56 - 0.3, 0.27))
-    assert Planner(library).request_envelope("optimal", [0.56 - 0.3, 0.27], 0.26, 0.27) == Envelope(0.26, 0.27)
-    assert not stores_optimal(library, 0.26, 0.27, N + 1, None)  # another N: solved on demand
-    assert not stores_optimal(library, 0.26, 0.26, N, None)  # v1 == v2 is not stored
-    assert not solved_on_demand(library, 0.26, 0.27, N, "optimal")
-    assert solved_on_demand(library, 0.26, 0.27, N + 1, "optimal")
+    assert source(0.26, 0.27, envelope=(0.56 - 0.3, 0.27)) == Source.STORED
+    assert planner.request_envelope("optimal", [0.56 - 0.3, 0.27], 0.26, 0.27) == Envelope(0.26, 0.27)
+    assert source(0.26, 0.27, steps=N + 1) == Source.ON_DEMAND  # another N: solved on demand
+    assert source(0.26, 0.26) == Source.ON_DEMAND  # v1 == v2 is not stored
+    assert Planner(library, recompute=True).route(planner.request(0.26, 0.27, method="optimal")).source == Source.TABLES
+    off = planner.route(planner.request(0.265, 0.27, method="optimal"))
+    assert off.refused and "nearest grid speeds: 0.26 and 0.27" in off.reason
     assert not library.has_stored_plan("optimal", 0.26, 0.26)
     support = {m.method: m for m in method_support(library, 10)}
     assert support["optimal"].library_speeds == SPEEDS
