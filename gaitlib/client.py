@@ -135,21 +135,21 @@ class GaitClient:
     # endpoints
     def health(self) -> dict[str, Any]:
         """GET /v1/health: {"status": "ok", "version": ...}."""
-        return self._request("GET", "/v1/health")  # type: ignore[no-any-return]
+        return self._request("GET", "/v1/health")
 
     def ready(self) -> dict[str, Any]:
         """GET /v1/ready: readiness (``ready``, and the ``reason`` when it is false: the server then answers 503
         with this body, which is returned, not retried or raised), the library version and the plan cache's state."""
-        return self._request("GET", "/v1/ready", answer=_readiness)  # type: ignore[no-any-return]
+        return self._request("GET", "/v1/ready", answer=_readiness)
 
     def robots(self) -> list[dict[str, Any]]:
         """GET /v1/robots: every robot the service serves (name, structure, torque limits, library, speeds)."""
-        return self._request("GET", "/v1/robots")["robots"]  # type: ignore[no-any-return]
+        return self._request("GET", "/v1/robots")["robots"]
 
     def library(self, robot: str | None = None) -> dict[str, Any]:
         """GET /v1/library: parameters, settings, grid, max jump, v_f, N, and what each method supports (of
         ``robot``'s library: needed when the service serves several robots)."""
-        return self._request("GET", "/v1/library", params=_robot(robot))  # type: ignore[no-any-return]
+        return self._request("GET", "/v1/library", params=_robot(robot))
 
     def gait(self, speed: float, robot: str | None = None) -> GaitInfo:
         """GET /v1/gaits/{speed}: the stored optimal gait at a grid speed [m/s]."""
@@ -176,7 +176,7 @@ class GaitClient:
 
     def compare(self, v1: float, v2: float, steps: int = 3, robot: str | None = None) -> dict[str, Any]:
         """POST /v1/compare: every method side by side with the seed's improvement percentages."""
-        return self._request("POST", "/v1/compare",  # type: ignore[no-any-return]
+        return self._request("POST", "/v1/compare",
                              json={"v1": v1, "v2": v2, "steps": steps, **_robot(robot)})
 
     def validate(self, plan: TransitionPlan | dict[str, Any], steps: int = 4) -> Verdict:
@@ -192,7 +192,7 @@ class GaitClient:
         body = {"plan": _nan_to_null(plan.to_dict() if isinstance(plan, TransitionPlan) else plan), "steps": steps}
         verdict = self._request("POST", "/v1/plans/validate", json=body)
         verdict["steps"] = [{k: math.nan if v is None else v for k, v in s.items()} for s in verdict["steps"]]
-        return verdict  # type: ignore[no-any-return]
+        return verdict
 
     # transport
     def _request(self, method: str, path: str, *, answer: Any = None, **kwargs: Any) -> Any:

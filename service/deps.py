@@ -54,32 +54,32 @@ class Robots:
 
 async def get_library(request: Request) -> OrbitLibrary:
     """The orbit library served (loaded and verified at start-up, or by the last reload: service.served)."""
-    return request.app.state.served.library  # type: ignore[no-any-return]
+    return request.app.state.served.library
 
 
 async def get_settings(request: Request) -> ServiceSettings:
     """The service's settings."""
-    return request.app.state.settings  # type: ignore[no-any-return]
+    return request.app.state.settings
 
 
 async def get_engine(request: Request) -> PlanEngine:
     """The plan engine (cache and worker pools) of the library this process serves."""
-    return request.app.state.served.engine  # type: ignore[no-any-return]
+    return request.app.state.served.engine
 
 
 async def get_served(request: Request) -> ServedLibrary:
     """The served library, its engine and its readiness."""
-    return request.app.state.served  # type: ignore[no-any-return]
+    return request.app.state.served
 
 
 async def get_replays(request: Request) -> ReplayPool:
     """The pool of MuJoCo replays (POST /v1/plans/validate) of this process."""
-    return request.app.state.replays  # type: ignore[no-any-return]
+    return request.app.state.replays
 
 
 async def get_robots(request: Request) -> Robots:
     """The robots served (one library and engine each)."""
-    return request.app.state.robots  # type: ignore[no-any-return]
+    return request.app.state.robots
 
 
 LibraryDep = Annotated[OrbitLibrary, Depends(get_library)]

@@ -124,7 +124,7 @@ class ReplayPool:
         self._verdicts[key] = payload
         while len(self._verdicts) > VERDICT_CACHE:
             self._verdicts.popitem(last=False)
-        return payload  # type: ignore[no-any-return]
+        return payload
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._closed:

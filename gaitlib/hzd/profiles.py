@@ -154,7 +154,7 @@ class ProfileClosedForm:
     def ends(self, t: float, z1_plus: float, z2_plus: float) -> tuple[float, float]:
         """(z1(t), z2(t)) [m], [m/s] at one time t in [0, T], in plain floats (what root finding on the guard
         calls)."""
-        return self._z(t, z1_plus, z2_plus, math.exp)  # type: ignore[no-any-return]
+        return self._z(t, z1_plus, z2_plus, math.exp)
 
     @functools.cached_property
     def matrix(self) -> np.ndarray:

@@ -40,8 +40,8 @@ SPEED_DECIMALS = 6  # speeds are keys: rounded to a micrometre per second
 #: them, the subgroup and record field of their :func:`plan_record`). All are fixed once the pair is: u2's (29)
 #: solution and u1's ramp, on PZ_alpha(v_f) with the library's N, for every ordered pair of distinct grid speeds,
 #: and the optimal transition's plan with the library's N and envelope (a library built with ``spec.optimal``).
-STORED_PLANS = {Method.SAME_SURFACE: ("same_surface", "plan"), Method.RAMP: ("same_surface", "ramp"),
-                Method.OPTIMAL: ("optimal", "plan")}
+STORED_PLANS: dict[str, tuple[str, str]] = {Method.SAME_SURFACE: ("same_surface", "plan"),
+                                             Method.RAMP: ("same_surface", "ramp"), Method.OPTIMAL: ("optimal", "plan")}
 #: The methods whose stored plans a schema-3 library may lack because its writer predates them: ``optimal/plan``
 #: is written since optimal plans are stored whole, and the libraries written before (the shipped one among them)
 #: have an ``optimal/`` group without it. The reader opens such a library and the planner re-runs its entries'

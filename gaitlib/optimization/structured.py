@@ -386,7 +386,7 @@ class _Buffered:
         return self._res
 
 
-class _Callback(ca.Callback):  # type: ignore[misc]
+class _Callback(ca.Callback):
     """A CasADi Callback on dense vector inputs whose outputs ``evaluate(*inputs)`` fills (nonzeros, in order)."""
 
     def __init__(self, name: str, evaluate: Any, names_in: tuple[str, ...], sizes_in: tuple[int, ...],

@@ -107,7 +107,7 @@ class StepCommand:
 
     def speed(self, s: float) -> float:
         """v_d at time ``s`` since the start of the step [m/s]."""
-        return float(self.v_d(s)) if callable(self.v_d) else float(self.v_d)  # type: ignore[arg-type]
+        return float(self.v_d(s)) if callable(self.v_d) else float(self.v_d)
 
 
 def _commands(commands: Any, v_d: SpeedCommand | None, steps: int | None, epsilon: float | None,

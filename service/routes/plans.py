@@ -77,7 +77,7 @@ async def compare(body: CompareRequest, robots: RobotsDep) -> ComparePublic:
     def pct(before: float | None, after: float | None) -> float | None:
         if before is None or after is None or before == 0:
             return None
-        return plain(improvement(before, after))  # type: ignore[no-any-return]
+        return plain(improvement(before, after))
 
     return ComparePublic(v1=body.v1, v2=body.v2, steps=body.steps, methods=rows,
                          improvement_u2_percent=pct(J2["ramp"], J2["same_surface"]),
