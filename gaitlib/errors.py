@@ -42,8 +42,12 @@ class SolverFailedError(GaitlibError, RuntimeError):
 
     def __init__(self, message: str, *, status: str, result: Any = None) -> None:
         super().__init__(f"{message} (solver status: {status})")
+        self.message = message
         self.status = status
         self.result = result
+
+    def __reduce__(self) -> tuple[Any, ...]:  # keyword-only arguments: pickled (across processes) by name
+        return _rebuild, (type(self), (self.message,), {"status": self.status, "result": self.result})
 
 
 class OrbitNotFoundError(GaitlibError, ValueError):
@@ -94,6 +98,9 @@ class GaitServiceError(GaitlibError):
         self.status_code = status_code
         self.errors = errors or []
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        return _rebuild, (type(self), (self.message,), {"status_code": self.status_code, "errors": self.errors})
+
     def __str__(self) -> str:
         return f"{self.message} (HTTP {self.status_code})" if self.status_code else self.message
 
@@ -136,3 +143,8 @@ def check_array(name: str, value: Any, shape: tuple[int, ...]) -> Any:
     if not np.all(np.isfinite(a)):
         raise InvalidInputError(f"{name} must be finite, got {a.tolist()}")
     return a
+
+
+def _rebuild(cls: type[Exception], args: tuple[Any, ...], kwargs: dict[str, Any]) -> Exception:
+    """An error with keyword-only arguments, unpickled (its ``__reduce__``)."""
+    return cls(*args, **kwargs)

@@ -1,4 +1,5 @@
-"""MuJoCo replays of plans for POST /v1/plans/validate, in a bounded pool of worker processes.
+"""MuJoCo replays of plans for POST /v1/plans/validate, in a bounded pool of worker processes
+(:class:`service.pool.WorkerPool`, as the on-demand plans).
 
 The same rules as the on-demand solves of :mod:`service.engine`: at most ``max_concurrent_solves`` replays run
 at once (in as many worker processes, started when first needed); a request that finds them all busy is
@@ -11,16 +12,11 @@ from __future__ import annotations
 
 import asyncio
 import functools
-import gc
 import hashlib
 import json
 import logging
-import multiprocessing
 import threading
-import time
 from collections import OrderedDict
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from gaitlib.errors import InvalidInputError
@@ -29,6 +25,7 @@ from gaitlib.transitions.plans import TransitionPlan
 from .config import ServiceSettings
 from .engine import SHUTDOWN_GRACE, PlanFailedError, ServiceBusyError, SolveTimeoutError, WorkerUnavailableError
 from .lifetime import die_with_parent
+from .pool import PoolBusyError, PoolClosedError, RemoteError, WorkerDiedError, WorkerPool
 
 __all__ = ["ReplayPool", "VERDICT_CACHE"]
 
@@ -42,20 +39,20 @@ def _init_replay_worker(parent_main_thread: bool) -> None:
     import gaitlib.mujoco  # noqa: F401  (MuJoCo and the controller's CasADi code load once per process)
 
 
-def _replay_in_worker(plan: TransitionPlan, steps: int) -> tuple[str, Any]:
-    """``gaitlib.mujoco.validate`` as plain data: ("ok", verdict dict with its summary) or (kind, message);
-    exceptions never cross the pipe."""
+def _replay_in_worker(plan: TransitionPlan, steps: int) -> dict[str, Any]:
+    """``gaitlib.mujoco.validate`` as the verdict dict with its summary; InvalidInputError crosses the pipe as
+    itself (422), any other failure as PlanFailedError, logged here with its context (500)."""
     from gaitlib.mujoco import validate
 
     try:
         verdict = validate(plan, steps)
-    except InvalidInputError as exc:
-        return "invalid", str(exc)
+    except InvalidInputError:
+        raise
     except Exception as exc:
         log.exception("the MuJoCo replay of the %s plan %s -> %s m/s (%d steps) failed", plan.method, plan.v1,
                       plan.v2, steps)
-        return "error", f"{type(exc).__name__}: {exc}"
-    return "ok", {**verdict.to_dict(), "summary": verdict.summary()}
+        raise PlanFailedError(f"the MuJoCo replay failed inside gaitlib: {type(exc).__name__}: {exc}") from None
+    return {**verdict.to_dict(), "summary": verdict.summary()}
 
 
 class ReplayPool:
@@ -63,8 +60,7 @@ class ReplayPool:
 
     def __init__(self, settings: ServiceSettings) -> None:
         self.settings = settings
-        self._pool: ProcessPoolExecutor | None = None
-        self._free_slots = settings.max_concurrent_solves
+        self._pool: WorkerPool | None = None
         self._inflight: dict[str, asyncio.Task[dict[str, Any]]] = {}
         self._verdicts: OrderedDict[str, dict[str, Any]] = OrderedDict()
         self._closed = False
@@ -83,13 +79,17 @@ class ReplayPool:
             return self._verdicts[key]
         task = self._inflight.get(key)
         if task is None:  # a retry after a 504 joins the replay still running
-            if self._free_slots <= 0:
+            pool = self._executor()
+            try:
+                pool.reserve()
+            except PoolBusyError:
                 n, wait = self.settings.max_concurrent_solves, self.settings.retry_after
                 raise ServiceBusyError(f"all {n} replay slot{'s' if n != 1 else ''} are busy; retry after {wait} s",
-                                       wait)
-            self._free_slots -= 1
-            task = asyncio.get_running_loop().create_task(self._replay(key, plan, steps))
-            task.add_done_callback(functools.partial(self._finished, key))
+                                       wait) from None
+            except PoolClosedError:
+                raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after) from None
+            task = asyncio.get_running_loop().create_task(self._replay(key, pool, plan, steps))
+            task.add_done_callback(functools.partial(self._finished, key, pool))
             self._inflight[key] = task
         timeout = self.settings.solve_timeout
         try:
@@ -99,57 +99,40 @@ class ReplayPool:
                                     "on in the background and its verdict will be kept: repeat the same request "
                                     "in a few seconds", self.settings.retry_after) from None
 
-    def _finished(self, key: str, task: asyncio.Task[dict[str, Any]]) -> None:
-        self._free_slots += 1
+    def _finished(self, key: str, pool: WorkerPool, task: asyncio.Task[dict[str, Any]]) -> None:
+        pool.release()
         if self._inflight.get(key) is task:
             del self._inflight[key]
         if not task.cancelled():
             task.exception()  # seen, even if every requester timed out
 
-    async def _replay(self, key: str, plan: TransitionPlan, steps: int) -> dict[str, Any]:
-        pool = self._executor()
+    async def _replay(self, key: str, pool: WorkerPool, plan: TransitionPlan, steps: int) -> dict[str, Any]:
         try:
-            status, payload = await asyncio.wrap_future(pool.submit(_replay_in_worker, plan, steps))
-        except (BrokenProcessPool, RuntimeError) as exc:  # RuntimeError: submit after shutdown
-            if self._pool is pool:
-                self._pool = None
-            pool.shutdown(wait=False, cancel_futures=True)
-            log.error("the replay worker process failed: %r", exc)
-            raise WorkerUnavailableError("the replay worker process stopped while validating this plan (logged); "
+            payload: dict[str, Any] = await pool.run(_replay_in_worker, plan, steps)
+        except PoolClosedError:
+            raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after) from None
+        except (WorkerDiedError, RemoteError) as exc:
+            log.error("the replay worker process failed: %s", exc)
+            raise WorkerUnavailableError(f"the replay worker process stopped while validating this plan ({exc}); "
                                          "retry", self.settings.retry_after) from None
-        if status == "invalid":
-            raise InvalidInputError(payload)
-        if status != "ok":
-            raise PlanFailedError(f"the MuJoCo replay failed inside gaitlib: {payload}")
         self._verdicts[key] = payload
         while len(self._verdicts) > VERDICT_CACHE:
             self._verdicts.popitem(last=False)
         return payload
 
-    def _executor(self) -> ProcessPoolExecutor:
+    def _executor(self) -> WorkerPool:
         if self._closed:
             raise WorkerUnavailableError("the service is shutting down", self.settings.retry_after)
         if self._pool is None:
-            # spawned by submit() from the event loop's thread (see service.lifetime for why it matters)
+            # spawned by the pool from the event loop's thread (see service.lifetime for why it matters)
             main_thread = threading.current_thread() is threading.main_thread()
-            self._pool = ProcessPoolExecutor(max_workers=self.settings.max_concurrent_solves,
-                                             mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_init_replay_worker, initargs=(main_thread,))
+            self._pool = WorkerPool("replay", self.settings.max_concurrent_solves, _init_replay_worker,
+                                    (main_thread,), grace=SHUTDOWN_GRACE)
         return self._pool
 
     async def close(self) -> None:
         """Stop the worker processes (a running replay is abandoned after ``SHUTDOWN_GRACE`` seconds)."""
         self._closed = True
         pool, self._pool = self._pool, None
-        if pool is None:
-            return
-        processes = list((getattr(pool, "_processes", None) or {}).values())  # no public handle on them
-        pool.shutdown(wait=False, cancel_futures=True)
-        deadline = time.monotonic() + SHUTDOWN_GRACE
-        for p in processes:
-            await asyncio.to_thread(p.join, max(0.0, deadline - time.monotonic()))
-            if p.is_alive():
-                p.terminate()
-        await asyncio.to_thread(pool.shutdown, wait=True)  # then collect its semaphores (see PlanEngine.close)
-        del pool, processes
-        gc.collect()
+        if pool is not None:
+            await pool.close()
