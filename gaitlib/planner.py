@@ -120,17 +120,19 @@ class Planner:
             return dataclasses.replace(c, table=None) if self.recompute else c
         return connection(a, b, self.params, self.settings)
 
-    def _speed(self, name: str, value: Any) -> float:
-        """A requested speed inside the planner's range (to a grid key's rounding), as a key."""
+    def _speed(self, name: str, value: Any, tol: float = SPEED_MATCH) -> float:
+        """A requested speed inside the planner's range (widened by ``tol``), as a key."""
         where = " (the library's speed range)" if self.library is not None else " (the speeds the surfaces support)"
-        return round(check_speed(name, value, self.speed_range, where=where, tol=SPEED_MATCH), 6)
+        return speed_key(check_speed(name, value, self.speed_range, where=where, tol=tol))
 
     # planning
     def request(self, v1: Any, v2: Any, *, steps: Any = 3, method: Any = "same_surface", v_f: Any = None,
                 chain: Any = "equal", envelope: Any = None, max_steps: int = MAX_STEPS,
-                steps_where: str = "") -> PlanRequest:
+                steps_where: str = "", speed_tol: float = SPEED_MATCH) -> PlanRequest:
         """The request parsed once into a value: speeds inside the planner's range as grid keys, the step count in
-        [1, ``max_steps``] (``steps_where`` says where a lower cap comes from), method and chain as their enums,
+        [1, ``max_steps``] (``steps_where`` says where a lower cap comes from; speeds may lie ``speed_tol`` outside
+        the range, e.g. 0.1 + 0.2 for 0.3; the service, whose schema publishes the bounds, takes 0), method and
+        chain as their enums,
         v_f (default: the library's, or 0.30) and the envelope resolved (:meth:`request_envelope`). The chain is
         kept only where it matters (connecting, best), so requests of the same plan are equal values.
 
@@ -139,7 +141,7 @@ class Planner:
         """
         m = check_choice("method", method, Method)
         c = check_choice("chain", chain, Chain)
-        a, b = self._speed("v1", v1), self._speed("v2", v2)
+        a, b = self._speed("v1", v1, speed_tol), self._speed("v2", v2, speed_tol)
         env = self.request_envelope(m, envelope, a, b)
         default_vf = self.library.spec.v_f if self.library is not None else V_F
         return PlanRequest(v1=a, v2=b, steps=check_steps(steps, max_steps, where=steps_where), method=m,

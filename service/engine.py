@@ -239,7 +239,8 @@ class PlanEngine:
             InvalidInputError: a field out of range (422), naming it, the range and the value given.
         """
         return self.planner.request(v1, v2, steps=steps, method=method, chain=chain, envelope=envelope,
-                                    max_steps=self.settings.max_steps, steps_where=" (the service's max_steps)")
+                                    max_steps=self.settings.max_steps, steps_where=" (the service's max_steps)",
+                                    speed_tol=0.0)
 
     async def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface",
                    chain: str = "equal", envelope: list[float] | tuple[float, float] | None = None) -> CachedPlan:
