@@ -36,6 +36,7 @@ __all__ = [
     "ProfilePublic",
     "PlanStepPublic",
     "PlanPublic",
+    "PLAN_SCHEMA_VERSION",
     "MethodComparisonPublic",
     "ComparePublic",
     "ValidateRequest",
@@ -217,8 +218,8 @@ class StoredVerdictPublic(VerdictFiguresPublic):
     ``gaitlib.library.validation.StoredVerdict``)."""
 
     method: str = Field(description="ramp, same_surface, connecting, optimal, or gait (the orbit itself, v1 == v2)")
-    v1: float
-    v2: float
+    v1: float = Field(description="[m/s]")
+    v2: float = Field(description="[m/s]")
     plan_sha256: str = Field(description="SHA-256 of the plan replayed: its robot and each step's role, surface, "
                              "v_d profile and epsilon (the replay's inputs, as the library stores them)")
     error: str = Field(description="the error the replay raised (empty if it did not)")
@@ -388,65 +389,84 @@ class SurfacePublic(BaseModel):
     """A surface PZ: alpha (or beta) with the step's z1+ and z1-."""
 
     alpha: Alpha
-    z1_plus: float = Field(description="[m]")
-    z1_minus: float = Field(description="[m]")
+    z1_plus: float = Field(description="z1 (10), the hip's horizontal position relative to the stance foot, at the "
+                                       "start of the step: the phase (16) is 0 there [m]")
+    z1_minus: float = Field(description="z1 (10) at the end of the step: the phase (16) is 1 there, and the swing "
+                                        "foot touches down [m]")
 
 
 class ProfilePublic(BaseModel):
     """v_d on one step: a Bezier polynomial in normalised step time s = t / duration, s in [0, 1]."""
 
-    kind: Literal["bezier_in_normalised_step_time"]
-    coefficients: list[float] = Field(description="Bezier coefficients of v_d [m/s]")
-    duration: Num = Field(description="the profile's duration [s]; v_d is held after it")
+    kind: Literal["bezier_in_normalised_step_time"] = Field(
+        description="v_d(t) = sum_k c_k C(K, k) s^k (1 - s)^(K - k), s = min(t / duration, 1), t the time since the "
+                    "step's impact [s]")
+    coefficients: list[float] = Field(description="the K + 1 Bezier coefficients c_k of v_d [m/s]")
+    duration: Num = Field(description="the profile's duration [s]; v_d is held at its last coefficient after it")
 
 
 class PlanStepPublic(BaseModel):
     """One step of a plan: the controller's parameters and the reduced model's predictions."""
 
-    role: Literal["initial_orbit", "transition", "final_orbit"]
-    surface: SurfacePublic
-    profile: ProfilePublic
+    role: Literal["initial_orbit", "transition", "final_orbit"] = Field(
+        description="the step's place in the plan: one step of the initial orbit, the N transition steps, one step "
+                    "of the final orbit (repeated after the plan)")
+    surface: SurfacePublic = Field(description="the step's surface: the outputs (14) follow alpha in the phase (16)")
+    profile: ProfilePublic = Field(description="the speed command v_d of (11) on this step")
     epsilon: float = Field(description="gain of (17) [1/s]")
     z2_plus: Num = Field(description="predicted hip velocity after the impact entering the step [m/s]")
     z2_minus: Num = Field(description="predicted hip velocity before the impact ending the step [m/s]")
     duration: Num = Field(description="predicted step duration [s]")
     step_length: float = Field(description="[m]")
-    effort: Num = Field(description="predicted integral of u^T u over the step")
+    effort: Num = Field(description="predicted integral of u^T u over the step [N^2 m^2 s]")
+
+
+#: The version of the served plan's layout (docs/plan.schema.json): the minor number grows when a field is added,
+#: the major one when a field is removed or changes its meaning or units.
+PLAN_SCHEMA_VERSION = "1.0"
 
 
 class PlanPublic(BaseModel):
     """A transition plan. The keys of ``gaitlib.transitions.plans.TransitionPlan.to_dict()`` plus ``ok``, ``J2_parts``,
     ``requested_method``, ``n_transition_steps`` and ``source``: ``TransitionPlan.from_dict`` reads it back."""
 
-    v1: float
-    v2: float
+    schema_version: Literal["1.0"] = Field(
+        default=PLAN_SCHEMA_VERSION, description="the version of this layout (docs/plan.schema.json): the minor "
+                                                 "number grows when a field is added, the major one when a field "
+                                                 "is removed or changes its meaning or units")
+    v1: float = Field(description="initial speed, of the initial orbit O(v1) [m/s]")
+    v2: float = Field(description="final speed, of the final orbit O(v2) [m/s]")
     method: str = Field(description="the method used (for method=best: the one chosen)")
-    requested_method: Method
+    requested_method: Method = Field(description="the method the request asked for")
     chain: str = Field(description="connecting plans: the chain used (equal or best); empty otherwise")
     v_f: float | None = Field(description="the speed whose surface carries ramp / same-surface plans [m/s]")
     envelope: Annotated[list[float], Field(min_length=2, max_length=2)] | None = Field(
         default=None, description="optimal plans: the speed envelope [lo, hi] [m/s] the plan kept to (the "
                                   "request's, or the library's speed range by default); null for other methods")
-    J2: Num = Field(description="the predicted index (31)")
-    J2_parts: list[Num] = Field(description="each step's share of J2: effort_k / (m g d_total); they sum to J2")
+    J2: Num = Field(description="the predicted index (31), the effort over m g d_total [-]")
+    J2_parts: list[Num] = Field(description="each step's share of J2: effort_k / (m g d_total); they sum to J2 [-]")
     ok: bool = Field(description="every solve converged and every constraint holds on the fine grid")
-    violations: dict[str, Num] = Field(description="constraints violated on the fine grid, by step")
-    warnings: list[str]
+    violations: dict[str, Num] = Field(description="constraints violated on the fine grid, by step (amount in the "
+                                                   "constraint's own unit)")
+    warnings: list[str] = Field(description="anything the user should know about the plan")
     status: dict[str, str] = Field(description="solver status of every solve behind the plan")
     final_orbit_residual: Num = Field(description="|z2+ after the last transition impact - z2+ of O(v2)| [m/s]")
-    intermediate_speeds: list[float]
-    n_transition_steps: int
+    intermediate_speeds: list[float] = Field(description="the orbits a connecting plan passes through [m/s]")
+    n_transition_steps: int = Field(description="N, the transition steps between the two orbit steps")
     distance: Num = Field(description="d_total of (31) [m]")
     duration: Num = Field(description="predicted duration of all the steps [s]")
-    params: dict[str, Any] = Field(description="robot parameters")
+    params: dict[str, Any] = Field(description="the robot's parameters (gaitlib.BipedParams.to_dict(), SI units: "
+                                               "lengths [m], masses [kg], inertias [kg m^2], g [m/s^2], damping "
+                                               "[N m s/rad], torque limits [N m], joint ranges [rad])")
     steps: list[PlanStepPublic] = Field(description="initial orbit step, the N transition steps, final orbit step")
     source: Literal["library", "on_demand"] = Field(description="composed from the library, or solved on demand")
     stored_verdict: StoredVerdictPublic | None = Field(
         default=None, description="the MuJoCo verdict the library stores for exactly this plan (null: none stored; "
                                   "POST /v1/plans/validate replays any plan)")
 
-    model_config = ConfigDict(json_schema_extra={"examples": [{
-        "v1": 0.28, "v2": 0.3, "method": "same_surface", "requested_method": "same_surface", "chain": "",
+    # every field is always sent (null where it has none): the schema lists them all as required
+    model_config = ConfigDict(json_schema_serialization_defaults_required=True, json_schema_extra={"examples": [{
+        "schema_version": PLAN_SCHEMA_VERSION, "v1": 0.28, "v2": 0.3, "method": "same_surface", "requested_method": "same_surface", "chain": "",
         "v_f": 0.3, "envelope": None, "J2": 1.1548, "J2_parts": [0.2, 0.25, 0.25, 0.25, 0.2048], "ok": True,
         "violations": {},
         "warnings": [], "status": {"same_surface_29": "Solve_Succeeded"}, "final_orbit_residual": 1e-12,
@@ -459,6 +479,10 @@ class PlanPublic(BaseModel):
                    "epsilon": 8.0, "z2_plus": 0.22, "z2_minus": 0.28, "duration": 0.74, "step_length": 0.2,
                    "effort": 26.7}],
         "source": "library"}]})
+
+
+if PlanPublic.model_fields["schema_version"].annotation.__args__ != (PLAN_SCHEMA_VERSION,):  # type: ignore[union-attr]
+    raise ImportError(f"PlanPublic.schema_version must be Literal[{PLAN_SCHEMA_VERSION!r}]")
 
 
 class MethodComparisonPublic(BaseModel):

@@ -9,6 +9,8 @@ racing a real solve against the clock.
 
 from __future__ import annotations
 
+import functools
+import json
 import os
 import signal
 import socket
@@ -22,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+import jsonschema
 
 from gaitlib.library.format import LibrarySpec
 
@@ -30,6 +33,7 @@ MAX_JUMP = 0.01  # [m/s]
 START_TIMEOUT = 600.0  # [s] hang guard: import, library load and worker spawn (about 2 s on an idle machine)
 HTTP_TIMEOUT = 600.0  # [s] hang guard of every HTTP call of the tests
 NO_LIMIT = 3600.0  # [s] a solve_timeout no solve reaches: tests about answers, not about 504s
+PLAN_SCHEMA = Path(__file__).resolve().parents[2] / "docs" / "plan.schema.json"  # the published schema of a plan
 PORT_ATTEMPTS = 5  # starts of a service whose free port another process took before it listened
 
 
@@ -51,6 +55,19 @@ def build_records(spec: LibrarySpec) -> tuple[list[dict[str, Any]], list[dict[st
     conns = [solve_connection_entry(spec, by_speed[a], by_speed[b]) for a, b in spec.connection_pairs()]
     same = [solve_same_surface_entry(spec, by_speed[spec.v_f], a, b) for a, b in spec.same_surface_pairs()]
     return gaits, conns, same
+
+
+@functools.cache
+def plan_validator() -> jsonschema.Draft202012Validator:
+    """A validator of the published plan schema (docs/plan.schema.json), itself checked as JSON Schema 2020-12."""
+    schema = json.loads(PLAN_SCHEMA.read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    return jsonschema.Draft202012Validator(schema, format_checker=jsonschema.FormatChecker())
+
+
+def assert_valid_plan(body: dict[str, Any]) -> None:
+    """A served plan validates against the published schema (raises jsonschema.ValidationError if not)."""
+    plan_validator().validate(body)
 
 
 def free_port() -> int:

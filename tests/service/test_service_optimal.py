@@ -12,7 +12,7 @@ from pathlib import Path
 import httpx
 import pytest
 from _plans import assert_same_plan
-from _service_support import HTTP_TIMEOUT, NO_LIMIT, paused, run_server
+from _service_support import HTTP_TIMEOUT, NO_LIMIT, assert_valid_plan, paused, run_server
 
 from gaitlib.client import GaitClient
 from gaitlib.library.reader import OrbitLibrary
@@ -38,6 +38,7 @@ def test_service_answers_optimal_and_best_from_the_stored_plans(optimal_library_
                 r = client.post("/v1/plans", json={"v1": v1, "v2": v2, "steps": n, "method": method})
                 assert r.status_code == 200, r.text
                 body = r.json()
+                assert_valid_plan(body)
                 assert (body["source"], body["requested_method"]) == ("library", method)
                 assert body["envelope"] == (list(lib.spec.envelope) if body["method"] == "optimal" else None)
                 assert_same_plan(TransitionPlan.from_dict(body), want, (method, v1, v2))
@@ -77,7 +78,9 @@ def test_optimal_in_the_library_envelope_is_read_and_in_another_is_solved_on_dem
         assert math.isclose(got.J2, want.J2, rel_tol=ON_DEMAND_TOL), (got.J2, want.J2)
         assert got.intermediate_speeds == pytest.approx(want.intermediate_speeds, abs=ON_DEMAND_TOL)
         assert [s["optimal_steps"] for s in client.ready()["solvers"]] == [[n]]  # solved in a solver process
-        assert client.plan_json(v1, v2, steps=n, method="optimal", envelope=WIDE)["source"] == "on_demand"
+        on_demand = client.plan_json(v1, v2, steps=n, method="optimal", envelope=WIDE)
+        assert on_demand["source"] == "on_demand"
+        assert_valid_plan(on_demand)
 
 
 @pytest.mark.slow
