@@ -16,6 +16,8 @@ import numpy as np
 
 from gaitlib import BipedParams, InvalidInputError, Surface, TransitionPlan, reset_map, symbolic_model
 
+from .control.controller import control_steps
+
 __all__ = ["StepPrediction", "predictions_of"]
 
 
@@ -43,12 +45,6 @@ class StepPrediction:
     effort: float
 
 
-def _constant(v: float) -> Callable[[float], float]:
-    def v_d(_s: float) -> float:
-        return v
-    return v_d
-
-
 def _check_steps(steps: Any, minimum: int = 1) -> int:
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < minimum:
         raise InvalidInputError(f"steps must be an integer >= {minimum}, got {steps!r}")
@@ -62,40 +58,32 @@ def predictions_of(plan_or_gait: Any, steps: int = 20) -> tuple[list[StepPredict
     A gait (:class:`~gaitlib.gait.Gait`: a ``GaitSolution`` or a ``StoredGait``) walks its orbit O(v, alpha)
     ``steps`` times from the orbit's post-impact state. A :class:`~gaitlib.TransitionPlan` runs its N + 2
     steps from the initial orbit's post-impact state, then repeats its final-orbit step up to ``steps``
-    (``steps`` below N + 2 is an error).
+    (``steps`` below N + 2 is an error). The commands (surface, epsilon, v_d) are the ones the runtime controller
+    runs (:func:`gaitlib.control.control_steps`).
 
     Raises:
         InvalidInputError: not a gait or a plan, a gait without an orbit, or a bad ``steps``.
     """
+    commands, hold, params = control_steps(plan_or_gait)
     if isinstance(plan_or_gait, TransitionPlan):
         plan = plan_or_gait
         n = _check_steps(steps, len(plan.steps))
-        preds = [StepPrediction(role=s.role, surface=s.surface, v_d=s.profile, epsilon=s.epsilon,
-                                z2_plus=s.z2_plus, z2_minus=s.z2_minus, duration=s.duration, effort=s.effort)
-                 for s in plan.steps]
-        last = plan.steps[-1]
-        final = dataclasses.replace(preds[-1], v_d=_constant(last.profile.v_end))
+        preds = [StepPrediction(role=c.role, surface=c.surface, v_d=c.v_d, epsilon=c.epsilon, z2_plus=s.z2_plus,
+                                z2_minus=s.z2_minus, duration=s.duration, effort=s.effort)
+                 for c, s in zip(commands, plan.steps, strict=True)]
+        final = dataclasses.replace(preds[-1], v_d=hold.v_d)
         preds += [final] * (n - len(preds))
         first = plan.steps[0]
-        r = reset_map(symbolic_model(plan.params), first.surface)
+        r = reset_map(symbolic_model(params), first.surface)
         q0 = np.asarray(r.q_plus, dtype=float)
         dq0 = np.asarray(r.dq_plus_per_z2, dtype=float) * (first.z2_plus / r.delta)
-        return preds, plan.params, q0, dq0
-    if all(hasattr(plan_or_gait, a) for a in ("surface", "speed", "params", "epsilon", "orbit")):
-        gait = plan_or_gait
-        n = _check_steps(steps)
-        orbit = gait.orbit
-        if orbit is None:
-            raise InvalidInputError(f"the gait at {gait.speed} m/s has no periodic orbit to replay "
-                                    f"(status {getattr(gait, 'status', '?')!r})")
-        pred = StepPrediction(role="gait", surface=orbit.surface, v_d=_constant(float(orbit.speed)),
-                              epsilon=float(orbit.epsilon), z2_plus=float(orbit.z2_plus),
-                              z2_minus=float(orbit.z2_minus), duration=float(orbit.period),
-                              effort=float(orbit.effort))
-        q0 = np.asarray(orbit.reset.q_plus, dtype=float)
-        dq0 = np.asarray(orbit.reset.dq_plus_per_z2, dtype=float) * float(orbit.z2_minus)
-        return [pred] * n, gait.params, q0, dq0
-    raise InvalidInputError("expected a TransitionPlan or a gait (GaitSolution, StoredGait), got "
-                            f"{type(plan_or_gait).__name__}")
-
-
+        return preds, params, q0, dq0
+    gait = plan_or_gait
+    n = _check_steps(steps)
+    orbit = gait.orbit
+    pred = StepPrediction(role=hold.role, surface=hold.surface, v_d=hold.v_d, epsilon=hold.epsilon,
+                          z2_plus=float(orbit.z2_plus), z2_minus=float(orbit.z2_minus), duration=float(orbit.period),
+                          effort=float(orbit.effort))
+    q0 = np.asarray(orbit.reset.q_plus, dtype=float)
+    dq0 = np.asarray(orbit.reset.dq_plus_per_z2, dtype=float) * float(orbit.z2_minus)
+    return [pred] * n, params, q0, dq0

@@ -8,7 +8,8 @@ the measured state is mapped to gaitlib's pinned coordinates of the current stan
 folded into the ankle, as in :mod:`gaitlib.mujoco.replay`), the controller (17) of the step's surface and v_d gives
 the joint torques, and they drive the file's motors through their gears, clipped to their control ranges as the
 robot's motors are: a clipped torque is recorded (``torque_limited``). The stance leg swaps when the swing foot's
-geoms touch the floor past the phase :data:`~gaitlib.mujoco.replay.GUARD_PHASE`.
+geoms touch the floor past the phase :data:`~gaitlib.control.GUARD_PHASE` (the runtime controller of the plan,
+:class:`gaitlib.control.PlanController`, runs the steps and switches them).
 """
 
 from __future__ import annotations
@@ -23,12 +24,13 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from ..control.controller import PlanController
 from ..errors import InvalidInputError
 from ..robots.check import mjcf_map
 from ..robots.links import LegMap
 from ..robots.mjcf import from_mjcf_model, load_mjcf
 from ..runs import predictions_of
-from .replay import ReplayOptions, _Control, _StepLog, fall_reason, step_verdicts
+from .replay import ReplayOptions, _StepLog, fall_reason, step_verdicts
 from .verdict import Verdict, VerdictTolerances
 
 __all__ = ["OwnReplay", "replay_mjcf", "validate_mjcf"]
@@ -129,8 +131,8 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
     wall0 = time.perf_counter()
     d = mujoco.MjData(model)
     L = _Legs(model, params, legs)
-    ctrl = _Control(params)
     h = model.opt.timestep
+    ctrl = PlanController(plan_or_gait, dt=h)
     # the initial state: stance = leg 0, its sole flat at the origin, start_depth inside the floor
     qf = np.concatenate([[0.0, -opts.start_depth, 0.0], q0])
     d.qpos[:] = np.array(L.maps[0].qpos(qf)).ravel()
@@ -171,8 +173,7 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
             M += r[2] * f[0] - r[0] * f[2]  # moment about +y: z Fx - x Fz
         return Fx, Fy, -M, float(mid[0])  # about -y: counter-clockwise in gaitlib's plane
 
-    for k, pred in enumerate(preds):
-        ctrl.set_step(pred)
+    for k, pred in enumerate(preds):  # the controller runs step k (it switched at the last touch-down)
         lg = _StepLog(t_start=t, z2_plus=pred.z2_plus if k == 0 else math.nan)
         logs.append(lg)
         window_done = k == 0
@@ -182,13 +183,8 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
                 reason = f"step {k}: no touch-down within max_step_time = {opts.max_step_time:g} s"
                 break
             q, dq, pitch_abs, _ = L.pinned(d.qpos, d.qvel, stance)
-            ctrl.q[:], ctrl.dq[:] = q, dq
-            v_d = float(pred.v_d(s))
-            ctrl.v_d[0] = v_d
-            ctrl()
-            tau = float(ctrl.tau[0])
-            z2 = float(ctrl.y1[0]) + v_d
-            u = ctrl.u
+            u = ctrl.evaluate(q, dq)
+            v_d, tau, z2 = ctrl.v_d, ctrl.tau, ctrl.z2
             if not (math.isfinite(float(u @ u)) and math.isfinite(z2)):
                 reason = f"step {k}: non-finite control at t = {s:.4g} s into the step"
                 break
@@ -214,7 +210,9 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
                 lg.sole_x0 = mid_x
             if not swing_contact:
                 lg.stance_sample(Fx, Fy, Mz, mid_x, window_done, min_normal, half)
-            if lg.touched_down(swing_contact, tau):
+            lg.swing_contact(swing_contact, ctrl.lifted, tau)
+            if ctrl.touchdown(swing_contact):
+                lg.touchdown_phase = tau
                 break
             why = fall_reason(k, float(d.xanchor[hip_joint][2]), fall_height, pitch, opts.fall_pitch)
             if why is not None:

@@ -1,8 +1,9 @@
 """Closed-loop replay of a gait or a transition plan in MuJoCo, with the controller (17)-(18) in the loop.
 
-Every control period the controller (17) of the step's surface and speed command v_d is evaluated on the
-*measured* MuJoCo state (``gaitlib.controller_functions(...).control``, the same Function the model's own
-closed loop integrates, :mod:`gaitlib.simulation`), and its torques drive the five motors. MuJoCo knows
+Every control period the runtime controller of the plan (:class:`gaitlib.control.PlanController`: (17) of the
+step's surface and speed command v_d, the same Function the model's own closed loop integrates,
+:mod:`gaitlib.simulation`) is evaluated on the *measured* MuJoCo state, and its torques drive the five motors; the
+controller switches steps when the replay reports the swing foot's contact. MuJoCo knows
 nothing of PHZD: the stance foot is a box held by friction and a stiff contact, the impact is MuJoCo's
 contact resolution, and the step switches when the swing foot really touches the floor.
 
@@ -31,8 +32,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from gaitlib import BipedParams, InvalidInputError, controller_functions, symbolic_model
+from gaitlib import InvalidInputError
 
+from ..control.controller import GUARD_PHASE, PlanController
 from ..runs import StepPrediction, predictions_of
 from .mjcf import SITE_NAMES, MjcfOptions, build_model, reroot
 from .verdict import StepVerdict, Verdict, VerdictTolerances
@@ -49,8 +51,6 @@ log = logging.getLogger(__name__)
 #: within 0.93 of the half sole from 20 ms on. 20 ms covers the transient with margin and keeps the
 #: back-extrapolated post-impact speed closest to the prediction (it drifts up with a longer window).
 IMPACT_WINDOW = 0.02
-#: A touch-down is a swing-foot contact once the phase (16) is past this (as the model's guard (8)).
-GUARD_PHASE = 0.5
 #: Swing-foot contacts at phases in (EARLY_CONTACT_FROM, GUARD_PHASE] are early swing contacts (scuffing);
 #: before it the trailing foot is still lifting off.
 EARLY_CONTACT_FROM = 0.05
@@ -94,29 +94,6 @@ class ReplayOptions:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
                 raise InvalidInputError(f"ReplayOptions.{name} must be a finite number >= 0, got {value!r}")
-
-
-class _Control:
-    """``control`` of (17) evaluated in place through CasADi's buffer interface (not thread-safe)."""
-
-    def __init__(self, params: BipedParams) -> None:
-        fn = controller_functions(symbolic_model(params)).control
-        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-        self.q, self.dq, self.alpha, self.z1p, self.z1m, self.v_d, self.eps = self.args
-        self.u, self.y1, _y2, _dy2, self.tau, _A = self.res
-        self._buf, self._eval = fn.buffer()
-        for i, a in enumerate(self.args):
-            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
-        for i, r in enumerate(self.res):
-            self._buf.set_res(i, memoryview(r))  # type: ignore[call-arg, arg-type]
-
-    def set_step(self, pred: StepPrediction) -> None:
-        self.alpha[:] = pred.surface.alpha.ravel(order="F")  # column-major, as CasADi stores 4 x 7
-        self.z1p[0], self.z1m[0], self.eps[0] = pred.surface.z1_plus, pred.surface.z1_minus, pred.epsilon
-
-    def __call__(self) -> None:
-        self._eval()
 
 
 @dataclass(frozen=True)
@@ -194,7 +171,6 @@ class _StepLog:
     slip: float = 0.0
     sole_x0: float = math.nan
     early_contact: bool = False
-    lifted: bool = False
     max_friction_ratio: float = 0.0
     max_zmp_ratio: float = 0.0
     landing_zmp_ratio: float = 0.0  # inside the impact window: reported, not judged
@@ -213,16 +189,12 @@ class _StepLog:
         elif Fy > min_normal:
             self.landing_zmp_ratio = max(self.landing_zmp_ratio, abs(Mz) / (half * Fy))
 
-    def touched_down(self, swing_contact: bool, tau: float) -> bool:
-        """Whether the swing foot's contact at phase ``tau`` (16) ends the step; records lift-off and scuffing."""
-        if not swing_contact:
-            self.lifted = True
-        elif self.lifted and tau > GUARD_PHASE:
-            self.touchdown_phase = tau
-            return True
-        elif self.lifted and tau > EARLY_CONTACT_FROM:
+    def swing_contact(self, contact: bool, lifted: bool, tau: float) -> None:
+        """A swing-foot contact after lift-off (``lifted``) at a phase ``tau`` (16) in (EARLY_CONTACT_FROM,
+        GUARD_PHASE] is an early swing contact (scuffing); past GUARD_PHASE the controller takes it as the
+        touch-down (:meth:`gaitlib.control.PlanController.touchdown`)."""
+        if contact and lifted and EARLY_CONTACT_FROM < tau <= GUARD_PHASE:
             self.early_contact = True
-        return False
 
 
 def fall_reason(k: int, hip_z: float, fall_height: float, pitch: float, fall_pitch: float) -> str | None:
@@ -268,11 +240,12 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
     # is off the floor, the stance foot's contact wrench lambda = (Fx, Fy, moment) of (D1)-(D2).
     lam = d.qfrc_constraint[:3]
     half = 0.5 * params.foot_length
-    ctrl = _Control(params)
     h = m.opt.timestep * opts.control_period
+    ctrl = PlanController(plan_or_gait, dt=h)
     fall_height = opts.fall_hip_height * params.leg_length
     min_normal = tol.min_normal_force_fraction * params.total_mass * params.g
-    qpos, qvel, u = d.qpos, d.qvel, ctrl.u
+    qpos, qvel = d.qpos, d.qvel
+    q, dq = np.zeros(params.nq), np.zeros(params.nq)
 
     qpos[:] = np.concatenate([[0.0, -opts.start_depth, 0.0], q0])
     qvel[:] = np.concatenate([[0.0, 0.0, 0.0], dq0])
@@ -281,8 +254,7 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
     logs: list[_StepLog] = []
     fell, reason = False, ""
     t = 0.0
-    for k, pred in enumerate(preds):
-        ctrl.set_step(pred)
+    for k, pred in enumerate(preds):  # the controller runs step k (it switched at the last touch-down)
         lg = _StepLog(t_start=t, z2_plus=pred.z2_plus if k == 0 else math.nan, sole_x0=float(qpos[0]))
         logs.append(lg)
         window_done = k == 0  # step 0 starts on the predicted post-impact state
@@ -292,15 +264,12 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
                 reason = f"step {k}: no touch-down within max_step_time = {opts.max_step_time:g} s"
                 break
             # (17) on the measured state, the stance-foot pitch folded into the ankle (absolute shin angle)
-            ctrl.q[:] = qpos[3:]
-            ctrl.dq[:] = qvel[3:]
-            ctrl.q[0] += qpos[2]
-            ctrl.dq[0] += qvel[2]
-            v_d = float(pred.v_d(s))
-            ctrl.v_d[0] = v_d
-            ctrl()
-            tau = float(ctrl.tau[0])
-            z2 = float(ctrl.y1[0]) + v_d
+            q[:] = qpos[3:]
+            dq[:] = qvel[3:]
+            q[0] += qpos[2]
+            dq[0] += qvel[2]
+            u = ctrl.evaluate(q, dq)
+            v_d, tau, z2 = ctrl.v_d, ctrl.tau, ctrl.z2
             effort_rate = float(u @ u)
             if not (math.isfinite(effort_rate) and math.isfinite(z2)):
                 reason = f"step {k}: non-finite control at t = {s:.4g} s into the step (singular decoupling)"
@@ -324,7 +293,9 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
             if not swing_contact:
                 lg.stance_sample(float(lam[0]), float(lam[1]), float(lam[2]), float(qpos[0]), window_done,
                                  min_normal, half)
-            if lg.touched_down(swing_contact, tau):
+            lg.swing_contact(swing_contact, ctrl.lifted, tau)
+            if ctrl.touchdown(swing_contact):
+                lg.touchdown_phase = tau
                 break
             why = fall_reason(k, float(hip_z[0]), fall_height, pitch, opts.fall_pitch)
             if why is not None:

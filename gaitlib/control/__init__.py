@@ -1,0 +1,16 @@
+"""From plan to robot: the runtime PHZD controller of a plan (:class:`PlanController`) and its export as C99
+(:mod:`gaitlib.control.export`, ``gaitlib export controller``)."""
+
+from .controller import (
+    FLOOR_TOLERANCE,
+    GUARD_PHASE,
+    ControllerState,
+    ControlStep,
+    PlanController,
+    control_steps,
+    plan_of,
+    robot_of,
+)
+
+__all__ = ["FLOOR_TOLERANCE", "GUARD_PHASE", "ControlStep", "ControllerState", "PlanController", "control_steps",
+           "plan_of", "robot_of"]
