@@ -5,12 +5,14 @@ from .controller import (
     FLOOR_TOLERANCE,
     GUARD_PHASE,
     ControllerState,
+    ControllerFactory,
     ControlStep,
     PlanController,
+    RuntimeController,
     control_steps,
     plan_of,
     robot_of,
 )
 
-__all__ = ["FLOOR_TOLERANCE", "GUARD_PHASE", "ControlStep", "ControllerState", "PlanController", "control_steps",
-           "plan_of", "robot_of"]
+__all__ = ["FLOOR_TOLERANCE", "GUARD_PHASE", "ControlStep", "ControllerFactory", "ControllerState", "PlanController",
+           "RuntimeController", "control_steps", "plan_of", "robot_of"]

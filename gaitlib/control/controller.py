@@ -22,11 +22,11 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from ..dynamics.impact import relabel_matrix
+from ..dynamics.impact import impact_function
 from ..dynamics.model import symbolic_model
 from ..errors import InvalidInputError
 from ..hzd.controller import controller_functions
@@ -35,8 +35,8 @@ from ..parameters import BipedParams
 from ..robots.check import load_robot
 from ..transitions.plans import TransitionPlan
 
-__all__ = ["GUARD_PHASE", "FLOOR_TOLERANCE", "ControlStep", "ControllerState", "PlanController", "control_steps",
-           "plan_of", "robot_of"]
+__all__ = ["GUARD_PHASE", "FLOOR_TOLERANCE", "ControlStep", "ControllerState", "PlanController", "RuntimeController",
+           "ControllerFactory", "control_steps", "plan_of", "robot_of"]
 
 #: A swing-foot contact ends the step once the phase (16) is past this (as the model's guard (8)); before it the
 #: trailing foot is still lifting off or the swing foot scuffs.
@@ -151,6 +151,31 @@ class ControllerState:
     lifted: bool
 
 
+class RuntimeController(Protocol):
+    """What the MuJoCo replays drive a robot with: :class:`PlanController`, or the exported C controller through
+    ctypes (:class:`gaitlib.control.compiled.CompiledController`)."""
+
+    def evaluate(self, q: Any, dq: Any) -> np.ndarray: ...
+
+    def touchdown(self, contact: bool) -> bool: ...
+
+    @property
+    def v_d(self) -> float: ...
+
+    @property
+    def tau(self) -> float: ...
+
+    @property
+    def z2(self) -> float: ...
+
+    @property
+    def lifted(self) -> bool: ...
+
+
+#: Builds the runtime controller of a plan or a gait for a control period dt [s] (default: :class:`PlanController`).
+ControllerFactory = Callable[[Any, float], RuntimeController]
+
+
 class PlanController:
     """Runs a plan or a gait on a robot: ``torques(q, dq, contact=None) -> u`` every control period ``dt``.
 
@@ -184,7 +209,7 @@ class PlanController:
         self.floor_tolerance = float(floor_tolerance)
         model = symbolic_model(params)
         self._swing_foot = model.swing_foot
-        self._R = relabel_matrix(params.nq)
+        self._impact = impact_function(model)
         fn = controller_functions(model).control
         self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self._res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
@@ -265,11 +290,12 @@ class PlanController:
         qf = np.concatenate([np.zeros(3), np.asarray(q, dtype=float).ravel()])
         return float(np.asarray(self._swing_foot(qf)).ravel()[1]) <= self.floor_tolerance
 
-    def relabel(self, q: Any, dq: Any) -> tuple[np.ndarray, np.ndarray]:
-        """(q, dq) of the old stance leg in the new one's coordinates: R q, R dq of (3), (5) (the legs swap; the
-        impact (4) itself is the robot's, which the next measurement carries)."""
-        R = self._R
-        return R @ np.asarray(q, dtype=float), R @ np.asarray(dq, dtype=float)
+    def reset(self, q: Any, dq: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The state at touch-down, in the old stance leg's coordinates, taken to the new one's by the model's
+        impact map (3)-(5): q+ = R q, dq+ = R (dq projected by the plastic impact (4)). The projection keeps what an
+        impact already did: a velocity measured while the robot's own impact is under way passes through it."""
+        q_plus, dq_plus = self._impact(np.asarray(q, dtype=float), np.asarray(dq, dtype=float))[:2]
+        return np.asarray(q_plus, dtype=float).ravel(), np.asarray(dq_plus, dtype=float).ravel()
 
     def torques(self, q: Any, dq: Any, contact: bool | None = None) -> np.ndarray:
         """The joint torques u of (17) [N m] on the measured state, switching steps at touch-down.
@@ -280,19 +306,19 @@ class PlanController:
             contact: the swing foot's contact from the robot's sensors, measured now; None: no sensor, the step
                 ends at the guard (8) on the state.
 
-        At a touch-down the step switches, (q, dq) are relabelled into the new stance leg's coordinates
-        (:meth:`relabel`) and the new step's torques are returned; from then on the state must be given in
-        them. Returns a new array of length nq.
+        At a touch-down the step switches, (q, dq) are taken to the new stance leg's coordinates by the impact map
+        (:meth:`reset`) and the new step's torques on them are returned; from the next call on the state must be
+        given in the new stance leg's coordinates. Returns a new array of length nq.
         """
         if contact is not None:
             if self.touchdown(contact):
-                q, dq = self.relabel(q, dq)
+                q, dq = self.reset(q, dq)
             u = self._evaluate(q, dq)
         else:
             u = self._evaluate(q, dq)
             if self.at_guard(q):
                 self._next_step()
-                q, dq = self.relabel(q, dq)
+                q, dq = self.reset(q, dq)
                 u = self._evaluate(q, dq)
         self._t += self.dt
         return u.copy()

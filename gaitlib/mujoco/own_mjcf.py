@@ -24,7 +24,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from ..control.controller import PlanController
+from ..control.controller import ControllerFactory, PlanController
 from ..errors import InvalidInputError
 from ..robots.check import mjcf_map
 from ..robots.links import LegMap
@@ -112,8 +112,10 @@ class _Legs:
 
 
 def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options: ReplayOptions | None = None,
-                tolerances: VerdictTolerances | None = None, timestep: float | None = None) -> OwnReplay:
-    """Walk a gait or a plan ``steps`` steps in MuJoCo on the MJCF at ``path`` (see the module docstring).
+                tolerances: VerdictTolerances | None = None, timestep: float | None = None,
+                controller: ControllerFactory | None = None) -> OwnReplay:
+    """Walk a gait or a plan ``steps`` steps in MuJoCo on the MJCF at ``path`` (see the module docstring);
+    ``controller`` builds the runtime controller from (plan_or_gait, time step [s]) (default PlanController).
 
     Raises:
         InvalidInputError: the plan is for another robot than the file's, or the file is not such a biped.
@@ -132,7 +134,7 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
     d = mujoco.MjData(model)
     L = _Legs(model, params, legs)
     h = model.opt.timestep
-    ctrl = PlanController(plan_or_gait, dt=h)
+    ctrl = controller(plan_or_gait, h) if controller is not None else PlanController(plan_or_gait, dt=h)
     # the initial state: stance = leg 0, its sole flat at the origin, start_depth inside the floor
     qf = np.concatenate([[0.0, -opts.start_depth, 0.0], q0])
     d.qpos[:] = np.array(L.maps[0].qpos(qf)).ravel()

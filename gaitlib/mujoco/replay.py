@@ -34,7 +34,7 @@ import numpy as np
 
 from gaitlib import InvalidInputError
 
-from ..control.controller import GUARD_PHASE, PlanController
+from ..control.controller import GUARD_PHASE, ControllerFactory, PlanController
 from ..runs import StepPrediction, predictions_of
 from .mjcf import SITE_NAMES, MjcfOptions, build_model, reroot
 from .verdict import StepVerdict, Verdict, VerdictTolerances
@@ -209,7 +209,7 @@ def fall_reason(k: int, hip_z: float, fall_height: float, pitch: float, fall_pit
 
 
 def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None = None,
-           tolerances: VerdictTolerances | None = None) -> Replay:
+           tolerances: VerdictTolerances | None = None, controller: ControllerFactory | None = None) -> Replay:
     """Replay a gait or a transition plan in MuJoCo under the controller (17) on the measured state.
 
     Args:
@@ -217,6 +217,9 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
         steps: steps to walk (for a plan at least its N + 2; the final orbit is repeated after it).
         options: simulation settings (:class:`ReplayOptions`).
         tolerances: what the verdict accepts (:class:`~.verdict.VerdictTolerances`).
+        controller: builds the runtime controller from (plan_or_gait, control period [s]); default
+            :class:`gaitlib.control.PlanController` (e.g. the exported C controller,
+            :class:`gaitlib.control.compiled.CompiledController`).
 
     Returns:
         The :class:`Replay` (verdict and trajectory). A fall is a verdict (``fell``), not an exception.
@@ -241,7 +244,7 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
     lam = d.qfrc_constraint[:3]
     half = 0.5 * params.foot_length
     h = m.opt.timestep * opts.control_period
-    ctrl = PlanController(plan_or_gait, dt=h)
+    ctrl = controller(plan_or_gait, h) if controller is not None else PlanController(plan_or_gait, dt=h)
     fall_height = opts.fall_hip_height * params.leg_length
     min_normal = tol.min_normal_force_fraction * params.total_mass * params.g
     qpos, qvel = d.qpos, d.qvel
@@ -336,17 +339,19 @@ def step_verdicts(preds: list[StepPrediction], logs: list[_StepLog], t: float, w
 
 def validate(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None = None,
              tolerances: VerdictTolerances | None = None, mjcf: str | None = None,
-             timestep: float | None = None) -> Verdict:
+             timestep: float | None = None, controller: ControllerFactory | None = None) -> Verdict:
     """Walk a gait or a plan ``steps`` steps in MuJoCo and judge it (:func:`replay` without the trajectory).
 
     ``mjcf``: the robot's own MJCF file (e.g. the dm_control walker's), replayed as it is, with its contacts,
     damping, armature, actuator limits and (unless ``timestep`` overrides it) time step
-    (:func:`gaitlib.mujoco.own_mjcf.replay_mjcf`); default: the MJCF regenerated from the plan's robot."""
+    (:func:`gaitlib.mujoco.own_mjcf.replay_mjcf`); default: the MJCF regenerated from the plan's robot.
+    ``controller``: the runtime controller's factory (:func:`replay`)."""
     opts = dataclasses.replace(options or ReplayOptions(), record=False)
     if mjcf is not None:
         from .own_mjcf import replay_mjcf
 
-        return replay_mjcf(plan_or_gait, mjcf, steps, options=opts, tolerances=tolerances, timestep=timestep).verdict
+        return replay_mjcf(plan_or_gait, mjcf, steps, options=opts, tolerances=tolerances, timestep=timestep,
+                           controller=controller).verdict
     if timestep is not None:
         opts = dataclasses.replace(opts, mjcf=dataclasses.replace(opts.mjcf, timestep=timestep))
     params = predictions_of(plan_or_gait, steps)[1]
@@ -360,5 +365,6 @@ def validate(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | Non
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / f"{params.name}.xml"
             path.write_text(to_mjcf(params, timestep=timestep or 0.001))
-            return replay_mjcf(plan_or_gait, path, steps, options=opts, tolerances=tolerances).verdict
-    return replay(plan_or_gait, steps, options=opts, tolerances=tolerances).verdict
+            return replay_mjcf(plan_or_gait, path, steps, options=opts, tolerances=tolerances,
+                               controller=controller).verdict
+    return replay(plan_or_gait, steps, options=opts, tolerances=tolerances, controller=controller).verdict
