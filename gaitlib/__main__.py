@@ -5,7 +5,8 @@ DIR/fig2.csv and DIR/fig2.json (Fig. 2 of the seed); ``sweep`` solves (26) at ev
 each solution's summary to DIR/sweep.json. Both exit with 1 if (26) failed at any speed (the failing
 speeds and statuses go to stderr), 2 on bad arguments, 0 otherwise. ``table1`` writes the seed's Table I,
 ``report`` renders docs/results.md from a library and the benchmarks' JSON (:mod:`gaitlib.report`), and
-``validate``, ``plot``, ``animate`` take a plan (:mod:`gaitlib.commands`).
+``validate``, ``plot``, ``animate`` take a plan (:mod:`gaitlib.commands`), ``robot`` imports and checks robots
+(:mod:`gaitlib.robots.commands`) and ``export`` writes a robot's controller as C99 (:mod:`gaitlib.control.commands`).
 """
 
 from __future__ import annotations
@@ -97,10 +98,12 @@ def _build_parser() -> argparse.ArgumentParser:
     p_report.add_argument("--log-level", default="WARNING", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                           help="logging to stderr (default WARNING)")
     from .commands import add_commands
+    from .control.commands import add_export_command
     from .robots.commands import add_robot_command
 
     add_commands(sub)  # validate, plot, animate
     add_robot_command(sub)  # robot import / check
+    add_export_command(sub)  # export controller / plan / check
     return parser
 
 
@@ -227,6 +230,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .robots.commands import run_robot
 
         return run_robot(args)
+    if args.command == "export":
+        from .control.commands import run_export
+
+        return run_export(args)
     options = SolverOptions(hessian=args.hessian)
     try:
         args.out.mkdir(parents=True, exist_ok=True)

@@ -115,6 +115,8 @@ def robot_of(robot: Any) -> BipedParams:
     if isinstance(robot, BipedParams):
         return robot
     if isinstance(robot, (str, Path)):
+        if not Path(robot).is_file():
+            raise InvalidInputError(f"the robot file {robot} does not exist (MJCF .xml or BipedParams .json)")
         return load_robot(robot)
     raise InvalidInputError(f"robot must be a BipedParams or the path of a robot file, got {type(robot).__name__}")
 

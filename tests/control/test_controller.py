@@ -9,14 +9,12 @@ import json
 
 import numpy as np
 import pytest
+from _model_walk import DT, walk
 
 from gaitlib import BipedParams, InvalidInputError, Planner, controller_functions, open_default_library, symbolic_model
 from gaitlib.control import GUARD_PHASE, ControllerState, PlanController
-from gaitlib.dynamics.impact import impact_map, relabel_matrix
-from gaitlib.dynamics.model import POINT_NAMES
 from gaitlib.runs import predictions_of
 
-DT = 1e-3  # [s] control period of the model runs (zero-order hold, RK4 in between)
 DURATION_REL = 0.01  # [-] a step's duration in the model run against the plan's prediction
 OTHER_ROBOT = dataclasses.replace(BipedParams(), foot_length=0.24, name="other")
 
@@ -31,52 +29,11 @@ def plan(library):
     return Planner(library).plan(0.20, 0.25, method="same_surface")
 
 
-def _walk(plan, ctrl: PlanController, steps: int, *, sensor: bool) -> list[tuple[int, float]]:
-    """The pinned model (9) from the plan's initial state under ``ctrl.torques`` held for DT (RK4 in between), with
-    its impacts (4). With ``sensor`` the robot's physics decides the impact (the swing sole reaching the floor moving
-    down) and reports the contact with the state measured in the old stance leg's coordinates, as a robot that does
-    not know yet; without, the controller's guard (8) decides it and the impact is applied at that instant.
-    Returns (step, duration [s]) of every step the controller ended."""
-    preds, params, q, dq = predictions_of(plan, steps)
-    model = symbolic_model(params)
-    f, sole, R = model.forward_dynamics, POINT_NAMES.index("swing_sole"), relabel_matrix(params.nq)
-    t, t_start, ended = 0.0, 0.0, []
-    meas, contact = (q, dq), True  # the trailing foot is on the floor at the start
-    while len(ended) < steps - 1 and t < 1.5 * sum(p.duration for p in preds):
-        k = ctrl.step
-        u = ctrl.torques(*meas, contact=contact) if sensor else ctrl.torques(q, dq)
-        if ctrl.step != k:
-            ended.append((k, t - t_start))
-            t_start = t
-            if not sensor:  # the guard: the impact happens now
-                r = impact_map(model, q, dq)
-                q, dq = r.q_plus, r.dq_plus
-        x = np.concatenate([q, dq])
-
-        def rhs(x, u=u):
-            return np.concatenate([x[params.nq:], np.array(f(x[:params.nq], x[params.nq:], u)).ravel()])
-
-        k1 = rhs(x)
-        k2 = rhs(x + 0.5 * DT * k1)
-        k3 = rhs(x + 0.5 * DT * k2)
-        k4 = rhs(x + DT * k3)
-        x = x + DT / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        q, dq = x[:params.nq], x[params.nq:]
-        t += DT
-        height = float(np.asarray(model.swing_foot(np.concatenate([np.zeros(3), q]))).ravel()[1])
-        meas, contact = (q, dq), height <= 0.0
-        if sensor and contact and float(np.asarray(model.point_velocities(q, dq))[1, sole]) < 0.0:
-            r = impact_map(model, q, dq)  # the physics' impact; the robot measures it in the old coordinates
-            q, dq = r.q_plus, r.dq_plus
-            meas = R @ q, R @ dq  # R R = I
-    return ended
-
-
 @pytest.mark.parametrize("sensor", [False, True], ids=["guard", "contact_flag"])
 def test_controller_walks_the_plan_on_the_model_in_the_predicted_step_durations(plan, sensor):
     steps = len(plan.steps) + 2  # the plan, and one step of its final orbit held after it
     ctrl = PlanController(plan, dt=DT)
-    ended = _walk(plan, ctrl, steps, sensor=sensor)
+    ended = walk(plan, ctrl, steps, sensor=sensor)
     assert [k for k, _ in ended] == list(range(steps - 1))
     predicted = [s.duration for s in plan.steps] + [plan.steps[-1].duration]
     for (k, duration), want in zip(ended, predicted, strict=True):
