@@ -3,8 +3,8 @@ the switch at touch-down, and the final orbit held after the plan.
 
 A plan is data (each step's alpha, z1+, z1-, epsilon and v_d profile); :class:`PlanController` is what runs it on a
 robot. Every control period it takes the measured pinned state (q, dq) of the current stance leg, evaluates the
-controller (17) of the current step (``gaitlib.controller_functions(...).control``, the Function the model's own
-closed loop integrates) with v_d of (11) at the time since the step began, and returns the joint torques u. A step
+controller (17) of the current step (``gaitlib.controller_functions(...).runtime``: the expressions of ``control``,
+which the model's own closed loop integrates, without the decoupling matrix) with v_d of (11) at the time since the step began, and returns the joint torques u. A step
 ends at touch-down: the swing foot's contact reported by the robot's sensors after it lifted off, past the phase
 :data:`GUARD_PHASE`, or without a sensor the guard (8) on the state, z1 >= z1- with the swing foot at the floor.
 The next step's surface and v_d then run, the legs swap (the stance leg is the step's parity), and after the plan's
@@ -212,11 +212,11 @@ class PlanController:
         model = symbolic_model(params)
         self._swing_foot = model.swing_foot
         self._impact = impact_function(model)
-        fn = controller_functions(model).control
+        fn = controller_functions(model).runtime
         self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self._res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
         self._q, self._dq, self._alpha, self._z1p, self._z1m, self._vd, self._eps = self._args
-        self._u, self._y1, self._y2, self._dy2, self._tau, _A = self._res
+        self._u, self._y1, self._y2, self._dy2, self._tau = self._res
         self._buf, self._eval = fn.buffer()
         for i, a in enumerate(self._args):
             self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]

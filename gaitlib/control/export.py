@@ -61,17 +61,16 @@ def robot_digest(params: BipedParams) -> str:
 def model_functions(params: BipedParams) -> tuple[ca.Function, ca.Function, ca.Function]:
     """The three CasADi Functions the C code evaluates, built from gaitlib's own (no second implementation):
 
-    - ``phzd_control(q, dq, alpha, z1_plus, z1_minus, v_d, epsilon) -> (u, y1, y2, dy2, tau)``: (17) of
-      :func:`gaitlib.controller_functions` without the decoupling matrix it returns for inspection;
+    - ``phzd_control(q, dq, alpha, z1_plus, z1_minus, v_d, epsilon) -> (u, y1, y2, dy2, tau)``: (17), the
+      ``runtime`` Function of :func:`gaitlib.controller_functions`;
     - ``phzd_impact(q_minus, dq_minus) -> (q_plus, dq_plus)``: the impact map (3)-(5);
     - ``phzd_swing_height(q) -> height``: the swing sole mid-point's height above the floor [m], the guard (8).
     """
     model = symbolic_model(params)
-    control = controller_functions(model).control
-    args = control.sx_in()
-    outs = control.call(args)
-    ctrl = ca.Function("phzd_control", args, [ca.densify(o) for o in outs[:5]], control.name_in(),
-                       control.name_out()[:5])
+    runtime = controller_functions(model).runtime
+    args = runtime.sx_in()
+    ctrl = ca.Function("phzd_control", args, [ca.densify(o) for o in runtime.call(args)], runtime.name_in(),
+                       runtime.name_out())
     impact = impact_function(model)
     args = impact.sx_in()
     outs = impact.call(args)

@@ -31,11 +31,14 @@ __all__ = ["ControllerFunctions", "controller_functions"]
 @dataclass(frozen=True)
 class ControllerFunctions:
     """``control(q, dq, alpha, z1p, z1m, v_d, eps) -> (u, y1, y2, dy2, tau, A)`` and the closed loop
-    ``closed_loop(...) -> (ddq, u)`` of (21) (forward dynamics of (9) under u of (17))."""
+    ``closed_loop(...) -> (ddq, u)`` of (21) (forward dynamics of (9) under u of (17)); ``runtime`` is ``control``
+    without the decoupling matrix A (the same expressions, so the same numbers, in about three quarters of the
+    instructions): what the runtime controller and its C export evaluate."""
 
     control: ca.Function
     closed_loop: ca.Function
     outputs: ca.Function  # (q, dq, alpha, z1p, z1m) -> (y2, dy2, tau)
+    runtime: ca.Function  # (q, dq, alpha, z1p, z1m, v_d, eps) -> (u, y1, y2, dy2, tau)
 
 
 @functools.lru_cache(maxsize=16)
@@ -63,8 +66,9 @@ def controller_functions(model: SymbolicModel) -> ControllerFunctions:
     names = ["q", "dq", "alpha", "z1_plus", "z1_minus", "v_d", "epsilon"]
     control = sx_function("control", args, [u, z2 - v_d, y2, dy2, tau, A], names,
                           ["u", "y1", "y2", "dy2", "tau", "A"])
+    runtime = sx_function("runtime", args, [u, z2 - v_d, y2, dy2, tau], names, ["u", "y1", "y2", "dy2", "tau"])
     ddq = model.forward_dynamics(q, dq, u)
     closed_loop = sx_function("closed_loop", args, [ddq, u], names, ["ddq", "u"])
     outputs = sx_function("outputs", [q, dq, alpha, z1p, z1m], [y2, dy2, tau],
                           names[:5], ["y2", "dy2", "tau"])
-    return ControllerFunctions(control=control, closed_loop=closed_loop, outputs=outputs)
+    return ControllerFunctions(control=control, closed_loop=closed_loop, outputs=outputs, runtime=runtime)

@@ -253,9 +253,28 @@ class SpeedProfile:
         return float(self.coefficients[-1])
 
     def __call__(self, t: float) -> float:
-        """v_d at time t since the start of the step [m/s]."""
+        """v_d at time t since the start of the step [m/s]: sum_k c_k C(K, k) s^k (1 - s)^(K - k), s = t / duration
+        held in [0, 1].
+
+        Evaluated on Python floats (about a microsecond: the runtime controller calls it every control period) in the
+        operations of :func:`~gaitlib.hzd.bezier.bezier` on numpy, so the numbers are that evaluation's bit for bit
+        (tests/hzd/test_profiles.py): there s^k of a 0-d array is squared for k = 2 and a libm pow otherwise,
+        (1 - s)^j of a numpy scalar is always a pow, and the products are summed in order.
+        """
         s = min(max(float(t) / self.duration, 0.0), 1.0)
-        return float(_bz(self.coefficients.reshape(1, -1), s))
+        r = 1.0 - s
+        coeffs = self._terms
+        K = len(coeffs) - 1
+        v = 0.0
+        for k, (c, b) in enumerate(coeffs):
+            v += c * (b * (s * s if k == 2 else math.pow(s, k)) * math.pow(r, K - k))
+        return v
+
+    @functools.cached_property
+    def _terms(self) -> tuple[tuple[float, float], ...]:
+        """(c_k, C(K, k)) as Python floats."""
+        K = self.coefficients.size - 1
+        return tuple((float(c), float(comb(K, k))) for k, c in enumerate(self.coefficients))
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": "bezier_in_normalised_step_time", "coefficients": self.coefficients.tolist(),

@@ -8,6 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from gaitlib.errors import InvalidInputError
+from gaitlib.hzd.bezier import bezier
 from gaitlib.hzd.profiles import SpeedProfile, profile_state
 
 EPS = 8.0  # [1/s]
@@ -63,3 +64,15 @@ def test_profile_round_trips_through_dict() -> None:
 def test_bad_profile_raises(coeffs: list[float], T: float) -> None:
     with pytest.raises(InvalidInputError):
         SpeedProfile(np.asarray(coeffs, dtype=float), T)
+
+
+@pytest.mark.parametrize("degree", range(7))
+def test_profile_call_is_the_numpy_bezier_bit_for_bit(degree):
+    """SpeedProfile.__call__ (Python floats, for the runtime controller's speed) gives exactly the numbers of the
+    array evaluation bezier() it replaced: the MuJoCo replays' verdicts stay what they were."""
+    rng = np.random.default_rng(degree)
+    for _ in range(3000):
+        p = SpeedProfile(rng.normal(0.25, 0.05, size=degree + 1), float(rng.uniform(0.3, 1.2)))
+        for t in (float(rng.uniform(-0.1, 1.1) * p.duration), 0.0, p.duration, 0.5 * p.duration):
+            s = min(max(t / p.duration, 0.0), 1.0)
+            assert p(t) == float(bezier(p.coefficients.reshape(1, -1), s)[0]), (degree, t)
