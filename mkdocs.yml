@@ -26,6 +26,7 @@ nav:
   - Library and precompute: library.md
   - The service: service.md
   - Bring your own robot: robots.md
+  - From plan to robot: control.md
   - Results: results.md
   - Design: design.md
   - Developer notes: developer-notes.md

@@ -423,7 +423,7 @@ class PlanStepPublic(BaseModel):
 
 #: The version of the served plan's layout (docs/plan.schema.json): the minor number grows when a field is added,
 #: the major one when a field is removed or changes its meaning or units.
-PLAN_SCHEMA_VERSION = "1.0"
+PLAN_SCHEMA_VERSION: Literal["1.0"] = "1.0"
 
 
 class PlanPublic(BaseModel):
@@ -466,7 +466,8 @@ class PlanPublic(BaseModel):
 
     # every field is always sent (null where it has none): the schema lists them all as required
     model_config = ConfigDict(json_schema_serialization_defaults_required=True, json_schema_extra={"examples": [{
-        "schema_version": PLAN_SCHEMA_VERSION, "v1": 0.28, "v2": 0.3, "method": "same_surface", "requested_method": "same_surface", "chain": "",
+        "schema_version": PLAN_SCHEMA_VERSION, "v1": 0.28, "v2": 0.3, "method": "same_surface",
+        "requested_method": "same_surface", "chain": "",
         "v_f": 0.3, "envelope": None, "J2": 1.1548, "J2_parts": [0.2, 0.25, 0.25, 0.25, 0.2048], "ok": True,
         "violations": {},
         "warnings": [], "status": {"same_surface_29": "Solve_Succeeded"}, "final_orbit_residual": 1e-12,

@@ -4,8 +4,8 @@
 from .controller import (
     FLOOR_TOLERANCE,
     GUARD_PHASE,
-    ControllerState,
     ControllerFactory,
+    ControllerState,
     ControlStep,
     PlanController,
     RuntimeController,

@@ -3,12 +3,13 @@ the switch at touch-down, and the final orbit held after the plan.
 
 A plan is data (each step's alpha, z1+, z1-, epsilon and v_d profile); :class:`PlanController` is what runs it on a
 robot. Every control period it takes the measured pinned state (q, dq) of the current stance leg, evaluates the
-controller (17) of the current step (``gaitlib.controller_functions(...).runtime``: the expressions of ``control``,
-which the model's own closed loop integrates, without the decoupling matrix) with v_d of (11) at the time since the step began, and returns the joint torques u. A step
-ends at touch-down: the swing foot's contact reported by the robot's sensors after it lifted off, past the phase
-:data:`GUARD_PHASE`, or without a sensor the guard (8) on the state, z1 >= z1- with the swing foot at the floor.
-The next step's surface and v_d then run, the legs swap (the stance leg is the step's parity), and after the plan's
-N + 2 steps its final orbit is held: the last step repeated with v_d at its end value.
+controller (17) of the current step with v_d of (11) at the time since the step began, and returns the joint
+torques u. (17) is ``gaitlib.controller_functions(...).runtime``: the expressions of ``control``, which the model's
+own closed loop integrates, without the decoupling matrix. A step ends at touch-down: the swing foot's contact
+reported by the robot's sensors after it lifted off, past the phase :data:`GUARD_PHASE`, or without a sensor the
+guard (8) on the state, z1 >= z1- with the swing foot at the floor. The next step's surface and v_d then run, the
+legs swap (the stance leg is the step's parity), and after the plan's N + 2 steps its final orbit is held: the last
+step repeated with v_d at its end value.
 
 The MuJoCo replays (:mod:`gaitlib.mujoco`) drive their robots with this class; gaitlib's C export
 (:mod:`gaitlib.control.export`) mirrors it in C99.

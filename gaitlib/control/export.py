@@ -136,7 +136,8 @@ def _c_list(xs: Any) -> str:
 
 
 def _plan_data_c(plan_or_gait: Any | None) -> str:
-    head = "/* phzd_plan_data.c: the plan compiled in, written by gaitlib export controller. */\n#include \"phzd.h\"\n\n"
+    head = "/* phzd_plan_data.c: the plan compiled in, written by gaitlib export controller. */\n"
+    head += "#include \"phzd.h\"\n\n"
     if plan_or_gait is None:
         return head + "const phzd_plan *phzd_builtin_plan(void) { return 0; }\n"
     records, q0, dq0, _ = plan_records(plan_or_gait)

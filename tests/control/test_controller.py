@@ -12,7 +12,7 @@ import pytest
 from _model_walk import DT, walk
 
 from gaitlib import BipedParams, InvalidInputError, Planner, controller_functions, open_default_library, symbolic_model
-from gaitlib.control import GUARD_PHASE, ControllerState, PlanController
+from gaitlib.control import ControllerState, PlanController
 from gaitlib.runs import predictions_of
 
 DURATION_REL = 0.01  # [-] a step's duration in the model run against the plan's prediction
