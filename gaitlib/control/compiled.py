@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..transitions.plans import TransitionPlan
 from .controller import ControllerState, PlanController, plan_of
 from .export import ROLE_CODES, plan_text, robot_digest
 
@@ -263,7 +264,7 @@ def check_export(directory: str | Path, plan: Any, *, steps: int | None = None, 
 
     plan = plan_of(plan)
     library = build(directory)
-    n = steps if steps is not None else len(getattr(plan, "steps", (None,))) + 1
+    n = steps if steps is not None else (len(plan.steps) if isinstance(plan, TransitionPlan) else 1) + 1
     made: list[Tandem] = []
 
     def factory(p: Any, dt: float) -> Tandem:

@@ -1,7 +1,7 @@
 """Closed-loop replay of a gait or a transition plan in MuJoCo, with the controller (17)-(18) in the loop.
 
 Every control period the runtime controller of the plan (:class:`gaitlib.control.PlanController`: (17) of the
-step's surface and speed command v_d, the same Function the model's own closed loop integrates,
+step's surface and speed command v_d, the expressions the model's own closed loop integrates,
 :mod:`gaitlib.simulation`) is evaluated on the *measured* MuJoCo state, and its torques drive the five motors; the
 controller switches steps when the replay reports the swing foot's contact. MuJoCo knows
 nothing of PHZD: the stance foot is a box held by friction and a stiff contact, the impact is MuJoCo's

@@ -1,5 +1,7 @@
 # The exported PHZD controller: `make` builds libphzd.a, libphzd.so and the example phzd_example (C99, libm only).
-CC ?= gcc
+ifeq ($(origin CC),default)
+CC = gcc
+endif
 CFLAGS ?= -O2
 CFLAGS += -std=c99 -fPIC -Wall
 LDLIBS = -lm
