@@ -17,9 +17,8 @@ from typing import Any
 
 from .schemas import PLAN_SCHEMA_VERSION, PlanPublic
 
-__all__ = ["SCHEMA_ID", "plan_schema", "plan_schema_text", "main"]
+__all__ = ["DIALECT", "plan_schema", "plan_schema_text", "main"]
 
-SCHEMA_ID = "plan.schema.json"  # relative: the file is published beside the documentation (docs/plan.schema.json)
 DIALECT = "https://json-schema.org/draft/2020-12/schema"
 
 
@@ -28,7 +27,7 @@ def plan_schema() -> dict[str, Any]:
     body = PlanPublic.model_json_schema(mode="serialization")
     body.pop("title", None)
     body.pop("description", None)
-    head = {"$schema": DIALECT, "$id": SCHEMA_ID, "title": "gaitlib transition plan",
+    head = {"$schema": DIALECT, "title": "gaitlib transition plan",
             "description": (f"A transition plan as the gaitlib service serves it (POST /v1/plans; schema_version "
                             f"{PLAN_SCHEMA_VERSION}): the initial orbit's step, the N transition steps and the final "
                             "orbit's step, each with what the controller (17) needs (surface alpha, z1+, z1-, "

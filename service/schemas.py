@@ -196,21 +196,21 @@ class VerdictFiguresPublic(BaseModel):
 
     passed: bool = Field(description="walked every step within the tolerances")
     failures: list[str] = Field(description="every reason it did not pass")
-    fell: bool
+    fell: bool = Field(description="the robot fell (the hip too low, or the stance foot rotated)")
     reason: str = Field(description="why the replay stopped early (empty if it walked every step)")
     steps_requested: int = Field(description="the plan's N + 2 steps and the extra final-orbit steps")
-    steps_completed: int
+    steps_completed: int = Field(description="steps that ended in a touch-down")
     simulated_time: Num = Field(description="[s] of motion")
     wall_time: Num = Field(description="[s] of computation")
     max_effort_error: Num = Field(description="largest |effort / predicted - 1| over the completed steps (effort: "
                                               "the integral of u^T u)")
-    max_duration_error: Num
+    max_duration_error: Num = Field(description="largest |duration / predicted - 1| over the completed steps [-]")
     max_z2_plus_error: Num = Field(description="largest relative error of the post-impact hip speed")
     max_stance_pitch: Num = Field(description="[rad]")
     max_slip: Num = Field(description="[m]")
     max_friction_ratio: Num = Field(description="largest |Fx| / Fy of the stance foot")
     max_zmp_ratio: Num = Field(description="largest |M| / (L/2 Fy): 1 is the toe or the heel")
-    early_swing_contacts: int
+    early_swing_contacts: int = Field(description="steps whose swing foot touched the floor before phase 0.5")
 
 
 class StoredVerdictPublic(VerdictFiguresPublic):
