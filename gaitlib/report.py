@@ -289,7 +289,23 @@ def render(library: dict[str, Any] | None, benchmarks: Sequence[dict[str, Any]],
     if library is not None:
         lines += _fig2(library, figures) + _table1(library, figures)
     lines += _solve_times(library, by_name) + _builds(library, by_name) + _verdicts(library) + _robots(by_name)
+    lines += _control(by_name)
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _control(by_name: dict[str, dict[str, Any]]) -> list[str]:
+    """From plan to robot: one evaluation of the runtime controller in Python and of its C export."""
+    out = ["## From plan to robot: the runtime controller", ""]
+    ctl = by_name.get("control")
+    if not ctl:
+        return out + _missing("control.json", "python benchmarks/bench_control.py --json")
+    r = ctl["results"]
+    t = r["targets"]
+    out += ["`benchmarks/bench_control.py` ([From plan to robot](control.md)): medians of one evaluation [us]", ""]
+    out += _table(["robot", "nq", "Python `torques`", "C `phzd_evaluate`", "C through ctypes", "build [s]"],
+                  [[row["robot"], row["nq"], _f(row["python_median_us"], 1), _f(row["c_median_us"], 2),
+                    _f(row["ctypes_median_us"], 1), _f(row["build_s"], 1)] for row in r["robots"]])
+    return out + [f"Targets: Python <= {t['python_us']:g} us, C <= {t['c_us']:g} us.", ""]
 
 
 def _robots(by_name: dict[str, dict[str, Any]]) -> list[str]:
