@@ -20,7 +20,8 @@ def walk(plan: Any, ctrl: Any, steps: int, *, sensor: bool) -> list[tuple[int, f
     down) and reports the contact with the state measured in the old stance leg's coordinates, as a robot that does
     not know yet; without, the controller's guard (8) decides it and the impact is applied at that instant.
     Returns (step, duration [s]) of every step the controller ended."""
-    preds, params, q, dq = predictions_of(plan, steps)
+    preds, params, q, dq = predictions_of(plan, max(steps, len(plan.steps)))  # a plan runs at least its own steps
+    preds = preds[:steps]
     model = symbolic_model(params)
     f, sole, R = model.forward_dynamics, POINT_NAMES.index("swing_sole"), relabel_matrix(params.nq)
     t, t_start, ended = 0.0, 0.0, []
