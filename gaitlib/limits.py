@@ -40,9 +40,9 @@ MAX_STEPS = 10  # transition steps N a plan (and a library's same-surface entrie
 MAX_JUMP_RANGE = (0.0, 10.0)  # [m/s] a library's max jump between connected speeds: the open interval
 
 
-class Method(StrEnum):
-    """How a transition is planned: the one definition of the method names (the planner, the library's stored
-    plans, the service's schemas and its comparison all take them from here)."""
+class Method(StrEnum):  # the one definition of the method names: planner, library, service and compare
+    """How a transition is planned: ramp (u1), same_surface (u2, (29)), connecting (u3, chained (30)), best (the
+    least J2 of those and of the stored optimal plan) or optimal (the whole transition as one NLP)."""
 
     RAMP = "ramp"  # u1: v_d ramps from v1 to v2 on PZ_alpha(v_f)
     SAME_SURFACE = "same_surface"  # u2: v_d optimised by (29) on PZ_alpha(v_f)
@@ -52,7 +52,8 @@ class Method(StrEnum):
 
 
 class Chain(StrEnum):
-    """How a connecting plan picks its intermediate speeds."""
+    """How a connecting plan picks its intermediate speeds: equally spaced (equal) or the grid chain of least J2
+    (best)."""
 
     EQUAL = "equal"  # equally spaced, as in the seed
     BEST = "best"  # the grid chain of least J2
