@@ -18,18 +18,17 @@ from __future__ import annotations
 
 import ctypes
 import logging
-import os
 from pathlib import Path
 
 import casadi as ca
 
+from .environment import BLAS_THREADS_ENV, environment
 from .errors import InvalidInputError
 
 __all__ = ["BLAS_THREADS_ENV", "casadi_openblas", "set_solver_blas_threads", "solver_blas_threads"]
 
 log = logging.getLogger(__name__)
 
-BLAS_THREADS_ENV = "GAITLIB_BLAS_THREADS"
 _LIBRARY: ctypes.CDLL | None = None
 
 
@@ -65,7 +64,7 @@ def set_solver_blas_threads(threads: int | None = None) -> int | None:
         InvalidInputError: the count (given, or from the environment) is not a positive integer.
     """
     if threads is None:
-        raw = os.environ.get(BLAS_THREADS_ENV, "1").strip()
+        raw = environment().blas_threads
         threads = int(raw) if raw.isdigit() else 0
         if threads < 1:
             raise InvalidInputError(f"${BLAS_THREADS_ENV} must be a positive integer number of threads, "

@@ -26,6 +26,7 @@ from _xdist_groups import shared_setup_groups
 from hypothesis import HealthCheck, settings
 
 from gaitlib import GaitSolution
+from gaitlib.environment import environment
 from gaitlib.experiments.fig2 import FIG2_SPEEDS
 from gaitlib.library.format import LibrarySpec
 from gaitlib.optimization.sweep import solve_sweep
@@ -50,6 +51,15 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.slow)
     for item, group in shared_setup_groups(items).items():
         item.add_marker(pytest.mark.xdist_group(group))
+
+
+@pytest.fixture(autouse=True)
+def _environment_read_afresh():
+    """gaitlib reads its environment once per process (gaitlib.environment): a test that sets a variable
+    (monkeypatch.setenv) sees it, and the next test sees the environment as restored."""
+    environment.cache_clear()
+    yield
+    environment.cache_clear()
 
 
 @pytest.fixture(scope="session")

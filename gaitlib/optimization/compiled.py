@@ -30,13 +30,13 @@ from typing import Any
 
 import casadi as ca
 
+from ..environment import CACHE_ENV, environment
 from ..errors import InvalidInputError, SolverFailedError
 
 __all__ = ["CACHE_ENV", "COMPILE_FLAGS", "cache_dir", "c_compiler", "compiled_function", "compiled_nlpsol", "nlp_key"]
 
 log = logging.getLogger(__name__)
 
-CACHE_ENV = "GAITLIB_CACHE"
 #: -O1: measured on (26), 103 s to compile and 7.5 ms per Hessian; -O0 compiles in 25 s but evaluates in 28 ms,
 #: slower than CasADi's virtual machine (16 ms)
 COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")
@@ -44,10 +44,7 @@ COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")
 
 def cache_dir() -> Path:
     """Where compiled NLPs are kept: ``$GAITLIB_CACHE/nlp`` (default ``~/.cache/gaitlib/nlp``)."""
-    root = os.environ.get(CACHE_ENV)
-    if not root:
-        root = str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "gaitlib")
-    return Path(root) / "nlp"
+    return environment().cache_root / "nlp"
 
 
 def c_compiler() -> str:
@@ -56,7 +53,7 @@ def c_compiler() -> str:
     Raises:
         InvalidInputError: none is installed.
     """
-    name = os.environ.get("CC") or "gcc"
+    name = environment().cc
     path = shutil.which(name)
     if path is None:
         raise InvalidInputError(f"SolverOptions.jit needs a C compiler: {name!r} (from $CC, default gcc) was not "

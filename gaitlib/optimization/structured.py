@@ -37,7 +37,6 @@ from __future__ import annotations
 import functools
 import inspect
 import logging
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -47,6 +46,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse
 
+from ..environment import COMPILE_ENV, environment
 from ..errors import GaitlibError, InvalidInputError
 from .compiled import compiled_function
 
@@ -56,7 +56,6 @@ log = logging.getLogger(__name__)
 
 #: Set to 0 to evaluate the node Functions in CasADi's virtual machine instead of compiled C (the same numbers,
 #: about 10x slower node Hessians).
-COMPILE_ENV = "GAITLIB_COMPILE_NODES"
 
 
 @dataclass(frozen=True)
@@ -435,12 +434,12 @@ class _Callback(ca.Callback):
 def _node_function(group: NodeGroup, coupled: tuple[int, ...]) -> ca.Function:
     """The group's node derivative Function (:meth:`NodeGroup.node_derivatives`), compiled (cached on disk) unless
     $GAITLIB_COMPILE_NODES=0 or no C compiler works; the virtual machine's otherwise (the same numbers, slower)."""
-    return _node_function_of(group, coupled, "derivatives", os.environ.get(COMPILE_ENV, "1") != "0")
+    return _node_function_of(group, coupled, "derivatives", environment().compile_nodes)
 
 
 def _node_jacobian_function(group: NodeGroup) -> ca.Function:
     """z -> (o, do/dz) of the group's node Function (:meth:`NodeGroup.node_jacobian`), compiled likewise."""
-    return _node_function_of(group, (), "jacobian", os.environ.get(COMPILE_ENV, "1") != "0")
+    return _node_function_of(group, (), "jacobian", environment().compile_nodes)
 
 
 @functools.lru_cache(maxsize=16)
