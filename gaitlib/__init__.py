@@ -3,9 +3,8 @@
 The public names below are the stable API; see README.md and the documentation site (docs/) for a tour.
 """
 
-from importlib import metadata as _metadata
-
 from . import _blas
+from ._version import __version__ as __version__
 from .dynamics.biped import Biped
 from .dynamics.impact import ImpactResult, R, impact_map
 from .dynamics.model import symbolic_model
@@ -42,11 +41,6 @@ from .transitions.connecting import ConnectingProblem, chain_plan
 from .transitions.plans import PlanStep, TransitionPlan
 from .transitions.ramp import ramp_plan
 from .transitions.same_surface import SameSurfaceProblem
-
-try:  # the one version: the installed distribution's metadata (pyproject.toml's [project] version)
-    __version__: str = _metadata.version("gaitlib")
-except _metadata.PackageNotFoundError:  # a source tree on sys.path that was never installed
-    __version__ = "0+unknown"
 
 try:  # one BLAS thread for IPOPT in every process (see gaitlib._blas for the measurements)
     _blas.set_solver_blas_threads()

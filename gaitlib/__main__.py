@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .errors import GaitOptimizationError, InvalidInputError
 from .experiments.fig2 import FIG2_SPEEDS, V_F, fig2
 from .optimization.gait import GaitSolution

@@ -16,7 +16,10 @@ import math
 from pathlib import Path
 from typing import Any
 
-from gaitlib import BipedParams, InvalidInputError, PlanStep, TransitionPlan, open_default_library
+from .errors import InvalidInputError
+from .library.reader import open_default_library
+from .parameters import BipedParams
+from .transitions.plans import PlanStep, TransitionPlan
 
 __all__ = ["COMMANDS", "add_commands", "run_command", "load_plan", "parse_plan"]
 

@@ -21,9 +21,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gaitlib import GaitSettings, InvalidInputError, StepCommand, simulate, symbolic_model
-
+from .dynamics.model import symbolic_model
+from .errors import InvalidInputError
 from .runs import predictions_of
+from .settings import GaitSettings
+from .simulation.closed_loop import StepCommand, simulate
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

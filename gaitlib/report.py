@@ -27,6 +27,8 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ._version import __version__
+
 __all__ = ["RESULTS_DIR", "machine", "results_document", "load_results", "library_results", "render", "write_report"]
 
 #: Where the benchmarks write their JSON (relative to the repository root) and the report reads it.
@@ -71,8 +73,6 @@ def _now() -> str:
 def results_document(benchmark: str, results: dict[str, Any], argv: Sequence[str] | None = None) -> dict[str, Any]:
     """What a benchmark writes with ``--json``: its name, this machine, now, its command line and its results."""
     args = list(sys.argv if argv is None else argv)
-    from . import __version__
-
     return {"benchmark": benchmark, "date": _now(), "machine": machine(), "gaitlib": __version__,
             "command": " ".join(["python", Path(args[0]).as_posix(), *args[1:]]) if args else "", "results": results}
 

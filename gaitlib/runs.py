@@ -14,9 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from gaitlib import BipedParams, InvalidInputError, Surface, TransitionPlan, reset_map, symbolic_model
-
 from .control.controller import control_steps
+from .dynamics.model import symbolic_model
+from .errors import InvalidInputError
+from .hzd.surface import Surface, reset_map
+from .parameters import BipedParams
+from .transitions.plans import TransitionPlan
 
 __all__ = ["StepPrediction", "predictions_of"]
 

@@ -20,7 +20,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..dynamics.impact import impact_function
 from ..dynamics.model import symbolic_model
 from ..errors import InvalidInputError

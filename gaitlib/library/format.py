@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .._version import __version__
 from ..errors import (
     InvalidInputError,
     LibraryCorruptError,
@@ -54,8 +55,6 @@ def speed_key(v: float) -> float:
 
 
 def code_version() -> str:
-    from .. import __version__
-
     return __version__
 
 

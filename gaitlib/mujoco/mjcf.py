@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from gaitlib import BipedParams, InvalidInputError
+from ..errors import InvalidInputError
+from ..parameters import BipedParams
 
 __all__ = [
     "MjcfOptions",

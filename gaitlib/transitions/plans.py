@@ -429,13 +429,6 @@ class TransitionPlan:
     def to_json(self) -> str:
         return json.dumps(self.to_dict())
 
-    def plot(self, path: Any = None, **kwargs: Any) -> Any:
-        """Draw v_d, hip speed, torques, ZMP, friction ratio and clearance over the steps
-        (:func:`gaitlib.plotting.plot_plan`; needs matplotlib); returns the Figure."""
-        from ..plotting import plot_plan
-
-        return plot_plan(self, path, **kwargs)
-
     @classmethod
     def from_json(cls, text: str) -> TransitionPlan:
         return cls.from_dict(json.loads(text))
