@@ -102,6 +102,16 @@ def _speed(text: str) -> float:
     return speed_key(x)
 
 
+def _seconds(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not 0 < x < math.inf:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}")
+    return x
+
+
 def _int_in(lo: int, hi: int | None) -> Any:
     def parse(text: str) -> int:
         try:
@@ -181,6 +191,10 @@ def build_parser() -> argparse.ArgumentParser:
                         f"(default: the number of CPUs, {os.cpu_count()})")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="use the existing Dask cluster at ADDRESS (e.g. tcp://host:8786) instead of a local one")
+    p.add_argument("--worker-timeout", type=_seconds, default=None, metavar="SECONDS",
+                   help="on Dask: give up (exit status 1, nothing published, the staged entries kept for the resume) "
+                        "once no worker has been connected for SECONDS; without it the job waits, warning every "
+                        "10 s")
     p.add_argument("--rebuild", action="store_true",
                    help="solve and publish even if the current version was made from this spec with this code "
                         "(otherwise such a run solves nothing and adds no version)")
@@ -205,6 +219,9 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
     if args.scheduler is not None and args.workers is not None:
         p.error(f"argument --workers: not allowed with --scheduler (the cluster at {args.scheduler} has its own "
                 f"workers), got --workers {args.workers}")
+    if args.worker_timeout is not None and args.scheduler is None and args.workers == 1:
+        p.error(f"argument --worker-timeout: only on Dask (--scheduler, or --workers 2 or more), got "
+                f"--worker-timeout {args.worker_timeout:g} with --workers 1")
     if args.v_f not in args.speeds:
         p.error(f"argument --v-f: must be one of the grid speeds of --speeds {list(args.speeds)}, got {args.v_f:g}")
     if args.out.exists() and not args.out.is_dir():
@@ -231,7 +248,8 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
     except InvalidInputError as exc:  # the checks above should have caught it; say it in the spec's words
         p.error(str(exc))
     return JobConfig(spec=spec, out=args.out, workers=args.workers, scheduler=args.scheduler,
-                     rebuild=args.rebuild, keep=args.keep, validation=validation)
+                     rebuild=args.rebuild, keep=args.keep, validation=validation,
+                     worker_timeout=args.worker_timeout)
 
 
 def _setup_logging(level: str, console: Any | None) -> None:

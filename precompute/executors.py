@@ -11,6 +11,7 @@ import contextlib
 import heapq
 import itertools
 import logging
+import time
 import uuid
 from typing import Any, Protocol
 
@@ -19,9 +20,9 @@ from gaitlib.library.format import LibrarySpec
 from ._env import SINGLE_THREAD_ENV
 from .errors import JobError
 from .interrupt import Interruption
-from .tasks import Task, priority, solve_entry, spec_key
+from .tasks import CodeMismatch, Task, code_identity, describe_code, priority, solve_checked, solve_entry
 
-__all__ = ["Outcome", "Executor", "SerialExecutor", "DaskExecutor", "make_executor"]
+__all__ = ["Outcome", "Executor", "SerialExecutor", "DaskExecutor", "CodeMismatchError", "make_executor"]
 
 log = logging.getLogger(__name__)
 
@@ -98,26 +99,51 @@ def _pre_spawn_environ() -> dict[str, Any]:
     return environ
 
 
+#: [s] how long the job waits for a scheduler that does not answer before it gives up
+CONNECT_TIMEOUT = 20.0
+#: [s] while no worker is connected, the warning that says so is repeated this often
+NO_WORKER_WARN_EVERY = 10.0
+POLL_PERIOD = 0.05  # [s] how often the job looks for a finished task
+WORKER_POLL_PERIOD = 2.0  # [s] how often it asks the scheduler how many workers it has while it waits
+
+
+class CodeMismatchError(JobError):
+    """Workers run another gaitlib (another version or other sources, :func:`precompute.tasks.code_identity`)."""
+
+
 class DaskExecutor:
     """Tasks on Dask: a new ``LocalCluster`` of ``n_workers`` single-threaded processes, or the cluster
-    behind ``scheduler``. Before the first task, every worker must compute the same spec key as this
-    process (same gaitlib code and schema version), else :class:`JobError`."""
+    behind ``scheduler``.
+
+    Before the first task, every worker must run the same gaitlib as this process (version, code hash, spec key:
+    :func:`~precompute.tasks.code_identity`), else :class:`CodeMismatchError` naming both; a worker that joins
+    later and runs other code is refused by its first task (:func:`~precompute.tasks.solve_checked`). While no
+    worker is connected the job waits, warning every ``warn_every`` seconds, and gives up with :class:`JobError`
+    after ``worker_timeout`` seconds (None: waits for ever)."""
 
     def __init__(self, *, n_workers: int | None = None, scheduler: str | None = None,
-                 spec: LibrarySpec | None = None, connect_timeout: float = 30.0) -> None:
+                 spec: LibrarySpec | None = None, connect_timeout: float = CONNECT_TIMEOUT,
+                 worker_timeout: float | None = None, warn_every: float = NO_WORKER_WARN_EVERY) -> None:
         if (n_workers is None) == (scheduler is None):
             raise ValueError("give exactly one of n_workers and scheduler")
         self.n_workers = n_workers
         self.scheduler = scheduler
         self.spec = spec
         self.connect_timeout = connect_timeout  # [s]
+        self.worker_timeout = worker_timeout  # [s]
+        self.warn_every = warn_every  # [s]
         self.description = (f"Dask LocalCluster ({n_workers} worker processes x 1 thread)" if scheduler is None
                             else f"Dask cluster at {scheduler}")
         self._stack = contextlib.ExitStack()
         self._futures: dict[str, tuple[Any, Task]] = {}
         self._client: Any = None
         self._completed: Any = None
+        self._identity: dict[str, str] | None = None
         self._run_id = uuid.uuid4().hex[:8]  # task keys of two jobs sharing a scheduler never collide
+
+    @property
+    def where(self) -> str:
+        return self.scheduler if self.scheduler is not None else "the local cluster"
 
     def __enter__(self) -> DaskExecutor:
         import dask
@@ -133,28 +159,50 @@ class DaskExecutor:
             else:
                 try:
                     self._client = self._stack.enter_context(Client(self.scheduler, timeout=self.connect_timeout))
-                    self._client.wait_for_workers(1, timeout=self.connect_timeout)
-                except (OSError, TimeoutError) as exc:
-                    raise JobError(f"cannot use the Dask scheduler at {self.scheduler}: {exc}") from exc
-                n = len(self._client.scheduler_info().get("workers", {}))
-                self.description = f"Dask cluster at {self.scheduler} ({n} workers)"
+                except (OSError, TimeoutError, ValueError) as exc:  # ValueError: not an address
+                    raise JobError(f"cannot reach the Dask scheduler at {self.scheduler} (no answer within "
+                                   f"{self.connect_timeout:g} s): {exc}") from exc
+            self._wait_for_workers()
+            if self.scheduler is not None:
+                self.description = f"Dask cluster at {self.scheduler} ({self._n_connected()} workers)"
             if self.spec is not None:
-                self._check_workers(self.spec)
+                self._identity = code_identity(self.spec.to_dict())
+                self._check_workers(self._identity)
         except BaseException:
             self._stack.close()
             raise
         self._completed = as_completed([], with_results=False)
         return self
 
-    def _check_workers(self, spec: LibrarySpec) -> None:
-        want = spec.key()
-        got = self._client.run(spec_key, spec.to_dict())
-        bad = {addr: key for addr, key in got.items() if key != want}
+    def _n_connected(self) -> int:
+        return len(self._client.scheduler_info(n_workers=-1).get("workers", {}))
+
+    def _wait_for_workers(self) -> None:
+        """Return once a worker is connected; warn every ``warn_every`` s until then, JobError after
+        ``worker_timeout`` s."""
+        t0 = time.monotonic()
+        warned = t0
+        while self._n_connected() == 0:
+            waited = time.monotonic() - t0
+            if self.worker_timeout is not None and waited >= self.worker_timeout:
+                raise JobError(f"no Dask worker connected to {self.where} for {waited:.0f} s (--worker-timeout "
+                               f"{self.worker_timeout:g}): giving up; nothing is published, the entries staged so "
+                               f"far are kept: run the same command again to resume")
+            if time.monotonic() - warned >= self.warn_every:
+                warned = time.monotonic()
+                log.warning("no Dask worker connected to %s for %.0f s; waiting (%d tasks pending%s)", self.where,
+                            waited, len(self._futures), "" if self.worker_timeout is None else
+                            f"; giving up after {self.worker_timeout:g} s, --worker-timeout")
+            time.sleep(min(WORKER_POLL_PERIOD, max(0.1, self.warn_every / 4)))
+
+    def _check_workers(self, want: dict[str, str]) -> None:
+        got = self._client.run(code_identity, self.spec.to_dict() if self.spec is not None else {})
+        bad = {addr: ident for addr, ident in got.items() if ident != want}
         if bad:
-            raise JobError(f"workers {sorted(bad)} compute spec key(s) {sorted(set(bad.values()))} where this "
-                           f"process computes {want}: they run another gaitlib or schema version; install the "
-                           f"same code on them")
-        log.debug("all %d workers run the same gaitlib (spec key %s)", len(got), want)
+            theirs = "; ".join(f"{addr} runs {describe_code(ident)}" for addr, ident in sorted(bad.items()))
+            raise CodeMismatchError(f"refusing the Dask workers that run other code: {theirs}; this job runs "
+                                    f"{describe_code(want)}. Install the same gaitlib on every worker")
+        log.debug("all %d workers run %s", len(got), describe_code(want))
 
     def __exit__(self, *exc: object) -> None:
         for fut, _ in self._futures.values():
@@ -163,19 +211,33 @@ class DaskExecutor:
         self._stack.close()
 
     def submit(self, task: Task, spec: dict[str, Any]) -> None:
-        fut = self._client.submit(solve_entry, task.kind, spec, task.args, key=f"{task.name}-{self._run_id}",
-                                  priority=priority(task), pure=False)
+        fut = self._client.submit(solve_checked, task.kind, spec, task.args, self._identity,
+                                  key=f"{task.name}-{self._run_id}", priority=priority(task), pure=False)
         self._futures[fut.key] = (fut, task)
         self._completed.add(fut)
 
     def pending(self) -> int:
         return len(self._futures)
 
+    def _wait_for_a_result(self) -> None:
+        """Block until a task is done, watching that the cluster still has workers."""
+        last_check = time.monotonic()
+        while not self._completed.has_ready():
+            time.sleep(POLL_PERIOD)
+            if time.monotonic() - last_check >= WORKER_POLL_PERIOD:
+                last_check = time.monotonic()
+                if self._n_connected() == 0:
+                    self._wait_for_workers()
+                    last_check = time.monotonic()
+
     def next_completed(self) -> Outcome:
+        self._wait_for_a_result()
         fut = next(self._completed)
         _, task = self._futures.pop(fut.key)
         try:
             return task, fut.result(), None
+        except CodeMismatch as exc:  # a worker of other code joined the cluster
+            raise CodeMismatchError(f"refusing a Dask worker that joined with other code: {exc}") from exc
         except Exception as exc:  # the task raised, or its worker died too often (KilledWorker)
             return task, None, exc
         finally:
@@ -183,11 +245,11 @@ class DaskExecutor:
 
 
 def make_executor(*, workers: int, scheduler: str | None = None, spec: LibrarySpec | None = None,
-                  interruption: Interruption | None = None) -> Executor:
+                  interruption: Interruption | None = None, worker_timeout: float | None = None) -> Executor:
     """Serial for one worker, else Dask: the scheduler at ``scheduler`` if given, else a new LocalCluster.
     (On Dask the solves run in other processes: a signal to this one ends the wait for them at once.)"""
     if scheduler is not None:
-        return DaskExecutor(scheduler=scheduler, spec=spec)
+        return DaskExecutor(scheduler=scheduler, spec=spec, worker_timeout=worker_timeout)
     if workers == 1:
         return SerialExecutor(interruption)
-    return DaskExecutor(n_workers=workers, spec=spec)
+    return DaskExecutor(n_workers=workers, spec=spec, worker_timeout=worker_timeout)

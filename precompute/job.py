@@ -100,6 +100,8 @@ class JobConfig:
         keep: after the job, keep only the newest ``keep`` versions (the current one always); None keeps all.
         validation: replay every plan the library answers in MuJoCo and publish the verdicts with it; None
             does not.
+        worker_timeout: on Dask, give up (:class:`JobError`, nothing published, the staged entries kept) once no
+            worker has been connected for this many seconds; None waits for ever (warning every 10 s).
     """
 
     spec: LibrarySpec
@@ -109,6 +111,7 @@ class JobConfig:
     rebuild: bool = False
     keep: int | None = None
     validation: ValidationSpec | None = None
+    worker_timeout: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
@@ -119,6 +122,9 @@ class JobConfig:
             raise InvalidInputError(f"workers must be an integer >= 1, got {self.workers!r}")
         if self.keep is not None and (isinstance(self.keep, bool) or not isinstance(self.keep, int) or self.keep < 1):
             raise InvalidInputError(f"keep must be an integer >= 1 (versions kept), got {self.keep!r}")
+        if self.worker_timeout is not None and not (isinstance(self.worker_timeout, (int, float))
+                                                    and 0 < self.worker_timeout < float("inf")):
+            raise InvalidInputError(f"worker_timeout must be a number of seconds > 0, got {self.worker_timeout!r}")
 
     @property
     def n_workers(self) -> int:
@@ -614,7 +620,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
             return result
         staging = Staging(config.out, spec)
         executor = make_executor(workers=config.n_workers, scheduler=config.scheduler, spec=spec,
-                                 interruption=interruption)
+                                 interruption=interruption, worker_timeout=config.worker_timeout)
         if current is None:
             log.info("building orbit library %s at %s: %d speeds %g..%g m/s, %d connections (max jump %g m/s), "
                      "%d same-surface pairs on v_f = %g m/s, %d optimal transitions, N = %d; %s", spec.key(),

@@ -11,10 +11,11 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-from gaitlib.library.format import LibrarySpec
+from gaitlib.library.format import LibrarySpec, code_hash, code_version
 from gaitlib.library.staging import Staging
 
-__all__ = ["KINDS", "PRIORITY", "VERDICTS", "Key", "Task", "priority", "solve_entry", "spec_key"]
+__all__ = ["KINDS", "PRIORITY", "VERDICTS", "Key", "Task", "priority", "solve_entry", "solve_checked", "spec_key",
+           "code_identity", "describe_code", "CodeMismatch"]
 
 KINDS: tuple[str, ...] = tuple(Staging.KINDS)  # ("gaits", "connections", "same_surface", "optimal")
 # higher runs first: gaits unlock the rest, the long optimal transitions start early, and the short (29)
@@ -100,3 +101,29 @@ def solve_entry(kind: str, spec: dict[str, Any], args: tuple[Any, ...]) -> dict[
 def spec_key(spec: dict[str, Any]) -> str:
     """The spec's key as this process computes it (it includes this gaitlib's code and schema versions)."""
     return _spec(spec).key()
+
+
+class CodeMismatch(RuntimeError):  # noqa: N818 -- raised on a worker, turned into CodeMismatchError by the job
+    """A task reached a worker that runs another gaitlib than the job."""
+
+
+def code_identity(spec: dict[str, Any]) -> dict[str, str]:
+    """Which gaitlib this process runs: its version, the hash of its sources
+    (:func:`~gaitlib.library.format.code_hash`) and the key it computes for ``spec`` (empty: none)."""
+    return {"version": code_version(), "code_hash": code_hash(), "spec_key": _spec(spec).key() if spec else ""}
+
+
+def describe_code(identity: dict[str, str]) -> str:
+    return f"gaitlib {identity.get('version')} (code hash {identity.get('code_hash')}, spec key " \
+           f"{identity.get('spec_key')})"
+
+
+def solve_checked(kind: str, spec: dict[str, Any], args: tuple[Any, ...],
+                  identity: dict[str, str] | None) -> dict[str, Any]:
+    """:func:`solve_entry` on a Dask worker, refused (:class:`CodeMismatch`, naming both codes) if this worker's
+    :func:`code_identity` is not ``identity``, the job's."""
+    if identity is not None:
+        mine = code_identity(spec)
+        if mine != identity:
+            raise CodeMismatch(f"this worker runs {describe_code(mine)}, the job {describe_code(identity)}")
+    return solve_entry(kind, spec, args)
