@@ -24,6 +24,7 @@ from typing import Any
 
 from gaitlib.errors import InvalidInputError
 from gaitlib.library.format import LibrarySpec, speed_key
+from gaitlib.library.schedule import SWEEP, critical_path, simulate, spec_graph, spec_graph_nodes
 from gaitlib.library.validation import MAX_EXTRA_STEPS, ValidationSpec
 from gaitlib.limits import MAX_JUMP_RANGE, MAX_STEPS, SPEED_RANGE, V_F
 from gaitlib.parameters import BipedParams
@@ -45,6 +46,7 @@ DEFAULT_SPEEDS = "0.15:0.30:0.01"
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 DEFAULT_EXTRA_STEPS = 4  # --validate-steps: as POST /v1/plans/validate's default
 SHOWN_FAILURES = 10  # verdicts that did not pass, listed at the end of a job
+PREDICTED_WORKERS = (8, 32, 128)  # the summary's predicted wall times
 
 
 def parse_speeds(text: str) -> tuple[float, ...]:
@@ -302,12 +304,45 @@ def summary(result: JobResult) -> str:
         med = f"{statistics.median(times):.3f}" if times else "-"
         lines.append(f"{kind:<14}{c.total:>7}{c.found:>7}{c.failed:>8}{c.skipped:>9}{c.errors:>8}{c.reused:>8}"
                      f"{c.solved:>8}{med:>18}")
+    if result.grown is not None and result.grown.total:
+        solved = sum(c.solved for k, c in result.counts.items() if not k.startswith(VERDICTS))
+        lines.append(f"grown from the published version {result.grown.version}: {result.grown.total} entries reused "
+                     f"(same content key: {', '.join(f'{k} {n}' for k, n in result.grown.staged.items())}), "
+                     f"{solved} solved")
+    if result.task_times is not None and not result.failures:
+        lines += _schedule_lines(result)
     if result.validation is not None and not result.up_to_date:
         lines += _verdict_table(result)
     for old in result.removed:
         lines.append(f"removed old version {old.relative_to(result.out)} (--keep)")
     lines.append(f"wall time {result.wall_time:.1f} s on {result.executor}")
     return "\n".join(lines)
+
+
+def _fmt_node(node: tuple[Any, ...]) -> str:
+    return "sweep" if node == SWEEP else f"{node[0]} {node[1]:g}->{node[2]:g}"
+
+
+def _schedule_lines(result: JobResult) -> list[str]:
+    """The task graph's critical path and the wall times a list-scheduling simulation of it predicts on more
+    workers, from this job's task times (gaitlib.library.schedule)."""
+    assert result.task_times is not None
+    times = dict(result.task_times)
+    graph = spec_graph(result.spec, {n: times.get(n, 0.0) for n in spec_graph_nodes(result.spec)})
+    length, path = critical_path(graph)
+    shown = [_fmt_node(n) for n in path]  # type: ignore[arg-type]
+    if len(shown) > 8:
+        shown = [*shown[:4], f"... {len(shown) - 7} more ...", *shown[-3:]]
+    sweep = "measured" if result.sweep_measured else "the gaits' solve times: a lower bound"
+    lines = [f"task graph: {graph.work:.0f} s of solves; critical path {length:.0f} s over {len(path)} tasks "
+             f"(sweep {times.get(SWEEP, 0.0):.0f} s, {sweep}): {', '.join(shown)}"]
+    predicted = []
+    for p in PREDICTED_WORKERS:
+        makespan = simulate(graph, p).makespan
+        predicted.append(f"{p} workers {makespan:.0f} s ({graph.work / makespan if makespan else 1.0:.1f}x)")
+    lines.append("predicted wall time (list scheduling of these task times, no start-up or transfer cost): "
+                 + "; ".join(predicted))
+    return lines
 
 
 def _verdict_table(result: JobResult) -> list[str]:

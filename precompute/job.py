@@ -51,8 +51,6 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
-import hashlib
-import json
 import logging
 import os
 import shutil
@@ -66,15 +64,20 @@ from typing import TYPE_CHECKING, Any
 
 from gaitlib.errors import InvalidInputError
 from gaitlib.library.format import LibrarySpec, speed_key
+from gaitlib.library.reuse import known_gaits
+from gaitlib.library.schedule import SWEEP
 from gaitlib.library.staging import Staging
 from gaitlib.library.validation import ValidationSpec, publish_validated
 from gaitlib.library.writer import publish, write_version
 
 from .errors import JobError, JobLockedError
 from .executors import Executor, make_executor
+from .grow import Grown, stage_published_entries, start_chain
 from .interrupt import Interruption
 from .progress import NullReporter, Reporter
-from .tasks import KINDS, VERDICTS, Key, Task
+from .tasks import INPUTS_FIELD, KINDS, VERDICTS, Key, Task
+from .tasks import inputs_digest as _digest
+from .tasks import plain as _plain
 
 if TYPE_CHECKING:
     from gaitlib.library.reader import OrbitLibrary
@@ -83,7 +86,6 @@ __all__ = ["JobConfig", "JobResult", "KindCounts", "TaskFailure", "library_lock"
 
 log = logging.getLogger(__name__)
 
-INPUTS_FIELD = "_inputs"  # staged-only field: digest of the gait records an entry was solved from
 LOCK_NAME = ".precompute.lock"  # in the library directory: one writing job at a time
 
 
@@ -173,6 +175,9 @@ class JobResult:
     removed: list[Path] = field(default_factory=list)  # old versions removed (``keep``)
     validation: ValidationSpec | None = None  # how the verdicts were replayed (None: not validated)
     verdicts: list[dict[str, Any]] = field(default_factory=list)  # the verdict records published
+    grown: Grown | None = None  # the entries staged from the published version (a growing library)
+    task_times: dict[Any, float] | None = None  # the task graph's times (_Run.task_times), None if nothing was run
+    sweep_measured: bool = False  # task_times' sweep is this run's measured wall time (else a lower bound)
 
     @property
     def published(self) -> bool:
@@ -181,15 +186,6 @@ class JobResult:
 
 
 # ------------------------------------------------------------------------------------------- helpers
-def _plain(record: Mapping[str, Any]) -> dict[str, Any]:
-    """The record as JSON would give it back (so in-memory and staged records are the same values)."""
-    return json.loads(json.dumps(record, allow_nan=True))
-
-
-def _digest(*records: Mapping[str, Any]) -> str:
-    return hashlib.sha256(json.dumps(list(records), sort_keys=True, allow_nan=True).encode()).hexdigest()
-
-
 def _critical_ranks(after: Mapping[Key, Sequence[Key]], starts: Mapping[Key, Sequence[Key]]) -> dict[Key, float]:
     """Each optimal pair's order among the optimal tasks, in [0, 1): the longer the chain of pairs continued from
     it (itself included), the sooner it runs, so that the neighbouring pairs, on which every line waits, are not
@@ -321,8 +317,11 @@ class _Run:
     """State of one run: what is known, what is submitted, the counts."""
 
     def __init__(self, config: JobConfig, staging: Staging, executor: Executor, reporter: Reporter,
-                 interruption: Interruption) -> None:
+                 interruption: Interruption, grown: Grown | None = None) -> None:
         self.interruption = interruption
+        # a growing library: the gaits reused from the published version, and what the new ones are solved next to
+        self.reused_gaits = {r["speed"] for r in grown.gaits} if grown is not None else set()
+        self.known_gaits = known_gaits(grown.gaits) if grown is not None and grown.gaits else ()
         self.spec = config.spec
         self.spec_dict = self.spec.to_dict()
         self.staging = staging
@@ -332,6 +331,7 @@ class _Run:
         self.handled: dict[str, set[Key]] = {k: set() for k in KINDS}  # reused, submitted or skipped
         self.counts = {k: KindCounts() for k in KINDS}
         self.failures: list[TaskFailure] = []
+        self.t_run = self.t_last_gait = float("nan")  # [s] when the run began, when its last gait was solved
         conn = self.spec.connection_pairs()
         self.conn_by_speed: dict[float, list[Key]] = {v: [] for v in self.spec.speeds}
         for a, b in conn:
@@ -374,6 +374,8 @@ class _Run:
         else:
             log.debug("%s %s %s (%.3f s)", kind, _fmt(key), what, seconds)
         if kind == "gaits":
+            if not reused:
+                self.t_last_gait = time.perf_counter()
             self._gait_known(key[0])
         elif kind == "optimal":
             self._optimal_done(key)
@@ -419,12 +421,7 @@ class _Run:
         # the walkable records of the start pairs, nearest first (near, then before for the secant predictor), as
         # long as each is walkable. Not before2 (the quadratic predictor): in a build of the default grid its pairs
         # four or more apart took a median of 45 iterations against 33 with the secant (8,988 against 8,980 in all)
-        chain: list[dict[str, Any]] = []
-        for key in starts:
-            record = self._walkable_optimal(key)
-            if record is None:
-                break
-            chain.append(record)
+        chain = start_chain(starts, self._walkable_optimal)
         self._schedule(Task("optimal", pair, (a, b, *chain), _digest(a, b, *chain), self.optimal_rank[pair]))
 
     def _walkable_optimal(self, key: Key) -> dict[str, Any] | None:
@@ -494,9 +491,13 @@ class _Run:
         self.accept(task.kind, task.key, record, reused=False)
 
     def run(self) -> None:
+        self.t_run = time.perf_counter()
         self.reporter.start({k: c.total for k, c in self.counts.items()})
         for v in self.spec.speeds:
-            self._schedule(Task("gaits", (v,), (v,), None))
+            if self.known_gaits and v not in self.reused_gaits:  # solved next to the reused gaits
+                self._schedule(Task("gaits", (v,), (v, self.known_gaits), _digest(self.known_gaits)))
+            else:
+                self._schedule(Task("gaits", (v,), (v,), None))
         reused = {k: c.reused for k, c in self.counts.items()}
         if sum(reused.values()):
             log.info("reusing %d staged entries from %s (%s)", sum(reused.values()), self.staging.dir,
@@ -533,6 +534,21 @@ class _Run:
         if reused:
             log.info("reusing %d staged verdicts from %s", reused, self.staging.dir)
         self._drain()
+
+    def task_times(self) -> tuple[dict[Any, float], bool]:
+        """The task graph's times (:func:`gaitlib.library.schedule.spec_graph`): every entry's stored solve time (0
+        for an entry not stored), and for the sweep the wall time from the start of the run to its last gait if this
+        run solved gaits (measured: True), else the sum of the gaits' solve times (a lower bound: False)."""
+        times: dict[Any, float] = {}
+        for kind in ("connections", "same_surface", "optimal"):
+            for key, record in self.records[kind].items():
+                t = float(record.get("solve_time", float("nan")))
+                times[(kind, *key)] = t if t == t else 0.0  # NaN: no time recorded
+        measured = self.t_last_gait == self.t_last_gait
+        sweep = self.t_last_gait - self.t_run if measured else sum(
+            float(r["solve_time"]) for r in self.records["gaits"].values() if r["solve_time"] == r["solve_time"])
+        times[SWEEP] = sweep
+        return times, measured
 
     def verdicts(self) -> list[dict[str, Any]]:
         """The verdict records, as they are published."""
@@ -619,6 +635,8 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
             result.wall_time = time.perf_counter() - t0
             return result
         staging = Staging(config.out, spec)
+        grown = stage_published_entries(config.out, spec, staging) if current is None and not config.rebuild \
+            else None
         executor = make_executor(workers=config.n_workers, scheduler=config.scheduler, spec=spec,
                                  interruption=interruption, worker_timeout=config.worker_timeout)
         if current is None:
@@ -633,7 +651,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
         source = current
         try:
             with executor:
-                state = _Run(config, staging, executor, reporter, interruption)
+                state = _Run(config, staging, executor, reporter, interruption, grown)
                 if current is None:
                     state.run()
                 else:
@@ -649,7 +667,9 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
         finally:
             reporter.close()
         result = JobResult(spec=spec, out=config.out, executor=executor.description, counts=state.counts,
-                           failures=state.failures, wall_time=float("nan"), validation=vspec)
+                           failures=state.failures, wall_time=float("nan"), validation=vspec, grown=grown)
+        if current is None:
+            result.task_times, result.sweep_measured = state.task_times()
         if state.failures:
             log.error("%d entries raised; not publishing. The %d staged entries at %s are kept: run the job again "
                       "to retry only the rest", len(state.failures), sum(len(r) for r in state.records.values()),

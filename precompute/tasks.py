@@ -7,7 +7,9 @@ caches, which is what makes each worker build each solver once.
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,7 +17,7 @@ from gaitlib.library.format import LibrarySpec, code_hash, code_version
 from gaitlib.library.staging import Staging
 
 __all__ = ["KINDS", "PRIORITY", "VERDICTS", "Key", "Task", "priority", "solve_entry", "solve_checked", "spec_key",
-           "code_identity", "describe_code", "CodeMismatch"]
+           "code_identity", "describe_code", "CodeMismatch", "INPUTS_FIELD", "plain", "inputs_digest"]
 
 KINDS: tuple[str, ...] = tuple(Staging.KINDS)  # ("gaits", "connections", "same_surface", "optimal")
 # higher runs first: gaits unlock the rest, the long optimal transitions start early, and the short (29)
@@ -24,6 +26,17 @@ PRIORITY = {"gaits": 3, "optimal": 2, "connections": 1, "same_surface": 0}
 VERDICTS = "verdicts/"  # the kind of a MuJoCo replay task: this prefix and the method (precompute.validation)
 
 Key = tuple[float, ...]
+INPUTS_FIELD = "_inputs"  # staged-only field: digest of the records an entry was solved from
+
+
+def plain(record: Mapping[str, Any]) -> dict[str, Any]:
+    """The record as JSON would give it back (so in-memory and staged records are the same values)."""
+    return json.loads(json.dumps(record, allow_nan=True))
+
+
+def inputs_digest(*records: Any) -> str:
+    """SHA-256 of the records (or plain data) an entry is solved from: its staged record is reused only for these."""
+    return hashlib.sha256(json.dumps(list(records), sort_keys=True, allow_nan=True).encode()).hexdigest()
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from .format import LibrarySpec, connection_record, gait_record, optimal_record,
 from .reader import StoredGait
 
 __all__ = ["solve_gait_entry", "solve_connection_entry", "solve_same_surface_entry", "solve_optimal_entry",
-           "optimal_transition_steps", "stored_gait", "gait_entry"]
+           "optimal_transition_steps", "stored_gait", "gait_entry", "grown_optima"]
 
 log = logging.getLogger(__name__)
 
@@ -49,10 +49,35 @@ def grid_optima(spec: LibrarySpec) -> dict[float, GaitSolution]:
     return {speed_key(s.speed): s for s in sols}
 
 
-def solve_gait_entry(spec: LibrarySpec, speed: float) -> dict[str, Any]:
+@functools.lru_cache(maxsize=2)
+def grown_optima(spec: LibrarySpec, known: tuple[tuple[float, tuple[tuple[float, ...], ...], float, float, float], ...]
+                 ) -> dict[float, GaitSolution]:
+    """(26) at the grid speeds not in ``known`` (the gaits a growing library reuses: (speed, alpha, z1-, period,
+    z2+) each) by :func:`~gaitlib.optimization.sweep.extend_sweep`, started next to the known gaits; once per
+    process, spec and known set (deterministic, as :func:`grid_optima`)."""
+    import numpy as np
+
+    from ..optimization.sweep import decision_vector, extend_sweep
+
+    vectors = {}
+    for v, alpha, z1_minus, period, z2_plus in known:
+        x = decision_vector(spec.params, v, np.asarray(alpha), z1_minus, period, z2_plus)
+        if x is None:
+            log.warning("the reused gait at %s m/s gives no decision vector of (26): not a start", v)
+        else:
+            vectors[speed_key(v)] = x
+    known_speeds = {speed_key(k[0]) for k in known}
+    speeds = [v for v in spec.speeds if v in vectors or v not in known_speeds]  # the known: reused, not solved
+    sols = extend_sweep(speeds, vectors, params=spec.params, settings=spec.settings, options=spec.options)
+    return {speed_key(v): s for v, s in sols.items()}
+
+
+def solve_gait_entry(spec: LibrarySpec, speed: float, known: tuple[Any, ...] = ()) -> dict[str, Any]:
     """(26) at one grid speed: the best of several starts, smooth along the grid (:func:`grid_optima`), with
-    its surface's table (:func:`gait_entry`)."""
-    sol = grid_optima(spec)[speed_key(speed)]
+    its surface's table (:func:`gait_entry`). With ``known`` (:func:`~gaitlib.library.reuse.known_gaits`, the gaits
+    a growing library reuses), solved next to those (:func:`grown_optima`) instead of in a sweep of the whole
+    grid."""
+    sol = (grown_optima(spec, known) if known else grid_optima(spec))[speed_key(speed)]
     if not sol.found:
         log.warning("gait at %s m/s not found: %s", speed, sol.reason)
     return gait_entry(spec, sol)

@@ -403,6 +403,16 @@ class OrbitLibrary:
                             orbit_period=t["orbit_period"][i] if orbits else np.zeros(0),
                             orbit_J1=t["orbit_J1"][i] if orbits else np.zeros(0))
 
+    def arrays(self, group: str) -> dict[str, np.ndarray] | None:
+        """The verified arrays of a group (e.g. "gaits", "gaits/table", "optimal/plan") by name, None if the version
+        has none; read-only (:func:`gaitlib.library.reuse.version_records`)."""
+        return self._data.get(group)
+
+    @property
+    def margin_names(self) -> list[str]:
+        """The names of the columns of the gaits' ``margins`` array."""
+        return list(self._margin_names)
+
     def gait_statuses(self) -> dict[float, str]:
         g = self._data["gaits"]
         return {float(v): str(s) for v, s in zip(g["speed"], g["status"], strict=True)}

@@ -10,12 +10,14 @@ from collections.abc import Callable, Iterable
 
 import numpy as np
 
+from ..dynamics.model import symbolic_model
+from ..hzd.outputs import actual_outputs_matrix
 from ..limits import V_F, check_speeds
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .gait import GaitProblem, GaitSolution, StartReport, rescaled_start
+from .gait import GaitLayout, GaitProblem, GaitSolution, StartReport, initial_guess, merge_starts, rescaled_start
 
-__all__ = ["check_speeds", "solve_sweep"]
+__all__ = ["check_speeds", "solve_sweep", "extend_sweep", "decision_vector"]
 
 log = logging.getLogger(__name__)
 
@@ -109,3 +111,101 @@ def _polish(problem: GaitProblem, v: np.ndarray, out: dict[int, GaitSolution], m
         if not improved:
             return
     log.warning("sweep polishing stopped after %d rounds with J1 still improving", max_rounds)
+
+
+def decision_vector(params: BipedParams, speed: float, alpha: np.ndarray, z1_minus: float, period: float,
+                    z2_plus: float) -> np.ndarray | None:
+    """The decision vector of (26) (:class:`~gaitlib.optimization.gait.GaitLayout`) of a stored gait: its surface's
+    Bezier columns alpha_2..alpha_5, its period and z2+, and the pre-impact configuration q- that the outputs (14)
+    at the end of the step (alpha_6 = H0 q-) and the hip position z1- (10) fix. None if no q- meets both to 1e-10
+    (a start built from it would not be that gait). Used as a warm start, like :func:`rescaled_start`."""
+    L = GaitLayout(params.nq)
+    alpha = np.asarray(alpha, dtype=float)
+    H0 = actual_outputs_matrix(params.nq)
+    q = np.linalg.lstsq(H0, alpha[:, -1], rcond=None)[0]  # H0 q = alpha_6, up to the null direction of H0
+    null = np.linalg.svd(H0)[2][-1]
+    model = symbolic_model(params)
+    for _ in range(50):  # Newton on z1(q + t null) = z1-
+        r = float(model.z1(q)) - z1_minus
+        if abs(r) < 1e-13:
+            break
+        slope = float(np.asarray(model.Jz1(q)).ravel() @ null)
+        if abs(slope) < 1e-12:
+            return None
+        q = q - (r / slope) * null
+    if abs(float(model.z1(q)) - z1_minus) > 1e-10 or np.max(np.abs(H0 @ q - alpha[:, -1])) > 1e-10:
+        return None
+    x = np.zeros(L.size)
+    x[L.q_minus] = q
+    x[L.alpha_mid] = alpha[:, 2:6].ravel(order="F")
+    x[L.T], x[L.z2_plus] = period, z2_plus
+    return x
+
+
+def extend_sweep(speeds: Iterable[float], known: dict[float, np.ndarray], *, params: BipedParams | None = None,
+                 settings: GaitSettings | None = None, options: SolverOptions | None = None,
+                 max_rounds: int = MAX_POLISH_ROUNDS) -> dict[float, GaitSolution]:
+    """(26) at the speeds of a grid that are not in ``known`` (speed -> decision vector of a gait already solved,
+    :func:`decision_vector`), as :func:`solve_sweep` would solve them next to those gaits: each from two cold starts
+    and from its nearest grid neighbour already solved or known (rescaled), outwards from the known speeds; then
+    polished from its grid neighbours until none lowers its J1. The known gaits are not solved again.
+
+    Returns:
+        The new speeds' solutions, by speed.
+    """
+    v = np.sort(check_speeds("speeds", speeds))
+    problem = GaitProblem(params, settings, options)
+    p = problem.params
+    L = GaitLayout(p.nq)
+    x_of: dict[int, np.ndarray] = {}  # grid index -> decision vector (known, or a found new solution)
+    speed_of = {i: float(s) for i, s in enumerate(v)}
+    for i, s in speed_of.items():
+        if s in known:
+            x_of[i] = known[s]
+    new = [i for i in speed_of if i not in x_of]
+    out: dict[int, GaitSolution] = {}
+    tried: set[tuple[int, int, bytes]] = set()  # (speed, neighbour, neighbour's vector) started from
+
+    def start_from(j: int, i: int) -> np.ndarray:  # neighbour j's vector rescaled to speed i (rescaled_start)
+        x0 = x_of[j].copy()
+        x0[L.T] *= speed_of[j] / speed_of[i]
+        x0[L.z2_plus] *= speed_of[i] / speed_of[j]
+        return x0
+
+    todo = list(new)
+    while todo:  # outwards from what is known: the new speed nearest to a solved one first
+        def gap(i: int) -> int:
+            return min((abs(i - j) for j in x_of), default=v.size)
+
+        i = min(todo, key=lambda k: (gap(k), k))
+        todo.remove(i)
+        starts = [(f"cold d={d:g}", problem.solve_from(speed_of[i], initial_guess(p, speed_of[i], step_length=d)))
+                  for d in SWEEP_COLD_STEP_LENGTHS]
+        near = sorted(x_of, key=lambda j: (abs(i - j), j))[:1]
+        for j in near:
+            tried.add((i, j, x_of[j].tobytes()))
+            label = f"warm from {speed_of[j]:g} m/s"
+            starts.append((label, problem.solve_from(speed_of[i], start_from(j, i), label)))
+        sol = merge_starts(starts)
+        log.info("v=%.4g m/s (new in the grid): %s, J1=%.6g", speed_of[i], "found" if sol.found else "FAILED", sol.J1)
+        out[i] = sol
+        if sol.found:
+            x_of[i] = sol.x
+    for rnd in range(1, max_rounds + 1):  # polish the new speeds from their neighbours
+        improved = 0
+        for i in new:
+            for j in (i - 1, i + 1):
+                if j not in x_of or (i, j, x_of[j].tobytes()) in tried:
+                    continue
+                tried.add((i, j, x_of[j].tobytes()))
+                label = f"warm from {speed_of[j]:g} m/s (polish {rnd})"
+                cand = problem.solve_from(speed_of[i], start_from(j, i), label)
+                cur = out[i]
+                better = cand.found and (not cur.found or cand.J1 < cur.J1 * (1.0 - IMPROVEMENT))
+                if better:
+                    improved += 1
+                    x_of[i] = cand.x
+                out[i] = dataclasses.replace(cand if better else cur, starts=(*cur.starts, StartReport.of(label, cand)))
+        if not improved:
+            break
+    return {speed_of[i]: out[i] for i in new}

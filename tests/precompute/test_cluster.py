@@ -23,7 +23,16 @@ from pathlib import Path
 
 import pytest
 from _cluster import ROOT, Cluster, environment, other_code_tree
-from _jobs import JOB_TIMEOUT, N_ENTRIES, SPEEDS, ReferenceRun, assert_same_library, job_command, library_arrays, staged_entries
+from _jobs import (
+    JOB_TIMEOUT,
+    N_ENTRIES,
+    SPEEDS,
+    ReferenceRun,
+    assert_same_library,
+    job_command,
+    library_arrays,
+    staged_entries,
+)
 
 from gaitlib.library.format import LibrarySpec, code_hash
 from precompute.executors import CONNECT_TIMEOUT, NO_WORKER_WARN_EVERY
@@ -164,7 +173,7 @@ def test_workers_of_another_code_version_are_refused_naming_both(cluster: Cluste
     log = log_path.read_text()
     assert rc == 1, log[-4000:]
     assert "refusing the Dask workers that run other code" in log, log[-4000:]
-    assert f"code hash {their_hash}" in log and f"this job runs gaitlib" in log and f"code hash {our_hash}" in log, \
+    assert f"code hash {their_hash}" in log and "this job runs gaitlib" in log and f"code hash {our_hash}" in log, \
         log[-4000:]
     assert not staged_entries(out) and not (out / "current").exists()
 
