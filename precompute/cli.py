@@ -334,12 +334,12 @@ def _schedule_lines(result: JobResult) -> list[str]:
     if len(shown) > 8:
         shown = [*shown[:4], f"... {len(shown) - 7} more ...", *shown[-3:]]
     sweep = "measured" if result.sweep_measured else "the gaits' solve times: a lower bound"
-    lines = [f"task graph: {graph.work:.0f} s of solves; critical path {length:.0f} s over {len(path)} tasks "
-             f"(sweep {times.get(SWEEP, 0.0):.0f} s, {sweep}): {', '.join(shown)}"]
+    lines = [f"task graph: {graph.work:.1f} s of solves; critical path {length:.1f} s over {len(path)} tasks "
+             f"(sweep {times.get(SWEEP, 0.0):.1f} s, {sweep}): {', '.join(shown)}"]
     predicted = []
     for p in PREDICTED_WORKERS:
         makespan = simulate(graph, p).makespan
-        predicted.append(f"{p} workers {makespan:.0f} s ({graph.work / makespan if makespan else 1.0:.1f}x)")
+        predicted.append(f"{p} workers {makespan:.1f} s ({graph.work / makespan if makespan else 1.0:.1f}x)")
     lines.append("predicted wall time (list scheduling of these task times, no start-up or transfer cost): "
                  + "; ".join(predicted))
     return lines

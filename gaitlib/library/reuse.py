@@ -56,7 +56,7 @@ def content_keys(spec: LibrarySpec, *, code: tuple[str, str] | None = None) -> d
     version, source = code if code is not None else (code_version(), code_hash())
     common = _h({"schema": SCHEMA_VERSION, "code": version, "source": source, "params": spec.params.to_dict(),
                  "settings": spec.settings.to_dict(), "options": spec.options.to_dict()})
-    gaits = {(v,): _h([common, "gaits", v]) for v in spec.speeds}
+    gaits: dict[Key, str] = {(v,): _h([common, "gaits", v]) for v in spec.speeds}
     keys: dict[str, dict[Key, str]] = {"gaits": gaits}
     keys["connections"] = {(a, b): _h([common, "connections", gaits[(a,)], gaits[(b,)]])
                            for a, b in spec.connection_pairs()}
