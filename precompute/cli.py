@@ -46,7 +46,7 @@ DEFAULT_SPEEDS = "0.15:0.30:0.01"
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 DEFAULT_EXTRA_STEPS = 4  # --validate-steps: as POST /v1/plans/validate's default
 SHOWN_FAILURES = 10  # verdicts that did not pass, listed at the end of a job
-PREDICTED_WORKERS = (8, 32, 128)  # the summary's predicted wall times
+PREDICTED_WORKERS = (1, 2, 8, 32, 128)  # the summary's predicted wall times (1 and 2: to compare with measured builds)
 
 
 def parse_speeds(text: str) -> tuple[float, ...]:

@@ -49,8 +49,6 @@ carry only plain data: the spec as a dict, gait records, speeds.
 from __future__ import annotations
 
 import contextlib
-import errno
-import fcntl
 import logging
 import os
 import shutil
@@ -70,7 +68,7 @@ from gaitlib.library.staging import Staging
 from gaitlib.library.validation import ValidationSpec, publish_validated
 from gaitlib.library.writer import publish, write_version
 
-from .errors import JobError, JobLockedError
+from .errors import JobError
 from .executors import Executor, make_executor
 from .grow import Grown, stage_published_entries, start_chain
 from .interrupt import Interruption
@@ -78,6 +76,7 @@ from .progress import NullReporter, Reporter
 from .tasks import INPUTS_FIELD, KINDS, VERDICTS, Key, Task
 from .tasks import inputs_digest as _digest
 from .tasks import plain as _plain
+from .versions import current_version_of, library_lock, prune_versions, remove_stale_partials
 
 if TYPE_CHECKING:
     from gaitlib.library.reader import OrbitLibrary
@@ -86,7 +85,6 @@ __all__ = ["JobConfig", "JobResult", "KindCounts", "TaskFailure", "library_lock"
 
 log = logging.getLogger(__name__)
 
-LOCK_NAME = ".precompute.lock"  # in the library directory: one writing job at a time
 
 
 @dataclass(frozen=True)
@@ -244,72 +242,6 @@ def _record_key(kind: str, record: Mapping[str, Any]) -> Key:
 
 def _public(record: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in record.items() if k != INPUTS_FIELD}
-
-
-@contextlib.contextmanager
-def library_lock(out: Path) -> Iterator[None]:
-    """One writer per library directory (an advisory flock; the kernel drops it if the job is killed)."""
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / LOCK_NAME
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                raise
-            holder = path.read_text().strip() or "?"
-            raise JobLockedError(f"another precompute job (pid {holder}) is writing to {out}; wait for it or "
-                                 f"use another --out") from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
-        yield
-    finally:
-        os.close(fd)  # releases the lock
-
-
-def _remove_stale_partials(out: Path) -> None:
-    """Leftovers of a publish that was killed half-way (never visible to readers: ``current`` did not move)."""
-    versions = out / "versions"
-    if not versions.is_dir():
-        return
-    for p in versions.glob(".*.partial"):
-        log.warning("removing %s, left by a publish that was interrupted", p)
-        shutil.rmtree(p, ignore_errors=True)
-
-
-def current_version_of(out: Path, spec: LibrarySpec) -> Path | None:
-    """The current version at ``out`` if it was made from ``spec`` with this code and verifies, else None."""
-    from gaitlib.errors import LibraryError
-    from gaitlib.library.reader import OrbitLibrary
-
-    if not (out / "current").exists():
-        return None
-    try:
-        version = OrbitLibrary.open(out).path
-    except LibraryError as exc:
-        log.warning("the current version at %s cannot be used (%s): building a new one", out, exc)
-        return None
-    return out / "versions" / version.name if version.name.endswith(f"-{spec.key()}") else None
-
-
-def prune_versions(out: Path, keep: int) -> list[Path]:
-    """Remove the oldest versions at ``out`` beyond the newest ``keep``; the current one is never removed.
-
-    A reader that still has a removed version open loses it: keep at least 2 where readers may hold the
-    previous version while a new one is published."""
-    from gaitlib.library.reader import resolve_version
-
-    current = resolve_version(out).resolve() if (out / "current").exists() else None
-    versions = sorted(p for p in (out / "versions").iterdir() if p.is_dir() and not p.name.startswith("."))
-    removed = []
-    for old in versions[: max(0, len(versions) - keep)]:
-        if old.resolve() == current:
-            continue
-        log.info("removing old version %s (--keep %d)", old.name, keep)
-        shutil.rmtree(old)
-        removed.append(old)
-    return removed
 
 
 # ------------------------------------------------------------------------------------------- the job
@@ -620,7 +552,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
     spec = config.spec
     vspec = config.validation
     with library_lock(config.out):
-        _remove_stale_partials(config.out)
+        remove_stale_partials(config.out)
         current = None if config.rebuild else current_version_of(config.out, spec)
         if current is not None and (vspec is None or validated_with(current, vspec)):
             log.info("the library at %s is up to date: its current version %s was made from this spec with this "

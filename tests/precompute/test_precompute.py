@@ -273,6 +273,8 @@ def test_reader_never_sees_a_partial_library_and_a_rerun_adds_no_identical_versi
     (["--workers", "0"], "--workers", ">= 1, got '0'"),
     (["--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"], "--workers", "not allowed with --scheduler"),
     (["--params", "no_such_robot.json"], "--params", "no such file"),
+    (["--worker-timeout", "0"], "--worker-timeout", "> 0, got '0'"),
+    (["--worker-timeout", "5", "--workers", "1"], "--worker-timeout", "only on Dask"),
     (["--log-level", "LOUD"], "--log-level", "'LOUD'"),
 ])
 def test_bad_argument_exits_2_naming_the_flag(tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str],
