@@ -20,7 +20,7 @@ from gaitlib.library.format import LibrarySpec
 from ._env import SINGLE_THREAD_ENV
 from .errors import JobError
 from .interrupt import Interruption
-from .tasks import CodeMismatch, Task, code_identity, describe_code, priority, solve_checked, solve_entry
+from .tasks import CodeMismatch, Task, code_identity, describe_code, priority, solve_checked, timed_entry
 
 __all__ = ["Outcome", "Executor", "SerialExecutor", "DaskExecutor", "CodeMismatchError", "make_executor"]
 
@@ -72,7 +72,7 @@ class SerialExecutor:
         _, _, task, spec = heapq.heappop(self._queue)
         try:
             with self.interruption.solving():
-                return task, solve_entry(task.kind, spec, task.args), None
+                return task, timed_entry(task.kind, spec, task.args), None
         except Exception as exc:  # an internal fault of one entry: reported by the job, the others go on
             return task, None, exc
 

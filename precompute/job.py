@@ -73,7 +73,7 @@ from .executors import Executor, make_executor
 from .grow import Grown, stage_published_entries, start_chain
 from .interrupt import Interruption
 from .progress import NullReporter, Reporter
-from .tasks import INPUTS_FIELD, KINDS, VERDICTS, Key, Task
+from .tasks import INPUTS_FIELD, KINDS, TASK_TIME_FIELD, VERDICTS, Key, Task
 from .tasks import inputs_digest as _digest
 from .tasks import plain as _plain
 from .versions import current_version_of, library_lock, prune_versions, remove_stale_partials
@@ -241,7 +241,7 @@ def _record_key(kind: str, record: Mapping[str, Any]) -> Key:
 
 
 def _public(record: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in record.items() if k != INPUTS_FIELD}
+    return {k: v for k, v in record.items() if k not in (INPUTS_FIELD, TASK_TIME_FIELD)}
 
 
 # ------------------------------------------------------------------------------------------- the job
@@ -468,13 +468,15 @@ class _Run:
         self._drain()
 
     def task_times(self) -> tuple[dict[Any, float], bool]:
-        """The task graph's times (:func:`gaitlib.library.schedule.spec_graph`): every entry's stored solve time (0
-        for an entry not stored), and for the sweep the wall time from the start of the run to its last gait if this
-        run solved gaits (measured: True), else the sum of the gaits' solve times (a lower bound: False)."""
+        """The task graph's times (:func:`gaitlib.library.schedule.spec_graph`): every entry's task wall time on its
+        worker (:data:`~precompute.tasks.TASK_TIME_FIELD`; an entry reused from a published version has only its
+        solve time; 0 for an entry not stored), and for the sweep the wall time from the start of the run to its last
+        gait if this run solved gaits (measured: True), else the sum of the gaits' solve times (a lower bound:
+        False)."""
         times: dict[Any, float] = {}
         for kind in ("connections", "same_surface", "optimal"):
             for key, record in self.records[kind].items():
-                t = float(record.get("solve_time", float("nan")))
+                t = float(record.get(TASK_TIME_FIELD, record.get("solve_time", float("nan"))))
                 times[(kind, *key)] = t if t == t else 0.0  # NaN: no time recorded
         measured = self.t_last_gait == self.t_last_gait
         sweep = self.t_last_gait - self.t_run if measured else sum(

@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -17,7 +18,8 @@ from gaitlib.library.format import LibrarySpec, code_hash, code_version
 from gaitlib.library.staging import Staging
 
 __all__ = ["KINDS", "PRIORITY", "VERDICTS", "Key", "Task", "priority", "solve_entry", "solve_checked", "spec_key",
-           "code_identity", "describe_code", "CodeMismatch", "INPUTS_FIELD", "plain", "inputs_digest"]
+           "code_identity", "describe_code", "CodeMismatch", "INPUTS_FIELD", "TASK_TIME_FIELD", "plain",
+           "inputs_digest", "timed_entry"]
 
 KINDS: tuple[str, ...] = tuple(Staging.KINDS)  # ("gaits", "connections", "same_surface", "optimal")
 # higher runs first: gaits unlock the rest, the long optimal transitions start early, and the short (29)
@@ -27,6 +29,7 @@ VERDICTS = "verdicts/"  # the kind of a MuJoCo replay task: this prefix and the 
 
 Key = tuple[float, ...]
 INPUTS_FIELD = "_inputs"  # staged-only field: digest of the records an entry was solved from
+TASK_TIME_FIELD = "_task_seconds"  # staged-only field: the task's wall time on its worker [s] (solver builds included)
 
 
 def plain(record: Mapping[str, Any]) -> dict[str, Any]:
@@ -139,4 +142,12 @@ def solve_checked(kind: str, spec: dict[str, Any], args: tuple[Any, ...],
         mine = code_identity(spec)
         if mine != identity:
             raise CodeMismatch(f"this worker runs {describe_code(mine)}, the job {describe_code(identity)}")
-    return solve_entry(kind, spec, args)
+    return timed_entry(kind, spec, args)
+
+
+def timed_entry(kind: str, spec: dict[str, Any], args: tuple[Any, ...]) -> dict[str, Any]:
+    """:func:`solve_entry`, with the task's wall time in the record (:data:`TASK_TIME_FIELD`, not published): the
+    job's schedule prediction uses it (the entry's own ``solve_time`` leaves out solver builds and tables)."""
+    t0 = time.perf_counter()
+    record = solve_entry(kind, spec, args)
+    return {**record, TASK_TIME_FIELD: time.perf_counter() - t0}

@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[2]  # the worktree (tests/precompute/..)
 START_TIMEOUT = 120.0  # [s] hang guard: a scheduler writing its address file, a worker connecting
 STOP_TIMEOUT = 10.0  # [s] after SIGTERM, before SIGKILL
 DEATH_TIMEOUT = "60"  # [s] a worker whose scheduler is gone exits by itself (a guard against orphans)
+IDLE_TIMEOUT = "900"  # [s] and so does a scheduler without clients or tasks (the test process was killed)
 POLL = 0.1  # [s]
 
 
@@ -57,7 +58,8 @@ class Cluster:
     def start_scheduler(self) -> str:
         info = self.dir / "scheduler.json"
         proc = self._spawn([DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                            "--scheduler-file", str(info)], "scheduler.log", environment())
+                            "--idle-timeout", IDLE_TIMEOUT, "--scheduler-file", str(info)], "scheduler.log",
+                           environment())
         deadline = time.monotonic() + START_TIMEOUT
         while not info.exists():
             assert proc.poll() is None, f"dask scheduler ended: {self.log('scheduler')}"
