@@ -5,7 +5,7 @@
 One ``python -m service`` (one uvicorn worker) on the library (default: the shipped one). Measured: the time until
 ``/v1/ready`` answers 200 and the resident set size (VmRSS, from /proc) of every process of the service then; then
 ``--plans`` distinct plans the library answers without solving (ramp and connecting over every ordered pair of grid
-speeds, for N = 1..10, in that order: each composed on the surface tables for its request and put into the plan
+speeds that N stored connections join, for N = 1..10, in that order: each composed on the surface tables for its request and put into the plan
 cache), each timed as the client sees it on loopback, and the RSS again; then the same plans once more (cache
 hits). Printed: RSS per process and in all at each point, and the latency p50 / p95 of each pass. Also the time and
 the RSS growth of opening the library in a fresh process (``OrbitLibrary.open`` reads and verifies every file).
@@ -77,8 +77,9 @@ def _open_cost(path: Path) -> dict[str, float]:
 
 
 def _bodies(lib: OrbitLibrary, n: int) -> list[dict[str, Any]]:
+    jump = lib.spec.max_jump + 1e-9  # connecting: only the pairs N stored connections can join
     bodies = [{"v1": a, "v2": b, "steps": k, "method": m} for k in STEPS for m in METHODS for a in lib.speeds
-              for b in lib.speeds if a != b]
+              for b in lib.speeds if a != b and (m != "connecting" or abs(a - b) <= k * jump)]
     if len(bodies) < n:
         raise SystemExit(f"the library answers {len(bodies)} distinct ramp and connecting plans, fewer than {n}")
     return bodies[:n]
