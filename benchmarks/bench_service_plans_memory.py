@@ -4,12 +4,12 @@
 
 One ``python -m service`` (one uvicorn worker) on the library (default: the shipped one). Measured: the time until
 ``/v1/ready`` answers 200 and the resident set size (VmRSS, from /proc) of every process of the service then; then
-``--plans`` distinct plans the library answers without solving (ramp and connecting over every ordered pair of grid
-speeds that N stored connections join, for N = 1..10, in that order: each composed on the surface tables for its request and put into the plan
-cache), each timed as the client sees it on loopback, and the RSS again; then the same plans once more (cache
-hits). Printed: RSS per process and in all at each point, and the latency p50 / p95 of each pass. Also the time and
-the RSS growth of opening the library in a fresh process (``OrbitLibrary.open`` reads and verifies every file).
-One run; the load average is printed with it.
+``--plans`` distinct plans the library answers without solving (ramp over every ordered pair of grid speeds and
+connecting over those N stored connections join, for N = 1..10, in that order: each composed on the surface tables
+for its request and put into the plan cache), each timed as the client sees it on loopback, and the RSS again; then
+the same plans once more (cache hits). Printed: RSS per process and in all at each point, and the latency p50 and
+p95 of each pass. Also the time and the RSS growth of opening the library in a fresh process (``OrbitLibrary.open``
+reads and verifies every file). One run; the load average is printed with it.
 """
 
 from __future__ import annotations

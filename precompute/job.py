@@ -23,6 +23,13 @@ records are still the same, so a re-solved gait can never be mixed with entries 
 When every entry is in, :func:`gaitlib.library.publish` writes a new version and switches ``current`` to
 it; then the staging directory is removed.
 
+A library that grows: when ``current`` is a version of another spec, its entries with the same content keys
+(:mod:`gaitlib.library.reuse`: robot, settings, options, code and the entry's own inputs) are staged for this spec
+first (:mod:`precompute.grow`) and reused like any staged entry; the new gaits are solved next to the reused ones
+(:func:`gaitlib.library.build.grown_optima`). At the end the job reports its task graph's times
+(:meth:`_Run.task_times`), from which the summary prints the critical path and the predicted wall times on more
+workers (:mod:`gaitlib.library.schedule`).
+
 With ``validation`` (``--validate``), the complete version is first written unpublished
 (``staging/<key>/candidate``), every plan it answers is replayed in MuJoCo (:mod:`precompute.validation`, one
 task per plan, staged under ``staging/<key>/verdicts/<method>/`` like the solves), and the version is then
