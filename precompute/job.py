@@ -23,6 +23,13 @@ records are still the same, so a re-solved gait can never be mixed with entries 
 When every entry is in, :func:`gaitlib.library.publish` writes a new version and switches ``current`` to
 it; then the staging directory is removed.
 
+A library that grows: when ``current`` is a version of another spec, its entries with the same content keys
+(:mod:`gaitlib.library.reuse`: robot, settings, options, code and the entry's own inputs) are staged for this spec
+first (:mod:`precompute.grow`) and reused like any staged entry; the new gaits are solved next to the reused ones
+(:func:`gaitlib.library.build.grown_optima`). At the end the job reports its task graph's times
+(:meth:`_Run.task_times`), from which the summary prints the critical path and the predicted wall times on more
+workers (:mod:`gaitlib.library.schedule`).
+
 With ``validation`` (``--validate``), the complete version is first written unpublished
 (``staging/<key>/candidate``), every plan it answers is replayed in MuJoCo (:mod:`precompute.validation`, one
 task per plan, staged under ``staging/<key>/verdicts/<method>/`` like the solves), and the version is then
@@ -49,10 +56,6 @@ carry only plain data: the spec as a dict, gait records, speeds.
 from __future__ import annotations
 
 import contextlib
-import errno
-import fcntl
-import hashlib
-import json
 import logging
 import os
 import shutil
@@ -66,15 +69,21 @@ from typing import TYPE_CHECKING, Any
 
 from gaitlib.errors import InvalidInputError
 from gaitlib.library.format import LibrarySpec, speed_key
+from gaitlib.library.reuse import known_gaits
+from gaitlib.library.schedule import SWEEP
 from gaitlib.library.staging import Staging
 from gaitlib.library.validation import ValidationSpec, publish_validated
 from gaitlib.library.writer import publish, write_version
 
-from .errors import JobError, JobLockedError
+from .errors import JobError
 from .executors import Executor, make_executor
+from .grow import Grown, stage_published_entries, start_chain
 from .interrupt import Interruption
 from .progress import NullReporter, Reporter
-from .tasks import KINDS, VERDICTS, Key, Task
+from .tasks import INPUTS_FIELD, KINDS, TASK_TIME_FIELD, VERDICTS, Key, Task
+from .tasks import inputs_digest as _digest
+from .tasks import plain as _plain
+from .versions import current_version_of, library_lock, prune_versions, remove_stale_partials
 
 if TYPE_CHECKING:
     from gaitlib.library.reader import OrbitLibrary
@@ -83,8 +92,6 @@ __all__ = ["JobConfig", "JobResult", "KindCounts", "TaskFailure", "library_lock"
 
 log = logging.getLogger(__name__)
 
-INPUTS_FIELD = "_inputs"  # staged-only field: digest of the gait records an entry was solved from
-LOCK_NAME = ".precompute.lock"  # in the library directory: one writing job at a time
 
 
 @dataclass(frozen=True)
@@ -100,6 +107,8 @@ class JobConfig:
         keep: after the job, keep only the newest ``keep`` versions (the current one always); None keeps all.
         validation: replay every plan the library answers in MuJoCo and publish the verdicts with it; None
             does not.
+        worker_timeout: on Dask, give up (:class:`JobError`, nothing published, the staged entries kept) once no
+            worker has been connected for this many seconds; None waits for ever (warning every 10 s).
     """
 
     spec: LibrarySpec
@@ -109,6 +118,7 @@ class JobConfig:
     rebuild: bool = False
     keep: int | None = None
     validation: ValidationSpec | None = None
+    worker_timeout: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
@@ -119,6 +129,9 @@ class JobConfig:
             raise InvalidInputError(f"workers must be an integer >= 1, got {self.workers!r}")
         if self.keep is not None and (isinstance(self.keep, bool) or not isinstance(self.keep, int) or self.keep < 1):
             raise InvalidInputError(f"keep must be an integer >= 1 (versions kept), got {self.keep!r}")
+        if self.worker_timeout is not None and not (isinstance(self.worker_timeout, (int, float))
+                                                    and 0 < self.worker_timeout < float("inf")):
+            raise InvalidInputError(f"worker_timeout must be a number of seconds > 0, got {self.worker_timeout!r}")
 
     @property
     def n_workers(self) -> int:
@@ -167,6 +180,9 @@ class JobResult:
     removed: list[Path] = field(default_factory=list)  # old versions removed (``keep``)
     validation: ValidationSpec | None = None  # how the verdicts were replayed (None: not validated)
     verdicts: list[dict[str, Any]] = field(default_factory=list)  # the verdict records published
+    grown: Grown | None = None  # the entries staged from the published version (a growing library)
+    task_times: dict[Any, float] | None = None  # the task graph's times (_Run.task_times), None if nothing was run
+    sweep_measured: bool = False  # task_times' sweep is this run's measured wall time (else a lower bound)
 
     @property
     def published(self) -> bool:
@@ -175,15 +191,6 @@ class JobResult:
 
 
 # ------------------------------------------------------------------------------------------- helpers
-def _plain(record: Mapping[str, Any]) -> dict[str, Any]:
-    """The record as JSON would give it back (so in-memory and staged records are the same values)."""
-    return json.loads(json.dumps(record, allow_nan=True))
-
-
-def _digest(*records: Mapping[str, Any]) -> str:
-    return hashlib.sha256(json.dumps(list(records), sort_keys=True, allow_nan=True).encode()).hexdigest()
-
-
 def _critical_ranks(after: Mapping[Key, Sequence[Key]], starts: Mapping[Key, Sequence[Key]]) -> dict[Key, float]:
     """Each optimal pair's order among the optimal tasks, in [0, 1): the longer the chain of pairs continued from
     it (itself included), the sooner it runs, so that the neighbouring pairs, on which every line waits, are not
@@ -241,73 +248,7 @@ def _record_key(kind: str, record: Mapping[str, Any]) -> Key:
 
 
 def _public(record: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in record.items() if k != INPUTS_FIELD}
-
-
-@contextlib.contextmanager
-def library_lock(out: Path) -> Iterator[None]:
-    """One writer per library directory (an advisory flock; the kernel drops it if the job is killed)."""
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / LOCK_NAME
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                raise
-            holder = path.read_text().strip() or "?"
-            raise JobLockedError(f"another precompute job (pid {holder}) is writing to {out}; wait for it or "
-                                 f"use another --out") from None
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
-        yield
-    finally:
-        os.close(fd)  # releases the lock
-
-
-def _remove_stale_partials(out: Path) -> None:
-    """Leftovers of a publish that was killed half-way (never visible to readers: ``current`` did not move)."""
-    versions = out / "versions"
-    if not versions.is_dir():
-        return
-    for p in versions.glob(".*.partial"):
-        log.warning("removing %s, left by a publish that was interrupted", p)
-        shutil.rmtree(p, ignore_errors=True)
-
-
-def current_version_of(out: Path, spec: LibrarySpec) -> Path | None:
-    """The current version at ``out`` if it was made from ``spec`` with this code and verifies, else None."""
-    from gaitlib.errors import LibraryError
-    from gaitlib.library.reader import OrbitLibrary
-
-    if not (out / "current").exists():
-        return None
-    try:
-        version = OrbitLibrary.open(out).path
-    except LibraryError as exc:
-        log.warning("the current version at %s cannot be used (%s): building a new one", out, exc)
-        return None
-    return out / "versions" / version.name if version.name.endswith(f"-{spec.key()}") else None
-
-
-def prune_versions(out: Path, keep: int) -> list[Path]:
-    """Remove the oldest versions at ``out`` beyond the newest ``keep``; the current one is never removed.
-
-    A reader that still has a removed version open loses it: keep at least 2 where readers may hold the
-    previous version while a new one is published."""
-    from gaitlib.library.reader import resolve_version
-
-    current = resolve_version(out).resolve() if (out / "current").exists() else None
-    versions = sorted(p for p in (out / "versions").iterdir() if p.is_dir() and not p.name.startswith("."))
-    removed = []
-    for old in versions[: max(0, len(versions) - keep)]:
-        if old.resolve() == current:
-            continue
-        log.info("removing old version %s (--keep %d)", old.name, keep)
-        shutil.rmtree(old)
-        removed.append(old)
-    return removed
+    return {k: v for k, v in record.items() if k not in (INPUTS_FIELD, TASK_TIME_FIELD)}
 
 
 # ------------------------------------------------------------------------------------------- the job
@@ -315,8 +256,11 @@ class _Run:
     """State of one run: what is known, what is submitted, the counts."""
 
     def __init__(self, config: JobConfig, staging: Staging, executor: Executor, reporter: Reporter,
-                 interruption: Interruption) -> None:
+                 interruption: Interruption, grown: Grown | None = None) -> None:
         self.interruption = interruption
+        # a growing library: the gaits reused from the published version, and what the new ones are solved next to
+        self.reused_gaits = {r["speed"] for r in grown.gaits} if grown is not None else set()
+        self.known_gaits = known_gaits(grown.gaits) if grown is not None and grown.gaits else ()
         self.spec = config.spec
         self.spec_dict = self.spec.to_dict()
         self.staging = staging
@@ -326,6 +270,7 @@ class _Run:
         self.handled: dict[str, set[Key]] = {k: set() for k in KINDS}  # reused, submitted or skipped
         self.counts = {k: KindCounts() for k in KINDS}
         self.failures: list[TaskFailure] = []
+        self.t_run = self.t_last_gait = float("nan")  # [s] when the run began, when its last gait was solved
         conn = self.spec.connection_pairs()
         self.conn_by_speed: dict[float, list[Key]] = {v: [] for v in self.spec.speeds}
         for a, b in conn:
@@ -368,6 +313,8 @@ class _Run:
         else:
             log.debug("%s %s %s (%.3f s)", kind, _fmt(key), what, seconds)
         if kind == "gaits":
+            if not reused:
+                self.t_last_gait = time.perf_counter()
             self._gait_known(key[0])
         elif kind == "optimal":
             self._optimal_done(key)
@@ -413,12 +360,7 @@ class _Run:
         # the walkable records of the start pairs, nearest first (near, then before for the secant predictor), as
         # long as each is walkable. Not before2 (the quadratic predictor): in a build of the default grid its pairs
         # four or more apart took a median of 45 iterations against 33 with the secant (8,988 against 8,980 in all)
-        chain: list[dict[str, Any]] = []
-        for key in starts:
-            record = self._walkable_optimal(key)
-            if record is None:
-                break
-            chain.append(record)
+        chain = start_chain(starts, self._walkable_optimal)
         self._schedule(Task("optimal", pair, (a, b, *chain), _digest(a, b, *chain), self.optimal_rank[pair]))
 
     def _walkable_optimal(self, key: Key) -> dict[str, Any] | None:
@@ -488,9 +430,13 @@ class _Run:
         self.accept(task.kind, task.key, record, reused=False)
 
     def run(self) -> None:
+        self.t_run = time.perf_counter()
         self.reporter.start({k: c.total for k, c in self.counts.items()})
         for v in self.spec.speeds:
-            self._schedule(Task("gaits", (v,), (v,), None))
+            if self.known_gaits and v not in self.reused_gaits:  # solved next to the reused gaits
+                self._schedule(Task("gaits", (v,), (v, self.known_gaits), _digest(self.known_gaits)))
+            else:
+                self._schedule(Task("gaits", (v,), (v,), None))
         reused = {k: c.reused for k, c in self.counts.items()}
         if sum(reused.values()):
             log.info("reusing %d staged entries from %s (%s)", sum(reused.values()), self.staging.dir,
@@ -527,6 +473,23 @@ class _Run:
         if reused:
             log.info("reusing %d staged verdicts from %s", reused, self.staging.dir)
         self._drain()
+
+    def task_times(self) -> tuple[dict[Any, float], bool]:
+        """The task graph's times (:func:`gaitlib.library.schedule.spec_graph`): every entry's task wall time on its
+        worker (:data:`~precompute.tasks.TASK_TIME_FIELD`; an entry reused from a published version has only its
+        solve time; 0 for an entry not stored), and for the sweep the wall time from the start of the run to its last
+        gait if this run solved gaits (measured: True), else the sum of the gaits' solve times (a lower bound:
+        False)."""
+        times: dict[Any, float] = {}
+        for kind in ("connections", "same_surface", "optimal"):
+            for key, record in self.records[kind].items():
+                t = float(record.get(TASK_TIME_FIELD, record.get("solve_time", float("nan"))))
+                times[(kind, *key)] = t if t == t else 0.0  # NaN: no time recorded
+        measured = self.t_last_gait == self.t_last_gait
+        sweep = self.t_last_gait - self.t_run if measured else sum(
+            float(r["solve_time"]) for r in self.records["gaits"].values() if r["solve_time"] == r["solve_time"])
+        times[SWEEP] = sweep
+        return times, measured
 
     def verdicts(self) -> list[dict[str, Any]]:
         """The verdict records, as they are published."""
@@ -598,7 +561,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
     spec = config.spec
     vspec = config.validation
     with library_lock(config.out):
-        _remove_stale_partials(config.out)
+        remove_stale_partials(config.out)
         current = None if config.rebuild else current_version_of(config.out, spec)
         if current is not None and (vspec is None or validated_with(current, vspec)):
             log.info("the library at %s is up to date: its current version %s was made from this spec with this "
@@ -613,8 +576,10 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
             result.wall_time = time.perf_counter() - t0
             return result
         staging = Staging(config.out, spec)
+        grown = stage_published_entries(config.out, spec, staging) if current is None and not config.rebuild \
+            else None
         executor = make_executor(workers=config.n_workers, scheduler=config.scheduler, spec=spec,
-                                 interruption=interruption)
+                                 interruption=interruption, worker_timeout=config.worker_timeout)
         if current is None:
             log.info("building orbit library %s at %s: %d speeds %g..%g m/s, %d connections (max jump %g m/s), "
                      "%d same-surface pairs on v_f = %g m/s, %d optimal transitions, N = %d; %s", spec.key(),
@@ -627,7 +592,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
         source = current
         try:
             with executor:
-                state = _Run(config, staging, executor, reporter, interruption)
+                state = _Run(config, staging, executor, reporter, interruption, grown)
                 if current is None:
                     state.run()
                 else:
@@ -643,7 +608,9 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
         finally:
             reporter.close()
         result = JobResult(spec=spec, out=config.out, executor=executor.description, counts=state.counts,
-                           failures=state.failures, wall_time=float("nan"), validation=vspec)
+                           failures=state.failures, wall_time=float("nan"), validation=vspec, grown=grown)
+        if current is None:
+            result.task_times, result.sweep_measured = state.task_times()
         if state.failures:
             log.error("%d entries raised; not publishing. The %d staged entries at %s are kept: run the job again "
                       "to retry only the rest", len(state.failures), sum(len(r) for r in state.records.values()),
