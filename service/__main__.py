@@ -127,7 +127,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"GAITLIB_PORT, or stop what uses it)", file=sys.stderr)
         return EXIT_LISTEN
 
-    from .app import create_app, library_hint, load_library
+    from .app import create_app
+    from .loading import library_hint, load_library
 
     t0 = time.perf_counter()
     log.info("opening and verifying the orbit library at %s (checksums, manifest, digest, parameters)",

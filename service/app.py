@@ -29,11 +29,12 @@ from .config import ServiceSettings
 from .deps import Robots
 from .errors import BodySizeLimit, install_error_handlers
 from .lifetime import die_with_parent
+from .loading import checks_first, library_hint, load_extra_libraries, load_library
 from .routes import gaits, health, plans, validate
 from .routes import library as library_routes
 from .served import ServedLibrary
 
-__all__ = ["create_app", "load_library", "library_hint"]
+__all__ = ["create_app"]
 
 log = logging.getLogger("service")
 
@@ -54,45 +55,6 @@ TAGS = [
     {"name": "plans", "description": "Transition plans: ramp (u1), same_surface (u2), connecting (u3), best, "
                                      "optimal"},
 ]
-
-
-def load_library(settings: ServiceSettings) -> OrbitLibrary:
-    """Open and verify the configured library (checksums, digest, schema, robot parameters, problem settings).
-
-    Raises:
-        gaitlib.library.LibraryError (or a subclass): missing, corrupted or made for other parameters.
-    """
-    paths = settings.library_paths()
-    if not _checks_first(settings):
-        return OrbitLibrary.open(paths[0])  # several robots: each library serves its own robot and settings
-    return OrbitLibrary.open(paths[0], params=settings.robot_params(), settings=settings.gait_settings())
-
-
-def _checks_first(settings: ServiceSettings) -> bool:
-    """Whether the first library must match ``--params-file`` / ``--settings-file`` (or the defaults): always
-    with one library, with several only when a file is given."""
-    return len(settings.library_paths()) == 1 or settings.params_file is not None \
-        or settings.settings_file is not None
-
-
-def load_extra_libraries(settings: ServiceSettings) -> list[OrbitLibrary]:
-    """The libraries served beside the first (:meth:`ServiceSettings.library_paths`), each opened and verified
-    (checksums, manifest, digest, schema) for its own robot and problem settings."""
-    return [OrbitLibrary.open(path) for path in settings.library_paths()[1:]]
-
-
-def library_hint(exc: Exception) -> str:
-    """What to do about a library that cannot be served."""
-    from gaitlib.errors import LibraryCorruptError, LibraryMismatchError
-
-    if isinstance(exc, LibraryCorruptError):
-        return "the library is damaged: rebuild it with `python -m precompute` (see README) or point " \
-               "GAITLIB_LIBRARY_PATH at a good copy"
-    if isinstance(exc, LibraryMismatchError):
-        return "the library was made for other robot parameters or problem settings than the service expects: " \
-               "rebuild it for these parameters, or pass the library's own with --params-file/--settings-file"
-    return "build one with `python -m precompute --out DIR` (see README) and pass --library DIR or set " \
-           "GAITLIB_LIBRARY_PATH"
 
 
 STARTUP_FAILURE = 3  # uvicorn's exit status of a worker that cannot start (uvicorn.config.STARTUP_FAILURE)
@@ -128,7 +90,7 @@ def create_app(settings: ServiceSettings | None = None, *, library: OrbitLibrary
     params, gait_settings = settings.robot_params(), settings.gait_settings()
     if library is None:
         library = load_library(settings)
-    elif _checks_first(settings) and (library.params != params or library.settings != gait_settings):
+    elif checks_first(settings) and (library.params != params or library.settings != gait_settings):
         raise LibraryMismatchError(f"{library.path} was made for other robot parameters or problem settings "
                                    "than the service is configured for")
     params, gait_settings = library.params, library.settings

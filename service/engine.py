@@ -46,6 +46,7 @@ from gaitlib.transitions.solvers import built_solvers, limit_built_solvers
 
 from .config import ServiceSettings
 from .lifetime import die_with_parent
+from .loading import RELOAD_HINT
 from .pool import PoolBusyError, PoolClosedError, RemoteError, WorkerDiedError, WorkerPool
 from .schemas import PlanPublic, plain
 
@@ -276,8 +277,6 @@ class PlanEngine:
         """Solver processes open the served version from disk: raise 503 at once if they could not."""
         problem = self.library.disk_problem()
         if problem is not None:
-            from .served import RELOAD_HINT
-
             raise LibraryUnavailableError(f"this plan is solved on demand, by solver processes that open the served "
                                           f"library version from disk, and {problem}; {RELOAD_HINT} (plans answered "
                                           "from the library are still served)", self.settings.retry_after)

@@ -31,13 +31,12 @@ from gaitlib.settings import GaitSettings
 
 from .config import ServiceSettings
 from .engine import PlanEngine
+from .loading import RELOAD_HINT, load_library
 
 __all__ = ["ServedLibrary", "RELOAD_HINT"]
 
 log = logging.getLogger("service")
 
-RELOAD_HINT = ("send the service SIGHUP to serve the library's current version (verified first), or restart it "
-               "on a library that is there")
 
 
 class ServedLibrary:
@@ -74,7 +73,6 @@ class ServedLibrary:
         if self._lock is None:
             self._lock = asyncio.Lock()
         async with self._lock:
-            from .app import load_library
 
             t0 = time.perf_counter()
             where = self.path or self.settings.library_path
