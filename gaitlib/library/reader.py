@@ -53,7 +53,6 @@ from __future__ import annotations
 import functools
 import json
 import logging
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -78,11 +77,11 @@ from .format import (
     speed_key,
     stamp_version_files,
 )
+from .stored import StoredGait
 from .validation import GROUP as VALIDATION_GROUP
 from .validation import StoredVerdict, ValidationTable
 
 if TYPE_CHECKING:
-    from ..hzd.orbits import Orbit
     from ..hzd.surface import Surface
     from ..transitions.plans import TransitionPlan
     from ..transitions.tables import SurfaceTable
@@ -153,54 +152,6 @@ def _read_validation(root: Any) -> ValidationTable | None:
         return None
     grp = root[VALIDATION_GROUP]
     return ValidationTable({name: np.asarray(arr[...]) for name, arr in grp.arrays()}, dict(grp.attrs))
-
-
-@dataclass(frozen=True)
-class StoredGait:
-    """An optimal surface as stored: a :class:`~gaitlib.gait.Gait`, as is the solver's GaitSolution, so it
-    serves wherever a gait is read (surface, speed, params, settings, epsilon, found, status, orbit)."""
-
-    speed: float
-    found: bool
-    status: str
-    reason: str
-    surface: Surface
-    J1: float
-    period: float
-    z2_plus: float
-    multiplier: float
-    iterations: int
-    solve_time: float
-    margins: dict[str, float]
-    params: BipedParams
-    settings: GaitSettings
-    table: SurfaceTable | None = None  # the surface's stored table (None: plans on it run on the exact model)
-
-    @property
-    def epsilon(self) -> float:
-        return self.settings.epsilon
-
-    @property
-    def alpha(self) -> np.ndarray:
-        return self.surface.alpha
-
-    @property
-    def z1_plus(self) -> float:
-        return self.surface.z1_plus
-
-    @property
-    def z1_minus(self) -> float:
-        return self.surface.z1_minus
-
-    @property
-    def step_length(self) -> float:
-        return self.surface.step_length
-
-    @functools.cached_property
-    def orbit(self) -> Orbit:
-        from ..hzd.orbits import evaluate_orbit
-
-        return evaluate_orbit(self.surface, self.speed, params=self.params, settings=self.settings)
 
 
 class OrbitLibrary:
