@@ -38,7 +38,7 @@ from .parameters import BipedParams
 from .settings import GaitSettings, Tolerances
 
 __all__ = ["contact_margins", "PATH_MARGIN_NAMES", "IMPACT_MARGIN_NAMES", "ConstraintFunctions", "constraint_functions",
-           "path_margins", "impact_margins", "violated", "MARGIN_KIND", "limit_margin_names", "margin_kind"]
+           "path_margins", "path_margin_rows", "impact_margins", "violated", "MARGIN_KIND", "limit_margin_names", "margin_kind"]
 
 PATH_MARGIN_NAMES = (
     "normal_force",  # (D4) [N]
@@ -236,9 +236,16 @@ def constraint_functions(model: SymbolicModel) -> ConstraintFunctions:
 def path_margins(model: SymbolicModel, surface: Surface, z1: np.ndarray, z2: np.ndarray, dz2: np.ndarray,
                  h_max: float) -> dict[str, float]:
     """Smallest value of every path margin over the samples (z1, z2, dz2) of one step on ``surface``."""
+    return {name: float(row.min()) for name, row in path_margin_rows(model, surface, z1, z2, dz2, h_max).items()}
+
+
+def path_margin_rows(model: SymbolicModel, surface: Surface, z1: np.ndarray, z2: np.ndarray, dz2: np.ndarray,
+                     h_max: float) -> dict[str, np.ndarray]:
+    """Every path margin at every sample (z1, z2, dz2) of one step on ``surface``: where the judge finds a
+    violation (:func:`gaitlib.optimization.certify.violation_phases`)."""
     cons = constraint_functions(model)
     m = np.array(cons.path.map(len(z1))(z1, z2, dz2, surface.alpha, surface.z1_plus, surface.z1_minus, h_max))
-    return {name: float(m[i].min()) for i, name in enumerate(cons.path_names)}
+    return {name: m[i] for i, name in enumerate(cons.path_names)}
 
 
 def impact_margins(model: SymbolicModel, reset: ResetMap, z2_minus: float, d_before: float, d_after: float,

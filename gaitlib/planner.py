@@ -246,8 +246,13 @@ class Planner:
             u3 = starts[0] if starts and starts[0].ok else None
             if near.ok and (u3 is None or near.J2 <= u3.J2):
                 return near
-            tried = (near, problem.solve(a, b, starts=starts, envelope=env))
-            return min([p for p in tried if p.ok] or tried, key=lambda p: p.J2)
+            fallback = problem.solve(a, b, starts=starts, envelope=env)
+            tried = (near, fallback)
+            kept = min([p for p in tried if p.ok] or tried, key=lambda p: p.J2)
+            # the answer accounts for every start: the stored optimum's and the three of the fallback
+            other = fallback if kept is near else near
+            return dataclasses.replace(kept, warnings=kept.warnings + tuple(
+                f"also tried: {w}" for w in other.warnings if w.startswith(("starts ", "certified "))))
         return problem.solve(a, b, starts=starts, envelope=env)
 
     def request_envelope(self, method: str, envelope: Any, v1: float, v2: float) -> Envelope | None:

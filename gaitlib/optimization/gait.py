@@ -29,6 +29,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..constraints import path_margin_rows
 from ..dynamics.impact import impact_function, relabel_matrix
 from ..dynamics.model import POINT_NAMES, SymbolicModel
 from ..errors import GaitOptimizationError, InvalidInputError, OrbitNotFoundError
@@ -51,6 +52,7 @@ from .nlp import (
     clenshaw_curtis,
     ipopt_solver,
 )
+from .certify import MAX_ROUNDS, WARM_IPOPT, Refinement, refine, violation_phases
 from .structured import NodeGraph
 
 __all__ = ["GaitProblem", "GaitSolution", "StartReport", "solve_gait", "solve_gait_global", "solve_gait_strict",
@@ -174,6 +176,7 @@ class GaitSolution:
     lam_g: np.ndarray = field(repr=False)
     lam_x: np.ndarray = field(repr=False)
     starts: tuple[StartReport, ...] = ()  # every start tried (multi-start solves), in the order tried
+    refinement: Refinement | None = None  # the exchange loop's record, when it ran (:meth:`GaitProblem.refine`)
 
     @property
     def table(self) -> None:
@@ -301,6 +304,19 @@ def _symbolic_step(model: SymbolicModel, x: ca.SX, v: ca.SX, eps: float) -> dict
 
 @functools.lru_cache(maxsize=8)
 def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) -> BuiltNLP:
+    return _build_nlp(params, settings, options)
+
+
+@functools.lru_cache(maxsize=2)
+def _build_refined(params: BipedParams, settings: GaitSettings, options: SolverOptions,
+                   extra: tuple[float, ...]) -> BuiltNLP:
+    """(26) with extra constraint points at the phases ``extra`` of the period (the exchange loop,
+    :mod:`gaitlib.optimization.certify`), with IPOPT's warm-start settings; its own cache."""
+    return _build_nlp(params, settings, options, extra)
+
+
+def _build_nlp(params: BipedParams, settings: GaitSettings, options: SolverOptions,
+               extra: tuple[float, ...] = ()) -> BuiltNLP:
     ctx = BuildContext.start(params, settings)
     model, cons, pzf, eps = ctx.model, ctx.cons, ctx.pzf, ctx.eps
     # SX or MX (options.graph): the same code builds either graph; casadi's stubs overload each function per
@@ -346,6 +362,11 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     certified = cons_g.add_ranges(alpha, params, settings)
     cons_g.add_path(o[1:, :], ctx.scale_path, names=cons.path_names, kinds=cons.path_kinds, skip=certified,
                     zmp_inset=zmp_inset)
+    if extra:  # the exchange loop's points: every path row at t = s T
+        z1_x, z2_x = reduced_state(T * ca.DM(extra), z1p, z2p, v, eps)
+        ox = graph.evaluate(dynamics_nodes, ca.vertcat(z1_x.T, z2_x.T, dz2(z2_x, v, eps).T), shared)
+        cons_g.add_path(ox[1:, :], ctx.scale_path, "extra.", names=cons.path_names, kinds=cons.path_kinds,
+                        skip=certified, zmp_inset=zmp_inset, interior=True)
     # swing-foot clearance also on a dense grid of phases (kinematics only): between the time nodes the
     # optimum otherwise dips under h(tau) where the foot comes down
     cons_g.add_dense(graph.evaluate(clearance_nodes, ca.DM(clearance_phases(settings)).T, shared), settings,
@@ -360,8 +381,9 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions) 
     hess = graph.hessian("gait_26", x, v, J1_nodes, cons_g.expr) if structured and options.hessian == "exact" else None
     jac = graph.jacobian("gait_26", x, v, cons_g.expr) if structured else None
     nlp = {"x": x, "p": v, "f": J1, "g": g_plain}
-    solver = ipopt_solver("gait_26", nlp, options, residual=r, hessian=hess.function if hess else None,
-                          jacobian=jac.function if jac else None, mu_strategy="adaptive")
+    solver = ipopt_solver("gait_26" + ("_refined" if extra else ""), nlp, options, residual=r,
+                          hessian=hess.function if hess else None, jacobian=jac.function if jac else None,
+                          mu_strategy="adaptive", **(WARM_IPOPT if extra else {}))
     unpack = ca.Function("unpack", [x, v], [alpha, z1p, z1m, T, z2p, s["z2m"], J1],
                          ["x", "v"], ["alpha", "z1p", "z1m", "T", "z2p", "z2m", "J1"])
     lbx = np.full(L.size, -Q_BOX)  # joint angles of q-: a box that only keeps IPOPT in the physical range
@@ -398,7 +420,37 @@ class GaitProblem(Problem):
         if warm_start is not None and not isinstance(warm_start, GaitSolution):
             raise InvalidInputError(f"warm_start must be a GaitSolution or None, got {type(warm_start).__name__}")
         x0 = rescaled_start(warm_start, v) if warm_start is not None else initial_guess(self.params, v)
-        return self.solve_from(v, x0)
+        return self.refine(self.solve_from(v, x0))
+
+    def refine(self, solution: GaitSolution, *, max_rounds: int = MAX_ROUNDS) -> GaitSolution:
+        """Certified between the nodes (:func:`gaitlib.optimization.certify.refine`): if IPOPT converged and the
+        fine-grid judge finds path margins violated, their phases of the period become extra constraint points and
+        (26) is re-solved warm, until the judge passes or ``max_rounds``. A solution the judge passes (or one IPOPT
+        did not converge to) is returned as it is; otherwise the last one, with ``refinement`` set."""
+        if solution.found or solution.status != "Solve_Succeeded":
+            return solution
+        v = solution.speed
+
+        def locate(sol: GaitSolution, bad: Any) -> dict[str, list[float]]:
+            if sol.orbit is None:
+                return {}
+            o = sol.orbit
+            t = np.linspace(0.0, o.period, self.settings.tolerances.fine_grid)
+            z1, z2 = reduced_state(t, o.surface.z1_plus, o.z2_plus, v, self.epsilon)
+            rows = path_margin_rows(o.model, o.surface, z1, z2, dz2(z2, v, self.epsilon), self.settings.clearance)
+            phases = violation_phases({k: rows[k] for k in bad if k in rows}, self.settings.tolerances)
+            return {"step": phases} if phases else {}
+
+        def resolve(points: dict[str, tuple[float, ...]], x0: np.ndarray) -> tuple[GaitSolution, np.ndarray, str]:
+            built = _build_refined(self.params, self.settings, self.options, points["step"])
+            t0 = time.perf_counter()
+            sol, stats = built(np.clip(x0, built.lbx, built.ubx), v)
+            out = self._judge(v, sol, stats, time.perf_counter() - t0)
+            return out, out.x, out.status
+
+        out, info = refine(solution, solution.x, violations=lambda s: s.violations if s.status == "Solve_Succeeded"
+                           else {}, locate=locate, resolve=resolve, max_rounds=max_rounds)
+        return dataclasses.replace(out, refinement=info, starts=solution.starts)
 
     def solve_from(self, speed: float, x0: np.ndarray, label: str = "") -> GaitSolution:
         """Solve (26) at ``speed`` [m/s] from the decision vector ``x0`` (see :class:`GaitLayout`)."""
@@ -456,6 +508,9 @@ class GaitProblem(Problem):
             base = _best(tried) or tried[0][1]
             label = f"perturbed {k + 1}"
             tried.append((label, self.solve_from(v, perturbed_start(base.x, rng), label)))
+        least = _least_converged(tried) if _best(tried) is None else None
+        if least is not None:  # no start found: certify the least-J1 converged one between the nodes
+            tried.append(("certified", self.refine(least)))
         return merge_starts(tried)
 
     def _judge(self, v: float, sol: dict[str, Any], stats: dict[str, Any], solve_time: float) -> GaitSolution:
@@ -517,6 +572,12 @@ def merge_starts(tried: Sequence[tuple[str, GaitSolution]]) -> GaitSolution:
     prior = tuple(r for _, sol in tried for r in sol.starts)  # starts merged from earlier rounds
     best = _best(tried) or tried[0][1]
     return dataclasses.replace(best, starts=prior + reports)
+
+
+def _least_converged(tried: Sequence[tuple[str, GaitSolution]]) -> GaitSolution | None:
+    """The converged start of least J1 (when none was found: the one the exchange loop may certify)."""
+    conv = [sol for _, sol in tried if sol.status == "Solve_Succeeded"]
+    return min(conv, key=lambda s: s.J1) if conv else None
 
 
 def solve_gait_global(speed: float, *, params: BipedParams | None = None, settings: GaitSettings | None = None,

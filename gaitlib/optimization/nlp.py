@@ -63,7 +63,7 @@ class Constraints:
 
     def add_path(self, path: Any, scale: Mapping[str, float], prefix: str = "", zmp_inset: float = 0.0,
                  names: tuple[str, ...] = PATH_MARGIN_NAMES, kinds: tuple[str, ...] = PATH_KIND,
-                 skip: frozenset[str] = frozenset()) -> None:
+                 skip: frozenset[str] = frozenset(), interior: bool = False) -> None:
         """The path margins at the NLP's nodes (rows in :data:`PATH_KIND` order), >= 0, each row divided by its
         kind's scale (:func:`path_scale`). The knee-angle rows are left out (:meth:`add_knees` bounds the knees
         for every tau); the height rows drop both ends, which are on the ground by construction. The two ZMP
@@ -71,7 +71,8 @@ class Constraints:
         optimal transition's safety margin, :data:`gaitlib.transitions.optimal.ZMP_MARGIN`). ``names`` and
         ``kinds`` are the robot's rows (:attr:`ConstraintFunctions.path_names`): its torque-limit and joint-range
         rows follow the nine of :data:`PATH_MARGIN_NAMES` and are imposed at every node, but for the ranges that
-        :meth:`add_ranges` bounds for every tau (named in ``skip``)."""
+        :meth:`add_ranges` bounds for every tau (named in ``skip``). ``interior``: every column is inside the step
+        (the exchange loop's extra points, :mod:`gaitlib.optimization.certify`), so no height row is dropped."""
         for i, kind in enumerate(kinds):
             if kind == "angle" and names[i] in PATH_MARGIN_NAMES:
                 continue
@@ -82,7 +83,7 @@ class Constraints:
             lo = RANGE_BACKOFF if names[i].startswith("range_") else 0.0  # inside, as at the dense phases
             if names[i] in skip:
                 continue
-            self.add(row[:, 1:-1] if kind == "height" else row, lo, ca.inf, prefix + names[i])
+            self.add(row[:, 1:-1] if kind == "height" and not interior else row, lo, ca.inf, prefix + names[i])
 
     def add_impact(self, margins: Any, params: BipedParams, prefix: str = "", zmp_inset: float = 0.0) -> None:
         """The physical-impact margins (rows in :data:`IMPACT_KIND` order), >= 0, scaled by :func:`impact_scale`;

@@ -74,10 +74,12 @@ from ..optimization.nlp import (
     ipopt_solver,
     ipopt_variant,
 )
+from ..optimization.certify import MAX_ROUNDS, refine
+from ..optimization.certify import WARM_IPOPT as CERTIFY_WARM_IPOPT
 from ..optimization.structured import NodeGraph
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .plans import J2_of, TransitionPlan, run_plan
+from .plans import J2_of, TransitionPlan, plan_violation_phases, run_plan
 
 __all__ = ["OptimalTransitionProblem", "Envelope", "OptimalLayout", "VD_PIECES", "ZMP_MARGIN", "OPTIMAL_OPTIONS",
            "StartReport",
@@ -103,8 +105,8 @@ ZMP_MARGIN = 0.0
 #: set instead of pushing it into the interior. From the optimum of 0.15 -> v2 - 0.01 every pair 0.15 -> 0.16..0.30
 #: converged to the J2 of three default starts or below, in a median of 80 iterations instead of about 110 per start;
 #: from the u3 chain or the end orbits these settings stop in dearer optima (README, "The optimal transition").
-WARM_IPOPT: dict[str, Any] = {"mu_init": 1e-4, "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
-                              "warm_start_mult_bound_push": 1e-6, "bound_push": 1e-6, "bound_frac": 1e-6}
+#: (The dict lives in :mod:`gaitlib.optimization.certify`, whose refinement rounds re-solve with it too.)
+WARM_IPOPT = CERTIFY_WARM_IPOPT
 
 
 @dataclass(frozen=True)
@@ -248,7 +250,21 @@ P_SIZE = p_size(5)
 @functools.lru_cache(maxsize=4)
 def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float,
            warm: bool = False) -> tuple[BuiltNLP, ca.Function]:
-    if warm and not options.jit:
+    return _build_nlp(params, settings, options, n, zmp_margin, warm)
+
+
+@functools.lru_cache(maxsize=2)
+def _build_refined(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float,
+                   extra: tuple[tuple[float, ...], ...]) -> BuiltNLP:
+    """The NLP with extra constraint points (phases s = t / T_k per transition step, :mod:`..optimization.certify`),
+    built with IPOPT's warm-start settings: a refinement round re-solves from the last solution. Its own cache, so
+    that the refinements never evict the default solvers."""
+    return _build_nlp(params, settings, options, n, zmp_margin, True, extra)[0]
+
+
+def _build_nlp(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float,
+               warm: bool = False, extra: tuple[tuple[float, ...], ...] = ()) -> tuple[BuiltNLP, ca.Function]:
+    if warm and not options.jit and not extra:
         # the same NLP and derivatives as the default solver, other IPOPT options: ~1 s instead of a rebuild
         built, relift = _build(params, settings, options, n, zmp_margin)
         variant = ipopt_variant(f"optimal_transition_{n}_warm", built, options, mu_strategy="adaptive", **WARM_IPOPT)
@@ -325,6 +341,13 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         certified = cons_g.add_ranges(alpha, params, settings, f"step{k}.")
         add_path(o[1:, :], scale_path, f"step{k}.", zmp_inset=zmp_inset, names=cons.path_names,
                  kinds=cons.path_kinds, skip=certified)
+        if extra and extra[k]:
+            # the exchange loop's points (gaitlib.optimization.certify): every path row at t = s T_k
+            tx = T * ca.DM(extra[k]).T
+            z1x, z2x, vdx = profile_state(tx, T, coeffs, z1p, z2p, eps)
+            ox = graph.evaluate(dynamics_nodes, ca.vertcat(z1x, z2x, dz2(z2x, vdx, eps)), shared)
+            add_path(ox[1:, :], scale_path, f"step{k}.extra.", zmp_inset=zmp_inset, names=cons.path_names,
+                     kinds=cons.path_kinds, skip=certified, interior=True)
         cons_g.add_dense(graph.evaluate(clearance_nodes, ca.DM(clearance_phases(settings)).T, shared), settings,
                          f"step{k}.")
         cons_g.add_knees(alpha, settings, f"step{k}.")
@@ -363,7 +386,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     z2_after = model.Jz1(q_plus) @ dq_plus
     J2 = (e_fixed + effort) / (mg * (d_fixed + distance))
     add(z2_after - z2_target, 0.0, 0.0, "final_orbit_z2")
-    name = f"optimal_transition_{n}{'_warm' if warm else ''}"
+    name = f"optimal_transition_{n}{'_warm' if warm else ''}{'_refined' if extra else ''}"
     J2_plain, g_plain = graph.substitute([J2, cons_g.expr])
     # the exact Hessian by the chain rule through the nodes (~10x cheaper than CasADi's own on this NLP);
     # the MX graph (for jit) and the Gauss-Newton option keep CasADi's
@@ -540,7 +563,7 @@ class OptimalTransitionProblem:
         x0s += [("orbit_v1", self.start_from_orbit(a)), ("orbit_v2", self.start_from_orbit(b))]
         ends: list[np.ndarray] = []
         tried = [self._attempt(a, b, label, x0, env, report, end=ends) for label, x0 in x0s]
-        return self._best(self._restart(a, b, env, report, tried, ends))
+        return self._best(self._certify(a, b, env, report, self._restart(a, b, env, report, tried, ends), ends))
 
     def solve_near(self, a: Gait, b: Gait, near: Sequence[tuple[Surface, SpeedProfile, float]], *,
                    before: Sequence[tuple[Surface, SpeedProfile, float]] | None = None,
@@ -627,7 +650,9 @@ class OptimalTransitionProblem:
             tried += [self._attempt(a, b, label, x0, env, report, warm=warm, end=ends) for label, x0, warm in stage]
             if any(p.ok for _, p in tried):
                 break
-        return self._best(self._restart(a, b, env, report, tried, ends) if restart else tried)
+        if restart:
+            tried = self._restart(a, b, env, report, tried, ends)
+        return self._best(self._certify(a, b, env, report, tried, ends))
 
     def _restart(self, a: Gait, b: Gait, env: Envelope, report: list[StartReport] | None,
                  tried: list[tuple[str, TransitionPlan]], ends: list[np.ndarray]) -> list[tuple[str, TransitionPlan]]:
@@ -639,7 +664,58 @@ class OptimalTransitionProblem:
         if not tried or any(p.ok for _, p in tried):
             return tried
         k = min(range(len(tried)), key=lambda i: tried[i][1].J2)
-        return tried + [self._attempt(a, b, f"{tried[k][0]} (restarted)", ends[k], env, report, warm=True)]
+        return tried + [self._attempt(a, b, f"{tried[k][0]} (restarted)", ends[k], env, report, warm=True, end=ends)]
+
+    def _certify(self, a: Gait, b: Gait, env: Envelope, report: list[StartReport] | None,
+                 tried: list[tuple[str, TransitionPlan]], ends: list[np.ndarray]) -> list[tuple[str, TransitionPlan]]:
+        """``tried`` and, if none of its plans is walkable, the least-J2 converged one certified between the nodes
+        (:meth:`refine`), appended as "<label> (certified)". A walkable start leaves ``tried`` as it is, so a plan
+        the judge passes at once is answered unchanged."""
+        if not tried or any(p.ok for _, p in tried):
+            return tried
+        converged = [i for i, (_, p) in enumerate(tried) if p.status["optimal_transition"] == "Solve_Succeeded"]
+        if not converged:
+            return tried
+        k = min(converged, key=lambda i: tried[i][1].J2)
+        label, plan = tried[k]
+        return tried + [(f"{label} (certified)", self.refine(a, b, plan, ends[k], env, label=label, report=report))]
+
+    def refine(self, a: Gait, b: Gait, plan: TransitionPlan, x: np.ndarray, envelope: Envelope, *,
+               label: str = "", report: list[StartReport] | None = None,
+               max_rounds: int = MAX_ROUNDS) -> TransitionPlan:
+        """The exchange loop (:func:`gaitlib.optimization.certify.refine`) on the solution ``x`` whose plan is
+        ``plan``: the transition steps' violated path margins located on the fine grid become extra constraint
+        points (phases of T_k), re-solved warm (:func:`_build_refined`) until the judge passes or ``max_rounds``.
+        The plan returned carries the :class:`~gaitlib.optimization.certify.Refinement` (``plan.refinement``) and
+        its line in ``plan.warnings``."""
+        env, n = envelope, self.steps
+        p = self.parameters(a, b, env)
+
+        def locate(pl: TransitionPlan, bad: Any) -> dict[str, list[float]]:
+            found = plan_violation_phases(pl, self.settings, dict(bad))
+            return {k: v for k, v in found.items() if 1 <= int(k[4:]) <= n}  # transition steps only
+
+        def resolve(points: dict[str, tuple[float, ...]], x0: np.ndarray) -> tuple[TransitionPlan, np.ndarray, str]:
+            extra = tuple(points.get(f"step{k + 1}", ()) for k in range(n))
+            built = _build_refined(self.params, self.settings, self.options, n, self.zmp_margin, extra)
+            t0 = time.perf_counter()
+            res, stats = built(self.lift(x0, p), p)
+            wall = time.perf_counter() - t0
+            x_new = np.array(res["x"]).ravel()
+            status = str(stats.get("return_status", "unknown"))
+            new = self.plan(a, b, x_new, env, status)
+            log.info("optimal %.3f -> %.3f certified from %s with %d extra points: %s in %d iterations, %.2f s, "
+                     "J2 = %.5f%s", a.speed, b.speed, label, sum(map(len, extra)), status, stats.get("iter_count", -1),
+                     wall, new.J2, "" if new.ok else " (not ok)")
+            if report is not None:
+                report.append(StartReport(f"{label} (certified)", status, int(stats.get("iter_count", -1)), wall,
+                                          new.J2, new.ok))
+            return new, x_new, status
+
+        out, info = refine(plan, x, violations=lambda pl: pl.violations, locate=locate, resolve=resolve,
+                           max_rounds=max_rounds)
+        line = info.warning
+        return dataclasses.replace(out, refinement=info, warnings=out.warnings + ((line,) if line else ()))
 
     def _attempt(self, a: Gait, b: Gait, label: str, x0: np.ndarray, env: Envelope,
                  report: list[StartReport] | None, *, warm: bool = False,

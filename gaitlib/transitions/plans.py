@@ -28,6 +28,7 @@ from scipy.optimize import brentq
 
 from ..constraints import (
     impact_margins,
+    path_margin_rows,
     path_margins,
     violated,
 )
@@ -38,13 +39,14 @@ from ..hzd.profiles import ProfileClosedForm, SpeedProfile
 from ..hzd.reduced import dz2, reduced_state, step_time
 from ..hzd.surface import ResetMap, Surface, pz_functions, reset_map
 from ..parameters import BipedParams
+from ..optimization.certify import Refinement, violation_phases
 from ..settings import GaitSettings
 from .tables import SurfaceTable, evaluate_tabulated
 
 __all__ = ["PlanStep", "TransitionPlan", "StepRun", "StepEvaluator", "ExactSurface", "evaluator_of", "OrbitEntry",
            "Samples", "EffortSamples", "step_end", "profile_end", "effort_samples", "grid_samples", "run_step",
            "step_margins", "evaluate_steps", "Entries", "run_plan", "run_plans", "plan_violations", "orbit_step",
-           "PlanToRun", "finish_plan", "finish_plans", "improvement"]
+           "PlanToRun", "finish_plan", "finish_plans", "improvement", "plan_violation_phases"]
 
 
 @dataclass(frozen=True)
@@ -386,6 +388,9 @@ class TransitionPlan:
     # optimal plans: the start the kept solve came from
     params: BipedParams = field(default_factory=BipedParams)
     envelope: tuple[float, float] | None = None  # optimal plans: the speed envelope [lo, hi] [m/s] it kept to
+    # a solve certified between the nodes: what the exchange loop did (gaitlib.optimization.certify); None when the
+    # loop never ran (the judge passed at once, or the plan was read or composed)
+    refinement: Refinement | None = None
 
     @property
     def n_transition_steps(self) -> int:
@@ -413,7 +418,8 @@ class TransitionPlan:
                 "violations": dict(self.violations), "warnings": list(self.warnings), "v_f": self.v_f,
                 "chain": self.chain, "envelope": list(self.envelope) if self.envelope else None,
                 "params": self.params.to_dict(), "steps": [s.to_dict() for s in self.steps],
-                "distance": self.distance, "duration": self.duration}
+                "distance": self.distance, "duration": self.duration,
+                **({"refinement": self.refinement.to_dict()} if self.refinement is not None else {})}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TransitionPlan:
@@ -424,7 +430,8 @@ class TransitionPlan:
                    status=dict(d.get("status", {})), violations=dict(d.get("violations", {})),
                    warnings=tuple(d.get("warnings", ())), v_f=d.get("v_f"), chain=d.get("chain", ""),
                    envelope=(float(d["envelope"][0]), float(d["envelope"][1])) if d.get("envelope") else None,
-                   params=BipedParams.from_dict(d["params"]) if "params" in d else BipedParams())
+                   params=BipedParams.from_dict(d["params"]) if "params" in d else BipedParams(),
+                   refinement=Refinement.from_dict(d["refinement"]) if d.get("refinement") else None)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict())
@@ -523,6 +530,33 @@ def plan_violations(steps: Sequence[PlanStep], *, settings: GaitSettings, evalua
     _, paths = evaluate_steps(evaluators, None, grids, settings.clearance)
     assert paths is not None
     return _violations([s.surface for s in steps], evaluators, runs, paths, settings)
+
+
+def plan_violation_phases(plan: TransitionPlan, settings: GaitSettings, violations: dict[str, float] | None = None
+                          ) -> dict[str, list[float]]:
+    """Where the plan's violated path margins are violated: per step ("step1"), the phases s = t / t_end of its
+    fine grid (:func:`gaitlib.optimization.certify.violation_phases`), the margins evaluated on the exact model.
+    Only the violated margins of ``violations`` (default ``plan.violations``) are located; impact and invariance
+    margins are not between the nodes and give no phase."""
+    bad = plan.violations if violations is None else violations
+    names: dict[int, list[str]] = {}
+    for key in bad:
+        step, _, name = key.partition(".")
+        if step.startswith("step") and step[4:].isdigit():
+            names.setdefault(int(step[4:]), []).append(name)
+    if not names:
+        return {}
+    model = symbolic_model(plan.params)
+    out: dict[str, list[float]] = {}
+    for k, wanted in sorted(names.items()):
+        s = plan.steps[k]
+        run = StepRun(duration=s.duration, z2_plus=s.z2_plus, z2_minus=s.z2_minus, effort=s.effort)
+        grid = _row(grid_samples([s.surface], [run], [s.profile], s.epsilon, settings.tolerances.fine_grid), 0)
+        rows = path_margin_rows(model, s.surface, *grid, settings.clearance)
+        phases = violation_phases({n: rows[n] for n in wanted if n in rows}, settings.tolerances)
+        if phases:
+            out[f"step{k}"] = phases
+    return out
 
 
 def J2_of(steps: list[PlanStep], params: BipedParams) -> float:
