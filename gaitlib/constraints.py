@@ -38,7 +38,8 @@ from .parameters import BipedParams
 from .settings import GaitSettings, Tolerances
 
 __all__ = ["contact_margins", "PATH_MARGIN_NAMES", "IMPACT_MARGIN_NAMES", "ConstraintFunctions", "constraint_functions",
-           "path_margins", "path_margin_rows", "impact_margins", "violated", "MARGIN_KIND", "limit_margin_names", "margin_kind"]
+           "path_margins", "path_margin_rows", "impact_margins", "violated", "MARGIN_KIND", "limit_margin_names",
+           "margin_kind"]
 
 PATH_MARGIN_NAMES = (
     "normal_force",  # (D4) [N]

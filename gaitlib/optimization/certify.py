@@ -29,7 +29,7 @@ import numpy as np
 from ..constraints import margin_kind
 from ..settings import Tolerances
 
-__all__ = ["WARM_IPOPT", "MAX_ROUNDS", "MAX_POINTS", "Refinement", "violation_phases", "merge_points", "refine", "path_rows_of"]
+__all__ = ["WARM_IPOPT", "MAX_ROUNDS", "MAX_POINTS", "Refinement", "violation_phases", "merge_points", "refine"]
 
 #: re-solves after round 0 at most (each adds the located phases of every violated margin)
 MAX_ROUNDS = 4
@@ -125,25 +125,6 @@ def merge_points(old: Mapping[str, tuple[float, ...]], new: Mapping[str, Sequenc
             if all(abs(s - t) > 1e-12 for t in kept):
                 kept.append(float(s))
         out[step] = tuple(sorted(kept))
-    return out
-
-
-def path_rows_of(violations: Mapping[str, float], rows_of_step: Callable[[str], Mapping[str, np.ndarray]]
-                 ) -> dict[str, list[str]]:
-    """The judge's violations that are path margins (located between the nodes), grouped by step:
-    ``{"step1": ["zmp_back"]}``. ``rows_of_step(step)`` gives that step's path rows on the fine grid (only its
-    names are used here)."""
-    out: dict[str, list[str]] = {}
-    for key in violations:
-        step, _, name = key.rpartition(".")
-        if not step:
-            step = ""
-        try:
-            names = rows_of_step(step)
-        except KeyError:
-            continue
-        if name in names:
-            out.setdefault(step, []).append(name)
     return out
 
 

@@ -41,6 +41,7 @@ from ..hzd.surface import Surface, pz_functions
 from ..limits import check_speed
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
+from .certify import MAX_ROUNDS, WARM_IPOPT, Refinement, refine, violation_phases
 from .nlp import (
     ALPHA_BOX,
     BuildContext,
@@ -52,7 +53,6 @@ from .nlp import (
     clenshaw_curtis,
     ipopt_solver,
 )
-from .certify import MAX_ROUNDS, WARM_IPOPT, Refinement, refine, violation_phases
 from .structured import NodeGraph
 
 __all__ = ["GaitProblem", "GaitSolution", "StartReport", "solve_gait", "solve_gait_global", "solve_gait_strict",
@@ -436,8 +436,9 @@ class GaitProblem(Problem):
                 return {}
             o = sol.orbit
             t = np.linspace(0.0, o.period, self.settings.tolerances.fine_grid)
-            z1, z2 = reduced_state(t, o.surface.z1_plus, o.z2_plus, v, self.epsilon)
-            rows = path_margin_rows(o.model, o.surface, z1, z2, dz2(z2, v, self.epsilon), self.settings.clearance)
+            z1, z2 = reduced_state(t, o.surface.z1_plus, o.z2_plus, v, self.settings.epsilon)
+            rows = path_margin_rows(o.model, o.surface, z1, z2, dz2(z2, v, self.settings.epsilon),
+                                    self.settings.clearance)
             phases = violation_phases({k: rows[k] for k in bad if k in rows}, self.settings.tolerances)
             return {"step": phases} if phases else {}
 

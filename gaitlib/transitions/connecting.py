@@ -21,7 +21,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..constraints import violated
+from ..constraints import path_margin_rows, violated
 from ..dynamics.model import symbolic_model
 from ..errors import InvalidInputError, TransitionError
 from ..gait import Gait
@@ -29,6 +29,7 @@ from ..hzd.orbits import Orbit, gait_orbit
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
 from ..hzd.reduced import dz2
 from ..hzd.surface import Surface, alpha_shape, reset_map
+from ..optimization.certify import MAX_ROUNDS, WARM_IPOPT, Refinement, refine, violation_phases
 from ..optimization.gait import GaitSolution, solve_gait_global
 from ..optimization.nlp import (
     ALPHA_BOX,
@@ -48,12 +49,15 @@ from .plans import (
     ExactSurface,
     PlanToRun,
     StepEvaluator,
+    StepRun,
     TransitionPlan,
     evaluator_of,
     finish_plans,
+    grid_samples,
     orbit_step,
     plan_violations,
     run_step,
+    step_end,
     step_margins,
 )
 from .tables import SurfaceTable, TabulatedOrbit, orbit_on
@@ -134,6 +138,19 @@ def beta_boundary(alpha_a: Any, z1p_a: Any, z1m_a: Any, alpha_b: Any, z1p_b: Any
 
 @functools.lru_cache(maxsize=8)
 def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions) -> BuiltNLP:
+    return _build30_nlp(params, settings, options)
+
+
+@functools.lru_cache(maxsize=2)
+def _build30_refined(params: BipedParams, settings: GaitSettings, options: SolverOptions,
+                     extra: tuple[float, ...]) -> BuiltNLP:
+    """(30) with extra constraint points at the phases ``extra`` of T (the exchange loop,
+    :mod:`gaitlib.optimization.certify`), with IPOPT's warm-start settings; its own cache."""
+    return _build30_nlp(params, settings, options, extra)
+
+
+def _build30_nlp(params: BipedParams, settings: GaitSettings, options: SolverOptions,
+                 extra: tuple[float, ...] = ()) -> BuiltNLP:
     ctx = BuildContext.start(params, settings)
     cons, pzf, eps = ctx.cons, ctx.pzf, ctx.eps
     L = ConnectingLayout(params.n_outputs)
@@ -164,6 +181,14 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
     zmp_inset = settings.zmp_margin * 0.5 * params.foot_length  # [m] (GaitSettings.zmp_margin; 0 by default)
     cons_g.add_path(cons.path.map(m)(*args, settings.clearance * ones), ctx.scale_path, names=cons.path_names,
                     kinds=cons.path_kinds, skip=certified, zmp_inset=zmp_inset)
+    if extra:  # the exchange loop's points: every path row at t = s T
+        k = len(extra)
+        z1x, z2x, vdx = profile_state(T * ca.DM(extra).T, T, coeffs, z1p, z2_entry, eps)
+        ones_x = ca.DM.ones(1, k)
+        args_x = (z1x, z2x, dz2(z2x, vdx, eps), ca.repmat(beta, 1, k), z1p * ones_x, z1m * ones_x)
+        cons_g.add_path(cons.path.map(k)(*args_x, settings.clearance * ones_x), ctx.scale_path, "extra.",
+                        names=cons.path_names, kinds=cons.path_kinds, skip=certified, zmp_inset=zmp_inset,
+                        interior=True)
     cons_g.add_dense(dense_clearance(cons, beta, z1p, z1m, settings), settings)
     cons_g.add_knees(beta, settings)
     z1e, z2e, _ = profile_state(T, T, coeffs, z1p, z2_entry, eps)
@@ -175,7 +200,8 @@ def _build30(params: BipedParams, settings: GaitSettings, options: SolverOptions
                       params, zmp_inset=zmp_inset)
     J1 = effort / (ctx.mg * d_b)  # the foot lands where alpha(v') lands it: d_b, not the hip's travel d
     nlp = {"x": x, "p": p, "f": J1, "g": cons_g.expr}
-    solver = ipopt_solver("connecting_30", nlp, options, mu_strategy="adaptive")  # exact Hessian
+    solver = ipopt_solver("connecting_30" + ("_refined" if extra else ""), nlp, options, mu_strategy="adaptive",
+                          **(WARM_IPOPT if extra else {}))  # exact Hessian
     unpack = ca.Function("unpack30", [x, p], [beta, coeffs, T, z2e, J1])
     lbx, ubx = np.empty(L.size), np.empty(L.size)
     lbx[L.mid], ubx[L.mid] = -ALPHA_BOX, ALPHA_BOX
@@ -207,6 +233,7 @@ class ConnectingSolution:
     violations: dict[str, float]
     step_length: float  # [m] where the foot lands at the end of the step (alpha(v')'s step length)
     table: SurfaceTable | None = None  # the library's tabulated surface (None for a solver's result)
+    refinement: Refinement | None = None  # the exchange loop's record, when it ran (:meth:`ConnectingProblem.refine`)
 
     @property
     def found(self) -> bool:
@@ -222,7 +249,6 @@ class ConnectingProblem(Problem):
 
     def solve(self, a: Gait, b: Gait) -> ConnectingSolution:
         """beta(a.speed, b.speed) from O(a.speed, alpha_a) onto PZ_alpha_b in one step."""
-        model = symbolic_model(self.params)
         oa = gait_orbit(a)
         ob = gait_orbit(b)
         Sa, Sb = a.surface, b.surface
@@ -249,7 +275,48 @@ class ConnectingProblem(Problem):
                 break
         assert best is not None
         _, res, stats = best
-        solve_time = time.perf_counter() - t0
+        first = self._judged(a, b, bl, res, stats, p, time.perf_counter() - t0)
+        return self.refine(a, b, first, np.array(res["x"]).ravel(), p)
+
+    def refine(self, a: Gait, b: Gait, solution: ConnectingSolution, x: np.ndarray, p: np.ndarray, *,
+               max_rounds: int = MAX_ROUNDS) -> ConnectingSolution:
+        """Certified between the nodes (:func:`gaitlib.optimization.certify.refine`): if IPOPT converged and the
+        fine-grid judge finds path margins violated, their phases of the step become extra constraint points and
+        (30) is re-solved warm from ``x``, until the judge passes or ``max_rounds``. A solution the judge passes
+        is returned as it is."""
+        if solution.status != "Solve_Succeeded" or not solution.violations:
+            return solution
+        model = symbolic_model(self.params)
+        settings = self.settings
+
+        def locate(sol: ConnectingSolution, bad: Any) -> dict[str, list[float]]:
+            on = ExactSurface(model, sol.surface)
+            run = StepRun(duration=step_end(sol.surface, sol.z2_plus, sol.profile, settings.epsilon)[0],
+                          z2_plus=sol.z2_plus, z2_minus=sol.z2_minus, effort=math.nan)
+            z1, z2, d2 = grid_samples([on.surface], [run], [sol.profile], settings.epsilon,
+                                      settings.tolerances.fine_grid)
+            rows = path_margin_rows(model, sol.surface, z1[0], z2[0], d2[0], settings.clearance)
+            phases = violation_phases({k: rows[k] for k in bad if k in rows}, settings.tolerances)
+            return {"step": phases} if phases else {}
+
+        def resolve(points: dict[str, tuple[float, ...]], x0: np.ndarray
+                    ) -> tuple[ConnectingSolution, np.ndarray, str]:
+            built = _build30_refined(self.params, settings, self.options, points["step"])
+            t0 = time.perf_counter()
+            res, stats = built(np.clip(x0, built.lbx, built.ubx), p)
+            out = self._judged(a, b, built, res, stats, p, time.perf_counter() - t0)
+            return out, np.array(res["x"]).ravel(), out.status
+
+        out, info = refine(solution, x, violations=lambda s: s.violations, locate=locate, resolve=resolve,
+                           max_rounds=max_rounds)
+        return dataclasses.replace(out, refinement=info)
+
+    def _judged(self, a: Gait, b: Gait, bl: BuiltNLP, res: dict[str, Any], stats: dict[str, Any], p: np.ndarray,
+                solve_time: float) -> ConnectingSolution:
+        """The solution of one IPOPT call, re-run and judged on the fine grid."""
+        model = symbolic_model(self.params)
+        oa = gait_orbit(a)
+        Sa, Sb = a.surface, b.surface
         beta, coeffs, T, _, J1 = bl.unpack(res["x"], p)
         surface = Surface(alpha=np.array(beta), z1_plus=Sa.z1_plus, z1_minus=Sb.z1_minus)
         profile = SpeedProfile(np.array(coeffs).ravel(), float(T))

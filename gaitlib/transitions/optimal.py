@@ -63,6 +63,8 @@ from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
 from ..hzd.reduced import dz2
 from ..hzd.surface import Surface, pz_functions
 from ..limits import check_steps
+from ..optimization.certify import MAX_ROUNDS, refine
+from ..optimization.certify import WARM_IPOPT as CERTIFY_WARM_IPOPT
 from ..optimization.gait import Q_BOX
 from ..optimization.nlp import (
     ALPHA_BOX,
@@ -74,8 +76,6 @@ from ..optimization.nlp import (
     ipopt_solver,
     ipopt_variant,
 )
-from ..optimization.certify import MAX_ROUNDS, refine
-from ..optimization.certify import WARM_IPOPT as CERTIFY_WARM_IPOPT
 from ..optimization.structured import NodeGraph
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions

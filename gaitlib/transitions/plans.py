@@ -38,8 +38,8 @@ from ..hzd.orbits import cached_reset, gauss_legendre
 from ..hzd.profiles import ProfileClosedForm, SpeedProfile
 from ..hzd.reduced import dz2, reduced_state, step_time
 from ..hzd.surface import ResetMap, Surface, pz_functions, reset_map
-from ..parameters import BipedParams
 from ..optimization.certify import Refinement, violation_phases
+from ..parameters import BipedParams
 from ..settings import GaitSettings
 from .tables import SurfaceTable, evaluate_tabulated
 

@@ -5,6 +5,7 @@ O(v2, alpha(v_f)) (T4).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import time
@@ -21,10 +22,11 @@ from ..hzd.orbits import evaluate_orbit
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
 from ..hzd.reduced import dz2
 from ..limits import check_steps
+from ..optimization.certify import MAX_ROUNDS, WARM_IPOPT, refine
 from ..optimization.nlp import BuildContext, BuiltNLP, Constraints, SolveStatus, clenshaw_curtis, ipopt_solver
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .plans import OrbitEntry, TransitionPlan, evaluator_of, finish_plan, orbit_step
+from .plans import OrbitEntry, TransitionPlan, evaluator_of, finish_plan, orbit_step, plan_violation_phases
 from .surrogate import SURROGATE_DEGREE, n_series, surface_series, torque_and_wrench
 from .tables import orbit_on
 
@@ -107,6 +109,19 @@ def _profile_matrix(x: Any, v_start: Any, v_end: Any, L: SameSurfaceLayout) -> l
 
 @functools.lru_cache(maxsize=16)
 def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int) -> BuiltNLP:
+    return _build29_nlp(params, settings, options, n)
+
+
+@functools.lru_cache(maxsize=2)
+def _build29_refined(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int,
+                     extra: tuple[tuple[float, ...], ...]) -> BuiltNLP:
+    """(29) with extra constraint points at phases of each step's T_k (the exchange loop,
+    :mod:`gaitlib.optimization.certify`), with IPOPT's warm-start settings; its own cache."""
+    return _build29_nlp(params, settings, options, n, extra)
+
+
+def _build29_nlp(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int,
+                 extra: tuple[tuple[float, ...], ...] = ()) -> BuiltNLP:
     ctx = BuildContext.start(params, settings)
     cons, eps, mg = ctx.cons, ctx.eps, ctx.mg
     L = SameSurfaceLayout(n)
@@ -135,6 +150,15 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     effort = 0
     residuals = []  # effort = |r|^2
     z2p = z2_entry
+    def contact_and_torque(u: Any, lam: Any, prefix: str) -> None:
+        contact = contact_margins(params, lam)
+        for i in contact_rows:
+            add(contact[i, :] / scale_path[PATH_KIND[i]] + sigma, 0.0, ca.inf, f"{prefix}{PATH_MARGIN_NAMES[i]}")
+        for j, limit in enumerate(params.joint_values("torque_limit")):  # |u_j| <= limit, hard (no slack)
+            if limit is not None:
+                add(u[j, :] / scale_path["torque"], -limit / scale_path["torque"], limit / scale_path["torque"],
+                    f"{prefix}torque_{params.joint_names[j]}")
+
     for k in range(n):
         t = Ts[k] * ca.DM(nodes).T
         z1n, z2n, vdn = profile_state(t, Ts[k], rows[k], z1p, z2p, eps)
@@ -142,13 +166,11 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
         u, lam = torque_and_wrench(series, (z1n - z1p) / d, z2n, dz2n)
         effort += Ts[k] * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
         residuals.append(ca.vec(u * ca.repmat(ca.sqrt(Ts[k] * ca.DM(weights).T), nq, 1)))
-        contact = contact_margins(params, lam)
-        for i in contact_rows:
-            add(contact[i, :] / scale_path[PATH_KIND[i]] + sigma, 0.0, ca.inf, f"step{k}.{PATH_MARGIN_NAMES[i]}")
-        for j, limit in enumerate(params.joint_values("torque_limit")):  # |u_j| <= limit, hard (no slack)
-            if limit is not None:
-                add(u[j, :] / scale_path["torque"], -limit / scale_path["torque"], limit / scale_path["torque"],
-                    f"step{k}.torque_{params.joint_names[j]}")
+        contact_and_torque(u, lam, f"step{k}.")
+        if extra and extra[k]:  # the exchange loop's points: the same rows at t = s T_k
+            z1x, z2x, vdx = profile_state(Ts[k] * ca.DM(extra[k]).T, Ts[k], rows[k], z1p, z2p, eps)
+            contact_and_torque(*torque_and_wrench(series, (z1x - z1p) / d, z2x, dz2(z2x, vdx, eps)),
+                               f"step{k}.extra.")
         z1e, z2e, _ = profile_state(Ts[k], Ts[k], rows[k], z1p, z2p, eps)
         add(z1e - z1m, 0.0, 0.0, f"step{k}.step_end")  # the step ends at the guard
         cons_g.add_impact(cons.impact(q_minus, psi_minus * z2e, d, d, settings.clearance,
@@ -158,8 +180,9 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     J2 = (e_fixed + effort) / (mg * (n + 2) * d)
     nlp = {"x": x, "p": p, "f": J2 + RHO * sigma, "g": cons_g.expr}
     # J2 = (e_fixed + |r|^2) / (m g (N + 2) d), plus the linear RHO sigma
-    solver = ipopt_solver("same_surface_29", nlp, options, residual=ca.vertcat(*residuals),
-                          residual_scale=mg * (n + 2) * d)
+    solver = ipopt_solver("same_surface_29" + ("_refined" if extra else ""), nlp, options,
+                          residual=ca.vertcat(*residuals), residual_scale=mg * (n + 2) * d,
+                          **(WARM_IPOPT if extra else {}))
     unpack = ca.Function("unpack29", [x, p], [ca.vertcat(*rows), ca.vertcat(*Ts), J2])
     lbx, ubx = np.empty(L.size), np.empty(L.size)
     lbx[L.profiles], ubx[L.profiles] = 0.01, 2.0
@@ -211,4 +234,35 @@ class SameSurfaceProblem:
                                  {"same_surface_29": status}, orbits=(o1, o2))
         log.info("(29) %.3f -> %.3f: %s, %d iterations, %.3f s, J2 = %.5f", v1, v2, status, st.iterations,
                  solve_time, plan.J2)
-        return plan
+        return self.refine(plan, np.array(res["x"]).ravel(), p, orbits=(o1, o2))
+
+    def refine(self, plan: TransitionPlan, x: np.ndarray, p: np.ndarray, *, orbits: tuple[Any, Any],
+               max_rounds: int = MAX_ROUNDS) -> TransitionPlan:
+        """Certified between the nodes (:func:`gaitlib.optimization.certify.refine`): if (29) converged and the
+        fine-grid judge finds path margins of its transition steps violated, their phases become extra constraint
+        points and (29) is re-solved warm from ``x``, until the judge passes or ``max_rounds``. A plan the judge
+        passes is returned as it is; otherwise the last one, with ``plan.refinement`` and its warning."""
+        if plan.status.get("same_surface_29") != "Solve_Succeeded" or not plan.violations:
+            return plan
+        sol, n = self.surface, self.steps
+        v1, v2 = plan.v1, plan.v2
+
+        def locate(pl: TransitionPlan, bad: Any) -> dict[str, list[float]]:
+            found = plan_violation_phases(pl, sol.settings, dict(bad))
+            return {k: v for k, v in found.items() if 1 <= int(k[4:]) <= n}  # transition steps only
+
+        def resolve(points: dict[str, tuple[float, ...]], x0: np.ndarray) -> tuple[TransitionPlan, np.ndarray, str]:
+            extra = tuple(points.get(f"step{k + 1}", ()) for k in range(n))
+            built = _build29_refined(sol.params, sol.settings, self.options, n, extra)
+            res, stats = built(np.clip(x0, built.lbx, built.ubx), p)
+            status = SolveStatus.of(stats).status
+            C, Ts, _ = built.unpack(res["x"], p)
+            C, Ts = np.array(C), np.array(Ts).ravel()
+            new = same_surface_plan(sol, v1, v2, [SpeedProfile(C[k], Ts[k]) for k in range(n)],
+                                    {"same_surface_29": status}, orbits=orbits)
+            return new, np.array(res["x"]).ravel(), status
+
+        out, info = refine(plan, x, violations=lambda pl: pl.violations, locate=locate, resolve=resolve,
+                           max_rounds=max_rounds)
+        line = info.warning
+        return dataclasses.replace(out, refinement=info, warnings=out.warnings + ((line,) if line else ()))
