@@ -251,8 +251,8 @@ class Planner:
             kept = min([p for p in tried if p.ok] or tried, key=lambda p: p.J2)
             # the answer accounts for every start: the stored optimum's and the three of the fallback
             other = fallback if kept is near else near
-            return dataclasses.replace(kept, warnings=kept.warnings + tuple(
-                f"also tried: {w}" for w in other.warnings if w.startswith(("starts ", "certified "))))
+            also = tuple(f"also tried: {w}" for w in other.warnings if w.startswith(("starts ", "certified ")))
+            return dataclasses.replace(kept, warnings=kept.warnings + also) if also else kept
         return problem.solve(a, b, starts=starts, envelope=env)
 
     def request_envelope(self, method: str, envelope: Any, v1: float, v2: float) -> Envelope | None:

@@ -423,8 +423,9 @@ class OptimalTransitionProblem:
 
     def __init__(self, params: BipedParams | None = None, settings: GaitSettings | None = None,
                  options: SolverOptions | None = None, *, steps: int = 3,
-                 zmp_margin: float = ZMP_MARGIN) -> None:
+                 zmp_margin: float = ZMP_MARGIN, certify: bool = True) -> None:
         self.params = params or BipedParams()
+        self.certify = bool(certify)  # the exchange loop when no start is walkable (:meth:`refine`)
         self.settings = settings or GaitSettings()
         self.options = options or OPTIMAL_OPTIONS
         self.steps = check_steps(steps)
@@ -671,7 +672,7 @@ class OptimalTransitionProblem:
         """``tried`` and, if none of its plans is walkable, the least-J2 converged one certified between the nodes
         (:meth:`refine`), appended as "<label> (certified)". A walkable start leaves ``tried`` as it is, so a plan
         the judge passes at once is answered unchanged."""
-        if not tried or any(p.ok for _, p in tried):
+        if not self.certify or not tried or any(p.ok for _, p in tried):
             return tried
         converged = [i for i, (_, p) in enumerate(tried) if p.status["optimal_transition"] == "Solve_Succeeded"]
         if not converged:

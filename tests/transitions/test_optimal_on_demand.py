@@ -76,10 +76,15 @@ def test_otherwise_the_full_solve_runs_and_the_cheaper_walkable_plan_is_answered
                                                                                 near_ok: bool) -> None:
     stored, u3 = _plans(planner)
     near = _labelled(stored, "stored optimum", u3 * 1.01 if near_ok else u3 * 0.5, ok=near_ok)
+    near = dataclasses.replace(near, warnings=("starts stored optimum: Solve_Succeeded, J2=1 (not walkable); kept "
+                                               "stored optimum",))
     full = _labelled(stored, "full", u3 * 0.9)
     solves = _Solves(monkeypatch, near, full)
-    assert planner.plan(V1, V2, steps=N, method="optimal", envelope=OTHER) is full
+    got = planner.plan(V1, V2, steps=N, method="optimal", envelope=OTHER)
     assert solves.calls == ["near", "full"]
+    # the full solve's plan, its warnings accounting for the stored optimum's starts too
+    assert got.chain == "full" and got.J2 == full.J2
+    assert got.warnings == full.warnings + (f"also tried: {near.warnings[0]}",)
 
 
 def test_a_dearer_full_solve_leaves_the_walkable_continuation(planner, monkeypatch) -> None:
