@@ -28,6 +28,11 @@ __all__ = [
     "MethodSupportPublic",
     "LibraryPublic",
     "StoredVerdictPublic",
+    "PhysicalPartPublic",
+    "PhysicalReportedPublic",
+    "FidelityPartPublic",
+    "FidelityStepPublic",
+    "RefinementPublic",
     "ValidationSummaryPublic",
     "GaitPublic",
     "PlanRequest",
@@ -193,8 +198,10 @@ class VerdictFiguresPublic(BaseModel):
     """The figures of a MuJoCo verdict, replayed now (:class:`VerdictPublic`) or stored with the library
     (:class:`StoredVerdictPublic`)."""
 
-    passed: bool = Field(description="walked every step within the tolerances")
-    failures: list[str] = Field(description="every reason it did not pass")
+    passed: bool = Field(description="the physical part passed: did not fall, no foot rotated beyond the stated "
+                                     "angle, no slip, reached the final orbit, no torque limit exceeded (the "
+                                     "fidelity part does not decide it)")
+    failures: list[str] = Field(description="every reason it did not pass (the physical part's)")
     fell: bool
     reason: str = Field(description="why the replay stopped early (empty if it walked every step)")
     steps_requested: int = Field(description="the plan's N + 2 steps and the extra final-orbit steps")
@@ -212,9 +219,68 @@ class VerdictFiguresPublic(BaseModel):
     early_swing_contacts: int
 
 
+class PhysicalReportedPublic(BaseModel):
+    """Figures reported with the physical part, not judged."""
+
+    max_zmp_ratio: Num = Field(description="largest |M| / (L/2 Fy) after the landing windows: 1 is the toe or heel")
+    zmp_edge: float
+    max_landing_zmp_ratio: Num | None = Field(default=None, description="the same inside the landing windows")
+    max_friction_ratio: Num
+    mu: float | None = None
+    early_swing_contacts: int
+
+
+class PhysicalPartPublic(BaseModel):
+    """What a robot would feel: this part decides passed / failed (``gaitlib.mujoco.Verdict.physical``)."""
+
+    passed: bool
+    failures: list[str]
+    fell: bool
+    steps_requested: int
+    steps_completed: int
+    max_stance_pitch: Num = Field(description="[rad]")
+    pitch_limit: float = Field(description="[rad] a foot rotated beyond this fails")
+    max_slip: Num = Field(description="[m]")
+    slip_limit: float = Field(description="[m]")
+    final_orbit_error: Num = Field(description="relative error of the last walked step's post-impact hip speed "
+                                               "against the final orbit's (null: not recorded, old format)")
+    final_orbit_limit: float
+    torque_limited: int | None = Field(description="control samples a motor's range clipped after the landing "
+                                                   "windows (null: the replay's motors have no limits)")
+    reported: PhysicalReportedPublic
+
+
+class FidelityStepPublic(BaseModel):
+    index: int | None = None
+    role: str | None = None
+    effort_error: Num
+    duration_error: Num
+    z2_plus_error: Num
+
+
+class FidelityPartPublic(BaseModel):
+    """How well the reduced model predicted the replay, per step, against stated tolerances (reported, not
+    decisive; ``gaitlib.mujoco.Verdict.fidelity``)."""
+
+    within: bool | None = Field(description="every step within its tolerances (null: unknown, the replay raised)")
+    failures: list[str] = Field(description="the figures beyond their tolerances")
+    tolerances: dict[str, float] = Field(description="relative effort, duration and post-impact speed errors")
+    max_effort_error: Num
+    max_duration_error: Num
+    max_z2_plus_error: Num
+    steps: list[FidelityStepPublic] = Field(description="per completed step (empty: not recorded, old format)")
+
+
 class StoredVerdictPublic(VerdictFiguresPublic):
     """The MuJoCo verdict the library stores for one of its plans (``python -m precompute --validate``;
-    ``gaitlib.library.validation.StoredVerdict``)."""
+    ``gaitlib.library.validation.StoredVerdict``), in its two parts."""
+
+    format: str = Field(description="two-part (stored with both parts) or old (one verdict mixing them, as the "
+                                    "shipped library's: both parts derived from its figures)")
+    stored_passed: bool = Field(description="the passed column as stored (old format: every tolerance of the mixed "
+                                            "verdict)")
+    physical: PhysicalPartPublic
+    fidelity: FidelityPartPublic
 
     method: str = Field(description="ramp, same_surface, connecting, optimal, or gait (the orbit itself, v1 == v2)")
     v1: float
@@ -226,7 +292,9 @@ class StoredVerdictPublic(VerdictFiguresPublic):
 
 class VerdictCountsPublic(BaseModel):
     validated: int
-    passed: int
+    passed: int = Field(description="the physical part passed")
+    fidelity_within: int = Field(default=0, description="every step's effort, duration and post-impact speed within "
+                                                        "their tolerances")
 
 
 class VerdictFailurePublic(BaseModel):
@@ -247,8 +315,12 @@ class ValidationSummaryPublic(BaseModel):
     digest: str = Field(description="how a verdict names its plan (plan_sha256): replay_inputs (the robot and each "
                         "step's role, surface, v_d profile, epsilon) or plan (legacy: the whole plan with its "
                         "predictions)")
+    format: str = Field(default="old", description="two-part, or old (both parts derived from the figures stored)")
+    fidelity_within: int = Field(default=0, description="verdicts whose fidelity part is within its tolerances")
+    stored_passed: int = Field(default=0, description="verdicts whose stored passed column is true (old format: "
+                                                      "the mixed verdict's)")
     by_method: dict[str, VerdictCountsPublic]
-    failures: list[VerdictFailurePublic] = Field(description="the first failures, briefly")
+    failures: list[VerdictFailurePublic] = Field(description="the first failures (physical part), briefly")
 
 
 class RobotPublic(BaseModel):
@@ -414,6 +486,18 @@ class PlanStepPublic(BaseModel):
     effort: Num = Field(description="predicted integral of u^T u over the step")
 
 
+class RefinementPublic(BaseModel):
+    """The exchange loop of a solve (``gaitlib.optimization.certify.Refinement``): the fine-grid judge's violations
+    between the nodes made extra constraint points, re-solved warm."""
+
+    rounds: int = Field(description="re-solves after the first solve")
+    points: dict[str, list[float]] = Field(description="per step, the phases t / T of the points added")
+    n_points: int
+    passed: bool = Field(description="the judge passes the result")
+    reason: str = Field(description="why the loop stopped with violations left (empty if it passed)")
+    history: list[str] = Field(description="per round, the violations found before it")
+
+
 class PlanPublic(BaseModel):
     """A transition plan. The keys of ``gaitlib.transitions.plans.TransitionPlan.to_dict()`` plus ``ok``, ``J2_parts``,
     ``requested_method``, ``n_transition_steps`` and ``source``: ``TransitionPlan.from_dict`` reads it back."""
@@ -444,6 +528,9 @@ class PlanPublic(BaseModel):
     stored_verdict: StoredVerdictPublic | None = Field(
         default=None, description="the MuJoCo verdict the library stores for exactly this plan (null: none stored; "
                                   "POST /v1/plans/validate replays any plan)")
+    refinement: RefinementPublic | None = Field(
+        default=None, description="a plan solved on demand and certified between the nodes: the exchange loop's "
+                                  "rounds and the constraint points it added (null: the loop did not run)")
 
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "v1": 0.28, "v2": 0.3, "method": "same_surface", "requested_method": "same_surface", "chain": "",
@@ -562,6 +649,7 @@ class VerdictTolerancesPublic(BaseModel):
     slip: float = Field(description="[m]")
     min_normal_force_fraction: float
     zmp_edge: float
+    final_orbit: float = Field(default=0.05, description="relative post-impact speed error of the last step")
 
 
 class VerdictPublic(VerdictFiguresPublic):
@@ -571,6 +659,9 @@ class VerdictPublic(VerdictFiguresPublic):
     summary: str = Field(description="one line: passed, or the failures, with the headline numbers")
     mu: float = Field(description="friction coefficient of the floor")
     tolerances: VerdictTolerancesPublic
+    torque_limited: int | None = Field(default=None, description="control samples a motor's range clipped")
+    physical: PhysicalPartPublic
+    fidelity: FidelityPartPublic
     steps: list[StepVerdictPublic]
 
     model_config = ConfigDict(json_schema_extra={"examples": [{

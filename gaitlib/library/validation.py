@@ -17,8 +17,16 @@ Layout of the group (one row per validated plan; every array crc32c-checksummed 
 
     validation/   method, v1, v2, plan_sha256, passed, fell, error, reason, failures (a JSON list), steps_requested,
                   steps_completed, max_effort_error, max_duration_error, max_z2_plus_error, max_stance_pitch,
-                  max_slip, max_friction_ratio, max_zmp_ratio, early_swing_contacts, simulated_time, wall_time
-                  attrs: spec (ValidationSpec), counts (validated, passed)
+                  max_slip, max_friction_ratio, max_zmp_ratio, early_swing_contacts, simulated_time, wall_time,
+                  and with the verdict's two parts: fidelity_within, final_orbit_error, torque_limited (-1: none),
+                  fidelity_failures, step_effort_errors, step_duration_errors, step_z2_plus_errors (JSON lists)
+                  attrs: spec (ValidationSpec), verdict_format ("two-part"; absent in the old format),
+                  counts (validated, passed, fidelity_within)
+
+``passed`` and ``failures`` are the verdict's physical part (:mod:`gaitlib.mujoco.verdict`), the fidelity part is
+in the columns after them. A group of the old format (no ``verdict_format``: one verdict mixing the two, as the
+shipped library's) is read with both parts derived from its figures (:meth:`ValidationTable._old_row`), its
+``passed`` and ``failures`` as stored kept as ``stored_passed`` and ``stored_failures``.
 """
 
 from __future__ import annotations
@@ -67,6 +75,16 @@ FLOAT_FIELDS = ("v1", "v2", "max_effort_error", "max_duration_error", "max_z2_pl
 INT_FIELDS = ("steps_requested", "steps_completed", "early_swing_contacts")
 BOOL_FIELDS = ("passed", "fell")
 STR_FIELDS = ("method", "plan_sha256", "error", "reason")
+#: The verdict in two parts (:mod:`gaitlib.mujoco.verdict`): ``passed`` is the physical part's, and these columns
+#: hold the rest. A group without them is of the old format (one verdict mixing both; :class:`ValidationTable`
+#: derives the two parts from its figures).
+TWO_PART_FLOAT = ("final_orbit_error",)
+TWO_PART_INT = ("torque_limited",)  # -1: the replay's motors have no limits
+TWO_PART_BOOL = ("fidelity_within",)
+TWO_PART_JSON = ("fidelity_failures", "step_effort_errors", "step_duration_errors", "step_z2_plus_errors")
+#: The ``verdict_format`` attribute of a group written with the two parts (absent: :data:`OLD_FORMAT`).
+VERDICT_FORMAT = "two-part"
+OLD_FORMAT = "old"
 
 
 @dataclass(frozen=True)
@@ -170,11 +188,21 @@ def verdict_record(method: str, v1: float, v2: float, plan_sha256: str, verdict:
             raise ValueError("a verdict record needs a verdict or an error")
         return {**rec, "passed": False, "fell": False, "reason": error, "failures": [error],
                 "steps_completed": 0, "early_swing_contacts": 0,
-                **{k: math.nan for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
+                **{k: math.nan for k in FLOAT_FIELDS if k not in ("v1", "v2")},
+                "fidelity_within": False, "final_orbit_error": math.nan, "torque_limited": -1,
+                "fidelity_failures": [], "step_effort_errors": [], "step_duration_errors": [],
+                "step_z2_plus_errors": []}
+    done = verdict.completed
     return {**rec, "passed": bool(verdict.passed), "fell": bool(verdict.fell), "reason": str(verdict.reason),
             "failures": list(verdict.failures()), "steps_completed": int(verdict.steps_completed),
             "early_swing_contacts": int(verdict.early_swing_contacts),
-            **{k: float(getattr(verdict, k)) for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
+            **{k: float(getattr(verdict, k)) for k in FLOAT_FIELDS if k not in ("v1", "v2")},
+            "fidelity_within": bool(verdict.fidelity_within), "final_orbit_error": float(verdict.final_orbit_error),
+            "torque_limited": -1 if verdict.torque_limited is None else int(verdict.torque_limited),
+            "fidelity_failures": list(verdict.fidelity_failures()),
+            "step_effort_errors": [float(st.effort_error) for st in done],
+            "step_duration_errors": [float(st.duration_error) for st in done],
+            "step_z2_plus_errors": [float(st.z2_plus_error) for st in done]}
 
 
 def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject: Mapping[str, Any] | None,
@@ -236,14 +264,17 @@ def write_validation(directory: str | Path, vspec: ValidationSpec, records: list
     root = zarr.open_group(str(directory), mode="r+")
     records = sorted(records, key=lambda r: (SUBJECTS.index(r["method"]), r["v1"], r["v2"]))
     g = root.create_group(GROUP)
-    for names, dtype in ((FLOAT_FIELDS, "f8"), (INT_FIELDS, "i8"), (BOOL_FIELDS, "bool")):
+    for names, dtype in ((FLOAT_FIELDS + TWO_PART_FLOAT, "f8"), (INT_FIELDS + TWO_PART_INT, "i8"),
+                         (BOOL_FIELDS + TWO_PART_BOOL, "bool")):
         for name in names:
             put_array(g, name, np.array([r[name] for r in records], dtype=dtype))
     for name in STR_FIELDS:
         put_array(g, name, np.array([str(r[name]) for r in records], dtype=object))
-    put_array(g, "failures", np.array([json.dumps(list(r["failures"])) for r in records], dtype=object))  # JSON lists
-    g.attrs.update({"spec": vspec.to_dict(),
-                    "counts": {"validated": len(records), "passed": sum(bool(r["passed"]) for r in records)}})
+    for name in ("failures", *TWO_PART_JSON):  # JSON lists
+        put_array(g, name, np.array([json.dumps(list(r[name])) for r in records], dtype=object))
+    g.attrs.update({"spec": vspec.to_dict(), "verdict_format": VERDICT_FORMAT,
+                    "counts": {"validated": len(records), "passed": sum(bool(r["passed"]) for r in records),
+                               "fidelity_within": sum(bool(r["fidelity_within"]) for r in records)}})
     attrs = dict(root.attrs)
     attrs.pop("digest", None)
     attrs["manifest"] = file_manifest(directory)
@@ -281,6 +312,20 @@ class StoredVerdict:
         max_stance_pitch: [rad]; max_slip: [m]; max_friction_ratio: |Fx| / Fy [-]; max_zmp_ratio: |M| / (L/2 Fy).
         early_swing_contacts: steps with an early swing-foot contact.
         simulated_time, wall_time: seconds of motion and of computation [s].
+        format: ``"two-part"`` (written with the verdict's two parts) or ``"old"`` (one verdict mixing both; the
+            parts derived from its figures, :meth:`ValidationTable._old_row`).
+        stored_passed, stored_failures: the ``passed`` and ``failures`` columns as stored (for the old format, the
+            mixed verdict's; for the two-part format, the physical part's, as ``passed`` and ``failures``).
+        fidelity_within: every step's effort, duration and post-impact speed within their tolerances (None: not
+            known, a replay that raised).
+        final_orbit_error: the last walked step's relative post-impact speed error (NaN: not recorded, the old format).
+        torque_limited: control samples a motor's range clipped after the landing windows (-1: motors without
+            limits, or not recorded).
+        fidelity_failures: the fidelity figures beyond their tolerances (per step; the old format: its maxima).
+        step_effort_errors, step_duration_errors, step_z2_plus_errors: per completed step (empty in the old format,
+            which stored the maxima only).
+
+    ``passed`` and ``failures`` are the physical part's: the one decision (:meth:`physical`, :meth:`fidelity`).
     """
 
     method: str
@@ -304,9 +349,56 @@ class StoredVerdict:
     early_swing_contacts: int
     simulated_time: float
     wall_time: float
+    format: str = VERDICT_FORMAT
+    stored_passed: bool = False
+    stored_failures: tuple[str, ...] = ()
+    fidelity_within: bool | None = None
+    final_orbit_error: float = math.nan
+    torque_limited: int = -1
+    fidelity_failures: tuple[str, ...] = ()
+    step_effort_errors: tuple[float, ...] = ()
+    step_duration_errors: tuple[float, ...] = ()
+    step_z2_plus_errors: tuple[float, ...] = ()
+    tolerances: Mapping[str, float] = field(default_factory=dict, compare=False)
+
+    @property
+    def physical(self) -> dict[str, Any]:
+        """The physical part (what decides ``passed``) as plain data, with its limits."""
+        tol = {**_DEFAULT_TOLERANCES, **self.tolerances}
+        return {"passed": self.passed, "failures": list(self.failures), "fell": self.fell,
+                "steps_requested": self.steps_requested, "steps_completed": self.steps_completed,
+                "max_stance_pitch": self.max_stance_pitch, "pitch_limit": tol["pitch"], "max_slip": self.max_slip,
+                "slip_limit": tol["slip"], "final_orbit_error": self.final_orbit_error,
+                "final_orbit_limit": tol["final_orbit"],
+                "torque_limited": None if self.torque_limited < 0 else self.torque_limited,
+                "reported": {"max_zmp_ratio": self.max_zmp_ratio, "zmp_edge": tol["zmp_edge"],
+                             "max_friction_ratio": self.max_friction_ratio,
+                             "early_swing_contacts": self.early_swing_contacts}}
+
+    @property
+    def fidelity(self) -> dict[str, Any]:
+        """The fidelity part as plain data: figures against their tolerances (reported, not decisive)."""
+        tol = {**_DEFAULT_TOLERANCES, **self.tolerances}
+        n = len(self.step_effort_errors)
+        return {"within": self.fidelity_within, "failures": list(self.fidelity_failures),
+                "tolerances": {k: tol[k] for k in ("effort", "duration", "z2_plus")},
+                "max_effort_error": self.max_effort_error, "max_duration_error": self.max_duration_error,
+                "max_z2_plus_error": self.max_z2_plus_error,
+                "steps": [{"effort_error": self.step_effort_errors[i], "duration_error": self.step_duration_errors[i],
+                           "z2_plus_error": self.step_z2_plus_errors[i]} for i in range(n)]}
 
     def to_dict(self) -> dict[str, Any]:
-        return {**dataclasses.asdict(self), "failures": list(self.failures)}
+        d = dataclasses.asdict(self)
+        d.pop("tolerances")
+        return {**d, "failures": list(self.failures), "stored_failures": list(self.stored_failures),
+                "fidelity_failures": list(self.fidelity_failures), "physical": self.physical,
+                "fidelity": self.fidelity}
+
+
+#: The verdict's default tolerances (gaitlib.mujoco.VerdictTolerances, without importing MuJoCo here), for a spec
+#: that did not record one of them (tested against the class)
+_DEFAULT_TOLERANCES = {"effort": 0.05, "duration": 0.05, "z2_plus": 0.05, "pitch": 1e-2, "slip": 1e-3,
+                       "min_normal_force_fraction": 0.05, "zmp_edge": 0.999, "final_orbit": 0.05}
 
 
 class ValidationTable:
@@ -314,19 +406,63 @@ class ValidationTable:
 
     def __init__(self, arrays: Mapping[str, np.ndarray], attrs: Mapping[str, Any]) -> None:
         self.spec = ValidationSpec.from_dict(attrs["spec"])
+        self.format = str(attrs.get("verdict_format", OLD_FORMAT))
+        self.tolerances = {**_DEFAULT_TOLERANCES, **self.spec.tolerances}
         n = len(arrays["method"])
-        self._rows = [self._row(arrays, i) for i in range(n)]
+        row = self._row if self.format == VERDICT_FORMAT else self._old_row
+        self._rows = [row(arrays, i) for i in range(n)]
         self._index = {(r.method, r.v1, r.v2): r for r in self._rows}
 
-    @staticmethod
-    def _row(a: Mapping[str, np.ndarray], i: int) -> StoredVerdict:
-        numbers: dict[str, Any] = {**{k: int(a[k][i]) for k in INT_FIELDS},
-                                   **{k: float(a[k][i]) for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
+    def _common(self, a: Mapping[str, np.ndarray], i: int) -> dict[str, Any]:
+        failures = tuple(json.loads(str(a["failures"][i])))
+        return {"method": str(a["method"][i]), "v1": speed_key(a["v1"][i]), "v2": speed_key(a["v2"][i]),
+                "plan_sha256": str(a["plan_sha256"][i]), "fell": bool(a["fell"][i]), "error": str(a["error"][i]),
+                "reason": str(a["reason"][i]), "stored_passed": bool(a["passed"][i]), "stored_failures": failures,
+                "tolerances": self.tolerances, **{k: int(a[k][i]) for k in INT_FIELDS},
+                **{k: float(a[k][i]) for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
+
+    def _row(self, a: Mapping[str, np.ndarray], i: int) -> StoredVerdict:
+        """A row written with the two parts: read as stored."""
+        c = self._common(a, i)
         return StoredVerdict(
-            method=str(a["method"][i]), v1=speed_key(a["v1"][i]), v2=speed_key(a["v2"][i]),
-            plan_sha256=str(a["plan_sha256"][i]), passed=bool(a["passed"][i]), fell=bool(a["fell"][i]),
-            error=str(a["error"][i]), reason=str(a["reason"][i]),
-            failures=tuple(json.loads(str(a["failures"][i]))), **numbers)
+            **c, passed=c["stored_passed"], failures=c["stored_failures"], format=VERDICT_FORMAT,
+            fidelity_within=bool(a["fidelity_within"][i]), final_orbit_error=float(a["final_orbit_error"][i]),
+            torque_limited=int(a["torque_limited"][i]), **self._json_lists(a, i))
+
+    @staticmethod
+    def _json_lists(a: Mapping[str, np.ndarray], i: int) -> dict[str, Any]:
+        return {k: tuple(json.loads(str(a[k][i]))) for k in TWO_PART_JSON}
+
+    def _old_row(self, a: Mapping[str, np.ndarray], i: int) -> StoredVerdict:
+        """A row of the old format (one verdict mixing the two parts), its two parts derived from its figures with
+        the spec's tolerances:
+
+        - physical: the replay raised (its error), the robot fell or did not walk every step asked for (its reason),
+          the largest stance-foot pitch above ``pitch``, the largest slip above ``slip``. The final orbit's speed
+          was not recorded: walking every step asked for, the final orbit's included, stands for reaching it. No
+          torque was limited: the old format's replays ran on the MJCF regenerated from the robot, whose motors
+          have no limits (``torque_limited`` -1).
+        - fidelity: the largest relative errors of effort, duration and post-impact speed against their
+          tolerances (per step they were not recorded); unknown (None) for a replay that raised.
+        """
+        c = self._common(a, i)
+        tol = self.tolerances
+        phys: list[str] = []
+        if c["error"]:
+            phys.append(c["error"])
+        elif c["fell"] or c["steps_completed"] < c["steps_requested"]:
+            phys.append(c["reason"] or f"walked {c['steps_completed']} of {c['steps_requested']} steps")
+        for what, value, limit in (("a foot rotated beyond the stated angle: stance-foot pitch [rad]",
+                                    c["max_stance_pitch"], tol["pitch"]),
+                                   ("the stance foot slipped [m]", c["max_slip"], tol["slip"])):
+            if value > limit:
+                phys.append(f"{what} {value:.4g} > {limit:.4g}")
+        fid = [f"largest relative {what} error {value:.4g} > {tol[k]:.4g} (per step not recorded: old format)"
+               for what, k, value in (("effort", "effort", c["max_effort_error"]),
+                                      ("duration", "duration", c["max_duration_error"]),
+                                      ("post-impact speed", "z2_plus", c["max_z2_plus_error"])) if value > tol[k]]
+        return StoredVerdict(**c, passed=not phys, failures=tuple(phys), format=OLD_FORMAT,
+                             fidelity_within=None if c["error"] else not fid, fidelity_failures=tuple(fid))
 
     def __len__(self) -> int:
         return len(self._rows)
@@ -356,11 +492,15 @@ class ValidationTable:
     def summary(self, max_failures: int = 20) -> dict[str, Any]:
         """How many plans were validated and passed (in all and by method), and the first failures briefly."""
         by_method = {m: {"validated": sum(r.method == m for r in self._rows),
-                         "passed": sum(r.method == m and r.passed for r in self._rows)} for m in SUBJECTS}
+                         "passed": sum(r.method == m and r.passed for r in self._rows),
+                         "fidelity_within": sum(r.method == m and bool(r.fidelity_within) for r in self._rows)}
+                     for m in SUBJECTS}
         failed = [r for r in self._rows if not r.passed]
         return {"validated": len(self._rows), "passed": len(self._rows) - len(failed), "failed": len(failed),
                 "errors": sum(bool(r.error) for r in self._rows), "extra_steps": self.spec.extra_steps,
-                "digest": self.spec.digest,
+                "digest": self.spec.digest, "format": self.format,
+                "fidelity_within": sum(bool(r.fidelity_within) for r in self._rows),
+                "stored_passed": sum(r.stored_passed for r in self._rows),
                 "by_method": by_method,
                 "failures": [{"method": r.method, "v1": r.v1, "v2": r.v2,
                               "reason": r.error or (r.failures[0] if r.failures else r.reason)}

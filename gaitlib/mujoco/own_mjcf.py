@@ -224,7 +224,8 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
             break
         stance = 1 - stance
     wall = time.perf_counter() - wall0
-    verdict = step_verdicts(preds, logs, t, wall, fell=fell, reason=reason, mu=params.mu, tolerances=tol)
+    verdict = step_verdicts(preds, logs, t, wall, fell=fell, reason=reason, mu=params.mu, tolerances=tol,
+                            torque_limited=limited - limited_landing)
     return OwnReplay(verdict=verdict, timestep=h, torque_limited=limited, torque_limited_landing=limited_landing,
                      max_torque_ratio=worst_ratio, max_torque_ratio_after_landing=worst_after)
 

@@ -345,13 +345,15 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
 
 
 def step_verdicts(preds: list[StepPrediction], logs: list[_StepLog], t: float, wall: float, *, fell: bool,
-                  reason: str, mu: float, tolerances: VerdictTolerances) -> Verdict:
+                  reason: str, mu: float, tolerances: VerdictTolerances,
+                  torque_limited: int | None = None) -> Verdict:
     """The :class:`~.verdict.Verdict` of a replay from what was measured of each step started (``logs``) against
-    its prediction; ``t`` is the simulated time at the end [s], ``wall`` the computation's [s]."""
+    its prediction; ``t`` is the simulated time at the end [s], ``wall`` the computation's [s]; ``torque_limited``:
+    control samples a motor's range clipped after the landing windows (None: motors without limits)."""
     ends = [lg.t_start for lg in logs[1:]] + [t]
     return Verdict(
         steps_requested=len(preds), fell=fell, reason=reason, simulated_time=t, wall_time=wall, mu=mu,
-        tolerances=tolerances,
+        tolerances=tolerances, torque_limited=torque_limited,
         steps=tuple(StepVerdict(
             index=k, role=pred.role, completed=not math.isnan(lg.touchdown_phase),
             duration=end - lg.t_start, duration_predicted=pred.duration, effort=lg.effort,

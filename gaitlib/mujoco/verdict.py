@@ -1,7 +1,20 @@
 """What a MuJoCo replay says about a gait or a plan: per-step measurements against the reduced model's prediction.
 
-A :class:`Verdict` judges itself (:attr:`Verdict.passed`, :meth:`Verdict.failures`) against named
-:class:`VerdictTolerances`, and round-trips through plain dicts (for JSON, the service and the library).
+A :class:`Verdict` is in two parts, each against named :class:`VerdictTolerances`:
+
+- **physical** (:meth:`Verdict.physical_failures`, :attr:`Verdict.physical`): what a robot would feel. The robot
+  fell; a foot rotated beyond ``pitch`` [rad]; the stance foot slipped more than ``slip`` [m]; it never reached the
+  final orbit (it did not walk every step asked for, or its last post-impact hip speed is more than
+  ``final_orbit`` off the orbit's); a motor's torque limit was exceeded (an own MJCF's control range clipped the
+  command after a landing window). This part alone decides :attr:`Verdict.passed`.
+- **fidelity** (:meth:`Verdict.fidelity_failures`, :attr:`Verdict.fidelity`): how well the reduced model predicted
+  the replay, per step: effort (the integral of u^T u), duration and post-impact hip speed, each as a relative
+  error against ``effort``, ``duration``, ``z2_plus``. Reported as figures against these tolerances; a plan off by
+  6% in one step's effort still walks.
+
+The centre of pressure at the toe or the heel (``zmp_edge``), the friction ratio against mu and early swing-foot
+contacts are reported with the physical part but do not decide it: the foot's rotation and slip are what they lead
+to, and those are judged. Verdicts round-trip through plain dicts (for JSON, the service and the library).
 """
 
 from __future__ import annotations
@@ -30,7 +43,11 @@ class VerdictTolerances:
             least this fraction of the weight [-] (lift-off makes it 0 / 0).
         zmp_edge: a centre of pressure this far out (a fraction of L/2) is at the toe or the heel [-]. MuJoCo's
             centre of pressure cannot leave the foot, so a foot that starts to rotate shows a ratio of 1 up to
-            rounding, never more.
+            rounding, never more. Reported, not judged (the foot's pitch is).
+        final_orbit: largest relative error of the last walked step's post-impact hip speed against the final
+            orbit's [-] (physical: beyond it the robot never reached the orbit).
+
+    effort, duration and z2_plus are the fidelity part's tolerances; pitch, slip and final_orbit the physical part's.
     """
 
     effort: float = 0.05
@@ -40,6 +57,7 @@ class VerdictTolerances:
     slip: float = 1e-3
     min_normal_force_fraction: float = 0.05
     zmp_edge: float = 0.999
+    final_orbit: float = 0.05
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -130,7 +148,10 @@ class Verdict:
         reason: why the replay stopped early ("" if it walked every step).
         simulated_time, wall_time: seconds of motion and of computation [s].
         mu: the friction coefficient of the floor [-].
-        tolerances: what :attr:`passed` checks.
+        tolerances: what the two parts are judged against.
+        torque_limited: control samples at which a motor's range clipped the command, after each landing window
+            (an own MJCF's motors, :func:`gaitlib.mujoco.own_mjcf.replay_mjcf`); None when the motors have no
+            limits (the MJCF regenerated from the robot).
     """
 
     steps_requested: int
@@ -141,6 +162,8 @@ class Verdict:
     wall_time: float
     mu: float
     tolerances: VerdictTolerances = field(default_factory=VerdictTolerances)
+    torque_limited: int | None = None  # control samples clipped by a motor's range after a landing window (None:
+    # the replay's motors have no limits, as the regenerated MJCF's)
 
     @property
     def completed(self) -> tuple[StepVerdict, ...]:
@@ -198,35 +221,97 @@ class Verdict:
         """Seconds of motion per second of computation [-]."""
         return self.simulated_time / self.wall_time if self.wall_time > 0.0 else math.inf
 
-    def failures(self) -> list[str]:
-        """Every reason the replay does not pass, empty if it does."""
+    @property
+    def final_orbit_error(self) -> float:
+        """Relative error of the last completed step's post-impact hip speed against its prediction (the final
+        orbit's, once a plan has been walked) [-]; NaN if no step was completed."""
+        done = self.completed
+        return done[-1].z2_plus_error if done else math.nan
+
+    def physical_failures(self) -> list[str]:
+        """What a robot would feel, each a reason the replay does not pass (see the module's text); empty if it
+        passes."""
         tol = self.tolerances
         out = []
         if self.fell or self.steps_completed < self.steps_requested:
             out.append(self.reason or f"walked {self.steps_completed} of {self.steps_requested} steps")
-        checks = (("effort", self.max_effort_error, tol.effort, "relative effort error"),
-                  ("duration", self.max_duration_error, tol.duration, "relative duration error"),
-                  ("z2_plus", self.max_z2_plus_error, tol.z2_plus, "relative post-impact speed error"),
-                  ("pitch", self.max_stance_pitch, tol.pitch, "stance-foot pitch [rad]"),
-                  ("slip", self.max_slip, tol.slip, "stance-foot slip [m]"),
-                  ("friction", self.max_friction_ratio, self.mu, "friction ratio |Fx|/Fy (mu)"),
-                  ("zmp", self.max_zmp_ratio, tol.zmp_edge, "centre of pressure at the foot's edge: |M| / (L/2 Fy)"))
-        for _name, value, limit, what in checks:
+        checks = (("a foot rotated beyond the stated angle: stance-foot pitch [rad]", self.max_stance_pitch,
+                   tol.pitch),
+                  ("the stance foot slipped [m]", self.max_slip, tol.slip),
+                  ("never reached the final orbit: relative error of its post-impact speed", self.final_orbit_error,
+                   tol.final_orbit))
+        for what, value, limit in checks:
             if value > limit:
                 out.append(f"{what} {value:.4g} > {limit:.4g}")
-        if self.early_swing_contacts:
-            out.append(f"early swing-foot contact in {self.early_swing_contacts} step(s)")
+        if self.torque_limited:
+            out.append(f"a torque limit exceeded: the command clipped at {self.torque_limited} control samples")
         return out
+
+    def fidelity_failures(self) -> list[str]:
+        """Every step whose effort, duration or post-impact speed is further from the prediction than its tolerance
+        (reported; it does not decide :attr:`passed`)."""
+        tol = self.tolerances
+        out = []
+        for s in self.completed:
+            for what, value, limit in (("effort", s.effort_error, tol.effort),
+                                       ("duration", s.duration_error, tol.duration),
+                                       ("post-impact speed", s.z2_plus_error, tol.z2_plus)):
+                if value > limit:
+                    out.append(f"step {s.index} ({s.role}): relative {what} error {value:.4g} > {limit:.4g}")
+        return out
+
+    def failures(self) -> list[str]:
+        """Every reason the replay does not pass: :meth:`physical_failures` (the fidelity part is reported apart,
+        :meth:`fidelity_failures`)."""
+        return self.physical_failures()
 
     @property
     def passed(self) -> bool:
-        return not self.failures()
+        """The physical part passes: the robot walked (the fidelity part does not decide it)."""
+        return not self.physical_failures()
+
+    @property
+    def fidelity_within(self) -> bool:
+        """Every completed step's effort, duration and post-impact speed within their tolerances."""
+        return not self.fidelity_failures()
+
+    @property
+    def physical(self) -> dict[str, Any]:
+        """The physical part as plain data: passed, the reasons it did not, each judged figure with its limit, and
+        the figures reported beside them (not judged)."""
+        tol = self.tolerances
+        return {"passed": self.passed, "failures": self.physical_failures(), "fell": self.fell,
+                "steps_requested": self.steps_requested, "steps_completed": self.steps_completed,
+                "max_stance_pitch": self.max_stance_pitch, "pitch_limit": tol.pitch,
+                "max_slip": self.max_slip, "slip_limit": tol.slip,
+                "final_orbit_error": self.final_orbit_error, "final_orbit_limit": tol.final_orbit,
+                "torque_limited": self.torque_limited,
+                "reported": {"max_zmp_ratio": self.max_zmp_ratio, "zmp_edge": tol.zmp_edge,
+                             "max_landing_zmp_ratio": self.max_landing_zmp_ratio,
+                             "max_friction_ratio": self.max_friction_ratio, "mu": self.mu,
+                             "early_swing_contacts": self.early_swing_contacts}}
+
+    @property
+    def fidelity(self) -> dict[str, Any]:
+        """The fidelity part as plain data: per completed step its relative errors, their maxima, the tolerances and
+        the steps beyond them."""
+        tol = self.tolerances
+        return {"within": self.fidelity_within, "failures": self.fidelity_failures(),
+                "tolerances": {"effort": tol.effort, "duration": tol.duration, "z2_plus": tol.z2_plus},
+                "max_effort_error": self.max_effort_error, "max_duration_error": self.max_duration_error,
+                "max_z2_plus_error": self.max_z2_plus_error,
+                "steps": [{"index": s.index, "role": s.role, "effort_error": s.effort_error,
+                           "duration_error": s.duration_error, "z2_plus_error": s.z2_plus_error}
+                          for s in self.completed]}
 
     def summary(self) -> str:
-        """One line: passed or the failures, with the headline numbers."""
+        """One line: passed or the physical failures, with the headline numbers and the fidelity part."""
         head = (f"{self.steps_completed}/{self.steps_requested} steps, effort error <= {self.max_effort_error:.2%}, "
                 f"pitch <= {self.max_stance_pitch:.2e} rad, friction ratio <= {self.max_friction_ratio:.3f}")
-        return f"passed ({head})" if self.passed else f"failed: {'; '.join(self.failures())} ({head})"
+        fid = self.fidelity_failures()
+        fidelity = "fidelity within its tolerances" if not fid else f"fidelity: {len(fid)} figure(s) beyond"
+        return (f"passed ({head}; {fidelity})" if self.passed
+                else f"failed: {'; '.join(self.failures())} ({head}; {fidelity})")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (JSON-ready), with the derived figures and ``passed`` for readers."""
@@ -238,6 +323,7 @@ class Verdict:
                 "max_slip": self.max_slip, "max_friction_ratio": self.max_friction_ratio,
                 "max_zmp_ratio": self.max_zmp_ratio,
                 "early_swing_contacts": self.early_swing_contacts, "tolerances": self.tolerances.to_dict(),
+                "torque_limited": self.torque_limited, "physical": self.physical, "fidelity": self.fidelity,
                 "steps": [s.to_dict() for s in self.steps]}
 
     @classmethod
@@ -247,4 +333,5 @@ class Verdict:
                    steps=tuple(StepVerdict.from_dict(s) for s in d["steps"]), fell=bool(d["fell"]),
                    reason=str(d["reason"]), simulated_time=float(d["simulated_time"]),
                    wall_time=float(d["wall_time"]), mu=float(d["mu"]),
-                   tolerances=VerdictTolerances(**d.get("tolerances", {})))
+                   tolerances=VerdictTolerances(**d.get("tolerances", {})),
+                   torque_limited=None if d.get("torque_limited") is None else int(d["torque_limited"]))

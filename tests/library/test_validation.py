@@ -110,8 +110,8 @@ def test_stored_verdicts_read_back_as_written(validated: tuple[OrbitLibrary, lis
         v = lib.verdict(r["v1"], r["v2"], r["method"])
         for name, value in r.items():
             got = getattr(v, name)
-            if name == "failures":
-                assert list(got) == value
+            if isinstance(value, list):  # failures and the per-step figures: JSON lists, read as tuples
+                assert list(got) == value, name
             elif isinstance(value, float) and math.isnan(value):
                 assert math.isnan(got), name
             else:
@@ -123,7 +123,9 @@ def test_summary_counts_the_validated_and_passed_and_lists_the_failures(
     summary = validated[0].validation_summary()
     assert summary is not None
     assert (summary["validated"], summary["passed"], summary["failed"], summary["errors"]) == (6, 5, 1, 1)
-    assert summary["by_method"]["same_surface"] == {"validated": 2, "passed": 1}
+    assert summary["by_method"]["same_surface"] == {"validated": 2, "passed": 1, "fidelity_within": 1}
+    assert summary["format"] == "two-part"
+    assert summary["fidelity_within"] == sum(bool(r["fidelity_within"]) for r in validated[1])
     assert summary["extra_steps"] == EXTRA_STEPS
     assert summary["failures"] == [{"method": "same_surface", "v1": 0.15, "v2": 0.30,
                                     "reason": validated[1][4]["error"]}]
@@ -299,3 +301,46 @@ def test_best_passes_over_a_candidate_whose_stored_replay_failed(library: OrbitL
     assert best.J2 == min(p.J2 for p in others if p.ok) > plain.J2
     assert f"{plain.method}: J2={plain.J2:.5g} (failed in MuJoCo: {failed['error']})" in best.warnings[-1]
     assert best.warnings[-1].endswith(f"chose {best.method}")
+
+
+# ------------------------------------------------------------------------------------------ the two parts
+def test_a_two_part_record_keeps_the_physical_decision_and_the_fidelity_figures_per_step(
+        validated: tuple[OrbitLibrary, list[dict]]) -> None:
+    lib, records = validated
+    ramp = lib.verdict(0.30, 0.24, "ramp")
+    assert ramp.format == "two-part" and ramp.passed == ramp.stored_passed and ramp.physical["passed"]
+    assert len(ramp.step_effort_errors) == ramp.steps_completed and ramp.fidelity["steps"]
+    assert max(ramp.step_effort_errors) == pytest.approx(ramp.max_effort_error)
+    assert ramp.torque_limited == -1 and ramp.physical["torque_limited"] is None  # the regenerated MJCF: no limits
+    assert 0.0 <= ramp.final_orbit_error < ramp.physical["final_orbit_limit"]
+
+
+def test_the_shipped_old_format_verdicts_are_read_in_two_parts_derived_from_their_figures(
+        library: OrbitLibrary) -> None:
+    """The shipped library's verdicts mix the parts (its ``passed``: every tolerance); read, the physical part is
+    derived from the stored fall, steps, pitch and slip, the fidelity part from the stored largest errors."""
+    from gaitlib.library.validation import _DEFAULT_TOLERANCES
+    from gaitlib.mujoco import VerdictTolerances
+
+    assert _DEFAULT_TOLERANCES == VerdictTolerances().to_dict()
+    table = library.validation
+    assert table is not None and table.format == "old"
+    tol = table.tolerances
+    mixed_only = 0
+    for r in table:
+        walked = not r.error and not r.fell and r.steps_completed == r.steps_requested
+        physical = walked and r.max_stance_pitch <= tol["pitch"] and r.max_slip <= tol["slip"]
+        assert r.passed == physical and r.format == "old", (r.method, r.v1, r.v2)
+        fidelity = all(getattr(r, f"max_{k}_error") <= tol[k]
+                       for k in ("effort", "duration", "z2_plus"))
+        assert r.fidelity_within == fidelity and (not r.fidelity_failures) == fidelity
+        assert not r.step_effort_errors and math.isnan(r.final_orbit_error)  # not recorded in the old format
+        if r.stored_passed:  # the mixed verdict passed: both parts pass
+            assert r.passed and r.fidelity_within
+        elif r.passed:
+            mixed_only += 1
+            assert r.stored_failures  # failed on a figure the physical part does not judge
+    summary = library.validation_summary()
+    assert summary is not None and summary["format"] == "old"
+    assert summary["stored_passed"] == sum(r.stored_passed for r in table) < summary["passed"]
+    assert mixed_only == summary["passed"] - summary["stored_passed"]

@@ -85,7 +85,8 @@ def test_the_landing_transient_is_reported_not_judged(library):
     """A plan onto O(0.15, alpha(0.30)): just after each touch-down MuJoCo's normal force undershoots while the
     ankle moment holds, so the centre of pressure sits at the heel for a few ms (the rigid impact (4) predicts
     nothing there). The verdict reports it and judges the stance phase after the landing window; a 10 ms
-    window ends inside the transient and fails the plan on it."""
+    window ends inside the transient, where the centre of pressure is still at the heel: reported with the physical
+    part, which the foot's rotation decides, not the ratio."""
     plan = Planner(library).plan(0.30, 0.15, method="ramp")
     verdict = validate(plan, steps=len(plan.steps) + 2)
     assert verdict.passed, verdict.failures()
@@ -93,7 +94,8 @@ def test_the_landing_transient_is_reported_not_judged(library):
     assert verdict.max_zmp_ratio < 0.95  # never near it in single support
     assert verdict.max_stance_pitch < 1e-3  # and the foot never rotates, landing included
     short = validate(plan, steps=len(plan.steps) + 2, options=ReplayOptions(impact_window=0.01))
-    assert any("centre of pressure" in f for f in short.failures())
+    assert short.physical["reported"]["max_zmp_ratio"] > short.tolerances.zmp_edge  # still at the heel
+    assert short.max_stance_pitch < short.tolerances.pitch and short.passed, short.failures()
 
 
 def test_a_verdict_stored_before_the_landing_ratio_reads_it_as_nan(library):
