@@ -62,6 +62,9 @@ def test_library_says_how_many_plans_were_validated_and_passed(validated_server:
     assert info["validation"]["by_method"]["connecting"]["validated"] == 6
     assert info["validation"]["passed"] + info["validation"]["failed"] == 21
     assert info["validation"]["digest"] == "replay_inputs"
+    # the verdict's two parts: the physical part decides passed, the fidelity part is counted beside it
+    assert info["validation"]["format"] == "two-part"
+    assert 0 <= info["validation"]["fidelity_within"] <= info["validation"]["validated"]
 
 
 @pytest.mark.slow
