@@ -297,7 +297,9 @@ def _verdict_table(result: JobResult) -> list[str]:
     extra = result.validation.extra_steps if result.validation is not None else 0
     lines = [f"MuJoCo verdicts (each plan's N + 2 steps, then {extra} of its final orbit; a gait N + 2 + {extra})",
              f"{'method':<14}{'plans':>7}{'passed':>8}{'failed':>8}{'raised':>8}{'reused':>8}{'replayed':>10}"
-             f"{'median replay [s]':>19}"]
+             f"{'fidelity ok':>13}{'median replay [s]':>19}",
+             "  (passed: the physical part; fidelity ok: every step's effort, duration and post-impact speed within "
+             "their tolerances)"]
     for kind, c in result.counts.items():
         if not kind.startswith(VERDICTS):
             continue
@@ -305,8 +307,9 @@ def _verdict_table(result: JobResult) -> list[str]:
         raised = sum(1 for r in result.verdicts if r["method"] == method and r["error"])
         times = [t for t in c.solve_times if math.isfinite(t)]
         med = f"{statistics.median(times):.3f}" if times else "-"
+        fidelity = sum(1 for r in result.verdicts if r["method"] == method and r.get("fidelity_within"))
         lines.append(f"{method:<14}{c.total:>7}{c.found:>8}{c.failed:>8}{raised:>8}{c.reused:>8}{c.solved:>10}"
-                     f"{med:>19}")
+                     f"{fidelity:>13}{med:>19}")
     failed = [r for r in result.verdicts if not r["passed"]]
     for r in failed[:SHOWN_FAILURES]:
         lines.append(f"  not passed: {r['method']} {r['v1']:g} -> {r['v2']:g} m/s: {'; '.join(r['failures'])}")

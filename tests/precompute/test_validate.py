@@ -105,6 +105,9 @@ def test_validate_replays_every_plan_the_library_answers_and_publishes_the_verdi
             assert v.plan_sha256 == plan_digest(planner.plan(v1, v2, steps=2, method=method).to_dict())
     # every tiny-grid plan walks; the verdict's numbers are a replay's, not defaults
     assert summary["passed"] == summary["validated"], summary["failures"]
+    # stored in two parts: the physical part passed, the fidelity part's figures per step
+    assert summary["format"] == "two-part" and 0 <= summary["fidelity_within"] <= summary["validated"]
+    assert all(len(r.step_effort_errors) == r.steps_completed for r in lib.validation)
     v = lib.verdict(0.25, 0.27, "connecting")
     assert 0.0 < v.max_effort_error < 0.05 and 0.0 < v.max_stance_pitch < 1e-2 and v.simulated_time > 3.0
 
