@@ -53,6 +53,8 @@ __all__ = ["Planner", "plan_transition", "METHODS", "CHAINS", "solved_on_demand"
 log = logging.getLogger(__name__)
 
 N_EXACT = 3  # best-chain candidates re-run exactly
+#: best breaks ties of J2 within this fraction towards the more robust plan (stored robustness figures) [-]
+NEAR_TIE = 0.01
 
 
 class Planner:
@@ -158,18 +160,48 @@ class Planner:
                 replayed = m
                 break
             failed_replay[m] = why
+        robust_note = ""
+        if replayed is not None:
+            replayed, robust_note = self._more_robust(feasible, replayed)
         pool = feasible or candidates
         chosen = replayed or min(pool, key=lambda m: pool[m].J2)
         summary = ", ".join(f"{m}: J2={c.J2:.5g}{'' if c.ok else ' (constraints violated)'}"
                             f"{' (failed in MuJoCo: ' + failed_replay[m] + ')' if m in failed_replay else ''}"
                             for m, c in candidates.items())
-        warning = f"best of {summary}: chose {chosen}"
+        warning = f"best of {summary}: chose {chosen}{robust_note}"
         if not feasible:
             warning += "; no candidate satisfies every constraint"
         elif replayed is None:
             warning += "; every walkable candidate failed its MuJoCo replay"
         best = candidates[chosen]
         return dataclasses.replace(best, warnings=best.warnings + tuple(refused) + (warning,))
+
+    def _more_robust(self, feasible: dict[str, TransitionPlan], chosen: str) -> tuple[str, str]:
+        """``chosen`` (the least-J2 walkable candidate whose stored verdict did not fail), or a candidate of J2 within
+        :data:`NEAR_TIE` of it whose stored verdict passed and whose robustness figures (the mass error, then the hip
+        speed error it survives in MuJoCo, :mod:`gaitlib.mujoco.robustness`) are larger; with a note for the
+        warning. Without measured figures (the shipped library's) ``chosen`` stands."""
+        lib = self.library
+        if lib is None or lib.validation is None:
+            return chosen, ""
+
+        def figures(m: str) -> tuple[float, float] | None:
+            v = lib.stored_verdict(feasible[m])
+            return v.robustness if v is not None and v.passed else None
+
+        base = figures(chosen)
+        if base is None:
+            return chosen, ""
+        limit = feasible[chosen].J2 * (1.0 + NEAR_TIE)
+        best, best_fig = chosen, base
+        for m in sorted(feasible, key=lambda m: feasible[m].J2):
+            fig = figures(m) if m != chosen and feasible[m].J2 <= limit else None
+            if fig is not None and fig > best_fig:
+                best, best_fig = m, fig
+        if best == chosen:
+            return chosen, ""
+        return best, (f" (over {chosen}, J2 within {NEAR_TIE:.0%}: it survives mass errors of {best_fig[0]:.0%} and "
+                      f"hip speed errors of {best_fig[1]:.0%} in MuJoCo, {chosen} {base[0]:.0%} and {base[1]:.0%})")
 
     def _failed_replay(self, plan: TransitionPlan) -> str | None:
         """Why ``plan``'s stored MuJoCo verdict (a library built with ``--validate``) failed, or None if it passed

@@ -194,6 +194,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--validate-steps", type=_int_in(0, MAX_EXTRA_STEPS), default=None, metavar="K",
                    help=f"with --validate: steps of the final orbit walked after each plan's N + 2, in [0, "
                         f"{MAX_EXTRA_STEPS}] (default {DEFAULT_EXTRA_STEPS})")
+    p.add_argument("--robustness", action="store_true",
+                   help="with --validate: also replay each plan off its model (every link's mass and inertia off by "
+                        "1, 2, 5, 10%%, the hip speed by 5, 10%% at one impact) and store the largest errors it "
+                        "survives (about 10 more replays a plan)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or progress lines")
     p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, type=str.upper,
                    help="logging to stderr (default INFO)")
@@ -211,11 +215,13 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
         p.error(f"argument --out: must be a directory (or not exist yet), got the file {str(args.out)!r}")
     if args.validate_steps is not None and not args.validate:
         p.error(f"argument --validate-steps: only with --validate, got --validate-steps {args.validate_steps}")
+    if args.robustness and not args.validate:
+        p.error("argument --robustness: only with --validate")
     validation = None
     if args.validate:
         try:
             validation = ValidationSpec.default(DEFAULT_EXTRA_STEPS if args.validate_steps is None
-                                                else args.validate_steps)
+                                                else args.validate_steps, robustness=args.robustness)
         except ImportError as exc:
             p.error(f"argument --validate: needs MuJoCo, the [mujoco] extra (pip install -e '.[mujoco]'): {exc}")
     try:

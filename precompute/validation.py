@@ -64,5 +64,5 @@ def verdict_tasks(library: OrbitLibrary, vspec: ValidationSpec) -> Iterator[Task
         walked = len(subject["steps"]) if subject is not None and "steps" in subject else orbit_steps
         steps = vspec.steps(walked)
         inputs = hashlib.sha256(canonical_json([subject, steps, vspec.to_dict(), error]).encode()).hexdigest()
-        yield Task(verdict_kind(method), (v1, v2), (v1, v2, subject, steps, error, vspec.impact_window, vspec.digest),
-                   inputs)
+        yield Task(verdict_kind(method), (v1, v2), (v1, v2, subject, steps, error, vspec.impact_window, vspec.digest,
+                                                     vspec.robustness), inputs)

@@ -224,9 +224,10 @@ class PhysicalReportedPublic(BaseModel):
 
     max_zmp_ratio: Num = Field(description="largest |M| / (L/2 Fy) after the landing windows: 1 is the toe or heel")
     zmp_edge: float
-    max_landing_zmp_ratio: Num | None = Field(default=None, description="the same inside the landing windows")
+    max_landing_zmp_ratio: Num = Field(description="the same inside the landing windows (null: not stored)")
     max_friction_ratio: Num
-    mu: float | None = None
+    mu: float | None = Field(description="the floor's friction coefficient (null in a stored verdict: the "
+                                         "library's robot's mu)")
     early_swing_contacts: int
 
 
@@ -251,8 +252,8 @@ class PhysicalPartPublic(BaseModel):
 
 
 class FidelityStepPublic(BaseModel):
-    index: int | None = None
-    role: str | None = None
+    index: int
+    role: str | None = Field(description="initial_orbit, transition or final_orbit (null: not stored)")
     effort_error: Num
     duration_error: Num
     z2_plus_error: Num
@@ -279,6 +280,17 @@ class StoredVerdictPublic(VerdictFiguresPublic):
                                     "shipped library's: both parts derived from its figures)")
     stored_passed: bool = Field(description="the passed column as stored (old format: every tolerance of the mixed "
                                             "verdict)")
+    stored_failures: list[str] = Field(description="the failures column as stored")
+    fidelity_within: bool | None
+    final_orbit_error: Num
+    torque_limited: int = Field(description="-1: the replay's motors have no limits, or not recorded")
+    fidelity_failures: list[str]
+    step_effort_errors: list[Num]
+    step_duration_errors: list[Num]
+    step_z2_plus_errors: list[Num]
+    robustness_mass: Num = Field(description="largest relative error of every link's mass and inertia the plan "
+                                             "survives in MuJoCo (physical part; null: not measured)")
+    robustness_speed: Num = Field(description="the same for the hip speed at one impact (null: not measured)")
     physical: PhysicalPartPublic
     fidelity: FidelityPartPublic
 

@@ -78,7 +78,7 @@ STR_FIELDS = ("method", "plan_sha256", "error", "reason")
 #: The verdict in two parts (:mod:`gaitlib.mujoco.verdict`): ``passed`` is the physical part's, and these columns
 #: hold the rest. A group without them is of the old format (one verdict mixing both; :class:`ValidationTable`
 #: derives the two parts from its figures).
-TWO_PART_FLOAT = ("final_orbit_error",)
+TWO_PART_FLOAT = ("final_orbit_error", "robustness_mass", "robustness_speed")  # NaN: not measured
 TWO_PART_INT = ("torque_limited",)  # -1: the replay's motors have no limits
 TWO_PART_BOOL = ("fidelity_within",)
 TWO_PART_JSON = ("fidelity_failures", "step_effort_errors", "step_duration_errors", "step_z2_plus_errors")
@@ -99,12 +99,15 @@ class ValidationSpec:
             a library validated before it was recorded was replayed with 10 ms, :data:`LEGACY_IMPACT_WINDOW`).
         digest: how each verdict names its plan, one of :data:`DIGESTS` (a library validated before it was
             recorded: :data:`LEGACY_DIGEST`).
+        robustness: each plan also replayed off its model (:func:`gaitlib.mujoco.robustness.robustness`), its
+            figures stored as ``robustness_mass`` and ``robustness_speed`` (left out of the spec's dict when off).
     """
 
     extra_steps: int = 4
     tolerances: Mapping[str, float] = field(default_factory=dict)
     impact_window: float = 0.02  # == gaitlib.mujoco.IMPACT_WINDOW (tested), without importing MuJoCo here
     digest: str = "replay_inputs"
+    robustness: bool = False
 
     def __post_init__(self) -> None:
         k = self.extra_steps
@@ -118,13 +121,16 @@ class ValidationSpec:
         object.__setattr__(self, "impact_window", float(w))
         if self.digest not in DIGESTS:
             raise InvalidInputError(f"digest must be one of {', '.join(DIGESTS)}, got {self.digest!r}")
+        if not isinstance(self.robustness, bool):
+            raise InvalidInputError(f"robustness must be true or false, got {self.robustness!r}")
 
     @classmethod
-    def default(cls, extra_steps: int = 4) -> ValidationSpec:
+    def default(cls, extra_steps: int = 4, robustness: bool = False) -> ValidationSpec:
         """With the verdict's default tolerances (needs MuJoCo: the ``[mujoco]`` extra)."""
         from ..mujoco import IMPACT_WINDOW, VerdictTolerances
 
-        return cls(extra_steps=extra_steps, tolerances=VerdictTolerances().to_dict(), impact_window=IMPACT_WINDOW)
+        return cls(extra_steps=extra_steps, tolerances=VerdictTolerances().to_dict(), impact_window=IMPACT_WINDOW,
+                   robustness=robustness)
 
     def steps(self, plan_steps: int) -> int:
         """Steps replayed for a plan (or a gait) of ``plan_steps`` = N + 2 steps."""
@@ -132,13 +138,14 @@ class ValidationSpec:
 
     def to_dict(self) -> dict[str, Any]:
         return {"extra_steps": self.extra_steps, "tolerances": dict(self.tolerances),
-                "impact_window": self.impact_window, "digest": self.digest}
+                "impact_window": self.impact_window, "digest": self.digest,
+                **({"robustness": True} if self.robustness else {})}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ValidationSpec:
         return cls(extra_steps=int(d["extra_steps"]), tolerances=d.get("tolerances", {}),
                    impact_window=float(d.get("impact_window", LEGACY_IMPACT_WINDOW)),
-                   digest=str(d.get("digest", LEGACY_DIGEST)))
+                   digest=str(d.get("digest", LEGACY_DIGEST)), robustness=bool(d.get("robustness", False)))
 
 
 # --------------------------------------------------------------------------------------------- records
@@ -179,8 +186,9 @@ def gait_subject(gait: Any) -> dict[str, Any]:
 
 
 def verdict_record(method: str, v1: float, v2: float, plan_sha256: str, verdict: Any = None, *,
-                   steps_requested: int, error: str = "") -> dict[str, Any]:
-    """Plain-data record of a :class:`~gaitlib.mujoco.Verdict` (or, with ``error``, of a replay that raised)."""
+                   steps_requested: int, error: str = "", robustness: Any = None) -> dict[str, Any]:
+    """Plain-data record of a :class:`~gaitlib.mujoco.Verdict` (or, with ``error``, of a replay that raised), with
+    the :class:`~gaitlib.mujoco.robustness.Robustness` figures if measured (NaN if not)."""
     rec: dict[str, Any] = {"method": method, "v1": speed_key(v1), "v2": speed_key(v2), "plan_sha256": plan_sha256,
                            "error": error, "steps_requested": int(steps_requested)}
     if verdict is None:
@@ -191,7 +199,7 @@ def verdict_record(method: str, v1: float, v2: float, plan_sha256: str, verdict:
                 **{k: math.nan for k in FLOAT_FIELDS if k not in ("v1", "v2")},
                 "fidelity_within": False, "final_orbit_error": math.nan, "torque_limited": -1,
                 "fidelity_failures": [], "step_effort_errors": [], "step_duration_errors": [],
-                "step_z2_plus_errors": []}
+                "step_z2_plus_errors": [], "robustness_mass": math.nan, "robustness_speed": math.nan}
     done = verdict.completed
     return {**rec, "passed": bool(verdict.passed), "fell": bool(verdict.fell), "reason": str(verdict.reason),
             "failures": list(verdict.failures()), "steps_completed": int(verdict.steps_completed),
@@ -202,12 +210,14 @@ def verdict_record(method: str, v1: float, v2: float, plan_sha256: str, verdict:
             "fidelity_failures": list(verdict.fidelity_failures()),
             "step_effort_errors": [float(st.effort_error) for st in done],
             "step_duration_errors": [float(st.duration_error) for st in done],
-            "step_z2_plus_errors": [float(st.z2_plus_error) for st in done]}
+            "step_z2_plus_errors": [float(st.z2_plus_error) for st in done],
+            "robustness_mass": math.nan if robustness is None else float(robustness.mass_error),
+            "robustness_speed": math.nan if robustness is None else float(robustness.speed_error)}
 
 
 def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject: Mapping[str, Any] | None,
                    steps: int, error: str = "", impact_window: float | None = None,
-                   digest: str = "replay_inputs") -> dict[str, Any]:
+                   digest: str = "replay_inputs", robustness: bool = False) -> dict[str, Any]:
     """Replay one plan of the library in MuJoCo (:func:`gaitlib.mujoco.validate`) and return its verdict record.
 
     Args:
@@ -221,6 +231,8 @@ def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject
         impact_window: the replay's landing window [s] (:attr:`ValidationSpec.impact_window`; None: the
             replay's default).
         digest: how the record names the plan (:attr:`ValidationSpec.digest`, :func:`plan_digest`).
+        robustness: also replay it off its model (:func:`gaitlib.mujoco.robustness.robustness`, only if the
+            nominal replay passed: a plan that fails as modelled survives no error).
 
     Returns:
         The record (:func:`verdict_record`). A fall is a verdict (``fell``, ``reason``); a replay that raises is
@@ -242,12 +254,18 @@ def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject
             target = TransitionPlan.from_dict(dict(subject))
         options = ReplayOptions() if impact_window is None else ReplayOptions(impact_window=impact_window)
         verdict = validate(target, steps, options=options)
+        figures = None
+        if robustness:
+            from ..mujoco.robustness import Robustness
+            from ..mujoco.robustness import robustness as measure
+
+            figures = measure(target, steps, options=options) if verdict.passed else Robustness(0.0, 0.0)
     except Exception as exc:  # any fault of the replay is this plan's verdict, recorded with its error
         log.error("the MuJoCo replay of the %s plan %s -> %s m/s (%d steps) raised: %r", method, v1, v2, steps, exc,
                   exc_info=log.isEnabledFor(logging.DEBUG))
         return verdict_record(method, v1, v2, sha, steps_requested=steps,
                               error=f"the replay raised {type(exc).__name__}: {exc}")
-    return verdict_record(method, v1, v2, sha, verdict, steps_requested=steps)
+    return verdict_record(method, v1, v2, sha, verdict, steps_requested=steps, robustness=figures)
 
 
 # --------------------------------------------------------------------------------------------- writing
@@ -264,17 +282,22 @@ def write_validation(directory: str | Path, vspec: ValidationSpec, records: list
     root = zarr.open_group(str(directory), mode="r+")
     records = sorted(records, key=lambda r: (SUBJECTS.index(r["method"]), r["v1"], r["v2"]))
     g = root.create_group(GROUP)
+    # a record staged before the two parts (a job resumed across the change) has none of their fields: their
+    # "not measured" values
+    missing: dict[str, Any] = {**dict.fromkeys(TWO_PART_FLOAT, math.nan), **dict.fromkeys(TWO_PART_INT, -1),
+                               **dict.fromkeys(TWO_PART_BOOL, False), **{k: [] for k in TWO_PART_JSON}}
     for names, dtype in ((FLOAT_FIELDS + TWO_PART_FLOAT, "f8"), (INT_FIELDS + TWO_PART_INT, "i8"),
                          (BOOL_FIELDS + TWO_PART_BOOL, "bool")):
         for name in names:
-            put_array(g, name, np.array([r[name] for r in records], dtype=dtype))
+            put_array(g, name, np.array([r.get(name, missing.get(name)) for r in records], dtype=dtype))
     for name in STR_FIELDS:
         put_array(g, name, np.array([str(r[name]) for r in records], dtype=object))
     for name in ("failures", *TWO_PART_JSON):  # JSON lists
-        put_array(g, name, np.array([json.dumps(list(r[name])) for r in records], dtype=object))
+        put_array(g, name, np.array([json.dumps(list(r.get(name, missing.get(name, [])))) for r in records],
+                                    dtype=object))
     g.attrs.update({"spec": vspec.to_dict(), "verdict_format": VERDICT_FORMAT,
                     "counts": {"validated": len(records), "passed": sum(bool(r["passed"]) for r in records),
-                               "fidelity_within": sum(bool(r["fidelity_within"]) for r in records)}})
+                               "fidelity_within": sum(bool(r.get("fidelity_within")) for r in records)}})
     attrs = dict(root.attrs)
     attrs.pop("digest", None)
     attrs["manifest"] = file_manifest(directory)
@@ -324,6 +347,9 @@ class StoredVerdict:
         fidelity_failures: the fidelity figures beyond their tolerances (per step; the old format: its maxima).
         step_effort_errors, step_duration_errors, step_z2_plus_errors: per completed step (empty in the old format,
             which stored the maxima only).
+        robustness_mass, robustness_speed: the largest relative error of every link's mass and inertia, and of the
+            hip speed at one impact, the plan survives (physical part; :mod:`gaitlib.mujoco.robustness`); NaN: not
+            measured.
 
     ``passed`` and ``failures`` are the physical part's: the one decision (:meth:`physical`, :meth:`fidelity`).
     """
@@ -359,7 +385,17 @@ class StoredVerdict:
     step_effort_errors: tuple[float, ...] = ()
     step_duration_errors: tuple[float, ...] = ()
     step_z2_plus_errors: tuple[float, ...] = ()
+    robustness_mass: float = math.nan
+    robustness_speed: float = math.nan
     tolerances: Mapping[str, float] = field(default_factory=dict, compare=False)
+
+    @property
+    def robustness(self) -> tuple[float, float] | None:
+        """(mass error, hip speed error) the plan survives in MuJoCo (:mod:`gaitlib.mujoco.robustness`), or None if
+        not measured."""
+        if math.isnan(self.robustness_mass):
+            return None
+        return self.robustness_mass, self.robustness_speed
 
     @property
     def physical(self) -> dict[str, Any]:
@@ -372,7 +408,8 @@ class StoredVerdict:
                 "final_orbit_limit": tol["final_orbit"],
                 "torque_limited": None if self.torque_limited < 0 else self.torque_limited,
                 "reported": {"max_zmp_ratio": self.max_zmp_ratio, "zmp_edge": tol["zmp_edge"],
-                             "max_friction_ratio": self.max_friction_ratio,
+                             "max_landing_zmp_ratio": math.nan,  # not stored
+                             "max_friction_ratio": self.max_friction_ratio, "mu": None,
                              "early_swing_contacts": self.early_swing_contacts}}
 
     @property
@@ -384,8 +421,9 @@ class StoredVerdict:
                 "tolerances": {k: tol[k] for k in ("effort", "duration", "z2_plus")},
                 "max_effort_error": self.max_effort_error, "max_duration_error": self.max_duration_error,
                 "max_z2_plus_error": self.max_z2_plus_error,
-                "steps": [{"effort_error": self.step_effort_errors[i], "duration_error": self.step_duration_errors[i],
-                           "z2_plus_error": self.step_z2_plus_errors[i]} for i in range(n)]}
+                "steps": [{"index": i, "role": None, "effort_error": self.step_effort_errors[i],
+                           "duration_error": self.step_duration_errors[i], "z2_plus_error": self.step_z2_plus_errors[i]}
+                          for i in range(n)]}  # the completed steps in order; their roles are not stored
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -427,7 +465,8 @@ class ValidationTable:
         return StoredVerdict(
             **c, passed=c["stored_passed"], failures=c["stored_failures"], format=VERDICT_FORMAT,
             fidelity_within=bool(a["fidelity_within"][i]), final_orbit_error=float(a["final_orbit_error"][i]),
-            torque_limited=int(a["torque_limited"][i]), **self._json_lists(a, i))
+            torque_limited=int(a["torque_limited"][i]), robustness_mass=float(a["robustness_mass"][i]),
+            robustness_speed=float(a["robustness_speed"][i]), **self._json_lists(a, i))
 
     @staticmethod
     def _json_lists(a: Mapping[str, np.ndarray], i: int) -> dict[str, Any]:

@@ -37,7 +37,8 @@ from ..runs import StepPrediction, predictions_of
 from .mjcf import SITE_NAMES, MjcfOptions, build_model, reroot
 from .verdict import StepVerdict, Verdict, VerdictTolerances
 
-__all__ = ["IMPACT_WINDOW", "ReplayOptions", "StepPrediction", "Replay", "replay", "predictions_of", "validate"]
+__all__ = ["IMPACT_WINDOW", "ReplayOptions", "scaled_plant", "StepPrediction", "Replay", "replay", "predictions_of",
+           "validate"]
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +75,9 @@ class ReplayOptions:
         fall_hip_height: the robot has fallen when the hip is below this fraction of the leg length [-].
         fall_pitch: the robot has fallen when the stance foot has rotated by more than this [rad].
         record: keep the sampled trajectory (for plots and animations).
+        plant_mass_scale: every link's mass and rotational inertia in the MJCF times this (the controller keeps the
+            nominal model): a robot heavier or lighter than modelled [-] (:mod:`.robustness`).
+        entry_speed_scale: the first step's post-impact velocity times this: the hip speed off at one impact [-].
     """
 
     mjcf: MjcfOptions = MjcfOptions()
@@ -84,6 +88,8 @@ class ReplayOptions:
     fall_hip_height: float = 0.6
     fall_pitch: float = 0.3
     record: bool = True
+    plant_mass_scale: float = 1.0
+    entry_speed_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if isinstance(self.control_period, bool) or not isinstance(self.control_period, int) \
@@ -94,6 +100,10 @@ class ReplayOptions:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
                 raise InvalidInputError(f"ReplayOptions.{name} must be a finite number >= 0, got {value!r}")
+        for name in ("plant_mass_scale", "entry_speed_scale"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and 0.5 <= value <= 2.0):
+                raise InvalidInputError(f"ReplayOptions.{name} must be a finite number in [0.5, 2], got {value!r}")
 
 
 class _Control:
@@ -225,6 +235,20 @@ class _StepLog:
         return False
 
 
+def scaled_plant(params: BipedParams, scale: float) -> BipedParams:
+    """``params`` with every link's mass and rotational inertia times ``scale`` (the MJCF of a plant heavier or
+    lighter than the model; an inertia left to its default m L^2 / 12 follows its mass). ``scale == 1``: ``params``
+    itself."""
+    if scale == 1.0:
+        return params
+    changes: dict[str, Any] = {}
+    for link in ("foot", "shin", "thigh", "pelvis", "torso"):
+        changes[f"{link}_mass"] = getattr(params, f"{link}_mass") * scale
+        if link != "pelvis" and getattr(params, f"{link}_inertia") is not None:
+            changes[f"{link}_inertia"] = getattr(params, f"{link}_inertia") * scale
+    return dataclasses.replace(params, **changes)
+
+
 def fall_reason(k: int, hip_z: float, fall_height: float, pitch: float, fall_pitch: float) -> str | None:
     """Why step ``k`` ends in a fall (the hip below ``fall_height`` [m], the stance foot pitched more than
     ``fall_pitch`` [rad]), or None."""
@@ -259,7 +283,7 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
         raise InvalidInputError(f"replay() regenerates the torso-free robot's MJCF; {params.name!r} has a torso: "
                                 "use validate(..., mjcf=PATH) with its own MJCF, or gaitlib.mujoco.replay_mjcf")
     wall0 = time.perf_counter()
-    m = build_model(params, opts.mjcf)
+    m = build_model(scaled_plant(params, opts.plant_mass_scale), opts.mjcf)
     d = mujoco.MjData(m)
     sites = np.array([m.site(name).id for name in SITE_NAMES])
     hip_z = d.site_xpos[m.site("hip").id, 2:3]  # views: they follow the state
@@ -275,7 +299,7 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
     qpos, qvel, u = d.qpos, d.qvel, ctrl.u
 
     qpos[:] = np.concatenate([[0.0, -opts.start_depth, 0.0], q0])
-    qvel[:] = np.concatenate([[0.0, 0.0, 0.0], dq0])
+    qvel[:] = np.concatenate([[0.0, 0.0, 0.0], dq0 * opts.entry_speed_scale])
     mujoco.mj_forward(m, d)
     rec = _Recorder(opts.record, sites)
     logs: list[_StepLog] = []
@@ -374,6 +398,10 @@ def validate(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | Non
     damping, armature, actuator limits and (unless ``timestep`` overrides it) time step
     (:func:`gaitlib.mujoco.own_mjcf.replay_mjcf`); default: the MJCF regenerated from the plan's robot."""
     opts = dataclasses.replace(options or ReplayOptions(), record=False)
+    if (mjcf is not None or predictions_of(plan_or_gait, steps)[1].has_torso) and (
+            opts.plant_mass_scale != 1.0 or opts.entry_speed_scale != 1.0):
+        raise InvalidInputError("plant_mass_scale and entry_speed_scale perturb the MJCF regenerated from a torso-free "
+                                "robot; an own MJCF is replayed as it is")
     if mjcf is not None:
         from .own_mjcf import replay_mjcf
 

@@ -38,7 +38,7 @@ def library() -> OrbitLibrary:
 @pytest.fixture(scope="module")
 def validated(library: OrbitLibrary, tmp_path_factory: pytest.TempPathFactory) -> tuple[OrbitLibrary, list[dict]]:
     """A published copy of the shipped library holding the verdicts of five real replays (every method's plan
-    0.30 -> 0.24 m/s and the gait at 0.20) and of one that raised."""
+    0.30 -> 0.24 m/s and the gait at 0.20, the gait's with its robustness figures) and of one that raised."""
     vspec = ValidationSpec.default(EXTRA_STEPS)
     planner = Planner(library)
     records = []
@@ -46,7 +46,7 @@ def validated(library: OrbitLibrary, tmp_path_factory: pytest.TempPathFactory) -
         plan = planner.plan(v1, v2, steps=library.spec.steps, method=method)
         records.append(validate_entry(library.spec, method, v1, v2, plan.to_dict(), vspec.steps(len(plan.steps))))
     records.append(validate_entry(library.spec, "gait", 0.2, 0.2, gait_subject(library.gait(0.2)),
-                                  vspec.steps(library.spec.steps + 2)))
+                                  vspec.steps(library.spec.steps + 2), robustness=True))  # replayed off its model
     short = planner.plan(0.15, 0.30, steps=library.spec.steps, method="same_surface")
     records.append(validate_entry(library.spec, "same_surface", 0.15, 0.30, short.to_dict(), 2))  # < N + 2 steps
     optimal = planner.plan(0.30, 0.24, steps=library.spec.steps, method="optimal")  # what best answers there
@@ -344,3 +344,13 @@ def test_the_shipped_old_format_verdicts_are_read_in_two_parts_derived_from_thei
     assert summary is not None and summary["format"] == "old"
     assert summary["stored_passed"] == sum(r.stored_passed for r in table) < summary["passed"]
     assert mixed_only == summary["passed"] - summary["stored_passed"]
+
+
+def test_the_robustness_figures_are_stored_where_measured(validated: tuple[OrbitLibrary, list[dict]]) -> None:
+    from gaitlib.mujoco.robustness import MASS_ERRORS, SPEED_ERRORS
+
+    lib, records = validated
+    gait = lib.verdict(0.2, 0.2, "gait")
+    assert gait.robustness == (records[3]["robustness_mass"], records[3]["robustness_speed"])
+    assert gait.robustness[0] in (0.0, *MASS_ERRORS) and gait.robustness[1] in (0.0, *SPEED_ERRORS)
+    assert lib.verdict(0.30, 0.24, "ramp").robustness is None  # not measured
