@@ -354,3 +354,25 @@ def test_the_robustness_figures_are_stored_where_measured(validated: tuple[Orbit
     assert gait.robustness == (records[3]["robustness_mass"], records[3]["robustness_speed"])
     assert gait.robustness[0] in (0.0, *MASS_ERRORS) and gait.robustness[1] in (0.0, *SPEED_ERRORS)
     assert lib.verdict(0.30, 0.24, "ramp").robustness is None  # not measured
+
+
+def test_best_breaks_a_near_tie_towards_the_more_robust_plan(validated: tuple[OrbitLibrary, list[dict]],
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """The rule of ``Planner._more_robust`` on the real replayed plans 0.30 -> 0.24, their J2 set to a near-tie and
+    their stored verdicts given robustness figures (the replays of those figures are test_robustness's)."""
+    lib, _ = validated
+    planner = Planner(lib)
+    plans = {m: planner.plan(0.30, 0.24, steps=3, method=m) for m in ("same_surface", "connecting")}
+    stored = {m: lib.stored_verdict(p) for m, p in plans.items()}
+    assert all(v is not None and v.passed for v in stored.values())
+    figures = {"same_surface": (0.05, 0.10), "connecting": (0.01, 0.10)}
+    monkeypatch.setattr(lib, "stored_verdict", lambda plan: dataclasses.replace(
+        stored[plan.method], robustness_mass=figures[plan.method][0], robustness_speed=figures[plan.method][1]))
+    near = {"connecting": dataclasses.replace(plans["connecting"], J2=1.000),
+            "same_surface": dataclasses.replace(plans["same_surface"], J2=1.009)}
+    chosen, note = planner._more_robust(near, "connecting")
+    assert chosen == "same_surface" and "survives mass errors of 5%" in note
+    far = {**near, "same_surface": dataclasses.replace(plans["same_surface"], J2=1.011)}  # not a near-tie
+    assert planner._more_robust(far, "connecting") == ("connecting", "")
+    figures["same_surface"] = (0.01, 0.05)  # less robust: the cheaper one stands
+    assert planner._more_robust(near, "connecting") == ("connecting", "")

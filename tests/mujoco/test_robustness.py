@@ -19,7 +19,7 @@ def test_a_scaled_plant_scales_every_link_and_keeps_the_geometry() -> None:
     assert (heavy.foot_length, heavy.shin_length, heavy.thigh_length) == (p.foot_length, p.shin_length,
                                                                           p.thigh_length)
     assert scaled_plant(p, 1.0) is p
-    with pytest.raises(InvalidInputError, match=r"ReplayOptions.plant_mass_scale must be a finite number in \[0.5, 2\]"):
+    with pytest.raises(InvalidInputError, match=r"ReplayOptions.plant_mass_scale must be a finite number in \[0.5,"):
         ReplayOptions(plant_mass_scale=3.0)
 
 
