@@ -54,7 +54,7 @@ def main() -> None:
 
 
 def c_kind(case: RobustnessCase) -> str:
-    return f"{case.kind} {case.error:+.0%}"
+    return f"{case.kind} {case.error:+.0%}" + (f", step {case.step}" if case.step is not None else "")
 
 
 if __name__ == "__main__":

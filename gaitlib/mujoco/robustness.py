@@ -39,12 +39,14 @@ SPEED_ERRORS = (0.05, 0.10)
 @dataclass(frozen=True)
 class RobustnessCase:
     """One perturbed replay: ``kind`` "mass" or "speed", the relative ``error`` (signed), whether the physical part
-    passed, and its first failure ("" if it passed)."""
+    passed, its first failure ("" if it passed), and the first step whose foot rotated or slipped beyond its limit
+    (the plan's step index: 0 is the initial orbit's step)."""
 
     kind: str
     error: float
     passed: bool
     failure: str = ""
+    step: int | None = None  # the first step whose stance foot rotated or slipped beyond its limit (None: none)
 
 
 @dataclass(frozen=True)
@@ -97,7 +99,10 @@ def robustness(plan_or_gait: Any, steps: int, *, options: ReplayOptions | None =
                 change: dict[str, Any] = {field: 1.0 + sign * e}
                 v = validate(plan_or_gait, steps, options=dataclasses.replace(base, **change))
                 failures = v.failures()
-                cases.append(RobustnessCase(kind, sign * e, not failures, failures[0] if failures else ""))
+                tol = v.tolerances
+                step = next((st.index for st in v.steps
+                             if st.max_stance_pitch > tol.pitch or st.stance_slip > tol.slip), None)
+                cases.append(RobustnessCase(kind, sign * e, not failures, failures[0] if failures else "", step))
                 ok = ok and not failures
             if not ok:
                 break
