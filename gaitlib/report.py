@@ -155,7 +155,9 @@ def library_results(library: Any) -> dict[str, Any]:
             verdict = lib.stored_verdict(plan)
             row[column] = {"J2": plan.J2, "ok": plan.ok, "chain": plan.chain,
                            "verdict": None if verdict is None else
-                           {"passed": verdict.passed, "failures": list(verdict.failures)}}
+                           {"passed": verdict.passed, "failures": list(verdict.failures),
+                            "fidelity_within": verdict.fidelity_within,
+                            "fidelity_failures": list(verdict.fidelity_failures)}}
         rows.append(row)
     # the build's solve records
     root: Any = zarr.open_group(str(lib.path), mode="r")
@@ -184,6 +186,7 @@ def library_results(library: Any) -> dict[str, Any]:
         "optimal_starts": {k: {"pairs": len(v), "median_solve": _median(v), "total_solve": sum(v)}
                            for k, v in starts.items()},
         "validation": lib.validation_summary(), "failure_reasons": _failure_reasons(lib),
+        "fidelity_reasons": _failure_reasons(lib, fidelity=True),
     })
 
 
@@ -202,8 +205,9 @@ def _start_kind(lib: Any, spec: Any, v1: float, v2: float, start: str) -> str:
     return f"{where}continued from the previous optimum"
 
 
-def _failure_reasons(lib: Any) -> dict[str, dict[str, int]]:
-    """Per method, how many stored verdicts failed for which reason (the reason without its numbers)."""
+def _failure_reasons(lib: Any, fidelity: bool = False) -> dict[str, dict[str, int]]:
+    """Per method, how many stored verdicts failed for which reason (the reason without its numbers); with
+    ``fidelity``, how many are beyond the fidelity part's tolerances, by the first figure beyond."""
     if lib.validation is None:
         return {}
     plans = [("gait", v, v) for v in lib.speeds]
@@ -215,9 +219,14 @@ def _failure_reasons(lib: Any) -> dict[str, dict[str, int]]:
             v = lib.verdict(v1, v2, method)
         except Exception:  # noqa: BLE001 - not validated (e.g. no stored plan of that pair): nothing to count
             continue
-        if v.passed:
+        if fidelity:
+            if v.fidelity_within is not False or not v.fidelity_failures:
+                continue
+            text = re.sub(r"^step \d+ \([a-z_]+\): ", "", v.fidelity_failures[0])
+        elif v.passed:
             continue
-        text = v.error or (v.failures[0] if v.failures else v.reason) or "failed"
+        else:
+            text = v.error or (v.failures[0] if v.failures else v.reason) or "failed"
         reason = re.sub(r"\s*[-+]?\d[\d.e+-]*$", "", text.split(":")[0].split(" > ")[0])
         out.setdefault(method, {}).setdefault(reason, 0)
         out[method][reason] += 1
@@ -363,7 +372,10 @@ def _verdict_text(cell: dict[str, Any] | None) -> str:
     if cell is None or cell.get("verdict") is None:
         return "-"
     v = cell["verdict"]
-    return "passed" if v["passed"] else (v["failures"][0] if v["failures"] else "failed")
+    if not v["passed"]:
+        return v["failures"][0] if v["failures"] else "failed"
+    beyond = v.get("fidelity_failures") or []
+    return "passed" if not beyond else f"passed; fidelity: {beyond[0].split(' (')[0]}"
 
 
 def _table1(lib: dict[str, Any], figures: Path | None) -> list[str]:
@@ -507,13 +519,29 @@ def _verdicts(lib: dict[str, Any] | None) -> list[str]:
     out += [f"Every plan the library answers at its N replayed in MuJoCo (`python -m precompute --validate`: the "
             f"plan's steps and {v.get('extra_steps')} more of its final orbit): {v['passed']} of {v['validated']} "
             f"pass, {v.get('errors', 0)} raised.", ""]
-    out += _table(["plans", "validated", "passed"],
-                  [[m, s["validated"], s["passed"]] for m, s in v.get("by_method", {}).items()])
+    by_method = v.get("by_method", {})
+    two_parts = all("fidelity_within" in c for c in by_method.values()) and bool(by_method)
+    if two_parts:
+        out[-2] += (f" `passed` is the verdict's physical part (fell, foot rotation, slip, the final orbit, torque "
+                    f"limits); {v.get('fidelity_within')} of {v['validated']} are also within the fidelity part's "
+                    f"tolerances (each step's effort, duration and post-impact speed against the prediction)"
+                    + (" (verdicts of the old format: both parts derived from the figures stored; "
+                       f"{v.get('stored_passed')} passed the mixed verdict)." if v.get("format") == "old" else "."))
+        out += _table(["plans", "validated", "passed", "fidelity within"],
+                      [[m, c["validated"], c["passed"], c["fidelity_within"]] for m, c in by_method.items()])
+    else:
+        out += _table(["plans", "validated", "passed"],
+                      [[m, c["validated"], c["passed"]] for m, c in by_method.items()])
     reasons = (lib or {}).get("failure_reasons") or {}
     if reasons:
         out += ["Why the others failed (all of them, by the first criterion each missed):", ""]
         out += _table(["plans", "criterion", "plans failed"],
                       [[m, r, n] for m, rs in reasons.items() for r, n in sorted(rs.items(), key=lambda kv: -kv[1])])
+    fidelity = (lib or {}).get("fidelity_reasons") or {}
+    if fidelity:
+        out += ["Beyond the fidelity tolerances (reported, not failed), by the first figure beyond:", ""]
+        out += _table(["plans", "figure", "plans"],
+                      [[m, r, n] for m, rs in fidelity.items() for r, n in sorted(rs.items(), key=lambda kv: -kv[1])])
     return out
 
 
