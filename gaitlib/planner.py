@@ -237,6 +237,10 @@ class Planner:
         it stores it (:func:`stores_optimal`), else solved on demand from the u3 chain (the equally spaced or
         least-J2 grid chain, where one exists) and from both end orbits.
 
+        Without a stored optimum of the pair the first start is the faster end orbit with IPOPT's warm-start settings
+        (:meth:`~gaitlib.transitions.optimal.OptimalTransitionProblem.solve_quick`): answered if walkable and no
+        dearer than the u3 chain, otherwise the u3 chain and both end orbits are solved too.
+
         A grid pair the library stores at its N, asked in another envelope, continues from the stored optimum first
         (:meth:`~gaitlib.transitions.optimal.OptimalTransitionProblem.solve_near` without its orbit stage: a few
         seconds). That plan is answered if it is walkable and no dearer than the u3 chain; otherwise the u3 chain
@@ -285,7 +289,7 @@ class Planner:
             other = fallback if kept is near else near
             also = tuple(f"also tried: {w}" for w in other.warnings if w.startswith(("starts ", "certified ")))
             return dataclasses.replace(kept, warnings=kept.warnings + also) if also else kept
-        return problem.solve(a, b, starts=starts, envelope=env)
+        return problem.solve_quick(a, b, starts=starts, envelope=env)
 
     def request_envelope(self, method: str, envelope: Any, v1: float, v2: float) -> Envelope | None:
         """The speed envelope a request plans in: for "optimal" the one given, by default the planner's speed

@@ -566,6 +566,31 @@ class OptimalTransitionProblem:
         tried = [self._attempt(a, b, label, x0, env, report, end=ends) for label, x0 in x0s]
         return self._best(self._certify(a, b, env, report, self._restart(a, b, env, report, tried, ends), ends))
 
+    def solve_quick(self, a: Gait, b: Gait, *, starts: Sequence[TransitionPlan] = (),
+                    envelope: Envelope | None = None, report: list[StartReport] | None = None) -> TransitionPlan:
+        """A cold solve (no stored optimum to continue from) in one start where it can: every transition step on the
+        faster end orbit, with IPOPT's warm-start settings :data:`WARM_IPOPT`. Its plan is answered if it is walkable
+        and no dearer than the walkable ``starts`` (e.g. the u3 chain) as they are; otherwise :meth:`solve` runs
+        (``starts`` and both end orbits with the default settings) and the least-J2 walkable plan of all is answered.
+
+        Measured on the twelve Table I rows (shipped library, N = 3, its envelope; ``benchmarks/bench_cold.py``):
+        the faster orbit's warm start converged in 30-123 iterations to within 0.04% of the library's stored
+        optimum, where the slower orbit's warm start and the u3 chain's stop in dearer optima (up to +3.7%) or at the
+        iteration cap."""
+        env = self._envelope(a, b, envelope)
+        faster = 1 if a.speed >= b.speed else 2
+        ends: list[np.ndarray] = []
+        label, first = self._attempt(a, b, f"orbit_v{faster} (warm)", self.start_from_orbit(a if faster == 1 else b),
+                                     env, report, warm=True, end=ends)
+        bound = min((p.J2 for p in starts if p.ok), default=math.inf)
+        if first.ok and first.J2 <= bound:
+            return self._best([(label, first)])
+        full = self.solve(a, b, starts=starts, envelope=env, report=report)
+        quick = self._best([(label, first)])
+        kept, other = (quick, full) if first.ok and (not full.ok or first.J2 < full.J2) else (full, quick)
+        return dataclasses.replace(kept, warnings=kept.warnings + tuple(
+            f"also tried: {w}" for w in other.warnings if w.startswith(("starts ", "certified "))))
+
     def solve_near(self, a: Gait, b: Gait, near: Sequence[tuple[Surface, SpeedProfile, float]], *,
                    before: Sequence[tuple[Surface, SpeedProfile, float]] | None = None,
                    before2: Sequence[tuple[Surface, SpeedProfile, float]] | None = None, label: str = "near",
