@@ -573,10 +573,12 @@ class OptimalTransitionProblem:
         and no dearer than the walkable ``starts`` (e.g. the u3 chain) as they are; otherwise :meth:`solve` runs
         (``starts`` and both end orbits with the default settings) and the least-J2 walkable plan of all is answered.
 
-        Measured on the twelve Table I rows (shipped library, N = 3, its envelope; ``benchmarks/bench_cold.py``):
-        the faster orbit's warm start converged in 30-123 iterations to within 0.04% of the library's stored
-        optimum, where the slower orbit's warm start and the u3 chain's stop in dearer optima (up to +3.7%) or at the
-        iteration cap."""
+        Measured on the twelve Table I rows (shipped library, N = 3, its envelope; ``benchmarks/bench_cold.py``): the
+        faster orbit's warm start was walkable in all twelve, in 47-123 iterations (median 89, against 407 for the
+        three starts of :meth:`solve`), at the stored optimum's J2 to +0.04%, and 2.4% below it in 0.30 -> 0.15
+        (1.15553 against 1.18378); in 0.30 -> 0.25 it is dearer than u3 (whose links leave the envelope), so the
+        full solve runs too. The slower orbit's warm start and the u3 chain's stop in dearer optima (up to +3.7%)
+        or at the iteration cap."""
         env = self._envelope(a, b, envelope)
         faster = 1 if a.speed >= b.speed else 2
         ends: list[np.ndarray] = []
