@@ -44,6 +44,10 @@ def test_the_exchange_loop_certifies_a_gait_solved_at_too_few_nodes() -> None:
     assert first.status == "Solve_Succeeded"
     assert first.violations and not first.found
     assert set(first.violations) <= set(PATH_MARGIN_NAMES)  # path margins only: between the nodes
+    capped = problem.refine(first, max_rounds=0)  # a loop that may not re-solve says so
+    assert capped.refinement is not None and not capped.refinement.passed and not capped.found
+    assert capped.refinement.reason.startswith("stopped at the cap of 0 refinement rounds")
+    assert "not certified: stopped at the cap" in (capped.refinement.warning or "")
     out = problem.refine(first)
     info = out.refinement
     assert info is not None and info.passed and info.rounds >= 1 and info.n_points > 0
