@@ -67,6 +67,8 @@ __all__ = ["Planner", "plan_transition", "METHODS", "CHAINS", "MethodSupport", "
 log = logging.getLogger(__name__)
 
 N_EXACT = 3  # best-chain candidates re-run exactly
+#: best breaks ties of J2 within this fraction towards the more robust plan (stored robustness figures) [-]
+NEAR_TIE = 0.01
 
 
 class Planner:
@@ -211,18 +213,48 @@ class Planner:
                 replayed = name
                 break
             failed_replay[name] = why
+        robust_note = ""
+        if replayed is not None:
+            replayed, robust_note = self._more_robust(feasible, replayed)
         pool = feasible or candidates
         chosen = replayed or min(pool, key=lambda m: pool[m].J2)
         summary = ", ".join(f"{m}: J2={c.J2:.5g}{'' if c.ok else ' (constraints violated)'}"
                             f"{' (failed in MuJoCo: ' + failed_replay[m] + ')' if m in failed_replay else ''}"
                             for m, c in candidates.items())
-        warning = f"best of {summary}: chose {chosen}"
+        warning = f"best of {summary}: chose {chosen}{robust_note}"
         if not feasible:
             warning += "; no candidate satisfies every constraint"
         elif replayed is None:
             warning += "; every walkable candidate failed its MuJoCo replay"
         best = candidates[chosen]
         return dataclasses.replace(best, warnings=best.warnings + tuple(refused) + (warning,))
+
+    def _more_robust(self, feasible: dict[str, TransitionPlan], chosen: str) -> tuple[str, str]:
+        """``chosen`` (the least-J2 walkable candidate whose stored verdict did not fail), or a candidate of J2 within
+        :data:`NEAR_TIE` of it whose stored verdict passed and whose robustness figures (the mass error, then the hip
+        speed error it survives in MuJoCo, :mod:`gaitlib.mujoco.robustness`) are larger; with a note for the
+        warning. Without measured figures (the shipped library's) ``chosen`` stands."""
+        lib = self.library
+        if lib is None or lib.validation is None:
+            return chosen, ""
+
+        def figures(m: str) -> tuple[float, float] | None:
+            v = lib.stored_verdict(feasible[m])
+            return v.robustness if v is not None and v.passed else None
+
+        base = figures(chosen)
+        if base is None:
+            return chosen, ""
+        limit = feasible[chosen].J2 * (1.0 + NEAR_TIE)
+        best, best_fig = chosen, base
+        for m in sorted(feasible, key=lambda m: feasible[m].J2):
+            fig = figures(m) if m != chosen and feasible[m].J2 <= limit else None
+            if fig is not None and fig > best_fig:
+                best, best_fig = m, fig
+        if best == chosen:
+            return chosen, ""
+        return best, (f" (over {chosen}, J2 within {NEAR_TIE:.0%}: it survives mass errors of {best_fig[0]:.0%} and "
+                      f"hip speed errors of {best_fig[1]:.0%} in MuJoCo, {chosen} {base[0]:.0%} and {base[1]:.0%})")
 
     def _failed_replay(self, plan: TransitionPlan) -> str | None:
         """Why ``plan``'s stored MuJoCo verdict (a library built with ``--validate``) failed, or None if it passed
@@ -257,6 +289,10 @@ class Planner:
         it stores it (``source`` stored or tables: :meth:`~gaitlib.library.OrbitLibrary.lookup`), else solved on
         demand from the u3 chain (the equally spaced or least-J2 grid chain, where one exists) and from both end
         orbits.
+
+        Without a stored optimum of the pair the first start is the faster end orbit with IPOPT's warm-start settings
+        (:meth:`~gaitlib.transitions.optimal.OptimalTransitionProblem.solve_quick`): answered if walkable and no
+        dearer than the u3 chain, otherwise the u3 chain and both end orbits are solved too.
 
         A grid pair the library stores at its N, asked in another envelope, continues from the stored optimum first
         (:meth:`~gaitlib.transitions.optimal.OptimalTransitionProblem.solve_near` without its orbit stage: a few
@@ -293,9 +329,14 @@ class Planner:
             u3 = starts[0] if starts and starts[0].ok else None
             if near.ok and (u3 is None or near.J2 <= u3.J2):
                 return near
-            tried = (near, problem.solve(a, b, starts=starts, envelope=env))
-            return min([p for p in tried if p.ok] or tried, key=lambda p: p.J2)
-        return problem.solve(a, b, starts=starts, envelope=env)
+            fallback = problem.solve(a, b, starts=starts, envelope=env)
+            tried = (near, fallback)
+            kept = min([p for p in tried if p.ok] or tried, key=lambda p: p.J2)
+            # the answer accounts for every start: the stored optimum's and the three of the fallback
+            other = fallback if kept is near else near
+            also = tuple(f"also tried: {w}" for w in other.warnings if w.startswith(("starts ", "certified ")))
+            return dataclasses.replace(kept, warnings=kept.warnings + also) if also else kept
+        return problem.solve_quick(a, b, starts=starts, envelope=env)
 
     def request_envelope(self, method: str, envelope: Any, v1: float, v2: float) -> Envelope | None:
         """The speed envelope a request plans in: for "optimal" the one given, by default the planner's speed

@@ -210,6 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--validate-steps", type=_int_in(0, MAX_EXTRA_STEPS), default=None, metavar="K",
                    help=f"with --validate: steps of the final orbit walked after each plan's N + 2, in [0, "
                         f"{MAX_EXTRA_STEPS}] (default {DEFAULT_EXTRA_STEPS})")
+    p.add_argument("--robustness", action="store_true",
+                   help="with --validate: also replay each plan off its model (every link's mass and inertia off by "
+                        "1, 2, 5, 10%%, the hip speed by 5, 10%% at one impact) and store the largest errors it "
+                        "survives (about 10 more replays a plan)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar or progress lines")
     p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, type=str.upper,
                    help="logging to stderr (default INFO)")
@@ -230,11 +234,13 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
         p.error(f"argument --out: must be a directory (or not exist yet), got the file {str(args.out)!r}")
     if args.validate_steps is not None and not args.validate:
         p.error(f"argument --validate-steps: only with --validate, got --validate-steps {args.validate_steps}")
+    if args.robustness and not args.validate:
+        p.error("argument --robustness: only with --validate")
     validation = None
     if args.validate:
         try:
             validation = ValidationSpec.default(DEFAULT_EXTRA_STEPS if args.validate_steps is None
-                                                else args.validate_steps)
+                                                else args.validate_steps, robustness=args.robustness)
         except ImportError as exc:
             p.error(f"argument --validate: needs MuJoCo, the [mujoco] extra (pip install -e '.[mujoco]'): {exc}")
     try:
@@ -350,7 +356,9 @@ def _verdict_table(result: JobResult) -> list[str]:
     extra = result.validation.extra_steps if result.validation is not None else 0
     lines = [f"MuJoCo verdicts (each plan's N + 2 steps, then {extra} of its final orbit; a gait N + 2 + {extra})",
              f"{'method':<14}{'plans':>7}{'passed':>8}{'failed':>8}{'raised':>8}{'reused':>8}{'replayed':>10}"
-             f"{'median replay [s]':>19}"]
+             f"{'fidelity ok':>13}{'median replay [s]':>19}",
+             "  (passed: the physical part; fidelity ok: every step's effort, duration and post-impact speed within "
+             "their tolerances)"]
     for kind, c in result.counts.items():
         if not kind.startswith(VERDICTS):
             continue
@@ -358,8 +366,9 @@ def _verdict_table(result: JobResult) -> list[str]:
         raised = sum(1 for r in result.verdicts if r["method"] == method and r["error"])
         times = [t for t in c.solve_times if math.isfinite(t)]
         med = f"{statistics.median(times):.3f}" if times else "-"
+        fidelity = sum(1 for r in result.verdicts if r["method"] == method and r.get("fidelity_within"))
         lines.append(f"{method:<14}{c.total:>7}{c.found:>8}{c.failed:>8}{raised:>8}{c.reused:>8}{c.solved:>10}"
-                     f"{med:>19}")
+                     f"{fidelity:>13}{med:>19}")
     failed = [r for r in result.verdicts if not r["passed"]]
     for r in failed[:SHOWN_FAILURES]:
         lines.append(f"  not passed: {r['method']} {r['v1']:g} -> {r['v2']:g} m/s: {'; '.join(r['failures'])}")
