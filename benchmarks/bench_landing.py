@@ -28,7 +28,7 @@ from gaitlib.hzd.profiles import SpeedProfile
 from gaitlib.hzd.surface import pz_functions
 from gaitlib.mujoco import MjcfOptions, ReplayOptions, replay
 from gaitlib.planner import Planner
-from gaitlib.transitions.plans import ExactSurface, StepRun, grid_samples
+from gaitlib.transitions.evaluation import ExactSurface, StepRun, grid_samples
 
 OUT = Path(__file__).parent / "results" / "landing.json"
 SPLITS = (0.0, 0.010, 0.020)  # [s] after the touch-down

@@ -25,7 +25,8 @@ import time
 from gaitlib import BipedParams, GaitSettings
 from gaitlib.experiments.table1 import TABLE1_ROWS, table1
 from gaitlib.transitions.connecting import ConnectingProblem, optimal_gait
-from gaitlib.transitions.plans import J2_of, run_plan
+from gaitlib.transitions.plans import J2_of
+from gaitlib.transitions.running import run_plan
 from gaitlib.transitions.same_surface import SameSurfaceProblem
 
 TARGETS = {"29": 0.100, "30": 1.0, "J2": 0.005}  # [s] per plan, per pair, per evaluation

@@ -16,7 +16,7 @@ from ..hzd.profiles import SpeedProfile
 from ..hzd.surface import Surface
 from ..optimization.gait import GaitSolution
 from .format import LibrarySpec, connection_record, gait_record, optimal_record, same_surface_record, speed_key
-from .reader import StoredGait
+from .stored import StoredGait
 
 __all__ = ["solve_gait_entry", "solve_connection_entry", "solve_same_surface_entry", "solve_optimal_entry",
            "optimal_transition_steps", "stored_gait", "gait_entry", "grown_optima"]

@@ -10,8 +10,9 @@
 from ..runs import StepPrediction, predictions_of
 from .mjcf import MjcfOptions, build_model, mjcf_xml, reroot
 from .own_mjcf import OwnReplay, replay_mjcf
-from .replay import IMPACT_WINDOW, Replay, ReplayOptions, replay, scaled_plant, validate
+from .replay import IMPACT_WINDOW, Replay, ReplayOptions, replay, scaled_plant
 from .robustness import Robustness, robustness
+from .validate import validate
 from .verdict import StepVerdict, Verdict, VerdictTolerances
 
 __all__ = [

@@ -39,8 +39,7 @@ from ..runs import StepPrediction, predictions_of
 from .mjcf import SITE_NAMES, MjcfOptions, build_model, reroot
 from .verdict import StepVerdict, Verdict, VerdictTolerances
 
-__all__ = ["IMPACT_WINDOW", "ReplayOptions", "scaled_plant", "StepPrediction", "Replay", "replay", "predictions_of",
-           "validate"]
+__all__ = ["IMPACT_WINDOW", "ReplayOptions", "scaled_plant", "StepPrediction", "Replay", "replay", "predictions_of"]
 
 log = logging.getLogger(__name__)
 
@@ -361,40 +360,3 @@ def step_verdicts(preds: list[StepPrediction], logs: list[_StepLog], t: float, w
             max_friction_ratio=lg.max_friction_ratio, max_zmp_ratio=lg.max_zmp_ratio,
             landing_zmp_ratio=lg.landing_zmp_ratio)
             for k, (pred, lg, end) in enumerate(zip(preds, logs, ends, strict=False))))
-
-
-def validate(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None = None,
-             tolerances: VerdictTolerances | None = None, mjcf: str | None = None,
-             timestep: float | None = None, controller: ControllerFactory | None = None) -> Verdict:
-    """Walk a gait or a plan ``steps`` steps in MuJoCo and judge it (:func:`replay` without the trajectory).
-
-    ``mjcf``: the robot's own MJCF file (e.g. the dm_control walker's), replayed as it is, with its contacts,
-    damping, armature, actuator limits and (unless ``timestep`` overrides it) time step
-    (:func:`gaitlib.mujoco.own_mjcf.replay_mjcf`); default: the MJCF regenerated from the plan's robot.
-    ``controller``: the runtime controller's factory (:func:`replay`)."""
-    opts = dataclasses.replace(options or ReplayOptions(), record=False)
-    if (mjcf is not None or predictions_of(plan_or_gait, steps)[1].has_torso) and (
-            opts.plant_mass_scale != 1.0 or opts.entry_speed_scale != 1.0):
-        raise InvalidInputError("plant_mass_scale and entry_speed_scale perturb the MJCF regenerated from a torso-free "
-                                "robot; an own MJCF is replayed as it is")
-    if mjcf is not None:
-        from .own_mjcf import replay_mjcf
-
-        return replay_mjcf(plan_or_gait, mjcf, steps, options=opts, tolerances=tolerances, timestep=timestep,
-                           controller=controller).verdict
-    if timestep is not None:
-        opts = dataclasses.replace(opts, mjcf=dataclasses.replace(opts.mjcf, timestep=timestep))
-    params = predictions_of(plan_or_gait, steps)[1]
-    if params.has_torso:  # regenerated as gaitlib.robots.to_mjcf writes it, and replayed as an own MJCF
-        import tempfile
-        from pathlib import Path
-
-        from ..robots.mjcf import to_mjcf
-        from .own_mjcf import replay_mjcf
-
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / f"{params.name}.xml"
-            path.write_text(to_mjcf(params, timestep=timestep or 0.001))
-            return replay_mjcf(plan_or_gait, path, steps, options=opts, tolerances=tolerances,
-                               controller=controller).verdict
-    return replay(plan_or_gait, steps, options=opts, tolerances=tolerances, controller=controller).verdict

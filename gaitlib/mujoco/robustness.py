@@ -1,6 +1,6 @@
 """A robustness figure per plan: how far the robot may be from its model before the plan stops walking in MuJoCo.
 
-The plan is replayed (:func:`~.replay.validate`, the MJCF regenerated from the robot) with the plant off its model
+The plan is replayed (:func:`~.validate.validate`, the MJCF regenerated from the robot) with the plant off its model
 while the controller (17) keeps the nominal one:
 
 - every link's mass and rotational inertia times 1 +- e for each e of :data:`MASS_ERRORS` (1%, 2%, 5%, 10%:
@@ -26,7 +26,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .replay import ReplayOptions, validate
+from .replay import ReplayOptions
+from .validate import validate
 
 __all__ = ["MASS_ERRORS", "SPEED_ERRORS", "RobustnessCase", "Robustness", "robustness"]
 

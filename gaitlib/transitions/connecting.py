@@ -45,21 +45,9 @@ from ..optimization.nlp import (
 from ..optimization.sweep import SWEEP_COLD_STEP_LENGTHS
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .plans import (
-    ExactSurface,
-    PlanToRun,
-    StepEvaluator,
-    StepRun,
-    TransitionPlan,
-    evaluator_of,
-    finish_plans,
-    grid_samples,
-    orbit_step,
-    plan_violations,
-    run_step,
-    step_end,
-    step_margins,
-)
+from .evaluation import ExactSurface, StepEvaluator, StepRun, grid_samples, run_step, step_end, step_margins
+from .plans import TransitionPlan
+from .running import PlanToRun, evaluator_of, finish_plans, orbit_step, plan_violations
 from .tables import SurfaceTable, TabulatedOrbit, orbit_on
 
 __all__ = ["OrbitStep", "ChainLink", "ConnectingProblem", "ConnectingSolution", "ConnectingLayout", "chain_plan",

@@ -79,7 +79,8 @@ from ..optimization.nlp import (
 from ..optimization.structured import NodeGraph
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .plans import J2_of, TransitionPlan, plan_violation_phases, run_plan
+from .plans import J2_of, TransitionPlan
+from .running import plan_violation_phases, run_plan
 
 __all__ = ["OptimalTransitionProblem", "Envelope", "OptimalLayout", "VD_PIECES", "ZMP_MARGIN", "OPTIMAL_OPTIONS",
            "StartReport",

@@ -9,7 +9,9 @@ from scipy.optimize import brentq
 from ..gait import Gait
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, closed_form, linear_coefficients
 from ..limits import check_steps
-from .plans import TransitionPlan, evaluator_of, finish_plan, orbit_step, profile_end
+from .evaluation import profile_end
+from .plans import TransitionPlan
+from .running import evaluator_of, finish_plan, orbit_step
 from .tables import orbit_on
 
 __all__ = ["ramp_plan"]

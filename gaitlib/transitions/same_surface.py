@@ -26,7 +26,8 @@ from ..optimization.certify import MAX_ROUNDS, WARM_IPOPT, refine
 from ..optimization.nlp import BuildContext, BuiltNLP, Constraints, SolveStatus, clenshaw_curtis, ipopt_solver
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .plans import OrbitEntry, TransitionPlan, evaluator_of, finish_plan, orbit_step, plan_violation_phases
+from .plans import TransitionPlan
+from .running import OrbitEntry, evaluator_of, finish_plan, orbit_step, plan_violation_phases
 from .surrogate import SURROGATE_DEGREE, n_series, surface_series, torque_and_wrench
 from .tables import orbit_on
 

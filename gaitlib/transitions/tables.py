@@ -35,17 +35,17 @@ from numpy.polynomial import chebyshev as cheb
 
 from ..constraints import IMPACT_MARGIN_NAMES, PATH_MARGIN_NAMES, constraint_functions, impact_margins
 from ..dynamics.model import SymbolicModel, contact_margins, symbolic_model
-from ..errors import InvalidInputError
+from ..errors import InvalidInputError, OrbitNotFoundError
 from ..hzd.orbits import Orbit, cached_reset, evaluate_orbit, gait_orbit
 from ..hzd.outputs import phase
 from ..hzd.surface import Surface, reset_map
 from ..parameters import BipedParams
 from ..settings import GaitSettings
+from .evaluation import ExactSurface, Samples
 from .surrogate import chebyshev_basis, n_series, series_layout, surface_series
 
 if TYPE_CHECKING:
     from ..gait import Gait
-    from .plans import Samples
 
 __all__ = ["TABLE_DEGREE", "GEOMETRY_MARGINS", "SurfaceTable", "TabulatedOrbit", "tabulate_surface", "orbit_on",
            "evaluate_tabulated"]
@@ -260,8 +260,6 @@ def _geometry_values(model: SymbolicModel, surface: Surface, tau: np.ndarray, h_
 def _table_error(model: SymbolicModel, table: SurfaceTable, h_max: float) -> float:
     """Largest error of ``table`` against the model at N_CHECK phases between its nodes, over two hip states
     (z2, dz2) of a slow and a fast step, relative to each row's scale (u, then every path margin)."""
-    from .plans import ExactSurface
-
     s = table.surface
     tau = (np.arange(N_CHECK) + 0.5) / N_CHECK
     z1 = s.z1_plus + tau * s.step_length
@@ -292,8 +290,6 @@ def tabulate_surface(model: SymbolicModel, surface: Surface, settings: GaitSetti
         lands_on: the surface the step lands on (default ``surface`` itself: a gait).
         orbit_speeds: speeds at which to tabulate O(v, alpha) (a gait's table: the library's grid) [m/s].
     """
-    from ..errors import OrbitNotFoundError
-
     series = surface_series(model, surface, degree)
     x = np.cos(np.pi * (np.arange(degree + 1) + 0.5) / (degree + 1))
     values = _geometry_values(model, surface, 0.5 * (x + 1.0), settings.clearance)

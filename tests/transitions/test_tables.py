@@ -16,7 +16,7 @@ from gaitlib.hzd.orbits import cached_reset
 from gaitlib.hzd.surface import reset_map
 from gaitlib.library.reader import open_default_library
 from gaitlib.planner import Planner
-from gaitlib.transitions.plans import ExactSurface
+from gaitlib.transitions.evaluation import ExactSurface
 from gaitlib.transitions.tables import evaluate_tabulated, tabulate_surface
 
 TABLE_REL = 1e-9  # a table against the model, relative to each row's scale (torques ~100 N m, forces ~100 N)
