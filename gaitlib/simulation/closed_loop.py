@@ -11,9 +11,10 @@ the phase (16) is past ``GUARD_PHASE`` (the sole starts on the ground at lift-of
 next step starts with the next command.
 
 Nothing here re-derives the model: the right-hand side is ``closed_loop`` of the controller, and the
-guard height, the phase and the contact wrench of (D1)-(D2) come from the model's own Functions,
-combined into one CasADi Function per model and called through CasADi's buffer interface (a few
-microseconds per call, against ~50 us for a plain Python call of a Function).
+guard height, the phase and the contact wrench of (D1)-(D2) come from the model's own Functions, combined
+into one CasADi Function per model in :mod:`gaitlib.simulation.step` (which also integrates one step). Every
+shape comes from the robot: nq = 5 pinned coordinates without a torso, 6 with one (the dm_control walker),
+alpha (nq - 1) x 7.
 
 Conventions: ``t`` is absolute time, the state of step k is in the pinned coordinates of step k's stance
 foot (docs/design.md section 2), and at an impact time the trajectory holds two samples, the pre-impact one
@@ -24,90 +25,52 @@ The full-order Poincare map built on these steps is in :mod:`gaitlib.simulation.
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .._casadi import sx_function
 from ..dynamics.biped import Biped
 from ..dynamics.impact import ImpactResult, impact_map
 from ..dynamics.model import POINT_NAMES, SymbolicModel, symbolic_model
 from ..errors import InvalidInputError, SimulationError, check_array, check_finite_positive
 from ..gait import Gait
-from ..hzd.controller import controller_functions
 from ..hzd.orbits import Orbit
-from ..hzd.outputs import phase
-from ..hzd.surface import ALPHA_SHAPE, Surface
+from ..hzd.surface import Surface
 from ..parameters import BipedParams
 from ..settings import GaitSettings
+from .step import (
+    DEFAULT_METHOD,
+    GUARD_HEIGHT_TOL,
+    GUARD_PHASE,
+    Buffered,
+    SpeedCommand,
+    StepCommand,
+    StepODE,
+    StepRun,
+    evaluate_samples,
+    passive_function,
+    run_step,
+    step_layout,
+)
 
-__all__ = ["StepCommand", "Simulation", "PassiveSimulation", "simulate", "simulate_passive"]
+__all__ = ["StepCommand", "Simulation", "PassiveSimulation", "simulate", "simulate_passive", "StepODE", "run_step",
+           "DEFAULT_METHOD", "GUARD_PHASE", "GUARD_HEIGHT_TOL", "CLEARANCE_WINDOW", "SpeedCommand"]
 
 log = logging.getLogger(__name__)
 
-#: The guard (8) is only armed once the phase (16) exceeds this (the trailing sole lifts off at tau = 0).
-GUARD_PHASE = 0.5
 #: Phase window in which the clearance is measured (both ends are on the ground by design).
 CLEARANCE_WINDOW = (0.05, 0.95)
-#: A located guard crossing with |sole height| above this is not a touch-down but the guard being armed
-#: with the sole already under the ground (an early contact) [m].
-GUARD_HEIGHT_TOL = 1e-7
-#: Default integrator; non-stiff closed loop (eigenvalues -epsilon), so explicit 8th order wins (measured).
-DEFAULT_METHOD = "DOP853"
-#: The full-order simulation's state layout is the torso-free robot's (nq = 5); a robot with a torso is checked in
-#: MuJoCo instead (:func:`gaitlib.validate`), and refused here by :func:`require_torso_free`.
-NQ = 5
-_N_ALPHA = ALPHA_SHAPE[0] * ALPHA_SHAPE[1]
-_N_P = _N_ALPHA + 4  # alpha (column-major), z1+, z1-, v_d, epsilon
-NX = 2 * NQ
-_CHUNK = 256  # samples per call of the mapped post-processing Function
 _SOLE = POINT_NAMES.index("swing_sole")
-_TOE = POINT_NAMES.index("swing_toe")
-_HEEL = POINT_NAMES.index("swing_heel")
-SpeedCommand = float | Callable[[float], float]
 
 
 # ---------------------------------------------------------------------------------------------------------
 # commands
-
-
-@dataclass(frozen=True)
-class StepCommand:
-    """What one step runs: the surface PZ_alpha of (20) and the desired speed v_d of (11) / (T1).
-
-    Attributes:
-        surface: Bezier coefficients and phase ends of the step, eqs. (15)-(16).
-        v_d: desired hip speed [m/s], a number or a function of the time since the start of the step [s].
-    """
-
-    surface: Surface
-    v_d: SpeedCommand
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.surface, Surface):
-            raise InvalidInputError(f"StepCommand.surface must be a Surface, got {type(self.surface).__name__}")
-        if not callable(self.v_d):
-            try:
-                v = float(self.v_d)
-            except (TypeError, ValueError):
-                raise InvalidInputError(
-                    f"StepCommand.v_d must be a finite number or a callable of time, got {self.v_d!r}"
-                ) from None
-            if not math.isfinite(v):
-                raise InvalidInputError(f"StepCommand.v_d must be finite, got {self.v_d!r}")
-            object.__setattr__(self, "v_d", v)
-
-    def speed(self, s: float) -> float:
-        """v_d at time ``s`` since the start of the step [m/s]."""
-        return float(self.v_d(s)) if callable(self.v_d) else float(self.v_d)
 
 
 def _commands(commands: Any, v_d: SpeedCommand | None, steps: int | None, epsilon: float | None,
@@ -158,154 +121,6 @@ def _commands(commands: Any, v_d: SpeedCommand | None, steps: int | None, epsilo
     h_max = check_finite_positive("clearance", defaults.clearance if clearance is None else clearance)
     return seq, eps, params or BipedParams(), h_max
 
-
-# ---------------------------------------------------------------------------------------------------------
-# CasADi Functions (built once per model)
-
-
-def _unpack_p(p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
-    alpha = ca.reshape(p[:_N_ALPHA], *ALPHA_SHAPE)  # column-major, matches alpha.ravel(order="F")
-    return alpha, p[_N_ALPHA], p[_N_ALPHA + 1], p[_N_ALPHA + 2], p[_N_ALPHA + 3]
-
-
-def require_torso_free(params: BipedParams) -> None:
-    """The full-order closed loop is written for nq = 5: refuse another robot by name (never a silent guess)."""
-    if params.nq != NQ:
-        raise InvalidInputError(f"the full-order closed-loop simulation supports robots without a torso (nq = {NQ}); "
-                                f"{params.name!r} has nq = {params.nq}: validate it in MuJoCo (gaitlib.validate)")
-
-
-@functools.lru_cache(maxsize=16)
-def _rhs_function(model: SymbolicModel) -> ca.Function:
-    """(x, p) -> (dx/dt of (9) under (17) augmented with u^T u (11), (sole height, tau, lambda) (5))."""
-    require_torso_free(model.params)
-    x, p = ca.SX.sym("x", NX), ca.SX.sym("p", _N_P)
-    q, dq = x[:NQ], x[NQ:]
-    alpha, z1p, z1m, v_d, eps = _unpack_p(p)
-    ddq, u = controller_functions(model).closed_loop(q, dq, alpha, z1p, z1m, v_d, eps)
-    lam = model.contact_wrench(q, dq, ddq)
-    sole_y = model.points(q)[1, _SOLE]
-    tau = phase(model.z1(q), z1p, z1m)
-    return sx_function("closed_loop_rhs", [x, p], [ca.vertcat(dq, ddq, ca.dot(u, u)), ca.vertcat(sole_y, tau, lam)],
-                       ["x", "p"], ["dx", "aux"])
-
-
-@functools.lru_cache(maxsize=16)
-def _sample_function(model: SymbolicModel) -> ca.Function:
-    """(x, p) -> (u, lambda, y2, dy2, tau, z1, z2, heights of sole/toe/heel), mapped over _CHUNK samples."""
-    x, p = ca.SX.sym("x", NX), ca.SX.sym("p", _N_P)
-    q, dq = x[:NQ], x[NQ:]
-    alpha, z1p, z1m, v_d, eps = _unpack_p(p)
-    cf = controller_functions(model)
-    ddq, u = cf.closed_loop(q, dq, alpha, z1p, z1m, v_d, eps)
-    lam = model.contact_wrench(q, dq, ddq)
-    y2, dy2, tau = cf.outputs(q, dq, alpha, z1p, z1m)
-    P = model.points(q)
-    heights = ca.vertcat(P[1, _SOLE], P[1, _TOE], P[1, _HEEL])
-    f = sx_function("simulation_samples", [x, p],
-                    [u, lam, y2, dy2, tau, model.z1(q), model.Jz1(q) @ dq, heights],
-                    ["x", "p"], ["u", "lam", "y2", "dy2", "tau", "z1", "z2", "heights"])
-    return f.map(_CHUNK)
-
-
-@functools.lru_cache(maxsize=16)
-def _passive_function(model: SymbolicModel) -> ca.Function:
-    """x -> dx/dt of the pinned model with u = 0 (``forward_dynamics``)."""
-    x = ca.SX.sym("x", NX)
-    ddq = model.forward_dynamics(x[:NQ], x[NQ:], ca.DM.zeros(NQ))
-    return sx_function("passive_rhs", [x], [ca.vertcat(x[NQ:], ddq)], ["x"], ["dx"])
-
-
-class _Buffered:
-    """A CasADi Function evaluated in place through ``Function.buffer()`` (no per-call conversions).
-
-    Not thread-safe: every simulation makes its own.
-    """
-
-    def __init__(self, fn: ca.Function) -> None:
-        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-        self._buf, self._eval = fn.buffer()
-        for i, a in enumerate(self.args):
-            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]  # size comes from the view
-        for i, r in enumerate(self.res):
-            self._buf.set_res(i, memoryview(r))  # type: ignore[call-arg, arg-type]
-
-    def __call__(self) -> None:
-        self._eval()
-
-
-class _NonFinite(Exception):
-    """The closed loop produced a non-finite value (singular decoupling matrix, bad v_d(t), ...)."""
-
-
-class StepODE:
-    """Right-hand side and events of one step, sharing one buffered evaluation of :func:`_rhs_function`."""
-
-    def __init__(self, model: SymbolicModel, biped: Biped, contact_limit: float) -> None:
-        self.f = _Buffered(_rhs_function(model))
-        self.x, self.p = self.f.args
-        self.dx, self.aux = self.f.res
-        self.biped = biped
-        self.contact_limit = contact_limit  # [N], > 0
-        self.command: StepCommand | None = None
-        self._last_s = math.nan
-        self.last_finite: tuple[float, np.ndarray] | None = None  # last point evaluated without NaN/inf
-        self.n_evals = 0
-        half = 0.5 * biped.params.foot_length
-        self._scale = {"normal_force": 1.0, "friction": 1.0, "zmp": 1.0 / half}  # to N
-
-        def guard(s: float, y: np.ndarray) -> float:
-            return self.guard(s, y)
-
-        def contact(s: float, y: np.ndarray) -> float:
-            return self.contact_violation(s, y)
-
-        for ev in (guard, contact):
-            ev.terminal, ev.direction = True, -1.0  # type: ignore[attr-defined]
-        self.events = [guard, contact]  # for solve_ivp: terminal, downward crossings
-
-    def set_command(self, command: StepCommand, epsilon: float) -> None:
-        s = command.surface
-        self.p[:_N_ALPHA] = s.alpha.ravel(order="F")
-        self.p[_N_ALPHA:] = (s.z1_plus, s.z1_minus, command.speed(0.0), epsilon)
-        self.command = command
-        self._last_s = math.nan
-        self.last_finite = None
-
-    def evaluate(self, s: float, y: np.ndarray) -> None:
-        """Evaluate the closed loop at time ``s`` into the step and state ``y`` (cached for one point)."""
-        if s == self._last_s and np.array_equal(self.x, y[:NX]):
-            return  # events at the end of a step reuse the FSAL evaluation
-        self.x[:] = y[:NX]
-        if callable(self.command.v_d):  # type: ignore[union-attr]
-            self.p[_N_ALPHA + 2] = self.command.speed(s)  # type: ignore[union-attr]
-        self.f()
-        self.n_evals += 1
-        if not math.isfinite(float(self.dx.sum()) + float(self.aux.sum())):  # NaN and inf propagate
-            self._last_s = math.nan
-            raise _NonFinite(f"non-finite closed loop at t = {s:.6g} s into the step "
-                             f"(v_d = {float(self.p[_N_ALPHA + 2])!r})")
-        self._last_s = s
-        self.last_finite = (s, np.asarray(y, dtype=float).copy())
-
-    def rhs(self, s: float, y: np.ndarray) -> np.ndarray:
-        self.evaluate(s, y)
-        return self.dx.copy()
-
-    def guard(self, s: float, y: np.ndarray) -> float:
-        """Sole height (8) once tau > GUARD_PHASE, else +1 (disarmed)."""
-        self.evaluate(s, y)
-        return float(self.aux[0]) if self.aux[1] > GUARD_PHASE else 1.0
-
-    def contact_violation(self, s: float, y: np.ndarray) -> float:
-        """Smallest (D3)-(D5) margin in N (the ZMP margin divided by L/2) plus the allowed violation."""
-        self.evaluate(s, y)
-        return self.worst_margin(self.aux[2:5]) + self.contact_limit
-
-    def worst_margin(self, lam: np.ndarray) -> float:
-        m = self.biped.contact_margins(lam)
-        return float(min(m[k] * self._scale[k] for k in m))
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -417,85 +232,9 @@ class PassiveSimulation:
     dq: np.ndarray
 
 
+
 # ---------------------------------------------------------------------------------------------------------
-# integration
-
-
-@dataclass
-class _StepRun:
-    s: np.ndarray  # local times
-    Y: np.ndarray  # 11 x n
-    p: np.ndarray  # 32 x n (v_d per sample)
-    q_minus: np.ndarray | None
-    dq_minus: np.ndarray | None
-    effort: float
-    failure: str  # "" if the impact was reached
-
-
-def run_step(ode: StepODE, command: StepCommand, epsilon: float, q: np.ndarray, dq: np.ndarray, *,
-              method: str, rtol: float, atol: float, max_step_time: float,
-              record_dt: float | None, record: bool = True) -> _StepRun:
-    """Integrate one step from (q, dq) until the guard (8), a contact violation or ``max_step_time``."""
-    ode.set_command(command, epsilon)
-    y0 = np.concatenate([q, dq, [0.0]])
-    t_eval = np.arange(0.0, max_step_time, record_dt) if record and record_dt is not None else None
-    check_contact = math.isfinite(ode.contact_limit)
-    events = ode.events if check_contact else ode.events[:1]
-
-    def stopped(failure: str, s: np.ndarray, Y: np.ndarray) -> _StepRun:
-        return _StepRun(s=s, Y=Y, p=_sample_params(ode, command, s), q_minus=None, dq_minus=None,
-                        effort=float(Y[NX, -1]), failure=failure)
-
-    try:
-        if check_contact and (c0 := ode.contact_violation(0.0, y0)) < 0.0:
-            return stopped(f"contact constraints violated at the start of the step (worst margin "
-                           f"{c0 - ode.contact_limit:.4g} N)", np.zeros(1), y0[:, None])
-        sol = solve_ivp(ode.rhs, (0.0, max_step_time), y0, method=method, rtol=rtol, atol=atol,
-                        events=events, t_eval=t_eval)
-    except _NonFinite as exc:
-        s_ok, y_ok = ode.last_finite if ode.last_finite is not None else (0.0, y0)
-        return stopped(str(exc), np.array([s_ok]), y_ok[:, None])
-    s, Y = sol.t, sol.y
-    if sol.status == -1:
-        return stopped(f"integration failed: {sol.message}", s, Y)
-    if sol.status == 0:
-        return stopped(f"no impact within max_step_time = {max_step_time:g} s", s, Y)
-    hit = 0 if len(sol.t_events[0]) else 1
-    s_e, y_e = float(sol.t_events[hit][0]), sol.y_events[hit][0]
-    if t_eval is not None:  # t_eval holds the samples up to the event, not the event itself
-        s, Y = np.append(s, s_e), np.column_stack([Y, y_e])
-    if hit == 1:
-        return stopped(f"contact constraints violated by more than {ode.contact_limit:.4g} N at "
-                       f"t = {s_e:.6g} s into the step", s, Y)
-    ode.evaluate(s_e, y_e)
-    if abs(ode.aux[0]) > GUARD_HEIGHT_TOL:  # the 'crossing' is the guard being armed with the sole below
-        return stopped(f"swing sole under the ground ({ode.aux[0]:.4g} m) when the guard was armed at "
-                       f"tau = {GUARD_PHASE}: early touch-down", s, Y)
-    return _StepRun(s=s, Y=Y, p=_sample_params(ode, command, s), q_minus=y_e[:NQ].copy(),
-                    dq_minus=y_e[NQ:NX].copy(), effort=float(y_e[NX]), failure="")
-
-
-def _sample_params(ode: StepODE, command: StepCommand, s: np.ndarray) -> np.ndarray:
-    P = np.repeat(ode.p[:, None], len(s), axis=1)
-    if callable(command.v_d):
-        P[_N_ALPHA + 2] = [command.speed(float(si)) for si in s]
-    return P
-
-
-def _evaluate_samples(model: SymbolicModel, X: np.ndarray, P: np.ndarray) -> list[np.ndarray]:
-    """The mapped :func:`_sample_function` over all samples, in chunks; rows are samples."""
-    fn = _sample_function(model)
-    n = X.shape[1]
-    outs: list[list[np.ndarray]] = [[] for _ in range(fn.n_out())]
-    for i in range(0, n, _CHUNK):
-        x, p = X[:, i:i + _CHUNK], P[:, i:i + _CHUNK]
-        m = x.shape[1]
-        if m < _CHUNK:
-            x = np.pad(x, ((0, 0), (0, _CHUNK - m)), mode="edge")
-            p = np.pad(p, ((0, 0), (0, _CHUNK - m)), mode="edge")
-        for k, r in enumerate(fn(x, p)):
-            outs[k].append(np.array(r)[:, :m])
-    return [np.concatenate(o, axis=1).T for o in outs]
+# simulation
 
 
 def simulate(commands: Surface | StepCommand | Sequence[StepCommand] | Any, q0: Any, dq0: Any, *,
@@ -509,8 +248,8 @@ def simulate(commands: Surface | StepCommand | Sequence[StepCommand] | Any, q0: 
         commands: what each step runs. A :class:`~gaitlib.hzd.surface.Surface` (with ``v_d``), a
             ``GaitSolution`` or :class:`~gaitlib.hzd.orbits.Orbit` (its surface, speed, params and epsilon are the
             defaults), a :class:`StepCommand`, or a sequence of StepCommand (step k runs ``commands[k]``).
-        q0: initial joint angles (5) in the pinned coordinates of the stance foot [rad].
-        dq0: initial joint velocities (5) [rad/s].
+        q0: initial joint angles (nq: 5, or 6 with a torso) in the pinned coordinates of the stance foot [rad].
+        dq0: initial joint velocities (nq) [rad/s].
         v_d: desired speed [m/s] for a Surface or a gait (constant, or a function of the time since the
             start of each step [s]); a gait's own speed if omitted.
         steps: number of steps; default ``len(commands)`` for a sequence, else 1.
@@ -531,11 +270,11 @@ def simulate(commands: Surface | StepCommand | Sequence[StepCommand] | Any, q0: 
         The :class:`Simulation`; ``completed`` is False (with ``reason``) if a step could not finish.
 
     Raises:
-        InvalidInputError: q0/dq0 not finite arrays of shape (5,), or another argument out of range.
+        InvalidInputError: q0/dq0 not finite arrays of shape (nq,), or another argument out of range.
     """
-    q = check_array("q0", q0, (NQ,)).copy()
-    dq = check_array("dq0", dq0, (NQ,)).copy()
     seq, eps, p, h_max = _commands(commands, v_d, steps, epsilon, params, clearance)
+    q = check_array("q0", q0, (p.nq,)).copy()
+    dq = check_array("dq0", dq0, (p.nq,)).copy()
     for name, val in (("rtol", rtol), ("atol", atol), ("max_step_time", max_step_time)):
         check_finite_positive(name, val)
     if record_dt is not None:
@@ -549,7 +288,7 @@ def simulate(commands: Surface | StepCommand | Sequence[StepCommand] | Any, q0: 
     ode = StepODE(model, biped, limit)
 
     t0 = 0.0
-    runs: list[_StepRun] = []
+    runs: list[StepRun] = []
     starts: list[float] = []
     impacts: list[ImpactResult] = []
     reason = ""
@@ -560,7 +299,7 @@ def simulate(commands: Surface | StepCommand | Sequence[StepCommand] | Any, q0: 
         starts.append(t0)
         if run.failure:
             reason = f"step {k}: {run.failure}"
-            q, dq = run.Y[:NQ, -1].copy(), run.Y[NQ:NX, -1].copy()
+            q, dq = run.Y[:p.nq, -1].copy(), run.Y[p.nq:2 * p.nq, -1].copy()
             break
         assert run.q_minus is not None and run.dq_minus is not None  # reached the guard
         imp = impact_map(model, run.q_minus, run.dq_minus)
@@ -579,14 +318,15 @@ def simulate(commands: Surface | StepCommand | Sequence[StepCommand] | Any, q0: 
     return sim
 
 
-def _assemble(model: SymbolicModel, biped: Biped, runs: list[_StepRun], starts: list[float],
+def _assemble(model: SymbolicModel, biped: Biped, runs: list[StepRun], starts: list[float],
               impacts: list[ImpactResult], q_final: np.ndarray, dq_final: np.ndarray, reason: str,
               params: BipedParams, eps: float, h_max: float, n_evals: int, seq: list[StepCommand]) -> Simulation:
-    X = np.concatenate([r.Y[:NX] for r in runs], axis=1)
+    lay = step_layout(model)
+    X = np.concatenate([r.Y[:lay.nx] for r in runs], axis=1)
     P = np.concatenate([r.p for r in runs], axis=1)
     t = np.concatenate([t0 + r.s for t0, r in zip(starts, runs, strict=True)])
     idx = np.concatenate([np.full(len(r.s), k) for k, r in enumerate(runs)])
-    u, lam, y2, dy2, tau, z1, z2, heights = _evaluate_samples(model, X, P)
+    u, lam, y2, dy2, tau, z1, z2, heights = evaluate_samples(model, X, P)
     tau, z1, z2 = tau.ravel(), z1.ravel(), z2.ravel()
     n = len(runs)
     nan = np.full(n, np.nan)
@@ -612,8 +352,8 @@ def _assemble(model: SymbolicModel, biped: Biped, runs: list[_StepRun], starts: 
             lengths[k] = float(np.array(model.points(r.q_minus))[0, _SOLE])
             z2m[k] = z2[sel][-1]
     return Simulation(
-        t=t, q=X[:NQ].T.copy(), dq=X[NQ:].T.copy(), u=u, lam=lam, tau=tau, z1=z1, z2=z2, y2=y2, dy2=dy2,
-        v_d=P[_N_ALPHA + 2].copy(), step_index=idx,
+        t=t, q=X[:lay.nq].T.copy(), dq=X[lay.nq:].T.copy(), u=u, lam=lam, tau=tau, z1=z1, z2=z2, y2=y2, dy2=dy2,
+        v_d=P[lay.v_d_index].copy(), step_index=idx,
         impact_times=np.array([starts[k] + runs[k].s[-1] for k in range(len(impacts))]),
         step_efforts=np.array([r.effort for r in runs]), step_lengths=lengths, step_durations=durations,
         z1_plus=z1p, z2_plus=z2p, z2_minus=z2m, contact_margins=margins, min_swing_clearance=clearance,
@@ -630,7 +370,7 @@ def simulate_passive(q0: Any, dq0: Any, duration: float, params: BipedParams | N
     No guard, no contact check: a conservative mechanical system, used to check the model's energy.
 
     Args:
-        q0, dq0: initial joint angles [rad] and velocities [rad/s] (5 each).
+        q0, dq0: initial joint angles [rad] and velocities [rad/s] (nq each: 5, or 6 with a torso).
         duration: simulated time [s].
         params: robot; default robot if None.
         rtol, atol, method: passed to ``scipy.integrate.solve_ivp``.
@@ -639,10 +379,11 @@ def simulate_passive(q0: Any, dq0: Any, duration: float, params: BipedParams | N
         InvalidInputError: bad shapes, non-finite values or a non-positive duration.
         SimulationError: the integrator failed.
     """
-    q = check_array("q0", q0, (NQ,))
-    dq = check_array("dq0", dq0, (NQ,))
+    p = params or BipedParams()
+    q = check_array("q0", q0, (p.nq,))
+    dq = check_array("dq0", dq0, (p.nq,))
     T = check_finite_positive("duration", duration)
-    f = _Buffered(_passive_function(symbolic_model(params or BipedParams())))
+    f = Buffered(passive_function(symbolic_model(p)))
     x_in, dx = f.args[0], f.res[0]
 
     def rhs(_t: float, y: np.ndarray) -> np.ndarray:
@@ -653,10 +394,5 @@ def simulate_passive(q0: Any, dq0: Any, duration: float, params: BipedParams | N
     sol = solve_ivp(rhs, (0.0, T), np.concatenate([q, dq]), method=method, rtol=rtol, atol=atol)
     if sol.status != 0:
         raise SimulationError(f"passive integration over {T:g} s failed: {sol.message}")
-    return PassiveSimulation(t=sol.t, q=sol.y[:NQ].T.copy(), dq=sol.y[NQ:].T.copy())
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Poincare map
-
+    return PassiveSimulation(t=sol.t, q=sol.y[:p.nq].T.copy(), dq=sol.y[p.nq:].T.copy())
 

@@ -1,4 +1,5 @@
-"""The full-order Poincare map P: x+ -> next x+ (post-impact state to post-impact state, 10-dim),
+"""The full-order Poincare map P: x+ -> next x+ (post-impact state to post-impact state, 2 nq-dim: 10 without a
+torso, 12 with one),
 linearised by central differences of the closed-loop flow (:mod:`gaitlib.simulation.closed_loop`)
 and the symbolic Jacobian of the impact (6); see :func:`poincare_eigenvalues` for what its spectrum
 should be.
@@ -21,7 +22,7 @@ from ..dynamics.model import SymbolicModel, symbolic_model
 from ..errors import InvalidInputError, SimulationError, check_finite_positive
 from ..gait import Gait
 from ..hzd.orbits import Orbit
-from .closed_loop import DEFAULT_METHOD, NQ, NX, StepCommand, StepODE, run_step
+from .closed_loop import DEFAULT_METHOD, StepCommand, StepODE, run_step
 
 __all__ = ["poincare_jacobian", "poincare_eigenvalues"]
 
@@ -42,9 +43,9 @@ def _orbit_of(orbit_or_solution: Orbit | Gait) -> Orbit:
 
 @functools.lru_cache(maxsize=16)
 def _impact_jacobian(model: SymbolicModel) -> ca.Function:
-    """(q-, dq-) -> d(q+, dq+)/d(q-, dq-) (10 x 10): the derivative of the reset (6) of
+    """(q-, dq-) -> d(q+, dq+)/d(q-, dq-) (2 nq x 2 nq): the derivative of the reset (6) of
     :func:`gaitlib.dynamics.impact.impact_function`, differentiated symbolically."""
-    q, dq = ca.SX.sym("q_minus", NQ), ca.SX.sym("dq_minus", NQ)
+    q, dq = ca.SX.sym("q_minus", model.nq), ca.SX.sym("dq_minus", model.nq)
     q_plus, dq_plus, *_ = impact_function(model)(q, dq)
     jac = ca.jacobian(ca.vertcat(q_plus, dq_plus), ca.vertcat(q, dq))
     return sx_function("impact_jacobian", [q, dq], [jac], ["q_minus", "dq_minus"], ["jacobian"])
@@ -54,8 +55,8 @@ def poincare_jacobian(orbit_or_solution: Any, *, h: float = 1e-5, rtol: float = 
                       method: str = DEFAULT_METHOD) -> tuple[np.ndarray, np.ndarray]:
     """Jacobian of the full-order Poincare map at the orbit's post-impact fixed point.
 
-    P maps a post-impact state x+ = (q+, dq+) (10) through one step of (9) + (17) to the guard (8) and
-    through the reset (6) to the next post-impact state: P = Delta o Phi. The fixed point is
+    P maps a post-impact state x+ = (q+, dq+) (2 nq: 10, or 12 with a torso) through one step of (9) + (17) to
+    the guard (8) and through the reset (6) to the next post-impact state: P = Delta o Phi. The fixed point is
     q+ = ``orbit.reset.q_plus``, dq+ = ``orbit.reset.dq_plus_per_z2 * orbit.z2_minus``. The flow to the guard
     Phi (including the change of the impact time) is differentiated by central differences of one simulated
     step, column i = (Phi(x+ + h e_i) - Phi(x+ - h e_i)) / (2 h); the reset by its symbolic Jacobian
@@ -74,7 +75,7 @@ def poincare_jacobian(orbit_or_solution: Any, *, h: float = 1e-5, rtol: float = 
         method: ``solve_ivp`` method.
 
     Returns:
-        (Jacobian of P (10 x 10), fixed-point residual P(x+) - x+ (10)).
+        (Jacobian of P (2 nq x 2 nq), fixed-point residual P(x+) - x+ (2 nq)).
 
     Raises:
         InvalidInputError: not an orbit, or a bad ``h``.
@@ -83,26 +84,27 @@ def poincare_jacobian(orbit_or_solution: Any, *, h: float = 1e-5, rtol: float = 
     orbit = _orbit_of(orbit_or_solution)
     h = check_finite_positive("h", h)
     model = symbolic_model(orbit.params)
+    nq, nx = model.nq, 2 * model.nq
     ode = StepODE(model, Biped(orbit.params), math.inf)  # a map of the ODE: no contact check
     cmd = StepCommand(orbit.surface, orbit.speed)
     max_time = 3.0 * orbit.period
 
     def flow(x: np.ndarray) -> np.ndarray:
-        run = run_step(ode, cmd, orbit.epsilon, x[:NQ], x[NQ:], method=method, rtol=rtol, atol=atol,
+        run = run_step(ode, cmd, orbit.epsilon, x[:nq], x[nq:], method=method, rtol=rtol, atol=atol,
                         max_step_time=max_time, record_dt=None, record=False)
         if run.failure or run.q_minus is None or run.dq_minus is None:
             raise SimulationError(f"Poincare map: the step from a perturbed state failed: {run.failure}")
         return np.concatenate([run.q_minus, run.dq_minus])
 
     x_star = np.concatenate([orbit.reset.q_plus, orbit.reset.dq_plus_per_z2 * orbit.z2_minus])
-    d_flow = np.empty((NX, NX))
-    for i in range(NX):
-        e = np.zeros(NX)
+    d_flow = np.empty((nx, nx))
+    for i in range(nx):
+        e = np.zeros(nx)
         e[i] = h
         d_flow[:, i] = (flow(x_star + e) - flow(x_star - e)) / (2.0 * h)
     x_minus = flow(x_star)
-    d_reset = np.array(_impact_jacobian(model)(x_minus[:NQ], x_minus[NQ:]))
-    imp = impact_map(model, x_minus[:NQ], x_minus[NQ:])
+    d_reset = np.array(_impact_jacobian(model)(x_minus[:nq], x_minus[nq:]))
+    imp = impact_map(model, x_minus[:nq], x_minus[nq:])
     residual = np.concatenate([imp.q_plus, imp.dq_plus]) - x_star
     log.debug("Poincare map: fixed-point residual %.3g", float(np.max(np.abs(residual))))
     return d_reset @ d_flow, residual
@@ -112,7 +114,7 @@ def poincare_eigenvalues(orbit_or_solution: Any, *, h: float = 1e-5, rtol: float
                          method: str = DEFAULT_METHOD) -> np.ndarray:
     """Eigenvalues of the full-order Poincare map at the orbit's fixed point, largest modulus first.
 
-    What to expect (10 eigenvalues; numbers measured on the 0.3 m/s gait of (26), eps T = 5.5):
+    What to expect (2 nq eigenvalues; numbers measured on the default robot's 0.3 m/s gait of (26), eps T = 5.5):
 
     - the PZ multiplier ``orbit.multiplier`` (2.4997e-3), the restriction of P to PZ (24): the
       (N1)-invariant direction along the orbit's z2. Reproduced to ~1e-5 relative.
