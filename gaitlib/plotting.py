@@ -1,10 +1,10 @@
 """Pictures of a gait or a transition plan: the time histories the constraints of (26) act on, and a stick figure.
 
-:func:`plot_plan` draws, over the steps of a plan (or of a gait's orbit), the desired speed v_d (11) and the
-hip speed z2 (12), the five torques u of (17), the zero-moment point and the friction ratio of the stance foot
-with the limits (D4)-(D5), and the swing foot's clearance against h(tau) of docs/design.md section 4. The
-curves are the plan as the model's own full-order closed loop runs it (:func:`gaitlib.simulate` from the
-plan's post-impact state, which stays on PZ and so reproduces the reduced prediction); a MuJoCo
+:func:`plot_plan` draws, over the steps of a plan (or of a gait's orbit), the desired speed v_d (11) and the hip
+speed z2 (12), the torques u of (17) (one per joint: 5, or 6 with a torso), the zero-moment point and the friction
+ratio of the stance foot with the limits (D4)-(D5), and the swing foot's clearance against h(tau) of docs/design.md
+section 4. The curves are the plan as the model's own full-order closed loop runs it (:func:`gaitlib.simulate` from
+the plan's post-impact state, which stays on PZ and so reproduces the reduced prediction); a MuJoCo
 :class:`~gaitlib.mujoco.Replay` may be drawn over them.
 
 :func:`animate` writes a stick-figure animation (GIF with Pillow; MP4 with ffmpeg: imageio-ffmpeg's) of the model's
@@ -13,16 +13,19 @@ prediction and, beside it, the MuJoCo replay. Needs matplotlib (extra ``figures`
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import casadi as ca
 import numpy as np
 
-from .dynamics.model import symbolic_model
+from .dynamics.model import chain_kinematics, symbolic_model
 from .errors import InvalidInputError
+from .parameters import BipedParams
 from .runs import predictions_of
 from .settings import GaitSettings
 from .simulation.closed_loop import StepCommand, simulate
@@ -45,12 +48,13 @@ class PlanTrace:
     """The model's closed loop of a plan or gait, sampled for drawing (absolute time, per sample).
 
     Attributes:
-        t: time [s]; u: torques (n, 5) [N m]; v_d, z2: desired and hip speed [m/s];
+        t: time [s]; u: torques (n, nq) [N m] (nq = 5, or 6 with a torso); v_d, z2: desired and hip speed [m/s];
         zmp: centre of pressure x relative to the stance sole mid-point, moment / Fy [m];
         friction: |Fx| / Fy of the stance foot [-]; clearance: min(toe, heel) height of the swing foot [m];
         required: h(tau) = h_max sin(pi tau) [m]; step_index: step of every sample; impact_times [s];
         points: world (x, y) of the stick figure's points (n, 9, 2) [m]; roles: the role of every step;
-        foot_length, mu: the robot's [m], [-].
+        foot_length, mu: the robot's [m], [-]; torso_top: world (x, y) of the torso's top (n, 2) [m], None for a
+        robot without a torso.
     """
 
     t: np.ndarray
@@ -67,6 +71,7 @@ class PlanTrace:
     roles: tuple[str, ...]
     foot_length: float
     mu: float
+    torso_top: np.ndarray | None = None
 
 
 def plan_trace(plan_or_gait: Any, steps: int | None = None, *, settings: GaitSettings | None = None) -> PlanTrace:
@@ -97,12 +102,24 @@ def plan_trace(plan_or_gait: Any, steps: int | None = None, *, settings: GaitSet
     with np.errstate(divide="ignore", invalid="ignore"):
         zmp = np.where(Fy > 0.0, sim.lam[:, 2] / Fy, np.nan)
         friction = np.where(Fy > 0.0, np.abs(sim.lam[:, 0]) / Fy, np.nan)
+    torso_top = None
+    if params.has_torso:  # the torso's top, from the chain's kinematics with the stance sole at the origin, foot flat
+        top = np.array(_torso_top_function(params).map(len(sim.t))(sim.q.T)).T  # (n, 2)
+        torso_top = top + np.column_stack([offsets[sim.step_index], np.zeros(len(sim.t))])
     heights = np.minimum(P[:, names.index("swing_toe"), 1], P[:, names.index("swing_heel"), 1])
     tau = np.clip(sim.tau, 0.0, 1.0)
     return PlanTrace(t=sim.t, u=sim.u, v_d=sim.v_d, z2=sim.z2, zmp=zmp, friction=friction, clearance=heights,
                      required=h_max * np.sin(np.pi * tau), step_index=sim.step_index,
                      impact_times=sim.impact_times, points=chain, roles=tuple(p.role for p in preds),
-                     foot_length=params.foot_length, mu=params.mu)
+                     foot_length=params.foot_length, mu=params.mu, torso_top=torso_top)
+
+
+@functools.lru_cache(maxsize=8)
+def _torso_top_function(params: BipedParams) -> ca.Function:
+    """q -> (x, y) of the torso's top in the pinned frame (the floating base at the stance sole, th0 = 0)."""
+    q = ca.SX.sym("q", params.nq)
+    _, points = chain_kinematics(params, ca.vertcat(0.0, 0.0, 0.0, q))
+    return ca.Function("torso_top", [q], [points["torso_top"]])
 
 
 def _title(plan_or_gait: Any) -> str:
@@ -139,8 +156,9 @@ def plot_plan(plan_or_gait: Any, path: str | Path | None = None, *, steps: int |
     half = 0.5 * tr.foot_length
     ax_v.plot(tr.t, tr.v_d, "k--", lw=1.2, label="$v_d$ (command)")
     ax_v.plot(tr.t, tr.z2, "C0", lw=2.4, alpha=0.7, label="$z_2$ hip speed (model)")
-    colors = [f"C{i}" for i in range(5)]
-    for i in range(5):
+    n_u = tr.u.shape[1]  # one torque per pinned coordinate (B = I)
+    colors = [f"C{i}" for i in range(n_u)]
+    for i in range(n_u):
         ax_u.plot(tr.t, tr.u[:, i], color=colors[i], lw=1.3, label=f"$u_{i + 1}$")
     ax_z.plot(tr.t, tr.zmp * 100.0, "C0", lw=2.4, alpha=0.7, label="ZMP (model)")
     for y, name, va in ((half, "toe", "top"), (-half, "heel", "bottom")):
@@ -160,7 +178,7 @@ def plot_plan(plan_or_gait: Any, path: str | Path | None = None, *, steps: int |
                       label="ZMP MuJoCo")
             ax_f.plot(rt, np.where(ok, np.abs(replay.lam[:, 0]) / Fy, np.nan), "C1", lw=0.9, ls=(0, (2, 1)),
                       label="MuJoCo")
-        for i in range(5):
+        for i in range(min(n_u, replay.u.shape[1])):
             ax_u.plot(rt, replay.u[:, i], color=colors[i], lw=0.8, ls=(0, (2, 1)))
         ax_u.plot([], [], "k", lw=0.8, ls=(0, (2, 1)), label="MuJoCo")
     for ax in axes:
@@ -256,7 +274,8 @@ def animate(plan_or_gait: Any, path: str | Path, *, steps: int | None = None, re
     else:
         raise InvalidInputError(f"animation file must end in .gif or .mp4, got {out.name!r}")
     tr = plan_trace(plan_or_gait, steps)
-    panels: list[tuple[str, np.ndarray, np.ndarray]] = [("model: full-order closed loop (17)", tr.t, tr.points)]
+    model_points = tr.points if tr.torso_top is None else np.concatenate([tr.points, tr.torso_top[:, None, :]], axis=1)
+    panels: list[tuple[str, np.ndarray, np.ndarray]] = [("model: full-order closed loop (17)", tr.t, model_points)]
     if replay is not None:
         from .mujoco.mjcf import SITE_NAMES
 
@@ -276,24 +295,28 @@ def animate(plan_or_gait: Any, path: str | Path, *, steps: int | None = None, re
         ax.set_ylabel("height [m]")
         (line,) = ax.plot([], [], "o-", color="C0", lw=2.5, ms=3)
         (swing,) = ax.plot([], [], "o-", color="C3", lw=2.5, ms=3)
+        (torso,) = ax.plot([], [], "o-", color="C0", lw=3.5, ms=3)
         text = ax.text(0.02, 0.95, "", transform=ax.transAxes, fontsize=9, va="top")
-        lines.append((ax, line, swing, text))
+        lines.append((ax, line, swing, torso, text))
+    y_top = max(1.0, 1.05 * float(np.max(model_points[:, :, 1])))  # room for a torso
     t_ref = frames[0][0]
     sel_ref = _frames(t_ref, fps / speed)
 
     def draw(i: int) -> list[Any]:
         artists: list[Any] = []
         ti = t_ref[sel_ref[i]]
-        for (ax, line, swing, text), (t, pts) in zip(lines, frames, strict=True):
+        for (ax, line, swing, torso, text), (t, pts) in zip(lines, frames, strict=True):
             j = min(int(np.searchsorted(t, ti)), len(t) - 1)
             p = pts[j]
             line.set_data(p[:5, 0], p[:5, 1])  # stance toe, heel, ankle, knee, hip
-            swing.set_data(p[4:, 0], p[4:, 1])  # hip, swing knee, ankle, heel, toe
+            swing.set_data(p[4:9, 0], p[4:9, 1])  # hip, swing knee, ankle, heel, toe
+            if len(p) > len(_CHAIN):  # a torso: hip to its top
+                torso.set_data(p[[4, len(_CHAIN)], 0], p[[4, len(_CHAIN)], 1])
             hip_x = p[4, 0]
             ax.set_xlim(hip_x - 0.6, hip_x + 0.6)
-            ax.set_ylim(-0.05, 1.0)
+            ax.set_ylim(-0.05, y_top)
             text.set_text(f"t = {t[j]:.2f} s")
-            artists += [line, swing, text]
+            artists += [line, swing, torso, text]
         return artists
 
     anim = animation.FuncAnimation(fig, draw, frames=len(sel_ref), blit=False)
