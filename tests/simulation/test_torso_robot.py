@@ -34,7 +34,7 @@ PERIOD_TOL = 1e-7  # [s] step duration vs the orbit's period
 EFFORT_REL_TOL = 1e-6
 STEP_LENGTH_TOL = 1e-7  # [m] (observed 1.8e-13)
 OUTPUT_TOL = 1e-6  # [rad] |y2| on the orbit (observed 1.6e-11)
-MULTIPLIER_REL_TOL = 1e-4  # the PZ multiplier among the Poincare eigenvalues (observed 2.7e-5; 1e-5 on the default)
+MULTIPLIER_REL_TOL = 1e-4  # the PZ multiplier among the Poincare eigenvalues (observed 2.7e-6; 1e-5 on the default)
 ENERGY_REL_TOL = 1e-6  # zero-torque pinned motion without joint damping conserves T + V
 
 
