@@ -15,7 +15,8 @@ from ..hzd.outputs import actual_outputs_matrix
 from ..limits import V_F, check_speeds
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
-from .gait import GaitLayout, GaitProblem, GaitSolution, StartReport, initial_guess, merge_starts, rescaled_start
+from .gait import GaitProblem, GaitSolution, StartReport, merge_starts, rescaled_start
+from .layout import GaitLayout, initial_guess
 
 __all__ = ["check_speeds", "solve_sweep", "extend_sweep", "decision_vector"]
 
