@@ -4,6 +4,7 @@ field, the allowed values and the value given.
 | cause | status |
 | --- | --- |
 | malformed JSON body | 400 |
+| a body sent without ``Content-Type: application/json`` (or ``application/*+json``) | 415 |
 | unknown path | 404; a speed off the library's grid: 404 naming the nearest grid speeds |
 | wrong method on a path | 405 |
 | the request head or body did not arrive within ``request_timeout`` | 408 |
@@ -21,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import math
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -55,6 +57,52 @@ def _short(value: Any) -> str:
     return text if len(text) <= MAX_INPUT_REPR else text[: MAX_INPUT_REPR - 3] + "..."
 
 
+_NON_FINITE = {math.inf: "Infinity", -math.inf: "-Infinity"}
+
+
+def json_input(value: Any) -> Any:
+    """The value a request gave, as JSON: what it sent, parsed (a non-finite number as the text JSON has no number
+    for: "NaN", "Infinity", "-Infinity"; bytes as text)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return _NON_FINITE.get(value, "NaN")
+    if isinstance(value, dict):
+        return {str(k): json_input(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_input(v) for v in value]
+    if isinstance(value, (bytes, bytearray)):
+        return bytes(value).decode("utf-8", "replace")
+    if value is None or isinstance(value, (str, int, float, bool)):
+        return value
+    return str(value)
+
+
+def _shown(value: Any) -> str:
+    """The value given, for a message: its JSON text as sent (NaN, Infinity unquoted), shortened."""
+    if isinstance(value, (bytes, bytearray)):
+        value = bytes(value).decode("utf-8", "replace")
+    text = json.dumps(value, ensure_ascii=False, default=str)
+    return text if len(text) <= MAX_INPUT_REPR else text[: MAX_INPUT_REPR - 3] + "..."
+
+
+async def _body_value(request: Request, field: str) -> Any:
+    """The value the request gave for ``field`` (a path into the JSON body, ``plan.steps[2].epsilon``, or a path
+    parameter); None if there is none."""
+    if field in request.path_params:
+        return request.path_params[field]
+    try:
+        value: Any = json.loads(await request.body())
+    except (ValueError, RuntimeError):  # no JSON body, or its stream already gone
+        return None
+    for part in field.replace("]", "").replace("[", ".").split("."):
+        if isinstance(value, dict) and part in value:
+            value = value[part]
+        elif isinstance(value, list) and part.isdigit() and int(part) < len(value):
+            value = value[int(part)]
+        else:
+            return None
+    return json_input(value)
+
+
 def allowed_values(app: FastAPI) -> dict[str, str]:
     """What each request field accepts, for messages (depends on the loaded library and the settings)."""
     from gaitlib.limits import CHAINS, METHODS
@@ -73,9 +121,26 @@ def _field_of(message: str) -> str:
     return first if first.split(".", 1)[0].split("[", 1)[0] in KNOWN_FIELDS else "body"
 
 
+def _is_json(content_type: str) -> bool:
+    """Whether a Content-Type names JSON (``application/json``, ``application/*+json``), as FastAPI parses it."""
+    media = content_type.split(";", 1)[0].strip().lower()
+    return media == "application/json" or (media.startswith("application/") and media.endswith("+json"))
+
+
+def _not_json(content_type: str | None) -> JSONResponse:
+    given = "no Content-Type" if content_type is None else f"Content-Type: {content_type}"
+    message = (f"the request body must be JSON sent with Content-Type: application/json, got {given} (curl -d "
+               "sends application/x-www-form-urlencoded: add -H 'Content-Type: application/json')")
+    return _error(415, message, [FieldErrorPublic(field="Content-Type", message=message, input=content_type)])
+
+
 async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, RequestValidationError)
     errors = exc.errors()
+    content_type = request.headers.get("content-type")
+    if (content_type is None or not _is_json(content_type)) and any(
+            tuple(e.get("loc", ()))[:1] == ("body",) for e in errors):
+        return _not_json(content_type)  # FastAPI did not parse the body (it fails validation as bytes)
     for e in errors:
         if e.get("type") == "json_invalid":
             ctx = e.get("ctx") or {}
@@ -89,7 +154,7 @@ async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
     if validating:
         allowed.update(steps=f"an integer in [0, {MAX_VALIDATE_STEPS}] (steps of the final orbit after the plan)",
                        plan="a JSON object: a /v1/plans response or TransitionPlan.to_dict()")
-    out = []
+    out, shown = [], []
     for e in errors:
         loc = [str(p) for p in e.get("loc", ())]
         parts = loc[1:] if loc and loc[0] in ("body", "path", "query", "header") else loc
@@ -102,15 +167,18 @@ async def _validation_error(request: Request, exc: Exception) -> JSONResponse:
             fields = ("v1", "v2", "steps") if request.url.path.endswith("/compare") else ("plan", "steps") if (
                 validating) else ("v1", "v2", "steps", "method", "chain", "envelope")
             message += "; allowed fields: " + ", ".join(fields)
-        out.append(FieldErrorPublic(field=field, message=message,
-                                    input=None if e.get("type") == "missing" else _short(e.get("input"))))
-    detail = "; ".join(f"{f.field}: {f.message}" + ("" if f.input is None else f", got {f.input}") for f in out)
+        given = e.get("type") != "missing"
+        out.append(FieldErrorPublic(field=field, message=message, input=json_input(e.get("input")) if given else None))
+        shown.append(f", got {_shown(e.get('input'))}" if given else "")
+    detail = "; ".join(f"{f.field}: {f.message}{got}" for f, got in zip(out, shown, strict=True))
     return _error(422, detail, out)
 
 
 async def _invalid_input(request: Request, exc: Exception) -> JSONResponse:
     message = str(exc)
-    return _error(422, message, [FieldErrorPublic(field=_field_of(message), message=message)])
+    field = _field_of(message)
+    given = None if field == "body" else await _body_value(request, field)
+    return _error(422, message, [FieldErrorPublic(field=field, message=message, input=given)])
 
 
 async def _not_found(request: Request, exc: Exception) -> JSONResponse:
@@ -179,6 +247,7 @@ def error_responses(*codes: int) -> dict[int | str, dict[str, Any]]:
     """OpenAPI declarations of the error responses a route can give."""
     text = {
         400: "Malformed JSON body",
+        415: "The body was not sent with Content-Type: application/json",
         404: "Not in the library (a speed off the grid: the nearest grid speeds are named)",
         413: "Request body too large",
         422: "Invalid input: the message names the field, the allowed values and the value given",

@@ -11,7 +11,7 @@ import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, JsonValue, field_validator, model_validator
 
 from gaitlib.limits import MAX_STEPS, Chain, Method
 from gaitlib.transitions.optimal import Envelope
@@ -108,7 +108,8 @@ class FieldErrorPublic(BaseModel):
 
     field: str = Field(description="where: 'v1', 'steps', 'body', 'speed', ...")
     message: str
-    input: str | None = Field(default=None, description="the value given (repr, shortened)")
+    input: JsonValue = Field(default=None, description="the value given, as JSON (a non-finite number as the text "
+                                                       "\"NaN\", \"Infinity\" or \"-Infinity\"); null if none was given")
 
 
 class ErrorPublic(BaseModel):
@@ -120,7 +121,7 @@ class ErrorPublic(BaseModel):
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "detail": "v1 must be in [0.15, 0.3] m/s (the library's speed range), got 0.5",
         "errors": [{"field": "v1", "message": "must be in [0.15, 0.3] m/s (the library's speed range)",
-                    "input": "0.5"}]}]})
+                    "input": 0.5}]}]})
 
 
 # ------------------------------------------------------------------------------------------------- health

@@ -16,7 +16,7 @@ from ..schemas import ComparePublic, CompareRequest, MethodComparisonPublic, Pla
 
 router = APIRouter(tags=["plans"])
 
-PLAN_ERRORS = error_responses(400, 404, 413, 422, 503, 504)
+PLAN_ERRORS = error_responses(400, 404, 413, 415, 422, 503, 504)
 COMPARED = (Method.RAMP, Method.SAME_SURFACE, Method.CONNECTING, Method.OPTIMAL, Method.BEST)
 
 

@@ -28,7 +28,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
 router = APIRouter(tags=["plans"], lifespan=lifespan)
 
 
-@router.post("/plans/validate", response_model=VerdictPublic, responses=error_responses(400, 413, 422, 503, 504),
+@router.post("/plans/validate", response_model=VerdictPublic, responses=error_responses(400, 413, 415, 422, 503, 504),
              summary="Walk a plan in MuJoCo")
 async def validate_plan(body: ValidateRequest, library: LibraryDep, replays: ReplaysDep) -> VerdictPublic:
     """Replay the plan's N + 2 steps and then ``steps`` steps of its final orbit in MuJoCo (an independent

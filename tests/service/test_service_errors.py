@@ -66,6 +66,51 @@ def test_malformed_json_body_is_400(server, body):
     assert "malformed JSON" in _detail(r)
 
 
+@pytest.mark.parametrize("content_type", ["text/plain", "application/x-www-form-urlencoded", "multipart/form-data"])
+@pytest.mark.parametrize("path", ["/v1/plans", "/v1/compare", "/v1/plans/validate"])
+def test_a_body_sent_without_a_json_content_type_is_415_saying_so(server, path, content_type):
+    """What curl -d sends: the answer names the Content-Type to send and the one given (not 'a valid dictionary')."""
+    r = httpx.post(f"{server.base_url}{path}", content='{"v1": 0.28, "v2": 0.30}',
+                   headers={"content-type": content_type}, timeout=HTTP_TIMEOUT)
+    assert r.status_code == 415, r.text
+    detail = _detail(r)
+    assert "Content-Type: application/json" in detail and content_type in detail, detail
+    assert r.json()["errors"] == [{"field": "Content-Type", "message": detail, "input": content_type}]
+
+
+def test_a_body_without_a_content_type_is_415_saying_so(server):
+    r = httpx.post(f"{server.base_url}/v1/plans", content='{"v1": 0.28, "v2": 0.30, "steps": 3}', timeout=HTTP_TIMEOUT)
+    assert r.status_code == 415, r.text
+    assert "got no Content-Type" in _detail(r) and r.json()["errors"][0]["input"] is None
+
+
+@pytest.mark.parametrize("content_type", ["application/json; charset=utf-8", "application/merge-patch+json"])
+def test_a_json_content_type_with_parameters_or_a_json_suffix_is_json(server, content_type):
+    r = httpx.post(f"{server.base_url}/v1/plans", content='{"v1": 0.28, "v2": 0.30, "steps": 3}',
+                   headers={"content-type": content_type}, timeout=HTTP_TIMEOUT)
+    assert r.status_code == 200, r.text
+
+
+@pytest.mark.parametrize(("path", "body", "field", "given"), [
+    ("/v1/plans", '{"v1": 0.28, "v2": "fast"}', "v2", "fast"),
+    ("/v1/plans", '{"v1": 0.28, "v2": 0.30, "steps": [3]}', "steps", [3]),
+    ("/v1/plans", '{"v1": 0.28, "v2": 0.30, "steps": 30}', "steps", 30),
+    ("/v1/plans", '{"v1": 0.5, "v2": 0.30}', "v1", 0.5),  # refused by gaitlib (InvalidInputError), not by the schema
+    ("/v1/plans", '{"v1": NaN, "v2": 0.30}', "v1", "NaN"),
+    ("/v1/plans", '{"v1": 0.28, "v2": 0.30, "method": "optimal", "envelope": [0.30, 0.28]}', "envelope",
+     [0.30, 0.28]),
+    ("/v1/plans", '{"v1": 0.28, "v2": 0.30, "extra": {"a": null}}', "extra", {"a": None}),
+    ("/v1/plans", '{"v2": 0.30}', "v1", None),  # missing: nothing was given
+    ("/v1/plans/validate", '{"plan": {"v1": 1}}', "plan", {"v1": 1}),
+])
+def test_errors_input_is_the_json_value_given(server, path, body, field, given):
+    r = _post(server, path, body)
+    assert r.status_code == 422, r.text
+    errors = {e["field"]: e for e in r.json()["errors"]}
+    assert field in errors, r.json()
+    assert errors[field]["input"] == given and type(errors[field]["input"]) is type(given), errors[field]
+
+
 @pytest.mark.parametrize("body", ["[0.28, 0.3]", '"x"', "{}", '{"v1": "0.28", "v2": 0.3}', '{"v1": true, "v2": 0.3}',
                                   '{"v1": 0.28, "v2": 0.3, "steps": 3.5}', '{"v1": 0.28, "v2": 0.3, "steps": "3"}',
                                   '{"v1": 0.28, "v2": 0.3, "steps": true}', '{"v1": 0.28, "v2": 0.3, "steps": NaN}',
@@ -184,7 +229,7 @@ def test_openapi_declares_errors_and_examples(server):
     assert {"/v1/health", "/v1/ready", "/v1/library", "/v1/gaits/{speed}", "/v1/plans", "/v1/compare"} <= set(
         spec["paths"])
     responses = spec["paths"]["/v1/plans"]["post"]["responses"]
-    assert {"200", "400", "413", "422", "503", "504"} <= set(responses)
+    assert {"200", "400", "413", "415", "422", "503", "504"} <= set(responses)
     assert "Retry-After" in responses["503"]["headers"]
     schemas = spec["components"]["schemas"]
     assert schemas["PlanRequest"]["properties"]["v1"]["minimum"] == 0.28
@@ -199,9 +244,10 @@ def test_openapi_declares_errors_and_examples(server):
 
 @pytest.mark.parametrize(("envelope", "field", "shown"), [
     ("[0.30, 0.28]", "envelope", "[0.3, 0.28]"), ("[0.28, 0.28]", "envelope", "[0.28, 0.28]"),
-    ("[0, 0.30]", "envelope.0", "0"), ("[-0.1, 0.30]", "envelope.0", "-0.1"), ("[0.28, Infinity]", "envelope.1", "inf"),
-    ("[NaN, 0.30]", "envelope.0", "nan"), ("[0.28]", "envelope", "[0.28]"), ("[0.2, 0.3, 0.4]", "envelope", "[0.2"),
-    ('"0.28-0.30"', "envelope", "'0.28-0.30'"), ('[0.28, "0.30"]', "envelope.1", "'0.30'"),
+    ("[0, 0.30]", "envelope.0", "0"), ("[-0.1, 0.30]", "envelope.0", "-0.1"),
+    ("[0.28, Infinity]", "envelope.1", "got Infinity"), ("[NaN, 0.30]", "envelope.0", "got NaN"),
+    ("[0.28]", "envelope", "[0.28]"), ("[0.2, 0.3, 0.4]", "envelope", "[0.2"),
+    ('"0.28-0.30"', "envelope", 'got "0.28-0.30"'), ('[0.28, "0.30"]', "envelope.1", 'got "0.30"'),
 ])
 def test_envelope_that_is_not_two_finite_positive_increasing_speeds_is_422(server, envelope, field, shown):
     r = _post(server, "/v1/plans", f'{{"v1": 0.28, "v2": 0.30, "method": "optimal", "envelope": {envelope}}}')
