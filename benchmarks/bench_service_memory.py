@@ -50,7 +50,7 @@ def _workers(pid: int) -> list[int]:
 def run(library: str | None, cache: int, max_steps: int) -> list[tuple[int, float, float]]:
     port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("GAITLIB_")}
-    env.update(GAITLIB_SOLVER_CACHE=str(cache), GAITLIB_MAX_CONCURRENT_SOLVES="1", GAITLIB_WARM_CACHE="false",
+    env.update(GAITLIB_SOLVER_CACHE=str(cache), GAITLIB_MAX_CONCURRENT_SOLVES="1",
                GAITLIB_SOLVE_TIMEOUT=str(REQUEST_GUARD), GAITLIB_MAX_STEPS=str(max_steps))
     if library:
         env["GAITLIB_LIBRARY_PATH"] = library

@@ -31,6 +31,15 @@ PROG = "gaitlib-service"
 log = logging.getLogger("service")
 
 
+class _Removed(argparse.Action):
+    """A flag removed in 0.3.0: a usage error that says so (not argparse's bare "unrecognized arguments")."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        parser.error(f"{option_string} was removed in 0.3.0: it had no effect since the start-up warm-up was removed "
+                     "(library plans are composed on request in milliseconds); drop it")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Serve gaitlib transition plans from an orbit library "
                                                        "(API under /v1, docs at /docs).")
@@ -59,9 +68,8 @@ def _parser() -> argparse.ArgumentParser:
     a("--cache-size", type=int, help="plans kept in each worker's LRU cache (default 4096)")
     a("--shutdown-timeout", type=int, metavar="SECONDS",
       help="on SIGTERM/SIGINT, the time requests in flight have to finish before they are cancelled (default 20)")
-    a("--no-warm-cache", dest="warm_cache", action="store_const", const=False,
-      help="deprecated, no effect: library plans are composed on request in milliseconds (no warm-up)")
-    a("--warm-budget", type=float, metavar="SECONDS", help="deprecated, no effect (no warm-up)")
+    a("--no-warm-cache", nargs=0, action=_Removed, help=argparse.SUPPRESS)
+    a("--warm-budget", nargs="?", action=_Removed, help=argparse.SUPPRESS)
     a("--log-level", choices=["critical", "error", "warning", "info", "debug"], help="default info")
     return p
 
@@ -100,7 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from gaitlib.errors import GaitlibError
 
-    from .config import ServiceSettings
+    from .config import REMOVED, ServiceSettings
 
     try:
         settings = ServiceSettings(**overrides)
@@ -117,10 +125,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .supervisor import LOG_FORMAT
 
     logging.basicConfig(level=settings.log_level.upper(), format=LOG_FORMAT)
-    for name in settings.deprecated_set():
-        flag = {"warm_cache": "--no-warm-cache", "warm_budget": "--warm-budget"}[name]
-        log.warning("%s (GAITLIB_%s) is deprecated and has no effect: there is no start-up warm-up any more, library "
-                    "plans are composed on request in milliseconds", flag, name.upper())
+    for name in settings.removed_set(os.environ):  # an environment outlives upgrades: ignored, not a refusal
+        log.warning("%s is set, but it was removed in 0.3.0 (with %s) and is ignored: it had no effect since the "
+                    "start-up warm-up was removed; unset it", name, REMOVED[name])
     why = _can_listen(settings.host, settings.port)
     if why is not None:
         print(f"{PROG}: cannot listen on {settings.host}:{settings.port}: {why} (choose another with --port or "

@@ -7,6 +7,7 @@ Every field below is also an environment variable: ``library_path`` is ``GAITLIB
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 from pydantic import Field, ValidationInfo, field_validator
@@ -19,7 +20,7 @@ from gaitlib.settings import GaitSettings
 
 from .protocol import REQUEST_TIMEOUT
 
-__all__ = ["ServiceSettings", "DEPRECATED"]
+__all__ = ["ServiceSettings", "REMOVED"]
 
 
 def _is_library(path: Path) -> bool:
@@ -35,8 +36,10 @@ def _expand(path: Path) -> list[Path]:
 
 
 SHUTDOWN_TIMEOUT = 20  # [s] default grace period at shutdown: within the 30 s orchestrators commonly allow
-#: Settings that no longer do anything (the start-up warm-up was removed: library plans take milliseconds).
-DEPRECATED = frozenset({"warm_cache", "warm_budget"})
+#: Settings removed in 0.3.0, by environment variable, with their flag (deprecated, without effect, since the
+#: start-up warm-up was removed: library plans take milliseconds). A flag is a usage error; a variable is ignored
+#: with a warning (:meth:`ServiceSettings.removed_set`).
+REMOVED = {"GAITLIB_WARM_CACHE": "--no-warm-cache", "GAITLIB_WARM_BUDGET": "--warm-budget"}
 
 
 class ServiceSettings(BaseSettings):
@@ -70,9 +73,6 @@ class ServiceSettings(BaseSettings):
         cache_size: plans kept in the per-process LRU cache.
         shutdown_timeout: on SIGTERM/SIGINT, the seconds the requests in flight have to finish (new connections are
             refused at once); then they are cancelled and the worker processes stopped [s].
-        warm_cache, warm_budget: deprecated, no effect (there is no start-up warm-up any more: library plans are
-            composed on request in milliseconds); accepted so that existing settings still start the service, with
-            a warning when set.
         retry_after: the Retry-After of a 503/504 [s].
         log_level: uvicorn's log level.
     """
@@ -95,8 +95,6 @@ class ServiceSettings(BaseSettings):
     max_steps: int = Field(default=MAX_STEPS, ge=1, le=MAX_STEPS)
     cache_size: int = Field(default=4096, ge=0, le=1_000_000)
     shutdown_timeout: int = Field(default=SHUTDOWN_TIMEOUT, ge=1, le=3600)
-    warm_cache: bool = Field(default=True, description="deprecated, no effect")
-    warm_budget: float = Field(default=300.0, ge=0, le=86400, description="deprecated, no effect")
     retry_after: int = Field(default=1, ge=1, le=600)
     log_level: str = "info"
 
@@ -128,9 +126,10 @@ class ServiceSettings(BaseSettings):
             out += _expand(Path(path))
         return out
 
-    def deprecated_set(self) -> list[str]:
-        """The deprecated settings this configuration sets explicitly (they have no effect)."""
-        return sorted(DEPRECATED & self.model_fields_set)
+    @staticmethod
+    def removed_set(environ: Mapping[str, str]) -> list[str]:
+        """The removed settings (:data:`REMOVED`) that ``environ`` still sets: they are ignored."""
+        return sorted(name for name in REMOVED if name in environ)
 
     def robot_params(self) -> BipedParams:
         """The robot parameters the library must match."""
@@ -147,7 +146,7 @@ class ServiceSettings(BaseSettings):
         """These settings as ``GAITLIB_*`` environment variables (for worker processes started by uvicorn)."""
         out = {}
         for name, value in self.model_dump().items():
-            if value is None or name in DEPRECATED:
+            if value is None:
                 continue
             if isinstance(value, (tuple, list)):  # a complex field: pydantic-settings reads it as JSON
                 out[f"GAITLIB_{name.upper()}"] = json.dumps([str(v) for v in value])

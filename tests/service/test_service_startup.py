@@ -101,15 +101,24 @@ def test_signal_shuts_down_cleanly_with_exit_status_0(library_path, tmp_path, wo
     assert "Traceback" not in server.output()
 
 
-def test_deprecated_warm_up_settings_start_the_service_with_a_warning(library_path, tmp_path):
-    """The warm-up is gone (library plans take milliseconds): its settings are accepted, do nothing, and say so."""
+@pytest.mark.parametrize("flag", [["--no-warm-cache"], ["--warm-budget", "0"], ["--warm-budget=0"]])
+def test_a_removed_warm_up_flag_exits_2_saying_it_was_removed(library_path, flag):
+    """The flags typed on a command line are refused at once (exit status 2, before the library is opened)."""
+    r = _start(library_path, *flag)
+    assert r.returncode == 2, r.stderr
+    assert f"{flag[0].split('=')[0]} was removed in 0.3.0" in r.stderr and "drop it" in r.stderr, r.stderr
+
+
+def test_removed_warm_up_variables_are_ignored_with_a_warning(library_path, tmp_path):
+    """An environment outlives upgrades: GAITLIB_WARM_CACHE/GAITLIB_WARM_BUDGET start the service, each with a
+    warning that it is ignored."""
     with run_server(library_path, tmp_path, warm_cache="false", warm_budget=0) as server:
         r = httpx.post(f"{server.base_url}/v1/plans", json={"v1": 0.30, "v2": 0.28, "method": "best"},
                        timeout=HTTP_TIMEOUT)
         assert r.status_code == 200 and r.json()["source"] == "library", r.text
         out = server.output()
-    for flag in ("--no-warm-cache (GAITLIB_WARM_CACHE)", "--warm-budget (GAITLIB_WARM_BUDGET)"):
-        assert f"{flag} is deprecated and has no effect" in out, out
+    for name, flag in (("GAITLIB_WARM_CACHE", "--no-warm-cache"), ("GAITLIB_WARM_BUDGET", "--warm-budget")):
+        assert f"{name} is set, but it was removed in 0.3.0 (with {flag}) and is ignored" in out, out
 
 
 def test_a_service_whose_port_was_taken_is_started_again_on_another(library_path, tmp_path, monkeypatch):
