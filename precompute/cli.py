@@ -281,6 +281,15 @@ def _setup_logging(level: str, console: Any | None) -> None:
     logging.getLogger("distributed").setLevel(distributed_level.upper())
 
 
+#: What the summary table's columns count: how each entry ended (found + failed + skipped + errors = total) and where
+#: it came from (reused + solved = found + failed).
+SUMMARY_LEGEND = (
+    "how each entry ended: found = stored as good (a gait or connection found, a plan ok); failed = stored with its "
+    "solver status;\n  skipped = not solved (an input gait failed); errors = the task raised (nothing published)\n"
+    "where it came from: reused = taken from an earlier run (staged, or the published version), not solved again; "
+    "solved = by this run")
+
+
 def summary(result: JobResult) -> str:
     """The table printed at the end of a job."""
     lines = []
@@ -304,6 +313,7 @@ def summary(result: JobResult) -> str:
         med = f"{statistics.median(times):.3f}" if times else "-"
         lines.append(f"{kind:<14}{c.total:>7}{c.found:>7}{c.failed:>8}{c.skipped:>9}{c.errors:>8}{c.reused:>8}"
                      f"{c.solved:>8}{med:>18}")
+    lines.append(SUMMARY_LEGEND)
     if result.grown is not None and result.grown.total:
         solved = sum(c.solved for k, c in result.counts.items() if not k.startswith(VERDICTS))
         lines.append(f"grown from the published version {result.grown.version}: {result.grown.total} entries reused "

@@ -26,6 +26,7 @@ from _jobs import (
     GRID_ARGS,
     JOB_TIMEOUT,
     N_ENTRIES,
+    SPEEDS,
     ReferenceRun,
     assert_same_library,
     job_command,
@@ -37,10 +38,14 @@ from _jobs import (
 )
 
 from gaitlib.errors import LibraryError
+from gaitlib.library.format import LibrarySpec
 from gaitlib.library.reader import OrbitLibrary
 from precompute import main
+from precompute.cli import summary
 from precompute.interrupt import INTERRUPTED_STATUSES
 from precompute.job import library_lock
+from precompute.results import JobResult, KindCounts
+from precompute.tasks import KINDS
 
 # --- timing (the time limits guard against hangs; nothing asserts how fast a job is) ---
 RESUME_REL_TOL = 1e-9  # restarted vs uninterrupted serial run (same process kind: expected exact)
@@ -335,3 +340,18 @@ def test_jit_flag_records_compiled_solver_options_in_the_spec(tmp_path: Path) ->
     assert jit.spec.options.jit and jit.spec.options.graph == "mx"
     assert jit.spec.key() != plain.spec.key()  # another spec: a --jit run does not reuse a plain run's version
     assert jit.spec.options == type(jit.spec).from_dict(jit.spec.to_dict()).options  # stored with the library
+
+
+def test_summary_table_says_what_found_and_reused_mean(tmp_path: Path) -> None:
+    """The table's columns are explained under it: found is how an entry ended, reused where it came from."""
+    counts = {k: KindCounts() for k in KINDS}
+    counts["gaits"] = KindCounts(total=3, reused=2, solved=1, found=3)
+    result = JobResult(spec=LibrarySpec(speeds=SPEEDS, max_jump=0.01, v_f=0.27, steps=2), out=tmp_path,
+                       executor="serial", counts=counts, failures=[], wall_time=1.0, version=tmp_path / "versions/x")
+    lines = summary(result).splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith("kind "))
+    legend = "\n".join(lines[header + 1 + len(KINDS):header + 4 + len(KINDS)])
+    assert lines[header + 1].split()[:8] == ["gaits", "3", "3", "0", "0", "0", "2", "1"]
+    for column in ("found =", "failed =", "skipped =", "errors =", "reused =", "solved ="):
+        assert column in legend, legend
+    assert "earlier run" in legend and "not solved again" in legend, legend
