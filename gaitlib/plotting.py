@@ -34,6 +34,8 @@ __all__ = ["PlanTrace", "plan_trace", "plot_plan", "animate"]
 
 log = logging.getLogger(__name__)
 
+ANIMATE_PROGRESS_LINES = 10  # animate logs its progress this many times (a line per batch of frames)
+
 RECORD_DT = 0.004  # [s] sampling of the model's closed loop for the pictures
 #: The model's points drawn as the stick figure, in chain order (stance toe ... swing toe).
 _CHAIN = ("stance_toe", "stance_heel", "stance_ankle", "stance_knee", "hip", "swing_knee", "swing_ankle",
@@ -297,7 +299,16 @@ def animate(plan_or_gait: Any, path: str | Path, *, steps: int | None = None, re
         return artists
 
     anim = animation.FuncAnimation(fig, draw, frames=len(sel_ref), blit=False)
-    anim.save(str(out), writer=writer)
+    n_frames, t0 = len(sel_ref), time.perf_counter()
+    batch = max(1, -(-n_frames // ANIMATE_PROGRESS_LINES))  # frames per progress line
+
+    def progress(i: int, n: int | None) -> None:  # matplotlib calls it before each frame it writes, i from 0
+        if (i + 1) % batch == 0 or i + 1 == n_frames:
+            log.info("animate: frame %d of %d written to %s; %.1f s", i + 1, n_frames, out.name,
+                     time.perf_counter() - t0)
+
+    log.info("animate: writing %d frames (%.1f s of motion at %g fps) to %s", n_frames, t_ref[sel_ref[-1]], fps, out)
+    anim.save(str(out), writer=writer, progress_callback=progress)
     plt.close(fig)
     log.info("wrote %s (%d frames)", out, len(sel_ref))
     return out

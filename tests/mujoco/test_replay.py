@@ -190,17 +190,25 @@ def test_cli_validate_refuses_a_plan_for_other_robot_parameters(library, tmp_pat
     assert "is for other robot parameters: foot_length=0.24 (expected 0.2)" in caplog.text
 
 
-def test_cli_plot_and_animate_write_their_files(library, tmp_path):
+def test_cli_plot_and_animate_write_their_files(library, tmp_path, caplog):
     from PIL import Image
 
     from gaitlib.__main__ import main
+    from gaitlib.plotting import ANIMATE_PROGRESS_LINES
 
     png, gif = tmp_path / "gait.png", tmp_path / "gait.gif"
     assert main(["plot", "--speed", "0.25", "--out", str(png), "--mujoco"]) == 0
-    assert main(["animate", "--speed", "0.25", "--out", str(gif), "--steps", "1", "--fps", "10"]) == 0
+    with caplog.at_level("INFO", logger="gaitlib.plotting"):
+        assert main(["animate", "--speed", "0.25", "--out", str(gif), "--steps", "1", "--fps", "10"]) == 0
     assert Image.open(png).size[0] > 500
     frames = Image.open(gif).n_frames
     assert frames == pytest.approx(10 * library.gait(0.25).orbit.period, abs=1.5)
+    # animate shows its progress: a line before the frames, then one per batch of frames, the last at the end
+    messages = [r.getMessage() for r in caplog.records if r.name == "gaitlib.plotting"]
+    assert any(m.startswith(f"animate: writing {frames} frames") for m in messages), messages
+    done = [int(m.split()[2]) for m in messages if m.startswith("animate: frame ")]
+    assert 2 <= len(done) <= ANIMATE_PROGRESS_LINES and done == sorted(done) and done[-1] == frames, messages
+    assert all(f"of {frames} written" in m for m in messages if m.startswith("animate: frame ")), messages
 
 
 def test_cli_animate_refuses_an_unknown_format(tmp_path, caplog):
