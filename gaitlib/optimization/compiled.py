@@ -95,25 +95,44 @@ def _compile(solver: ca.Function, name: str, target: Path) -> None:
                        "once per machine: minutes; 23 MB took 2 min, 86 MB 14 min on 2 idle cores")
 
 
-def _compile_functions(functions: list[ca.Function], name: str, target: Path, note: str = "") -> None:
+#: Whether this process has compiled a node Function yet: the first compile is logged at WARNING (a pause of
+#: seconds to a minute that a new user would otherwise meet in silence), naming the cache and its duration.
+_first_node_compile = {"done": False}
+
+
+def _announce_first() -> bool:
+    """True once per process: for the first node Function this process compiles."""
+    first = not _first_node_compile["done"]
+    _first_node_compile["done"] = True
+    return first
+
+
+def _compile_functions(functions: list[ca.Function], name: str, target: Path, note: str = "",
+                       announce: bool = False) -> None:
     """Generate the C of ``functions`` as one file and compile it to the shared library ``target``: written under a
-    temporary name beside it and renamed into place, so that a reader never loads a half-written library."""
+    temporary name beside it and renamed into place, so that a reader never loads a half-written library. Logged at
+    INFO; at WARNING with ``announce``, saying where the cache is."""
     cc = c_compiler()
+    level = logging.WARNING if announce else logging.INFO
     with tempfile.TemporaryDirectory(dir=target.parent, prefix=f".{name}-") as tmp:
         t0 = time.perf_counter()
         cg = ca.CodeGenerator(f"{name}.c")
         for fn in functions:
             cg.add(fn)
         source = Path(cg.generate(tmp + os.sep))
-        log.info("compiling %s (%.1f MB of C%s) into %s", name, source.stat().st_size / 1e6,
-                 f", {note}" if note else "", target.parent)
+        if announce:
+            note = (f"{note}; " if note else "") + (f"the first compile of this process: once per machine, then "
+                                                     f"loaded from the cache ({CACHE_ENV} moves it, deleting it is "
+                                                     f"safe)")
+        log.log(level, "compiling %s (%.1f MB of C%s) into %s", name, source.stat().st_size / 1e6,
+                f", {note}" if note else "", target.parent)
         partial = Path(tmp) / target.name
         run = subprocess.run([cc, *COMPILE_FLAGS, str(source), "-o", str(partial)], capture_output=True, text=True)
         if run.returncode != 0:
             raise SolverFailedError(f"compiling {name} with {cc} failed: {run.stderr.strip()[-2000:]}",
                                     status=f"compiler exit {run.returncode}")
         os.replace(partial, target)
-        log.info("compiled %s in %.1f s", name, time.perf_counter() - t0)
+        log.log(level, "compiled %s in %.1f s, cached in %s", name, time.perf_counter() - t0, target.parent)
 
 
 def compiled_nlpsol(name: str, nlp: dict[str, Any], opts: dict[str, Any], extra: dict[str, Any]) -> ca.Function:
@@ -169,5 +188,5 @@ def compiled_function(name: str, key: str, make: Callable[[], ca.Function]) -> c
                 fn = make()
                 if fn.name() != name:
                     raise InvalidInputError(f"compiled_function: make() built {fn.name()!r}, expected {name!r}")
-                _compile_functions([fn], name, target)
+                _compile_functions([fn], name, target, announce=_announce_first())
     return ca.external(name, str(target))

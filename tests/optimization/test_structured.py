@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import re
+
 import casadi as ca
 import numpy as np
 import pytest
 
+from gaitlib.environment import environment
 from gaitlib.errors import GaitlibError, InvalidInputError
-from gaitlib.optimization import structured
+from gaitlib.optimization import compiled, structured
 from gaitlib.optimization.compiled import CACHE_ENV, compiled_function
 from gaitlib.optimization.structured import NodeGraph, NodeGroup
 
@@ -181,3 +184,21 @@ def test_an_unwritable_cache_leaves_the_node_functions_in_the_virtual_machine(mo
     xv, pv, lg = np.full(7, -0.3), np.array([0.7, 0.1]), np.linspace(1.0, -1.0, g.numel())
     want = np.array(ref(xv, pv, 0.5, lg))
     assert np.abs(hess.dense(xv, pv, 0.5, lg) - want).max() <= REL * np.abs(want).max()
+
+
+def test_the_first_node_compile_of_a_process_says_where_its_cache_is_and_how_long_it_took(
+        monkeypatch, tmp_path, caplog):
+    """At WARNING, so that it shows without any logging set up; later compiles at INFO."""
+    monkeypatch.setitem(compiled._first_node_compile, "done", False)  # as in a new process
+    z = ca.SX.sym("z", 2)
+    with caplog.at_level("INFO", logger="gaitlib.optimization.compiled"):
+        compiled_function("first_node", "key-a", lambda: ca.Function("first_node", [z], [z[0] * z[1]]))
+        compiled_function("first_node", "key-b", lambda: ca.Function("first_node", [z], [z[0] + z[1]]))
+    cache = environment().cache_root / "nlp"
+    assert cache == tmp_path / "nlp"
+    warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warned) == 2, warned  # the first compile only: its start and its end
+    assert f"into {cache}" in warned[0] and "first compile" in warned[0] and CACHE_ENV in warned[0], warned
+    assert re.fullmatch(rf"compiled first_node in \d+\.\d s, cached in {re.escape(str(cache))}", warned[1]), warned
+    later = [r.getMessage() for r in caplog.records if r.levelname == "INFO"]
+    assert len(later) == 2 and "first compile" not in later[0], later  # the second compile: at INFO
