@@ -254,7 +254,12 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
                      worker_timeout=args.worker_timeout)
 
 
-def _setup_logging(level: str, console: Any | None) -> None:
+#: gaitlib's loggers whose INFO lines are the job's progress (one line per gait of the sweep (26), from the start:
+#: the sweep is one task of a minute or more); shown at INFO unless --no-progress
+PROGRESS_LOGGERS = ("gaitlib.optimization.sweep",)
+
+
+def _setup_logging(level: str, console: Any | None, progress: bool = True) -> None:
     handler: logging.Handler
     if console is not None:
         from rich.logging import RichHandler
@@ -275,6 +280,8 @@ def _setup_logging(level: str, console: Any | None) -> None:
     logging.getLogger("precompute").setLevel(numeric)
     # gaitlib logs every solve at INFO: the job's detail level is DEBUG
     logging.getLogger("gaitlib").setLevel(numeric if numeric <= logging.DEBUG else max(numeric, logging.WARNING))
+    for name in PROGRESS_LOGGERS:
+        logging.getLogger(name).setLevel(numeric if progress else max(numeric, logging.WARNING))
     # distributed sets its loggers' levels from the Dask config when it is imported (here and in every worker)
     distributed_level = "debug" if numeric <= logging.DEBUG else "warning"
     os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", distributed_level)
@@ -397,7 +404,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             reporter = RichReporter(console)
         else:
             reporter = LogReporter()
-    _setup_logging(args.log_level, console)
+    _setup_logging(args.log_level, console, progress=not args.no_progress)
     interruption = Interruption()
     try:
         # the handlers stay until the summary is out: a signal after the publish is only logged (exit status 0)

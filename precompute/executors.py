@@ -162,6 +162,11 @@ class DaskExecutor:
                 except (OSError, TimeoutError, ValueError) as exc:  # ValueError: not an address
                     raise JobError(f"cannot reach the Dask scheduler at {self.scheduler} (no answer within "
                                    f"{self.connect_timeout:g} s): {exc}") from exc
+            # the workers' sweep lines (one per gait) in this job's log (precompute.forward)
+            from .forward import TOPIC, ForwardLogs, subscriber
+
+            self._client.subscribe_topic(TOPIC, subscriber(self._run_id))
+            self._client.register_plugin(ForwardLogs())
             self._wait_for_workers()
             if self.scheduler is not None:
                 self.description = f"Dask cluster at {self.scheduler} ({self._n_connected()} workers)"

@@ -52,7 +52,9 @@ class NullReporter:
 
 
 class LogReporter:
-    """One INFO line every ``interval`` seconds, and one whenever a kind of entry is complete."""
+    """One INFO line at the start of a phase, then every ``interval`` seconds while entries come, and one whenever
+    a kind of entry is complete. (The sweep (26), one long task, reports each gait itself:
+    :data:`precompute.cli.PROGRESS_LOGGERS`.)"""
 
     def __init__(self, interval: float = 10.0) -> None:
         self.interval = interval  # [s]
@@ -62,14 +64,17 @@ class LogReporter:
         self._t0 = self._last = time.perf_counter()
 
     def start(self, totals: Mapping[str, int]) -> None:
+        """A phase begins: a line at once (0 done), so that a log shows the job at work from its start."""
         self.totals = dict(totals)
         self.done = dict.fromkeys(totals, 0)
         self.not_ok = dict.fromkeys(totals, 0)
         self._t0 = self._last = time.perf_counter()
+        log.info(self._line())
 
     def _line(self) -> str:
         parts = [f"{k} {self.done[k]}/{self.totals[k]}"
-                 + (f" ({self.not_ok[k]} {_not_ok(k)})" if self.not_ok[k] else "") for k in self.totals]
+                 + (f" ({self.not_ok[k]} {_not_ok(k)})" if self.not_ok[k] else "") for k in self.totals
+                 if self.totals[k] or self.done[k]]  # a kind the spec does not ask for is left out
         return f"progress: {', '.join(parts)}; {time.perf_counter() - self._t0:.0f} s"
 
     def _complete(self, kind: str) -> bool:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import time
 from collections.abc import Callable, Iterable
 
 import numpy as np
@@ -61,6 +62,7 @@ def solve_sweep(
         (:attr:`GaitSolution.starts`); failures have ``found=False``.
     """
     v = check_speeds("speeds", speeds)
+    t0 = time.perf_counter()
     problem = GaitProblem(params, settings, options)
     i0 = int(np.argmin(np.abs(v - float(start))))
     order = [i0, *range(i0 + 1, v.size), *range(i0 - 1, -1, -1)]
@@ -74,8 +76,10 @@ def solve_sweep(
                                    cold_step_lengths=SWEEP_COLD_STEP_LENGTHS, n_perturbed=0)
         if neighbour is not None and i + step in out and out[i + step] is neighbour:
             tried.add((i, i + step, neighbour.J1))  # the polish would repeat this start
-        log.info("v=%.4g m/s: %s, J1=%.6g (%d of %d starts converged, J1 spread %.3g)", speed,
-                 "found" if sol.found else "FAILED", sol.J1, sol.n_converged, len(sol.starts), sol.J1_spread)
+        # one progress line per gait as it finishes (the precompute job forwards these from its workers)
+        log.info("sweep (26): gait %d of %d, v=%.4g m/s: %s, J1=%.6g (%d of %d starts converged, J1 spread %.3g); "
+                 "%.0f s", done, v.size, speed, "found" if sol.found else "FAILED", sol.J1, sol.n_converged,
+                 len(sol.starts), sol.J1_spread, time.perf_counter() - t0)
         if not sol.found:
             log.warning("v=%.4g m/s: no gait found: %s", speed, sol.reason)
         out[i] = sol
@@ -93,6 +97,7 @@ def _polish(problem: GaitProblem, v: np.ndarray, out: dict[int, GaitSolution], m
     """
     for rnd in range(1, max_rounds + 1):
         improved = 0
+        log.info("sweep (26): polish round %d: every speed from its grid neighbours' optima", rnd)
         for i in range(v.size):
             for j in (i - 1, i + 1):
                 nb = out.get(j)
@@ -187,7 +192,8 @@ def extend_sweep(speeds: Iterable[float], known: dict[float, np.ndarray], *, par
             label = f"warm from {speed_of[j]:g} m/s"
             starts.append((label, problem.solve_from(speed_of[i], start_from(j, i), label)))
         sol = merge_starts(starts)
-        log.info("v=%.4g m/s (new in the grid): %s, J1=%.6g", speed_of[i], "found" if sol.found else "FAILED", sol.J1)
+        log.info("sweep (26): new gait %d of %d, v=%.4g m/s: %s, J1=%.6g", len(out) + 1, len(new), speed_of[i],
+                 "found" if sol.found else "FAILED", sol.J1)
         out[i] = sol
         if sol.found:
             x_of[i] = sol.x

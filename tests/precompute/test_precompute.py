@@ -355,3 +355,18 @@ def test_summary_table_says_what_found_and_reused_mean(tmp_path: Path) -> None:
     for column in ("found =", "failed =", "skipped =", "errors =", "reused =", "solved ="):
         assert column in legend, legend
     assert "earlier run" in legend and "not solved again" in legend, legend
+
+
+@pytest.mark.slow
+def test_a_job_logged_to_a_file_shows_progress_from_the_start_and_each_gait_of_the_sweep(
+        reference: ReferenceRun) -> None:
+    """The reference run's output went to a file (no terminal: progress as log lines): a progress line before any
+    entry is solved, then one line per gait of the sweep (26) as it finishes, not silence until the sweep's end."""
+    lines = (reference.out.parent / "job.log").read_text().splitlines()
+    first = next(i for i, line in enumerate(lines) if "progress: " in line)
+    assert "progress: gaits 0/3, connections 0/4, same_surface 0/6; 0 s" in lines[first], lines[first]
+    assert "optimal" not in lines[first]  # a kind the spec does not ask for is left out
+    gaits = [i for i, line in enumerate(lines) if "sweep (26): gait " in line]
+    assert [lines[i].split("sweep (26): gait ")[1].split(",")[0] for i in gaits] == ["1 of 3", "2 of 3", "3 of 3"]
+    gait_counted = next(i for i, line in enumerate(lines) if re.search(r"progress: gaits [1-3]/3", line))
+    assert first < gaits[0] < gaits[-1] < gait_counted, "\n".join(lines[:gait_counted + 1])

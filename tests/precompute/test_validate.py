@@ -142,8 +142,14 @@ def test_killed_validation_resumes_without_replaying_what_it_staged(
 def test_solves_and_replays_on_a_two_worker_cluster_give_the_serial_library(
         plain_library: Path, validated_library: tuple[Path, str, str], tmp_path: Path) -> None:
     out = tmp_path / "lib"
-    proc = run_job(out, "--workers", "2", *VALIDATE_ARGS)
+    command = [c for c in job_command(out, "--workers", "2", *VALIDATE_ARGS) if c != "--no-progress"]
+    proc = subprocess.run(command, capture_output=True, text=True, timeout=JOB_TIMEOUT)  # with progress lines
+    assert proc.returncode == 0, proc.stderr[-4000:]
     assert "Dask LocalCluster (2 worker processes x 1 thread)" in proc.stdout
+    # the sweep (26) of a worker reports each gait in the job's log as it finishes (precompute.forward)
+    for k in (1, 2, 3):
+        assert re.search(rf"gaitlib.optimization.sweep: worker \S+: sweep \(26\): gait {k} of 3, ", proc.stderr), \
+            proc.stderr[-4000:]
     assert f"validating {sum(VERDICT_COUNTS.values())} plans in MuJoCo" in proc.stderr, proc.stderr
     assert_same(groups(out, SOLVED_GROUPS), groups(plain_library, SOLVED_GROUPS), CLUSTER_REL_TOL)
     assert_same(groups(out, ("validation",)), groups(validated_library[0], ("validation",)), CLUSTER_REL_TOL)
