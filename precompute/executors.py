@@ -7,6 +7,7 @@ gaitlib's own caches, so a task carries only plain data.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import heapq
 import itertools
@@ -107,6 +108,26 @@ POLL_PERIOD = 0.05  # [s] how often the job looks for a finished task
 WORKER_POLL_PERIOD = 2.0  # [s] how often it asks the scheduler how many workers it has while it waits
 
 
+#: [s] a LocalCluster's worker process has this long to exit at the end of a job before it is killed. Its exit frees
+#: every solver it built (hundreds of MB of CasADi graphs and IPOPT instances): on a loaded 2-core machine that
+#: took more than the 4 s that closing the cluster allows, and distributed then logged "Worker process still alive
+#: after 4.0 seconds, killing" at a normal end.
+WORKER_CLOSE_TIMEOUT = 60.0
+
+
+async def _close_nannies(nannies: list[Any], timeout: float) -> None:
+    await asyncio.gather(*(nanny.close(timeout=timeout, reason="precompute-job-done") for nanny in nannies))
+
+
+def _close_workers(cluster: Any, timeout: float) -> None:
+    """Close a LocalCluster's workers (their nannies), each with ``timeout`` seconds to exit, before the cluster is
+    closed (which would allow 4 s); a worker that does not exit in time is still killed, with distributed's
+    warning."""
+    nannies = list(cluster.workers.values())
+    if nannies:
+        cluster.sync(_close_nannies, nannies, timeout)
+
+
 class CodeMismatchError(JobError):
     """Workers run another gaitlib (another version or other sources, :func:`precompute.tasks.code_identity`)."""
 
@@ -155,6 +176,8 @@ class DaskExecutor:
                     cluster = self._stack.enter_context(LocalCluster(
                         n_workers=self.n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
                         env=dict(SINGLE_THREAD_ENV)))
+                # closed (last in, first out) after the client: first the workers, each given the time to exit
+                self._stack.callback(_close_workers, cluster, WORKER_CLOSE_TIMEOUT)
                 self._client = self._stack.enter_context(Client(cluster))
             else:
                 try:

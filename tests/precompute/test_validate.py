@@ -150,6 +150,8 @@ def test_solves_and_replays_on_a_two_worker_cluster_give_the_serial_library(
     for k in (1, 2, 3):
         assert re.search(rf"gaitlib.optimization.sweep: worker \S+: sweep \(26\): gait {k} of 3, ", proc.stderr), \
             proc.stderr[-4000:]
+    # a normal end: the cluster is closed without distributed logging that it kills its workers
+    assert not re.search(r"killing", proc.stderr, re.IGNORECASE), proc.stderr[-4000:]
     assert f"validating {sum(VERDICT_COUNTS.values())} plans in MuJoCo" in proc.stderr, proc.stderr
     assert_same(groups(out, SOLVED_GROUPS), groups(plain_library, SOLVED_GROUPS), CLUSTER_REL_TOL)
     assert_same(groups(out, ("validation",)), groups(validated_library[0], ("validation",)), CLUSTER_REL_TOL)
