@@ -108,8 +108,7 @@ class FieldErrorPublic(BaseModel):
 
     field: str = Field(description="where: 'v1', 'steps', 'body', 'speed', ...")
     message: str
-    input: JsonValue = Field(default=None, description="the value given, as JSON (a non-finite number as the text "
-                                                       "'NaN', 'Infinity' or '-Infinity'); null if none was given")
+    input: JsonValue = Field(default=None, description="the value given as JSON ('NaN', 'Infinity'); null: none")
 
 
 class ErrorPublic(BaseModel):
