@@ -44,7 +44,7 @@ def test_help_lists_every_command_in_plain_text(capsys: pytest.CaptureFixture[st
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
     commands = next(a for a in _build_parser()._actions if a.dest == "command").choices
-    assert set(commands) == {"fig2", "sweep", "table1", "report", "validate", "plot", "animate", "robot"}
+    assert set(commands) == {"fig2", "sweep", "table1", "report", "validate", "plot", "animate", "robot", "export"}
     for name in commands:
         assert re.search(rf"^\s+{name}\s+\S", out, flags=re.M), name
     assert "``" not in out and "{" not in out
