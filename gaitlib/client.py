@@ -249,7 +249,7 @@ def _error(r: Any) -> GaitServiceError:
     except (ValueError, AttributeError):
         message, errors = r.text or r.reason_phrase, []
     code = r.status_code
-    if code in (400, 413, 422):
+    if code in (400, 413, 415, 422):
         cls: type[GaitServiceError] = GaitServiceInputError
     elif code == 404:
         cls = GaitServiceNotFoundError

@@ -106,7 +106,7 @@ class GaitServiceError(GaitlibError):
 
 
 class GaitServiceInputError(GaitServiceError, ValueError):
-    """400 / 413 / 422: the request was refused; the message names the field, the allowed range and the value."""
+    """400 / 413 / 415 / 422: the request was refused; the message names the field, the allowed range and the value."""
 
 
 class GaitServiceNotFoundError(GaitServiceError, KeyError):

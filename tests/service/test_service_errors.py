@@ -7,6 +7,7 @@ import httpx
 import pytest
 from _service_support import HTTP_TIMEOUT
 
+from gaitlib.client import _error as client_error
 from gaitlib.errors import GaitServiceError, GaitServiceInputError, GaitServiceNotFoundError
 
 
@@ -76,6 +77,7 @@ def test_a_body_sent_without_a_json_content_type_is_415_saying_so(server, path, 
     detail = _detail(r)
     assert "Content-Type: application/json" in detail and content_type in detail, detail
     assert r.json()["errors"] == [{"field": "Content-Type", "message": detail, "input": content_type}]
+    assert isinstance(client_error(r), GaitServiceInputError)  # what GaitClient raises for it
 
 
 def test_a_body_without_a_content_type_is_415_saying_so(server):
