@@ -260,7 +260,12 @@ def _config(p: argparse.ArgumentParser, args: argparse.Namespace) -> JobConfig:
                      worker_timeout=args.worker_timeout)
 
 
-def _setup_logging(level: str, console: Any | None) -> None:
+#: gaitlib's loggers whose INFO lines are the job's progress (one line per gait of the sweep (26), from the start:
+#: the sweep is one task of a minute or more); shown at INFO unless --no-progress
+PROGRESS_LOGGERS = ("gaitlib.optimization.sweep",)
+
+
+def _setup_logging(level: str, console: Any | None, progress: bool = True) -> None:
     handler: logging.Handler
     if console is not None:
         from rich.logging import RichHandler
@@ -281,10 +286,21 @@ def _setup_logging(level: str, console: Any | None) -> None:
     logging.getLogger("precompute").setLevel(numeric)
     # gaitlib logs every solve at INFO: the job's detail level is DEBUG
     logging.getLogger("gaitlib").setLevel(numeric if numeric <= logging.DEBUG else max(numeric, logging.WARNING))
+    for name in PROGRESS_LOGGERS:
+        logging.getLogger(name).setLevel(numeric if progress else max(numeric, logging.WARNING))
     # distributed sets its loggers' levels from the Dask config when it is imported (here and in every worker)
     distributed_level = "debug" if numeric <= logging.DEBUG else "warning"
     os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", distributed_level)
     logging.getLogger("distributed").setLevel(distributed_level.upper())
+
+
+#: What the summary table's columns count: how each entry ended (found + failed + skipped + errors = total) and where
+#: it came from (reused + solved = found + failed).
+SUMMARY_LEGEND = (
+    "how each entry ended: found = stored as good (a gait or connection found, a plan ok); failed = stored with its "
+    "solver status;\n  skipped = not solved (an input gait failed); errors = the task raised (nothing published)\n"
+    "where it came from: reused = taken from an earlier run (staged, or the published version), not solved again; "
+    "solved = by this run")
 
 
 def summary(result: JobResult) -> str:
@@ -310,6 +326,7 @@ def summary(result: JobResult) -> str:
         med = f"{statistics.median(times):.3f}" if times else "-"
         lines.append(f"{kind:<14}{c.total:>7}{c.found:>7}{c.failed:>8}{c.skipped:>9}{c.errors:>8}{c.reused:>8}"
                      f"{c.solved:>8}{med:>18}")
+    lines.append(SUMMARY_LEGEND)
     if result.grown is not None and result.grown.total:
         solved = sum(c.solved for k, c in result.counts.items() if not k.startswith(VERDICTS))
         lines.append(f"grown from the published version {result.grown.version}: {result.grown.total} entries reused "
@@ -396,7 +413,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             reporter = RichReporter(console)
         else:
             reporter = LogReporter()
-    _setup_logging(args.log_level, console)
+    _setup_logging(args.log_level, console, progress=not args.no_progress)
     interruption = Interruption()
     try:
         # the handlers stay until the summary is out: a signal after the publish is only logged (exit status 0)
