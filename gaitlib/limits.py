@@ -7,6 +7,8 @@ name and names the allowed range and the value given (the service maps the first
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
@@ -26,6 +28,8 @@ __all__ = [
     "METHODS",
     "CHAINS",
     "PlanRequest",
+    "MeasuredState",
+    "parse_state",
     "SPEED_MATCH",
     "check_speed",
     "check_speeds",
@@ -140,14 +144,83 @@ class PlanRequest:
     chain: Chain
     v_f: float
     envelope: tuple[float, float] | None
+    from_state: MeasuredState | None = None  # a re-plan of this request's plan from a measured state
 
     @property
-    def key(self) -> tuple[float, float, int, str, str, float, tuple[float, float] | None]:
+    def key(self) -> tuple[Any, ...]:
         """What makes two requests the same plan: the chain matters only to plans that chain connecting surfaces
-        (connecting, best), v_f only to plans on PZ_alpha(v_f) (ramp, same_surface, best)."""
+        (connecting, best), v_f only to plans on PZ_alpha(v_f) (ramp, same_surface, best); a re-plan is keyed by
+        its measured state too."""
         chain = self.chain if self.method in (Method.CONNECTING, Method.BEST) else Chain.EQUAL
         v_f = self.v_f if self.method in (Method.RAMP, Method.SAME_SURFACE, Method.BEST) else 0.0
-        return (self.v1, self.v2, self.steps, str(self.method), str(chain), v_f, self.envelope)
+        return (self.v1, self.v2, self.steps, str(self.method), str(chain), v_f, self.envelope, self.from_state)
+
+    @property
+    def solve_steps(self) -> int:
+        """The transition steps the plan's solve has: N, or for a re-plan from step k the N - k + 1 left."""
+        return self.steps if self.from_state is None else self.steps - self.from_state.step + 1
+
+
+@dataclass(frozen=True)
+class MeasuredState:
+    """The robot's state measured just after the impact that begins step ``step`` of a plan (the index of
+    :attr:`gaitlib.control.ControllerState.step`: 0 the initial-orbit step, 1..N the transition steps), from
+    which the rest of the plan is planned again (:meth:`gaitlib.planner.Planner.replan`).
+
+    Either the post-impact hip speed ``z2_plus`` (12) [m/s], or the full post-impact pinned state ``q`` [rad]
+    and ``dq`` [rad/s] in the new stance leg's coordinates (nq each), which is projected onto the step's surface
+    (:func:`gaitlib.transitions.replan.project_state`)."""
+
+    step: int
+    z2_plus: float | None = None
+    q: tuple[float, ...] | None = None
+    dq: tuple[float, ...] | None = None
+
+
+def _numbers(name: str, value: Any) -> tuple[float, ...]:
+    try:
+        x = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be a list of finite numbers, got {value!r}") from None
+    if x.ndim != 1 or x.size == 0 or not np.all(np.isfinite(x)) or isinstance(value, (str, bytes)):
+        raise InvalidInputError(f"{name} must be a non-empty list of finite numbers, got {value!r}")
+    return tuple(float(v) for v in x)
+
+
+def parse_state(value: Any, steps: int, *, nq: int) -> MeasuredState:
+    """A measured state as given (a :class:`MeasuredState`, or a dict ``{"step": k, "z2_plus": x}`` or
+    ``{"step": k, "q": [...], "dq": [...]}``), checked: the step in [1, ``steps``] (a transition step begins
+    there, so at least one is left to re-plan), z2+ a finite number > 0 [m/s], q and dq ``nq`` finite numbers.
+
+    Raises:
+        InvalidInputError: naming the field (``from_state.step``, ...), the allowed values and the value given.
+    """
+    if isinstance(value, MeasuredState):
+        value = {k: v for k, v in dataclasses.asdict(value).items() if v is not None}
+    if not isinstance(value, dict):
+        raise InvalidInputError(f"from_state must be {{step, z2_plus}} or {{step, q, dq}}, got {value!r}")
+    extra = sorted(set(value) - {"step", "z2_plus", "q", "dq"})
+    if extra:
+        raise InvalidInputError(f"from_state takes step and z2_plus, or step, q and dq; got also {extra}")
+    step = value.get("step")
+    if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or not 1 <= int(step) <= steps:
+        raise InvalidInputError(f"from_state.step must be an integer in [1, {steps}] (the transition step the "
+                                f"measured impact begins, of the plan's N = {steps}), got {step!r}")
+    has_z2, has_q = value.get("z2_plus") is not None, value.get("q") is not None or value.get("dq") is not None
+    if has_z2 == has_q:
+        raise InvalidInputError("from_state must give either z2_plus or both q and dq, got "
+                                f"{sorted(k for k in value if value[k] is not None and k != 'step')}")
+    if has_z2:
+        z2 = value["z2_plus"]
+        if isinstance(z2, bool) or not isinstance(z2, (int, float, np.floating)) or not (
+                math.isfinite(z2) and z2 > 0.0):
+            raise InvalidInputError(f"from_state.z2_plus must be a finite hip speed > 0 m/s, got {z2!r}")
+        return MeasuredState(step=int(step), z2_plus=float(z2))
+    q, dq = _numbers("from_state.q", value.get("q")), _numbers("from_state.dq", value.get("dq"))
+    for name, x in (("from_state.q", q), ("from_state.dq", dq)):
+        if len(x) != nq:
+            raise InvalidInputError(f"{name} must have the robot's nq = {nq} entries, got {len(x)}")
+    return MeasuredState(step=int(step), q=q, dq=dq)
 
 
 def check_choice(name: str, value: Any, choices: type[StrEnum]) -> Any:

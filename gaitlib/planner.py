@@ -43,6 +43,7 @@ from .limits import (
     check_choice,
     check_speed,
     check_steps,
+    parse_state,
 )
 from .parameters import BipedParams
 from .routing import MethodSupport, Route, Source, method_support, route
@@ -59,6 +60,7 @@ from .transitions.connecting import (
 from .transitions.optimal import Envelope, OptimalTransitionProblem, optimal_plan
 from .transitions.plans import TransitionPlan
 from .transitions.ramp import ramp_plan
+from .transitions.replan import check_plan_robot, check_replannable, replan
 from .transitions.same_surface import SameSurfaceProblem, same_surface_plan
 
 __all__ = ["Planner", "plan_transition", "METHODS", "CHAINS", "MethodSupport", "method_support", "library_plans",
@@ -128,13 +130,15 @@ class Planner:
     # planning
     def request(self, v1: Any, v2: Any, *, steps: Any = 3, method: Any = "same_surface", v_f: Any = None,
                 chain: Any = "equal", envelope: Any = None, max_steps: int = MAX_STEPS,
-                steps_where: str = "", speed_tol: float = SPEED_MATCH) -> PlanRequest:
+                steps_where: str = "", speed_tol: float = SPEED_MATCH, from_state: Any = None) -> PlanRequest:
         """The request parsed once into a value: speeds inside the planner's range as grid keys, the step count in
         [1, ``max_steps``] (``steps_where`` says where a lower cap comes from; speeds may lie ``speed_tol`` outside
         the range, e.g. 0.1 + 0.2 for 0.3; the service, whose schema publishes the bounds, takes 0), method and
         chain as their enums,
         v_f (default: the library's, or 0.30) and the envelope resolved (:meth:`request_envelope`). The chain is
         kept only where it matters (connecting, best), so requests of the same plan are equal values.
+        ``from_state`` (a dict ``{"step", "z2_plus"}`` or ``{"step", "q", "dq"}``, :func:`~gaitlib.limits.parse_state`)
+        asks for the plan's rest re-planned from a state measured at the start of that step (:meth:`replan`).
 
         Raises:
             InvalidInputError: a field out of range, naming the field, the range and the value given.
@@ -144,10 +148,12 @@ class Planner:
         a, b = self._speed("v1", v1, speed_tol), self._speed("v2", v2, speed_tol)
         env = self.request_envelope(m, envelope, a, b)
         default_vf = self.library.spec.v_f if self.library is not None else V_F
-        return PlanRequest(v1=a, v2=b, steps=check_steps(steps, max_steps, where=steps_where), method=m,
+        n = check_steps(steps, max_steps, where=steps_where)
+        return PlanRequest(v1=a, v2=b, steps=n, method=m,
                            chain=c if m in (Method.CONNECTING, Method.BEST) else Chain.EQUAL,
                            v_f=self._speed("v_f", default_vf if v_f is None else v_f),
-                           envelope=None if env is None else (env.lo, env.hi))
+                           envelope=None if env is None else (env.lo, env.hi),
+                           from_state=None if from_state is None else parse_state(from_state, n, nq=self.params.nq))
 
     def route(self, request: PlanRequest) -> Route:
         """Where ``request``'s plan comes from: stored, tables, on demand or refused (:func:`gaitlib.routing.route`,
@@ -168,6 +174,9 @@ class Planner:
         r = self.route(request)
         if r.refused:
             raise InvalidInputError(r.reason)
+        if request.from_state is not None:
+            return self.replan(self.answer(dataclasses.replace(request, from_state=None)), request.from_state.step,
+                               request.from_state)
         v1, v2, n = request.v1, request.v2, request.steps
         if request.method == Method.RAMP:
             return self._ramp(request, r.source)
@@ -179,6 +188,25 @@ class Planner:
             assert request.envelope is not None
             return self._optimal(v1, v2, n, Envelope(*request.envelope), r.source)
         return self._best(request)
+
+    def replan(self, plan: TransitionPlan, step: int, state: Any) -> TransitionPlan:
+        """The rest of ``plan`` from step ``step`` on, planned again from the state measured at the impact that
+        begins it (:func:`gaitlib.transitions.replan.replan`): ``state`` the post-impact hip speed z2+ [m/s] (a
+        number or ``{"z2_plus": x}``) or the post-impact pinned state ``{"q": [...], "dq": [...]}`` (nq each, the
+        new stance leg's coordinates), projected onto the step's surface. ``step`` counts as
+        :attr:`gaitlib.control.ControllerState.step` does: 1..N, a transition step.
+
+        Raises:
+            InvalidInputError: a plan for another robot, of a method not re-planned, a step outside [1, N], a state
+                off the surface beyond what the projection absorbs, naming the field and the limit.
+        """
+        check_plan_robot(plan, self.params)
+        check_replannable(plan)
+        fields = ({k: v for k, v in dataclasses.asdict(state).items() if v is not None and k != "step"}
+                  if dataclasses.is_dataclass(state) else state if isinstance(state, dict) else {"z2_plus": state})
+        if plan.v_f is None:
+            raise InvalidInputError(f"plan of method {plan.method!r} names no v_f: not a plan this planner made")
+        return replan(plan, {**fields, "step": step}, self.gait(plan.v_f))
 
     def _best(self, request: PlanRequest) -> TransitionPlan:
         """The least J2 of ramp, same_surface and connecting, and of the optimal transition where the library stores

@@ -11,6 +11,10 @@ routed to one :class:`Source`:
 - ``refused``: the request cannot be planned here (e.g. a method that chains grid speeds, asked off the grid);
   the route's reason says why and what to ask instead.
 
+A re-plan from a measured state (the request's ``from_state``, :mod:`gaitlib.transitions.replan`) is routed as
+its plan is (refused if that is), then: same_surface ``on_demand`` ((29) is solved again), ramp ``tables`` from a
+library (``on_demand`` without one); connecting, best and optimal are refused.
+
 :meth:`Planner.plan <gaitlib.planner.Planner.plan>` answers by its route, the service solves in its solver
 processes exactly the requests routed ``on_demand``, and :func:`method_support` (what ``GET /v1/library`` says
 each method answers) is generated from the same routes.
@@ -64,6 +68,18 @@ def route(library: OrbitLibrary | None, request: PlanRequest, *, recompute: bool
     parts, so a ``stored`` route becomes ``tables``.
     """
     m = request.method
+    if request.from_state is not None:  # a re-plan: the plan's own route, then how its rest is planned again
+        if m not in (Method.RAMP, Method.SAME_SURFACE):
+            return Route(Source.REFUSED, f"from_state re-plans methods ramp and same_surface only (the others' "
+                                         f"surfaces were solved for the planned speeds), got method {str(m)!r}")
+        base = route(library, dataclasses.replace(request, from_state=None), recompute=recompute)
+        if base.refused:
+            return base
+        if m == Method.SAME_SURFACE:
+            return Route(Source.ON_DEMAND, "re-planned from the measured state: (29) solved again from it")
+        if library is not None:
+            return Route(Source.TABLES, "re-planned from the measured state: the ramp run on the library's tables")
+        return Route(Source.ON_DEMAND, "re-planned from the measured state: the ramp evaluated on the exact model")
     if library is None:
         if m == Method.CONNECTING and request.chain == Chain.BEST:
             return Route(Source.REFUSED, "chain='best' picks intermediate speeds on an orbit library's grid: pass "

@@ -369,6 +369,8 @@ class TransitionPlan:
         status: solver status of every solve that produced the plan.
         violations: constraints violated on the fine grid (empty for a good plan).
         warnings: anything the user should know (e.g. a chain other than the default).
+        from_state: a re-plan's origin (None for a plan from the initial orbit): its steps are the plan's steps
+            from ``from_state["step"]`` on, run from the measured ``z2_plus``.
     """
 
     v1: float
@@ -386,6 +388,7 @@ class TransitionPlan:
     # optimal plans: the start the kept solve came from
     params: BipedParams = field(default_factory=BipedParams)
     envelope: tuple[float, float] | None = None  # optimal plans: the speed envelope [lo, hi] [m/s] it kept to
+    from_state: dict[str, float] | None = None
 
     @property
     def n_transition_steps(self) -> int:
@@ -413,6 +416,7 @@ class TransitionPlan:
                 "violations": dict(self.violations), "warnings": list(self.warnings), "v_f": self.v_f,
                 "chain": self.chain, "envelope": list(self.envelope) if self.envelope else None,
                 "params": self.params.to_dict(), "steps": [s.to_dict() for s in self.steps],
+                "from_state": dict(self.from_state) if self.from_state is not None else None,
                 "distance": self.distance, "duration": self.duration}
 
     @classmethod
@@ -424,7 +428,8 @@ class TransitionPlan:
                    status=dict(d.get("status", {})), violations=dict(d.get("violations", {})),
                    warnings=tuple(d.get("warnings", ())), v_f=d.get("v_f"), chain=d.get("chain", ""),
                    envelope=(float(d["envelope"][0]), float(d["envelope"][1])) if d.get("envelope") else None,
-                   params=BipedParams.from_dict(d["params"]) if "params" in d else BipedParams())
+                   params=BipedParams.from_dict(d["params"]) if "params" in d else BipedParams(),
+                   from_state=dict(d["from_state"]) if d.get("from_state") else None)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict())

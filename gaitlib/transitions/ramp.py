@@ -8,11 +8,12 @@ from scipy.optimize import brentq
 
 from ..gait import Gait
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, closed_form, linear_coefficients
+from ..hzd.surface import Surface
 from ..limits import check_steps
 from .plans import TransitionPlan, evaluator_of, finish_plan, orbit_step, profile_end
 from .tables import orbit_on
 
-__all__ = ["ramp_plan"]
+__all__ = ["ramp_plan", "ramp_profiles"]
 
 
 # --------------------------------------------------------------------------------------------- u1: ramp
@@ -31,12 +32,24 @@ def ramp_plan(surface: Gait, v1: float, v2: float, *, steps: int = 3) -> Transit
     on = evaluator_of(surface, params)
     delta = on.delta
 
+    profiles = ramp_profiles(S, delta, o1.z2_plus, v1, v2, n, eps, n * 0.5 * (o1.period + o2.period))
+    entries = [("initial_orbit", *orbit_step(o1))] + [("transition", S, p) for p in profiles] + [
+        ("final_orbit", S, SpeedProfile.constant(v2, o2.period))]
+    return finish_plan("ramp", v1, v2, entries, o1.z2_plus, o2, params, settings, {"ramp": "ok"}, v_f=surface.speed,
+                       evaluators=[on] * len(entries))
+
+
+def ramp_profiles(S: Surface, delta: float, z2_plus: float, v1: float, v2: float, n: int, eps: float,
+                  T_guess: float) -> list[SpeedProfile]:
+    """The ``n`` profiles of a ramp of v_d from v1 to v2 on the surface ``S`` (reset z2+ = ``delta`` z2-) entered
+    at the hip speed ``z2_plus``: v_d linear in time from v1 at the first step's impact to v2 at the n-th step's
+    impact (the ramp's end time T_ramp, a scalar fixed point found by root finding near ``T_guess`` [s])."""
     durations: list[float | None] = [None] * n  # the last evaluation's step durations: where the next one starts
 
     def transition(T_ramp: float) -> tuple[list[tuple[float, float, float]], float]:
         """Each step's (v_d at its start, at its end, duration) and the N-th impact's time, for a ramp ending at
         T_ramp (each step's v_d runs on along the ramp until its impact, then holds v2)."""
-        ramps, t0, z2p = [], 0.0, o1.z2_plus
+        ramps, t0, z2p = [], 0.0, z2_plus
         for k in range(n):
             remaining = max(T_ramp - t0, 1e-3)
             va = v1 + (v2 - v1) * min(t0 / T_ramp, 1.0)
@@ -50,15 +63,10 @@ def ramp_plan(surface: Gait, v1: float, v2: float, *, steps: int = 3) -> Transit
             z2p = delta * z2m
         return ramps, t0
 
-    # the ramp's end is near N times the orbits' mean period: bracket it within 10% of that first (the same root
-    # as in the wide bracket, in fewer evaluations), else within [0.3, 3] times it
-    T_guess = n * 0.5 * (o1.period + o2.period)
+    # the ramp's end is near T_guess (N times the orbits' mean period): bracket it within 10% of that first (the
+    # same root as in the wide bracket, in fewer evaluations), else within [0.3, 3] times it
     gap = {T: transition(T)[1] - T for T in (0.9 * T_guess, 1.1 * T_guess)}
     lo, hi = (0.9 * T_guess, 1.1 * T_guess) if gap[0.9 * T_guess] * gap[1.1 * T_guess] < 0 else (0.3 * T_guess,
                                                                                                   3.0 * T_guess)
     T_ramp = float(brentq(lambda T: gap[T] if T in gap else transition(T)[1] - T, lo, hi, xtol=1e-12, rtol=1e-12))
-    profiles = [SpeedProfile.linear(va, vb, duration) for va, vb, duration in transition(T_ramp)[0]]
-    entries = [("initial_orbit", *orbit_step(o1))] + [("transition", S, p) for p in profiles] + [
-        ("final_orbit", S, SpeedProfile.constant(v2, o2.period))]
-    return finish_plan("ramp", v1, v2, entries, o1.z2_plus, o2, params, settings, {"ramp": "ok"}, v_f=surface.speed,
-                       evaluators=[on] * len(entries))
+    return [SpeedProfile.linear(va, vb, duration) for va, vb, duration in transition(T_ramp)[0]]

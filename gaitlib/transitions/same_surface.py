@@ -182,14 +182,8 @@ class SameSurfaceProblem:
 
     def solve(self, v1: float, v2: float) -> TransitionPlan:
         """u2 from O(v1, alpha) to O(v2, alpha); the plan's status says whether IPOPT converged."""
-        sol, params = self.surface, self.surface.params
-        n = self.steps
+        sol, n = self.surface, self.steps
         o1, o2 = evaluate_orbit(sol, v1), evaluate_orbit(sol, v2)
-        r = o1.reset
-        S = sol.surface
-        series = surface_series(symbolic_model(params), S)
-        p = np.array(parameters29(ca.DM(series), S.z1_plus, S.z1_minus, r.delta, ca.DM(r.q_minus),
-                                  ca.DM(r.psi_minus), v1, v2, o1.z2_plus, o2.z2_plus, o1.effort + o2.effort)).ravel()
         # initial guess: the ramp's shape, per-step durations interpolated between the orbits'
         vs = v1 + (v2 - v1) * np.arange(n + 1) / n
         L = SameSurfaceLayout(n)
@@ -199,16 +193,50 @@ class SameSurfaceProblem:
             if k < n - 1:
                 x0[L.junction(k)] = vs[k + 1]
             x0[L.T(k)] = o1.period + (o2.period - o1.period) * (k + 0.5) / n
+        profiles, status = self._solve(v1, v2, o1.z2_plus, o2, o1.effort + o2.effort, x0, f"{v1:.3f} -> {v2:.3f}")
+        return same_surface_plan(sol, v1, v2, profiles, {"same_surface_29": status}, orbits=(o1, o2))
+
+    def solve_from(self, z2_entry: float, v_start: float, v2: float,
+                   guess: list[SpeedProfile] | None = None) -> tuple[list[SpeedProfile], str]:
+        """(29) from a measured post-impact hip speed: the N profiles from (z1+, ``z2_entry``) [m/s] on the surface,
+        v_d entering at ``v_start`` (continuous with the v_d the robot ran before the impact, (T3)) and the last
+        impact landing exactly on O(v2, alpha) (T4). ``guess``: N profiles to start from (e.g. the remaining steps
+        of the plan being re-planned), default the ramp's shape. Returns the profiles and IPOPT's status."""
+        sol, n = self.surface, self.steps
+        o2 = evaluate_orbit(sol, v2)
+        L = SameSurfaceLayout(n)
+        x0 = np.zeros(L.size)
+        for k in range(n):
+            if guess is not None:
+                c = np.asarray(guess[k].coefficients, dtype=float)
+                x0[L.interior(k)], x0[L.T(k)] = c[1:K], guess[k].duration
+                if k < n - 1:
+                    x0[L.junction(k)] = c[K]
+                continue
+            va, vb = v_start + (v2 - v_start) * k / n, v_start + (v2 - v_start) * (k + 1) / n
+            x0[L.interior(k)] = va + (vb - va) * np.arange(1, K) / K
+            if k < n - 1:
+                x0[L.junction(k)] = vb
+            x0[L.T(k)] = o2.period
+        return self._solve(v_start, v2, z2_entry, o2, o2.effort, x0, f"from z2+ = {z2_entry:.4f} -> {v2:.3f}")
+
+    def _solve(self, v_start: float, v2: float, z2_entry: float, o2: Any, e_fixed: float, x0: np.ndarray,
+               label: str) -> tuple[list[SpeedProfile], str]:
+        """(29)'s profiles from the post-impact hip speed ``z2_entry`` onto O(v2, alpha) = ``o2``, from ``x0``."""
+        sol, params = self.surface, self.surface.params
+        n = self.steps
+        r = o2.reset  # one surface: every impact of the transition has this reset
+        S = sol.surface
+        series = surface_series(symbolic_model(params), S)
+        p = np.array(parameters29(ca.DM(series), S.z1_plus, S.z1_minus, r.delta, ca.DM(r.q_minus),
+                                  ca.DM(r.psi_minus), v_start, v2, z2_entry, o2.z2_plus, e_fixed)).ravel()
         b = self.built
         t0 = time.perf_counter()
         res, stats = b(x0, p)
         solve_time = time.perf_counter() - t0
         st = SolveStatus.of(stats)
-        status = st.status
-        C, Ts, _ = b.unpack(res["x"], p)
+        C, Ts, J2 = b.unpack(res["x"], p)
         C, Ts = np.array(C), np.array(Ts).ravel()
-        plan = same_surface_plan(sol, v1, v2, [SpeedProfile(C[k], Ts[k]) for k in range(n)],
-                                 {"same_surface_29": status}, orbits=(o1, o2))
-        log.info("(29) %.3f -> %.3f: %s, %d iterations, %.3f s, J2 = %.5f", v1, v2, status, st.iterations,
-                 solve_time, plan.J2)
-        return plan
+        log.info("(29) %s: %s, %d iterations, %.3f s, J2 = %.5f", label, st.status, st.iterations, solve_time,
+                 float(J2))
+        return [SpeedProfile(C[k], Ts[k]) for k in range(n)], st.status
