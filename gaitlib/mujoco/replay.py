@@ -26,6 +26,7 @@ import dataclasses
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,11 +36,14 @@ import numpy as np
 from gaitlib import InvalidInputError
 
 from ..control.controller import GUARD_PHASE, ControllerFactory, PlanController
+from ..dynamics.impact import impact_function
+from ..dynamics.model import symbolic_model
 from ..runs import StepPrediction, predictions_of
 from .mjcf import SITE_NAMES, MjcfOptions, build_model, reroot
 from .verdict import StepVerdict, Verdict, VerdictTolerances
 
-__all__ = ["IMPACT_WINDOW", "ReplayOptions", "StepPrediction", "Replay", "replay", "predictions_of", "validate"]
+__all__ = ["IMPACT_WINDOW", "ReplayOptions", "StepPrediction", "Replay", "replay", "predictions_of", "validate",
+           "ImpactAction", "ImpactHook"]
 
 log = logging.getLogger(__name__)
 
@@ -197,6 +201,24 @@ class _StepLog:
             self.early_contact = True
 
 
+@dataclass(frozen=True)
+class ImpactAction:
+    """What an :data:`ImpactHook` does at a touch-down: push the robot (every MuJoCo velocity scaled by
+    ``velocity_scale`` as the landing begins, so the hip speed z2+ after the impact is scaled by about as much and
+    the state stays on the surface: the outputs' rates scale with it), and/or run ``plan`` from this step on (its
+    step 0 is the step beginning: a re-plan, :meth:`gaitlib.planner.Planner.replan`), whose predictions the
+    verdict then judges those steps by."""
+
+    velocity_scale: float = 1.0
+    plan: Any = None
+
+
+#: Called at every touch-down with (k, q+, dq+): the step beginning and the post-impact pinned state a robot would
+#: measure (the model's impact map (3)-(5) of the last measured pre-impact state, in the new stance leg's
+#: coordinates); returns an :class:`ImpactAction` or None.
+ImpactHook = Callable[[int, np.ndarray, np.ndarray], "ImpactAction | None"]
+
+
 def fall_reason(k: int, hip_z: float, fall_height: float, pitch: float, fall_pitch: float) -> str | None:
     """Why step ``k`` ends in a fall (the hip below ``fall_height`` [m], the stance foot pitched more than
     ``fall_pitch`` [rad]), or None."""
@@ -209,7 +231,8 @@ def fall_reason(k: int, hip_z: float, fall_height: float, pitch: float, fall_pit
 
 
 def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None = None,
-           tolerances: VerdictTolerances | None = None, controller: ControllerFactory | None = None) -> Replay:
+           tolerances: VerdictTolerances | None = None, controller: ControllerFactory | None = None,
+           at_impact: ImpactHook | None = None) -> Replay:
     """Replay a gait or a transition plan in MuJoCo under the controller (17) on the measured state.
 
     Args:
@@ -220,6 +243,9 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
         controller: builds the runtime controller from (plan_or_gait, control period [s]); default
             :class:`gaitlib.control.PlanController` (e.g. the exported C controller,
             :class:`gaitlib.control.compiled.CompiledController`).
+        at_impact: called at every touch-down (:data:`ImpactHook`): pushes and re-plans
+            (:mod:`gaitlib.mujoco.push`). The re-plan takes no simulated time (it is computed between two control
+            periods; its latency on a robot is in benchmarks/bench_replan.py).
 
     Returns:
         The :class:`Replay` (verdict and trajectory). A fall is a verdict (``fell``), not an exception.
@@ -245,6 +271,7 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
     half = 0.5 * params.foot_length
     h = m.opt.timestep * opts.control_period
     ctrl = controller(plan_or_gait, h) if controller is not None else PlanController(plan_or_gait, dt=h)
+    impact = impact_function(symbolic_model(params)) if at_impact is not None else None
     fall_height = opts.fall_hip_height * params.leg_length
     min_normal = tol.min_normal_force_fraction * params.total_mass * params.g
     qpos, qvel = d.qpos, d.qvel
@@ -310,6 +337,16 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
         if math.isnan(lg.touchdown_phase):
             break
         reroot(m, d)
+        if at_impact is not None and k + 1 < len(preds):
+            assert impact is not None
+            q_plus, dq_plus = impact(q, dq)[:2]  # the state of the last evaluation, before touch-down
+            act = at_impact(k + 1, np.asarray(q_plus, dtype=float).ravel(), np.asarray(dq_plus, dtype=float).ravel())
+            if act is not None and act.velocity_scale != 1.0:
+                qvel[:] *= act.velocity_scale
+                mujoco.mj_forward(m, d)
+            if act is not None and act.plan is not None:
+                preds[k + 1:] = predictions_of(act.plan, len(preds) - k - 1)[0]
+                ctrl = controller(act.plan, h) if controller is not None else PlanController(act.plan, dt=h)
     wall = time.perf_counter() - wall0
     verdict = step_verdicts(preds, logs, t, wall, fell=fell, reason=reason, mu=params.mu, tolerances=tol)
     log.info("MuJoCo replay: %.2f s of motion in %.2f s wall; %s", t, wall, verdict.summary())
