@@ -156,22 +156,28 @@ class GaitClient:
         return GaitInfo.from_dict(self._request("GET", f"/v1/gaits/{float(speed)!r}", params=_robot(robot)))
 
     def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", chain: str = "equal",
-             envelope: tuple[float, float] | None = None, robot: str | None = None) -> TransitionPlan:
+             envelope: tuple[float, float] | None = None, robot: str | None = None,
+             from_state: dict[str, Any] | None = None) -> TransitionPlan:
         """POST /v1/plans: the transition plan from O(v1) to O(v2) [m/s] in ``steps`` steps.
 
         ``envelope``: for method "optimal", the speed envelope (lo, hi) in m/s (default: the library's speed
         range); the plan's ``envelope`` says which was used. ``robot``: which robot (:meth:`robots`), needed
-        when the service serves several."""
+        when the service serves several. ``from_state``: re-plan that plan's steps from a measured post-impact
+        state on, ``{"step": k, "z2_plus": x}`` or ``{"step": k, "q": [...], "dq": [...]}`` (docs/control.md,
+        "Re-planning after a push")."""
         return TransitionPlan.from_dict(self.plan_json(v1, v2, steps=steps, method=method, chain=chain,
-                                                       envelope=envelope, robot=robot))
+                                                       envelope=envelope, robot=robot, from_state=from_state))
 
     def plan_json(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface", chain: str = "equal",
-                  envelope: tuple[float, float] | None = None, robot: str | None = None) -> dict[str, Any]:
+                  envelope: tuple[float, float] | None = None, robot: str | None = None,
+                  from_state: dict[str, Any] | None = None) -> dict[str, Any]:
         """POST /v1/plans as the server's JSON (with its extras: ok, J2_parts, source, ...); nulls become NaN."""
         body: dict[str, Any] = {"v1": v1, "v2": v2, "steps": steps, "method": method, "chain": chain,
                                 **_robot(robot)}
         if envelope is not None:  # sent only when given: the default is the server's (the library's range)
             body["envelope"] = list(envelope)
+        if from_state is not None:
+            body["from_state"] = {k: (list(map(float, v)) if k in ("q", "dq") else v) for k, v in from_state.items()}
         return _nulls_to_nan(self._request("POST", "/v1/plans", json=body))
 
     def compare(self, v1: float, v2: float, steps: int = 3, robot: str | None = None) -> dict[str, Any]:

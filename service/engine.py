@@ -148,7 +148,7 @@ def _plan_in_worker(request: PlanRequest) -> tuple[dict[str, Any], dict[str, Any
         record = _plan(_planner, request)
     finally:
         after = built_solvers()
-        _note_solvers(request.steps, before, after)
+        _note_solvers(request.solve_steps, before, after)
     return record, _solvers()
 
 
@@ -232,7 +232,7 @@ class PlanEngine:
 
     # -------------------------------------------------------------------------------------- planning
     def request(self, v1: Any, v2: Any, *, steps: Any = 3, method: Any = "same_surface", chain: Any = "equal",
-                envelope: Any = None) -> PlanRequest:
+                envelope: Any = None, from_state: Any = None) -> PlanRequest:
         """The request parsed once (:meth:`gaitlib.planner.Planner.request`), with the service's step cap.
 
         Raises:
@@ -240,10 +240,11 @@ class PlanEngine:
         """
         return self.planner.request(v1, v2, steps=steps, method=method, chain=chain, envelope=envelope,
                                     max_steps=self.settings.max_steps, steps_where=" (the service's max_steps)",
-                                    speed_tol=0.0)
+                                    speed_tol=0.0, from_state=from_state)
 
     async def plan(self, v1: float, v2: float, *, steps: int = 3, method: str = "same_surface",
-                   chain: str = "equal", envelope: list[float] | tuple[float, float] | None = None) -> CachedPlan:
+                   chain: str = "equal", envelope: list[float] | tuple[float, float] | None = None,
+                   from_state: dict[str, Any] | None = None) -> CachedPlan:
         """The plan for one request, from the cache, composed from the library, or solved in the solver pool.
 
         ``envelope`` ([lo, hi] m/s, method optimal only; default the library's speed range): an optimal plan the
@@ -254,7 +255,8 @@ class PlanEngine:
             ServiceBusyError: every on-demand slot is taken (503). SolveTimeoutError: too slow (504).
             WorkerUnavailableError: a worker process died (503). PlanFailedError: a gaitlib fault (500).
         """
-        return await self.answer(self.request(v1, v2, steps=steps, method=method, chain=chain, envelope=envelope))
+        return await self.answer(self.request(v1, v2, steps=steps, method=method, chain=chain, envelope=envelope,
+                                              from_state=from_state))
 
     async def answer(self, request: PlanRequest) -> CachedPlan:
         """The plan of a parsed request, by its route (:meth:`gaitlib.planner.Planner.route`): refused (422),
@@ -321,7 +323,7 @@ class PlanEngine:
             task.add_done_callback(functools.partial(self._finished, key, pool))
             self._inflight[key] = task
         timeout = self.settings.solve_timeout
-        if not self._solver_built(key.steps, key.method):  # a solver process builds the solver first
+        if not self._solver_built(key.solve_steps, key.method):  # a solver process builds the solver first
             timeout += self.settings.build_timeout
         try:
             return await asyncio.wait_for(asyncio.shield(task), timeout)

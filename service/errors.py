@@ -41,7 +41,7 @@ __all__ = ["install_error_handlers", "BodySizeLimit", "error_responses", "allowe
 log = logging.getLogger("service.errors")
 
 MAX_INPUT_REPR = 80
-KNOWN_FIELDS = ("v1", "v2", "steps", "method", "chain", "envelope", "speed", "v_f", "plan", "robot")
+KNOWN_FIELDS = ("v1", "v2", "steps", "method", "chain", "envelope", "speed", "v_f", "plan", "robot", "from_state")
 
 
 def _error(status: int, detail: str, errors: list[FieldErrorPublic] | None = None,

@@ -31,6 +31,8 @@ __all__ = [
     "ValidationSummaryPublic",
     "GaitPublic",
     "PlanRequest",
+    "FromStateRequest",
+    "ReplanOriginPublic",
     "CompareRequest",
     "SurfacePublic",
     "ProfilePublic",
@@ -330,8 +332,30 @@ class GaitPublic(BaseModel):
 _STRICT = ConfigDict(extra="forbid", strict=True)
 
 
+class FromStateRequest(BaseModel):
+    """The state measured just after the impact that begins transition step ``step`` of the plan asked for: the hip
+    speed z2+, or the whole post-impact pinned state (q, dq), projected onto the step's surface."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"step": 2, "z2_plus": 0.27},
+                                                                              {"step": 2, "q": [0.0] * 5,
+                                                                               "dq": [0.0] * 5}]})
+
+    step: Annotated[int, Field(strict=True, description="the plan step the measured impact begins, counted as the "
+                                                        "runtime controller counts them (0 the initial-orbit step): "
+                                                        "a transition step, 1..N")]
+    z2_plus: float | None = Field(default=None, allow_inf_nan=False, description=(
+        "the measured post-impact hip speed z2+ (12) [m/s], 0.5 to 1.5 times the plan's at that step"))
+    q: list[float] | None = Field(default=None, description=(
+        "the measured post-impact pinned configuration, nq entries, in the new stance leg's coordinates [rad] "
+        "(with dq, instead of z2_plus); its output errors |y2| (13) must be at most 0.05 rad and its phase (16) "
+        "within 0.05 of 0"))
+    dq: list[float] | None = Field(default=None, description=(
+        "the measured post-impact joint velocities, nq entries [rad/s]; output rate errors |dy2| at most 0.5 rad/s"))
+
+
 class PlanRequest(BaseModel):
-    """A transition from O(v1) to O(v2) in ``steps`` steps with one method."""
+    """A transition from O(v1) to O(v2) in ``steps`` steps with one method (with ``from_state``: its steps from a
+    measured state on, re-planned)."""
 
     model_config = ConfigDict(**_STRICT, json_schema_extra={"examples": [
         {"v1": 0.28, "v2": 0.30, "steps": 3, "method": "same_surface", "chain": "equal"},
@@ -355,6 +379,11 @@ class PlanRequest(BaseModel):
                                   "the library's range. Default (null): the library's speed range (GET "
                                   "/v1/library: speed_range), the envelope of its stored optimal plans; any "
                                   "other envelope is solved on demand. The plan's envelope says which was used")
+    from_state: FromStateRequest | None = Field(default=None, description=(
+        "re-plan from a measured state: the plan's steps from from_state.step on, planned again from the state "
+        "measured at the impact that begins it and ending on O(v2) (methods same_surface: (29) solved again, on "
+        "demand; ramp: re-ramped on the library's tables; others are refused). The answer holds the steps left "
+        "and the final orbit step; its from_state says where it starts"))
 
     @field_validator("envelope")
     @classmethod
@@ -417,14 +446,26 @@ class PlanStepPublic(BaseModel):
 
 #: The version of the served plan's layout (docs/plan.schema.json): the minor number grows when a field is added,
 #: the major one when a field is removed or changes its meaning or units.
-PLAN_SCHEMA_VERSION: Literal["1.0"] = "1.0"
+PLAN_SCHEMA_VERSION: Literal["1.1"] = "1.1"  # 1.1: from_state (re-plans)
+
+
+class ReplanOriginPublic(BaseModel):
+    """Where a re-planned plan starts: the plan step, the z2+ measured and planned there, and what the projection of
+    a measured (q, dq) left off the surface."""
+
+    step: int = Field(description="the plan step the re-plan starts at (its first step)")
+    z2_plus: float = Field(description="the post-impact hip speed the re-plan starts from [m/s]")
+    z2_plus_planned: float = Field(description="the plan's z2+ at that step [m/s]")
+    y2_max: float | None = Field(default=None, description="largest |y2| (13) of the measured q [rad] (q, dq given)")
+    dy2_max: float | None = Field(default=None, description="largest |dy2| of the measured dq [rad/s] (q, dq given)")
+    phase: float | None = Field(default=None, description="the phase (16) of the measured q [-] (q, dq given)")
 
 
 class PlanPublic(BaseModel):
     """A transition plan. The keys of ``gaitlib.transitions.plans.TransitionPlan.to_dict()`` plus ``ok``, ``J2_parts``,
     ``requested_method``, ``n_transition_steps`` and ``source``: ``TransitionPlan.from_dict`` reads it back."""
 
-    schema_version: Literal["1.0"] = Field(
+    schema_version: Literal["1.1"] = Field(
         default=PLAN_SCHEMA_VERSION, description="the version of this layout (docs/plan.schema.json): the minor "
                                                  "number grows when a field is added, the major one when a field "
                                                  "is removed or changes its meaning or units")
@@ -452,7 +493,11 @@ class PlanPublic(BaseModel):
     params: dict[str, Any] = Field(description="the robot's parameters (gaitlib.BipedParams.to_dict(), SI units: "
                                                "lengths [m], masses [kg], inertias [kg m^2], g [m/s^2], damping "
                                                "[N m s/rad], torque limits [N m], joint ranges [rad])")
-    steps: list[PlanStepPublic] = Field(description="initial orbit step, the N transition steps, final orbit step")
+    steps: list[PlanStepPublic] = Field(description="initial orbit step, the N transition steps, final orbit step (a "
+                                                    "re-plan: the transition steps left and the final orbit step)")
+    from_state: ReplanOriginPublic | None = Field(default=None, description=(
+        "a re-plan's origin (null for a plan from the initial orbit): its first step is the plan's step "
+        "from_state.step, run from the measured z2+"))
     source: Literal["library", "on_demand"] = Field(description="composed from the library, or solved on demand")
     stored_verdict: StoredVerdictPublic | None = Field(
         default=None, description="the MuJoCo verdict the library stores for exactly this plan (null: none stored; "

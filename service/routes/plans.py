@@ -31,10 +31,15 @@ async def create_plan(body: PlanRequest, robots: RobotsDep) -> Response:
     optimal takes an ``envelope`` [lo, hi] (default: the library's speed range; another method given one is a
     422): a library built with optimal transitions answers its grid pairs at its N in its own envelope, and every
     other optimal request is solved on demand. The plan's ``envelope`` says which envelope was used.
+
+    ``from_state`` re-plans the plan's steps from a measured post-impact state on (``{step, z2_plus}`` or
+    ``{step, q, dq}``): same_surface solves (29) again on demand, ramp re-ramps on the library's tables; a state off
+    the surface, a step outside [1, N] or another method is a 422 naming the field and the limit.
     """
     engine = robots.engine(body.robot)
+    state = body.from_state.model_dump(exclude_none=True) if body.from_state is not None else None
     entry = await engine.plan(body.v1, body.v2, steps=body.steps, method=body.method, chain=body.chain,
-                              envelope=body.envelope)
+                              envelope=body.envelope, from_state=state)
     return Response(content=entry.body, media_type="application/json")
 
 

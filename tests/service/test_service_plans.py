@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gaitlib.client import GaitInfo
-from gaitlib.errors import InvalidInputError
+from gaitlib.errors import GaitServiceInputError, InvalidInputError
 from gaitlib.library.reader import OrbitLibrary
 from gaitlib.library.writer import publish
 from gaitlib.planner import Planner
@@ -162,3 +162,22 @@ def test_connecting_with_no_stored_chain_at_all_is_refused_clearly(test_library,
             planner.plan(0.28, 0.30, steps=n, method="connecting", chain="best")
         msg = str(exc.value)
         assert "no chain of stored connections joins 0.28 and 0.3 m/s" in msg and "any number of steps" in msg, msg
+
+
+def test_from_state_replans_the_rest_of_the_plan_as_in_process(client, planner):
+    """POST /v1/plans with from_state: the plan's steps from the measured state on, re-planned as Planner.replan
+    does (same_surface: (29) solved again in a solver process; ramp: composed on the library's tables); a step
+    outside the plan is a 422 naming from_state.step and its range."""
+    plan = planner.plan(0.28, 0.30, steps=3, method="same_surface")
+    z2 = 1.05 * plan.steps[2].z2_plus
+    d = client.plan_json(0.28, 0.30, steps=3, method="same_surface", from_state={"step": 2, "z2_plus": z2})
+    want = planner.replan(plan, 2, {"z2_plus": z2})
+    assert d["source"] == "on_demand" and d["n_transition_steps"] == 2
+    assert d["from_state"]["step"] == 2 and d["from_state"]["z2_plus"] == z2
+    assert abs(d["J2"] - want.J2) <= ON_DEMAND_TOL and d["final_orbit_residual"] < 1e-9
+    ramp = client.plan(0.28, 0.30, steps=3, method="ramp", from_state={"step": 3, "z2_plus": z2})
+    assert ramp.J2 == pytest.approx(planner.replan(planner.plan(0.28, 0.30, method="ramp"), 3, z2).J2, abs=J2_TOL)
+    with pytest.raises(GaitServiceInputError) as exc:
+        client.plan(0.28, 0.30, steps=3, from_state={"step": 4, "z2_plus": z2})
+    assert exc.value.status_code == 422 and "from_state.step must be an integer in [1, 3]" in exc.value.message
+    assert [e["field"] for e in exc.value.errors] == ["from_state.step"]
