@@ -5,14 +5,21 @@ A plan's transition steps are planned from the initial orbit's post-impact hip s
 enters step k with another z2+. :func:`replan` takes the measured state at that impact, either z2+ itself or
 the full post-impact (q, dq) projected onto step k's surface (:func:`project_state`: z1 = theta(q) (10), z2 =
 dtheta/dq dq (12), and the output errors y2, dy2 of (13) reported), and plans the plan's remaining N - k + 1
-transition steps from it, ending on the same final orbit O(v2) with the same method:
+transition steps from it, ending on the same final orbit O(v2) with the same method.
 
-- ``same_surface`` (u2): (29) solved again from the measured z2+ on PZ_alpha(v_f) for the steps left, v_d
-  entering continuous with the v_d the robot ran before the impact (T3), the last impact landing exactly on
-  O(v2, alpha) (T4); IPOPT starts from the plan's remaining profiles (tens of milliseconds warm);
-- ``ramp`` (u1): v_d ramps again from its value at the impact to v2 over the steps left, run from the measured
-  z2+ (no solve: the library's tables compose it in milliseconds). A ramp does not aim its last impact at O(v2):
-  its final-orbit residual says how far off it lands, as for any ramp;
+In both methods v_d enters the re-planned step with the output error y1 = z2+ - v_d (11) the plan had at that
+impact, so (17) asks the hip for the planned acceleration there: v_d steps by the measured z2+'s deviation at the
+impact instead of staying continuous (T3). Measured in MuJoCo (benchmarks/bench_replan.py), a backward push of 10%
+at the start of the first transition step of 0.15 -> 0.30 m/s re-planned with v_d continuous asks so much of the
+ankle that the centre of pressure reaches the toe (the re-plan itself violates the ZMP bound); with the planned
+output error it stays at 0.92 of the half sole and the re-plan satisfies every constraint.
+
+- ``same_surface`` (u2): (29) solved again from the measured z2+ on PZ_alpha(v_f) for the steps left, the last
+  impact landing exactly on O(v2, alpha) (T4); IPOPT starts from the plan's remaining profiles (0.04-0.5 s once
+  the solver of that many steps is built);
+- ``ramp`` (u1): v_d ramps again to v2 over the steps left, run from the measured z2+ (no solve: the library's
+  tables compose it in milliseconds). A ramp does not aim its last impact at O(v2): its final-orbit residual says
+  how far off it lands, as for any ramp;
 - ``connecting`` and ``optimal`` are refused: their steps' surfaces were solved for the planned speeds, so a new
   entry speed needs new surfaces ((30) per hop, or the whole-transition NLP, seconds to tens of seconds, beyond
   the few seconds a re-plan between two impacts can take); re-plan such a transition with same_surface.
@@ -186,7 +193,9 @@ def replan(plan: TransitionPlan, state: Any, surface: Gait, *, solve: bool = Tru
         raise InvalidInputError(f"plan runs on another surface than PZ_alpha(v_f = {surface.speed}) given")
     z2, proj = measured_z2_plus(plan, st)
     left = plan.steps[k:-1]
-    v_start = float(left[0].profile.coefficients[0])  # v_d at the impact: continuous (T3)
+    # v_d enters with the output error y1 = z2+ - v_d (11) the plan had at this impact: (17) then asks the planned
+    # acceleration of the hip there, whatever the push (v_d jumps at the impact by the measured z2+'s deviation)
+    v_start = float(left[0].profile.coefficients[0]) + (z2 - plan.steps[k].z2_plus)
     v2, eps, m = plan.v2, surface.settings.epsilon, len(left)
     o2 = orbit_on(surface, v2)
     on = evaluator_of(surface, surface.params)

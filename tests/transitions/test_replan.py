@@ -47,8 +47,9 @@ def test_same_surface_replan_lands_on_the_final_orbit_from_a_pushed_z2(planner, 
     assert r.steps[-1].z2_plus == pytest.approx(plan.steps[-1].z2_plus, abs=1e-9)
     assert r.from_state is not None and r.from_state["step"] == k and r.from_state["z2_plus"] == z2
     assert r.ok, r.violations
-    # v_d is continuous at the impact where the re-plan starts (T3)
-    assert r.steps[0].profile.coefficients[0] == pytest.approx(plan.steps[k].profile.coefficients[0])
+    # v_d enters with the output error y1 = z2+ - v_d the plan had at that impact
+    y1 = plan.steps[k].z2_plus - plan.steps[k].profile.coefficients[0]
+    assert z2 - r.steps[0].profile.coefficients[0] == pytest.approx(y1, abs=1e-12)
 
 
 def test_replan_from_the_planned_state_is_the_plan(planner, plans):
@@ -66,7 +67,8 @@ def test_ramp_replan_reramps_from_the_measured_speed(planner, plans):
     plan = plans["ramp"]
     r = planner.replan(plan, 2, {"z2_plus": 0.9 * plan.steps[2].z2_plus})
     assert len(r.steps) == N - 2 + 2 and r.status == {"ramp": "ok"}
-    assert r.steps[0].profile.coefficients[0] == pytest.approx(plan.steps[2].profile.coefficients[0])
+    y1 = plan.steps[2].z2_plus - plan.steps[2].profile.coefficients[0]
+    assert r.steps[0].z2_plus - r.steps[0].profile.coefficients[0] == pytest.approx(y1, abs=1e-12)
     assert r.steps[-2].profile.v_end == pytest.approx(V2)
 
 
