@@ -7,12 +7,12 @@ the full post-impact (q, dq) projected onto step k's surface (:func:`project_sta
 dtheta/dq dq (12), and the output errors y2, dy2 of (13) reported), and plans the plan's remaining N - k + 1
 transition steps from it, ending on the same final orbit O(v2) with the same method.
 
-In both methods v_d enters the re-planned step with the output error y1 = z2+ - v_d (11) the plan had at that
-impact, so (17) asks the hip for the planned acceleration there: v_d steps by the measured z2+'s deviation at the
-impact instead of staying continuous (T3). Measured in MuJoCo (benchmarks/bench_replan.py), a backward push of 10%
-at the start of the first transition step of 0.15 -> 0.30 m/s re-planned with v_d continuous asks so much of the
-ankle that the centre of pressure reaches the toe (the re-plan itself violates the ZMP bound); with the planned
-output error it stays at 0.92 of the half sole and the re-plan satisfies every constraint.
+v_d at the impact may step: a push calls for another v_d than the one the robot ran before it, which (T3) would
+keep. The ramp enters with the output error y1 = z2+ - v_d (11) the plan had at that impact (so (17) asks the hip
+for the planned acceleration there); same_surface optimises the entering v_d in (29) with the rest, from that
+value. Measured in MuJoCo (benchmarks/bench_replan.py), a backward push of 10% at the start of the first
+transition step of 0.15 -> 0.30 m/s, re-planned there with v_d continuous, asks so much of the ankle that the
+centre of pressure reaches the toe (the re-plan itself violates the ZMP bound).
 
 - ``same_surface`` (u2): (29) solved again from the measured z2+ on PZ_alpha(v_f) for the steps left, the last
   impact landing exactly on O(v2, alpha) (T4); IPOPT starts from the plan's remaining profiles (0.04-0.5 s once
@@ -168,7 +168,8 @@ def measured_z2_plus(plan: TransitionPlan, state: MeasuredState) -> tuple[float,
     return z2, proj
 
 
-def replan(plan: TransitionPlan, state: Any, surface: Gait, *, solve: bool = True) -> TransitionPlan:
+def replan(plan: TransitionPlan, state: Any, surface: Gait, *, solve: bool = True,
+           free_start: bool = True) -> TransitionPlan:
     """The rest of ``plan`` planned again from the state measured at the impact that begins step ``state.step``.
 
     Args:
@@ -176,6 +177,8 @@ def replan(plan: TransitionPlan, state: Any, surface: Gait, *, solve: bool = Tru
         state: a :class:`~gaitlib.limits.MeasuredState` or its dict (:func:`~gaitlib.limits.parse_state`).
         surface: the gait whose surface PZ_alpha(v_f) carries the plan (a library's brings its table).
         solve: for same_surface, solve (29) again (False: refused, for callers that may not solve).
+        free_start: for same_surface, optimise v_d entering the first step re-planned (False: it enters with the
+            plan's output error y1 at that impact, as the ramp does).
 
     Returns:
         The plan of steps k..N and the final orbit step, run from the measured z2+, its ``from_state`` set.
@@ -194,7 +197,8 @@ def replan(plan: TransitionPlan, state: Any, surface: Gait, *, solve: bool = Tru
     z2, proj = measured_z2_plus(plan, st)
     left = plan.steps[k:-1]
     # v_d enters with the output error y1 = z2+ - v_d (11) the plan had at this impact: (17) then asks the planned
-    # acceleration of the hip there, whatever the push (v_d jumps at the impact by the measured z2+'s deviation)
+    # acceleration of the hip there, whatever the push (v_d steps at the impact by the measured z2+'s deviation);
+    # same_surface optimises it from there
     v_start = float(left[0].profile.coefficients[0]) + (z2 - plan.steps[k].z2_plus)
     v2, eps, m = plan.v2, surface.settings.epsilon, len(left)
     o2 = orbit_on(surface, v2)
@@ -204,7 +208,8 @@ def replan(plan: TransitionPlan, state: Any, surface: Gait, *, solve: bool = Tru
         if not solve:
             raise InvalidInputError("a same_surface re-plan solves (29) again: not here")
         profiles, why = SameSurfaceProblem(surface, steps=m).solve_from(z2, v_start, v2,
-                                                                       guess=[s.profile for s in left])
+                                                                       guess=[s.profile for s in left],
+                                                                       free_start=free_start)
         status = {"same_surface_29": why}
     else:
         T_guess = sum(s.duration for s in left)

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..constraints import PATH_KIND, PATH_MARGIN_NAMES
 from ..dynamics.model import contact_margins, symbolic_model
+from ..errors import InvalidInputError
 from ..gait import Gait
 from ..hzd.orbits import evaluate_orbit
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
@@ -42,9 +43,11 @@ K = PROFILE_DEGREE
 class SameSurfaceLayout:
     """Where each quantity sits in the decision vector x of (29) for ``n`` steps (no positional magic): the
     profiles' K - 1 interior coefficients step by step, the n - 1 junction values of v_d at the impacts, the
-    step times T_k, and the elastic slack sigma."""
+    step times T_k, the elastic slack sigma, and with ``free_start`` v_d entering the first step (a re-plan's:
+    otherwise it is the parameter v1)."""
 
     n: int
+    free_start: bool = False
 
     def interior(self, k: int) -> slice:
         """The interior Bezier coefficients of step k's profile (0-based)."""
@@ -72,8 +75,15 @@ class SameSurfaceLayout:
         return self.times.stop
 
     @property
-    def size(self) -> int:
+    def start(self) -> int:
+        """v_d entering the first step (``free_start`` only)."""
+        if not self.free_start:
+            raise InvalidInputError("this layout of (29) has no free v_d at its start")
         return self.sigma + 1
+
+    @property
+    def size(self) -> int:
+        return self.sigma + 1 + int(self.free_start)
 
 
 # ------------------------------------------------------------------------------------- u2: problem (29)
@@ -106,10 +116,11 @@ def _profile_matrix(x: Any, v_start: Any, v_end: Any, L: SameSurfaceLayout) -> l
 
 
 @functools.lru_cache(maxsize=16)
-def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int) -> BuiltNLP:
+def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int,
+             free_start: bool = False) -> BuiltNLP:
     ctx = BuildContext.start(params, settings)
     cons, eps, mg = ctx.cons, ctx.eps, ctx.mg
-    L = SameSurfaceLayout(n)
+    L = SameSurfaceLayout(n, free_start)
     # profile coefficients, the step times T_k, and one elastic slack sigma >= 0 on the contact constraints:
     # with the exact penalty RHO sigma, sigma = 0 whenever the hard problem is feasible; when it is not
     # (e.g. the initial orbit itself violates the ZMP), the plan is the least-violating one and says so.
@@ -123,7 +134,7 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     q_minus, psi_minus = ca.SX.sym("q_minus", nq), ca.SX.sym("psi_minus", nq)
     v1, v2, z2_entry, z2_target, e_fixed = (ca.SX.sym(s) for s in ("v1", "v2", "z2_entry", "z2_target", "e_fixed"))
     p = parameters29(series, z1p, z1m, delta, q_minus, psi_minus, v1, v2, z2_entry, z2_target, e_fixed)
-    rows = _profile_matrix(x, v1, v2, L)
+    rows = _profile_matrix(x, x[L.start] if free_start else v1, v2, L)  # free: v1 is the start's guess only
     Ts = [x[L.T(k)] for k in range(n)]
     d = z1m - z1p
     nodes, weights = clenshaw_curtis(N_NODES_PROFILE)
@@ -165,6 +176,8 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     lbx[L.profiles], ubx[L.profiles] = 0.01, 2.0
     lbx[L.times], ubx[L.times] = 0.05, 10.0
     lbx[L.sigma], ubx[L.sigma] = 0.0, 1.0
+    if free_start:
+        lbx[L.start], ubx[L.start] = 0.01, 2.0
     return ctx.finish(solver, unpack, cons_g, lbx, ubx)
 
 
@@ -196,16 +209,19 @@ class SameSurfaceProblem:
         profiles, status = self._solve(v1, v2, o1.z2_plus, o2, o1.effort + o2.effort, x0, f"{v1:.3f} -> {v2:.3f}")
         return same_surface_plan(sol, v1, v2, profiles, {"same_surface_29": status}, orbits=(o1, o2))
 
-    def solve_from(self, z2_entry: float, v_start: float, v2: float,
-                   guess: list[SpeedProfile] | None = None) -> tuple[list[SpeedProfile], str]:
+    def solve_from(self, z2_entry: float, v_start: float, v2: float, guess: list[SpeedProfile] | None = None, *,
+                   free_start: bool = True) -> tuple[list[SpeedProfile], str]:
         """(29) from a measured post-impact hip speed: the N profiles from (z1+, ``z2_entry``) [m/s] on the surface,
-        v_d entering at ``v_start`` (continuous with the v_d the robot ran before the impact, (T3)) and the last
-        impact landing exactly on O(v2, alpha) (T4). ``guess``: N profiles to start from (e.g. the remaining steps
+        the last impact landing exactly on O(v2, alpha) (T4). v_d enters at ``v_start`` [m/s], or with
+        ``free_start`` v_d entering is optimised too, from ``v_start``: a push calls for another v_d at the impact
+        than the one before it, which (T3) would keep. ``guess``: N profiles to start from (e.g. the remaining steps
         of the plan being re-planned), default the ramp's shape. Returns the profiles and IPOPT's status."""
         sol, n = self.surface, self.steps
         o2 = evaluate_orbit(sol, v2)
-        L = SameSurfaceLayout(n)
+        L = SameSurfaceLayout(n, free_start)
         x0 = np.zeros(L.size)
+        if free_start:
+            x0[L.start] = v_start
         for k in range(n):
             if guess is not None:
                 c = np.asarray(guess[k].coefficients, dtype=float)
@@ -218,10 +234,11 @@ class SameSurfaceProblem:
             if k < n - 1:
                 x0[L.junction(k)] = vb
             x0[L.T(k)] = o2.period
-        return self._solve(v_start, v2, z2_entry, o2, o2.effort, x0, f"from z2+ = {z2_entry:.4f} -> {v2:.3f}")
+        return self._solve(v_start, v2, z2_entry, o2, o2.effort, x0, f"from z2+ = {z2_entry:.4f} -> {v2:.3f}",
+                           free_start=free_start)
 
     def _solve(self, v_start: float, v2: float, z2_entry: float, o2: Any, e_fixed: float, x0: np.ndarray,
-               label: str) -> tuple[list[SpeedProfile], str]:
+               label: str, *, free_start: bool = False) -> tuple[list[SpeedProfile], str]:
         """(29)'s profiles from the post-impact hip speed ``z2_entry`` onto O(v2, alpha) = ``o2``, from ``x0``."""
         sol, params = self.surface, self.surface.params
         n = self.steps
@@ -230,7 +247,7 @@ class SameSurfaceProblem:
         series = surface_series(symbolic_model(params), S)
         p = np.array(parameters29(ca.DM(series), S.z1_plus, S.z1_minus, r.delta, ca.DM(r.q_minus),
                                   ca.DM(r.psi_minus), v_start, v2, z2_entry, o2.z2_plus, e_fixed)).ravel()
-        b = self.built
+        b = _build29(params, sol.settings, self.options, n, free_start) if free_start else self.built
         t0 = time.perf_counter()
         res, stats = b(x0, p)
         solve_time = time.perf_counter() - t0
