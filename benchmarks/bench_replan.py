@@ -8,7 +8,8 @@ push in MuJoCo.
   first solve of each step count (the solver's build) is reported beside it.
 - The push table: the same_surface plan walked in MuJoCo, pushed at the impact that begins a transition step (every
   velocity x 1.1 or x 0.9), without re-planning, re-planned at the next impact from the post-impact (q, dq) measured
-  there, and re-planned at the pushed impact itself: the final hip-speed error against O(v2), the J2 (31) measured
+  there, and re-planned at the pushed impact itself (also with (29) optimising v_d entering, ``free_start``, not
+  the default): the final hip-speed error against O(v2), the J2 (31) measured
   over the plan's steps, the physical verdict and the full verdict's failures.
 
 Run: ``.venv/bin/python benchmarks/bench_replan.py [--json [PATH]]`` (writes benchmarks/results/replan.json).
@@ -62,17 +63,23 @@ def latency(planner: Any, rounds: int) -> dict[str, Any]:
 def push_table(planner: Any) -> list[dict[str, Any]]:
     """The same_surface plan pushed at steps 1 and 2 by +-10%: without, with (next impact) and at the push."""
     from gaitlib.mujoco.push import push_replay
+    from gaitlib.transitions.replan import replan
 
     plan = planner.plan(V1, V2, steps=N, method="same_surface")
+    surface = planner.gait(plan.v_f)
 
     def replanner(p: Any, k: int, q: Any, dq: Any) -> Any:
         return planner.replan(p, k, {"q": q.tolist(), "dq": dq.tolist()})
+
+    def free(p: Any, k: int, q: Any, dq: Any) -> Any:  # (29) optimising v_d entering too (not the default)
+        return replan(p, {"step": k, "q": q.tolist(), "dq": dq.tolist()}, surface, free_start=True)
 
     rows = []
     for push_step in (1, 2):
         for scale in (1.1, 0.9):
             for mode, kw in (("none", {}), ("next impact", {"replan": replanner}),
-                             ("at the push", {"replan": replanner, "replan_step": push_step})):
+                             ("at the push", {"replan": replanner, "replan_step": push_step}),
+                             ("at push, free", {"replan": free, "replan_step": push_step})):
                 o = push_replay(plan, push_step=push_step, scale=scale, **kw)
                 rows.append({"mode": mode, **o.to_dict(),
                              "replanned_ok": o.replanned.ok if o.replanned is not None else None,
@@ -96,11 +103,11 @@ def main() -> int:
         print(f"{m:<13} {r['median_s'] * 1e3:11.1f} {r['max_s'] * 1e3:9.1f} {first:>30} "
               f"{r['ok_states']:>3}/{r['states']}")
     rows = push_table(planner)
-    print(f"\n{'push':>10} {'re-plan':<12} {'z2+ pushed/planned':>18} {'final speed err':>15} {'J2':>7} "
+    print(f"\n{'push':>10} {'re-plan':<14} {'z2+ pushed/planned':>18} {'final speed err':>15} {'J2':>7} "
           f"{'physical':>8} verdict failures")
     for r in rows:
         z2 = r["z2_plus_pushed"]
-        print(f"step {r['push_step']} x{r['scale']:<4} {r['mode']:<12} {z2[0] / z2[1]:18.4f} "
+        print(f"step {r['push_step']} x{r['scale']:<4} {r['mode']:<14} {z2[0] / z2[1]:18.4f} "
               f"{r['final_speed_error']:15.2e} {r['J2']:7.4f} {'pass' if r['physical_passed'] else 'FAIL':>8} "
               f"{'; '.join(r['verdict_failures']) or '-'}")
     lib_ms, od_s = lat["ramp"]["median_s"] * 1e3, lat["same_surface"]["median_s"]

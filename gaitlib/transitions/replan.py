@@ -7,12 +7,13 @@ the full post-impact (q, dq) projected onto step k's surface (:func:`project_sta
 dtheta/dq dq (12), and the output errors y2, dy2 of (13) reported), and plans the plan's remaining N - k + 1
 transition steps from it, ending on the same final orbit O(v2) with the same method.
 
-v_d at the impact may step: a push calls for another v_d than the one the robot ran before it, which (T3) would
-keep. The ramp enters with the output error y1 = z2+ - v_d (11) the plan had at that impact (so (17) asks the hip
-for the planned acceleration there); same_surface optimises the entering v_d in (29) with the rest, from that
-value. Measured in MuJoCo (benchmarks/bench_replan.py), a backward push of 10% at the start of the first
-transition step of 0.15 -> 0.30 m/s, re-planned there with v_d continuous, asks so much of the ankle that the
-centre of pressure reaches the toe (the re-plan itself violates the ZMP bound).
+v_d enters the first re-planned step with the output error y1 = z2+ - v_d (11) the plan had at that impact, so
+(17) asks the hip for the planned acceleration there: v_d steps at the impact by the measured z2+'s deviation
+instead of staying continuous (T3), which would ask for more (a push back) or less (a push forward) of the
+ankle. ``free_start=True`` lets (29) optimise the entering v_d too: the reduced model's J2 drops and its
+constraints hold, but its optimum sits on the ZMP bound, and measured in MuJoCo (benchmarks/bench_replan.py) a
+push at the first transition step of 0.15 -> 0.30 m/s re-planned that way rocks the foot onto its toe; it is not
+the default.
 
 - ``same_surface`` (u2): (29) solved again from the measured z2+ on PZ_alpha(v_f) for the steps left, the last
   impact landing exactly on O(v2, alpha) (T4); IPOPT starts from the plan's remaining profiles (0.04-0.5 s once
@@ -169,7 +170,7 @@ def measured_z2_plus(plan: TransitionPlan, state: MeasuredState) -> tuple[float,
 
 
 def replan(plan: TransitionPlan, state: Any, surface: Gait, *, solve: bool = True,
-           free_start: bool = True) -> TransitionPlan:
+           free_start: bool = False) -> TransitionPlan:
     """The rest of ``plan`` planned again from the state measured at the impact that begins step ``state.step``.
 
     Args:
@@ -177,8 +178,8 @@ def replan(plan: TransitionPlan, state: Any, surface: Gait, *, solve: bool = Tru
         state: a :class:`~gaitlib.limits.MeasuredState` or its dict (:func:`~gaitlib.limits.parse_state`).
         surface: the gait whose surface PZ_alpha(v_f) carries the plan (a library's brings its table).
         solve: for same_surface, solve (29) again (False: refused, for callers that may not solve).
-        free_start: for same_surface, optimise v_d entering the first step re-planned (False: it enters with the
-            plan's output error y1 at that impact, as the ramp does).
+        free_start: for same_surface, optimise v_d entering the first step re-planned too (default: it enters
+            with the plan's output error y1 at that impact, as the ramp does; see the module's docstring).
 
     Returns:
         The plan of steps k..N and the final orbit step, run from the measured z2+, its ``from_state`` set.

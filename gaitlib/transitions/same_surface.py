@@ -210,7 +210,7 @@ class SameSurfaceProblem:
         return same_surface_plan(sol, v1, v2, profiles, {"same_surface_29": status}, orbits=(o1, o2))
 
     def solve_from(self, z2_entry: float, v_start: float, v2: float, guess: list[SpeedProfile] | None = None, *,
-                   free_start: bool = True) -> tuple[list[SpeedProfile], str]:
+                   free_start: bool = False) -> tuple[list[SpeedProfile], str]:
         """(29) from a measured post-impact hip speed: the N profiles from (z1+, ``z2_entry``) [m/s] on the surface,
         the last impact landing exactly on O(v2, alpha) (T4). v_d enters at ``v_start`` [m/s], or with
         ``free_start`` v_d entering is optimised too, from ``v_start``: a push calls for another v_d at the impact

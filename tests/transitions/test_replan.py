@@ -47,20 +47,20 @@ def test_same_surface_replan_lands_on_the_final_orbit_from_a_pushed_z2(planner, 
     assert r.steps[-1].z2_plus == pytest.approx(plan.steps[-1].z2_plus, abs=1e-9)
     assert r.from_state is not None and r.from_state["step"] == k and r.from_state["z2_plus"] == z2
     assert r.ok, r.violations
-    # v_d entering is optimised with the rest: no dearer than entering with the plan's output error y1 there
-    fixed = replan(plan, {"step": k, "z2_plus": z2}, planner.gait(plan.v_f), free_start=False)
+    # v_d enters with the output error y1 = z2+ - v_d the plan had at that impact; optimised too, it costs no more
     y1 = plan.steps[k].z2_plus - plan.steps[k].profile.coefficients[0]
-    assert z2 - fixed.steps[0].profile.coefficients[0] == pytest.approx(y1, abs=1e-12)
-    assert fixed.ok and r.J2 <= fixed.J2 + 1e-9
+    assert z2 - r.steps[0].profile.coefficients[0] == pytest.approx(y1, abs=1e-12)
+    free = replan(plan, {"step": k, "z2_plus": z2}, planner.gait(plan.v_f), free_start=True)
+    assert free.ok and free.J2 <= r.J2 + 1e-9 and free.final_orbit_residual < 1e-9
 
 
 def test_replan_from_the_planned_state_is_the_plan(planner, plans):
-    """From exactly the planned z2+ and with v_d entering as planned, the re-plan of same_surface is (29) over the
+    """From exactly the planned z2+ (so v_d enters as planned), the re-plan of same_surface is (29) over the
     steps left, which the plan's own remaining steps solve: the same profiles to the solver's tolerance, and the
     ramp the same ramp."""
     for method, tol in (("same_surface", 1e-4), ("ramp", 1e-9)):
         plan = plans[method]
-        r = replan(plan, {"step": 2, "z2_plus": plan.steps[2].z2_plus}, planner.gait(plan.v_f), free_start=False)
+        r = planner.replan(plan, 2, plan.steps[2].z2_plus)
         for a, b in zip(r.steps, plan.steps[2:], strict=True):
             np.testing.assert_allclose(a.profile.coefficients, b.profile.coefficients, atol=tol)
             assert a.duration == pytest.approx(b.duration, abs=tol)
