@@ -50,9 +50,9 @@ def latency(planner: Any, rounds: int) -> dict[str, Any]:
         times, ok = [], 0
         for k, state in states:
             if k not in first:
-                first[k] = _timed(lambda k=k, state=state: planner.replan(plan, k, state))[1]
+                first[k] = _timed(lambda k=k, state=state, plan=plan: planner.replan(plan, k, state))[1]
             for _ in range(rounds):
-                new, dt = _timed(lambda k=k, state=state: planner.replan(plan, k, state))
+                new, dt = _timed(lambda k=k, state=state, plan=plan: planner.replan(plan, k, state))
                 times.append(dt)
             ok += int(new.ok)
         out[method] = {"median_s": statistics.median(times), "max_s": max(times), "first_by_step_s": first,
@@ -74,7 +74,8 @@ def push_table(planner: Any) -> list[dict[str, Any]]:
     def free(p: Any, k: int, q: Any, dq: Any) -> Any:  # (29) optimising v_d entering too (not the default)
         return replan(p, {"step": k, "q": q.tolist(), "dq": dq.tolist()}, surface, free_start=True)
 
-    rows = []
+    o = push_replay(plan, push_step=2, scale=1.0)  # unpushed: the replay's own errors
+    rows = [{"mode": "none (unpushed)", **o.to_dict(), "replanned_ok": None, "replanned_z2_plus": None}]
     for push_step in (1, 2):
         for scale in (1.1, 0.9):
             for mode, kw in (("none", {}), ("next impact", {"replan": replanner}),
@@ -103,11 +104,11 @@ def main() -> int:
         print(f"{m:<13} {r['median_s'] * 1e3:11.1f} {r['max_s'] * 1e3:9.1f} {first:>30} "
               f"{r['ok_states']:>3}/{r['states']}")
     rows = push_table(planner)
-    print(f"\n{'push':>10} {'re-plan':<14} {'z2+ pushed/planned':>18} {'final speed err':>15} {'J2':>7} "
+    print(f"\n{'push':>10} {'re-plan':<16} {'z2+ pushed/planned':>18} {'final speed err':>15} {'J2':>7} "
           f"{'physical':>8} verdict failures")
     for r in rows:
         z2 = r["z2_plus_pushed"]
-        print(f"step {r['push_step']} x{r['scale']:<4} {r['mode']:<14} {z2[0] / z2[1]:18.4f} "
+        print(f"step {r['push_step']} x{r['scale']:<4} {r['mode']:<16} {z2[0] / z2[1]:18.4f} "
               f"{r['final_speed_error']:15.2e} {r['J2']:7.4f} {'pass' if r['physical_passed'] else 'FAIL':>8} "
               f"{'; '.join(r['verdict_failures']) or '-'}")
     lib_ms, od_s = lat["ramp"]["median_s"] * 1e3, lat["same_surface"]["median_s"]

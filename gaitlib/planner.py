@@ -38,6 +38,7 @@ from .limits import (
     SPEED_MATCH,
     V_F,
     Chain,
+    MeasuredState,
     Method,
     PlanRequest,
     check_choice,
@@ -202,8 +203,10 @@ class Planner:
         """
         check_plan_robot(plan, self.params)
         check_replannable(plan)
-        fields = ({k: v for k, v in dataclasses.asdict(state).items() if v is not None and k != "step"}
-                  if dataclasses.is_dataclass(state) else state if isinstance(state, dict) else {"z2_plus": state})
+        if isinstance(state, MeasuredState):
+            fields = {k: v for k, v in dataclasses.asdict(state).items() if v is not None and k != "step"}
+        else:
+            fields = state if isinstance(state, dict) else {"z2_plus": state}
         if plan.v_f is None:
             raise InvalidInputError(f"plan of method {plan.method!r} names no v_f: not a plan this planner made")
         return replan(plan, {**fields, "step": step}, self.gait(plan.v_f))
