@@ -289,8 +289,38 @@ def render(library: dict[str, Any] | None, benchmarks: Sequence[dict[str, Any]],
     if library is not None:
         lines += _fig2(library, figures) + _table1(library, figures)
     lines += _solve_times(library, by_name) + _builds(library, by_name) + _verdicts(library) + _robots(by_name)
-    lines += _control(by_name)
+    lines += _control(by_name) + _replan(by_name)
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _replan(by_name: dict[str, dict[str, Any]]) -> list[str]:
+    """Re-planning from the measured state: its latency, and a plan pushed in MuJoCo with and without it."""
+    out = ["## Re-planning after a push", ""]
+    rp = by_name.get("replan")
+    if not rp:
+        return out + _missing("replan.json", "python benchmarks/bench_replan.py --json")
+    r = rp["results"]
+    t, lat, plan = r["targets"], r["latency"], r["plan"]
+    out += [f"`benchmarks/bench_replan.py` ([Re-planning after a push](control.md#re-planning-after-a-push)): "
+            f"medians of {lat['ramp']['replans']} re-plans of {plan['v1']:g} -> {plan['v2']:g} m/s in "
+            f"{plan['steps']} steps [ms]", ""]
+    out += _table(["method", "median", "max", "first solve of each step count [s]"],
+                  [[m, _f(lat[m]["median_s"] * 1e3, 1), _f(lat[m]["max_s"] * 1e3, 1),
+                    ", ".join(f"{k}: {_f(v, 2)}" for k, v in lat[m]["first_by_step_s"].items())]
+                   for m in ("ramp", "same_surface")])
+    out += [f"Targets: from the library (ramp, on its tables) <= {t['library_ms']:g} ms; on demand (same_surface, "
+            f"(29) again) <= {t['on_demand_s']:g} s.", "",
+            "The same_surface plan walked in MuJoCo, pushed at the impact that begins a step (every velocity "
+            "scaled), without re-planning and re-planned from the post-impact (q, dq) measured at the next impact or "
+            "at the pushed one (`free`: (29) optimising v_d at the impact too, not the default):", ""]
+    out += _table(["push at step", "scale", "re-planned", "z2+ pushed / planned", "final z2+ error", "J2 measured",
+                   "physical checks", "whole verdict"],
+                  [[row["push_step"], _f(row["scale"], 2), row["mode"],
+                    _f(row["z2_plus_pushed"][0] / row["z2_plus_pushed"][1], 4),
+                    f"{row['final_speed_error']:.2%}", _f(row["J2"], 4),
+                    "pass" if row["physical_passed"] else "; ".join(row["physical_failures"]),
+                    "pass" if row["verdict_passed"] else "fail"] for row in r["push"]])
+    return out
 
 
 def _control(by_name: dict[str, dict[str, Any]]) -> list[str]:

@@ -169,15 +169,13 @@ def measured_z2_plus(plan: TransitionPlan, state: MeasuredState) -> tuple[float,
     return z2, proj
 
 
-def replan(plan: TransitionPlan, state: Any, surface: Gait, *, solve: bool = True,
-           free_start: bool = False) -> TransitionPlan:
+def replan(plan: TransitionPlan, state: Any, surface: Gait, *, free_start: bool = False) -> TransitionPlan:
     """The rest of ``plan`` planned again from the state measured at the impact that begins step ``state.step``.
 
     Args:
         plan: a ramp or same_surface plan (N transition steps between its orbit steps).
         state: a :class:`~gaitlib.limits.MeasuredState` or its dict (:func:`~gaitlib.limits.parse_state`).
         surface: the gait whose surface PZ_alpha(v_f) carries the plan (a library's brings its table).
-        solve: for same_surface, solve (29) again (False: refused, for callers that may not solve).
         free_start: for same_surface, optimise v_d entering the first step re-planned too (default: it enters
             with the plan's output error y1 at that impact, as the ramp does; see the module's docstring).
 
@@ -199,15 +197,13 @@ def replan(plan: TransitionPlan, state: Any, surface: Gait, *, solve: bool = Tru
     left = plan.steps[k:-1]
     # v_d enters with the output error y1 = z2+ - v_d (11) the plan had at this impact: (17) then asks the planned
     # acceleration of the hip there, whatever the push (v_d steps at the impact by the measured z2+'s deviation);
-    # same_surface optimises it from there
+    # with free_start, same_surface optimises it from there
     v_start = float(left[0].profile.coefficients[0]) + (z2 - plan.steps[k].z2_plus)
     v2, eps, m = plan.v2, surface.settings.epsilon, len(left)
     o2 = orbit_on(surface, v2)
     on = evaluator_of(surface, surface.params)
     status: dict[str, str]
     if method == Method.SAME_SURFACE:
-        if not solve:
-            raise InvalidInputError("a same_surface re-plan solves (29) again: not here")
         profiles, why = SameSurfaceProblem(surface, steps=m).solve_from(z2, v_start, v2,
                                                                        guess=[s.profile for s in left],
                                                                        free_start=free_start)
