@@ -73,6 +73,8 @@ class TransitionPlan:
         status: solver status of every solve that produced the plan.
         violations: constraints violated on the fine grid (empty for a good plan).
         warnings: anything the user should know (e.g. a chain other than the default).
+        from_state: a re-plan's origin (None for a plan from the initial orbit): its steps are the plan's steps
+            from ``from_state["step"]`` on, run from the measured ``z2_plus``.
     """
 
     v1: float
@@ -93,6 +95,7 @@ class TransitionPlan:
     # a solve certified between the nodes: what the exchange loop did (gaitlib.optimization.certify); None when the
     # loop never ran (the judge passed at once, or the plan was read or composed)
     refinement: Refinement | None = None
+    from_state: dict[str, float] | None = None  # a re-plan: the measured state it starts from
 
     @property
     def n_transition_steps(self) -> int:
@@ -120,6 +123,7 @@ class TransitionPlan:
                 "violations": dict(self.violations), "warnings": list(self.warnings), "v_f": self.v_f,
                 "chain": self.chain, "envelope": list(self.envelope) if self.envelope else None,
                 "params": self.params.to_dict(), "steps": [s.to_dict() for s in self.steps],
+                "from_state": dict(self.from_state) if self.from_state is not None else None,
                 "distance": self.distance, "duration": self.duration,
                 **({"refinement": self.refinement.to_dict()} if self.refinement is not None else {})}
 
@@ -133,7 +137,8 @@ class TransitionPlan:
                    warnings=tuple(d.get("warnings", ())), v_f=d.get("v_f"), chain=d.get("chain", ""),
                    envelope=(float(d["envelope"][0]), float(d["envelope"][1])) if d.get("envelope") else None,
                    params=BipedParams.from_dict(d["params"]) if "params" in d else BipedParams(),
-                   refinement=Refinement.from_dict(d["refinement"]) if d.get("refinement") else None)
+                   refinement=Refinement.from_dict(d["refinement"]) if d.get("refinement") else None,
+                   from_state=dict(d["from_state"]) if d.get("from_state") else None)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict())
