@@ -48,8 +48,8 @@ from ..hzd.surface import Surface
 from ..limits import MeasuredState, Method, parse_state
 from ..parameters import BipedParams
 from .plans import TransitionPlan
-from .running import evaluator_of, finish_plan
 from .ramp import ramp_profiles
+from .running import evaluator_of, finish_plan
 from .same_surface import SameSurfaceProblem
 from .tables import orbit_on
 
