@@ -7,14 +7,36 @@ the schemas below allow where it can happen.
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any, Literal
 
-import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, JsonValue, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, JsonValue, field_validator
 
-from gaitlib.limits import MAX_STEPS, Chain, Method
+from gaitlib.limits import Chain, Method
 from gaitlib.transitions.optimal import Envelope
+
+from .common import (
+    ENVELOPE_RULE,
+    STRICT,
+    Alpha,
+    Num,
+    RequestEnvelope,
+    RequestSpeed,
+    RequestSteps,
+    plain,
+)
+from .verdicts import (
+    MAX_VALIDATE_STEPS,
+    FidelityPartPublic,
+    FidelityStepPublic,
+    PhysicalPartPublic,
+    PhysicalReportedPublic,
+    StepVerdictPublic,
+    StoredVerdictPublic,
+    ValidateRequest,
+    ValidationSummaryPublic,
+    VerdictPublic,
+    VerdictTolerancesPublic,
+)
 
 __all__ = [
     "Method",
@@ -54,61 +76,6 @@ __all__ = [
     "ENVELOPE_RULE",
     "plain",
 ]
-
-
-Num = float | None  # a computed number; null when it is not finite
-Row7 = Annotated[list[float], Field(min_length=7, max_length=7)]
-Alpha = Annotated[list[Row7], Field(min_length=4, max_length=5,
-                                    description="Bezier coefficients of the desired outputs (15), one row of 7 per "
-                                                "output: 4 x 7 for a robot without a torso (swing foot, stance "
-                                                "knee, hip, swing knee), 5 x 7 with one (swing foot, stance knee, "
-                                                "torso pitch, swing hip, swing knee) [rad]")]
-RequestSpeed = Annotated[float, Field(allow_inf_nan=False, description="[m/s], inside the library's speed range "
-                                                                       "(GET /v1/library: speed_range)")]
-
-
-def _integral(value: Any) -> Any:
-    """A JSON number with no fractional part (4.0) is an integer, as JSON Schema's "integer" says; anything else
-    is left to the strict integer check (4.5, "4", true and NaN stay refused)."""
-    if isinstance(value, float) and value.is_integer():
-        return int(value)
-    return value
-
-
-# speeds are keys rounded to a micrometre per second (gaitlib.library.format.speed_key): the smallest envelope speed
-# the planner can take is 1e-6 m/s (a smaller one rounds to 0), and that is the bound the schema states
-MIN_ENVELOPE_SPEED = 1e-6  # [m/s]
-EnvelopeSpeed = Annotated[float, Field(ge=MIN_ENVELOPE_SPEED, allow_inf_nan=False,
-                                       description="[m/s], finite and at least 1e-6 (speeds are rounded to a "
-                                                   "micrometre per second)")]
-RequestEnvelope = Annotated[list[EnvelopeSpeed], Field(min_length=2, max_length=2)]
-ENVELOPE_RULE = "two finite speeds [lo, hi] with 0 < lo < hi m/s, holding v1 and v2, with method optimal only"
-
-# the bounds annotate the integer itself, before the BeforeValidator wraps it: so they are JSON Schema's minimum
-# and maximum in the OpenAPI schema (placed after the validator they were dumped as pydantic's own ge / le)
-RequestSteps = Annotated[int, Field(ge=1, le=MAX_STEPS), BeforeValidator(_integral),
-                         Field(description="N, the number of transition steps (at most the service's max_steps); 4 "
-                                           "and 4.0 are the same")]
-
-
-def plain(x: Any) -> Any:
-    """``x`` as JSON-able plain data: numpy scalars and arrays to floats and lists, non-finite floats to None."""
-    if isinstance(x, dict):
-        return {str(k): plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return plain(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        x = float(x)
-        return x if math.isfinite(x) else None
-    return x
-
-
 # ------------------------------------------------------------------------------------------------- errors
 class FieldErrorPublic(BaseModel):
     """One rejected field of a request."""
@@ -193,147 +160,6 @@ class MethodSupportPublic(BaseModel):
     on_demand_speeds: str = Field(description="which requests are solved on demand, or why they are refused")
 
 
-class VerdictFiguresPublic(BaseModel):
-    """The figures of a MuJoCo verdict, replayed now (:class:`VerdictPublic`) or stored with the library
-    (:class:`StoredVerdictPublic`)."""
-
-    passed: bool = Field(description="the physical part passed: did not fall, no foot rotated beyond the stated "
-                                     "angle, no slip, reached the final orbit, no torque limit exceeded (the "
-                                     "fidelity part does not decide it)")
-    failures: list[str] = Field(description="every reason it did not pass (the physical part's)")
-    fell: bool = Field(description="the robot fell (the hip too low, or the stance foot rotated)")
-    reason: str = Field(description="why the replay stopped early (empty if it walked every step)")
-    steps_requested: int = Field(description="the plan's N + 2 steps and the extra final-orbit steps")
-    steps_completed: int = Field(description="steps that ended in a touch-down")
-    simulated_time: Num = Field(description="[s] of motion")
-    wall_time: Num = Field(description="[s] of computation")
-    max_effort_error: Num = Field(description="largest |effort / predicted - 1| over the completed steps (effort: "
-                                              "the integral of u^T u)")
-    max_duration_error: Num = Field(description="largest |duration / predicted - 1| over the completed steps [-]")
-    max_z2_plus_error: Num = Field(description="largest relative error of the post-impact hip speed")
-    max_stance_pitch: Num = Field(description="[rad]")
-    max_slip: Num = Field(description="[m]")
-    max_friction_ratio: Num = Field(description="largest |Fx| / Fy of the stance foot")
-    max_zmp_ratio: Num = Field(description="largest |M| / (L/2 Fy): 1 is the toe or the heel")
-    early_swing_contacts: int = Field(description="steps whose swing foot touched the floor before phase 0.5")
-
-
-class PhysicalReportedPublic(BaseModel):
-    """Figures reported with the physical part, not judged."""
-
-    max_zmp_ratio: Num = Field(description="largest |M| / (L/2 Fy) after the landing windows: 1 is the toe or heel")
-    zmp_edge: float
-    max_landing_zmp_ratio: Num = Field(description="the same inside the landing windows (null: not stored)")
-    max_friction_ratio: Num
-    mu: float | None = Field(description="the floor's friction coefficient (null in a stored verdict: the "
-                                         "library's robot's mu)")
-    early_swing_contacts: int
-
-
-class PhysicalPartPublic(BaseModel):
-    """What a robot would feel: this part decides passed / failed (``gaitlib.mujoco.Verdict.physical``)."""
-
-    passed: bool
-    failures: list[str]
-    fell: bool
-    steps_requested: int
-    steps_completed: int
-    max_stance_pitch: Num = Field(description="[rad]")
-    pitch_limit: float = Field(description="[rad] a foot rotated beyond this fails")
-    max_slip: Num = Field(description="[m]")
-    slip_limit: float = Field(description="[m]")
-    final_orbit_error: Num = Field(description="relative error of the last walked step's post-impact hip speed "
-                                               "against the final orbit's (null: not recorded, old format)")
-    final_orbit_limit: float
-    torque_limited: int | None = Field(description="control samples a motor's range clipped after the landing "
-                                                   "windows (null: the replay's motors have no limits)")
-    reported: PhysicalReportedPublic
-
-
-class FidelityStepPublic(BaseModel):
-    index: int
-    role: str | None = Field(description="initial_orbit, transition or final_orbit (null: not stored)")
-    effort_error: Num
-    duration_error: Num
-    z2_plus_error: Num
-
-
-class FidelityPartPublic(BaseModel):
-    """How well the reduced model predicted the replay, per step, against stated tolerances (reported, not
-    decisive; ``gaitlib.mujoco.Verdict.fidelity``)."""
-
-    within: bool | None = Field(description="every step within its tolerances (null: unknown, the replay raised)")
-    failures: list[str] = Field(description="the figures beyond their tolerances")
-    tolerances: dict[str, float] = Field(description="relative effort, duration and post-impact speed errors")
-    max_effort_error: Num
-    max_duration_error: Num
-    max_z2_plus_error: Num
-    steps: list[FidelityStepPublic] = Field(description="per completed step (empty: not recorded, old format)")
-
-
-class StoredVerdictPublic(VerdictFiguresPublic):
-    """The MuJoCo verdict the library stores for one of its plans (``python -m precompute --validate``;
-    ``gaitlib.library.validation.StoredVerdict``), in its two parts."""
-
-    format: str = Field(description="two-part (stored with both parts) or old (one verdict mixing them, as the "
-                                    "shipped library's: both parts derived from its figures)")
-    stored_passed: bool = Field(description="the passed column as stored (old format: every tolerance of the mixed "
-                                            "verdict)")
-    stored_failures: list[str] = Field(description="the failures column as stored")
-    fidelity_within: bool | None
-    final_orbit_error: Num
-    torque_limited: int = Field(description="-1: the replay's motors have no limits, or not recorded")
-    fidelity_failures: list[str]
-    step_effort_errors: list[Num]
-    step_duration_errors: list[Num]
-    step_z2_plus_errors: list[Num]
-    robustness_mass: Num = Field(description="largest relative error of every link's mass and inertia the plan "
-                                             "survives in MuJoCo (physical part; null: not measured)")
-    robustness_speed: Num = Field(description="the same for the hip speed at one impact (null: not measured)")
-    physical: PhysicalPartPublic
-    fidelity: FidelityPartPublic
-
-    method: str = Field(description="ramp, same_surface, connecting, optimal, or gait (the orbit itself, v1 == v2)")
-    v1: float = Field(description="[m/s]")
-    v2: float = Field(description="[m/s]")
-    plan_sha256: str = Field(description="SHA-256 of the plan replayed: its robot and each step's role, surface, "
-                             "v_d profile and epsilon (the replay's inputs, as the library stores them)")
-    error: str = Field(description="the error the replay raised (empty if it did not)")
-
-
-class VerdictCountsPublic(BaseModel):
-    validated: int
-    passed: int = Field(description="the physical part passed")
-    fidelity_within: int = Field(default=0, description="every step's effort, duration and post-impact speed within "
-                                                        "their tolerances")
-
-
-class VerdictFailurePublic(BaseModel):
-    method: str
-    v1: float
-    v2: float
-    reason: str = Field(description="the first failure, or the error the replay raised")
-
-
-class ValidationSummaryPublic(BaseModel):
-    """How many of the library's plans were replayed in MuJoCo and passed."""
-
-    validated: int = Field(description="plans replayed (the gaits, and the plans the library answers at its N)")
-    passed: int
-    failed: int
-    errors: int = Field(description="replays that raised (stored with their error; counted as failed)")
-    extra_steps: int = Field(description="steps of the final orbit walked after each plan's N + 2")
-    digest: str = Field(description="how a verdict names its plan (plan_sha256): replay_inputs (the robot and each "
-                        "step's role, surface, v_d profile, epsilon) or plan (legacy: the whole plan with its "
-                        "predictions)")
-    format: str = Field(default="old", description="two-part, or old (both parts derived from the figures stored)")
-    fidelity_within: int = Field(default=0, description="verdicts whose fidelity part is within its tolerances")
-    stored_passed: int = Field(default=0, description="verdicts whose stored passed column is true (old format: "
-                                                      "the mixed verdict's)")
-    by_method: dict[str, VerdictCountsPublic]
-    failures: list[VerdictFailurePublic] = Field(description="the first failures (physical part), briefly")
-
-
 class RobotPublic(BaseModel):
     """One robot the service serves, with its library."""
 
@@ -413,7 +239,6 @@ class GaitPublic(BaseModel):
 
 
 # -------------------------------------------------------------------------------------------------- plans
-_STRICT = ConfigDict(extra="forbid", strict=True)
 
 
 class FromStateRequest(BaseModel):
@@ -441,7 +266,7 @@ class PlanRequest(BaseModel):
     """A transition from O(v1) to O(v2) in ``steps`` steps with one method (with ``from_state``: its steps from a
     measured state on, re-planned)."""
 
-    model_config = ConfigDict(**_STRICT, json_schema_extra={"examples": [
+    model_config = ConfigDict(**STRICT, json_schema_extra={"examples": [
         {"v1": 0.28, "v2": 0.30, "steps": 3, "method": "same_surface", "chain": "equal"},
         {"v1": 0.28, "v2": 0.30, "steps": 3, "method": "optimal", "envelope": [0.25, 0.35]}]})
 
@@ -483,7 +308,7 @@ class CompareRequest(BaseModel):
     library stores it, in the library's own envelope (the default of POST /v1/plans); a comparison takes no
     envelope (POST /v1/plans with method optimal does)."""
 
-    model_config = ConfigDict(**_STRICT, json_schema_extra={"examples": [{"v1": 0.28, "v2": 0.30, "steps": 3}]})
+    model_config = ConfigDict(**STRICT, json_schema_extra={"examples": [{"v1": 0.28, "v2": 0.30, "steps": 3}]})
 
     v1: RequestSpeed
     v2: RequestSpeed
@@ -664,89 +489,3 @@ class ComparePublic(BaseModel):
         "improvement_u2_percent": 9.34, "improvement_u3_percent": -2.92}]})
 
 
-# --------------------------------------------------------------------------------------------- validation
-MAX_VALIDATE_STEPS = 20  # steps of the final orbit a validation may add after the plan
-
-
-class ValidateRequest(BaseModel):
-    """A plan to walk in MuJoCo, and how many steps of its final orbit to walk after it."""
-
-    model_config = ConfigDict(**_STRICT, json_schema_extra={"examples": [
-        {"plan": {"v1": 0.28, "v2": 0.3, "method": "same_surface", "steps": ["..."]}, "steps": 4}]})
-
-    plan: dict[str, Any] = Field(description="a plan: the body of a /v1/plans response, or "
-                                             "TransitionPlan.to_dict(); for the library's robot parameters")
-    steps: Annotated[int, Field(ge=0, le=MAX_VALIDATE_STEPS), BeforeValidator(_integral), Field(
-        description="steps of the final orbit walked after the plan's own N + 2 (to see it land on the orbit)")] = 4
-
-    @model_validator(mode="before")
-    @classmethod
-    def _plan_under_plan(cls, data: Any) -> Any:
-        """A bare plan as the body is the likeliest mistake: say how to send it."""
-        if isinstance(data, dict) and "plan" not in data and "v1" in data and isinstance(data.get("steps"), list):
-            raise ValueError('the body is {"plan": <the plan>, "steps": <extra steps>}: send the plan under '
-                             '"plan", not as the body itself')
-        return data
-
-
-class StepVerdictPublic(BaseModel):
-    """One replayed step against the reduced model's prediction (``gaitlib.mujoco.StepVerdict``)."""
-
-    index: int
-    role: str = Field(description="initial_orbit, transition or final_orbit")
-    completed: bool = Field(description="the swing foot touched down (after phase 0.5)")
-    duration: Num = Field(description="touch-down to touch-down [s]")
-    duration_predicted: Num = Field(description="[s]")
-    effort: Num = Field(description="integral of u^T u [N^2 m^2 s]")
-    effort_predicted: Num
-    z2_plus: Num = Field(description="hip speed just after the impact starting the step [m/s]")
-    z2_plus_predicted: Num
-    z2_minus: Num = Field(description="hip speed just before touch-down [m/s]")
-    z2_minus_predicted: Num
-    max_stance_pitch: Num = Field(description="largest |pitch| of the stance foot [rad]")
-    stance_slip: Num = Field(description="largest horizontal travel of the stance sole after the impact [m]")
-    early_swing_contact: bool = Field(description="the swing foot touched the floor before phase 0.5")
-    touchdown_phase: Num = Field(description="the phase (16) at touch-down (1 on the model)")
-    max_friction_ratio: Num = Field(description="largest |Fx| / Fy on the stance foot (<= mu)")
-    max_zmp_ratio: Num = Field(description="largest distance of the centre of pressure from the sole's middle, "
-                                           "over half the foot length (at 1 the foot rotates)")
-    landing_zmp_ratio: Num = Field(description="the same ratio while the landing settles (the replay's impact window, "
-                                               "20 ms): reported, not judged; null in verdicts stored before it "
-                                               "was measured")
-
-
-class VerdictTolerancesPublic(BaseModel):
-    """What a replay must achieve to pass (``gaitlib.mujoco.VerdictTolerances``)."""
-
-    effort: float
-    duration: float
-    z2_plus: float
-    pitch: float = Field(description="[rad]")
-    slip: float = Field(description="[m]")
-    min_normal_force_fraction: float
-    zmp_edge: float
-    final_orbit: float = Field(default=0.05, description="relative post-impact speed error of the last step")
-
-
-class VerdictPublic(VerdictFiguresPublic):
-    """What a closed-loop MuJoCo replay of a plan says (``gaitlib.mujoco.Verdict.to_dict()``; ``Verdict.from_dict``
-    reads it back). A replay that falls is a verdict with ``fell`` true, not an error."""
-
-    summary: str = Field(description="one line: passed, or the failures, with the headline numbers")
-    mu: float = Field(description="friction coefficient of the floor")
-    tolerances: VerdictTolerancesPublic
-    torque_limited: int | None = Field(default=None, description="control samples a motor's range clipped")
-    physical: PhysicalPartPublic
-    fidelity: FidelityPartPublic
-    steps: list[StepVerdictPublic]
-
-    model_config = ConfigDict(json_schema_extra={"examples": [{
-        "passed": True, "summary": "passed (9/9 steps, effort error <= 1.22%, pitch <= 5.57e-04 rad, friction "
-                                   "ratio <= 0.202)",
-        "failures": [], "fell": False, "reason": "", "steps_requested": 9, "steps_completed": 9,
-        "simulated_time": 7.41, "wall_time": 1.5, "mu": 0.6, "max_effort_error": 0.0122,
-        "max_duration_error": 0.004, "max_z2_plus_error": 0.01, "max_stance_pitch": 5.6e-4, "max_slip": 1e-5,
-        "max_friction_ratio": 0.202, "max_zmp_ratio": 0.6, "early_swing_contacts": 0,
-        "tolerances": {"effort": 0.05, "duration": 0.05, "z2_plus": 0.05, "pitch": 0.01, "slip": 0.001,
-                       "min_normal_force_fraction": 0.05, "zmp_edge": 0.999},
-        "steps": []}]})
