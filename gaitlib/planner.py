@@ -47,7 +47,7 @@ from .limits import (
     parse_state,
 )
 from .parameters import BipedParams
-from .routing import MethodSupport, Route, Source, method_support, route
+from .routing import MethodSupport, Route, Source, equal_chain, method_support, route, stores_equal_chain
 from .settings import GaitSettings
 from .transitions.connecting import (
     ChainLink,
@@ -556,17 +556,6 @@ def plan_transition(v1: float, v2: float, *, steps: int = 3, method: str = "same
 
 
 # ---------------------------------------------------------------------------- what the library answers
-def equal_chain(v1: float, v2: float, steps: int) -> list[float]:
-    """The seed's u3 chain: v1, the N - 1 equally spaced intermediate speeds, v2 [m/s] (rounded as grid keys)."""
-    return [speed_key(v1 + (v2 - v1) * k / steps) for k in range(steps + 1)]
-
-
-def stores_equal_chain(library: OrbitLibrary, speeds: list[float]) -> bool:
-    """Whether every speed of the chain is on the grid and every hop of it is a stored connection."""
-    return all(library.on_grid(v) for v in speeds) and all(
-        library.has_connection(a, b) for a, b in zip(speeds[:-1], speeds[1:], strict=True))
-
-
 def library_plans(library: OrbitLibrary) -> list[tuple[str, float, float]]:
     """Every plan the library answers without solving at its own N and v_f, as (method, v1, v2) requests of
     :meth:`Planner.plan` (what ``python -m precompute --validate`` replays in MuJoCo), and its gaits:

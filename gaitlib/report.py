@@ -15,24 +15,18 @@ comes from; the findings under each table are counted from the rows, not written
 
 from __future__ import annotations
 
-import datetime as _dt
-import json
 import math
-import os
-import platform
 import re
 import statistics
-import sys
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ._version import __version__
+from .benchmark_results import RESULTS_DIR, load_results, machine, now, plain_json, results_document, write_results
 
-__all__ = ["RESULTS_DIR", "machine", "results_document", "load_results", "library_results", "render", "write_report"]
+__all__ = ["RESULTS_DIR", "machine", "results_document", "write_results", "load_results", "library_results", "render",
+           "write_report"]
 
-#: Where the benchmarks write their JSON (relative to the repository root) and the report reads it.
-RESULTS_DIR = Path("benchmarks") / "results"
 #: The stored plans Table I compares, as (column, planner method).
 TABLE_METHODS = (("u1", "ramp"), ("u2", "same_surface"), ("u3", "connecting"), ("optimal", "optimal"))
 #: The kinds of entry of a library, with the field that says whether an entry was found.
@@ -40,77 +34,6 @@ KINDS = {"gaits": "found", "connections": "found", "same_surface": "ok", "optima
 
 
 # ----------------------------------------------------------------------------------------------- inputs
-def machine() -> dict[str, Any]:
-    """The machine a measurement ran on: CPU model, CPU count, memory, OS, Python, and the load at the time."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    memory = None
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemTotal:"):
-                memory = round(int(line.split()[1]) / 2**20, 1)  # kB -> GiB
-                break
-    except (OSError, ValueError):
-        pass
-    try:
-        load = round(os.getloadavg()[0], 2)
-    except OSError:
-        load = None
-    return {"cpu": cpu, "cpus": os.cpu_count(), "memory_gib": memory, "os": platform.platform(terse=True),
-            "python": platform.python_version(), "load": load}
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-
-
-def results_document(benchmark: str, results: dict[str, Any], argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """What a benchmark writes with ``--json``: its name, this machine, now, its command line and its results."""
-    args = list(sys.argv if argv is None else argv)
-    return {"benchmark": benchmark, "date": _now(), "machine": machine(), "gaitlib": __version__,
-            "command": " ".join(["python", Path(args[0]).as_posix(), *args[1:]]) if args else "", "results": results}
-
-
-def write_results(path: str | Path, benchmark: str, results: dict[str, Any],
-                  argv: Sequence[str] | None = None) -> Path:
-    """Write :func:`results_document` as JSON (NaN as null) to ``path`` (its directory is created)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_plain(results_document(benchmark, results, argv)), indent=1, allow_nan=False) + "\n")
-    return path
-
-
-def load_results(directory: str | Path) -> list[dict[str, Any]]:
-    """Every benchmark document (``*.json`` with a ``benchmark`` key) in ``directory``, sorted by name; none if the
-    directory does not exist."""
-    directory = Path(directory)
-    docs = []
-    for path in sorted(directory.glob("*.json")) if directory.is_dir() else []:
-        doc = json.loads(path.read_text())
-        if isinstance(doc, dict) and "benchmark" in doc:
-            docs.append({**doc, "file": path.as_posix()})
-    return docs
-
-
-def _plain(x: Any) -> Any:
-    """JSON data: numpy scalars and arrays to Python, tuples to lists, non-finite floats to None."""
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if hasattr(x, "tolist"):  # numpy
-        return _plain(x.tolist())
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    return x
-
-
 def _median(xs: Iterable[float]) -> float | None:
     v = [x for x in xs if x is not None and math.isfinite(x)]
     return statistics.median(v) if v else None
@@ -178,7 +101,7 @@ def library_results(library: Any) -> dict[str, Any]:
         for v1, v2 in spec.optimal_pairs():
             _, info = lib.optimal_steps(v1, v2)
             starts.setdefault(_start_kind(lib, spec, v1, v2, info["start"]), []).append(info["solve_time"])
-    return _plain({
+    return plain_json({
         "path": lib.path.name, "created": lib.attrs.get("created"), "code_version": lib.attrs.get("code_version"),
         "speeds": list(lib.speeds), "v_f": spec.v_f, "steps": spec.steps, "max_jump": spec.max_jump,
         "optimal": spec.optimal, "envelope": list(spec.envelope) if spec.optimal else None,
@@ -278,7 +201,7 @@ def render(library: dict[str, Any] | None, benchmarks: Sequence[dict[str, Any]],
         generated: ``{"date": ..., "machine": ...}`` of this run (default: now, this machine).
         figures: the directory of the page's figures (``fig2.png``, ``table1.png`` are shown if there).
     """
-    generated = generated or {"date": _now(), "machine": machine()}
+    generated = generated or {"date": now(), "machine": machine()}
     by_name = {d["benchmark"]: d for d in benchmarks}
     lines = ["# Results", "",
              "<!-- generated by `python -m gaitlib report` from data: do not edit by hand, run it again -->", "",

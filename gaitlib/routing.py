@@ -27,12 +27,13 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import TYPE_CHECKING
 
+from .library.format import speed_key
 from .limits import Chain, Method, PlanRequest
 
 if TYPE_CHECKING:  # the library's reader is only an argument here
     from .library.reader import OrbitLibrary
 
-__all__ = ["Source", "Route", "route", "MethodSupport", "method_support"]
+__all__ = ["Source", "Route", "route", "MethodSupport", "method_support", "equal_chain", "stores_equal_chain"]
 
 
 class Source(StrEnum):
@@ -59,6 +60,17 @@ class Route:
     @property
     def refused(self) -> bool:
         return self.source == Source.REFUSED
+
+
+def equal_chain(v1: float, v2: float, steps: int) -> list[float]:
+    """The seed's u3 chain: v1, the N - 1 equally spaced intermediate speeds, v2 [m/s] (rounded as grid keys)."""
+    return [speed_key(v1 + (v2 - v1) * k / steps) for k in range(steps + 1)]
+
+
+def stores_equal_chain(library: OrbitLibrary, speeds: list[float]) -> bool:
+    """Whether every speed of the chain is on the grid and every hop of it is a stored connection."""
+    return all(library.on_grid(v) for v in speeds) and all(
+        library.has_connection(a, b) for a, b in zip(speeds[:-1], speeds[1:], strict=True))
 
 
 def route(library: OrbitLibrary | None, request: PlanRequest, *, recompute: bool = False) -> Route:
