@@ -21,7 +21,16 @@ from ..hzd.orbits import evaluate_orbit
 from ..hzd.profiles import PROFILE_DEGREE, SpeedProfile, profile_state
 from ..hzd.reduced import dz2
 from ..limits import check_steps
-from ..optimization.nlp import BuildContext, BuiltNLP, Constraints, SolveStatus, clenshaw_curtis, ipopt_solver
+from ..optimization.chained import ChainStep, StepChain
+from ..optimization.nlp import (
+    BuildContext,
+    BuiltNLP,
+    Constraints,
+    SolveStatus,
+    clenshaw_curtis,
+    ipopt_options,
+    ipopt_solver,
+)
 from ..parameters import BipedParams
 from ..settings import GaitSettings, SolverOptions
 from .plans import OrbitEntry, TransitionPlan, evaluator_of, finish_plan, orbit_step
@@ -105,10 +114,129 @@ def _profile_matrix(x: Any, v_start: Any, v_end: Any, L: SameSurfaceLayout) -> l
     return [ca.horzcat(junction[k], x[L.interior(k)].T, junction[k + 1]) for k in range(L.n)]
 
 
+def _parameter_symbols(params: BipedParams) -> dict[str, Any]:
+    """The SX symbols of (29)'s parameter vector p (:func:`parameters29`), by name, and p itself."""
+    nq = params.nq
+    sym = {"series": ca.SX.sym("series", n_series(nq, damped=any(params.joint_values("damping"))),
+                               SURROGATE_DEGREE + 1),
+           "z1p": ca.SX.sym("z1p"), "z1m": ca.SX.sym("z1m"), "delta": ca.SX.sym("delta"),
+           "q_minus": ca.SX.sym("q_minus", nq), "psi_minus": ca.SX.sym("psi_minus", nq)}
+    sym.update({s: ca.SX.sym(s) for s in ("v1", "v2", "z2_entry", "z2_target", "e_fixed")})
+    sym["p"] = parameters29(sym["series"], sym["z1p"], sym["z1m"], sym["delta"], sym["q_minus"], sym["psi_minus"],
+                            sym["v1"], sym["v2"], sym["z2_entry"], sym["z2_target"], sym["e_fixed"])
+    return sym
+
+
+def _step_rows(ctx: BuildContext, sym: dict[str, Any], row: Any, T: Any, sigma: Any, z2p: Any, cons_g: Constraints,
+               prefix: str) -> tuple[Any, Any, Any]:
+    """One transition step of (29) on the surface of ``sym``: its constraint rows added to ``cons_g`` (contact rows
+    with the slack ``sigma``, torque limits, the guard, the impact), and (effort, residual, z2 after the reset (24))
+    for the profile ``row`` (1 x K + 1) of duration ``T`` entered at z2+ = ``z2p``."""
+    params, settings, cons, eps = ctx.params, ctx.settings, ctx.cons, ctx.eps
+    series, z1p, z1m, delta = sym["series"], sym["z1p"], sym["z1m"], sym["delta"]
+    nq, d, add = params.nq, sym["z1m"] - sym["z1p"], cons_g.add
+    scale_path = ctx.scale_path
+    contact_rows = [i for i, k in enumerate(PATH_KIND) if k in ("force", "moment")]
+    nodes, weights = clenshaw_curtis(N_NODES_PROFILE)
+    t = T * ca.DM(nodes).T
+    z1n, z2n, vdn = profile_state(t, T, row, z1p, z2p, eps)
+    dz2n = dz2(z2n, vdn, eps)
+    u, lam = torque_and_wrench(series, (z1n - z1p) / d, z2n, dz2n)
+    effort = T * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
+    residual = ca.vec(u * ca.repmat(ca.sqrt(T * ca.DM(weights).T), nq, 1))  # effort = |residual|^2
+    contact = contact_margins(params, lam)
+    for i in contact_rows:
+        add(contact[i, :] / scale_path[PATH_KIND[i]] + sigma, 0.0, ca.inf, f"{prefix}{PATH_MARGIN_NAMES[i]}")
+    for j, limit in enumerate(params.joint_values("torque_limit")):  # |u_j| <= limit, hard (no slack)
+        if limit is not None:
+            add(u[j, :] / scale_path["torque"], -limit / scale_path["torque"], limit / scale_path["torque"],
+                f"{prefix}torque_{params.joint_names[j]}")
+    z1e, z2e, _ = profile_state(T, T, row, z1p, z2p, eps)
+    add(z1e - z1m, 0.0, 0.0, f"{prefix}step_end")  # the step ends at the guard
+    cons_g.add_impact(cons.impact(sym["q_minus"], sym["psi_minus"] * z2e, d, d, settings.clearance,
+                                  settings.max_landing_speed, 1.0), params, prefix)
+    return effort, residual, delta * z2e  # reset (24)
+
+
+def _bounds29(L: SameSurfaceLayout) -> tuple[np.ndarray, np.ndarray]:
+    lbx, ubx = np.empty(L.size), np.empty(L.size)
+    lbx[L.profiles], ubx[L.profiles] = 0.01, 2.0
+    lbx[L.times], ubx[L.times] = 0.05, 10.0
+    lbx[L.sigma], ubx[L.sigma] = 0.0, 1.0
+    return lbx, ubx
+
+
+@functools.lru_cache(maxsize=4)
+def _step29(params: BipedParams, settings: GaitSettings) -> tuple[ChainStep, Constraints, ca.Function]:
+    """One step of (29) as a Function (a, s, p) -> (rows, effort, z2 after the reset), a = [the profile's K + 1
+    coefficients, T, sigma], s = z2+ entering it, with its derivative Functions (:class:`ChainStep`); its rows'
+    bounds and names; and p -> (v1, v2, z2 of O(v2), e_fixed, d). Built once per process and shared by the
+    solvers of every N."""
+    ctx = BuildContext.start(params, settings)
+    sym = _parameter_symbols(params)
+    a, z2p = ca.SX.sym("a", K + 3), ca.SX.sym("s")
+    cons_g = Constraints()
+    effort, _, z2_next = _step_rows(ctx, sym, a[0:K + 1].T, a[K + 1], a[K + 2], z2p, cons_g, "")
+    step = ca.Function("same_surface_29_step", [a, z2p, sym["p"]], [cons_g.expr, effort, z2_next], ["a", "s", "p"],
+                       ["g", "e", "t"], {"cse": True})
+    split = ca.Function("parameters29_split", [sym["p"]], [sym[k] for k in ("v1", "v2", "z2_entry", "z2_target",
+                                                                              "e_fixed")] + [sym["z1m"] - sym["z1p"]])
+    t0 = time.perf_counter()
+    chain_step = ChainStep.of(step)
+    log.info("(29) step Functions built in %.1f s", time.perf_counter() - t0)
+    return chain_step, cons_g, split
+
+
 @functools.lru_cache(maxsize=16)
 def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int) -> BuiltNLP:
+    """The solver of (29) for ``n`` steps. With the exact Hessian (the default) the NLP is a chain of one step
+    Function (:mod:`gaitlib.optimization.chained`): its derivatives are the step's, shared by every N, so a solver
+    holds a few MB instead of CasADi's expanded derivatives of the whole NLP (their Hessian grows like N^2: 7.9
+    million instructions, about 800 MB, for N = 10). The Gauss-Newton option keeps the expanded SX graph."""
+    if options.hessian != "exact":
+        return _build29_expanded(params, settings, options, n)
+    t0 = time.perf_counter()
+    chain_step, step_g, split = _step29(params, settings)
+    L = SameSurfaceLayout(n)
+    x = ca.MX.sym("x", L.size)
+    p = ca.MX.sym("p", chain_step.step.nnz_in(2))
+    v1, v2, z2_entry, _, _, _ = split(p)
+    rows = _profile_matrix(x, v1, v2, L)
+    Ts = [x[L.T(k)] for k in range(n)]
+    a = ca.horzcat(*[ca.vertcat(rows[k].T, Ts[k], x[L.sigma]) for k in range(n)])
+    xs, ps, Es, ts = ca.SX.sym("x", L.size), ca.SX.sym("p", p.numel()), ca.SX.sym("E", n), ca.SX.sym("t")
+    _, _, _, z2_target, e_fixed, d = split(ps)
+    mg = params.total_mass * params.g
+    effort = Es[0]
+    for k in range(1, n):
+        effort = effort + Es[k]
+    # J2 = (e_fixed + effort) / (m g (N + 2) d), plus the linear RHO sigma; (T4): the last impact lands exactly on
+    # O(v2, alpha)
+    outer = ca.Function("same_surface_29_outer", [xs, ps, Es, ts],
+                        [(e_fixed + effort) / (mg * (n + 2) * d) + RHO * xs[L.sigma], ts - z2_target])
+    chain = StepChain("same_surface_29", chain_step, x, p, (a, z2_entry), outer)
+    nlp = {"x": x, "p": p, "f": chain.f, "g": chain.g}
+    solver = ca.nlpsol("same_surface_29", "ipopt", nlp, {"grad_f": chain.grad_f, "jac_g": chain.jac_g,
+                                                         "hess_lag": chain.hess_lag, **ipopt_options(options)})
+    _, _, _, z2_target_mx, e_fixed_mx, d_mx = split(p)
+    E = chain.E
+    effort_mx = E[0]
+    for k in range(1, n):
+        effort_mx = effort_mx + E[k]
+    unpack = ca.Function("unpack29", [x, p], [ca.vertcat(*rows), ca.vertcat(*Ts),
+                                               (e_fixed_mx + effort_mx) / (mg * (n + 2) * d_mx)])
+    lbg = np.r_[np.tile(step_g.lbg, n), 0.0]
+    ubg = np.r_[np.tile(step_g.ubg, n), 0.0]
+    r = len(step_g)
+    blocks = tuple((f"step{k}.{name}", k * r + i, k * r + j) for k in range(n) for name, i, j in step_g.blocks)
+    blocks += (("final_orbit_z2", n * r, n * r + 1),)
+    lbx, ubx = _bounds29(L)
+    return BuiltNLP(solver, unpack, lbg, ubg, lbx, ubx, time.perf_counter() - t0, blocks, keep=(chain,))
+
+
+def _build29_expanded(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int) -> BuiltNLP:
+    """(29) for ``n`` steps as one SX graph (the Gauss-Newton Hessian needs its residual)."""
     ctx = BuildContext.start(params, settings)
-    cons, eps, mg = ctx.cons, ctx.eps, ctx.mg
     L = SameSurfaceLayout(n)
     # profile coefficients, the step times T_k, and one elastic slack sigma >= 0 on the contact constraints:
     # with the exact penalty RHO sigma, sigma = 0 whenever the hard problem is feasible; when it is not
@@ -117,54 +245,26 @@ def _build29(params: BipedParams, settings: GaitSettings, options: SolverOptions
     sigma = x[L.sigma]
     # parameters: the surface's torque/wrench series (gaitlib.transitions.surrogate), its phase ends, its reset, the
     # orbits at both ends and their fixed efforts
-    nq = params.nq
-    series = ca.SX.sym("series", n_series(nq, damped=any(params.joint_values("damping"))), SURROGATE_DEGREE + 1)
-    z1p, z1m, delta = ca.SX.sym("z1p"), ca.SX.sym("z1m"), ca.SX.sym("delta")
-    q_minus, psi_minus = ca.SX.sym("q_minus", nq), ca.SX.sym("psi_minus", nq)
-    v1, v2, z2_entry, z2_target, e_fixed = (ca.SX.sym(s) for s in ("v1", "v2", "z2_entry", "z2_target", "e_fixed"))
-    p = parameters29(series, z1p, z1m, delta, q_minus, psi_minus, v1, v2, z2_entry, z2_target, e_fixed)
-    rows = _profile_matrix(x, v1, v2, L)
+    sym = _parameter_symbols(params)
+    p = sym["p"]
+    rows = _profile_matrix(x, sym["v1"], sym["v2"], L)
     Ts = [x[L.T(k)] for k in range(n)]
-    d = z1m - z1p
-    nodes, weights = clenshaw_curtis(N_NODES_PROFILE)
     cons_g = Constraints()
-    add = cons_g.add
-
-    scale_path = ctx.scale_path
-    contact_rows = [i for i, k in enumerate(PATH_KIND) if k in ("force", "moment")]
-    effort = 0
-    residuals = []  # effort = |r|^2
-    z2p = z2_entry
+    effort: Any = 0
+    residuals = []
+    z2p = sym["z2_entry"]
     for k in range(n):
-        t = Ts[k] * ca.DM(nodes).T
-        z1n, z2n, vdn = profile_state(t, Ts[k], rows[k], z1p, z2p, eps)
-        dz2n = dz2(z2n, vdn, eps)
-        u, lam = torque_and_wrench(series, (z1n - z1p) / d, z2n, dz2n)
-        effort += Ts[k] * ca.dot(ca.DM(weights), ca.sum1(u * u).T)
-        residuals.append(ca.vec(u * ca.repmat(ca.sqrt(Ts[k] * ca.DM(weights).T), nq, 1)))
-        contact = contact_margins(params, lam)
-        for i in contact_rows:
-            add(contact[i, :] / scale_path[PATH_KIND[i]] + sigma, 0.0, ca.inf, f"step{k}.{PATH_MARGIN_NAMES[i]}")
-        for j, limit in enumerate(params.joint_values("torque_limit")):  # |u_j| <= limit, hard (no slack)
-            if limit is not None:
-                add(u[j, :] / scale_path["torque"], -limit / scale_path["torque"], limit / scale_path["torque"],
-                    f"step{k}.torque_{params.joint_names[j]}")
-        z1e, z2e, _ = profile_state(Ts[k], Ts[k], rows[k], z1p, z2p, eps)
-        add(z1e - z1m, 0.0, 0.0, f"step{k}.step_end")  # the step ends at the guard
-        cons_g.add_impact(cons.impact(q_minus, psi_minus * z2e, d, d, settings.clearance,
-                                      settings.max_landing_speed, 1.0), params, f"step{k}.")
-        z2p = delta * z2e  # reset (24)
-    add(z2p - z2_target, 0.0, 0.0, "final_orbit_z2")  # (T4): the last impact lands exactly on O(v2, alpha)
-    J2 = (e_fixed + effort) / (mg * (n + 2) * d)
+        e_k, r_k, z2p = _step_rows(ctx, sym, rows[k], Ts[k], sigma, z2p, cons_g, f"step{k}.")
+        effort += e_k
+        residuals.append(r_k)
+    cons_g.add(z2p - sym["z2_target"], 0.0, 0.0, "final_orbit_z2")  # (T4)
+    d = sym["z1m"] - sym["z1p"]
+    J2 = (sym["e_fixed"] + effort) / (ctx.mg * (n + 2) * d)
     nlp = {"x": x, "p": p, "f": J2 + RHO * sigma, "g": cons_g.expr}
-    # J2 = (e_fixed + |r|^2) / (m g (N + 2) d), plus the linear RHO sigma
     solver = ipopt_solver("same_surface_29", nlp, options, residual=ca.vertcat(*residuals),
-                          residual_scale=mg * (n + 2) * d)
+                          residual_scale=ctx.mg * (n + 2) * d)
     unpack = ca.Function("unpack29", [x, p], [ca.vertcat(*rows), ca.vertcat(*Ts), J2])
-    lbx, ubx = np.empty(L.size), np.empty(L.size)
-    lbx[L.profiles], ubx[L.profiles] = 0.01, 2.0
-    lbx[L.times], ubx[L.times] = 0.05, 10.0
-    lbx[L.sigma], ubx[L.sigma] = 0.0, 1.0
+    lbx, ubx = _bounds29(L)
     return ctx.finish(solver, unpack, cons_g, lbx, ubx)
 
 
