@@ -121,6 +121,16 @@ class NodeGraph:
 
     sym: Any = ca.SX
     blocks: list[_Block] = field(default_factory=list)
+    _layouts: dict[int, tuple[Any, _Layout]] = field(default_factory=dict, repr=False)
+
+    def layout(self, x: Any) -> _Layout:
+        """Where the blocks sit in O and Y, and Y's Jacobian in x: computed once per x, shared by the Hessian and
+        the Jacobian (one copy of dY/dx's expression graph)."""
+        held = self._layouts.get(id(x))
+        if held is None or held[0] is not x or held[1].n_blocks != len(self.blocks):
+            held = (x, _Layout(self, x))
+            self._layouts[id(x)] = held
+        return held[1]
 
     def evaluate(self, group: NodeGroup, varying: Any, shared: Any) -> Any:
         """h at the m nodes whose inputs are [varying[:, i]; shared]: an r x m symbol standing for the outputs."""
@@ -145,13 +155,31 @@ class NodeGraph:
         symbols, values = self._outputs()
         return list(ca.substitute(list(exprs), symbols, values))
 
+    def mx_function(self, name: str, x: Any, p: Any, exprs: Sequence[Any], names_out: Sequence[str] | None = None
+                    ) -> ca.Function:
+        """``exprs`` (written in x, p and the blocks' symbols) as an MX Function (x, p) -> exprs that calls each
+        block's node Function, mapped over its nodes, instead of inlining it as :meth:`substitute` does: the NLP's
+        values without a copy of every node's expression graph (an SX Function holds its graph, about 125 bytes an
+        instruction; the inlined optimal transition is about 0.3 million instructions a step)."""
+        xm, pm = ca.MX.sym("x", x.sparsity()), ca.MX.sym("p", p.sparsity())
+        inputs = ca.Function(f"{name}_node_inputs", [x, p],
+                             [ca.vertcat(b.varying, ca.repmat(b.shared, 1, b.m)) for b in self.blocks])
+        z = inputs(xm, pm)
+        z = [z] if not isinstance(z, (list, tuple)) else z
+        values = [b.group.h.map(b.m)(zb) for b, zb in zip(self.blocks, z, strict=True)]
+        outer = _cse_function(f"{name}_outer", [x, p, *[b.o for b in self.blocks]], list(exprs))
+        out = outer(xm, pm, *values)
+        out = list(out) if isinstance(out, (list, tuple)) else [out]
+        return ca.Function(name, [xm, pm], out, ["x", "p"], list(names_out) if names_out else
+                           [f"o{i}" for i in range(len(out))])
+
     def hessian(self, name: str, x: Any, p: Any, f: Any, g: Any) -> StructuredHessian:
         """The structured exact Hessian of lam_f f + lam_g . g (f, g written in x, p and the blocks' symbols)."""
         return StructuredHessian(name, self, x, p, f, g)
 
-    def jacobian(self, name: str, x: Any, p: Any, g: Any) -> StructuredJacobian:
-        """The structured Jacobian of g (written in x, p and the blocks' symbols)."""
-        return StructuredJacobian(name, self, x, p, g)
+    def jacobian(self, name: str, x: Any, p: Any, g: Any, f: Any = None) -> StructuredJacobian:
+        """The structured Jacobian of g (written in x, p and the blocks' symbols), and the gradient of f if given."""
+        return StructuredJacobian(name, self, x, p, g, f)
 
 
 class _Layout:
@@ -178,6 +206,7 @@ class _Layout:
             Y_parts += [ca.vec(b.varying), b.shared]
             o_at += gr.r * m
             y_at += gr.dv * m + ds
+        self.n_blocks = len(graph.blocks)
         self.O = ca.vertcat(*[ca.vec(b.o) for b in graph.blocks])
         self.Y = ca.vertcat(*Y_parts)
         self.JY = ca.jacobian(self.Y, x)
@@ -206,7 +235,7 @@ class StructuredHessian:
 
     def __init__(self, name: str, graph: NodeGraph, x: Any, p: Any, f: Any, g: Any) -> None:
         t0 = time.perf_counter()
-        L = self._layout = _Layout(graph, x)
+        L = self._layout = graph.layout(x)
         self.nx, self.np_, self.ng = x.numel(), p.numel(), g.numel()
         lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self.ng)
         Phi = lam_f * f + ca.dot(lam_g, g)
@@ -228,10 +257,10 @@ class StructuredHessian:
         W = ca.SX.sym("W", L.nY)
         JC = ca.jacobian(c[coupled_rows] if coupled_rows else ca.SX(0, 1), x)
         H1 = ca.hessian(Phi + ca.dot(W, L.Y), x)[0]
-        self._first = _Buffered(ca.Function(f"{name}_chain", [x, p, lam_f, lam_g],
-                                            [L.Y, ca.densify(L.JY), c, ca.densify(JC)], {"cse": True}))
-        self._second = _Buffered(ca.Function(f"{name}_outer_hessian", [x, p, lam_f, lam_g, L.O, W],
-                                             [ca.densify(H1)], {"cse": True}))
+        self._first = _Buffered(_cse_function(f"{name}_chain", [x, p, lam_f, lam_g],
+                                                 [L.Y, ca.densify(L.JY), c, ca.densify(JC)]))
+        self._second = _Buffered(_cse_function(f"{name}_outer_hessian", [x, p, lam_f, lam_g, L.O, W],
+                                                  [ca.densify(H1)]))
         self._maps = {gname: _Buffered(_node_function(entry["group"], self.coupled[gname]).map(entry["m"], "serial"))
                       for gname, entry in L.groups.items()}
         # the declared sparsity: Psi's, and each block's columns (its inputs' and its coupled weights')
@@ -301,44 +330,60 @@ class StructuredHessian:
 
 class StructuredJacobian:
     """The jac_g Function of nlpsol (x, p) -> (g, dg/dx): dg/dx = dg~/dx + dg~/dO D(z) dY/dx, with D the node
-    Functions' Jacobians (compiled like the Hessian's). Keep this object alive as long as a solver uses
-    :attr:`function` (a CasADi Callback)."""
+    Functions' Jacobians (compiled like the Hessian's); with an objective f, also nlpsol's grad_f (x, p) -> (f,
+    df/dx) by the same rule (:attr:`gradient`; the two share the evaluation at the same point). Keep this object
+    alive as long as a solver uses :attr:`function` or :attr:`gradient` (CasADi Callbacks)."""
 
-    def __init__(self, name: str, graph: NodeGraph, x: Any, p: Any, g: Any) -> None:
+    def __init__(self, name: str, graph: NodeGraph, x: Any, p: Any, g: Any, f: Any = None) -> None:
         t0 = time.perf_counter()
-        L = self._layout = _Layout(graph, x)
+        L = self._layout = graph.layout(x)
         self.nx, self.np_, self.ng = x.numel(), p.numel(), g.numel()
-        Jx, Jo = ca.jacobian(g, x), ca.jacobian(g, L.O)
-        self._first = _Buffered(ca.Function(f"{name}_inputs", [x, p], [L.Y, ca.densify(L.JY)], {"cse": True}))
-        self._outer = _Buffered(ca.Function(f"{name}_outer_jacobian", [x, p, L.O], [g, Jx, Jo], {"cse": True}))
+        self.nf = 0 if f is None else 1
+        rows = g if f is None else ca.vertcat(f, g)
+        Jx, Jo = _jacobian_by_rows(rows, x), _jacobian_by_rows(rows, L.O)
+        self._first = _Buffered(_cse_function(f"{name}_inputs", [x, p], [L.Y, ca.densify(L.JY)]))
+        self._outer = _Buffered(_cse_function(f"{name}_outer_jacobian", [x, p, L.O], [rows, Jx, Jo]))
         self._maps = {gname: _Buffered(_node_jacobian_function(entry["group"]).map(entry["m"], "serial"))
                       for gname, entry in L.groups.items()}
         self._jx = tuple(np.array(v, dtype=int) for v in Jx.sparsity().get_triplet())
         jo_rows, jo_cols = (np.array(v, dtype=int) for v in Jo.sparsity().get_triplet())
-        # dg~/dO as CSR; CSR position i holds CasADi's nonzero _jo_order[i]
+        # d rows~/dO as CSR; CSR position i holds CasADi's nonzero _jo_order[i]
         self._jo = scipy.sparse.csr_matrix((np.arange(1, jo_rows.size + 1, dtype=float), (jo_rows, jo_cols)),
-                                           shape=(self.ng, L.nO))
+                                           shape=(self.nf + self.ng, L.nO))
         self._jo_order = self._jo.data.astype(int) - 1
         # declared sparsity: dg~/dx's, and every row that reads a block's output on the block's input columns
         pattern = np.asarray(ca.DM(Jx.sparsity(), 1), dtype=float) != 0
         block_of = np.full(L.nO, -1)
         for b, info in enumerate(L.blocks):
             block_of[info["o"].ravel()] = b
-            info["cols"] = np.flatnonzero(info["input_cols"])
+            info["jac_cols"] = np.flatnonzero(info["input_cols"])
         for r, k in zip(jo_rows, jo_cols, strict=True):
-            pattern[r, L.blocks[block_of[k]]["cols"]] = True
-        rows, cols_ = np.nonzero(pattern)
-        self.sparsity = ca.Sparsity.triplet(self.ng, self.nx, [int(i) for i in rows], [int(j) for j in cols_])
+            pattern[r, L.blocks[block_of[k]]["jac_cols"]] = True
+        rows_, cols_ = np.nonzero(pattern[self.nf:])
+        self.sparsity = ca.Sparsity.triplet(self.ng, self.nx, [int(i) for i in rows_], [int(j) for j in cols_])
         nz_rows, nz_cols = self.sparsity.get_triplet()  # the order of a DM's nonzeros on this sparsity
         self._nz = np.array(nz_rows, dtype=int) * self.nx + np.array(nz_cols, dtype=int)  # into J's C-order flat
+        self._last: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None
         self._callback = _Callback(f"{name}_structured_jacobian", self.values, ("x", "p"), (self.nx, self.np_),
                                    ("g", "jac_g_x"), (ca.Sparsity.dense(self.ng, 1), self.sparsity))
         self.function = self._callback.function("nlp_jac_g")
+        self.gradient: ca.Function | None = None
+        if f is not None:
+            self._grad_callback = _Callback(f"{name}_structured_gradient", self.gradient_values, ("x", "p"),
+                                            (self.nx, self.np_), ("f", "grad_f_x"),
+                                            (ca.Sparsity.dense(1, 1), ca.Sparsity.dense(self.nx, 1)))
+            self.gradient = self._grad_callback.function("nlp_grad_f")
         self.build_time = time.perf_counter() - t0
         log.info("structured Jacobian %s: %d nonzeros, built in %.1f s", name, self.sparsity.nnz(), self.build_time)
 
     def dense(self, x: Any, p: Any) -> tuple[np.ndarray, np.ndarray]:
-        """(g, dg/dx as an ng x nx array) at (x, p), by the chain rule."""
+        """(g, dg/dx as an ng x nx array) at (x, p), by the chain rule (with an objective f: [f; g] and its
+        Jacobian, f first). The last point's result is kept: IPOPT asks for the gradient and the Jacobian at the
+        same x."""
+        x, p = np.asarray(x, dtype=float), np.asarray(p, dtype=float)
+        key = x.tobytes() + p.tobytes()
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
         L = self._layout
         Y, JYt = self._first(x, p)
         JY = JYt.reshape(self.nx, -1).T.copy()
@@ -349,7 +394,7 @@ class StructuredJacobian:
             o, D = self._maps[gname](Y[entry["z_idx"]].T)
             o, D = o.reshape(entry["m"], gr.r), D.reshape(entry["m"], gr.d, gr.r).transpose(0, 2, 1)
             for info in entry["blocks"]:
-                m, cols, dv = info["m"], info["cols"], gr.dv
+                m, cols, dv = info["m"], info["jac_cols"], gr.dv
                 nodes = slice(info["node0"], info["node0"] + m)
                 O[info["o"]] = o[nodes]
                 Jv = JY[np.ix_(info["v"].ravel(), cols)].reshape(m, dv, cols.size) if info["varies"] else None
@@ -359,12 +404,59 @@ class StructuredJacobian:
         self._jo.data[:] = jo[self._jo_order]
         J = np.asarray(self._jo @ dO)
         J[self._jx] += jx
-        return g.copy(), J
+        self._last = (key, (g.copy(), J))
+        return self._last[1]
 
     def values(self, x: Any, p: Any) -> list[np.ndarray]:
         """g and the nonzeros of dg/dx on :attr:`sparsity`, in CasADi's order."""
         g, J = self.dense(x, p)
-        return [g, J.ravel().take(self._nz)]
+        return [g[self.nf:], J[self.nf:].ravel().take(self._nz)]
+
+    def gradient_values(self, x: Any, p: Any) -> list[np.ndarray]:
+        """f and df/dx (with an objective)."""
+        g, J = self.dense(x, p)
+        return [g[:1], J[0].copy()]
+
+
+#: rows of an SX expression given to CasADi's common-subexpression elimination at once (:func:`_cse_function`)
+CSE_ROWS = 256
+
+
+def _cse_function(name: str, inputs: list[Any], outputs: list[Any], rows: int = CSE_ROWS) -> ca.Function:
+    """``ca.Function(name, inputs, outputs, {"cse": True})`` with the elimination done ``rows`` rows at a time
+    (all outputs together when they have the same rows, else each alone): the same numbers to the bit and about
+    as many instructions, without the elimination's temporary memory (for the N = 6 optimal transition's outer
+    Jacobian 380 MB at once, 50 MB by rows)."""
+    heights = {int(o.shape[0]) for o in outputs}
+    if max(heights) <= rows:
+        return ca.Function(name, inputs, outputs, {"cse": True})
+    if len(heights) == 1:
+        n = heights.pop()
+        parts: list[list[Any]] = [[] for _ in outputs]
+        for i in range(0, n, rows):
+            for part, o in zip(parts, ca.cse([o[i:min(i + rows, n), :] for o in outputs]), strict=True):
+                part.append(o)
+        return ca.Function(name, inputs, [ca.vertcat(*part) for part in parts])
+    out = []
+    for o in outputs:
+        n = int(o.shape[0])
+        out.append(ca.vertcat(*[ca.cse(o[i:min(i + rows, n), :]) for i in range(0, n, rows)]) if n > rows
+                   else ca.cse(o))
+    return ca.Function(name, inputs, out)
+
+
+#: rows of an SX Jacobian differentiated at once (:func:`_jacobian_by_rows`)
+JACOBIAN_ROWS = 256
+
+
+def _jacobian_by_rows(expr: Any, v: Any, rows: int = JACOBIAN_ROWS) -> Any:
+    """``ca.jacobian(expr, v)`` computed ``rows`` rows at a time: the same expressions and numbers, without the
+    temporary graph of a Jacobian of all rows at once (for the N = 6 optimal transition's constraints, 4,400 rows,
+    that took 440 MB while it was built)."""
+    n = int(expr.numel())
+    if n <= rows:
+        return ca.jacobian(expr, v)
+    return ca.vertcat(*[ca.jacobian(expr[i:min(i + rows, n)], v) for i in range(0, n, rows)])
 
 
 class _Buffered:

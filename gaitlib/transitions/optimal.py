@@ -71,6 +71,7 @@ from ..optimization.nlp import (
     Constraints,
     clearance_phases,
     clenshaw_curtis,
+    ipopt_options,
     ipopt_solver,
     ipopt_variant,
 )
@@ -245,16 +246,30 @@ def p_size(nq: int) -> int:
 P_SIZE = p_size(5)
 
 
-@functools.lru_cache(maxsize=4)
 def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float,
            warm: bool = False) -> tuple[BuiltNLP, ca.Function]:
-    if warm and not options.jit:
+    """The solver of the optimal ``n``-step transition and its relift Function; ``warm``: the solver with IPOPT's
+    warm-start settings :data:`WARM_IPOPT`, built on the same derivatives and held with the default one (one entry
+    of the built-solver cache :func:`_built`, so that the two are kept and evicted together)."""
+    if options.jit:  # a compiled NLP: the warm-start settings are a problem of their own
+        return _built(params, settings, options, n, zmp_margin, warm)[:2]
+    built, relift, variants = _built(params, settings, options, n, zmp_margin)
+    if not warm:
+        return built, relift
+    if not variants:
         # the same NLP and derivatives as the default solver, other IPOPT options: ~1 s instead of a rebuild
-        built, relift = _build(params, settings, options, n, zmp_margin)
-        variant = ipopt_variant(f"optimal_transition_{n}_warm", built, options, mu_strategy="adaptive", **WARM_IPOPT)
+        variants.append(ipopt_variant(f"optimal_transition_{n}_warm", built, options, mu_strategy="adaptive",
+                                      **WARM_IPOPT))
         log.info("built the optimal %d-step transition (warm-start settings) on its derivatives in %.1f s", n,
-                 variant.build_time)
-        return variant, relift
+                 variants[0].build_time)
+    return variants[0], relift
+
+
+@functools.lru_cache(maxsize=4)
+def _built(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float,
+           warm: bool = False) -> tuple[BuiltNLP, ca.Function, list[BuiltNLP]]:
+    """The built solver (``warm``: with :data:`WARM_IPOPT`, for a compiled NLP only), its relift Function and the
+    list that holds its warm-start variant once :func:`_build` made it."""
     ctx = BuildContext.start(params, settings)
     t0, model, cons, pzf, eps, mg = ctx.t0, ctx.model, ctx.cons, ctx.pzf, ctx.eps, ctx.mg
     impact = impact_function(model)
@@ -364,16 +379,29 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     J2 = (e_fixed + effort) / (mg * (d_fixed + distance))
     add(z2_after - z2_target, 0.0, 0.0, "final_orbit_z2")
     name = f"optimal_transition_{n}{'_warm' if warm else ''}"
-    J2_plain, g_plain = graph.substitute([J2, cons_g.expr])
     # the exact Hessian by the chain rule through the nodes (~10x cheaper than CasADi's own on this NLP);
     # the MX graph (for jit) and the Gauss-Newton option keep CasADi's
     structured = sym is ca.SX and not options.jit
     hess = graph.hessian(name, x, p, J2, cons_g.expr) if structured and options.hessian == "exact" else None
-    jac = graph.jacobian(name, x, p, cons_g.expr) if structured else None
-    nlp = {"x": x, "p": p, "f": J2_plain, "g": g_plain}
-    solver = ipopt_solver(name, nlp, options, mu_strategy="adaptive", hessian=hess.function if hess else None,
-                          jacobian=jac.function if jac else None, **(WARM_IPOPT if warm else {}))
-    unpack = ca.Function("unpack_optimal", [x, p], [*unpack_out, J2_plain, z2_after])
+    jac = graph.jacobian(name, x, p, cons_g.expr, J2) if structured else None
+    if hess is not None and jac is not None:
+        # IPOPT's values as an MX graph that calls the mapped node Functions, and the objective's gradient by the
+        # chain rule (with the Jacobian): no SX copy of the NLP with every node inlined (for N = 4 that copy and
+        # CasADi's gradient of it held about 100 MB, half the solver)
+        fg = graph.mx_function(f"{name}_fg", x, p, [J2, cons_g.expr], ["f", "g"])
+        xm, pm = ca.MX.sym("x", x.sparsity()), ca.MX.sym("p", p.sparsity())
+        f_mx, g_mx = fg(xm, pm)
+        nlp = {"x": xm, "p": pm, "f": f_mx, "g": g_mx}
+        ipopt = ipopt_options(options, mu_strategy="adaptive", **(WARM_IPOPT if warm else {}))
+        solver = ca.nlpsol(name, "ipopt", nlp, {"jac_g": jac.function, "grad_f": jac.gradient,
+                                                "hess_lag": hess.function, **ipopt})
+        unpack = graph.mx_function("unpack_optimal", x, p, [*unpack_out, J2, z2_after])
+    else:
+        J2_plain, g_plain = graph.substitute([J2, cons_g.expr])
+        nlp = {"x": x, "p": p, "f": J2_plain, "g": g_plain}
+        solver = ipopt_solver(name, nlp, options, mu_strategy="adaptive", hessian=hess.function if hess else None,
+                              jacobian=jac.function if jac else None, **(WARM_IPOPT if warm else {}))
+        unpack = ca.Function("unpack_optimal", [x, p], [*unpack_out, J2_plain, z2_after])
     # the lifted dq+ that the impact map gives at x: iterated n - 1 times from any x it makes x consistent
     relift = ca.Function("relift_optimal", [x, p], [ca.vertcat(*lifted_residual) if lifted_residual
                                                     else sym.zeros(0, 1)])
@@ -391,7 +419,7 @@ def _build(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
     built = BuiltNLP(solver, unpack, lbg, ubg, lbx, ubx, time.perf_counter() - t0, blocks, keep=(hess, jac))
     log.info("built the optimal %d-step transition%s: %d variables, %d constraints in %.1f s", n,
              " (warm-start settings)" if warm else "", L.size, len(lbg), built.build_time)
-    return built, relift
+    return built, relift, []
 
 
 class OptimalTransitionProblem:
