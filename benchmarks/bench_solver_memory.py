@@ -116,11 +116,12 @@ def measure(checkout: Path, method: str, max_steps: int) -> dict[str, Any]:
 
 def _table(label: str, doc: dict[str, Any]) -> None:
     print(f"\n{label}: solver_cache {doc['solver_cache']}, {doc['start_rss_mb']:.0f} MB after start")
-    print(f"{'N':>3} {'route':>10} {'first [s]':>10} {'solve [s]':>10} {'RSS [MB]':>9} {'peak [MB]':>10} {'built':>6}  J2")
+    print(f"{'N':>3} {'route':>10} {'first [s]':>10} {'solve [s]':>10} {'RSS [MB]':>9} {'peak [MB]':>10} "
+          f"{'built':>6}  J2")
     for r in doc["rows"]:
         solve = f"{r['solve_s']:.2f}" if r["solve_s"] is not None else "-"
-        print(f"{r['n']:>3} {r['route']:>10} {r['first_s']:>10.2f} {solve:>10} {r['rss_mb']:>9.0f} {r['peak_mb']:>10.0f} "
-              f"{r['built']:>6}  {', '.join(f'{j:.6f}' for j in r['J2'])}")
+        print(f"{r['n']:>3} {r['route']:>10} {r['first_s']:>10.2f} {solve:>10} {r['rss_mb']:>9.0f} "
+              f"{r['peak_mb']:>10.0f} {r['built']:>6}  {', '.join(f'{j:.6f}' for j in r['J2'])}")
     print(f"    largest: RSS {max(r['rss_mb'] for r in doc['rows']):.0f} MB, peak "
           f"{max(r['peak_mb'] for r in doc['rows']):.0f} MB")
 
@@ -130,6 +131,8 @@ def main() -> int:
     ap.add_argument("--methods", default="same_surface,optimal,ramp")
     ap.add_argument("--max-steps", type=int, default=10, help="N = 1..max_steps (same_surface, ramp)")
     ap.add_argument("--optimal-max-steps", type=int, default=5, help="N = 1..this for optimal (slow at large N)")
+    ap.add_argument("--baseline-optimal-max-steps", type=int, default=None, metavar="N",
+                    help="optimal N = 1..this in the baseline (default: --optimal-max-steps)")
     ap.add_argument("--baseline", default=None, metavar="REV", help="also measure this git revision (a worktree)")
     ap.add_argument("--json", nargs="?", const="benchmarks/results/solver_memory.json", default=None, metavar="PATH")
     args = ap.parse_args()
@@ -148,8 +151,10 @@ def main() -> int:
     results: dict[str, dict[str, Any]] = {name: {} for name in checkouts}
     try:
         for m in methods:
-            steps = args.optimal_max_steps if m == "optimal" else args.max_steps
             for name, checkout in checkouts.items():
+                steps = args.optimal_max_steps if m == "optimal" else args.max_steps
+                if m == "optimal" and name == "baseline" and args.baseline_optimal_max_steps:
+                    steps = args.baseline_optimal_max_steps
                 print(f"... {m} in {name} ({checkout}), N = 1..{steps}", file=sys.stderr, flush=True)
                 results[name][m] = measure(checkout, m, steps)
     finally:
@@ -165,7 +170,8 @@ def main() -> int:
         summary = {name: {m: {"largest_rss_mb": max(r["rss_mb"] for r in doc["rows"]),
                               "largest_peak_mb": max(r["peak_mb"] for r in doc["rows"])}
                           for m, doc in res.items()} for name, res in results.items()}
-        print(f"wrote {write_results(args.json, 'bench_solver_memory', {'baseline': args.baseline, 'summary': summary, 'runs': results}, sys.argv)}")
+        doc = {"baseline": args.baseline, "summary": summary, "runs": results}
+        print(f"wrote {write_results(args.json, 'bench_solver_memory', doc, sys.argv)}")
     return 0
 
 

@@ -49,7 +49,7 @@ def _parser() -> argparse.ArgumentParser:
     a("--solve-timeout", type=float, metavar="SECONDS", help="time limit of a plan; beyond it 504 (default 5)")
     a("--solver-cache", type=int, metavar="K",
       help="built solvers of each kind, (29) and optimal (one per N), kept per solver process, least recently "
-           "used evicted (default 2)")
+           "used evicted before another is built (default 1)")
     a("--build-timeout", type=float, metavar="SECONDS",
       help="added to the time limit while a solver for the request's N may still be built (default 60)")
     a("--max-body-bytes", type=int, help="largest request body; beyond it 413 (default 16384)")

@@ -56,9 +56,11 @@ class ServiceSettings(BaseSettings):
         max_concurrent_solves: on-demand solves running at once per worker process; beyond it 503.
         solve_timeout: seconds a request waits for a plan before 504 [s].
         solver_cache: built solvers of each kind, (29) and the optimal transition (one per number of steps N),
-            kept in each solver process, the least recently used evicted. A (29) solver takes from about 60 MB
-            (N = 1) to 800 MB (N = 10), measured by benchmarks/bench_service_memory.py; with the default of 2
-            a solver process stays under about 1.6 GB for any mix of same-surface N (0.5 GB for N <= 4).
+            kept in each solver process, the least recently used evicted before another is built. A (29) solver
+            is a few MB and builds in under 0.1 s (its step Functions are shared by every N); an optimal one takes
+            about 30 MB per step (320 MB for N = 10) and 10-45 s to build. With the default of 1 a solver process
+            stays under 0.6 GB for any N <= 10 of any method (benchmarks/bench_solver_memory.py); a larger cache
+            saves the optimal rebuilds of requests that alternate N, at about 0.3 GB more per solver held.
         build_timeout: added to ``solve_timeout`` while a solver process may still have to build the solver of
             the request's N (it has not answered for that N since it started, or evicted it): building takes
             0.5 s for N = 1 to about 10 s for N = 10 on an idle 2-core machine [s].
@@ -88,7 +90,7 @@ class ServiceSettings(BaseSettings):
     workers: int = Field(default=1, ge=1, le=64)
     max_concurrent_solves: int = Field(default=2, ge=1, le=64)
     solve_timeout: float = Field(default=5.0, gt=0, le=3600)
-    solver_cache: int = Field(default=2, ge=1, le=MAX_STEPS)
+    solver_cache: int = Field(default=1, ge=1, le=MAX_STEPS)
     build_timeout: float = Field(default=60.0, ge=0, le=3600)
     max_body_bytes: int = Field(default=16 * 1024, ge=64, le=16 * 1024 * 1024)
     request_timeout: float = Field(default=REQUEST_TIMEOUT, gt=0, le=3600)

@@ -164,12 +164,12 @@ class NodeGraph:
         xm, pm = ca.MX.sym("x", x.sparsity()), ca.MX.sym("p", p.sparsity())
         inputs = ca.Function(f"{name}_node_inputs", [x, p],
                              [ca.vertcat(b.varying, ca.repmat(b.shared, 1, b.m)) for b in self.blocks])
-        z = inputs(xm, pm)
+        z: Any = inputs(xm, pm)
         z = [z] if not isinstance(z, (list, tuple)) else z
         values = [b.group.h.map(b.m)(zb) for b, zb in zip(self.blocks, z, strict=True)]
         outer = _cse_function(f"{name}_outer", [x, p, *[b.o for b in self.blocks]], list(exprs))
-        out = outer(xm, pm, *values)
-        out = list(out) if isinstance(out, (list, tuple)) else [out]
+        called: Any = outer(xm, pm, *values)
+        out: list[Any] = list(called) if isinstance(called, (list, tuple)) else [called]
         return ca.Function(name, [xm, pm], out, ["x", "p"], list(names_out) if names_out else
                            [f"o{i}" for i in range(len(out))])
 
