@@ -181,3 +181,25 @@ def test_an_unwritable_cache_leaves_the_node_functions_in_the_virtual_machine(mo
     xv, pv, lg = np.full(7, -0.3), np.array([0.7, 0.1]), np.linspace(1.0, -1.0, g.numel())
     want = np.array(ref(xv, pv, 0.5, lg))
     assert np.abs(hess.dense(xv, pv, 0.5, lg) - want).max() <= REL * np.abs(want).max()
+
+
+def test_objective_gradient_and_mx_values_equal_the_inlined_nlp():
+    """The optimal transition's solver without the inlined NLP: f's gradient from the structured Jacobian, and f, g
+    as an MX Function calling the mapped node Functions (the same values as the substituted SX graph)."""
+    graph, x, p, f, g = _toy_nlp()
+    jac = graph.jacobian("toy_nlp", x, p, g, f)
+    fg = graph.mx_function("toy_fg", x, p, [f, g], ["f", "g"])
+    f_plain, g_plain = graph.substitute([f, g])
+    ref = ca.Function("ref", [x, p], [f_plain, g_plain, ca.gradient(f_plain, x), ca.densify(ca.jacobian(g_plain, x))])
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        xv, pv = rng.normal(size=7), rng.normal(size=2)
+        f_want, g_want, grad_want, J_want = (np.array(v) for v in ref(xv, pv))
+        f_got, grad_got = (np.array(ca.densify(v)) for v in jac.gradient(xv, pv))
+        assert abs(f_got.item() - f_want.item()) <= REL * abs(f_want.item())
+        assert np.abs(grad_got - grad_want).max() <= REL * np.abs(grad_want).max()
+        _, J_got = jac.function(xv, pv)  # the Jacobian is unchanged by the objective's extra row
+        assert np.abs(np.array(ca.densify(J_got)) - J_want).max() <= REL * np.abs(J_want).max()
+        out = fg(x=xv, p=pv)
+        assert abs(np.array(out["f"]).item() - f_want.item()) <= REL * abs(f_want.item())
+        assert np.abs(np.array(out["g"]) - g_want).max() <= REL * np.abs(g_want).max()
