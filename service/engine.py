@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import asyncio
 import ctypes
-import ctypes.util
 import functools
 import gc
 import itertools
@@ -209,12 +208,13 @@ def _plan_in_worker(token: int, request: PlanRequest) -> tuple[str, Any, dict[st
 
 
 def _release_freed_memory() -> None:
-    """Give the memory of an evicted solver back to the system: glibc keeps freed heap pages otherwise (a
-    solver process that built N = 1..10 with two solvers kept: 2.0 GB without this, 1.6 GB with it)."""
-    try:
-        ctypes.CDLL(ctypes.util.find_library("c")).malloc_trim(0)
-    except (OSError, AttributeError):  # not glibc: nothing to do
-        pass
+    """Give the memory of an evicted solver back to the system
+    (:func:`gaitlib.transitions.solvers.release_freed_memory`: collect the solver's reference cycles, then glibc's
+    ``malloc_trim``; glibc keeps freed heap pages otherwise). The solver caches already do this when they evict,
+    before they build; this is the same after the request."""
+    from gaitlib.transitions.solvers import release_freed_memory
+
+    release_freed_memory()
 
 
 def _plan(planner: Planner, request: PlanRequest) -> tuple[str, Any]:
