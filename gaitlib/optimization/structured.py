@@ -422,11 +422,12 @@ class StructuredJacobian:
 CSE_ROWS = 256
 
 
-def _cse_function(name: str, inputs: list[Any], outputs: list[Any], rows: int = CSE_ROWS) -> ca.Function:
+def _cse_function(name: str, inputs: list[Any], outputs: list[Any], rows: int | None = None) -> ca.Function:
     """``ca.Function(name, inputs, outputs, {"cse": True})`` with the elimination done ``rows`` rows at a time
     (all outputs together when they have the same rows, else each alone): the same numbers to the bit and about
     as many instructions, without the elimination's temporary memory (for the N = 6 optimal transition's outer
     Jacobian 380 MB at once, 50 MB by rows)."""
+    rows = rows or CSE_ROWS
     heights = {int(o.shape[0]) for o in outputs}
     if max(heights) <= rows:
         return ca.Function(name, inputs, outputs, {"cse": True})

@@ -302,12 +302,14 @@ def test_the_quadratic_predictor_extrapolates_the_last_three_optima_and_starts_t
 @pytest.mark.slow
 def test_a_near_start_that_the_warm_start_settings_do_not_walk_is_solved_again_with_the_default_ones(
         library: OrbitLibrary) -> None:
-    """A near start whose v_d is the lower bound of the box everywhere (the walker stalls): with the warm-start
-    settings IPOPT does not get it walkable (measured), with the default settings from the same start it does, so
-    the end orbits are not needed (the next stage, run by the same loop when this one fails too)."""
+    """A near start whose v_d is the lower bound of the box everywhere (the walker stalls) and whose steps take twice
+    the stored durations: with the warm-start settings IPOPT does not get it walkable (measured), with the default
+    settings from the same start it does, so the end orbits are not needed (the next stage, run by the same loop
+    when this one fails too). (With the stored durations the warm-start settings walked it once the objective's
+    gradient came by the chain rule: the same gradient to 1e-15, another path of IPOPT.)"""
     v1, v2 = SPEEDS
     a, b = library.gait(v1), library.gait(v2)
-    stalled = [(S, SpeedProfile(np.full_like(prof.coefficients, 0.01), T), T)
+    stalled = [(S, SpeedProfile(np.full_like(prof.coefficients, 0.01), 2.0 * T), 2.0 * T)
                for S, prof, T in optimal_transition_steps(_record(library, v1, v2))]
     report: list[StartReport] = []
     plan = OptimalTransitionProblem(library.params, library.settings, steps=N).solve_near(
