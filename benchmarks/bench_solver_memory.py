@@ -134,6 +134,9 @@ def main() -> int:
     ap.add_argument("--baseline-optimal-max-steps", type=int, default=None, metavar="N",
                     help="optimal N = 1..this in the baseline (default: --optimal-max-steps)")
     ap.add_argument("--baseline", default=None, metavar="REV", help="also measure this git revision (a worktree)")
+    ap.add_argument("--baseline-from", default=None, metavar="JSON",
+                    help="take the baseline from an earlier --json of this script (its own checkout's runs), labelled "
+                         "with --baseline REV, instead of measuring it again")
     ap.add_argument("--json", nargs="?", const="benchmarks/results/solver_memory.json", default=None, metavar="PATH")
     args = ap.parse_args()
     methods = [m for m in args.methods.split(",") if m]
@@ -143,12 +146,17 @@ def main() -> int:
 
     checkouts = {"this": ROOT}
     tmp = None
-    if args.baseline:
+    earlier = None
+    if args.baseline_from:
+        earlier = json.loads(Path(args.baseline_from).read_text())["results"]["runs"]["this"]
+    if args.baseline and not earlier:
         tmp = tempfile.mkdtemp(prefix="gaitlib-baseline-")
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", tmp, args.baseline], check=True,
                        capture_output=True)
         checkouts["baseline"] = Path(tmp)
     results: dict[str, dict[str, Any]] = {name: {} for name in checkouts}
+    if earlier:
+        results["baseline"] = {m: earlier[m] for m in methods if m in earlier}
     try:
         for m in methods:
             for name, checkout in checkouts.items():
@@ -162,7 +170,9 @@ def main() -> int:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", tmp], check=False)
     print(f"\nload {os.getloadavg()[0]:.2f}")
     for m in methods:
-        for name in checkouts:
+        for name in results:
+            if m not in results[name]:
+                continue
             _table(f"{m} ({name}{' ' + args.baseline if name == 'baseline' else ''})", results[name][m])
     if args.json:
         from gaitlib.report import write_results

@@ -419,14 +419,15 @@ class StructuredJacobian:
 
 
 #: rows of an SX expression given to CasADi's common-subexpression elimination at once (:func:`_cse_function`)
-CSE_ROWS = 256
+CSE_ROWS = 64
 
 
 def _cse_function(name: str, inputs: list[Any], outputs: list[Any], rows: int | None = None) -> ca.Function:
     """``ca.Function(name, inputs, outputs, {"cse": True})`` with the elimination done ``rows`` rows at a time
     (all outputs together when they have the same rows, else each alone): the same numbers to the bit and about
     as many instructions, without the elimination's temporary memory (for the N = 6 optimal transition's outer
-    Jacobian 380 MB at once, 50 MB by rows)."""
+    Jacobian 380 MB at once, 50 MB by 256 rows; the N = 10 solver's build peaks 40 MB lower by 64 rows than by
+    256)."""
     rows = rows or CSE_ROWS
     heights = {int(o.shape[0]) for o in outputs}
     if max(heights) <= rows:

@@ -41,7 +41,8 @@ def release_freed_memory() -> None:
 
 class SolverCache:
     """An LRU cache of ``build(*args)`` holding at most ``maxsize`` results, the least recently used evicted (and
-    its memory released, :func:`release_freed_memory`) before a new one is built. ``cache_info()`` as
+    its memory released, :func:`release_freed_memory`) before a new one is built, and the build's temporary
+memory released after it. ``cache_info()`` as
     :func:`functools.lru_cache`'s (a build is a miss)."""
 
     def __init__(self, build: Callable[..., Any], maxsize: int) -> None:
@@ -67,6 +68,7 @@ class SolverCache:
         if evicted:
             release_freed_memory()
         value = self.__wrapped__(*args, **kwargs)
+        release_freed_memory()  # the build's temporary expression graphs
         with self._lock:
             self._held[key] = value
             self._held.move_to_end(key)
