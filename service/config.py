@@ -62,8 +62,9 @@ class ServiceSettings(BaseSettings):
             stays under 0.6 GB for any N <= 10 of any method (benchmarks/bench_solver_memory.py); a larger cache
             saves the optimal rebuilds of requests that alternate N, at about 0.3 GB more per solver held.
         build_timeout: added to ``solve_timeout`` while a solver process may still have to build the solver of
-            the request's N (it has not answered for that N since it started, or evicted it): building takes
-            0.5 s for N = 1 to about 10 s for N = 10 on an idle 2-core machine [s].
+            the request's N (it has not answered for that N since it started, or evicted it): a (29) solver builds
+            in under 0.1 s (the first on a machine compiles its step's derivatives once, 1-2.5 min, cached on disk),
+            an optimal one in 3 s (N = 1) to 45 s (N = 10) on a loaded 2-core machine [s].
         max_body_bytes: largest request body accepted; beyond it 413.
         request_timeout: seconds a client has to send a request's head (from the connection's opening or the
             previous response; beyond it 408 and the connection is closed, see :mod:`service.protocol`) and
