@@ -139,12 +139,14 @@ class StepChain:
             cols[k] = seen
         v_sp = ca.jacobian(ho, xs).sparsity() if self.nh else ca.Sparsity(0, self.nx)
         h_x = np.asarray(ca.DM(v_sp, 1), dtype=float) != 0
-        h_t = (np.asarray(ca.DM(ca.jacobian(ho, ts).sparsity(), 1), dtype=float) != 0).any(axis=1) if self.nh else []
+        # a final row that reads the costs or the last state reads every step's columns
+        h_steps = (np.asarray(ca.DM(ca.jacobian(ho, ca.vertcat(Es, ts)).sparsity(), 1), dtype=float) != 0).any(axis=1) \
+            if self.nh else []
         jp = np.zeros((self.ng, self.nx), dtype=bool)
         for k in range(n):
             jp[k * r:(k + 1) * r] = cols[k]
         for i in range(self.nh):
-            jp[n * r + i] = h_x[i] | (cols[n - 1] if h_t[i] else False)
+            jp[n * r + i] = h_x[i] | (cols[n - 1] if h_steps[i] else False)
         hp = np.zeros((self.nx, self.nx), dtype=bool)
         for k in range(n):
             hp |= np.outer(cols[k], cols[k])

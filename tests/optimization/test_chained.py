@@ -34,8 +34,8 @@ def _toy_chain(n: int, sym):
     a = ca.horzcat(*[ca.vertcat(p[1] if k == 0 else x[0], x[1 + 2 * k], x[2 + 2 * k]) for k in range(n)])
     s0 = ca.vertcat(p[0], 0.5)
     xs, ps, Es, ts = ca.SX.sym("x", 1 + 2 * n), ca.SX.sym("p", 2), ca.SX.sym("E", n), ca.SX.sym("t", 2)
-    outer = ca.Function("toy_outer", [xs, ps, Es, ts], [ca.sum1(Es) * ps[0] + 3 * xs[0], ca.vertcat(ts[0] - ps[1],
-                                                                                                  ts[1] + xs[1])])
+    h = ca.vertcat(ts[0] - ps[1], ts[1] + xs[1] + 0.5 * Es[0])  # the second final row reads a cost too
+    outer = ca.Function("toy_outer", [xs, ps, Es, ts], [ca.sum1(Es) * ps[0] + 3 * xs[0], h])
     return step, x, p, (a, s0), outer
 
 
