@@ -37,7 +37,7 @@ import numpy as np
 
 from ..errors import GaitlibError
 from .compiled import compiled_function
-from .structured import COMPILE_ENV, _Buffered, _Callback
+from .structured import COMPILE_ENV, _Buffered, _Callback, pattern_of
 
 __all__ = ["ChainStep", "StepChain"]
 
@@ -138,10 +138,9 @@ class StepChain:
             seen |= self._A[k].any(axis=0)
             cols[k] = seen
         v_sp = ca.jacobian(ho, xs).sparsity() if self.nh else ca.Sparsity(0, self.nx)
-        h_x = np.asarray(ca.DM(v_sp, 1), dtype=float) != 0
+        h_x = pattern_of(v_sp)
         # a final row that reads the costs or the last state reads every step's columns
-        h_steps = (np.asarray(ca.DM(ca.jacobian(ho, ca.vertcat(Es, ts)).sparsity(), 1), dtype=float) != 0).any(axis=1) \
-            if self.nh else []
+        h_steps = pattern_of(ca.jacobian(ho, ca.vertcat(Es, ts)).sparsity()).any(axis=1) if self.nh else []
         jp = np.zeros((self.ng, self.nx), dtype=bool)
         for k in range(n):
             jp[k * r:(k + 1) * r] = cols[k]

@@ -211,7 +211,7 @@ class _Layout:
         self.Y = ca.vertcat(*Y_parts)
         self.JY = ca.jacobian(self.Y, x)
         self.nx, self.nO, self.nY = x.numel(), self.O.numel(), self.Y.numel()
-        JY_sp = np.asarray(ca.DM(self.JY.sparsity(), 1), dtype=float) != 0
+        JY_sp = pattern_of(self.JY.sparsity())
         for info in self.blocks:
             info["varies"] = bool(JY_sp[info["v"].ravel()].any())  # False: the varying inputs are constants
             info["input_cols"] = JY_sp[np.r_[info["v"].ravel(), info["s"]]].any(axis=0)
@@ -243,7 +243,7 @@ class StructuredHessian:
         if ca.depends_on(c, L.O):
             raise GaitlibError("the structured Hessian needs the node outputs to enter the Lagrangian linearly")
         # the rows of each group whose weight c depends on x (coupled): their Jacobians G enter S
-        depends = np.asarray(np.asarray(ca.DM(ca.jacobian(c, x).sparsity(), 1), dtype=float).any(axis=1))
+        depends = pattern_of(ca.jacobian(c, x).sparsity()).any(axis=1)
         coupled: dict[str, set[int]] = {gname: set() for gname in L.groups}
         for info in L.blocks:
             rows = depends[info["o"]].any(axis=0)
@@ -264,8 +264,8 @@ class StructuredHessian:
         self._maps = {gname: _Buffered(_node_function(entry["group"], self.coupled[gname]).map(entry["m"], "serial"))
                       for gname, entry in L.groups.items()}
         # the declared sparsity: Psi's, and each block's columns (its inputs' and its coupled weights')
-        pattern = np.asarray(ca.DM(H1.sparsity(), 1), dtype=float) != 0
-        JC_sp = np.asarray(ca.DM(JC.sparsity(), 1), dtype=float) != 0
+        pattern = pattern_of(H1.sparsity())
+        JC_sp = pattern_of(JC.sparsity())
         for info in L.blocks:
             cols = info["input_cols"].copy()
             if info["coupled"].size:
@@ -352,7 +352,7 @@ class StructuredJacobian:
                                            shape=(self.nf + self.ng, L.nO))
         self._jo_order = self._jo.data.astype(int) - 1
         # declared sparsity: dg~/dx's, and every row that reads a block's output on the block's input columns
-        pattern = np.asarray(ca.DM(Jx.sparsity(), 1), dtype=float) != 0
+        pattern = pattern_of(Jx.sparsity())
         block_of = np.full(L.nO, -1)
         for b, info in enumerate(L.blocks):
             block_of[info["o"].ravel()] = b
@@ -416,6 +416,15 @@ class StructuredJacobian:
         """f and df/dx (with an objective)."""
         g, J = self.dense(x, p)
         return [g[:1], J[0].copy()]
+
+
+def pattern_of(sp: ca.Sparsity) -> np.ndarray:
+    """A sparsity as a dense boolean array, from its triplets (``np.asarray(ca.DM(sp, 1))`` goes through Python
+    floats: 95 MB for the 7,443 x 285 Jacobian of the N = 10 optimal transition)."""
+    out = np.zeros(sp.shape, dtype=bool)
+    rows, cols = sp.get_triplet()
+    out[np.asarray(rows, dtype=int), np.asarray(cols, dtype=int)] = True
+    return out
 
 
 #: rows of an SX expression given to CasADi's common-subexpression elimination at once (:func:`_cse_function`)
