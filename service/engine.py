@@ -24,8 +24,6 @@ Which requests are solved on demand the planner decides, by its one routing deci
 from __future__ import annotations
 
 import asyncio
-import ctypes
-import ctypes.util
 import functools
 import logging
 import os
@@ -170,12 +168,13 @@ def _note_solvers(steps: int, before: dict[str, Any], after: dict[str, Any]) -> 
 
 
 def _release_freed_memory() -> None:
-    """Give the memory of an evicted solver back to the system: glibc keeps freed heap pages otherwise (a
-    solver process that built N = 1..10 with two solvers kept: 2.0 GB without this, 1.6 GB with it)."""
-    try:
-        ctypes.CDLL(ctypes.util.find_library("c")).malloc_trim(0)
-    except (OSError, AttributeError):  # not glibc: nothing to do
-        pass
+    """Give the memory of an evicted solver back to the system
+    (:func:`gaitlib.transitions.solvers.release_freed_memory`: collect the solver's reference cycles, then glibc's
+    ``malloc_trim``; glibc keeps freed heap pages otherwise). The solver caches already do this when they evict,
+    before they build; this is the same after the request."""
+    from gaitlib.transitions.solvers import release_freed_memory
+
+    release_freed_memory()
 
 
 def _plan(planner: Planner, request: PlanRequest) -> dict[str, Any]:

@@ -202,3 +202,25 @@ def test_the_first_node_compile_of_a_process_says_where_its_cache_is_and_how_lon
     assert re.fullmatch(rf"compiled first_node in \d+\.\d s, cached in {re.escape(str(cache))}", warned[1]), warned
     later = [r.getMessage() for r in caplog.records if r.levelname == "INFO"]
     assert len(later) == 2 and "first compile" not in later[0], later  # the second compile: at INFO
+
+
+def test_objective_gradient_and_mx_values_equal_the_inlined_nlp():
+    """The optimal transition's solver without the inlined NLP: f's gradient from the structured Jacobian, and f, g
+    as an MX Function calling the mapped node Functions (the same values as the substituted SX graph)."""
+    graph, x, p, f, g = _toy_nlp()
+    jac = graph.jacobian("toy_nlp", x, p, g, f)
+    fg = graph.mx_function("toy_fg", x, p, [f, g], ["f", "g"])
+    f_plain, g_plain = graph.substitute([f, g])
+    ref = ca.Function("ref", [x, p], [f_plain, g_plain, ca.gradient(f_plain, x), ca.densify(ca.jacobian(g_plain, x))])
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        xv, pv = rng.normal(size=7), rng.normal(size=2)
+        f_want, g_want, grad_want, J_want = (np.array(v) for v in ref(xv, pv))
+        f_got, grad_got = (np.array(ca.densify(v)) for v in jac.gradient(xv, pv))
+        assert abs(f_got.item() - f_want.item()) <= REL * abs(f_want.item())
+        assert np.abs(grad_got - grad_want).max() <= REL * np.abs(grad_want).max()
+        _, J_got = jac.function(xv, pv)  # the Jacobian is unchanged by the objective's extra row
+        assert np.abs(np.array(ca.densify(J_got)) - J_want).max() <= REL * np.abs(J_want).max()
+        out = fg(x=xv, p=pv)
+        assert abs(np.array(out["f"]).item() - f_want.item()) <= REL * abs(f_want.item())
+        assert np.abs(np.array(out["g"]) - g_want).max() <= REL * np.abs(g_want).max()
