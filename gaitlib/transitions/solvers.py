@@ -21,7 +21,7 @@ from collections.abc import Callable, Hashable
 from typing import Any
 
 from ..errors import InvalidInputError
-from . import optimal, same_surface
+from . import optimal_nlp, same_surface
 
 __all__ = ["limit_built_solvers", "built_solvers", "release_freed_memory", "SolverCache", "SOLVER_KINDS"]
 
@@ -93,11 +93,11 @@ def limit_built_solvers(maxsize: int) -> None:
     if isinstance(maxsize, bool) or not isinstance(maxsize, int) or maxsize < 1:
         raise InvalidInputError(f"maxsize must be an integer >= 1, got {maxsize!r}")
     same_surface._build29 = SolverCache(same_surface._build29.__wrapped__, maxsize)  # type: ignore[assignment]
-    optimal._built = SolverCache(optimal._built.__wrapped__, maxsize)  # type: ignore[assignment]
+    optimal_nlp._built = SolverCache(optimal_nlp._built.__wrapped__, maxsize)  # type: ignore[assignment]
     release_freed_memory()
 
 
 def built_solvers() -> dict[str, functools._CacheInfo]:
     """Per kind: how many solvers this process holds (``currsize``), the cap (``maxsize``), how many it built
     (``misses``, a rebuild after an eviction included) or reused (``hits``)."""
-    return {"same_surface": same_surface._build29.cache_info(), "optimal": optimal._built.cache_info()}
+    return {"same_surface": same_surface._build29.cache_info(), "optimal": optimal_nlp._built.cache_info()}

@@ -6,7 +6,7 @@ import pytest
 
 from gaitlib.errors import InvalidInputError
 from gaitlib.library import open_default_library
-from gaitlib.transitions import optimal, same_surface
+from gaitlib.transitions import optimal_nlp, same_surface
 from gaitlib.transitions.solvers import SolverCache, built_solvers, limit_built_solvers
 
 
@@ -34,7 +34,7 @@ def test_cache_evicts_the_least_recently_used_before_it_builds():
 
 def test_limit_built_solvers_caps_both_kinds(monkeypatch):
     monkeypatch.setattr(same_surface, "_build29", same_surface._build29)  # restored after the test
-    monkeypatch.setattr(optimal, "_built", optimal._built)
+    monkeypatch.setattr(optimal_nlp, "_built", optimal_nlp._built)
     with pytest.raises(InvalidInputError, match="maxsize must be an integer >= 1, got 0"):
         limit_built_solvers(0)
     limit_built_solvers(1)
