@@ -243,7 +243,7 @@ class StructuredHessian:
         if ca.depends_on(c, L.O):
             raise GaitlibError("the structured Hessian needs the node outputs to enter the Lagrangian linearly")
         # the rows of each group whose weight c depends on x (coupled): their Jacobians G enter S
-        depends = pattern_of(ca.jacobian(c, x).sparsity()).any(axis=1)
+        depends: np.ndarray = np.asarray(pattern_of(ca.jacobian(c, x).sparsity()).any(axis=1))
         coupled: dict[str, set[int]] = {gname: set() for gname in L.groups}
         for info in L.blocks:
             rows = depends[info["o"]].any(axis=0)
