@@ -140,8 +140,8 @@ class StepChain:
         v_sp = ca.jacobian(ho, xs).sparsity() if self.nh else ca.Sparsity(0, self.nx)
         h_x = pattern_of(v_sp)
         # a final row that reads the costs or the last state reads every step's columns
-        h_steps: np.ndarray = (pattern_of(ca.jacobian(ho, ca.vertcat(Es, ts)).sparsity()).any(axis=1) if self.nh
-                               else np.zeros(0, dtype=bool))
+        h_steps = np.asarray(pattern_of(ca.jacobian(ho, ca.vertcat(Es, ts)).sparsity()).any(axis=1) if self.nh
+                             else np.zeros(0, dtype=bool))
         jp = np.zeros((self.ng, self.nx), dtype=bool)
         for k in range(n):
             jp[k * r:(k + 1) * r] = cols[k]
