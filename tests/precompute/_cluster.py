@@ -123,15 +123,12 @@ class Cluster:
 
 
 def other_code_tree(directory: Path) -> Path:
-    """A copy of the gaitlib package (its Python sources) under ``directory`` with one byte of a comment changed:
-    another code hash (:func:`gaitlib.library.format.code_hash` hashes every source), the same behaviour. Returns
-    the directory to put first on a worker's PYTHONPATH."""
+    """A copy of the gaitlib package (its Python sources) under ``directory`` with a comment line added at the end of
+    one module: another code hash (:func:`gaitlib.library.format.code_hash` hashes every source), the same behaviour.
+    Returns the directory to put first on a worker's PYTHONPATH."""
     package = ROOT / "gaitlib"
     target = directory / "gaitlib"
     shutil.copytree(package, target, ignore=shutil.ignore_patterns("__pycache__", "data"))
     module = target / "limits.py"
-    text = module.read_text()
-    marker = "\n# "
-    at = text.index(marker) + len(marker)
-    module.write_text(text[:at] + ("X" if text[at] != "X" else "Y") + text[at + 1:])
+    module.write_text(module.read_text() + "\n# another code version of the same behaviour (tests/precompute)\n")
     return directory

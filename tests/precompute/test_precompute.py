@@ -167,6 +167,12 @@ def _filled_pipe() -> tuple[int, int]:
     return r, w
 
 
+def _published_line(log_path: Path) -> bool:
+    """The job's log says its version is published (the publish step is over)."""
+    text = log_path.read_text()
+    return "the publish was completed" in text or "received after version" in text
+
+
 def _blocked_writing(pid: int) -> bool:
     """The process waits to write into a pipe (Linux: its wait channel; True where the kernel does not say)."""
     try:
@@ -202,7 +208,9 @@ def test_signal_during_or_after_the_publish_exits_0_with_the_version_published(t
         proc.send_signal(signal.SIGCONT)
         # published: then the job prints its summary into the full pipe and blocks there
         wait_until = time.monotonic() + JOB_TIMEOUT
-        while current_target(out) is None or not _blocked_writing(proc.pid):
+        # (the log line that the version is published comes once the publish step is over: where the kernel does not
+        # say what a process waits on, the switch of `current` alone would let SIGINT land inside the publish step)
+        while current_target(out) is None or not _blocked_writing(proc.pid) or not _published_line(log_path):
             assert proc.poll() is None, f"the job ended before it printed its summary:\n{log_path.read_text()}"
             assert time.monotonic() < wait_until, "not published in time"
             time.sleep(PUBLISH_POLL)

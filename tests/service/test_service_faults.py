@@ -74,6 +74,11 @@ def _ready(server) -> dict:
     return httpx.get(f"{server.base_url}/v1/ready", timeout=HTTP_TIMEOUT).json()
 
 
+def _optimal_on_demand(server) -> httpx.Response:
+    return httpx.post(f"{server.base_url}/v1/plans", timeout=HTTP_TIMEOUT,
+                      json={"v1": 0.28, "v2": 0.30, "steps": 2, "method": "optimal"})
+
+
 def _same_surface(server, v1: float, steps: int = 3) -> httpx.Response:
     return httpx.post(f"{server.base_url}/v1/plans", timeout=HTTP_TIMEOUT,
                       json={"v1": v1, "v2": 0.30, "steps": steps, "method": "same_surface"})
@@ -133,12 +138,13 @@ def test_killed_solver_process_costs_one_request_and_the_next_is_answered(librar
         assert r.json()["source"] == "on_demand"
         (new,) = _ready(server)["solvers"]
         assert new["pid"] != killed
-        # killed in the middle of a solve (a new N: the process builds its solver, seconds of CPU): that
-        # request is a 503 that says so, the next one is answered
+        # killed in the middle of a solve (an optimal transition the library does not store: the process builds its
+        # solver and solves, seconds of CPU; a (29) of a new N is no longer slow enough, its step derivatives being
+        # shared by every N): that request is a 503 that says so, the next one is answered
         (solver,) = _ready(server)["solvers"]
         cpu = _cpu_seconds(solver["pid"])
         with ThreadPoolExecutor(1) as pool:
-            pending = pool.submit(_same_surface, server, 0.283, 4)
+            pending = pool.submit(_optimal_on_demand, server)
             wait_for(lambda: _cpu_seconds(solver["pid"]) > cpu + 0.5, "the solver process at work on the plan")
             os.kill(solver["pid"], signal.SIGKILL)
             r = pending.result(timeout=HTTP_TIMEOUT)
