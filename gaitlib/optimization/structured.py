@@ -363,7 +363,7 @@ class StructuredJacobian:
         self.sparsity = ca.Sparsity.triplet(self.ng, self.nx, [int(i) for i in rows_], [int(j) for j in cols_])
         nz_rows, nz_cols = self.sparsity.get_triplet()  # the order of a DM's nonzeros on this sparsity
         self._nz = np.array(nz_rows, dtype=int) * self.nx + np.array(nz_cols, dtype=int)  # into J's C-order flat
-        self._last: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None
+        self._last: tuple[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
         self._callback = _Callback(f"{name}_structured_jacobian", self.values, ("x", "p"), (self.nx, self.np_),
                                    ("g", "jac_g_x"), (ca.Sparsity.dense(self.ng, 1), self.sparsity))
         self.function = self._callback.function("nlp_jac_g")
@@ -378,12 +378,7 @@ class StructuredJacobian:
 
     def dense(self, x: Any, p: Any) -> tuple[np.ndarray, np.ndarray]:
         """(g, dg/dx as an ng x nx array) at (x, p), by the chain rule (with an objective f: [f; g] and its
-        Jacobian, f first). The last point's result is kept: IPOPT asks for the gradient and the Jacobian at the
-        same x."""
-        x, p = np.asarray(x, dtype=float), np.asarray(p, dtype=float)
-        key = x.tobytes() + p.tobytes()
-        if self._last is not None and self._last[0] == key:
-            return self._last[1]
+        Jacobian, f first)."""
         L = self._layout
         Y, JYt = self._first(x, p)
         JY = JYt.reshape(self.nx, -1).T.copy()
@@ -404,18 +399,28 @@ class StructuredJacobian:
         self._jo.data[:] = jo[self._jo_order]
         J = np.asarray(self._jo @ dO)
         J[self._jx] += jx
-        self._last = (key, (g.copy(), J))
+        return g.copy(), J
+
+    def _at(self, x: Any, p: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(f and g, the nonzeros of dg/dx on :attr:`sparsity`, df/dx) at (x, p); the last point's are kept (IPOPT
+        asks for the gradient and the Jacobian at the same x), not the dense Jacobian (17 MB for N = 10)."""
+        x, p = np.asarray(x, dtype=float), np.asarray(p, dtype=float)
+        key = x.tobytes() + p.tobytes()
+        if self._last is None or self._last[0] != key:
+            g, J = self.dense(x, p)
+            grad = J[0].copy() if self.nf else np.zeros(0)
+            self._last = (key, (g, J[self.nf:].ravel().take(self._nz), grad))
         return self._last[1]
 
     def values(self, x: Any, p: Any) -> list[np.ndarray]:
         """g and the nonzeros of dg/dx on :attr:`sparsity`, in CasADi's order."""
-        g, J = self.dense(x, p)
-        return [g[self.nf:], J[self.nf:].ravel().take(self._nz)]
+        g, nz, _ = self._at(x, p)
+        return [g[self.nf:], nz]
 
     def gradient_values(self, x: Any, p: Any) -> list[np.ndarray]:
         """f and df/dx (with an objective)."""
-        g, J = self.dense(x, p)
-        return [g[:1], J[0].copy()]
+        g, _, grad = self._at(x, p)
+        return [g[:1], grad]
 
 
 def pattern_of(sp: ca.Sparsity) -> np.ndarray:
