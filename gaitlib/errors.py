@@ -19,6 +19,7 @@ __all__ = [
     "LibraryError",
     "LibraryCorruptError",
     "LibraryMismatchError",
+    "LibraryLockedError",
     "EntryNotFoundError",
     "GaitServiceError",
     "GaitServiceInputError",
@@ -77,6 +78,10 @@ class LibraryCorruptError(LibraryError, ValueError):
 
 class LibraryMismatchError(LibraryError, ValueError):
     """The library was made for other parameters, settings or a different schema."""
+
+
+class LibraryLockedError(LibraryError, RuntimeError):
+    """Another process holds the library directory's writer lock (:meth:`gaitlib.library.root.LibraryRoot.lock`)."""
 
 
 class EntryNotFoundError(LibraryError, KeyError):

@@ -24,6 +24,7 @@ from typing import Any
 
 from gaitlib.errors import InvalidInputError
 from gaitlib.library.format import LibrarySpec, speed_key
+from gaitlib.library.root import LibraryRoot
 from gaitlib.library.schedule import SWEEP, critical_path, simulate, spec_graph, spec_graph_nodes
 from gaitlib.library.validation import MAX_EXTRA_STEPS, ValidationSpec
 from gaitlib.limits import MAX_JUMP_RANGE, MAX_STEPS, SPEED_RANGE, V_F
@@ -431,7 +432,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_OK
         code = exc.exit_code if isinstance(exc, JobInterrupted) else interruption.exit_code
         log.error("%s: nothing published; the entries solved so far stay staged under %s; run the same command "
-                  "again to resume", exc or "interrupted", config.out / "staging")
+                  "again to resume", exc or "interrupted", LibraryRoot(config.out).staging_dir)
         return code
     except JobError as exc:
         log.error("%s", exc)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from gaitlib.errors import LibraryError
+from gaitlib.errors import LibraryError, LibraryLockedError
 
 __all__ = ["JobError", "JobLockedError"]
 
@@ -11,5 +11,5 @@ class JobError(LibraryError, RuntimeError):
     """The job cannot run: the cluster is unreachable, its workers run other code, a task misbehaved."""
 
 
-class JobLockedError(JobError):
+class JobLockedError(JobError, LibraryLockedError):
     """Another job is writing to the same library directory."""

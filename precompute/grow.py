@@ -20,6 +20,7 @@ from gaitlib.errors import LibraryError
 from gaitlib.library.format import LibrarySpec
 from gaitlib.library.reader import OrbitLibrary
 from gaitlib.library.reuse import reusable_records
+from gaitlib.library.root import LibraryRoot
 from gaitlib.library.staging import Staging
 
 from .tasks import INPUTS_FIELD, KINDS, Key, inputs_digest, plain
@@ -58,7 +59,7 @@ def stage_published_entries(out: Path, spec: LibrarySpec, staging: Staging) -> G
     """Stage for ``spec`` every entry of the current version at ``out`` with the same content key (one already
     staged is left as it is). None if nothing is published there or it does not open (then every entry is
     solved)."""
-    if not (out / "current").exists():
+    if not LibraryRoot(out).has_current():
         return None
     try:
         lib = OrbitLibrary.open(out)

@@ -14,6 +14,7 @@ from pydantic import Field, ValidationInfo, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from gaitlib.library.reader import default_library_path
+from gaitlib.library.root import LibraryRoot
 from gaitlib.limits import MAX_STEPS
 from gaitlib.parameters import BipedParams
 from gaitlib.settings import GaitSettings
@@ -23,15 +24,11 @@ from .protocol import REQUEST_TIMEOUT
 __all__ = ["ServiceSettings", "REMOVED"]
 
 
-def _is_library(path: Path) -> bool:
-    return (path / "current").exists() or (path / "zarr.json").exists()
-
-
 def _expand(path: Path) -> list[Path]:
     """``path`` if it is a library (or does not exist: opening it says why), else the libraries inside it."""
-    if not path.is_dir() or _is_library(path):
+    if not path.is_dir() or LibraryRoot(path).is_library():
         return [path]
-    inside = sorted(p for p in path.iterdir() if p.is_dir() and _is_library(p))
+    inside = sorted(p for p in path.iterdir() if p.is_dir() and LibraryRoot(p).is_library())
     return inside or [path]
 
 

@@ -2,6 +2,8 @@
 same-surface profiles (29), written by the precompute job and read back as plan ingredients.
 
 - :mod:`.format`: the spec (:class:`LibrarySpec`), the plain-data records, the errors
+- :mod:`.root`: the library directory (:class:`LibraryRoot`): ``current``, ``versions/``, ``staging/``, the
+  writer lock, pruning
 - :mod:`.staging`: per-entry results of an unfinished job, so an interrupted job resumes
 - :mod:`.writer`: writing a version and publishing it atomically
 - :mod:`.reader`: the verified reader (:class:`OrbitLibrary`, :class:`StoredGait`) and the shipped library
@@ -12,6 +14,7 @@ same-surface profiles (29), written by the precompute job and read back as plan 
 from ..errors import EntryNotFoundError, LibraryCorruptError, LibraryError, LibraryMismatchError
 from .format import SCHEMA_VERSION, LibrarySpec, connection_record, gait_record, same_surface_record
 from .reader import OrbitLibrary, StoredGait, default_library_path, open_default_library, resolve_version
+from .root import LibraryRoot
 from .staging import Staging
 from .validation import StoredVerdict, ValidationSpec
 from .writer import publish, write_version
@@ -22,6 +25,7 @@ __all__ = [
     "LibraryCorruptError",
     "LibraryError",
     "LibraryMismatchError",
+    "LibraryRoot",
     "LibrarySpec",
     "OrbitLibrary",
     "Staging",

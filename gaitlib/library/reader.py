@@ -77,6 +77,7 @@ from .format import (
     speed_key,
     stamp_version_files,
 )
+from .root import LibraryRoot
 from .stored import StoredGait
 from .validation import GROUP as VALIDATION_GROUP
 from .validation import StoredVerdict, ValidationTable
@@ -109,14 +110,9 @@ def open_default_library() -> OrbitLibrary:
 
 
 def resolve_version(path: str | Path) -> Path:
-    """The version directory a reader should open: ``path/current`` if present, else ``path`` itself."""
-    path = Path(path)
-    current = path / "current"
-    if current.exists():
-        return current.resolve()
-    if (path / "zarr.json").exists():
-        return path
-    raise LibraryError(f"no orbit library at {path} (neither {current} nor {path / 'zarr.json'} exists)")
+    """The version directory a reader should open: ``path/current`` if present, else ``path`` itself
+    (:meth:`LibraryRoot.resolve <gaitlib.library.root.LibraryRoot.resolve>`)."""
+    return LibraryRoot(path).resolve()
 
 
 # ----------------------------------------------------------------------------------------------- reading

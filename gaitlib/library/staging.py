@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from .format import LibrarySpec, canonical_json
+from .root import LibraryRoot
 
 __all__ = ["Staging"]
 
@@ -31,7 +32,7 @@ class Staging:
 
     def __init__(self, root: str | Path, spec: LibrarySpec) -> None:
         self.spec = spec
-        self.dir = Path(root) / "staging" / spec.key()
+        self.dir = LibraryRoot(root).staging_of(spec.key())
         for kind in self.KINDS:
             (self.dir / kind).mkdir(parents=True, exist_ok=True)
         spec_file = self.dir / "spec.json"

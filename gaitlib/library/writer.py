@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import logging
-import os
-import shutil
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +23,7 @@ from .format import (
     code_version,
     file_manifest,
 )
+from .root import LibraryRoot
 
 __all__ = ["write_version", "publish", "put_array", "partial_version", "install_version"]
 
@@ -184,27 +183,10 @@ def write_version(directory: str | Path, spec: LibrarySpec, gaits: list[dict[str
     return directory
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync_tree(directory: Path) -> None:
-    for path in sorted(directory.rglob("*"), reverse=True):
-        if path.is_file():
-            with open(path, "rb") as f:
-                os.fsync(f.fileno())
-        elif path.is_dir():
-            _fsync_dir(path)
-    _fsync_dir(directory)
-
-
 def publish(root: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]], connections: list[dict[str, Any]],
             same_surface: list[dict[str, Any]], optimal: list[dict[str, Any]] | None = None) -> Path:
-    """Write a new version under ``root/versions`` and switch ``root/current`` to it atomically.
+    """Write a new version under ``root/versions`` and switch ``root/current`` to it atomically
+    (:class:`~gaitlib.library.root.LibraryRoot`).
 
     Readers that opened the previous version keep reading it (it stays on disk); readers opening after the
     switch see the new one; nobody sees a partial version.
@@ -215,30 +197,10 @@ def publish(root: str | Path, spec: LibrarySpec, gaits: list[dict[str, Any]], co
 
 
 def partial_version(root: str | Path, spec: LibrarySpec) -> Path:
-    """A new version's directory while it is written: ``root/versions/.<id>.partial`` (absent; readers never
-    look there, and a job removes such leftovers of a publish that was killed)."""
-    root = Path(root)
-    (root / "versions").mkdir(parents=True, exist_ok=True)
-    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S%fZ")
-    tmp = root / "versions" / f".{stamp}-{spec.key()}.partial"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    return tmp
+    """A new version's directory while it is written (:meth:`LibraryRoot.partial_version`)."""
+    return LibraryRoot(root).partial_version(spec.key())
 
 
 def install_version(root: str | Path, tmp: Path) -> Path:
-    """Publish the complete version written at ``tmp`` (:func:`partial_version`): sync it to disk, move it to
-    ``root/versions/<id>`` and switch ``root/current`` to it atomically."""
-    root = Path(root)
-    version = tmp.name.removeprefix(".").removesuffix(".partial")
-    _fsync_tree(tmp)  # the version's bytes are on disk before anything points at them
-    final = root / "versions" / version
-    os.replace(tmp, final)
-    _fsync_dir(root / "versions")
-    link_tmp = root / ".current.tmp"
-    link_tmp.unlink(missing_ok=True)
-    os.symlink(Path("versions") / version, link_tmp)
-    os.replace(link_tmp, root / "current")
-    _fsync_dir(root)
-    log.info("published orbit library version %s at %s", version, root)
-    return final
+    """Publish the complete version written at ``tmp`` (:meth:`LibraryRoot.install`)."""
+    return LibraryRoot(root).install(tmp)
