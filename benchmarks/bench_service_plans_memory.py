@@ -8,8 +8,9 @@ One ``python -m service`` (one uvicorn worker) on the library (default: the ship
 connecting over those N stored connections join, for N = 1..10, in that order: each composed on the surface tables
 for its request and put into the plan cache), each timed as the client sees it on loopback, and the RSS again; then
 the same plans once more (cache hits). Printed: RSS per process and in all at each point, and the latency p50 and
-p95 of each pass. Also the time and the RSS growth of opening the library in a fresh process (``OrbitLibrary.open``
-reads and verifies every file). One run; the load average is printed with it.
+p95 of each pass. Also the time and the RSS growth of opening the library in a fresh process, eagerly and lazily
+(``OrbitLibrary.open`` reads and verifies every file either way; lazily it decodes an array when first used).
+One run; the load average is printed with it.
 """
 
 from __future__ import annotations
@@ -66,14 +67,18 @@ def _memory(pid: int) -> dict[str, Any]:
     return {"total_mb": sum(v for v in per.values() if v == v), "per_process_mb": sorted(per.values(), reverse=True)}
 
 
-def _open_cost(path: Path) -> dict[str, float]:
-    code = ("import time, gaitlib.library.reader as r\n"
+def _open_cost(path: Path, lazy: bool) -> dict[str, float]:
+    """Opening the library in a fresh process, its modules (zarr's too) already imported: the time, and the RSS
+    growth right after the open and after one optimal plan (whose arrays a lazy open decodes then)."""
+    code = ("import time, zarr, gaitlib.library.reader as r, gaitlib.planner as p\n"
             "def rss():\n"
             "    return [int(l.split()[1]) / 1024 for l in open('/proc/self/status') if l.startswith('VmRSS:')][0]\n"
-            f"before = rss(); t = time.perf_counter(); lib = r.OrbitLibrary.open({str(path)!r})\n"
-            "print(time.perf_counter() - t, rss() - before)")
+            f"before = rss(); t = time.perf_counter(); lib = r.OrbitLibrary.open({str(path)!r}, lazy={lazy})\n"
+            "dt = time.perf_counter() - t; opened = rss() - before\n"
+            "v = lib.speeds; p.Planner(lib).plan(v[0], v[-1], steps=lib.spec.steps, method='ramp')\n"
+            "print(dt, opened, rss() - before)")
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout.split()
-    return {"open_s": float(out[0]), "rss_growth_mb": float(out[1])}
+    return {"open_s": float(out[0]), "rss_growth_mb": float(out[1]), "rss_growth_after_plan_mb": float(out[2])}
 
 
 def _bodies(lib: OrbitLibrary, n: int) -> list[dict[str, Any]]:
@@ -97,9 +102,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     lib = OrbitLibrary.open(args.library)
     bodies = _bodies(lib, args.plans)
-    opened = _open_cost(args.library)
-    print(f"library {lib.path} ({len(lib.speeds)} speeds, {sum(lib.attrs['counts'].values())} entries): opened and "
-          f"verified in {opened['open_s'] * 1e3:.0f} ms, +{opened['rss_growth_mb']:.1f} MB in a fresh process")
+    opened = {mode: _open_cost(args.library, lazy=mode == "lazy") for mode in ("eager", "lazy")}
+    print(f"library {lib.path} ({len(lib.speeds)} speeds, {sum(lib.attrs['counts'].values())} entries), opened and "
+          "verified in a fresh process (the service opens it lazily):")
+    for mode, o in opened.items():
+        print(f"  {mode:<6} {o['open_s'] * 1e3:6.0f} ms, +{o['rss_growth_mb']:.1f} MB; "
+              f"+{o['rss_growth_after_plan_mb']:.1f} MB after one plan")
     port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("GAITLIB_")} | {
         "GAITLIB_LIBRARY_PATH": str(args.library)}

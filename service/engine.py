@@ -125,7 +125,7 @@ def _init_worker(init: WorkerInit) -> None:
 
     limit_built_solvers(init.solver_cache)
     lib = OrbitLibrary.open(init.version_dir, params=BipedParams.from_dict(init.params),
-                            settings=GaitSettings.from_dict(init.settings))
+                            settings=GaitSettings.from_dict(init.settings), lazy=True)
     _planner = Planner(lib)
 
 

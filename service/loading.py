@@ -17,13 +17,17 @@ RELOAD_HINT = ("send the service SIGHUP to serve the library's current version (
 def load_library(settings: ServiceSettings) -> OrbitLibrary:
     """Open and verify the configured library (checksums, digest, schema, robot parameters, problem settings).
 
+    Every file is read and checked against the manifest before the service is ready; the arrays are decoded when a
+    plan first needs them (``lazy``: :class:`gaitlib.library.files.VersionFiles`), so a large library costs its
+    service little memory and start time.
+
     Raises:
         gaitlib.library.LibraryError (or a subclass): missing, corrupted or made for other parameters.
     """
     paths = settings.library_paths()
     if not checks_first(settings):
-        return OrbitLibrary.open(paths[0])  # several robots: each library serves its own robot and settings
-    return OrbitLibrary.open(paths[0], params=settings.robot_params(), settings=settings.gait_settings())
+        return OrbitLibrary.open(paths[0], lazy=True)  # several robots: each library serves its own robot and settings
+    return OrbitLibrary.open(paths[0], params=settings.robot_params(), settings=settings.gait_settings(), lazy=True)
 
 
 def checks_first(settings: ServiceSettings) -> bool:
@@ -36,7 +40,7 @@ def checks_first(settings: ServiceSettings) -> bool:
 def load_extra_libraries(settings: ServiceSettings) -> list[OrbitLibrary]:
     """The libraries served beside the first (:meth:`ServiceSettings.library_paths`), each opened and verified
     (checksums, manifest, digest, schema) for its own robot and problem settings."""
-    return [OrbitLibrary.open(path) for path in settings.library_paths()[1:]]
+    return [OrbitLibrary.open(path, lazy=True) for path in settings.library_paths()[1:]]
 
 
 def library_hint(exc: Exception) -> str:

@@ -82,7 +82,7 @@ class ServedLibrary:
                     new = await asyncio.to_thread(load_library, self.settings)
                 else:  # another robot's library: the same robot and settings again
                     new = await asyncio.to_thread(OrbitLibrary.open, self.path, params=self.params,
-                                                  settings=self.gait_settings)
+                                                  settings=self.gait_settings, lazy=True)
             except (GaitlibError, OSError, ValueError) as exc:
                 self.reload_error = f"{where}: {exc}"
                 log.error("reload failed, still serving version %s (%s): the library at %s cannot be served: %s",

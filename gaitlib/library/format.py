@@ -16,8 +16,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import os
-import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,7 +23,6 @@ from typing import Any
 from .._version import __version__
 from ..errors import (
     InvalidInputError,
-    LibraryCorruptError,
 )
 from ..limits import MAX_JUMP_RANGE, MAX_STEPS, SPEED_RANGE, V_F, Method
 from ..parameters import BipedParams
@@ -185,110 +182,6 @@ def attrs_digest(attrs: dict[str, Any]) -> str:
 
 
 ROOT_METADATA = "zarr.json"  # the version's own metadata: covered by the digest, not by the manifest
-#: A file's identity and state when it was read: (device, inode, size, mtime_ns, ctime_ns).
-FileStamp = tuple[int, int, int, int, int]
-
-
-def _stamp(st: os.stat_result) -> FileStamp:
-    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns
-
-
-def _refuse_entry(directory: Path, rel: str, mode: int) -> LibraryCorruptError:
-    path = directory / rel
-    if stat.S_ISLNK(mode):
-        try:
-            target = os.readlink(path)
-        except OSError:
-            target = "?"
-        return LibraryCorruptError(
-            f"{directory} holds a symbolic link, {rel} -> {target}: a library version must consist of regular files "
-            "and folders only (a link would serve bytes that the version's manifest does not cover); replace the "
-            "link by a copy of what it points to and rebuild the library, or use a good copy")
-    return LibraryCorruptError(f"{directory} holds {rel}, which is neither a regular file nor a folder: a library "
-                               "version must consist of regular files and folders only")
-
-
-def _walk(directory: Path) -> list[tuple[str, os.DirEntry[str]]]:
-    """Every regular file below ``directory`` (relative posix path, its entry), sorted; links are not followed.
-
-    Raises:
-        LibraryCorruptError: a symbolic link (to a file or a folder) or any other kind of entry, naming it.
-        FileNotFoundError: ``directory`` is gone.
-    """
-    files: list[tuple[str, os.DirEntry[str]]] = []
-    todo = [""]
-    while todo:
-        prefix = todo.pop()
-        with os.scandir(directory / prefix if prefix else directory) as entries:
-            for entry in entries:
-                rel = f"{prefix}{entry.name}"
-                mode = entry.stat(follow_symlinks=False).st_mode
-                if stat.S_ISDIR(mode):
-                    todo.append(f"{rel}/")
-                elif stat.S_ISREG(mode):
-                    files.append((rel, entry))
-                else:
-                    raise _refuse_entry(directory, rel, mode)
-    return sorted(files, key=lambda f: f[0])
-
-
-def read_version_files(directory: Path) -> tuple[dict[str, bytes], dict[str, FileStamp]]:
-    """Every file of a version directory, each read once: its bytes and its stamp, by relative posix path.
-
-    What the reader serves is read from these bytes, so what the manifest checks is exactly what is served. A
-    symbolic link anywhere inside (to a file or a folder, inside the version or out of it) is refused, and so is
-    anything that is not a regular file or a folder (the root directory itself may be reached through links).
-
-    Raises:
-        LibraryCorruptError: a link or another kind of entry, naming it. FileNotFoundError: nothing at ``directory``.
-    """
-    contents: dict[str, bytes] = {}
-    stamps: dict[str, FileStamp] = {}
-    for rel, _ in _walk(directory):
-        try:  # O_NOFOLLOW: a file swapped for a link after the walk is refused too
-            fd = os.open(directory / rel, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
-        except OSError as exc:
-            if exc.errno == getattr(os, "ELOOP", -1):
-                raise _refuse_entry(directory, rel, stat.S_IFLNK) from None
-            raise LibraryCorruptError(f"cannot read {rel} of {directory}: {exc}") from exc
-        with os.fdopen(fd, "rb") as f:
-            st = os.fstat(f.fileno())
-            if not stat.S_ISREG(st.st_mode):
-                raise _refuse_entry(directory, rel, st.st_mode)
-            contents[rel] = f.read()
-        stamps[rel] = _stamp(st)
-    return contents, stamps
-
-
-def stamp_version_files(directory: Path) -> dict[str, FileStamp]:
-    """The stamps of every file of a version directory now (as :func:`read_version_files` records them), without
-    reading them: compared with the stamps taken when the version was verified, a file deleted, added, replaced or
-    written since shows (a cheap check, made as often as the service is asked whether it is ready).
-
-    Raises:
-        LibraryCorruptError: a link or another kind of entry. FileNotFoundError: ``directory`` is gone.
-    """
-    stamps: dict[str, FileStamp] = {}
-    for rel, entry in _walk(directory):
-        try:
-            stamps[rel] = _stamp(entry.stat(follow_symlinks=False))
-        except FileNotFoundError:  # removed while walking: missing
-            continue
-    return stamps
-
-
-def manifest_of(contents: dict[str, bytes]) -> dict[str, str]:
-    """SHA-256 of every file of a version (:func:`read_version_files`) but its root metadata."""
-    return {rel: hashlib.sha256(data).hexdigest() for rel, data in sorted(contents.items()) if rel != ROOT_METADATA}
-
-
-def file_manifest(directory: Path) -> dict[str, str]:
-    """SHA-256 of every file of a version but the root metadata: a missing chunk (which zarr would read
-    as fill values) or a deleted array is found, not only a flipped byte. A version holding a symbolic link is
-    refused (:func:`read_version_files`)."""
-    return manifest_of(read_version_files(Path(directory))[0])
-
-
 # ----------------------------------------------------------------------------------------------- records
 def gait_record(sol: Any, table: Any = None) -> dict[str, Any]:
     """Plain-data record of a :class:`~gaitlib.optimization.gait.GaitSolution` (failed ones included) and of its

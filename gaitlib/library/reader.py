@@ -53,6 +53,7 @@ from __future__ import annotations
 import functools
 import json
 import logging
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -62,6 +63,7 @@ from ..errors import EntryNotFoundError, LibraryCorruptError, LibraryError, Libr
 from ..limits import Method, PlanRequest
 from ..parameters import BipedParams
 from ..settings import GaitSettings
+from .files import METADATA_NAME, FileStamp, LazyArrays, VersionFiles, stamp_version_files
 from .format import (
     FORMAT,
     LATER_PLANS,
@@ -69,13 +71,9 @@ from .format import (
     ROOT_METADATA,
     SCHEMA_VERSION,
     STORED_PLANS,
-    FileStamp,
     LibrarySpec,
     attrs_digest,
-    manifest_of,
-    read_version_files,
     speed_key,
-    stamp_version_files,
 )
 from .root import LibraryRoot
 from .stored import StoredGait
@@ -130,6 +128,24 @@ def _read_only_store(contents: dict[str, bytes]) -> Any:
     return MemoryStore({rel: buffer.from_bytes(data) for rel, data in contents.items()}, read_only=True)
 
 
+def _is_metadata(rel: str) -> bool:
+    """A node's metadata file (``zarr.json``), whose bytes a lazily opened version holds."""
+    return rel == METADATA_NAME or rel.endswith(f"/{METADATA_NAME}")
+
+
+def _files_by_array(digests: Mapping[str, str]) -> dict[str, list[str]]:
+    """Each array's files (its metadata and chunks) by the array's path, from a version's file list: an array is
+    a folder whose metadata sits beside a ``c/`` folder of chunks, or holds no chunk at all (an empty array)."""
+    out: dict[str, list[str]] = {}
+    for rel in digests:
+        head, sep, _ = rel.partition("/c/")
+        if sep:
+            out.setdefault(head, []).append(rel)
+        elif rel.endswith(f"/{METADATA_NAME}"):
+            out.setdefault(rel.removesuffix(f"/{METADATA_NAME}"), []).append(rel)
+    return out
+
+
 def _check_root_metadata(version_dir: Path, contents: dict[str, bytes]) -> None:
     """The root metadata holds nothing but the group and its attributes (which the digest covers)."""
     try:
@@ -142,14 +158,6 @@ def _check_root_metadata(version_dir: Path, contents: dict[str, bytes]) -> None:
                                   f"writes (allowed: {sorted(ROOT_KEYS)}): it would not be covered by the digest")
 
 
-def _read_validation(root: Any) -> ValidationTable | None:
-    """The version's verdicts (every chunk read, so crc-checked), or None if it has none."""
-    if VALIDATION_GROUP not in root:
-        return None
-    grp = root[VALIDATION_GROUP]
-    return ValidationTable({name: np.asarray(arr[...]) for name, arr in grp.arrays()}, dict(grp.attrs))
-
-
 class OrbitLibrary:
     """A read-only orbit library, loaded and verified in full when opened.
 
@@ -157,7 +165,7 @@ class OrbitLibrary:
     schema version, and the parameters/settings if given.
     """
 
-    def __init__(self, version_dir: Path, attrs: dict[str, Any], data: dict[str, dict[str, np.ndarray]],
+    def __init__(self, version_dir: Path, attrs: dict[str, Any], data: Mapping[str, Mapping[str, np.ndarray]],
                  margin_names: list[str], *, validation: ValidationTable | None = None) -> None:
         self.path = version_dir
         self.attrs = attrs
@@ -180,12 +188,17 @@ class OrbitLibrary:
             zip(data[group]["v1"], data[group]["v2"], strict=True))} for group, _ in STORED_PLANS.values()}
         self._gaits: dict[int, StoredGait] = {}  # read-only entries, built once when first asked for
         self._stamps: dict[str, FileStamp] | None = None  # the version's files as verified (set by open)
+        self._files: VersionFiles | None = None  # the files a lazy library decodes its arrays from (set by open)
         self._connections: dict[int, Any] = {}
 
     @classmethod
-    def open(cls, path: str | Path, *, params: BipedParams | None = None,
-             settings: GaitSettings | None = None) -> OrbitLibrary:
+    def open(cls, path: str | Path, *, params: BipedParams | None = None, settings: GaitSettings | None = None,
+             lazy: bool = False) -> OrbitLibrary:
         """Open the library at ``path`` (a library directory or one version directory).
+
+        Every file is read and checked against the manifest here. ``lazy``: only the metadata's bytes are held and
+        each array is decoded when first asked for, from its file as opened and hashed here
+        (:class:`~gaitlib.library.files.VersionFiles`); the default decodes every array now.
 
         Raises:
             LibraryError: nothing there. LibraryCorruptError: a checksum or the metadata digest fails.
@@ -195,10 +208,11 @@ class OrbitLibrary:
 
         version_dir = resolve_version(path)
         try:
-            contents, stamps = read_version_files(version_dir)
+            files = VersionFiles(version_dir, keep=_is_metadata if lazy else None)
         except FileNotFoundError as exc:
             raise LibraryError(f"no orbit library at {version_dir}: {exc}") from None
         try:
+            contents = {rel: data for rel, data in files.contents.items() if _is_metadata(rel)}
             root = zarr.open_group(store=_read_only_store(contents), mode="r", use_consolidated=False)
             attrs: dict[str, Any] = dict(root.attrs)  # JSON as written by write_version (the digest checks it)
         except Exception as exc:  # zarr raises several types for unreadable metadata
@@ -212,7 +226,7 @@ class OrbitLibrary:
             raise LibraryMismatchError(f"{version_dir} has schema version {attrs.get('schema_version')!r}; this "
                                        f"code reads version {SCHEMA_VERSION}: rebuild it with the precompute job")
         manifest = attrs.get("manifest", {})
-        found = manifest_of(contents)  # of the very bytes read below (from memory, not from the disk again)
+        found = files.manifest()  # of the very bytes decoded below (held, or read again and checked against it)
         missing = sorted(set(manifest) - set(found))
         changed = sorted(k for k in manifest if k in found and found[k] != manifest[k])
         extra = sorted(set(found) - set(manifest))
@@ -226,12 +240,17 @@ class OrbitLibrary:
                 diff = {k: (v, stored.to_dict()[k]) for k, v in expected.to_dict().items()
                         if stored.to_dict().get(k) != v}
                 raise LibraryMismatchError(f"{version_dir} was made for other {name}: (wanted, stored) = {diff}")
-        data: dict[str, dict[str, np.ndarray]] = {}
+        rels = _files_by_array(files.digests)
+        data: dict[str, LazyArrays] = {}
+
+        def arrays_of(grp: Any, path: str) -> LazyArrays:
+            return LazyArrays(files, path, {name: rels.get(f"{path}/{name}", []) for name, _ in grp.arrays()})
+
         try:
             for group in GROUPS:
                 grp = root[group]
                 assert isinstance(grp, zarr.Group)  # write_version's layout, which the manifest has just checked
-                data[group] = {name: np.asarray(arr[...]) for name, arr in grp.arrays()}
+                data[group] = arrays_of(grp, group)
                 subgroups = ["table"] * (group in TABLE_KINDS) + [s for g, s in STORED_PLANS.values() if g == group]
                 later = {s for m, (g, s) in STORED_PLANS.items() if g == group and m in LATER_PLANS}
                 for sub in subgroups:
@@ -241,21 +260,29 @@ class OrbitLibrary:
                         continue
                     sg = grp[sub]
                     assert isinstance(sg, zarr.Group)
-                    data[f"{group}/{sub}"] = {name: np.asarray(arr[...]) for name, arr in sg.arrays()}
+                    data[f"{group}/{sub}"] = arrays_of(sg, f"{group}/{sub}")
+            if not lazy:
+                for arrays in data.values():
+                    arrays.load_all()
             gait_attrs: dict[str, Any] = dict(root["gaits"].attrs)
             margin_names = list(gait_attrs.get("margin_names", []))
-            validation = _read_validation(root)
+            validation = None
+            if VALIDATION_GROUP in root:
+                grp = root[VALIDATION_GROUP]
+                validation = ValidationTable(dict(arrays_of(grp, VALIDATION_GROUP).load_all()), dict(grp.attrs))
         except ValueError as exc:
             raise LibraryCorruptError(f"{version_dir} is corrupted: {exc}") from exc
         except KeyError as exc:
             raise LibraryCorruptError(f"{version_dir} is incomplete: missing {exc}") from exc
         counts = attrs.get("counts", {})
+        index = {"gaits": "speed", "connections": "v"}
         for group, n in counts.items():
-            got = len(next(iter(data[group].values()), []))
+            got = len(data[group][index.get(group, "v1")])
             if got != n:
                 raise LibraryCorruptError(f"{version_dir}: {group} holds {got} entries, its metadata says {n}")
         lib = cls(version_dir, attrs, data, margin_names, validation=validation)
-        lib._stamps = stamps
+        lib._stamps = files.stamps
+        lib._files = files  # what a lazy library reads its arrays from (closed with it)
         return lib
 
     def disk_problem(self) -> str | None:
@@ -351,7 +378,7 @@ class OrbitLibrary:
                             orbit_period=t["orbit_period"][i] if orbits else np.zeros(0),
                             orbit_J1=t["orbit_J1"][i] if orbits else np.zeros(0))
 
-    def arrays(self, group: str) -> dict[str, np.ndarray] | None:
+    def arrays(self, group: str) -> Mapping[str, np.ndarray] | None:
         """The verified arrays of a group (e.g. "gaits", "gaits/table", "optimal/plan") by name, None if the version
         has none; read-only (:func:`gaitlib.library.reuse.version_records`)."""
         return self._data.get(group)

@@ -46,7 +46,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import EntryNotFoundError, InvalidInputError
-from .format import LibrarySpec, attrs_digest, canonical_json, file_manifest, speed_key
+from .files import file_manifest
+from .format import LibrarySpec, attrs_digest, canonical_json, speed_key
 
 __all__ = ["GROUP", "SUBJECTS", "LEGACY_IMPACT_WINDOW", "MAX_IMPACT_WINDOW", "DIGESTS", "LEGACY_DIGEST",
            "ValidationSpec", "StoredVerdict", "ValidationTable", "plan_digest", "gait_subject",

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import LibraryError
 from ..parameters import BipedParams
+from .files import file_manifest
 from .format import (
     FORMAT,
     SCHEMA_VERSION,
@@ -21,7 +22,6 @@ from .format import (
     attrs_digest,
     code_hash,
     code_version,
-    file_manifest,
 )
 from .root import LibraryRoot
 

@@ -146,3 +146,26 @@ def test_best_answers_a_plan_that_failed_its_replay_only_if_every_walkable_candi
             if not verdict.passed:
                 assert best.warnings[-1].endswith("every walkable candidate failed its MuJoCo replay"), (v1, v2)
     assert "optimal" in chosen
+
+
+def test_the_shipped_library_opened_lazily_serves_the_same_arrays_and_plans(library):
+    """A lazy open (what the service does) decodes only what it is asked for, and what it decodes is bit for bit
+    what the eager open holds; a plan composed from it is the same plan."""
+    from gaitlib.library.reader import OrbitLibrary
+
+    lazy = OrbitLibrary.open(default_library_path(), params=BipedParams(), settings=GaitSettings(), lazy=True)
+    held = sum(a.held for a in lazy._data.values())
+    total = sum(len(a) for a in lazy._data.values())
+    assert held <= 8 < total  # the index arrays only (speeds and pairs of each kind)
+    a = Planner(library).plan(0.2, 0.3, steps=3, method="optimal")
+    b = Planner(lazy).plan(0.2, 0.3, steps=3, method="optimal")
+    assert a.J2 == b.J2 and [s.duration for s in a.steps] == [s.duration for s in b.steps]
+    assert sum(x.held for x in lazy._data.values()) < total  # one plan reads its own group only
+    for group, arrays in library._data.items():
+        assert list(lazy._data[group]) == list(arrays), group
+        for name, value in arrays.items():
+            got = lazy._data[group][name]
+            assert got.dtype == value.dtype and got.shape == value.shape, (group, name)
+            assert np.array_equal(got, value, equal_nan=value.dtype.kind == "f"), (group, name)
+    assert lazy.validation is not None and library.validation is not None
+    assert lazy.validation_summary() == library.validation_summary()

@@ -425,14 +425,16 @@ def test_empty_entry_groups_round_trip(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------------------------------ refusals
-def test_flipped_byte_in_a_chunk_is_refused_as_corrupt(version_copy: Path) -> None:
+@pytest.mark.parametrize("lazy", [False, True], ids=["eager", "lazy"])
+def test_flipped_byte_in_a_chunk_is_refused_as_corrupt(version_copy: Path, lazy: bool) -> None:
+    """Opened lazily too, every file is hashed at open: a damaged version is refused before it serves anything."""
     chunks = [p for p in (version_copy / "gaits" / "alpha" / "c").rglob("*") if p.is_file()]
     assert chunks
     data = bytearray(chunks[0].read_bytes())
     data[len(data) // 2] ^= 0x10
     chunks[0].write_bytes(bytes(data))
     with pytest.raises(LibraryCorruptError, match="checksum|manifest") as err:
-        OrbitLibrary.open(version_copy)
+        OrbitLibrary.open(version_copy, lazy=lazy)
     assert "gaits/alpha" in str(err.value), "the message names the damaged array"
 
 
@@ -524,10 +526,14 @@ def test_root_metadata_with_consolidated_metadata_is_refused(version_copy: Path)
         OrbitLibrary.open(version_copy)
 
 
-def test_disk_problem_says_when_the_opened_version_is_removed_or_changed(version_copy: Path) -> None:
+@pytest.mark.parametrize("lazy", [False, True], ids=["eager", "lazy"])
+def test_disk_problem_says_when_the_opened_version_is_removed_or_changed(version_copy: Path, lazy: bool) -> None:
+    """What was verified at open is served whatever happens on disk later: held in memory, or (lazily) read from
+    the files opened then, which a removal does not take away."""
     import shutil
 
-    lib = OrbitLibrary.open(version_copy)
+    lib = OrbitLibrary.open(version_copy, lazy=lazy)
+    alpha = np.array(OrbitLibrary.open(version_copy).arrays("gaits")["alpha"])  # type: ignore[index]
     assert lib.disk_problem() is None
     chunk = next(p for p in (version_copy / "gaits" / "J1").rglob("*") if p.is_file() and p.name != "zarr.json")
     chunk.write_bytes(chunk.read_bytes())  # the same bytes, written again: not the file that was verified
@@ -536,7 +542,21 @@ def test_disk_problem_says_when_the_opened_version_is_removed_or_changed(version
     shutil.rmtree(version_copy)
     problem = lib.disk_problem()
     assert problem is not None and "is gone" in problem
-    assert lib.gait(SMALL_SPEEDS[0]).found  # what was verified is still served from memory
+    assert lib.gait(SMALL_SPEEDS[0]).found  # what was verified is still served
+    arrays = lib.arrays("gaits")
+    assert arrays is not None
+    np.testing.assert_array_equal(arrays["alpha"], alpha)
+
+
+def test_a_chunk_changed_after_a_lazy_open_is_refused_when_first_read(version_copy: Path) -> None:
+    lib = OrbitLibrary.open(version_copy, lazy=True)
+    chunk = next(p for p in (version_copy / "gaits" / "alpha" / "c").rglob("*") if p.is_file())
+    data = bytearray(chunk.read_bytes())
+    data[len(data) // 2] ^= 0x10
+    chunk.write_bytes(bytes(data))  # in place: the very file the lazy library holds open
+    with pytest.raises(LibraryCorruptError, match=r"gaits/alpha/c/.* changed on disk after the version was opened"):
+        lib.gait(SMALL_SPEEDS[0])
+    assert "changed on disk" in (lib.disk_problem() or "")
 
 
 def test_tampered_metadata_attribute_fails_the_digest(version_copy: Path) -> None:

@@ -165,7 +165,8 @@ def unvalidated_copy(library: OrbitLibrary, directory: Path) -> OrbitLibrary:
 
     import zarr
 
-    from gaitlib.library.format import attrs_digest, file_manifest
+    from gaitlib.library.files import file_manifest
+    from gaitlib.library.format import attrs_digest
 
     shutil.copytree(library.path, directory)
     shutil.rmtree(directory / "validation", ignore_errors=True)
