@@ -28,6 +28,7 @@ from enum import StrEnum
 from typing import TYPE_CHECKING
 
 from .library.format import speed_key
+from .library.reader import Holding
 from .limits import Chain, Method, PlanRequest
 
 if TYPE_CHECKING:  # the library's reader is only an argument here
@@ -113,10 +114,10 @@ def route(library: OrbitLibrary | None, request: PlanRequest, *, recompute: bool
                         why = f"method 'best' weighs the connecting plan, which is refused here: {why}"
                 return Route(Source.REFUSED, why)
     found = library.lookup(request)
-    if found == "plan":
+    if found is Holding.PLAN:
         return (Route(Source.TABLES, "stored whole; recomposed from its parts (recompute)") if recompute
                 else Route(Source.STORED, "stored whole in the library"))
-    if found == "parts":
+    if found is Holding.PARTS:
         return Route(Source.TABLES, "composed from the library's stored entries")
     return Route(Source.ON_DEMAND, "not stored in the library: solved on demand")
 

@@ -18,6 +18,7 @@ import threading
 import weakref
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -25,7 +26,8 @@ from ..errors import LibraryCorruptError
 from .format import ROOT_METADATA
 
 __all__ = ["FileStamp", "VersionFiles", "LazyArrays", "read_version_files", "stamp_version_files", "manifest_of",
-           "file_manifest", "METADATA_NAME"]
+           "file_manifest", "METADATA_NAME", "is_metadata", "files_by_array", "read_only_store",
+           "decode_array"]
 
 METADATA_NAME = "zarr.json"  # the name of every Zarr v3 node's metadata file (the root's is ROOT_METADATA)
 
@@ -207,6 +209,33 @@ def file_manifest(directory: Path) -> dict[str, str]:
 
 
 # ----------------------------------------------------------------------------------------------- decoding
+def read_only_store(contents: dict[str, bytes]) -> Any:
+    """The version's files, as read and verified, as a read-only zarr store in memory."""
+    from zarr.core.buffer import default_buffer_prototype
+    from zarr.storage import MemoryStore
+
+    buffer = default_buffer_prototype().buffer
+    return MemoryStore({rel: buffer.from_bytes(data) for rel, data in contents.items()}, read_only=True)
+
+
+def is_metadata(rel: str) -> bool:
+    """A node's metadata file (``zarr.json``), whose bytes a lazily opened version holds."""
+    return rel == METADATA_NAME or rel.endswith(f"/{METADATA_NAME}")
+
+
+def files_by_array(digests: Mapping[str, str]) -> dict[str, list[str]]:
+    """Each array's files (its metadata and chunks) by the array's path, from a version's file list: an array is
+    a folder whose metadata sits beside a ``c/`` folder of chunks, or holds no chunk at all (an empty array)."""
+    out: dict[str, list[str]] = {}
+    for rel in digests:
+        head, sep, _ = rel.partition("/c/")
+        if sep:
+            out.setdefault(head, []).append(rel)
+        elif rel.endswith(f"/{METADATA_NAME}"):
+            out.setdefault(rel.removesuffix(f"/{METADATA_NAME}"), []).append(rel)
+    return out
+
+
 def decode_array(files: VersionFiles, path: str, rels: list[str]) -> np.ndarray:
     """The array at ``path`` (relative to the version) decoded from its files ``rels`` (its metadata and chunks,
     read through ``files``, so checked against the manifest), each chunk's crc32c checked by zarr."""

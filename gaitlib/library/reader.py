@@ -50,6 +50,7 @@ stored steps (:data:`~gaitlib.library.format.LATER_PLANS`).
 
 from __future__ import annotations
 
+import enum
 import functools
 import json
 import logging
@@ -63,7 +64,15 @@ from ..errors import EntryNotFoundError, LibraryCorruptError, LibraryError, Libr
 from ..limits import Method, PlanRequest
 from ..parameters import BipedParams
 from ..settings import GaitSettings
-from .files import METADATA_NAME, FileStamp, LazyArrays, VersionFiles, stamp_version_files
+from .files import (
+    FileStamp,
+    LazyArrays,
+    VersionFiles,
+    files_by_array,
+    is_metadata,
+    read_only_store,
+    stamp_version_files,
+)
 from .format import (
     FORMAT,
     LATER_PLANS,
@@ -85,7 +94,7 @@ if TYPE_CHECKING:
     from ..transitions.plans import TransitionPlan
     from ..transitions.tables import SurfaceTable
 
-__all__ = ["resolve_version", "default_library_path", "open_default_library", "StoredGait", "OrbitLibrary"]
+__all__ = ["resolve_version", "default_library_path", "open_default_library", "StoredGait", "OrbitLibrary", "Holding"]
 
 #: The kinds of entry whose surfaces are tabulated (a ``table`` subgroup).
 TABLE_KINDS = ("gaits", "connections")
@@ -119,33 +128,6 @@ def resolve_version(path: str | Path) -> Path:
 ROOT_KEYS = frozenset({"zarr_format", "node_type", "attributes"})
 
 
-def _read_only_store(contents: dict[str, bytes]) -> Any:
-    """The version's files, as read and verified, as a read-only zarr store in memory."""
-    from zarr.core.buffer import default_buffer_prototype
-    from zarr.storage import MemoryStore
-
-    buffer = default_buffer_prototype().buffer
-    return MemoryStore({rel: buffer.from_bytes(data) for rel, data in contents.items()}, read_only=True)
-
-
-def _is_metadata(rel: str) -> bool:
-    """A node's metadata file (``zarr.json``), whose bytes a lazily opened version holds."""
-    return rel == METADATA_NAME or rel.endswith(f"/{METADATA_NAME}")
-
-
-def _files_by_array(digests: Mapping[str, str]) -> dict[str, list[str]]:
-    """Each array's files (its metadata and chunks) by the array's path, from a version's file list: an array is
-    a folder whose metadata sits beside a ``c/`` folder of chunks, or holds no chunk at all (an empty array)."""
-    out: dict[str, list[str]] = {}
-    for rel in digests:
-        head, sep, _ = rel.partition("/c/")
-        if sep:
-            out.setdefault(head, []).append(rel)
-        elif rel.endswith(f"/{METADATA_NAME}"):
-            out.setdefault(rel.removesuffix(f"/{METADATA_NAME}"), []).append(rel)
-    return out
-
-
 def _check_root_metadata(version_dir: Path, contents: dict[str, bytes]) -> None:
     """The root metadata holds nothing but the group and its attributes (which the digest covers)."""
     try:
@@ -156,6 +138,13 @@ def _check_root_metadata(version_dir: Path, contents: dict[str, bytes]) -> None:
     if other:
         raise LibraryCorruptError(f"the root metadata of {version_dir} holds {other}, which no library writer "
                                   f"writes (allowed: {sorted(ROOT_KEYS)}): it would not be covered by the digest")
+
+
+class Holding(enum.Enum):
+    """What a library holds of a request (:meth:`OrbitLibrary.lookup`)."""
+
+    PLAN = "plan"  # the whole plan, stored
+    PARTS = "parts"  # the entries the plan is composed from without solving
 
 
 class OrbitLibrary:
@@ -208,12 +197,12 @@ class OrbitLibrary:
 
         version_dir = resolve_version(path)
         try:
-            files = VersionFiles(version_dir, keep=_is_metadata if lazy else None)
+            files = VersionFiles(version_dir, keep=is_metadata if lazy else None)
         except FileNotFoundError as exc:
             raise LibraryError(f"no orbit library at {version_dir}: {exc}") from None
         try:
-            contents = {rel: data for rel, data in files.contents.items() if _is_metadata(rel)}
-            root = zarr.open_group(store=_read_only_store(contents), mode="r", use_consolidated=False)
+            contents = {rel: data for rel, data in files.contents.items() if is_metadata(rel)}
+            root = zarr.open_group(store=read_only_store(contents), mode="r", use_consolidated=False)
             attrs: dict[str, Any] = dict(root.attrs)  # JSON as written by write_version (the digest checks it)
         except Exception as exc:  # zarr raises several types for unreadable metadata
             raise LibraryCorruptError(f"cannot read the library metadata at {version_dir}: {exc}") from exc
@@ -240,7 +229,7 @@ class OrbitLibrary:
                 diff = {k: (v, stored.to_dict()[k]) for k, v in expected.to_dict().items()
                         if stored.to_dict().get(k) != v}
                 raise LibraryMismatchError(f"{version_dir} was made for other {name}: (wanted, stored) = {diff}")
-        rels = _files_by_array(files.digests)
+        rels = files_by_array(files.digests)
         data: dict[str, LazyArrays] = {}
 
         def arrays_of(grp: Any, path: str) -> LazyArrays:
@@ -432,14 +421,14 @@ class OrbitLibrary:
         profiles = [SpeedProfile(s["profile"][i][k], float(s["duration"][i][k])) for k in range(self.spec.steps)]
         return profiles, str(s["status"][i])
 
-    def lookup(self, request: PlanRequest) -> str | None:
+    def lookup(self, request: PlanRequest) -> Holding | None:
         """What the library holds of ``request`` (the one question the planner's routing asks it,
         :func:`gaitlib.routing.route`):
 
-        - "plan": the whole plan, read back as stored (:meth:`stored_plan`): ramp and same_surface for grid
-          pairs v1 != v2 at the library's N and v_f, optimal for its stored pairs at its N in its envelope;
-        - "parts": what the planner composes the plan from without solving: the v_f orbit's tables (ramp, for
-          grid speeds at any N), the (29) profiles (same_surface where no whole plan is stored), the stored
+        - :attr:`Holding.PLAN`: the whole plan, read back as stored (:meth:`stored_plan`): ramp and same_surface for
+          grid pairs v1 != v2 at the library's N and v_f, optimal for its stored pairs at its N in its envelope;
+        - :attr:`Holding.PARTS`: what the planner composes the plan from without solving: the v_f orbit's tables
+          (ramp, for grid speeds at any N), the (29) profiles (same_surface where no whole plan is stored), the stored
           connections (connecting and, with its same-surface part stored, best), the optimal transition's
           stored steps (a library written before optimal plans were stored whole);
         - None: nothing; the plan is solved on demand (or refused: off the grid, for the methods that chain
@@ -451,20 +440,20 @@ class OrbitLibrary:
         own_surface = n == self.spec.steps and request.v_f == self.spec.v_f and v1 != v2
         method = request.method
         if method == Method.RAMP:
-            return "plan" if own_surface and self.has_stored_plan("ramp", v1, v2) else "parts"
+            return Holding.PLAN if own_surface and self.has_stored_plan("ramp", v1, v2) else Holding.PARTS
         if method in (Method.SAME_SURFACE, Method.BEST):
             if not own_surface:
                 return None
             if method == Method.SAME_SURFACE and self.has_stored_plan("same_surface", v1, v2):
-                return "plan"
-            return "parts"
+                return Holding.PLAN
+            return Holding.PARTS
         if method == Method.CONNECTING:
-            return "parts"
+            return Holding.PARTS
         own_envelope = request.envelope is None or tuple(speed_key(v) for v in request.envelope) == tuple(
             self.spec.envelope)
         if n != self.spec.steps or not own_envelope or not self.has_optimal(v1, v2):
             return None
-        return "plan" if self.has_stored_plan("optimal", v1, v2) else "parts"
+        return Holding.PLAN if self.has_stored_plan("optimal", v1, v2) else Holding.PARTS
 
     def has_stored_plan(self, method: str, v1: float, v2: float) -> bool:
         """Whether the library stores the whole ``method`` plan v1 -> v2 (:meth:`stored_plan`): False for an entry
