@@ -220,7 +220,8 @@ def render(library: dict[str, Any] | None, benchmarks: Sequence[dict[str, Any]],
     lines += _table(["source", "what", "machine", "date"], src) if src else ["No sources found.", ""]
     if library is not None:
         lines += _fig2(library, figures) + _table1(library, figures)
-    lines += _solve_times(library, by_name) + _builds(library, by_name) + _verdicts(library) + _robots(by_name)
+    lines += _solve_times(library, by_name) + _builds(library, by_name) + _scaling(by_name) + _verdicts(library)
+    lines += _robots(by_name)
     lines += _control(by_name) + _replan(by_name)
     return "\n".join(lines).rstrip() + "\n"
 
@@ -477,6 +478,49 @@ def _builds(lib: dict[str, Any] | None, by_name: dict[str, dict[str, Any]]) -> l
             out += _table(["start", "pairs", "median solve [s]", "total solve [s]"],
                           [[k, s["pairs"], _f(s["median_solve"], 2), _f(s["total_solve"], 0)]
                            for k, s in sorted(lib["optimal_starts"].items(), key=lambda kv: -kv[1]["pairs"])])
+    return out
+
+
+def _scaling(by_name: dict[str, dict[str, Any]]) -> list[str]:
+    """The 4x finer grid's build, what its task graph allows on more workers, and the service on that library."""
+    out = ["## A finer grid and more workers", ""]
+    fine = by_name.get("fine_grid")
+    if not fine:
+        return out + _missing("fine_grid.json", "python benchmarks/bench_fine_grid.py --build OUT --json")
+    r = fine["results"]
+    c = r["counts"]
+    out += [f"`python -m precompute --speeds 0.15:0.30:0.005 --optimal` ({r['speeds']} speeds, {r['entries']} "
+            f"entries) on {r['executor']} (`benchmarks/bench_fine_grid.py`): {r['wall_time'] / 60:.1f} min "
+            f"(target {r['target_wall_time'] / 60:.0f} min), {r['entries_per_minute_per_worker']:.1f} entries per "
+            f"minute per worker, load {r['load_at_start']:.1f} at the start.", ""]
+    out += _table(["kind", "entries", "found", "median solve [s]"],
+                  [[k, x["total"], x["found"], _f(x["median_solve_s"], 3)] for k, x in c.items()])
+    out += [f"Its task graph holds {r['work']:.0f} s of solves; the critical path (the longest chain of entries "
+            f"waiting on each other) is {r['critical_path_s']:.0f} s over {r['critical_path_tasks']} tasks. A "
+            "list-scheduling simulation of the graph with the build's own task times predicts (no start-up or "
+            f"transfer cost; on {r['workers']} workers it gives {r['predicted_vs_measured']:.2f} of the measured "
+            "wall time):", ""]
+    out += _table(["workers", "predicted wall [s]", "speed-up", "utilisation"],
+                  [[x["workers"], _f(x["wall_time"], 0), _f(x["speedup"], 2), _f(x["utilisation"], 2)]
+                   for x in r["predicted"]])
+    s = r["shipped_pairs"]
+    out += [f"On the {s['pairs']} optimal pairs the shipped 0.01 m/s library also holds, {s['both_walkable']} are "
+            f"walkable in both ({s['walkable_in_one_only']} in one only), J2 within "
+            f"[{s['J2_rel_min']:+.1e}, {s['J2_rel_max']:+.1e}] of the shipped values.", ""]
+    mem = by_name.get("service_plans_memory")
+    if mem:
+        m = mem["results"]
+        opened = m.get("open", {})
+        lazy = opened.get("lazy", {})
+        eager = opened.get("eager", {})
+        if lazy and eager:
+            out += [f"The service on `{m['library']}` ({m['plans']} distinct plans, "
+                    "`benchmarks/bench_service_plans_memory.py`): it opens the library lazily, in "
+                    f"{lazy['open_s'] * 1e3:.0f} ms and +{lazy['rss_growth_mb']:.1f} MB (eagerly "
+                    f"{eager['open_s'] * 1e3:.0f} ms and +{eager['rss_growth_mb']:.1f} MB); ready after "
+                    f"{m['ready_s']:.1f} s; {m['at_ready']['total_mb']:.0f} MB resident at ready, "
+                    f"{m['after_composed']['total_mb']:.0f} MB after the plans; composed p50 "
+                    f"{m['composed_ms']['p50']:.1f} ms, cache hits p50 {m['hit_ms']['p50']:.1f} ms.", ""]
     return out
 
 
