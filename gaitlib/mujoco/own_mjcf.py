@@ -25,6 +25,8 @@ import mujoco
 import numpy as np
 
 from ..control.controller import ControllerFactory, PlanController
+from ..dynamics.impact import impact_function
+from ..dynamics.model import symbolic_model
 from ..errors import InvalidInputError
 from ..robots.check import mjcf_map
 from ..robots.links import LegMap
@@ -135,6 +137,8 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
     L = _Legs(model, params, legs)
     h = model.opt.timestep
     ctrl = controller(plan_or_gait, h) if controller is not None else PlanController(plan_or_gait, dt=h)
+    impact = impact_function(symbolic_model(params)) if opts.touchdown_reset else None
+    reset: tuple[np.ndarray, np.ndarray] | None = None  # the touch-down sample's state (touchdown_reset)
     # the initial state: stance = leg 0, its sole flat at the origin, start_depth inside the floor
     qf = np.concatenate([[0.0, -opts.start_depth, 0.0], q0])
     d.qpos[:] = np.array(L.maps[0].qpos(qf)).ravel()
@@ -185,6 +189,9 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
                 reason = f"step {k}: no touch-down within max_step_time = {opts.max_step_time:g} s"
                 break
             q, dq, pitch_abs, _ = L.pinned(d.qpos, d.qvel, stance)
+            if reset is not None:
+                q, dq = reset
+                reset = None
             u = ctrl.evaluate(q, dq)
             v_d, tau, z2 = ctrl.v_d, ctrl.tau, ctrl.z2
             if not (math.isfinite(float(u @ u)) and math.isfinite(z2)):
@@ -222,6 +229,10 @@ def replay_mjcf(plan_or_gait: Any, path: str | Path, steps: int = 20, *, options
                 break
         if math.isnan(lg.touchdown_phase):
             break
+        if impact is not None:  # touchdown_reset: the state at the touch-down through the impact map
+            q, dq, _, _ = L.pinned(d.qpos, d.qvel, stance)
+            q_r, dq_r = impact(q, dq)[:2]
+            reset = np.asarray(q_r, dtype=float).ravel(), np.asarray(dq_r, dtype=float).ravel()
         stance = 1 - stance
     wall = time.perf_counter() - wall0
     verdict = step_verdicts(preds, logs, t, wall, fell=fell, reason=reason, mu=params.mu, tolerances=tol,

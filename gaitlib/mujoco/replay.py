@@ -81,6 +81,12 @@ class ReplayOptions:
         plant_mass_scale: every link's mass and rotational inertia in the MJCF times this (the controller keeps the
             nominal model): a robot heavier or lighter than modelled [-] (:mod:`.robustness`).
         entry_speed_scale: the first step's post-impact velocity times this: the hip speed off at one impact [-].
+        touchdown_reset: evaluate each step's first control sample (at the touch-down) on the state measured then,
+            taken through the model's impact map (3)-(5) (:meth:`gaitlib.control.PlanController.reset`), as the
+            runtime controllers' ``torques(q, dq, contact)`` and ``phzd_torques`` do on a robot; from the next
+            sample on the measured state. False (the stored verdicts' setting): every sample on the measured
+            state, the first one while MuJoCo's impact has only begun (docs/developer-notes.md, "The touch-down
+            sample").
     """
 
     mjcf: MjcfOptions = MjcfOptions()
@@ -93,6 +99,7 @@ class ReplayOptions:
     record: bool = True
     plant_mass_scale: float = 1.0
     entry_speed_scale: float = 1.0
+    touchdown_reset: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.control_period, bool) or not isinstance(self.control_period, int) \
@@ -294,7 +301,8 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
     half = 0.5 * params.foot_length
     h = m.opt.timestep * opts.control_period
     ctrl = controller(plan_or_gait, h) if controller is not None else PlanController(plan_or_gait, dt=h)
-    impact = impact_function(symbolic_model(params)) if at_impact is not None else None
+    impact = impact_function(symbolic_model(params)) if at_impact is not None or opts.touchdown_reset else None
+    reset: tuple[np.ndarray, np.ndarray] | None = None  # the touch-down sample's state (touchdown_reset)
     fall_height = opts.fall_hip_height * params.leg_length
     min_normal = tol.min_normal_force_fraction * params.total_mass * params.g
     qpos, qvel = d.qpos, d.qvel
@@ -321,6 +329,9 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
             dq[:] = qvel[3:]
             q[0] += qpos[2]
             dq[0] += qvel[2]
+            if reset is not None:
+                q[:], dq[:] = reset
+                reset = None
             u = ctrl.evaluate(q, dq)
             v_d, tau, z2 = ctrl.v_d, ctrl.tau, ctrl.z2
             effort_rate = float(u @ u)
@@ -359,6 +370,13 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
                 break
         if math.isnan(lg.touchdown_phase):
             break
+        if opts.touchdown_reset:
+            assert impact is not None
+            q_now, dq_now = qpos[3:].copy(), qvel[3:].copy()  # the state at the touch-down, old stance leg's
+            q_now[0] += qpos[2]
+            dq_now[0] += qvel[2]
+            q_r, dq_r = impact(q_now, dq_now)[:2]
+            reset = np.asarray(q_r, dtype=float).ravel(), np.asarray(dq_r, dtype=float).ravel()
         reroot(m, d)
         if at_impact is not None and k + 1 < len(preds):
             assert impact is not None
@@ -367,6 +385,8 @@ def replay(plan_or_gait: Any, steps: int = 20, *, options: ReplayOptions | None 
             if act is not None and act.velocity_scale != 1.0:
                 qvel[:] *= act.velocity_scale
                 mujoco.mj_forward(m, d)
+                if reset is not None:  # the touch-down sample sees the push too
+                    reset = reset[0], reset[1] * act.velocity_scale
             if act is not None and act.plan is not None:
                 preds[k + 1:] = predictions_of(act.plan, len(preds) - k - 1)[0]
                 ctrl = controller(act.plan, h) if controller is not None else PlanController(act.plan, dt=h)

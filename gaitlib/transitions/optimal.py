@@ -151,7 +151,7 @@ class OptimalTransitionProblem:
 
     def __init__(self, params: BipedParams | None = None, settings: GaitSettings | None = None,
                  options: SolverOptions | None = None, *, steps: int = 3,
-                 zmp_margin: float = ZMP_MARGIN, certify: bool = True) -> None:
+                 zmp_margin: float = ZMP_MARGIN, certify: bool = True, touchdown_speed: float | None = None) -> None:
         self.params = params or BipedParams()
         self.certify = bool(certify)  # the exchange loop when no start is walkable (:meth:`refine`)
         self.settings = settings or GaitSettings()
@@ -160,21 +160,31 @@ class OptimalTransitionProblem:
         if isinstance(zmp_margin, bool) or not isinstance(zmp_margin, (int, float)) or not 0.0 <= zmp_margin < 1.0:
             raise InvalidInputError(f"zmp_margin must be a fraction of the half-sole in [0, 1), got {zmp_margin!r}")
         self.zmp_margin = float(zmp_margin)
+        if touchdown_speed is not None and (isinstance(touchdown_speed, bool) or not isinstance(
+                touchdown_speed, (int, float)) or not (math.isfinite(touchdown_speed) and touchdown_speed > 0.0)):
+            raise InvalidInputError(
+                f"touchdown_speed must be a finite speed > 0 [m/s] or None, got {touchdown_speed!r}")
+        #: the bound on the landing toe's and heel's downward speed at the impacts between transition steps [m/s]
+        #: (None: no bound, the default; docs/developer-notes.md, "The touch-down sample")
+        self.touchdown_speed = None if touchdown_speed is None else float(touchdown_speed)
         self.layout = OptimalLayout(self.steps, self.params.nq)
 
     @property
     def built(self) -> BuiltNLP:
-        return build_solver(self.params, self.settings, self.options, self.steps, self.zmp_margin)[0]
+        return build_solver(self.params, self.settings, self.options, self.steps, self.zmp_margin, False,
+                            self.touchdown_speed)[0]
 
     @property
     def built_warm(self) -> BuiltNLP:
         """The same NLP with IPOPT's warm-start settings :data:`WARM_IPOPT` (a second solver instance)."""
-        return build_solver(self.params, self.settings, self.options, self.steps, self.zmp_margin, True)[0]
+        return build_solver(self.params, self.settings, self.options, self.steps, self.zmp_margin, True,
+                            self.touchdown_speed)[0]
 
     def lift(self, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
         """x0 with its lifted dq+_k set to what the impact map (4) gives from the step before (step by step),
         so that a start built from surfaces alone satisfies the lifted impact equalities."""
-        relift = build_solver(self.params, self.settings, self.options, self.steps, self.zmp_margin)[1]
+        relift = build_solver(self.params, self.settings, self.options, self.steps, self.zmp_margin, False,
+                              self.touchdown_speed)[1]
         x = np.array(x0, dtype=float)
         for _ in range(self.steps - 1):
             x[self.layout.lifted] = np.array(relift(x, p)).ravel()
@@ -453,7 +463,8 @@ class OptimalTransitionProblem:
 
         def resolve(points: dict[str, tuple[float, ...]], x0: np.ndarray) -> tuple[TransitionPlan, np.ndarray, str]:
             extra = tuple(points.get(f"step{k + 1}", ()) for k in range(n))
-            built = build_refined_solver(self.params, self.settings, self.options, n, self.zmp_margin, extra)
+            built = build_refined_solver(self.params, self.settings, self.options, n, self.zmp_margin, extra,
+                                         self.touchdown_speed)
             t0 = time.perf_counter()
             res, stats = built(self.lift(x0, p), p)
             wall = time.perf_counter() - t0

@@ -141,13 +141,14 @@ P_SIZE = p_size(5)
 
 
 def build_solver(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float,
-           warm: bool = False) -> tuple[BuiltNLP, ca.Function]:
+           warm: bool = False, touchdown_speed: float | None = None) -> tuple[BuiltNLP, ca.Function]:
     """The solver of the optimal ``n``-step transition and its relift Function; ``warm``: the solver with IPOPT's
     warm-start settings :data:`WARM_IPOPT`, built on the same derivatives and held with the default one (one entry
-    of the built-solver cache :func:`_built`, so that the two are kept and evicted together)."""
+    of the built-solver cache :func:`_built`, so that the two are kept and evicted together); ``touchdown_speed``:
+    see :func:`_built`."""
     if options.jit:  # a compiled NLP: the warm-start settings are a problem of their own
-        return _built(params, settings, options, n, zmp_margin, warm)[:2]
-    built, relift, variants = _built(params, settings, options, n, zmp_margin)
+        return _built(params, settings, options, n, zmp_margin, warm, (), touchdown_speed)[:2]
+    built, relift, variants = _built(params, settings, options, n, zmp_margin, False, (), touchdown_speed)
     if not warm:
         return built, relift
     if not variants:
@@ -161,20 +162,22 @@ def build_solver(params: BipedParams, settings: GaitSettings, options: SolverOpt
 
 @functools.lru_cache(maxsize=2)
 def build_refined_solver(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float,
-                   extra: tuple[tuple[float, ...], ...]) -> BuiltNLP:
+                   extra: tuple[tuple[float, ...], ...], touchdown_speed: float | None = None) -> BuiltNLP:
     """The NLP with extra constraint points (phases s = t / T_k per transition step, :mod:`..optimization.certify`),
     built with IPOPT's warm-start settings: a refinement round re-solves from the last solution. Its own cache, so
     that the refinements never evict the default solvers."""
-    return _built.__wrapped__(params, settings, options, n, zmp_margin, True, extra)[0]
+    return _built.__wrapped__(params, settings, options, n, zmp_margin, True, extra, touchdown_speed)[0]
 
 
 @functools.lru_cache(maxsize=4)
 def _built(params: BipedParams, settings: GaitSettings, options: SolverOptions, n: int, zmp_margin: float,
-           warm: bool = False, extra: tuple[tuple[float, ...], ...] = ()) -> tuple[BuiltNLP, ca.Function,
-                                                                                   list[BuiltNLP]]:
+           warm: bool = False, extra: tuple[tuple[float, ...], ...] = (),
+           touchdown_speed: float | None = None) -> tuple[BuiltNLP, ca.Function, list[BuiltNLP]]:
     """The built solver (``warm``: with :data:`WARM_IPOPT`, for a compiled NLP, or a refined one, only), its relift
     Function and the list that holds its warm-start variant once :func:`build_solver` made it; ``extra``: constraint
-    points added by the exchange loop (:func:`build_refined_solver`)."""
+    points added by the exchange loop (:func:`build_refined_solver`); ``touchdown_speed`` [m/s]: if given, the landing
+    toe's and heel's downward speed at every impact between two transition steps is at most this (rows
+    ``step<k>.touchdown_speed_toe`` / ``_heel``; the last impact lands on O(v2), whose landing is the gait's)."""
     ctx = BuildContext.start(params, settings)
     t0, model, cons, pzf, eps, mg = ctx.t0, ctx.model, ctx.cons, ctx.pzf, ctx.eps, ctx.mg
     impact = impact_function(model)
@@ -282,6 +285,11 @@ def _built(params: BipedParams, settings: GaitSettings, options: SolverOptions, 
         D_after = ends[k + 1][2] if k + 1 < n else D_v2
         imp = cons.impact(q_minus, dq_minus, D, D_after, settings.clearance, settings.max_landing_speed, 1.0)
         cons_g.add_impact(imp, params, f"step{k}.", zmp_inset=zmp_inset)
+        if touchdown_speed is not None and k < n - 1:
+            V = model.point_velocities(q_minus, dq_minus)
+            for point in ("toe", "heel"):  # touchdown_speed + vy >= 0, scaled like the impact's speeds (0.1 m/s)
+                add((touchdown_speed + V[1, POINT_NAMES.index(f"swing_{point}")]) / 0.1, 0.0, ca.inf,
+                    f"step{k}.touchdown_speed_{point}")
     for k, dq_impact in enumerate(lifted_residual, start=1):
         add(dq_impact - x[L.dq_plus(k)], 0.0, 0.0, f"step{k}.lifted_impact")
     # the last impact lands on O(v2, alpha(v2)): z2+ equals the orbit's (position and velocity level hold

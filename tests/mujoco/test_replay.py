@@ -107,6 +107,27 @@ def test_a_verdict_stored_before_the_landing_ratio_reads_it_as_nan(library):
     assert math.isnan(again.max_landing_zmp_ratio) and again.passed == verdict.passed
 
 
+def test_touchdown_reset_evaluates_the_touchdown_sample_like_the_runtime_controller(library):
+    """The optimal 0.15 -> 0.20 lands its first transition step heel first at 0.45 m/s. On the measured state the
+    next step's first control sample (taken while MuJoCo's impact has only begun, held for a control period) is
+    about 37 N m and the step over its predicted effort by more than the 5% tolerance; with the touch-down state taken
+    through the impact map first (``touchdown_reset``, what ``PlanController.torques`` does at a touch-down) the first
+    sample is the model's (about 8 N m) and the step within it. The default replay is unchanged."""
+    assert ReplayOptions().touchdown_reset is False
+    plan = Planner(library).plan(0.15, 0.20, steps=library.spec.steps, method="optimal")
+    measured = replay(plan, len(plan.steps))
+    reset = replay(plan, len(plan.steps), options=ReplayOptions(touchdown_reset=True))
+    assert measured.verdict.steps[2].effort_error > ENERGY_REL
+    assert reset.verdict.passed and reset.verdict.fidelity_within, reset.verdict.fidelity_failures()
+    assert reset.verdict.max_effort_error < ENERGY_REL
+
+    def first_sample(r, k):
+        return float(np.linalg.norm(r.u[np.argmax(r.step_index == k)]))
+
+    assert first_sample(reset, 2) < 0.5 * first_sample(measured, 2)
+    assert first_sample(reset, 0) == first_sample(measured, 0)  # step 0 starts on the prediction either way
+
+
 # -------------------------------------------------------------------------------------- verdict and input
 def test_verdict_round_trips_through_json(library):
     verdict = validate(library.gait(0.30), steps=2)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from gaitlib import BipedParams, GaitSettings, InvalidInputError, StepCommand, evaluate_orbit, simulate
-from gaitlib.dynamics.model import symbolic_model
+from gaitlib.dynamics.model import POINT_NAMES, symbolic_model
 from gaitlib.hzd.profiles import profile_state
 from gaitlib.hzd.reduced import dz2
 from gaitlib.hzd.surface import pz_functions, reset_map
@@ -192,6 +192,40 @@ def test_full_order_simulation_reproduces_the_optimal_transition(plans, planner)
     J2_sim = sim.effort_total / (p.total_mass * p.g * sim.distance)
     assert J2_sim == pytest.approx(plan.J2, rel=J2_REL_TOL)
     np.testing.assert_allclose(sim.impact_times, np.cumsum([s.duration for s in plan.steps]), atol=IMPACT_TIME_TOL)
+
+
+def test_touchdown_speed_must_be_a_positive_speed():
+    assert OptimalTransitionProblem().touchdown_speed is None
+    for bad in (0.0, -0.1, float("nan"), float("inf"), True, "0.2"):
+        with pytest.raises(InvalidInputError, match="touchdown_speed must be a finite speed > 0"):
+            OptimalTransitionProblem(touchdown_speed=bad)
+
+
+@pytest.mark.slow
+def test_touchdown_speed_bounds_the_landings_between_transition_steps():
+    """The rows of the bound are in the NLP at the impacts between transition steps only (the last lands on O(v2));
+    solved from the stored optimum of 0.15 -> 0.20 (whose first two landings' heels come down at 0.42-0.46 m/s) the
+    toe and heel land no faster than the bound, and J2 is not below the stored optimum's."""
+    lib = open_default_library()
+    bound = 0.30
+    prob = OptimalTransitionProblem(lib.params, lib.settings, steps=N, touchdown_speed=bound)
+    names = [b[0] for b in prob.built.blocks if "touchdown_speed" in b[0]]
+    assert names == [f"step{k}.touchdown_speed_{p}" for k in range(N - 1) for p in ("toe", "heel")]
+    stored = Planner(lib).plan(0.15, 0.20, steps=N, method="optimal")
+    a, b = lib.gait(0.15), lib.gait(0.20)
+    env = Envelope(*lib.spec.envelope)
+    x, stats, _ = prob.solve_from(a, b, prob.start_from_plan(stored), env)
+    assert stats["return_status"] == "Solve_Succeeded"
+    plan = prob.plan(a, b, x, env, stats["return_status"])
+    assert plan.ok, plan.violations
+    assert plan.J2 >= stored.J2 - 1e-6
+    model = symbolic_model(lib.params)
+    fns = pz_functions(model)
+    for s in plan.steps[1:N]:  # the ends of the transition steps but the last
+        q, psi, _ = fns.reconstruct(s.surface.z1_minus, s.surface.alpha, s.surface.z1_plus, s.surface.z1_minus)
+        V = np.array(model.point_velocities(np.array(q).ravel(), np.array(psi).ravel() * s.z2_minus))
+        for point in ("swing_toe", "swing_heel"):
+            assert -V[1, POINT_NAMES.index(point)] <= bound + 1e-6
 
 
 def test_decision_vector_layout_covers_every_entry_once():
