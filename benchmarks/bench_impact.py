@@ -237,6 +237,17 @@ def _print(label: str, res: dict[str, Any]) -> None:
               f" {d['u_first_sample']:5.1f} {um} {x10:>6}  {e5}; {dy}")
 
 
+def _compact(x: Any) -> Any:
+    """``x`` with every float to 4 significant digits (the JSON holds ~3000 touch-down records)."""
+    if isinstance(x, float):
+        return float(f"{x:.4g}")
+    if isinstance(x, dict):
+        return {k: _compact(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_compact(v) for v in x]
+    return x
+
+
 def _worst(res: dict[str, Any]) -> tuple[float, int]:
     """The largest step effort error of a replay and the number of steps beyond the 5% tolerance."""
     errs = [abs(d["effort_error"]) for d in res["touchdowns"] if d["effort_error"] is not None]
@@ -329,7 +340,7 @@ def main() -> None:
                       + " ".join(f"{d['probes'][3]['output_velocity_error']:.3f}" for d in tds))
     print(f"\n{time.perf_counter() - wall:.1f} s")
     OUT.parent.mkdir(exist_ok=True)
-    OUT.write_text(json.dumps(results, indent=1) + "\n")
+    OUT.write_text(json.dumps(_compact(results), separators=(",", ":")) + "\n")
     print(f"wrote {OUT}")
 
 
