@@ -98,12 +98,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--json", nargs="?", const=str(RESULTS_DIR / "fine_grid.json"), default=None, metavar="PATH")
     args = p.parse_args(argv)
-    load = os.getloadavg()[0]
+    load: float | None = os.getloadavg()[0]  # the build's own, when it runs here
     if args.build is not None:
         _, log = build(args.build, args.workers)
         path = args.build
     elif args.library is not None and args.log is not None:
-        path, log = args.library, args.log
+        path, log, load = args.library, args.log, None
     else:
         p.error("give --build OUT, or --library PATH with --log FILE")
     wall, sweep, executor = from_log(log)
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
            "critical_path_tasks": len(predicted["critical_path"]["tasks"]), "predicted": predicted["predicted"],
            "predicted_vs_measured": two["wall_time"] / wall, "shipped_pairs": compare_with_shipped(lib)}
     print(f"fine grid: {out['speeds']} speeds at {out['spacing']:.3f} m/s, {entries} entries, on {executor} "
-          f"(load {load:.2f} at the start)")
+          f"(load at the start: {'not recorded' if load is None else f'{load:.2f}'})")
     print(f"{'kind':<14}{'found':>8}{'total':>8}{'median solve [s]':>18}")
     for kind, c in counts.items():
         print(f"{kind:<14}{c['found']:>8}{c['total']:>8}{c['median_solve_s']:>18.3f}")

@@ -492,7 +492,8 @@ def _scaling(by_name: dict[str, dict[str, Any]]) -> list[str]:
     out += [f"`python -m precompute --speeds 0.15:0.30:0.005 --optimal` ({r['speeds']} speeds, {r['entries']} "
             f"entries) on {r['executor']} (`benchmarks/bench_fine_grid.py`): {r['wall_time'] / 60:.1f} min "
             f"(target {r['target_wall_time'] / 60:.0f} min), {r['entries_per_minute_per_worker']:.1f} entries per "
-            f"minute per worker, load {r['load_at_start']:.1f} at the start.", ""]
+            f"minute per worker" + ("" if r.get("load_at_start") is None else
+                                    f", load {r['load_at_start']:.1f} at the start") + ".", ""]
     out += _table(["kind", "entries", "found", "median solve [s]"],
                   [[k, x["total"], x["found"], _f(x["median_solve_s"], 3)] for k, x in c.items()])
     out += [f"Its task graph holds {r['work']:.0f} s of solves; the critical path (the longest chain of entries "

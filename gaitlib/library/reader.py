@@ -33,10 +33,10 @@ A version directory (also usable on its own, e.g. the library shipped inside the
                       before optimal plans were stored whole: :data:`~gaitlib.library.format.LATER_PLANS`)
     validation/       optional: one MuJoCo verdict per plan the library answers (gaitlib.library.validation)
 
-Every array carries a crc32c checksum (a flipped byte fails the read); the reader loads and so verifies
-every chunk when it opens, and checks the digest, the schema version and, if asked, the parameters. It reads
-every file of the version once and serves what it read, from memory, after checking those very bytes against the
-manifest; a version holding a symbolic link (to a file or a folder) or any entry that is not a regular file or a
+Every array carries a crc32c checksum (a flipped byte fails the read); the reader reads every file of the version
+once when it opens, checks those very bytes against the manifest, and checks the digest, the schema version and,
+if asked, the parameters. It decodes every array then, or (``lazy``) each when first used, from the file opened
+and hashed at open (:mod:`gaitlib.library.files`); a version holding a symbolic link (to a file or a folder) or any entry that is not a regular file or a
 folder is refused, naming it, and so is root metadata with anything but the group's attributes (consolidated
 metadata would replace the arrays' checked metadata).
 
