@@ -36,9 +36,9 @@ A version directory (also usable on its own, e.g. the library shipped inside the
 Every array carries a crc32c checksum (a flipped byte fails the read); the reader reads every file of the version
 once when it opens, checks those very bytes against the manifest, and checks the digest, the schema version and,
 if asked, the parameters. It decodes every array then, or (``lazy``) each when first used, from the file opened
-and hashed at open (:mod:`gaitlib.library.files`); a version holding a symbolic link (to a file or a folder) or any entry that is not a regular file or a
-folder is refused, naming it, and so is root metadata with anything but the group's attributes (consolidated
-metadata would replace the arrays' checked metadata).
+and hashed at open (:mod:`gaitlib.library.files`). A version holding a symbolic link (to a file or a folder) or
+any entry that is not a regular file or a folder is refused, naming it, and so is root metadata with anything but
+the group's attributes (consolidated metadata would replace the arrays' checked metadata).
 
 Plans are composed from what is stored, without the CasADi model: the chains of connections and orbit steps and
 the ramps of other N or v_f run on the stored tables, and the plans stored whole
