@@ -1,10 +1,13 @@
-"""What the service benchmarks share: a free loopback port, and waiting for a started service to be ready."""
+"""What the service benchmarks share: a free loopback port, waiting for a started service to be ready, and timing
+plan requests as a client sees them."""
 
 from __future__ import annotations
 
 import socket
 import subprocess
 import time
+from collections.abc import Sequence
+from typing import Any
 
 import httpx
 
@@ -27,3 +30,16 @@ def wait_ready(base: str, proc: subprocess.Popen[bytes], guard: float) -> float:
         if proc.poll() is not None or time.monotonic() - t0 > guard:
             raise SystemExit(f"the service did not start (exit status {proc.poll()})")
         time.sleep(0.1)
+
+
+def time_plans(client: httpx.Client, bodies: Sequence[dict[str, Any]]) -> list[float]:
+    """``POST /v1/plans`` of each body in turn; the seconds each took on the client's side. Exits on any answer but
+    200, naming the body."""
+    ts = []
+    for body in bodies:
+        t = time.perf_counter()
+        r = client.post("/v1/plans", json=body)
+        ts.append(time.perf_counter() - t)
+        if r.status_code != 200:
+            raise SystemExit(f"{body}: {r.status_code} {r.text[:300]}")
+    return ts

@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 
 import httpx
-from _service import free_port, wait_ready
+from _service import free_port, time_plans, wait_ready
 
 from gaitlib.library.reader import OrbitLibrary, default_library_path
 from gaitlib.planner import Planner
@@ -99,14 +99,7 @@ def _service(path: Path, lib: OrbitLibrary) -> tuple[list[float], list[float]]:
             client.get("/v1/health")  # open the connection
             timings = []
             for _ in range(2):  # first: composed for the request (cache miss); second: a cache hit
-                ts = []
-                for body in bodies:
-                    t = time.perf_counter()
-                    r = client.post("/v1/plans", json=body)
-                    ts.append(time.perf_counter() - t)
-                    if r.status_code != 200:
-                        raise SystemExit(f"{body}: {r.status_code} {r.text}")
-                timings.append(ts)
+                timings.append(time_plans(client, bodies))
         return timings[0], timings[1]
     finally:
         proc.terminate()

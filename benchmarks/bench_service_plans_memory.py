@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-from _service import free_port, wait_ready
+from _service import free_port, time_plans, wait_ready
 
 from gaitlib.library.reader import OrbitLibrary, default_library_path
 from gaitlib.report import RESULTS_DIR, write_results
@@ -122,14 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         with httpx.Client(base_url=base, timeout=GUARD) as client:
             client.get("/v1/health")
             for _ in range(2):  # distinct plans (composed, cached), then the same again (cache hits)
-                ts = []
-                for body in bodies:
-                    t = time.perf_counter()
-                    r = client.post("/v1/plans", json=body)
-                    ts.append(time.perf_counter() - t)
-                    if r.status_code != 200:
-                        raise SystemExit(f"{body}: {r.status_code} {r.text[:300]}")
-                passes.append(ts)
+                passes.append(time_plans(client, bodies))
                 results["after_composed" if len(passes) == 1 else "after_hits"] = _memory(proc.pid)
         results["composed_ms"] = {"p50": 1e3 * statistics.median(passes[0]), "p95": 1e3 * _pct(passes[0], 95)}
         results["hit_ms"] = {"p50": 1e3 * statistics.median(passes[1]), "p95": 1e3 * _pct(passes[1], 95)}
