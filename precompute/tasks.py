@@ -87,7 +87,8 @@ def solve_entry(kind: str, spec: dict[str, Any], args: tuple[Any, ...]) -> dict[
         kind: "gaits" (args = (speed,)), "connections" (args = (gait record at v, gait record at v')),
             "same_surface" (args = (gait record at v_f, v1, v2)), "optimal" (args = (gait record at v1, gait
             record at v2)) or "verdicts/<method>" (args = (v1, v2, the plan as plain data, steps, error, impact
-            window, digest, robustness): a MuJoCo replay, :func:`gaitlib.library.validation.validate_entry`).
+            window, digest, robustness, touchdown_reset): a MuJoCo replay,
+            :func:`gaitlib.library.validation.validate_entry`).
         spec: ``LibrarySpec.to_dict()``.
         args: as above.
 

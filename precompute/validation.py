@@ -65,4 +65,4 @@ def verdict_tasks(library: OrbitLibrary, vspec: ValidationSpec) -> Iterator[Task
         steps = vspec.steps(walked)
         inputs = hashlib.sha256(canonical_json([subject, steps, vspec.to_dict(), error]).encode()).hexdigest()
         yield Task(verdict_kind(method), (v1, v2), (v1, v2, subject, steps, error, vspec.impact_window, vspec.digest,
-                                                     vspec.robustness), inputs)
+                                                     vspec.robustness, vspec.touchdown_reset), inputs)

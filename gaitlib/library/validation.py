@@ -102,6 +102,9 @@ class ValidationSpec:
             recorded: :data:`LEGACY_DIGEST`).
         robustness: each plan also replayed off its model (:func:`gaitlib.mujoco.robustness.robustness`), its
             figures stored as ``robustness_mass`` and ``robustness_speed`` (left out of the spec's dict when off).
+        touchdown_reset: the replay's ``ReplayOptions.touchdown_reset``: each step's first control sample on the
+            touch-down state through the impact map, as the runtime controller does (a library validated before it
+            was recorded was replayed without; left out of the spec's dict when off).
     """
 
     extra_steps: int = 4
@@ -109,6 +112,7 @@ class ValidationSpec:
     impact_window: float = 0.02  # == gaitlib.mujoco.IMPACT_WINDOW (tested), without importing MuJoCo here
     digest: str = "replay_inputs"
     robustness: bool = False
+    touchdown_reset: bool = False
 
     def __post_init__(self) -> None:
         k = self.extra_steps
@@ -122,16 +126,17 @@ class ValidationSpec:
         object.__setattr__(self, "impact_window", float(w))
         if self.digest not in DIGESTS:
             raise InvalidInputError(f"digest must be one of {', '.join(DIGESTS)}, got {self.digest!r}")
-        if not isinstance(self.robustness, bool):
-            raise InvalidInputError(f"robustness must be true or false, got {self.robustness!r}")
+        for name in ("robustness", "touchdown_reset"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidInputError(f"{name} must be true or false, got {getattr(self, name)!r}")
 
     @classmethod
     def default(cls, extra_steps: int = 4, robustness: bool = False) -> ValidationSpec:
         """With the verdict's default tolerances (needs MuJoCo: the ``[mujoco]`` extra)."""
-        from ..mujoco import IMPACT_WINDOW, VerdictTolerances
+        from ..mujoco import IMPACT_WINDOW, ReplayOptions, VerdictTolerances
 
         return cls(extra_steps=extra_steps, tolerances=VerdictTolerances().to_dict(), impact_window=IMPACT_WINDOW,
-                   robustness=robustness)
+                   robustness=robustness, touchdown_reset=ReplayOptions().touchdown_reset)
 
     def steps(self, plan_steps: int) -> int:
         """Steps replayed for a plan (or a gait) of ``plan_steps`` = N + 2 steps."""
@@ -140,13 +145,15 @@ class ValidationSpec:
     def to_dict(self) -> dict[str, Any]:
         return {"extra_steps": self.extra_steps, "tolerances": dict(self.tolerances),
                 "impact_window": self.impact_window, "digest": self.digest,
-                **({"robustness": True} if self.robustness else {})}
+                **({"robustness": True} if self.robustness else {}),
+                **({"touchdown_reset": True} if self.touchdown_reset else {})}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ValidationSpec:
         return cls(extra_steps=int(d["extra_steps"]), tolerances=d.get("tolerances", {}),
                    impact_window=float(d.get("impact_window", LEGACY_IMPACT_WINDOW)),
-                   digest=str(d.get("digest", LEGACY_DIGEST)), robustness=bool(d.get("robustness", False)))
+                   digest=str(d.get("digest", LEGACY_DIGEST)), robustness=bool(d.get("robustness", False)),
+                   touchdown_reset=bool(d.get("touchdown_reset", False)))
 
 
 # --------------------------------------------------------------------------------------------- records
@@ -218,7 +225,8 @@ def verdict_record(method: str, v1: float, v2: float, plan_sha256: str, verdict:
 
 def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject: Mapping[str, Any] | None,
                    steps: int, error: str = "", impact_window: float | None = None,
-                   digest: str = "replay_inputs", robustness: bool = False) -> dict[str, Any]:
+                   digest: str = "replay_inputs", robustness: bool = False,
+                   touchdown_reset: bool = False) -> dict[str, Any]:
     """Replay one plan of the library in MuJoCo (:func:`gaitlib.mujoco.validate`) and return its verdict record.
 
     Args:
@@ -234,6 +242,7 @@ def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject
         digest: how the record names the plan (:attr:`ValidationSpec.digest`, :func:`plan_digest`).
         robustness: also replay it off its model (:func:`gaitlib.mujoco.robustness.robustness`, only if the
             nominal replay passed: a plan that fails as modelled survives no error).
+        touchdown_reset: the replay's ``ReplayOptions.touchdown_reset`` (:attr:`ValidationSpec.touchdown_reset`).
 
     Returns:
         The record (:func:`verdict_record`). A fall is a verdict (``fell``, ``reason``); a replay that raises is
@@ -253,7 +262,8 @@ def validate_entry(spec: LibrarySpec, method: str, v1: float, v2: float, subject
             from ..transitions.plans import TransitionPlan
 
             target = TransitionPlan.from_dict(dict(subject))
-        options = ReplayOptions() if impact_window is None else ReplayOptions(impact_window=impact_window)
+        options = ReplayOptions(touchdown_reset=touchdown_reset) if impact_window is None else ReplayOptions(
+            impact_window=impact_window, touchdown_reset=touchdown_reset)
         verdict = validate(target, steps, options=options)
         figures = None
         if robustness:

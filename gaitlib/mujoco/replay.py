@@ -84,9 +84,9 @@ class ReplayOptions:
         touchdown_reset: evaluate each step's first control sample (at the touch-down) on the state measured then,
             taken through the model's impact map (3)-(5) (:meth:`gaitlib.control.PlanController.reset`), as the
             runtime controllers' ``torques(q, dq, contact)`` and ``phzd_torques`` do on a robot; from the next
-            sample on the measured state. False (the stored verdicts' setting): every sample on the measured
-            state, the first one while MuJoCo's impact has only begun (docs/developer-notes.md, "The touch-down
-            sample").
+            sample on the measured state (the default). False (how libraries validated before 0.3.0 were
+            replayed): every sample on the measured state, the first one while MuJoCo's impact has only begun,
+            held for a control period (docs/developer-notes.md, "The touch-down sample").
     """
 
     mjcf: MjcfOptions = MjcfOptions()
@@ -99,7 +99,7 @@ class ReplayOptions:
     record: bool = True
     plant_mass_scale: float = 1.0
     entry_speed_scale: float = 1.0
-    touchdown_reset: bool = False
+    touchdown_reset: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.control_period, bool) or not isinstance(self.control_period, int) \

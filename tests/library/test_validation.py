@@ -159,8 +159,12 @@ def test_verdicts_are_covered_by_the_manifest(validated: tuple[OrbitLibrary, lis
         OrbitLibrary.open(copy)
 
 
-def unvalidated_copy(library: OrbitLibrary, directory: Path) -> OrbitLibrary:
-    """A copy of ``library``'s version without its ``validation/`` group, re-sealed (manifest and digest)."""
+OLD_VERDICTS = Path(__file__).resolve().parents[1] / "data" / "old_verdicts" / "validation"
+
+
+def unvalidated_copy(library: OrbitLibrary, directory: Path, validation: Path | None = None) -> OrbitLibrary:
+    """A copy of ``library``'s version without its ``validation/`` group (or with the group ``validation``
+    instead), re-sealed (manifest and digest)."""
     import shutil
 
     import zarr
@@ -170,6 +174,8 @@ def unvalidated_copy(library: OrbitLibrary, directory: Path) -> OrbitLibrary:
 
     shutil.copytree(library.path, directory)
     shutil.rmtree(directory / "validation", ignore_errors=True)
+    if validation is not None:
+        shutil.copytree(validation, directory / "validation")
     root = zarr.open_group(str(directory), mode="r+")
     attrs = dict(root.attrs)
     attrs.pop("digest", None)
@@ -316,15 +322,17 @@ def test_a_two_part_record_keeps_the_physical_decision_and_the_fidelity_figures_
     assert 0.0 <= ramp.final_orbit_error < ramp.physical["final_orbit_limit"]
 
 
-def test_the_shipped_old_format_verdicts_are_read_in_two_parts_derived_from_their_figures(
-        library: OrbitLibrary) -> None:
-    """The shipped library's verdicts mix the parts (its ``passed``: every tolerance); read, the physical part is
-    derived from the stored fall, steps, pitch and slip, the fidelity part from the stored largest errors."""
+def test_old_format_verdicts_are_read_in_two_parts_derived_from_their_figures(library: OrbitLibrary,
+                                                                                tmp_path: Path) -> None:
+    """Verdicts stored before the two parts (the shipped library's until 0.3.0, tests/data/old_verdicts) mix the
+    parts (their ``passed``: every tolerance); read, the physical part is derived from the stored fall, steps, pitch
+    and slip, the fidelity part from the stored largest errors."""
     from gaitlib.library.validation import _DEFAULT_TOLERANCES
     from gaitlib.mujoco import VerdictTolerances
 
     assert _DEFAULT_TOLERANCES == VerdictTolerances().to_dict()
-    table = library.validation
+    old = unvalidated_copy(library, tmp_path / "old", validation=OLD_VERDICTS)
+    table = old.validation
     assert table is not None and table.format == "old"
     tol = table.tolerances
     mixed_only = 0
@@ -341,7 +349,7 @@ def test_the_shipped_old_format_verdicts_are_read_in_two_parts_derived_from_thei
         elif r.passed:
             mixed_only += 1
             assert r.stored_failures  # failed on a figure the physical part does not judge
-    summary = library.validation_summary()
+    summary = old.validation_summary()
     assert summary is not None and summary["format"] == "old"
     assert summary["stored_passed"] == sum(r.stored_passed for r in table) < summary["passed"]
     assert mixed_only == summary["passed"] - summary["stored_passed"]

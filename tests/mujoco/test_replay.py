@@ -112,11 +112,11 @@ def test_touchdown_reset_evaluates_the_touchdown_sample_like_the_runtime_control
     next step's first control sample (taken while MuJoCo's impact has only begun, held for a control period) is
     about 37 N m and the step over its predicted effort by more than the 5% tolerance; with the touch-down state taken
     through the impact map first (``touchdown_reset``, what ``PlanController.torques`` does at a touch-down) the first
-    sample is the model's (about 8 N m) and the step within it. The default replay is unchanged."""
-    assert ReplayOptions().touchdown_reset is False
+    sample is the model's (about 8 N m) and the step within it. The replay does that by default."""
+    assert ReplayOptions().touchdown_reset is True
     plan = Planner(library).plan(0.15, 0.20, steps=library.spec.steps, method="optimal")
-    measured = replay(plan, len(plan.steps))
-    reset = replay(plan, len(plan.steps), options=ReplayOptions(touchdown_reset=True))
+    measured = replay(plan, len(plan.steps), options=ReplayOptions(touchdown_reset=False))
+    reset = replay(plan, len(plan.steps))
     assert measured.verdict.steps[2].effort_error > ENERGY_REL
     assert reset.verdict.passed and reset.verdict.fidelity_within, reset.verdict.fidelity_failures()
     assert reset.verdict.max_effort_error < ENERGY_REL
