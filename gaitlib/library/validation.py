@@ -399,6 +399,18 @@ class StoredVerdict:
     robustness_mass: float = math.nan
     robustness_speed: float = math.nan
     tolerances: Mapping[str, float] = field(default_factory=dict, compare=False)
+    extra_steps: int = field(default=-1, compare=False)  # of the final orbit after the plan's N + 2 (-1: unknown)
+
+    def step_role(self, index: int) -> str | None:
+        """The role of completed step ``index`` in the replay (as :class:`gaitlib.mujoco.Verdict`'s steps name
+        it): "gait" for a gait; for a plan of N + 2 steps walked with ``extra_steps`` more, "initial_orbit" (step
+        0), "transition" (1..N), "final_orbit" (after); None where the walk is not known."""
+        if self.method == "gait":
+            return "gait"
+        n = self.steps_requested - 2 - self.extra_steps
+        if self.extra_steps < 0 or n < 1:
+            return None
+        return "initial_orbit" if index == 0 else "transition" if index <= n else "final_orbit"
 
     @property
     def robustness(self) -> tuple[float, float] | None:
@@ -432,13 +444,14 @@ class StoredVerdict:
                 "tolerances": {k: tol[k] for k in ("effort", "duration", "z2_plus")},
                 "max_effort_error": self.max_effort_error, "max_duration_error": self.max_duration_error,
                 "max_z2_plus_error": self.max_z2_plus_error,
-                "steps": [{"index": i, "role": None, "effort_error": self.step_effort_errors[i],
+                "steps": [{"index": i, "role": self.step_role(i), "effort_error": self.step_effort_errors[i],
                            "duration_error": self.step_duration_errors[i], "z2_plus_error": self.step_z2_plus_errors[i]}
-                          for i in range(n)]}  # the completed steps in order; their roles are not stored
+                          for i in range(n)]}  # the completed steps in order
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d.pop("tolerances")
+        d.pop("extra_steps")
         return {**d, "failures": list(self.failures), "stored_failures": list(self.stored_failures),
                 "fidelity_failures": list(self.fidelity_failures), "physical": self.physical,
                 "fidelity": self.fidelity}
@@ -467,7 +480,8 @@ class ValidationTable:
         return {"method": str(a["method"][i]), "v1": speed_key(a["v1"][i]), "v2": speed_key(a["v2"][i]),
                 "plan_sha256": str(a["plan_sha256"][i]), "fell": bool(a["fell"][i]), "error": str(a["error"][i]),
                 "reason": str(a["reason"][i]), "stored_passed": bool(a["passed"][i]), "stored_failures": failures,
-                "tolerances": self.tolerances, **{k: int(a[k][i]) for k in INT_FIELDS},
+                "tolerances": self.tolerances, "extra_steps": self.spec.extra_steps,
+                **{k: int(a[k][i]) for k in INT_FIELDS},
                 **{k: float(a[k][i]) for k in FLOAT_FIELDS if k not in ("v1", "v2")}}
 
     def _row(self, a: Mapping[str, np.ndarray], i: int) -> StoredVerdict:

@@ -74,7 +74,7 @@ class PhysicalPartPublic(BaseModel):
 
 class FidelityStepPublic(BaseModel):
     index: int
-    role: str | None = Field(description="initial_orbit, transition or final_orbit (null: not stored)")
+    role: str | None = Field(description="initial_orbit, transition or final_orbit; gait for a gait (null: not known)")
     effort_error: Num
     duration_error: Num
     z2_plus_error: Num

@@ -169,3 +169,19 @@ def test_the_shipped_library_opened_lazily_serves_the_same_arrays_and_plans(libr
             assert np.array_equal(got, value, equal_nan=value.dtype.kind == "f"), (group, name)
     assert lazy.validation is not None and library.validation is not None
     assert lazy.validation_summary() == library.validation_summary()
+
+
+def test_stored_fidelity_steps_carry_the_roles_the_replay_walked(library):
+    """Each stored step figure is labelled as the live verdict labels it: a plan's N + 2 steps (one of the initial
+    orbit, N transition steps, one of the final orbit) and the extra steps of its final orbit; a gait's all "gait"."""
+    from gaitlib.mujoco import validate
+
+    n = library.spec.steps
+    extra = library.validation.spec.extra_steps
+    stored = library.verdict(0.30, 0.25, "same_surface")
+    roles = [s["role"] for s in stored.fidelity["steps"]]
+    assert roles == ["initial_orbit", *["transition"] * n, *["final_orbit"] * (1 + extra)]
+    plan = Planner(library).plan(0.30, 0.25, steps=n, method="same_surface")
+    live = validate(plan, steps=len(plan.steps) + extra)
+    assert [s.role for s in live.completed] == roles
+    assert {s["role"] for s in library.verdict(0.20, 0.20, "gait").fidelity["steps"]} == {"gait"}
