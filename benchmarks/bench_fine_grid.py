@@ -25,7 +25,6 @@ import re
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +32,7 @@ import numpy as np
 
 from gaitlib.library.format import speed_key
 from gaitlib.library.reader import OrbitLibrary, open_default_library
+from gaitlib.library.root import LibraryRoot
 from gaitlib.library.schedule import library_graph, predict
 from gaitlib.report import RESULTS_DIR, write_results
 
@@ -44,19 +44,18 @@ WALL_RE = re.compile(r"wall time ([0-9.]+) s on (.+)$", re.M)
 SWEEP_RE = re.compile(r"\(sweep ([0-9.]+) s, measured\)")
 
 
-def build(out: Path, workers: int) -> tuple[float, Path]:
-    if (out / "current").exists():
+def build(out: Path, workers: int) -> Path:
+    """Run the fine grid's build at ``out``; its log (whose summary gives the job's own wall time)."""
+    if LibraryRoot(out).has_current():
         raise SystemExit(f"{out} already holds a library: measure it with --library {out} --log {out}.log")
     log = out.with_name(out.name + ".log")
     cmd = [sys.executable, "-m", "precompute", "--out", str(out), "--speeds", SPEEDS, "--optimal",
            "--workers", str(workers)]
-    t0 = time.perf_counter()
     with open(log, "w") as f:
         rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT).returncode
-    wall = time.perf_counter() - t0
     if rc != 0:
         raise SystemExit(f"{' '.join(cmd)} exited with {rc}; see {log}")
-    return wall, log
+    return log
 
 
 def from_log(log: Path) -> tuple[float, float | None, str]:
@@ -100,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     load: float | None = os.getloadavg()[0]  # the build's own, when it runs here
     if args.build is not None:
-        _, log = build(args.build, args.workers)
+        log = build(args.build, args.workers)
         path = args.build
     elif args.library is not None and args.log is not None:
         path, log, load = args.library, args.log, None

@@ -67,6 +67,7 @@ from typing import TYPE_CHECKING, Any
 
 from gaitlib.library.format import LibrarySpec, speed_key
 from gaitlib.library.reuse import known_gaits
+from gaitlib.library.root import LibraryRoot
 from gaitlib.library.schedule import SWEEP
 from gaitlib.library.staging import Staging
 from gaitlib.library.validation import ValidationSpec, publish_validated
@@ -81,7 +82,7 @@ from .results import JobConfig, JobResult, KindCounts, TaskFailure
 from .tasks import INPUTS_FIELD, KINDS, TASK_TIME_FIELD, VERDICTS, Key, Task
 from .tasks import inputs_digest as _digest
 from .tasks import plain as _plain
-from .versions import current_version_of, library_lock, prune_versions, remove_stale_partials
+from .versions import current_version_of, library_lock
 
 if TYPE_CHECKING:
     from gaitlib.library.reader import OrbitLibrary
@@ -462,7 +463,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
     spec = config.spec
     vspec = config.validation
     with library_lock(config.out):
-        remove_stale_partials(config.out)
+        LibraryRoot(config.out).remove_stale_partials()
         current = None if config.rebuild else current_version_of(config.out, spec)
         if current is not None and (vspec is None or validated_with(current, vspec)):
             log.info("the library at %s is up to date: its current version %s was made from this spec with this "
@@ -473,7 +474,7 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
                                up_to_date=True)
             interruption.published(current)  # nothing left to do but prune: a signal changes nothing (exit 0)
             if config.keep is not None:
-                result.removed = prune_versions(config.out, config.keep)
+                result.removed = LibraryRoot(config.out).prune(config.keep)
             result.wall_time = time.perf_counter() - t0
             return result
         staging = Staging(config.out, spec)
@@ -531,6 +532,6 @@ def run_job(config: JobConfig, *, reporter: Reporter | None = None,
                 with contextlib.suppress(OSError):  # staging/ itself, if no other spec has entries there
                     staging.dir.parent.rmdir()
             if config.keep is not None:
-                result.removed = prune_versions(config.out, config.keep)
+                result.removed = LibraryRoot(config.out).prune(config.keep)
     result.wall_time = time.perf_counter() - t0
     return result

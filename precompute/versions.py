@@ -1,6 +1,6 @@
 """The library directory's versions as the job sees them (:class:`gaitlib.library.root.LibraryRoot` owns the
-layout): one writing job at a time, the leftovers of a publish that was killed, the current version if it is of
-this spec and code, old versions pruned."""
+layout, its stale partial versions and pruning): one writing job at a time, and the current version if it is of
+this spec and code."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from gaitlib.library.root import LibraryRoot
 
 from .errors import JobLockedError
 
-__all__ = ["library_lock", "remove_stale_partials", "current_version_of", "prune_versions", "LOCK_NAME"]
+__all__ = ["library_lock", "current_version_of", "LOCK_NAME"]
 
 log = logging.getLogger("precompute.job")
 
@@ -34,11 +34,6 @@ def library_lock(out: Path) -> Iterator[None]:
         yield
 
 
-def remove_stale_partials(out: Path) -> None:
-    """Leftovers of a publish that was killed half-way (never visible to readers: ``current`` did not move)."""
-    LibraryRoot(out).remove_stale_partials()
-
-
 def current_version_of(out: Path, spec: LibrarySpec) -> Path | None:
     """The current version at ``out`` if it was made from ``spec`` with this code and verifies, else None."""
     root = LibraryRoot(out)
@@ -50,9 +45,3 @@ def current_version_of(out: Path, spec: LibrarySpec) -> Path | None:
         log.warning("the current version at %s cannot be used (%s): building a new one", out, exc)
         return None
     return root.versions_dir / version.name if version.name.endswith(f"-{spec.key()}") else None
-
-
-def prune_versions(out: Path, keep: int) -> list[Path]:
-    """Remove the oldest versions at ``out`` beyond the newest ``keep`` (:meth:`LibraryRoot.prune`); the current
-    one is never removed."""
-    return LibraryRoot(out).prune(keep)

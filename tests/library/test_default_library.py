@@ -154,9 +154,9 @@ def test_the_shipped_library_opened_lazily_serves_the_same_arrays_and_plans(libr
     from gaitlib.library.reader import OrbitLibrary
 
     lazy = OrbitLibrary.open(default_library_path(), params=BipedParams(), settings=GaitSettings(), lazy=True)
-    held = sum(a.held for a in lazy._data.values())
+    held = {name for arrays in lazy._data.values() for name in arrays if name in arrays._held}
     total = sum(len(a) for a in lazy._data.values())
-    assert held <= 8 < total  # the index arrays only (speeds and pairs of each kind)
+    assert held <= {"speed", "v", "v_next", "v1", "v2"}  # the index arrays only (speeds and pairs of each kind)
     a = Planner(library).plan(0.2, 0.3, steps=3, method="optimal")
     b = Planner(lazy).plan(0.2, 0.3, steps=3, method="optimal")
     assert a.J2 == b.J2 and [s.duration for s in a.steps] == [s.duration for s in b.steps]
